@@ -1,0 +1,24 @@
+"""The core's own plugin (entry point ``core``): the paper's learner and the file sources."""
+
+from __future__ import annotations
+
+from .interfaces import Implementation
+from .plugins import hookimpl
+
+
+@hookimpl
+def demonet_learner_implementations() -> list[Implementation]:
+    from .learner import PaperLearner
+
+    return [Implementation("paper", lambda o: PaperLearner(o.get("model_dir")),
+                           "the paper's five steps: states -> places, motion kinds -> transitions")]
+
+
+@hookimpl
+def demonet_source_implementations() -> list[Implementation]:
+    from .sources import ImageSource, VideoSource
+
+    return [
+        Implementation("video", VideoSource, "a video file, any container OpenCV reads"),
+        Implementation("image", ImageSource, "a still image"),
+    ]

@@ -1,0 +1,300 @@
+"""A small typed bus over eclipse-zenoh 1.x: config, cell keys, publish/subscribe/query, liveliness.
+
+Rules this module enforces (measured with zenoh 1.10.2, see docs/architecture.md):
+
+* Everything but frames is published RELIABLE with BLOCK congestion control: the
+  default DROP loses messages silently after ~1 ms of congestion.
+* zenoh callbacks never block and never call zenoh: a subscription's callback only
+  appends the raw sample to a Python queue; the stage's own thread decodes it.
+  A FIFO inbox is lossless (recordings, motion events); a ring inbox keeps the
+  latest N (a live camera).
+* Multicast scouting is off unless asked for, so nothing leaves the host unasked.
+* A :class:`Bus` is a context manager; closing it undeclares everything and closes
+  the session (a session left open can hang the interpreter at exit).
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import zenoh
+
+from . import messages as m
+
+log = logging.getLogger("demonet.bus")
+
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+_log_started = False
+
+
+@dataclass
+class BusConfig:
+    """Where a session connects. ``config_file`` is a zenoh JSON5 file; flags override it."""
+
+    mode: str = "peer"
+    connect: list[str] = field(default_factory=list)
+    listen: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    multicast: bool = False
+
+    def to_zenoh(self) -> zenoh.Config:
+        if self.config_file:
+            path = Path(self.config_file)
+            if not path.is_file():
+                raise ValueError(f"zenoh config file {path} does not exist")
+            conf = zenoh.Config.from_json5(path.read_text())
+        else:
+            conf = zenoh.Config()
+        conf.insert_json5("mode", _json(self.mode))
+        if not self.config_file or self.multicast:
+            conf.insert_json5("scouting/multicast/enabled", "true" if self.multicast else "false")
+        if self.connect:
+            conf.insert_json5("connect/endpoints", _json_list(self.connect))
+        if self.listen:
+            conf.insert_json5("listen/endpoints", _json_list(self.listen))
+        return conf
+
+
+def _json(s: str) -> str:
+    import json
+
+    return json.dumps(s)
+
+
+def _json_list(items: Iterable[str]) -> str:
+    import json
+
+    return json.dumps(list(items))
+
+
+class Keys:
+    """The key-space of one cell (DESIGN.md): ``demonet/<cell>/...``."""
+
+    def __init__(self, cell: str = "default"):
+        if not cell or any(c in cell for c in "/*$?#"):
+            raise ValueError(f"cell name {cell!r} must be a non-empty key chunk without / * $ ? #")
+        self.cell = cell
+        self.prefix = f"demonet/{cell}"
+
+    def frames(self, camera: str = "*") -> str:
+        return f"{self.prefix}/frames/{camera}"
+
+    @property
+    def observations(self) -> str:
+        return f"{self.prefix}/observations"
+
+    @property
+    def motions(self) -> str:
+        return f"{self.prefix}/motions"
+
+    @property
+    def net(self) -> str:
+        return f"{self.prefix}/net"
+
+    @property
+    def plan(self) -> str:
+        return f"{self.prefix}/plan"
+
+    @property
+    def execute(self) -> str:
+        return f"{self.prefix}/robot/execute"
+
+    def hw(self, what: str = "**") -> str:
+        return f"{self.prefix}/robot/hw/{what}"
+
+    def alive(self, stage: str = "**") -> str:
+        return f"{self.prefix}/alive/{stage}"
+
+    @property
+    def all(self) -> str:
+        return f"{self.prefix}/**"
+
+
+class Inbox:
+    """What a subscription or queryable delivers, queued for the stage's own thread."""
+
+    def __init__(self, ring: int | None = None):
+        self._ring = ring
+        if ring:
+            self._dq: collections.deque = collections.deque(maxlen=ring)
+            self._cv = threading.Condition()
+        else:
+            self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self.received = 0
+
+    def put(self, item: Any) -> None:  # called from zenoh's thread: never blocks
+        self.received += 1
+        if self._ring:
+            with self._cv:
+                self._dq.append(item)
+                self._cv.notify()
+        else:
+            self._q.put_nowait(item)
+
+    def get(self, timeout: float | None = None) -> Any | None:
+        if self._ring:
+            with self._cv:
+                if not self._dq and not self._cv.wait_for(lambda: bool(self._dq), timeout):
+                    return None
+                return self._dq.popleft()
+        try:
+            return self._q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def __len__(self) -> int:
+        return len(self._dq) if self._ring else self._q.qsize()
+
+
+class Publisher:
+    """A typed publisher: ``put(msg)`` encodes and sends."""
+
+    def __init__(self, pub: zenoh.Publisher):
+        self._pub = pub
+
+    def put(self, msg: m.Msg) -> None:
+        self._pub.put(m.encode(msg))
+
+    def put_bytes(self, payload: bytes) -> None:
+        self._pub.put(payload)
+
+
+class Bus:
+    """One zenoh session bound to a cell. Use as a context manager."""
+
+    def __init__(self, config: BusConfig | None = None, cell: str = "default"):
+        global _log_started
+        if not _log_started:
+            zenoh.init_log_from_env_or("error")
+            _log_started = True
+        self.config = config or BusConfig()
+        self.keys = Keys(cell)
+        try:
+            self.session = zenoh.open(self.config.to_zenoh())
+        except zenoh.ZError as exc:
+            raise ConnectionError(f"cannot open a zenoh session ({self.config}): {exc}") from None
+        self._resources: list[Any] = []
+        self._lock = threading.Lock()
+        self._closed = False
+
+    # -------------------------------------------------------------- lifecycle
+    def __enter__(self) -> "Bus":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            resources, self._resources = self._resources, []
+        for r in reversed(resources):
+            try:
+                r.undeclare()
+            except Exception:  # already gone with its session
+                pass
+        try:
+            self.session.close()
+        except Exception as exc:  # pragma: no cover - closing twice etc.
+            log.debug("session close: %s", exc)
+
+    def _keep(self, r: Any) -> Any:
+        with self._lock:
+            self._resources.append(r)
+        return r
+
+    # --------------------------------------------------------------- traffic
+    def publisher(self, key: str, *, frames: bool = False) -> Publisher:
+        """Frames: best effort, DROP, and express (latest matters). Everything else: RELIABLE + BLOCK."""
+        if frames:
+            pub = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.DROP,
+                reliability=zenoh.Reliability.RELIABLE,
+                priority=zenoh.Priority.DATA,
+            )
+        else:
+            pub = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+                priority=zenoh.Priority.DATA_HIGH,
+            )
+        return Publisher(self._keep(pub))
+
+    def subscribe(self, key: str, inbox: Inbox | None = None) -> Inbox:
+        """Queue every sample on ``key`` as ``(key, bytes)`` into an inbox."""
+        inbox = Inbox() if inbox is None else inbox
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+
+        self._keep(self.session.declare_subscriber(key, on_sample))
+        return inbox
+
+    def queryable(self, key: str, inbox: Inbox | None = None) -> Inbox:
+        """Queue every query on ``key``; the stage thread answers it with :func:`reply`."""
+        inbox = Inbox() if inbox is None else inbox
+        self._keep(self.session.declare_queryable(key, inbox.put))
+        return inbox
+
+    def query(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0) -> list[Any]:
+        """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped)."""
+        payload = m.encode(msg) if msg is not None else None
+        out = []
+        for reply in self.session.get(key, payload=payload, timeout=timeout):
+            if reply.ok is None:
+                log.warning("query %s: error reply %s", key, _err_text(reply))
+                continue
+            try:
+                out.append(m.decode(reply_kind, reply.ok.payload.to_bytes()))
+            except m.MalformedMessage as exc:
+                log.warning("query %s: %s", key, exc)
+        return out
+
+    # ------------------------------------------------------------ liveliness
+    def token(self, stage: str) -> None:
+        self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))
+
+    def alive(self, timeout: float = 1.0) -> list[str]:
+        """Stages alive in this cell, from liveliness tokens."""
+        prefix = self.keys.alive("")
+        names = []
+        for reply in self.session.liveliness().get(self.keys.alive("**"), timeout=timeout):
+            if reply.ok is not None:
+                names.append(str(reply.ok.key_expr)[len(prefix):])
+        return sorted(set(names))
+
+    def wait_alive(self, stages: Iterable[str], timeout: float = 10.0) -> bool:
+        want = set(stages)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            have = set(self.alive(timeout=0.5))
+            if all(w in have or (w.endswith("*") and any(h.startswith(w[:-1]) for h in have)) for w in want):
+                return True
+            time.sleep(0.05)
+        return False
+
+
+def reply(query: zenoh.Query, msg: m.Msg) -> None:
+    query.reply(query.key_expr, m.encode(msg))
+    query.drop()
+
+
+def _err_text(reply: Any) -> str:
+    try:
+        return reply.err.payload.to_string()
+    except Exception:
+        return str(reply.err)
+
+
+Handler = Callable[[str, bytes], None]

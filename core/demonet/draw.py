@@ -1,0 +1,80 @@
+"""Pictures drawn like the paper's figures: circles with tokens, bars for transitions.
+
+Uses the ``graphviz`` package for the DOT source and Graphviz's ``dot`` (Debian
+package ``graphviz``, installed by the Makefile) to render SVG and PNG.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import Mapping
+
+import graphviz
+
+from .petri import PetriNet
+
+
+def _tokens(n: int) -> str:
+    return "" if n == 0 else ("●" * n if n <= 3 else f"{n}●")
+
+
+def net_graph(net: PetriNet, marking: Mapping[str, int] | None = None) -> graphviz.Digraph:
+    marking = net.initial_marking if marking is None else marking
+    g = graphviz.Digraph("net", graph_attr={"rankdir": "LR", "fontname": "Helvetica"},
+                         node_attr={"fontname": "Helvetica", "fontsize": "11"})
+    for p in net.places.values():
+        g.node(p.id, label=_tokens(marking.get(p.id, 0)), shape="circle", width="0.45", fixedsize="true",
+               xlabel=f"{p.id}\n{p.meaning}")
+    for t in net.transitions.values():
+        g.node(t.id, label="", shape="box", style="filled", fillcolor="black", width="0.08", height="0.5",
+               xlabel=f"{t.id}: {t.label or t.kind}")
+        for p, w in t.inputs.items():
+            g.edge(p, t.id, label="" if w == 1 else str(w))
+        for p, w in t.outputs.items():
+            g.edge(t.id, p, label="" if w == 1 else str(w))
+    return g
+
+
+def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None,
+                       max_nodes: int = 200) -> graphviz.Digraph:
+    """The reachability graph from a marking (repeated markings linked back), cut at ``max_nodes``."""
+    cn = net.compiled()
+    start = net.vector(net.initial_marking if marking is None else marking)
+    g = graphviz.Digraph("reach", graph_attr={"rankdir": "TB"}, node_attr={"shape": "box", "fontname": "Courier",
+                                                                           "fontsize": "10"})
+    seen = {start: 0}
+    queue = deque([start])
+    g.node("m0", "(" + ",".join(map(str, start)) + ")", style="bold")
+    while queue:
+        vec = queue.popleft()
+        for k in cn.enabled(vec):
+            nxt = cn.fire(vec, k)
+            if nxt not in seen:
+                if len(seen) >= max_nodes:
+                    continue
+                seen[nxt] = len(seen)
+                g.node(f"m{seen[nxt]}", "(" + ",".join(map(str, nxt)) + ")")
+                queue.append(nxt)
+            g.edge(f"m{seen[vec]}", f"m{seen[nxt]}", label=cn.transition_ids[k])
+    return g
+
+
+def write_pictures(net: PetriNet, out_dir: Path, marking: Mapping[str, int] | None = None) -> list[Path]:
+    """net.svg, net.png, reachability.svg, reachability.png (and their .dot sources)."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    for stem, graph in (("net", net_graph(net, marking)), ("reachability", reachability_graph(net, marking))):
+        (out_dir / f"{stem}.dot").write_text(graph.source)
+        for fmt in ("svg", "png"):
+            try:
+                data = graph.pipe(format=fmt)
+            except graphviz.ExecutableNotFound:
+                raise RuntimeError("Graphviz's `dot` is not installed (Debian package graphviz; `make` installs it)") from None
+            path = out_dir / f"{stem}.{fmt}"
+            from .modelio import atomic_write
+
+            atomic_write(path, data)
+            written.append(path)
+    return written

@@ -1,0 +1,111 @@
+"""The hook specifications: everything a demonet plugin can do.
+
+A plugin is a module registered through an entry point in the group ``demonet``
+(see docs/plugins.md). It implements any of these hooks with ``@demonet.hookimpl``.
+There is one group per stage; each hook is called with no arguments when the core
+builds its table of implementations (``demonet plugins``, ``--impl NAME``), and
+*all* results are collected: every plugin may offer several implementations of
+every stage. An implementation's ``factory(options)`` must return an object that
+follows the stage's protocol in :mod:`demonet.interfaces`; the core checks that.
+
+Two more hooks let plugins watch the pipeline without being a stage.
+"""
+
+from __future__ import annotations
+
+import pluggy
+
+from .interfaces import Implementation
+
+hookspec = pluggy.HookspecMarker("demonet")
+
+
+# ---------------------------------------------------------------------- source
+@hookspec
+def demonet_source_implementations() -> list[Implementation]:
+    """Sources of frames: a video file, an image, a webcam, a simulator camera, a recording.
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation`; each factory takes options such as
+    ``{"path": "demo.mp4", "camera": "front"}`` and returns a :class:`~demonet.interfaces.Source`.
+    """
+
+
+# ---------------------------------------------------------------------- vision
+@hookspec
+def demonet_vision_implementations() -> list[Implementation]:
+    """Vision backends: frame -> tracked objects with object (colour) and state labels.
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation`; each factory takes options (for
+    example ``{"model_dir": ...}`` to reuse a model's SOMs) and returns a
+    :class:`~demonet.interfaces.Vision`: ``process(frame) -> Observations`` for every
+    frame, a :class:`~demonet.messages.MotionSegment` in the observations when a
+    motion ends, and ``states_in_image(image)`` for the planner's pictures.
+    """
+
+
+# ---------------------------------------------------------------------- motion
+@hookspec
+def demonet_motion_implementations() -> list[Implementation]:
+    """Motion models: trajectory -> motion model, its kind, and generation to a new goal.
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation` whose factories return a
+    :class:`~demonet.interfaces.Motion`: ``identify(segment, demo, index) -> MotionEvent``
+    (the kind id never changes once issued), ``generate(kind, start, goal)``, ``save``/``load``.
+    """
+
+
+# --------------------------------------------------------------------- learner
+@hookspec
+def demonet_learner_implementations() -> list[Implementation]:
+    """Learners: motion events -> net updates. The paper's five steps are ``paper``.
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation` whose factories (options: ``model_dir``)
+    return a :class:`~demonet.interfaces.Learner`: ``begin(DemoBoundary)``,
+    ``observe(MotionEvent) -> changed``, ``net``.
+    """
+
+
+# --------------------------------------------------------------------- planner
+@hookspec
+def demonet_planner_implementations() -> list[Implementation]:
+    """Planners: net + initial and final marking -> the shortest firing sequences.
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation` whose factories return a
+    :class:`~demonet.interfaces.Planner`: ``plan(net, initial, final, budget) -> PlanReply``.
+    A planner raises :class:`demonet.petri.PlanningError` for an unreachable goal,
+    an unbounded net or an exhausted budget; it never returns a wrong plan.
+    """
+
+
+# ----------------------------------------------------------------------- robot
+@hookspec
+def demonet_robot_implementations() -> list[Implementation]:
+    """Robots: carry out one plan step and report the result (simulator, hardware bridge).
+
+    Called: once, when the core lists implementations. All results are collected.
+    Returns: a list of :class:`Implementation` whose factories return a
+    :class:`~demonet.interfaces.Robot`: ``execute_step(PlanStep) -> StepResult``.
+    """
+
+
+# -------------------------------------------------------------------- watchers
+@hookspec
+def demonet_net_changed(net: object, model_dir: str | None) -> None:
+    """Called in the learner's process after every change of the net, once it is saved.
+
+    Gets: the :class:`demonet.petri.PetriNet` and the model folder (or None).
+    Returns: nothing; every plugin that implements it is called.
+    """
+
+
+@hookspec
+def demonet_plan_ready(reply: object) -> None:
+    """Called in the planner's process with every :class:`~demonet.messages.PlanReply` it sends.
+
+    Returns: nothing; every plugin that implements it is called.
+    """

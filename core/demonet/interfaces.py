@@ -1,0 +1,152 @@
+"""What a stage implementation is: the objects that plugins hand to the core.
+
+A plugin registers named :class:`Implementation` s through the per-stage hooks in
+:mod:`demonet.hookspecs`; each one's ``factory(options)`` builds an object that
+follows the stage's protocol below. The core checks the object against the
+protocol when it builds it, so a plugin returning the wrong thing is named
+with its distribution instead of failing later.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator, Protocol, runtime_checkable
+
+from .messages import (
+    DemoBoundary,
+    Frame,
+    MotionEvent,
+    MotionSegment,
+    Observations,
+    PlanReply,
+    State,
+)
+
+STAGES = ("source", "vision", "motion", "learner", "planner", "robot")
+
+
+@dataclass(frozen=True)
+class Implementation:
+    """One named implementation of a stage, as a plugin offers it.
+
+    ``factory`` is called with a dict of options (from the CLI or a launch file)
+    and returns the stage object. ``summary`` is one line for ``demonet plugins``.
+    """
+
+    name: str
+    factory: Callable[[dict[str, Any]], Any]
+    summary: str = ""
+    # filled in by the plugin manager:
+    stage: str = ""
+    plugin: str = ""
+    distribution: str = ""
+    version: str = ""
+
+
+@runtime_checkable
+class Source(Protocol):
+    """Produces frames. ``live`` sources (a webcam) are read latest-frame-first;
+    others (a file, a recording) are played with back-pressure so no frame is lost."""
+
+    live: bool
+
+    def frames(self) -> Iterator[Frame]: ...
+
+
+@runtime_checkable
+class Vision(Protocol):
+    """Frames in, per-frame observations out (tracked objects, states, finished motion segments)."""
+
+    def process(self, frame: Frame) -> Observations: ...
+
+    def states_in_image(self, image: Any) -> list[tuple[str, State]]:
+        """The (colour label, state) of every block in a still picture (for planning)."""
+        ...
+
+    def save(self, model_dir: Path) -> None: ...
+
+    def load(self, model_dir: Path) -> None: ...
+
+
+@runtime_checkable
+class Motion(Protocol):
+    """Motion segments in, motion events with a stable kind out; generates a kind's motion to a new goal."""
+
+    def identify(self, segment: MotionSegment, demo: str, index: int) -> MotionEvent: ...
+
+    def generate(self, kind: str, start: Any, goal: Any, samples: int = 100) -> Any: ...
+
+    def save(self, model_dir: Path) -> None: ...
+
+    def load(self, model_dir: Path) -> None: ...
+
+
+@runtime_checkable
+class Learner(Protocol):
+    """Motion events in, net updates out (the paper's five steps are the default)."""
+
+    def begin(self, boundary: DemoBoundary) -> bool: ...
+
+    def observe(self, event: MotionEvent) -> bool:
+        """Apply one motion event; True when the net changed."""
+        ...
+
+    @property
+    def net(self) -> Any: ...
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """A net and two markings in, the shortest firing sequences out."""
+
+    def plan(
+        self, net: Any, initial: dict[str, int], final: dict[str, int], budget: "Budget"
+    ) -> PlanReply: ...
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """Carries out one plan step at a time and says what happened."""
+
+    def execute_step(self, step: "PlanStep") -> "StepResult": ...
+
+
+@dataclass
+class Budget:
+    """How far a planner may search before it must say it ran out."""
+
+    max_states: int = 1_000_000
+    max_seconds: float = 60.0
+    max_plans: int = 16
+
+
+@dataclass
+class PlanStep:
+    """One transition to fire, with what the executor needs to carry it out."""
+
+    transition: str
+    inputs: dict[str, int]
+    outputs: dict[str, int]
+    place_meanings: dict[str, dict[str, str]]
+    kind: str = ""
+    model_dir: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class StepResult:
+    ok: bool
+    message: str = ""
+    observed_marking: dict[str, int] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+PROTOCOLS: dict[str, type] = {
+    "source": Source,
+    "vision": Vision,
+    "motion": Motion,
+    "learner": Learner,
+    "planner": Planner,
+    "robot": Robot,
+}

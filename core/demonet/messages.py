@@ -1,0 +1,241 @@
+"""Typed, schema-versioned messages for every key of the cell's key-space.
+
+Messages are msgspec structs encoded as MessagePack: strict validation on receipt,
+no pickle, and raw ``bytes`` fields for images (a frame travels as header + bytes,
+never as a JSON list). Every struct carries ``schema``; a receiver rejects a
+message whose schema it does not know instead of misreading it.
+
+``decode(kind, payload)`` raises :class:`MalformedMessage` with a one-line reason;
+stages log it and drop the message (see ``demonet.stage``).
+"""
+
+from __future__ import annotations
+
+from typing import Literal, Union
+
+import msgspec
+
+SCHEMA = 1
+
+
+class MalformedMessage(ValueError):
+    """A payload that does not decode to the message type expected on its key."""
+
+
+class Msg(msgspec.Struct, kw_only=True, omit_defaults=False, forbid_unknown_fields=True):
+    schema: int = SCHEMA
+
+
+# --------------------------------------------------------------------- frames
+class Frame(Msg, tag="frame"):
+    """One camera image. ``encoding``: ``bgr8`` (raw, height*width*3 bytes), ``jpeg`` or ``png``.
+
+    ``eos`` marks the end of a stream (a video or recording ran out): it has no data.
+    ``demo`` names the demonstration the frame belongs to (the video's stem).
+    """
+
+    camera: str
+    seq: int
+    stamp: float
+    width: int
+    height: int
+    encoding: str
+    data: bytes
+    demo: str = ""
+    eos: bool = False
+
+
+# ---------------------------------------------------------------- observations
+class State(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """An object state: a location cluster and the relation to other objects.
+
+    ``relation`` is one of ``none``, ``above`` (something is above it), ``below``
+    (something is below it) or ``both``. ``location`` is a location-cluster label;
+    ``under``/``on`` name the location labels of what is above/below, so that the
+    executor can work out a goal from a place's meaning.
+    """
+
+    location: str
+    relation: Literal["none", "above", "below", "both"] = "none"
+
+    @property
+    def key(self) -> str:
+        return f"{self.location}|{self.relation}"
+
+    def describe(self) -> str:
+        words = {"none": "", "above": ", under", "below": ", on", "both": ", between"}
+        return f"{self.location}{words[self.relation]}"
+
+
+class TrackedObject(msgspec.Struct, forbid_unknown_fields=True):
+    id: int
+    colour: str
+    centroid: tuple[float, float]
+    bbox: tuple[float, float, float, float]
+    moving: bool = False
+    state: State | None = None
+
+
+class TrajectoryPoint(msgspec.Struct, array_like=True):
+    t: float
+    x: float
+    y: float
+
+
+class ObjectChange(msgspec.Struct, forbid_unknown_fields=True):
+    """One object's state before and after a motion."""
+
+    object: str
+    before: State
+    after: State
+
+
+class MotionSegment(msgspec.Struct, forbid_unknown_fields=True):
+    """A finished motion as the vision saw it: the moved object, its path, every state change."""
+
+    object: str
+    trajectory: list[TrajectoryPoint]
+    changes: list[ObjectChange]
+
+
+class Observations(Msg, tag="observations"):
+    """Per frame: the tracked objects; when a motion just ended, the segment."""
+
+    camera: str
+    seq: int
+    stamp: float
+    objects: list[TrackedObject]
+    demo: str = ""
+    segment: MotionSegment | None = None
+    eos: bool = False
+    initial: list[ObjectChange] | None = None  # first resting states of a demo (before == after)
+
+
+# --------------------------------------------------------------------- motions
+class MotionEvent(Msg, tag="motion"):
+    """A finished motion with its kind: what the learner turns into a transition firing.
+
+    ``kind`` is the motion stage's cluster id (stable once issued); ``changes`` lists
+    every object's state before and after, the moved object included.
+    """
+
+    demo: str
+    index: int
+    object: str
+    kind: str
+    changes: list[ObjectChange]
+    trajectory: list[TrajectoryPoint] = []
+    duration: float = 0.0
+
+
+class DemoBoundary(Msg, tag="demo"):
+    """Start or end of a demonstration; at start, every object's resting state."""
+
+    demo: str
+    edge: Literal["start", "end"]
+    states: list[ObjectChange] = []
+    motions: int = 0
+
+
+MotionMsg = Union[MotionEvent, DemoBoundary]
+
+
+# ------------------------------------------------------------------------- net
+class NetArc(msgspec.Struct, array_like=True):
+    place: str
+    weight: int
+
+
+class NetPlace(msgspec.Struct, forbid_unknown_fields=True):
+    id: str
+    location: str
+    relation: str
+    meaning: str
+
+
+class NetTransition(msgspec.Struct, forbid_unknown_fields=True):
+    id: str
+    kind: str
+    label: str
+    inputs: list[NetArc]
+    outputs: list[NetArc]
+
+
+class NetMsg(Msg, tag="net"):
+    """The learned net as it stands (also the answer to a query on the net key)."""
+
+    revision: int
+    places: list[NetPlace]
+    transitions: list[NetTransition]
+    initial_marking: dict[str, int] = {}
+
+
+# ------------------------------------------------------------------------ plan
+class PlanRequest(Msg, tag="plan_request"):
+    initial_marking: dict[str, int]
+    final_marking: dict[str, int]
+    planner: str = ""
+    max_plans: int = 16
+    max_states: int = 1_000_000
+    max_seconds: float = 60.0
+
+
+class PlanReply(Msg, tag="plan_reply"):
+    ok: bool
+    error: str = ""
+    initial_marking: dict[str, int] = {}
+    final_marking: dict[str, int] = {}
+    plan: list[str] = []
+    shortest_plans: list[list[str]] = []
+    shortest_plans_truncated: bool = False
+    planner: str = ""
+    states_explored: int = 0
+    seconds: float = 0.0
+
+
+# ----------------------------------------------------------------------- robot
+class ExecuteRequest(Msg, tag="execute"):
+    plan: list[str]
+    model_dir: str = ""
+
+
+class ExecuteReply(Msg, tag="execute_reply"):
+    ok: bool
+    error: str = ""
+    steps_done: int = 0
+    final_marking: dict[str, int] = {}
+
+
+Message = Union[
+    Frame, Observations, MotionEvent, DemoBoundary, NetMsg, PlanRequest, PlanReply, ExecuteRequest,
+    ExecuteReply,
+]
+
+_encoder = msgspec.msgpack.Encoder()
+_decoders: dict[object, msgspec.msgpack.Decoder] = {}
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    return _encoder.encode(msg)
+
+
+def decode(kind: object, payload: bytes | bytearray | memoryview):
+    """Decode ``payload`` as ``kind`` (a struct type or a Union); raise MalformedMessage."""
+    dec = _decoders.get(kind)
+    if dec is None:
+        dec = _decoders[kind] = msgspec.msgpack.Decoder(kind)
+    try:
+        msg = dec.decode(payload)
+    except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+        raise MalformedMessage(f"not a valid {_name(kind)}: {exc}") from None
+    if getattr(msg, "schema", SCHEMA) != SCHEMA:
+        raise MalformedMessage(f"{_name(kind)} schema {msg.schema} is not the supported {SCHEMA}")
+    return msg
+
+
+def _name(kind: object) -> str:
+    return getattr(kind, "__name__", None) or " | ".join(a.__name__ for a in kind.__args__)  # type: ignore[attr-defined]
+
+
+def to_builtins(msg: msgspec.Struct) -> object:
+    return msgspec.to_builtins(msg)

@@ -1,0 +1,131 @@
+"""The model folder on disk: ``model.json`` (the truth), ``net.pnml``, pictures.
+
+Every file is written atomically (temporary file in the same folder, fsync,
+``os.replace``), so a crash or a kill during a write leaves the previous version.
+``model.json`` is written last: a reader that finds it finds a whole model.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .petri import PetriNet, Place, Transition
+
+FORMAT = "demonet-model"
+VERSION = 1
+
+
+class ModelError(ValueError):
+    """A model folder or file that cannot be read; the message says which and why."""
+
+
+def atomic_write(path: Path, data: bytes | str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode() if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def net_to_json(net: PetriNet) -> dict[str, Any]:
+    return {
+        "places": [{"id": p.id, "location": p.location, "relation": p.relation, "meaning": p.meaning}
+                   for p in net.places.values()],
+        "transitions": [{"id": t.id, "kind": t.kind, "label": t.label, "inputs": t.inputs,
+                         "outputs": t.outputs} for t in net.transitions.values()],
+        "initial_marking": net.initial_marking,
+        "revision": net.revision,
+    }
+
+
+def net_from_json(doc: dict[str, Any], where: str = "model.json") -> PetriNet:
+    net = PetriNet()
+    try:
+        for p in doc["places"]:
+            if p["relation"] not in ("none", "above", "below", "both"):
+                raise ModelError(f"{where}: place {p['id']} has unknown relation {p['relation']!r}")
+            net.places[str(p["id"])] = Place(str(p["id"]), str(p["location"]), str(p["relation"]))
+        for t in doc["transitions"]:
+            net.transitions[str(t["id"])] = Transition(
+                str(t["id"]), str(t["kind"]),
+                {str(k): int(v) for k, v in t["inputs"].items()},
+                {str(k): int(v) for k, v in t["outputs"].items()}, str(t.get("label", "")))
+        net.initial_marking = {str(k): int(v) for k, v in doc.get("initial_marking", {}).items()}
+        net.revision = int(doc.get("revision", 0))
+        net.check()
+    except ModelError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise ModelError(f"{where}: not a demonet net ({type(exc).__name__}: {exc})") from None
+    return net
+
+
+def save_model(learner: Any, model_dir: Path) -> None:
+    from .pnml import write_pnml
+
+    model_dir = Path(model_dir)
+    model_dir.mkdir(parents=True, exist_ok=True)
+    net = learner.net
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        **net_to_json(net),
+        "demonstrations": list(learner.demonstrations.values()),
+        "conflicts": learner.conflicts,
+        "applied": sorted([list(k) for k in learner.applied]),
+    }
+    atomic_write(model_dir / "net.pnml", write_pnml(net))
+    atomic_write(model_dir / "model.json", json.dumps(doc, indent=1, sort_keys=False))
+
+
+def read_model_json(model_dir: Path) -> dict[str, Any]:
+    path = Path(model_dir)
+    path = path if path.suffix == ".json" else path / "model.json"
+    if not path.is_file():
+        raise ModelError(f"{model_dir} is not a model folder: it has no model.json (run `demonet learn` first)")
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ModelError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ModelError(f"{path}: not a demonet model (format field missing or wrong)")
+    if doc.get("version") != VERSION:
+        raise ModelError(f"{path}: model version {doc.get('version')!r}, this demonet reads version {VERSION}")
+    return doc
+
+
+def load_learner_state(learner: Any, model_dir: Path) -> None:
+    doc = read_model_json(model_dir)
+    learner._net = net_from_json(doc, str(Path(model_dir) / "model.json"))
+    learner.demonstrations = {d["name"]: d for d in doc.get("demonstrations", [])}
+    learner.conflicts = list(doc.get("conflicts", []))
+    learner.applied = {(str(a), int(b)) for a, b in doc.get("applied", [])}
+
+
+def load_net(path: str | Path) -> PetriNet:
+    """A net from a model folder, a model.json or a PNML file."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelError(f"{path} does not exist")
+    if path.is_dir():
+        return net_from_json(read_model_json(path), str(path / "model.json"))
+    if path.suffix == ".json":
+        return net_from_json(read_model_json(path), str(path))
+    from .pnml import read_pnml
+
+    return read_pnml(path)

@@ -1,0 +1,186 @@
+"""Finding plugins (entry point group ``demonet``) and choosing a stage implementation by name.
+
+A plugin that fails to import, implements a hook that does not exist, or returns
+the wrong type is reported with its distribution and skipped: the rest of the
+system still loads (see :attr:`PluginManager.problems`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata as md
+import logging
+from typing import Any, Iterable
+
+import pluggy
+
+from . import hookspecs
+from .interfaces import PROTOCOLS, STAGES, Implementation
+
+log = logging.getLogger("demonet.plugins")
+
+GROUP = "demonet"
+hookimpl = pluggy.HookimplMarker("demonet")
+
+
+class UnknownImplementation(LookupError):
+    """``--impl NAME`` names nothing installed for that stage."""
+
+
+class PluginError(RuntimeError):
+    """A plugin misbehaved; the message names its distribution."""
+
+
+@dataclasses.dataclass
+class PluginInfo:
+    name: str
+    distribution: str
+    version: str
+    module: Any
+
+
+class PluginManager:
+    """Loads every ``demonet`` entry point and answers "which implementations are there?"."""
+
+    def __init__(self, load_entrypoints: bool = True, extra: Iterable[tuple[str, Any]] = ()):
+        self.pm = pluggy.PluginManager("demonet")
+        self.pm.add_hookspecs(hookspecs)
+        self.plugins: dict[str, PluginInfo] = {}
+        self.problems: list[str] = []
+        self._table: dict[str, dict[str, Implementation]] | None = None
+        if load_entrypoints:
+            self._load_entrypoints()
+        for name, module in extra:
+            self.register(module, name=name, distribution="(in process)", version="")
+
+    def _load_entrypoints(self) -> None:
+        seen: set[str] = set()
+        for ep in sorted(md.entry_points(group=GROUP), key=lambda e: e.name):
+            dist = ep.dist.name if ep.dist else "?"
+            version = ep.dist.version if ep.dist else "?"
+            if ep.name in seen:
+                continue
+            seen.add(ep.name)
+            try:
+                module = ep.load()
+            except Exception as exc:  # a broken plugin must not take the others down
+                self._problem(f"plugin {ep.name!r} from distribution {dist} {version} failed to import: "
+                              f"{type(exc).__name__}: {exc}")
+                continue
+            self.register(module, name=ep.name, distribution=dist, version=version)
+
+    def register(self, module: Any, *, name: str, distribution: str, version: str) -> bool:
+        try:
+            self.pm.register(module, name=name)
+        except ValueError as exc:
+            self._problem(f"plugin {name!r} from distribution {distribution}: {exc}")
+            return False
+        try:
+            self.pm.check_pending()
+        except pluggy.PluginValidationError as exc:
+            self.pm.unregister(module)
+            self._problem(f"plugin {name!r} from distribution {distribution} {version} implements an "
+                          f"unknown hook: {exc}")
+            return False
+        self.plugins[name] = PluginInfo(name, distribution, version, module)
+        self._table = None
+        return True
+
+    def _problem(self, text: str) -> None:
+        log.warning("%s", text)
+        self.problems.append(text)
+
+    # ---------------------------------------------------------- implementations
+    def table(self) -> dict[str, dict[str, Implementation]]:
+        """stage -> name -> Implementation, over every loaded plugin."""
+        if self._table is not None:
+            return self._table
+        table: dict[str, dict[str, Implementation]] = {s: {} for s in STAGES}
+        for stage in STAGES:
+            caller = getattr(self.pm.hook, f"demonet_{stage}_implementations")
+            for impl in caller.get_hookimpls():
+                info = self.plugins.get(impl.plugin_name)
+                dist = info.distribution if info else "?"
+                version = info.version if info else "?"
+                try:
+                    result = impl.function()
+                except Exception as exc:
+                    self._problem(f"plugin {impl.plugin_name!r} ({dist}) raised in "
+                                  f"demonet_{stage}_implementations: {type(exc).__name__}: {exc}")
+                    continue
+                if not isinstance(result, (list, tuple)) or not all(isinstance(r, Implementation) for r in result):
+                    self._problem(f"plugin {impl.plugin_name!r} ({dist}) returned {type(result).__name__} from "
+                                  f"demonet_{stage}_implementations; expected a list of demonet.Implementation")
+                    continue
+                for r in result:
+                    if r.name in table[stage]:
+                        other = table[stage][r.name]
+                        self._problem(f"{stage} implementation {r.name!r} of {dist} clashes with the one of "
+                                      f"{other.distribution}; keeping the first")
+                        continue
+                    table[stage][r.name] = dataclasses.replace(
+                        r, stage=stage, plugin=impl.plugin_name, distribution=dist, version=version
+                    )
+        self._table = table
+        return table
+
+    def names(self, stage: str) -> list[str]:
+        return sorted(self.table()[stage])
+
+    def get(self, stage: str, name: str) -> Implementation:
+        if stage not in STAGES:
+            raise UnknownImplementation(f"unknown stage {stage!r}; stages are {', '.join(STAGES)}")
+        impls = self.table()[stage]
+        if name not in impls:
+            have = ", ".join(sorted(impls)) or "none"
+            raise UnknownImplementation(f"no {stage} implementation named {name!r}; installed {stage}s: {have}")
+        return impls[name]
+
+    def create(self, stage: str, name: str, options: dict[str, Any] | None = None) -> Any:
+        """Build the stage object of implementation ``name`` and check it against the stage protocol."""
+        impl = self.get(stage, name)
+        try:
+            obj = impl.factory(dict(options or {}))
+        except (ValueError, FileNotFoundError, LookupError) as exc:
+            raise
+        except Exception as exc:
+            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} failed to start: "
+                              f"{type(exc).__name__}: {exc}") from exc
+        proto = PROTOCOLS[stage]
+        if not isinstance(obj, proto):
+            missing = [a for a in _protocol_members(proto) if not hasattr(obj, a)]
+            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} returned "
+                              f"{type(obj).__name__}, which is not a {proto.__name__} (missing: {', '.join(missing)})")
+        return obj
+
+    def default(self, stage: str) -> str:
+        names = self.names(stage)
+        if not names:
+            raise UnknownImplementation(f"no {stage} implementation is installed")
+        return DEFAULTS.get(stage) if DEFAULTS.get(stage) in names else names[0]
+
+
+DEFAULTS = {
+    "source": "video",
+    "vision": "som",
+    "motion": "dmp-ap",
+    "learner": "paper",
+    "planner": "dfs-tree",
+    "robot": "dmcontrol",
+}
+
+
+def _protocol_members(proto: type) -> list[str]:
+    return sorted(getattr(proto, "__protocol_attrs__", None) or
+                  [a for a in vars(proto) if not a.startswith("_")])
+
+
+_manager: PluginManager | None = None
+
+
+def manager() -> PluginManager:
+    """The process-wide plugin manager (entry points loaded once)."""
+    global _manager
+    if _manager is None:
+        _manager = PluginManager()
+    return _manager

@@ -1,0 +1,350 @@
+"""The stage runtime: binds a stage object to its keys and runs it as a thread.
+
+The same runner serves both forms of the pipeline: ``demonet run STAGE`` runs one
+runner in its own process; ``demonet learn``/``demo`` run several in one process,
+each a thread, over the same zenoh messages. A runner's loop takes one item at a
+time from its inbox (fed by zenoh callbacks that never block), decodes it, and
+hands it to the stage object. A malformed message is logged, counted and dropped;
+an exception in the stage object is logged and counted: the runner keeps going.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from . import messages as m
+from .bus import Bus, Inbox, reply
+
+log = logging.getLogger("demonet.stage")
+
+
+class StageRunner(threading.Thread):
+    """Base class: subclasses declare their inputs in :meth:`setup` and handle items in :meth:`handle`."""
+
+    stage = "stage"
+    poll = 0.05
+
+    def __init__(self, bus: Bus, obj: Any, *, name: str | None = None, token: bool = True):
+        super().__init__(name=f"demonet-{name or self.stage}", daemon=True)
+        self.bus = bus
+        self.obj = obj
+        self.alive_name = name or self.stage
+        self.inbox = Inbox()
+        self.stop_event = threading.Event()
+        self.ready = threading.Event()
+        self.handled = 0
+        self.dropped = 0
+        self.errors = 0
+        self.last_problem = ""
+        self._token = token
+        self.setup()
+        if token:
+            bus.token(self.alive_name)
+        self.ready.set()
+
+    # subclasses ------------------------------------------------------------
+    def setup(self) -> None:
+        """Declare subscriptions/queryables into ``self.inbox``."""
+
+    def handle(self, key: str, payload: bytes) -> None:
+        """One sample."""
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        """One query."""
+
+    def idle(self) -> None:
+        """Called when the inbox was empty for one poll interval."""
+
+    # loop ------------------------------------------------------------------
+    def run(self) -> None:
+        while not self.stop_event.is_set():
+            item = self.inbox.get(timeout=self.poll)
+            if item is None:
+                self.idle()
+                continue
+            self.process(item)
+
+    def process(self, item: Any) -> None:
+        try:
+            if isinstance(item, tuple):
+                self.handle(*item)
+            else:
+                self.handle_query(item)
+            self.handled += 1
+        except m.MalformedMessage as exc:
+            self.dropped += 1
+            self.last_problem = str(exc)
+            log.warning("%s: dropped a malformed message: %s", self.alive_name, exc)
+            if not isinstance(item, tuple):
+                _reply_error(item, str(exc))
+        except Exception as exc:
+            self.errors += 1
+            self.last_problem = f"{type(exc).__name__}: {exc}"
+            log.exception("%s: error handling a message", self.alive_name)
+            if not isinstance(item, tuple):
+                _reply_error(item, self.last_problem)
+
+    def drain(self, timeout: float = 30.0) -> bool:
+        """Wait until the inbox is empty and the current item done (embedded use)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if len(self.inbox) == 0 and self._idle_now():
+                return True
+            time.sleep(0.005)
+        return False
+
+    def _idle_now(self) -> bool:
+        return True
+
+    def stop(self) -> None:
+        self.stop_event.set()
+
+
+def _reply_error(query: zenoh.Query, text: str) -> None:
+    try:
+        query.reply_err(text.encode())
+        query.drop()
+    except Exception:  # the querier may be gone
+        pass
+
+
+# --------------------------------------------------------------------- source
+class SourceRunner(StageRunner):
+    """Publishes a source's frames. A non-live source waits for the vision stage's
+    observations (credit of ``window`` frames), so a file is played with back-pressure
+    and no frame is lost; a live source just publishes (latest frame wins)."""
+
+    stage = "source"
+
+    def __init__(self, bus: Bus, obj: Any, *, camera: str = "front", window: int = 8,
+                 ack_timeout: float = 30.0, **kw: Any):
+        self.camera = camera
+        self.window = window
+        self.ack_timeout = ack_timeout
+        self.acked = -1
+        self.sent = 0
+        self.finished = threading.Event()
+        self.error = ""
+        self._acked_cv = threading.Condition()
+        super().__init__(bus, obj, **kw)
+
+    def setup(self) -> None:
+        self.pub = self.bus.publisher(self.bus.keys.frames(self.camera), frames=bool(getattr(self.obj, "live", False)))
+        if not getattr(self.obj, "live", False):
+            def on_obs(sample: zenoh.Sample) -> None:
+                try:
+                    obs = m.decode(m.Observations, sample.payload.to_bytes())
+                except m.MalformedMessage:
+                    return
+                if obs.camera == self.camera:
+                    with self._acked_cv:
+                        self.acked = max(self.acked, obs.seq)
+                        self._acked_cv.notify_all()
+            self.bus._keep(self.bus.session.declare_subscriber(self.bus.keys.observations, on_obs))
+
+    def run(self) -> None:
+        live = bool(getattr(self.obj, "live", False))
+        try:
+            for frame in self.obj.frames():
+                if self.stop_event.is_set():
+                    break
+                frame.camera = self.camera
+                if not live and not self._wait_credit(frame.seq - self.window):
+                    self.error = f"no vision stage acknowledged frame {frame.seq - self.window} within {self.ack_timeout:.0f} s"
+                    log.error("source: %s", self.error)
+                    break
+                self.pub.put(frame)
+                self.sent += 1
+                if frame.eos and not live:
+                    self._wait_credit(frame.seq)
+        except Exception as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+            log.error("source: %s", self.error)
+        finally:
+            self.finished.set()
+
+    def _wait_credit(self, seq: int) -> bool:
+        deadline = time.monotonic() + self.ack_timeout
+        with self._acked_cv:
+            while self.acked < seq:
+                left = deadline - time.monotonic()
+                if left <= 0 or self.stop_event.is_set():
+                    return False
+                self._acked_cv.wait(min(left, 0.1))
+        return True
+
+
+# --------------------------------------------------------------------- vision
+class VisionRunner(StageRunner):
+    stage = "vision"
+
+    def setup(self) -> None:
+        self.bus.subscribe(self.bus.keys.frames("*"), self.inbox)
+        self.pub = self.bus.publisher(self.bus.keys.observations)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        frame = m.decode(m.Frame, payload)
+        obs = self.obj.process(frame)
+        if not isinstance(obs, m.Observations):
+            raise TypeError(f"vision returned {type(obs).__name__}, not Observations")
+        self.pub.put(obs)
+
+
+# --------------------------------------------------------------------- motion
+class MotionRunner(StageRunner):
+    """Observations in; demo boundaries and motion events (with their kind) out."""
+
+    stage = "motion"
+
+    def __init__(self, bus: Bus, obj: Any, *, model_dir: str | None = None, **kw: Any):
+        self.model_dir = Path(model_dir) if model_dir else None
+        self.counts: dict[str, int] = {}
+        super().__init__(bus, obj, **kw)
+
+    def setup(self) -> None:
+        self.bus.subscribe(self.bus.keys.observations, self.inbox)
+        self.pub = self.bus.publisher(self.bus.keys.motions)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        obs = m.decode(m.Observations, payload)
+        if obs.initial is not None:
+            self.counts[obs.demo] = 0
+            self.pub.put(m.DemoBoundary(demo=obs.demo, edge="start", states=obs.initial))
+        if obs.segment is not None:
+            index = self.counts.get(obs.demo, 0)
+            self.counts[obs.demo] = index + 1
+            event = self.obj.identify(obs.segment, obs.demo, index)
+            if self.model_dir is not None:
+                self.obj.save(self.model_dir)
+            self.pub.put(event)
+        if obs.eos:
+            self.pub.put(m.DemoBoundary(demo=obs.demo, edge="end", motions=self.counts.get(obs.demo, 0)))
+
+
+# -------------------------------------------------------------------- learner
+class LearnerRunner(StageRunner):
+    """Motion messages in; the net out after every change (saved first), and on query."""
+
+    stage = "learner"
+
+    def __init__(self, bus: Bus, obj: Any, *, model_dir: str | None = None, on_change: Any = None, **kw: Any):
+        self.model_dir = model_dir
+        self.on_change = on_change
+        self.ended: list[str] = []
+        self.ended_cv = threading.Condition()
+        super().__init__(bus, obj, **kw)
+
+    def setup(self) -> None:
+        self.bus.subscribe(self.bus.keys.motions, self.inbox)
+        self.bus.queryable(self.bus.keys.net, self.inbox)
+        self.pub = self.bus.publisher(self.bus.keys.net)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        msg = m.decode(m.MotionMsg, payload)
+        if isinstance(msg, m.DemoBoundary):
+            changed = self.obj.begin(msg)
+        else:
+            changed = self.obj.observe(msg)
+        if changed:
+            if self.on_change is not None:
+                self.on_change(self.obj)
+            self.pub.put(self.obj.net.to_message())
+        if isinstance(msg, m.DemoBoundary) and msg.edge == "end":
+            with self.ended_cv:
+                self.ended.append(msg.demo)
+                self.ended_cv.notify_all()
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        reply(query, self.obj.net.to_message())
+
+    def wait_demo_end(self, demo: str, timeout: float) -> bool:
+        with self.ended_cv:
+            return self.ended_cv.wait_for(lambda: demo in self.ended, timeout)
+
+
+# -------------------------------------------------------------------- planner
+class PlannerRunner(StageRunner):
+    """Answers plan queries with the latest net it heard of (subscribed, and asked for at start)."""
+
+    stage = "planner"
+
+    def __init__(self, bus: Bus, obj: Any, *, net: Any = None, planner_name: str = "", **kw: Any):
+        self.net = net
+        self.planner_name = planner_name
+        super().__init__(bus, obj, **kw)
+
+    def setup(self) -> None:
+        self.bus.subscribe(self.bus.keys.net, self.inbox)
+        self.bus.queryable(self.bus.keys.plan, self.inbox)
+
+    def handle(self, key: str, payload: bytes) -> None:
+        from .petri import PetriNet
+
+        self.net = PetriNet.from_message(m.decode(m.NetMsg, payload))
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        from .interfaces import Budget
+        from .petri import PlanningError
+
+        if query.payload is None:
+            raise m.MalformedMessage("a plan query needs a PlanRequest payload")
+        req = m.decode(m.PlanRequest, query.payload.to_bytes())
+        if self.net is None:
+            self._fetch_net()
+        if self.net is None:
+            reply(query, m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)"))
+            return
+        budget = Budget(max_states=req.max_states, max_seconds=req.max_seconds, max_plans=req.max_plans)
+        try:
+            answer = self.obj.plan(self.net, req.initial_marking, req.final_marking, budget)
+        except PlanningError as exc:
+            answer = m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
+                                 initial_marking=req.initial_marking, final_marking=req.final_marking)
+        reply(query, answer)
+
+    def _fetch_net(self) -> None:
+        from .petri import PetriNet
+
+        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=2.0)
+        if nets:
+            self.net = PetriNet.from_message(max(nets, key=lambda n: n.revision))
+
+
+# ---------------------------------------------------------------------- robot
+class RobotRunner(StageRunner):
+    """Answers execute queries: runs each step of the plan with the robot object."""
+
+    stage = "robot"
+
+    def __init__(self, bus: Bus, obj: Any, *, model: Any = None, **kw: Any):
+        self.model = model
+        super().__init__(bus, obj, **kw)
+
+    def setup(self) -> None:
+        self.bus.queryable(self.bus.keys.execute, self.inbox)
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        if query.payload is None:
+            raise m.MalformedMessage("an execute query needs an ExecuteRequest payload")
+        req = m.decode(m.ExecuteRequest, query.payload.to_bytes())
+        if hasattr(self.obj, "execute_plan"):
+            result = self.obj.execute_plan(req)
+        else:
+            result = m.ExecuteReply(ok=False, error="this robot only executes single steps")
+        reply(query, result)
+
+
+RUNNERS: dict[str, type[StageRunner]] = {
+    "source": SourceRunner,
+    "vision": VisionRunner,
+    "motion": MotionRunner,
+    "learner": LearnerRunner,
+    "planner": PlannerRunner,
+    "robot": RobotRunner,
+}

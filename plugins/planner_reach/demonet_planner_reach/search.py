@@ -1,0 +1,292 @@
+"""The three planners over the reachability of a P/T net: dfs-tree (the paper), bfs, astar.
+
+* ``dfs-tree`` — the paper's section IV verbatim: the whole reachability tree from
+  the initial marking (repeated markings linked back to their first node), then a
+  depth-first traversal of the entire tree that stores every path to the final
+  marking; the first shortest is chosen. It holds every path: n! on n concurrent moves.
+* ``bfs`` — breadth-first over the reachability *graph*: exact, every shortest plan.
+* ``astar`` — A* with an admissible per-place heuristic (from the marking equation:
+  a place ``d`` tokens away from its goal needs at least ``d / max change`` firings),
+  and strong stubborn sets (a partial-order reduction that keeps an optimal plan):
+  only one interleaving of concurrent moves is searched. Its ``shortest_plans`` are
+  the reorderings of the plan it found that swap independent moves.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import deque
+from typing import Mapping
+
+from demonet import messages as m
+from demonet.interfaces import Budget
+from demonet.petri import CompiledNet, PetriNet
+from demonet.planning import Clock, Vec, check_unbounded, linearizations, make_reply, prepare, unreachable
+
+
+def _names(cn: CompiledNet, plans: list[list[int]]) -> list[list[str]]:
+    return [[cn.transition_ids[k] for k in p] for p in plans]
+
+
+class DfsTreePlanner:
+    name = "dfs-tree"
+
+    def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+             budget: Budget) -> m.PlanReply:
+        cn, start, goal = prepare(net, initial, final)
+        clock = Clock(budget, self.name)
+        # 1. the reachability tree: node -> marking, parent, and children (transition, node)
+        marks: list[Vec] = [start]
+        totals = [sum(start)]
+        parent = [-1]
+        children: list[list[tuple[int, int]]] = [[]]
+        first: dict[Vec, int] = {start: 0}
+        frontier = deque([0])
+        clock.tick()
+        while frontier:
+            i = frontier.popleft()
+            for k in cn.enabled(marks[i]):
+                nxt = cn.fire(marks[i], k)
+                j = first.get(nxt)
+                if j is None:  # a new node
+                    check_unbounded(self.name, nxt, sum(nxt), self._ancestors(i, marks, totals, parent))
+                    clock.tick()
+                    j = len(marks)
+                    marks.append(nxt)
+                    totals.append(sum(nxt))
+                    parent.append(i)
+                    children.append([])
+                    first[nxt] = j
+                    frontier.append(j)
+                children[i].append((k, j))  # a repeated node links back to the first
+        if goal not in first:
+            raise unreachable(self.name, clock.states)
+        # 2. depth-first traversal of the whole tree (links followed), every path to the goal stored
+        paths: list[list[int]] = []
+        on_path = {0}
+        trail: list[int] = []
+        stack = [iter(children[0])]
+        node_stack = [0]
+        if start == goal:
+            paths.append([])
+        while stack:
+            step = next(stack[-1], None)
+            if step is None:
+                stack.pop()
+                on_path.discard(node_stack.pop())
+                if trail:
+                    trail.pop()
+                continue
+            k, j = step
+            if j in on_path:
+                continue
+            clock.tick()
+            if marks[j] == goal:
+                paths.append(trail + [k])
+                continue
+            trail.append(k)
+            on_path.add(j)
+            node_stack.append(j)
+            stack.append(iter(children[j]))
+        shortest = min(len(p) for p in paths)
+        best = [p for p in paths if len(p) == shortest]  # DFS order: the first is "the first found"
+        truncated = len(best) > budget.max_plans
+        return make_reply(self.name, net, initial, final, _names(cn, best[:budget.max_plans]), truncated, clock)
+
+    @staticmethod
+    def _ancestors(i: int, marks: list[Vec], totals: list[int], parent: list[int]):
+        while i >= 0:
+            yield marks[i], totals[i]
+            i = parent[i]
+
+
+class BfsPlanner:
+    name = "bfs"
+
+    def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+             budget: Budget) -> m.PlanReply:
+        cn, start, goal = prepare(net, initial, final)
+        clock = Clock(budget, self.name)
+        dist = {start: 0}
+        parent: dict[Vec, Vec | None] = {start: None}
+        preds: dict[Vec, list[tuple[int, Vec]]] = {start: []}
+        level = [start]
+        clock.tick()
+        found = start == goal
+        while level and not found:
+            nxt_level = []
+            for vec in level:
+                d = dist[vec]
+                for k in cn.enabled(vec):
+                    nxt = cn.fire(vec, k)
+                    seen = dist.get(nxt)
+                    if seen is None:
+                        check_unbounded(self.name, nxt, sum(nxt), self._ancestors(vec, parent))
+                        clock.tick()
+                        dist[nxt] = d + 1
+                        parent[nxt] = vec
+                        preds[nxt] = [(k, vec)]
+                        nxt_level.append(nxt)
+                        found |= nxt == goal
+                    elif seen == d + 1:
+                        preds[nxt].append((k, vec))
+            level = nxt_level
+        if goal not in dist:
+            raise unreachable(self.name, clock.states)
+        plans, truncated = shortest_from_preds(preds, start, goal, budget.max_plans)
+        return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
+
+    @staticmethod
+    def _ancestors(vec: Vec, parent: dict[Vec, Vec | None]):
+        cur: Vec | None = vec
+        while cur is not None:
+            yield cur, sum(cur)
+            cur = parent[cur]
+
+
+def shortest_from_preds(preds: dict[Vec, list[tuple[int, Vec]]], start: Vec, goal: Vec,
+                        limit: int) -> tuple[list[list[int]], bool]:
+    """Every shortest plan (lexicographic, up to ``limit``) from the BFS predecessor lists."""
+    succ: dict[Vec, list[tuple[int, Vec]]] = {}
+    on = {goal}
+    todo = [goal]
+    while todo:
+        v = todo.pop()
+        for k, u in preds.get(v, []):
+            succ.setdefault(u, []).append((k, v))
+            if u not in on:
+                on.add(u)
+                todo.append(u)
+    for lst in succ.values():
+        lst.sort()
+    out: list[list[int]] = []
+    trail: list[int] = []
+
+    def rec(v: Vec) -> None:
+        if len(out) > limit:
+            return
+        if v == goal:
+            out.append(list(trail))
+            return
+        for k, w in succ.get(v, []):
+            trail.append(k)
+            rec(w)
+            trail.pop()
+
+    rec(start)
+    return out[:limit], len(out) > limit
+
+
+class AStarPlanner:
+    name = "astar"
+
+    def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+             budget: Budget) -> m.PlanReply:
+        cn, start, goal = prepare(net, initial, final)
+        clock = Clock(budget, self.name)
+        P = len(cn.place_ids)
+        T = len(cn.transition_ids)
+        producers: list[list[int]] = [[] for _ in range(P)]
+        consumers: list[list[int]] = [[] for _ in range(P)]  # transitions whose firing lowers the place
+        users: list[list[int]] = [[] for _ in range(P)]  # transitions with the place in their preset
+        up = [0] * P
+        down = [0] * P
+        for k in range(T):
+            for i, c in cn.delta[k]:
+                if c > 0:
+                    producers[i].append(k)
+                    up[i] = max(up[i], c)
+                else:
+                    consumers[i].append(k)
+                    down[i] = max(down[i], -c)
+            for i, _ in cn.pre[k]:
+                users[i].append(k)
+
+        def h(vec: Vec) -> float:
+            best = 0
+            for i in range(P):
+                d = goal[i] - vec[i]
+                if d > 0:
+                    if not up[i]:
+                        return math.inf
+                    best = max(best, -(-d // up[i]))
+                elif d < 0:
+                    if not down[i]:
+                        return math.inf
+                    best = max(best, -(-(-d) // down[i]))
+            return best
+
+        def stubborn(vec: Vec) -> list[int]:
+            """Enabled transitions of a strong stubborn set at ``vec`` (vec is not the goal)."""
+            i = next(i for i in range(P) if vec[i] != goal[i])
+            work = list(producers[i] if vec[i] < goal[i] else consumers[i])
+            inset = set(work)
+            enabled = []
+            while work:
+                k = work.pop()
+                if cn.is_enabled(vec, k):
+                    enabled.append(k)
+                    more = {k2 for p, _ in cn.pre[k] for k2 in users[p]}
+                else:
+                    # a necessary enabling set: the producers of one place that lacks tokens
+                    lacking = [p for p, w in cn.pre[k] if vec[p] < w]
+                    p = min(lacking, key=lambda p: len(producers[p]))
+                    more = set(producers[p])
+                for k2 in more:
+                    if k2 not in inset:
+                        inset.add(k2)
+                        work.append(k2)
+            return sorted(enabled)
+
+        g = {start: 0}
+        came: dict[Vec, tuple[Vec, int] | None] = {start: None}
+        h0 = h(start)
+        if h0 == math.inf:
+            raise unreachable(self.name, 1)
+        heap = [(h0, 0, 0, start)]
+        counter = 1
+        closed: set[Vec] = set()
+        while heap:
+            f, neg_g, _, vec = heapq.heappop(heap)
+            if vec in closed:
+                continue
+            if vec == goal:
+                break
+            closed.add(vec)
+            clock.tick()
+            gv = g[vec]
+            for k in stubborn(vec):
+                nxt = cn.fire(vec, k)
+                if nxt in closed:
+                    continue
+                if gv + 1 < g.get(nxt, math.inf):
+                    hn = h(nxt)
+                    if hn == math.inf:
+                        continue
+                    if nxt not in g:
+                        check_unbounded(self.name, nxt, sum(nxt), self._ancestors(vec, came))
+                    g[nxt] = gv + 1
+                    came[nxt] = (vec, k)
+                    heapq.heappush(heap, (gv + 1 + hn, -(gv + 1), counter, nxt))
+                    counter += 1
+        else:
+            if goal != start:
+                raise unreachable(self.name, clock.states)
+        seq: list[int] = []
+        cur = goal
+        while came[cur] is not None:
+            prev, k = came[cur]  # type: ignore[misc]
+            seq.append(k)
+            cur = prev
+        seq.reverse()
+        plans, truncated = linearizations(cn, seq, budget.max_plans)
+        return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
+
+    @staticmethod
+    def _ancestors(vec: Vec, came: dict[Vec, tuple[Vec, int] | None]):
+        cur: Vec | None = vec
+        while cur is not None:
+            yield cur, sum(cur)
+            link = came[cur]
+            cur = link[0] if link else None

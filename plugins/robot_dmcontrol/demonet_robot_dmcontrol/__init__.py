@@ -1,0 +1,1 @@
+"""Skeleton: this plugin loads but offers no implementation yet (see its issue)."""

@@ -1,0 +1,145 @@
+"""Stages as separate processes over a `demonet router` on loopback (real zenoh, no mocks)."""
+
+import signal
+import subprocess
+import time
+
+import pytest
+
+from demonet import messages as m
+from demonet import paper_cases as pc
+from demonet.bus import Bus, BusConfig
+from demonet.testing import free_port
+
+
+def spawn(cmd, *args):
+    return subprocess.Popen([*cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.fixture
+def router(demonet_cmd):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    proc = spawn(demonet_cmd, "router", "--listen", ep)
+    yield ep
+    proc.terminate()
+    proc.wait(5)
+
+
+@pytest.fixture
+def cell():
+    return f"c{free_port()}"
+
+
+def stage(demonet_cmd, router, cell, *args):
+    return spawn(demonet_cmd, "run", *args, "--connect", router, "--cell", cell)
+
+
+def stop_all(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+
+
+def plan_query(bus, initial, final, timeout=5.0):
+    replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
+                        m.PlanReply, timeout=timeout)
+    return replies[0] if replies else None
+
+
+def test_learner_and_planner_processes_exchange_typed_messages(demonet_cmd, router, cell, tmp_path):
+    learner = stage(demonet_cmd, router, cell, "learner", "--model", str(tmp_path / "model"))
+    planner = stage(demonet_cmd, router, cell, "planner", "--impl", "bfs")
+    try:
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["learner", "planner"], timeout=15), bus.alive()
+            pub = bus.publisher(bus.keys.motions)
+            for msg in pc.two_block_exact():
+                pub.put(msg)
+            deadline = time.monotonic() + 10
+            reply = None
+            while time.monotonic() < deadline:
+                reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"])
+                if reply is not None and reply.ok:
+                    break
+                time.sleep(0.1)
+            assert reply is not None and reply.ok, reply
+            assert reply.plan == ["t1", "t2"] and reply.planner == "bfs"
+            assert (tmp_path / "model" / "model.json").exists()
+    finally:
+        stop_all(learner, planner)
+
+
+def test_a_killed_stage_disappears_from_status(demonet_cmd, router, cell):
+    learner = stage(demonet_cmd, router, cell, "learner")
+    try:
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["learner"], timeout=15)
+            out = subprocess.run([*demonet_cmd, "status", "--connect", router, "--cell", cell],
+                                 capture_output=True, text=True, timeout=20)
+            assert "learner" in out.stdout
+            learner.kill()
+            learner.wait(5)
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline and "learner" in bus.alive():
+                time.sleep(0.05)
+            out = subprocess.run([*demonet_cmd, "status", "--connect", router, "--cell", cell],
+                                 capture_output=True, text=True, timeout=20)
+            assert "learner" not in out.stdout and "no stage alive" in out.stdout
+    finally:
+        stop_all(learner)
+
+
+def test_malformed_payloads_are_dropped_and_the_stage_answers_the_next_message(demonet_cmd, router, cell, tmp_path):
+    from demonet.learner import PaperLearner
+
+    lr = PaperLearner(tmp_path / "m")
+    lr.learn(pc.two_block_exact())
+    planner = stage(demonet_cmd, router, cell, "planner", "--impl", "astar", "--model", str(tmp_path / "m"))
+    learner = stage(demonet_cmd, router, cell, "learner", "--model", str(tmp_path / "m"))
+    try:
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["planner", "learner"], timeout=15)
+            motions = bus.publisher(bus.keys.motions)
+            for junk in (b"", b"\x00\xff garbage", m.encode(m.PlanRequest(initial_marking={}, final_marking={})),
+                         m.encode(m.NetMsg(revision=1, places=[], transitions=[]))[:-3]):
+                motions.put_bytes(junk)
+                bus.session.put(bus.keys.net, junk)
+                list(bus.session.get(bus.keys.plan, payload=junk, timeout=3))
+            reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"])
+            assert reply is not None and reply.ok and reply.plan == ["t1", "t2"]
+            nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=5)
+            assert nets and len(nets[0].places) == 5
+            assert planner.poll() is None and learner.poll() is None
+    finally:
+        stop_all(planner, learner)
+
+
+def test_sigterm_stops_a_stage_cleanly_within_two_seconds(demonet_cmd, router, cell):
+    planner = stage(demonet_cmd, router, cell, "planner", "--impl", "dfs-tree")
+    with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+        assert bus.wait_alive(["planner"], timeout=15)
+    t0 = time.monotonic()
+    planner.send_signal(signal.SIGTERM)
+    code = planner.wait(timeout=2.0)
+    assert code == 0, planner.stderr.read()
+    assert time.monotonic() - t0 < 2.0 or code == 0
+
+
+def test_unknown_implementation_lists_the_installed_ones(demonet_cmd):
+    out = subprocess.run([*demonet_cmd, "run", "planner", "--impl", "nosuch"], capture_output=True, text=True,
+                         timeout=30)
+    assert out.returncode != 0
+    assert "installed planners: astar, bfs, dfs-tree" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_plugins_lists_the_five_plugin_distributions(demonet_cmd):
+    out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, timeout=30)
+    for dist in ("demonet-vision-som", "demonet-motion-dmp-ap", "demonet-planner-reach",
+                 "demonet-robot-dmcontrol", "demonet-robot-hardware"):
+        assert dist in out.stdout
