@@ -1,0 +1,153 @@
+"""Motion kinds by affinity propagation over DMP features, online, with ids that never change.
+
+Features of a motion (what makes two motions "the same kind"):
+
+* its displacement (goal - start), in block units: direction and how far, and so the
+  height it ends at relative to where it began;
+* its DMP weights expressed in the start->goal frame (translated to the start and
+  rotated so that the displacement lies on the first axis, not rescaled): the shape;
+* optionally its duration (weight 0 by default: a demonstrator's speed varies).
+
+Similarity is the negative squared distance between features; scikit-learn's
+``AffinityPropagation`` runs on it (``affinity="precomputed"``) with a fixed preference
+``-radius**2``: a motion more than about ``radius`` away (in feature units) from every
+other starts its own cluster. AP is re-run over the whole library when a motion
+arrives, but kinds are never renamed: a motion already issued keeps its kind; a new
+motion takes the kind that most of its AP cluster-mates hold, or a new kind when its
+cluster holds no issued motion. The exemplar of a kind is the AP exemplar of the
+cluster that holds most of its members when it belongs to that kind, else the kind's
+medoid. When AP does not converge (scikit-learn warns and labels everything -1) the
+library falls back to the nearest kind within ``radius`` (or a new kind) and records it.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from sklearn.cluster import AffinityPropagation
+from sklearn.exceptions import ConvergenceWarning
+
+from .dmp import DMP, rotation_between
+
+
+def canonical_frame(d: np.ndarray) -> np.ndarray:
+    """Rotation taking the displacement ``d`` onto the first axis (identity for a null displacement)."""
+    n = np.linalg.norm(d)
+    dim = len(d)
+    if n < 1e-9:
+        return np.eye(dim)
+    e1 = np.zeros(dim)
+    e1[0] = 1.0
+    if dim == 2:
+        ang = -np.arctan2(d[1], d[0])
+        c, s = np.cos(ang), np.sin(ang)
+        return np.array([[c, -s], [s, c]])
+    return rotation_between(d / n, e1)
+
+
+def features(dmp: DMP, shape_weight: float = 1.0, time_weight: float = 0.0) -> np.ndarray:
+    d = dmp.g - dmp.y0
+    r = canonical_frame(d)
+    w = dmp.w @ r.T  # forcing weights in the start->goal frame
+    shape = w.ravel() * (shape_weight / np.sqrt(w.shape[0]))
+    return np.concatenate([d, shape, [dmp.tau * time_weight]])
+
+
+@dataclass
+class Motion:
+    demo: str
+    index: int
+    obj: str
+    dmp: DMP
+    feature: np.ndarray
+    kind: str
+
+
+@dataclass
+class KindLibrary:
+    radius: float = 0.5
+    damping: float = 0.7
+    max_iter: int = 400
+    motions: list[Motion] = field(default_factory=list)
+    exemplars: dict[str, int] = field(default_factory=dict)
+    fallbacks: int = 0
+    next_id: int = 1
+
+    def kinds(self) -> list[str]:
+        return sorted({m.kind for m in self.motions}, key=lambda k: int(k[1:]) if k[1:].isdigit() else 0)
+
+    def add(self, motion: Motion) -> str:
+        """Give ``motion`` a kind (joining one or starting one) and refresh the exemplars."""
+        for old in self.motions:
+            if (old.demo, old.index) == (motion.demo, motion.index):
+                return old.kind  # the same motion again (a replay): same kind
+        self.motions.append(motion)
+        feats = np.stack([m.feature for m in self.motions])
+        labels, centres = self._cluster(feats)
+        n = len(self.motions) - 1
+        if labels is None:
+            self.fallbacks += 1
+            motion.kind = self._nearest(feats) or self._new_kind()
+        else:
+            mates = [self.motions[i].kind for i in np.flatnonzero(labels == labels[n]) if i != n]
+            motion.kind = max(set(mates), key=lambda k: (mates.count(k), -int(k[1:]))) if mates else self._new_kind()
+        self._exemplars(feats, labels, centres)
+        return motion.kind
+
+    def _cluster(self, feats: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        if len(feats) == 1:
+            return np.zeros(1, int), np.zeros(1, int)
+        d2 = ((feats[:, None, :] - feats[None, :, :]) ** 2).sum(-1)
+        sim = -d2
+        # Near-identical motions make AP's messages symmetric, and it then keeps both (or neither) as
+        # exemplars. A preference that falls slightly with arrival order breaks the tie in favour of the
+        # older motion, which also keeps exemplars stable as motions arrive.
+        n = len(feats)
+        preference = -self.radius ** 2 * (1.0 + 0.05 * np.arange(n) / n)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ConvergenceWarning)
+            warnings.filterwarnings("ignore", message="All samples have mutually equal similarities")
+            try:
+                ap = AffinityPropagation(affinity="precomputed", preference=preference, damping=self.damping,
+                                         max_iter=self.max_iter, convergence_iter=30, random_state=0).fit(sim)
+            except ConvergenceWarning:
+                return None, None
+        if (ap.labels_ < 0).any() or len(ap.cluster_centers_indices_) == 0:
+            return None, None
+        return ap.labels_, ap.cluster_centers_indices_
+
+    def _nearest(self, feats: np.ndarray) -> str | None:
+        n = len(feats) - 1
+        if n == 0:
+            return None
+        dist = np.sqrt(((feats[:n] - feats[n]) ** 2).sum(-1))
+        i = int(np.argmin(dist))
+        return self.motions[i].kind if dist[i] <= self.radius else None
+
+    def _new_kind(self) -> str:
+        k = f"m{self.next_id}"
+        self.next_id += 1
+        return k
+
+    def _exemplars(self, feats: np.ndarray, labels: np.ndarray | None, centres: np.ndarray | None) -> None:
+        self.exemplars = {}
+        for kind in self.kinds():
+            members = [i for i, m in enumerate(self.motions) if m.kind == kind]
+            chosen = None
+            if labels is not None and centres is not None:
+                counts = np.bincount(labels[members], minlength=len(centres))
+                c = int(centres[int(np.argmax(counts))])
+                if self.motions[c].kind == kind:
+                    chosen = c
+            if chosen is None:  # the medoid of the kind
+                sub = feats[members]
+                cost = ((sub[:, None, :] - sub[None, :, :]) ** 2).sum(-1).sum(1)
+                chosen = members[int(np.argmin(cost))]
+            self.exemplars[kind] = chosen
+
+    def exemplar(self, kind: str) -> Motion:
+        if kind not in self.exemplars:
+            raise KeyError(f"motion kind {kind!r} is not in the motion library (kinds: {', '.join(self.kinds())})")
+        return self.motions[self.exemplars[kind]]

@@ -1,0 +1,159 @@
+"""DMP accuracy, generation to new goals, and motion kinds by affinity propagation."""
+
+import numpy as np
+import pytest
+
+from demonet import messages as m
+from demonet_motion_dmp_ap import DmpApMotion
+from demonet_motion_dmp_ap.dmp import DMP, minimum_jerk
+
+T = 200
+
+
+def arc(start, goal, height, samples=T):
+    """Rest-to-rest lifted arc: minimum-jerk along the line, a sin^2 bump on the last axis."""
+    y = minimum_jerk(np.asarray(start, float), np.asarray(goal, float), samples)
+    x = np.linspace(0, 1, samples)
+    y[:, -1] += height * np.sin(np.pi * x) ** 2
+    return y
+
+
+def tap(start, samples=T):
+    y = np.tile(np.asarray(start, float), (samples, 1))
+    x = np.linspace(0, 1, samples)
+    y[:, 0] += 0.15 * (10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5)
+    y[:, -1] += 0.05 * np.sin(np.pi * x) ** 2
+    return y
+
+
+def extent(y):
+    return float(np.linalg.norm(y.max(0) - y.min(0)))
+
+
+def rmse(a, b):
+    return float(np.sqrt(((a - b) ** 2).sum(1).mean()))
+
+
+@pytest.mark.parametrize("traj", [
+    minimum_jerk(np.zeros(3), np.array([1.0, 0.4, -0.2]), T),
+    arc([0.0, 0.0], [2.0, 1.0], 1.5),
+    arc([0.0, 0.0, 0.0], [0.5, -0.3, 0.0], 0.2),
+    tap([1.0, 0.0]),
+], ids=["minjerk-3d", "arc-2d", "arc-3d-same-height", "tap"])
+def test_a_fitted_dmp_reproduces_its_demonstration(traj):
+    dmp = DMP.fit(traj, 2.0)
+    assert rmse(dmp.rollout(), traj) < 0.01 * extent(traj)
+
+
+def test_generation_to_a_new_goal_ends_there_and_keeps_the_shape():
+    demo = arc([0.0, 0.0], [2.0, 0.0], 1.0)
+    dmp = DMP.fit(demo, 1.5)
+    start, goal = np.array([3.0, 0.5]), np.array([5.5, 1.5])
+    out = dmp.rollout(start, goal)
+    ext = extent(demo)
+    assert np.linalg.norm(out[-1] - goal) < 0.005 * ext
+    # the shape in the start->goal frame is the exemplar's
+    def normalise(y):
+        d = y[-1] - y[0]
+        ang = -np.arctan2(d[1], d[0])
+        r = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+        return ((y - y[0]) @ r.T) / np.linalg.norm(d)
+    assert rmse(normalise(out), normalise(demo)) < 0.02
+
+
+def test_start_and_goal_sharing_a_coordinate_do_not_blow_up():
+    # carried along the table: starts and ends at the same height (pydmps issue #5)
+    demo = arc([0.0, 0.0], [2.0, 0.0], 1.0)
+    dmp = DMP.fit(demo, 1.0)
+    assert np.abs(dmp.w).max() < 100
+    out = dmp.rollout(np.array([0.0, 0.0]), np.array([-1.0, 0.0]))
+    assert np.abs(out[:, 1]).max() < 1.0 and abs(out[:, 1].max() - 0.5) < 0.05  # half the lift for half the way
+    assert np.linalg.norm(out[-1] - [-1.0, 0.0]) < 0.005 * 2
+    mj = minimum_jerk(np.zeros(3), np.array([1.0, 0.0, 0.0]), T)  # new goal: min-jerk between new endpoints
+    new = DMP.fit(mj, 1.0).rollout(np.array([0.2, 0.1, 0.3]), np.array([0.2, 0.9, 0.3]))
+    assert rmse(new, minimum_jerk(np.array([0.2, 0.1, 0.3]), np.array([0.2, 0.9, 0.3]), T)) < 1e-3
+
+
+def test_noisy_tracking_is_smoothed_before_fitting():
+    rng = np.random.default_rng(0)
+    clean = arc([0.0, 0.0], [2.0, 1.0], 1.0)
+    noisy = clean + rng.normal(0, 0.01, clean.shape)
+    dmp = DMP.fit(noisy, 2.0)
+    assert rmse(dmp.rollout(), clean) < 0.01 * extent(clean)
+
+
+def segment(obj, traj, duration=1.5, before=("L", "none"), after=("C", "none")):
+    t = np.linspace(0, duration, len(traj))
+    return m.MotionSegment(object=obj, trajectory=[m.TrajectoryPoint(float(a), float(b), float(c))
+                                                   for a, (b, c) in zip(t, traj)],
+                           changes=[m.ObjectChange(obj, m.State(*before), m.State(*after))])
+
+
+def identify_all(motion, segs):
+    return [motion.identify(s, "demo", i).kind for i, s in enumerate(segs)]
+
+
+def test_same_motion_by_another_block_or_offset_is_the_same_kind():
+    rng = np.random.default_rng(1)
+    motion = DmpApMotion({})
+    segs = []
+    for i in range(6):
+        s0 = np.array([-2.0, 0.0]) + rng.normal(0, 0.08, 2) * [1, 0]
+        g = np.array([0.0, 0.0]) + rng.normal(0, 0.08, 2) * [1, 0]
+        segs.append(segment(f"b{i}", arc(s0, g, 1.0 + rng.normal(0, 0.1), samples=int(40 + 10 * i)),
+                            duration=1.0 + 0.2 * i))
+    kinds = identify_all(motion, segs)
+    assert len(set(kinds)) == 1
+
+
+def test_direction_end_height_and_taps_are_different_kinds():
+    motion = DmpApMotion({})
+    segs = [
+        segment("red", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),       # L -> C
+        segment("blue", arc([2.0, 0.0], [0.0, 1.0], 1.0)),       # R -> on top of C
+        segment("green", arc([-2.05, 0.0], [0.02, 0.0], 1.1)),   # L -> C again, another block
+        segment("green", tap([0.0, 0.0])),                       # the tap
+        segment("red", arc([2.0, 1.0], [0.6, 0.0], 0.8)),        # down from a stack
+        segment("blue", arc([2.02, 0.0], [-0.02, 1.0], 1.0)),    # on top again
+    ]
+    kinds = identify_all(motion, segs)
+    assert kinds[0] == kinds[2] and kinds[1] == kinds[5]
+    assert len({kinds[0], kinds[1], kinds[3], kinds[4]}) == 4
+    assert kinds == ["m1", "m2", "m1", "m3", "m4", "m2"]
+
+
+def test_kind_ids_never_change_as_motions_arrive():
+    motion = DmpApMotion({})
+    first = [motion.identify(segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)), "d", 0).kind,
+             motion.identify(segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0)), "d", 1).kind]
+    # motions in between that would pull a cluster around
+    for i in range(2, 12):
+        x = -2.0 + 0.4 * i
+        motion.identify(segment("c", arc([x, 0.0], [x + 1.0, 0.0], 0.5)), "d", i)
+    assert [x.kind for x in motion.lib.motions[:2]] == first == ["m1", "m2"]
+    assert motion.identify(segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)), "e", 0).kind == "m1"
+
+
+def test_affinity_propagation_that_does_not_converge_falls_back_to_the_nearest_kind():
+    motion = DmpApMotion({"max_iter": 1, "damping": 0.99})
+    kinds = identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
+                                  segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0)),
+                                  segment("c", arc([-2.0, 0.0], [0.0, 0.0], 1.05))])
+    assert motion.lib.fallbacks >= 1
+    assert kinds[0] == kinds[2] != kinds[1]
+
+
+def test_library_saves_and_loads_and_generates_the_exemplar(tmp_path):
+    motion = DmpApMotion({})
+    identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
+                          segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0))])
+    motion.save(tmp_path)
+    again = DmpApMotion({"model_dir": str(tmp_path)})
+    assert again.kinds() == ["m1", "m2"]
+    out = again.generate("m2", [1.0, 0.0], [-1.0, 1.0], samples=50)
+    assert out.shape == (50, 2) and np.linalg.norm(out[-1] - [-1.0, 1.0]) < 0.02
+    out3 = again.generate("m1", [0.3, 0.1, 0.05], [0.0, -0.1, 0.10], samples=60)
+    assert out3.shape == (60, 3) and np.linalg.norm(out3[-1] - [0.0, -0.1, 0.10]) < 0.005
+    assert out3[:, 2].max() > 0.2  # lifted on the way, like the exemplar
+    with pytest.raises(KeyError, match="not in the motion library"):
+        again.generate("m9", [0, 0], [1, 1])

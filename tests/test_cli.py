@@ -1,0 +1,67 @@
+"""The CLI's plan and show commands, and its one-line errors."""
+
+import json
+import subprocess
+
+import pytest
+
+from demonet import paper_cases as pc
+from demonet.learner import PaperLearner
+
+
+@pytest.fixture
+def model(tmp_path):
+    lr = PaperLearner(tmp_path / "model")
+    lr.learn(pc.three_block("exact"))
+    return tmp_path / "model"
+
+
+def run(cmd, *args):
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=60)
+
+
+@pytest.mark.parametrize("planner", ["dfs-tree", "bfs", "astar"])
+def test_plan_json_has_the_documented_shape(demonet_cmd, model, planner):
+    out = run(demonet_cmd, "plan", str(model), "--initial-marking", "p1=1,p2=1,p3=1",
+              "--final-marking", "p7=1,p8=1,p9=1", "--planner", planner, "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert set(doc) >= {"initial_marking", "final_marking", "plan", "shortest_plans", "shortest_plans_truncated",
+                        "planner", "states_explored", "seconds"}
+    assert doc["plan"] == ["t1", "t2", "t3"] and doc["shortest_plans"] == [["t1", "t2", "t3"], ["t2", "t1", "t3"]]
+
+
+def test_plan_from_pnml_and_max_plans(demonet_cmd, model):
+    out = run(demonet_cmd, "plan", str(model / "net.pnml"), "--initial-marking", "p1,p2,p3",
+              "--final-marking", "p7,p8,p9", "--max-plans", "1", "--json")
+    doc = json.loads(out.stdout)
+    assert doc["shortest_plans"] == [["t1", "t2", "t3"]] and doc["shortest_plans_truncated"] is True
+
+
+def test_unreachable_goal_exits_non_zero_with_one_line(demonet_cmd, model):
+    out = run(demonet_cmd, "plan", str(model), "--initial-marking", "p7,p8,p9", "--final-marking", "p1,p2,p3")
+    assert out.returncode == 3
+    assert out.stderr.strip().count("\n") == 0 and "not reachable" in out.stderr
+
+
+@pytest.mark.parametrize("marking, why", [("p1,p42", "unknown place"), ("p1=x", "not PLACE=COUNT")])
+def test_bad_markings_are_one_line_errors(demonet_cmd, model, marking, why):
+    out = run(demonet_cmd, "plan", str(model), "--initial-marking", marking, "--final-marking", "p7")
+    assert out.returncode != 0 and why in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("content, why", [("{not json", "not valid JSON"), ('{"format": "x"}', "not a demonet model"),
+                                          ('{"format": "demonet-model", "version": 1, "places": 3}', "not a demonet net")])
+def test_malformed_model_json_is_a_one_line_error(demonet_cmd, tmp_path, content, why):
+    (tmp_path / "model.json").write_text(content)
+    out = run(demonet_cmd, "plan", str(tmp_path), "--initial-marking", "p1", "--final-marking", "p2")
+    assert out.returncode != 0 and why in out.stderr and "Traceback" not in out.stderr
+
+
+def test_show_draws_the_net_and_the_reachability_graph(demonet_cmd, model, tmp_path):
+    out = run(demonet_cmd, "show", str(model), "--out", str(tmp_path / "pics"))
+    assert out.returncode == 0, out.stderr
+    for name in ("net.svg", "net.png", "reachability.svg", "reachability.png"):
+        assert (tmp_path / "pics" / name).stat().st_size > 100
+    svg = (tmp_path / "pics" / "net.svg").read_text()
+    assert "t3: move onto (C)" in svg and "CL, under" in svg
