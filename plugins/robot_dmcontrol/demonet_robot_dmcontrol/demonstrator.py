@@ -1,0 +1,245 @@
+"""The demonstrator: performs a scenario with a mocap hand and films it.
+
+A move: the hand comes down from out of view, takes the block from above (its palm
+in front of the block's top, between block and camera, as a real hand would be),
+carries it on a lifted arc with a little tremor, puts it down, lets go and withdraws.
+While carried, the block follows the hand kinematically (the demonstrator is a
+person, not a controller under test); everything else is simulated. A tap pushes
+the block about 0.15 block widths and leaves it in its state.
+
+Output (``demonstrate``): ``<name>.mp4`` (30 fps), ``initial.png``,
+``intermediate.png`` (after the first move), ``final.png`` and ``<name>.truth.json``:
+per frame every block's position (world, metres; image, pixels) and the move
+boundaries (first and last frame in which the block moves).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterator
+
+import numpy as np
+
+from .parts import BLOCK, COLOURS
+from .scenario import LOCATIONS, Move, Scenario
+from .world import World, WorldOptions
+
+GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it
+PARK = np.array([0.0, 0.45, 0.55])
+
+
+def minjerk(n: int) -> np.ndarray:
+    x = np.linspace(0.0, 1.0, n)
+    return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
+
+
+@dataclass
+class FrameTruth:
+    frame: int
+    t: float
+    blocks: dict[str, list[float]]
+    pixels: dict[str, list[float]]
+    carried: str | None = None
+
+
+@dataclass
+class Truth:
+    scenario: str
+    fps: int
+    width: int
+    height: int
+    block_size: float
+    frames: list[FrameTruth] = field(default_factory=list)
+    moves: list[dict] = field(default_factory=list)
+    intermediate_frame: int = -1
+
+    def to_json(self) -> dict:
+        return {"scenario": self.scenario, "fps": self.fps, "width": self.width, "height": self.height,
+                "block_size": self.block_size, "moves": self.moves, "intermediate_frame": self.intermediate_frame,
+                "frames": [f.__dict__ for f in self.frames]}
+
+
+class Demonstrator:
+    def __init__(self, scenario: Scenario, width: int | None = None, height: int | None = None):
+        self.sc = scenario
+        self.rng = np.random.default_rng(scenario.seed)
+        rgb = {}
+        if scenario.colours:
+            for b in scenario.blocks:
+                base = np.array(COLOURS[b])
+                rgb[b] = tuple(np.clip(base + self.rng.normal(0, scenario.colours, 3), 0, 1))
+        light = 0.7 * (1 + scenario.light * self.rng.normal())
+        self.width = width or scenario.width
+        self.height = height or scenario.height
+        opts = WorldOptions(blocks=scenario.blocks, width=self.width, height=self.height, light=light,
+                            light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
+                            camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=True,
+                            colours=rgb)
+        self.world = World(opts)
+        self.dt = 1.0 / scenario.fps
+        self.substeps = max(1, int(round(self.dt / self.world.physics.model.opt.timestep)))
+        self.hand = PARK.copy()
+        self.carried: str | None = None
+        self._tremor_phase = self.rng.uniform(0, 2 * np.pi, (3, 3))
+        self._tremor_freq = self.rng.uniform(5.0, 9.0, (3, 3))
+
+    # ------------------------------------------------------------- layout
+    def _jitter(self) -> np.ndarray:
+        j = self.sc.jitter * BLOCK
+        return np.array([self.rng.normal(0, j), self.rng.normal(0, 0.3 * j), 0.0])
+
+    def place_initial(self) -> None:
+        placed: dict[str, np.ndarray] = {}
+        pending = dict(self.sc.layout)
+        while pending:
+            for block, (loc, on) in list(pending.items()):
+                if all(b in placed for b in on):
+                    if on:
+                        x = float(np.mean([placed[b][0] for b in on]))
+                        z = max(placed[b][2] for b in on) + BLOCK + 0.0005
+                        pos = np.array([x, placed[on[0]][1], z]) + self._jitter() * 0.3
+                    else:
+                        pos = np.array([LOCATIONS[loc] * BLOCK, 0.0, BLOCK / 2 + 0.0005]) + self._jitter()
+                    placed[block] = pos
+                    del pending[block]
+                    break
+            else:
+                raise ValueError(f"scenario {self.sc.name}: blocks rest on each other in a circle")
+        for block, pos in placed.items():
+            self.world.set_block(block, pos)
+        self.world.set_hand(self.hand)
+        self.world.physics.forward()
+        self.world.step(200)
+
+    def target_of(self, mv: Move) -> np.ndarray:
+        pos = self.world.block_positions()
+        if mv.onto:
+            x = float(np.mean([pos[b][0] for b in mv.onto]))
+            y = float(np.mean([pos[b][1] for b in mv.onto]))
+            z = max(pos[b][2] for b in mv.onto) + BLOCK + 0.001
+            return np.array([x, y, z]) + self._jitter() * 0.3
+        return np.array([LOCATIONS[mv.to] * BLOCK, 0.0, BLOCK / 2 + 0.001]) + self._jitter()
+
+    # ------------------------------------------------------------- motion
+    def _tremor(self, t: float, amp: float = 0.0007) -> np.ndarray:
+        return amp * np.sin(2 * np.pi * self._tremor_freq * t + self._tremor_phase).sum(axis=1) / 3
+
+    def _path(self, a: np.ndarray, b: np.ndarray, seconds: float, lift: float = 0.0) -> Iterator[np.ndarray]:
+        n = max(2, int(round(seconds / self.dt)))
+        s = minjerk(n)
+        for i in range(1, n):
+            p = a + (b - a) * s[i]
+            p[2] += lift * np.sin(np.pi * s[i])
+            yield p
+
+    def _frames(self, path: Iterator[np.ndarray], tremor: bool, record: Callable[[], None]) -> None:
+        for p in path:
+            self.hand = p + (self._tremor(self.world.time) if tremor else 0.0)
+            self.world.set_hand(self.hand)
+            if self.carried is not None:
+                self.world.set_block(self.carried, self.hand - np.array([0, 0, GRASP_Z]))
+            self.world.step(self.substeps)
+            if self.carried is not None:
+                self.world.set_block(self.carried, self.hand - np.array([0, 0, GRASP_Z]))
+                self.world.physics.forward()
+            record()
+
+    def hold(self, seconds: float, record: Callable[[], None]) -> None:
+        for _ in range(max(1, int(round(seconds / self.dt)))):
+            self.world.step(self.substeps)
+            record()
+
+    def perform(self, mv: Move, record: Callable[[], None]) -> None:
+        start = self.world.block_pos(mv.block)
+        grasp = start + np.array([0, 0, GRASP_Z])
+        above = grasp + np.array([0, 0.02, 0.08])
+        self._frames(self._path(self.hand, above, 0.6), False, record)
+        self._frames(self._path(above, grasp, 0.3), False, record)
+        if mv.tap:
+            nudge = grasp + np.array([0.15 * BLOCK, 0, 0])
+            self.carried = mv.block
+            self._frames(self._path(grasp, nudge, 0.35), True, record)
+            self.carried = None
+            end = nudge
+        else:
+            target = self.target_of(mv) + np.array([0, 0, GRASP_Z])
+            self.carried = mv.block
+            top = max(start[2], target[2])
+            lift = top - max(grasp[2], target[2]) + 1.4 * BLOCK
+            self._frames(self._path(grasp, target, 1.1, lift=lift), True, record)
+            self.carried = None
+            end = target
+        self._frames(self._path(end, end + np.array([0, 0.02, 0.06]), 0.25), False, record)
+        self._frames(self._path(self.hand, PARK + [end[0] * 0.5, 0, 0], 0.5), False, record)
+
+    # ------------------------------------------------------------- filming
+    def film(self, on_frame: Callable[[np.ndarray, FrameTruth], None],
+             on_mark: Callable[[str], None] = lambda name: None) -> Truth:
+        """Perform the whole scenario, calling ``on_frame(rgb, truth)`` for every video frame and
+        ``on_mark(name)`` right after the frames that are the initial, intermediate and final pictures."""
+        sc = self.sc
+        truth = Truth(sc.name, sc.fps, self.width, self.height, BLOCK)
+        self.place_initial()
+        counter = [0]
+
+        def record() -> None:
+            pos = self.world.block_positions()
+            ft = FrameTruth(counter[0], counter[0] * self.dt, {b: p.round(5).tolist() for b, p in pos.items()},
+                            {b: self.world.project(p).round(2).tolist() for b, p in pos.items()}, self.carried)
+            truth.frames.append(ft)
+            on_frame(self.world.render(), ft)
+            counter[0] += 1
+
+        self.hold(0.5, record)
+        on_mark("initial")
+        for i, mv in enumerate(sc.moves):
+            first = counter[0]
+            self.perform(mv, record)
+            self.hold(0.5, record)
+            truth.moves.append({"block": mv.block, "tap": mv.tap, "to": mv.to, "onto": mv.onto,
+                                "first_frame": first, "last_frame": counter[0] - 1})
+            if i == 0:
+                truth.intermediate_frame = counter[0] - 1
+                on_mark("intermediate")
+        self.hold(0.3, record)
+        on_mark("final")
+        return truth
+
+
+def demonstrate(scenario: Scenario, out_dir: Path, width: int | None = None, height: int | None = None,
+                progress: Callable[[int], None] | None = None) -> dict[str, Path]:
+    """Film a scenario into ``out_dir``; returns the paths written."""
+    import cv2
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    demo = Demonstrator(scenario, width, height)
+    video_path = out_dir / f"{scenario.name}.mp4"
+    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), scenario.fps,
+                             (demo.width, demo.height))
+    if not writer.isOpened():
+        raise RuntimeError(f"OpenCV cannot write {video_path} (no mp4v encoder?)")
+    last: list[np.ndarray] = []
+    paths = {"video": video_path}
+
+    def on_frame(rgb: np.ndarray, ft: FrameTruth) -> None:
+        bgr = np.ascontiguousarray(rgb[:, :, ::-1])
+        writer.write(bgr)
+        last[:] = [bgr]
+        if progress is not None:
+            progress(ft.frame)
+
+    def on_mark(name: str) -> None:
+        paths[name] = out_dir / f"{name}.png"
+        cv2.imwrite(str(paths[name]), last[0])
+
+    try:
+        truth = demo.film(on_frame, on_mark)
+    finally:
+        writer.release()
+    tp = out_dir / f"{scenario.name}.truth.json"
+    tp.write_text(json.dumps(truth.to_json()))
+    paths["truth"] = tp
+    return paths

@@ -1,0 +1,170 @@
+"""The world's parts as dm_control composer entities: table arena, block, NAO-style arm, demonstrator hand.
+
+Frame: the table top is z = 0, x runs across the table (left to right as the
+camera sees it), y away from the robot and the camera, z up. Lengths in metres.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+from dm_control import composer, mjcf  # noqa: E402
+
+BLOCK = 0.05  # edge of a block (m)
+
+COLOURS: dict[str, tuple[float, float, float]] = {
+    "red": (0.85, 0.08, 0.08),
+    "green": (0.10, 0.65, 0.15),
+    "blue": (0.08, 0.20, 0.85),
+    "yellow": (0.92, 0.80, 0.08),
+    "orange": (0.95, 0.45, 0.05),
+    "purple": (0.50, 0.10, 0.80),
+}
+
+# NAO's left arm (Aldebaran documentation): joint ranges in rad, link lengths in m.
+NAO_JOINTS = [
+    ("shoulder_pitch", (-2.0857, 2.0857)),
+    ("shoulder_roll", (-0.3142, 1.3265)),
+    ("elbow_yaw", (-2.0857, 2.0857)),
+    ("elbow_roll", (-1.5446, -0.0349)),
+    ("wrist_yaw", (-1.8238, 1.8238)),
+]
+NAO_UPPER_ARM = 0.105
+NAO_LOWER_ARM = 0.05595
+NAO_HAND = 0.05775
+
+
+class TableArena(composer.Arena):
+    """A grey table under soft, uneven light, seen by one fixed camera from the robot's side."""
+
+    def _build(self, name: str = "table", camera_tilt: float = 0.637, light: float = 0.7,
+               light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = 34.0,
+               camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+        super()._build(name=name)
+        root = self._mjcf_root
+        root.visual.quality.shadowsize = 0  # shadows cost ~10x render time on this CPU (docs/simulation.md)
+        root.visual.headlight.ambient = (0.25, 0.25, 0.25)
+        root.visual.headlight.diffuse = (0.35, 0.35, 0.35)
+        root.visual.headlight.specular = (0.0, 0.0, 0.0)
+        root.option.timestep = 0.002
+        root.option.cone = "elliptic"
+        root.option.noslip_iterations = 3
+        for geom in list(root.worldbody.find_all("geom")):
+            geom.remove()
+        for light_el in list(root.worldbody.find_all("light")):
+            light_el.remove()
+        wall = root.asset.add("texture", name="wall", type="2d", builtin="flat", width=8, height=8,
+                              rgb1=(0.55, 0.56, 0.58), rgb2=(0.5, 0.5, 0.52))
+        wall_mat = root.asset.add("material", name="wall", texture=wall, rgba=(0.55, 0.56, 0.58, 1))
+        root.worldbody.add("geom", name="backdrop", type="box", size=(1.5, 0.01, 0.8), pos=(0, 0.6, 0.3),
+                           material=wall_mat, contype=0, conaffinity=0)
+        root.worldbody.add("geom", name="table", type="box", size=(0.6, 0.35, 0.02), pos=(0, 0.1, -0.02),
+                           rgba=(0.62, 0.60, 0.57, 1), friction=(1.0, 0.02, 0.001))
+        root.worldbody.add("geom", name="floor", type="plane", size=(2, 2, 0.1), pos=(0, 0, -0.75),
+                           rgba=(0.4, 0.4, 0.4, 1))
+        lx, ly = light_offset
+        root.worldbody.add("light", name="key", pos=(-0.4 + lx, -0.5 + ly, 0.9), dir=(0.4, 0.5, -0.9),
+                           diffuse=(light, light, light * 0.95), castshadow=False)
+        root.worldbody.add("light", name="fill", pos=(0.6, 0.2, 0.6), dir=(-0.6, -0.2, -0.6),
+                           diffuse=(0.25, 0.25, 0.27), castshadow=False)
+        cx, cy, cz = camera_offset
+        s, c = np.sin(camera_tilt), np.cos(camera_tilt)
+        self.camera = root.worldbody.add("camera", name="front", pos=(cx, -0.50 + cy, 0.42 + cz),
+                                         xyaxes=(1, 0, 0, 0, s, c), fovy=fovy)
+
+
+class Block(composer.Entity):
+    """An equal-sized block of one colour (a free body when attached)."""
+
+    def _build(self, name: str, colour: str, rgb: tuple[float, float, float] | None = None) -> None:
+        self._mjcf_root = mjcf.RootElement(model=name)
+        self.colour = colour
+        r, g, b = rgb or COLOURS[colour]
+        self.body = self._mjcf_root.worldbody.add("body", name="block")
+        self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1),
+                                  mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=4)
+
+    @property
+    def mjcf_model(self):
+        return self._mjcf_root
+
+
+class NaoArm(composer.Robot):
+    """A NAO-style left arm: NAO's five joints and joint ranges, NAO's link proportions scaled by
+    ``scale``, and an electromagnet hand (a MuJoCo adhesion actuator on a flat pad)."""
+
+    def _build(self, name: str = "nao", scale: float = 2.3, shoulder: tuple[float, float, float] = (0.0, -0.36, 0.20)):
+        self._mjcf_root = mjcf.RootElement(model=name)
+        root = self._mjcf_root
+        root.default.joint.damping = 0.5
+        root.default.joint.armature = 0.01
+        root.default.geom.contype = 0
+        root.default.geom.conaffinity = 0
+        grey = (0.75, 0.76, 0.78, 1)
+        self.scale = scale
+        up, low, hand = NAO_UPPER_ARM * scale, NAO_LOWER_ARM * scale, NAO_HAND * scale
+        base = root.worldbody.add("body", name="torso", pos=shoulder)
+        base.add("geom", name="torso", type="box", size=(0.06, 0.05, 0.12), pos=(0.09, -0.06, -0.08), rgba=grey)
+        # NAO frame (x forward, y left, z up) -> world: forward = +y, left = -x, up = +z
+        fwd, left, upv = (0, 1, 0), (-1, 0, 0), (0, 0, 1)
+        sp = base.add("body", name="shoulder")
+        sp.add("joint", name="shoulder_pitch", axis=left, range=NAO_JOINTS[0][1], limited=True)
+        sr = sp.add("body", name="shoulder_roll_link")
+        sr.add("joint", name="shoulder_roll", axis=upv, range=NAO_JOINTS[1][1], limited=True)
+        sr.add("geom", name="upper_arm", type="capsule", fromto=(0, 0, 0, 0, up, 0), size=(0.018,), rgba=grey)
+        ey = sr.add("body", name="elbow", pos=(0, up, 0))
+        ey.add("joint", name="elbow_yaw", axis=fwd, range=NAO_JOINTS[2][1], limited=True)
+        er = ey.add("body", name="elbow_roll_link")
+        er.add("joint", name="elbow_roll", axis=upv, range=NAO_JOINTS[3][1], limited=True)
+        er.add("geom", name="lower_arm", type="capsule", fromto=(0, 0, 0, 0, low, 0), size=(0.016,), rgba=grey)
+        wy = er.add("body", name="wrist", pos=(0, low, 0))
+        wy.add("joint", name="wrist_yaw", axis=fwd, range=NAO_JOINTS[4][1], limited=True)
+        self.hand = wy.add("body", name="hand")
+        self.hand.add("geom", name="hand", type="capsule", fromto=(0, 0, 0, 0, hand - 0.01, 0), size=(0.014,),
+                      rgba=grey)
+        # the electromagnet: a flat pad on the palm near the tip (its face looks along the hand's -z),
+        # the only part of the arm that touches blocks
+        self.pad = self.hand.add("geom", name="pad", type="cylinder", size=(0.02, 0.004), pos=(0, hand - 0.02, -0.016),
+                                 rgba=(0.25, 0.25, 0.28, 1), contype=1, conaffinity=1,
+                                 margin=0.004, gap=0.0, friction=(1.0, 0.02, 0.001), mass=0.01)
+        self.tip = self.hand.add("site", name="tip", pos=(0, hand - 0.02, -0.02), size=(0.004,))
+        self.joints = [root.find("joint", j) for j, _ in NAO_JOINTS]
+        for j in self.joints:
+            root.actuator.add("position", name=j.name, joint=j, kp=60.0, ctrllimited=True, ctrlrange=j.range,
+                              forcelimited=True, forcerange=(-40, 40))
+        root.default.joint.damping = 2.0
+        for j in self.joints:
+            j.damping = 3.0
+        self.magnet = root.actuator.add("adhesion", name="magnet", body=self.hand, ctrlrange=(0, 1), gain=8.0)
+
+    @property
+    def mjcf_model(self):
+        return self._mjcf_root
+
+    @property
+    def actuators(self):
+        return self._mjcf_root.find_all("actuator")
+
+
+class DemonstratorHand:
+    """A skin-toned hand and forearm driven by a mocap body: it reaches, carries, occludes.
+
+    MuJoCo wants a mocap body to be a direct child of the world, and composer's ``attach``
+    wraps an entity in an attachment body; so this part installs itself into the arena's
+    worldbody instead of being attached."""
+
+    def __init__(self, arena: composer.Arena, name: str = "demonstrator") -> None:
+        skin = (0.87, 0.67, 0.55, 1)
+        self.body = arena.mjcf_model.worldbody.add("body", name=name, mocap=True, pos=(0.0, 0.5, 1.2))
+        # the palm hangs in front of the block's upper part (toward the camera) and the forearm
+        # rises back and up to the demonstrator across the table
+        self.body.add("geom", name="palm", type="box", size=(0.026, 0.010, 0.016), pos=(0, -0.034, 0.004),
+                      rgba=skin, contype=0, conaffinity=0)
+        self.body.add("geom", name="fingers", type="capsule", fromto=(-0.016, -0.032, -0.014, 0.016, -0.032, -0.014),
+                      size=(0.006,), rgba=skin, contype=0, conaffinity=0)
+        self.body.add("geom", name="forearm", type="capsule", fromto=(0, -0.02, 0.04, 0, 0.25, 0.35), size=(0.026,),
+                      rgba=(0.83, 0.63, 0.52, 1), contype=0, conaffinity=0)

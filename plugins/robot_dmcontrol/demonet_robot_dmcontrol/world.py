@@ -1,0 +1,109 @@
+"""The world: a table arena with blocks, the NAO-style arm and the demonstrator's hand, built from parts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from dm_control import mjcf
+
+from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
+
+HOME = np.array([1.5, 0.2, 0.0, -1.2, 0.0])  # the arm hangs down in front of the table, out of the camera's view
+
+
+@dataclass
+class WorldOptions:
+    blocks: list[str] = field(default_factory=lambda: ["red", "blue"])
+    width: int = 320
+    height: int = 240
+    light: float = 0.7
+    light_offset: tuple[float, float] = (0.0, 0.0)
+    camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    with_arm: bool = True
+    with_hand: bool = True
+    colours: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+
+
+class World:
+    """Owns the MuJoCo physics of one scene and what the demonstrator and executor need from it."""
+
+    def __init__(self, options: WorldOptions | None = None):
+        o = self.options = options or WorldOptions()
+        if len(o.blocks) > 6:
+            raise ValueError(f"the world holds up to six blocks, not {len(o.blocks)}")
+        unknown = [b for b in o.blocks if b not in COLOURS and b not in o.colours]
+        if unknown:
+            raise ValueError(f"unknown block colour(s) {', '.join(unknown)}; known: {', '.join(COLOURS)}")
+        self.arena = TableArena(light=o.light, light_offset=o.light_offset, camera_offset=o.camera_offset)
+        self.blocks: dict[str, Block] = {}
+        self._frames = {}
+        for i, colour in enumerate(o.blocks):
+            block = Block(name=colour, colour=colour, rgb=o.colours.get(colour))
+            frame = self.arena.add_free_entity(block)
+            frame.pos = (0.0, 0.0, -0.5 - i * 0.1)  # parked under the table until placed
+            self.blocks[colour] = block
+            self._frames[colour] = frame
+        self.arm = NaoArm() if o.with_arm else None
+        if self.arm is not None:
+            self.arena.attach(self.arm)
+        self.hand = DemonstratorHand(self.arena) if o.with_hand else None
+        self.physics = mjcf.Physics.from_mjcf_model(self.arena.mjcf_model)
+        self._joint_of = {c: self._frames[c].find_all("joint")[0] for c in self.blocks}
+        if self.arm is not None:
+            self.arm_joints = self.physics.bind(self.arm.joints)
+            self.arm_actuators = self.physics.bind([a for a in self.arm.actuators if a.name != "magnet"])
+            self.magnet = self.physics.bind(self.arm.magnet)
+            self.arm_joints.qpos[:] = HOME
+            self.arm_actuators.ctrl[:] = HOME
+        self.physics.forward()
+
+    # ---------------------------------------------------------------- blocks
+    def set_block(self, colour: str, pos: np.ndarray) -> None:
+        j = self.physics.bind(self._joint_of[colour])
+        j.qpos[:3] = pos
+        j.qpos[3:] = (1, 0, 0, 0)
+        j.qvel[:] = 0
+
+    def block_pos(self, colour: str) -> np.ndarray:
+        return np.array(self.physics.bind(self.blocks[colour].body).xpos, float)
+
+    def block_quat(self, colour: str) -> np.ndarray:
+        return np.array(self.physics.bind(self.blocks[colour].body).xquat, float)
+
+    def block_positions(self) -> dict[str, np.ndarray]:
+        return {c: self.block_pos(c) for c in self.blocks}
+
+    def block_velocity(self, colour: str) -> float:
+        return float(np.linalg.norm(self.physics.bind(self._joint_of[colour]).qvel[:3]))
+
+    # ----------------------------------------------------------------- hand
+    def set_hand(self, pos: np.ndarray) -> None:
+        if self.hand is not None:
+            self.physics.bind(self.hand.body).mocap_pos = pos
+
+    # ---------------------------------------------------------------- camera
+    def render(self, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """An RGB image from the fixed front camera."""
+        return self.physics.render(height or self.options.height, width or self.options.width, camera_id="front")
+
+    def project(self, point: np.ndarray, width: int | None = None, height: int | None = None) -> np.ndarray:
+        """Pixel (u, v) of a world point in the front camera image."""
+        w, h = width or self.options.width, height or self.options.height
+        cam = self.physics.bind(self.arena.camera)
+        pos, mat = np.array(cam.xpos), np.array(cam.xmat).reshape(3, 3)
+        rel = mat.T @ (np.asarray(point) - pos)
+        fovy = np.deg2rad(self.physics.model.cam_fovy[cam.element_id])
+        f = 0.5 * h / np.tan(fovy / 2)
+        return np.array([w / 2 + f * rel[0] / -rel[2], h / 2 - f * rel[1] / -rel[2]])
+
+    def step(self, n: int = 1) -> None:
+        self.physics.step(n)
+
+    @property
+    def time(self) -> float:
+        return float(self.physics.data.time)
+
+
+def place_xy(x_blocks: float, y: float = 0.0) -> np.ndarray:
+    return np.array([x_blocks * BLOCK, y, BLOCK / 2])
