@@ -96,11 +96,12 @@ class PaperLearner:
         inputs: Counter[str] = Counter()
         outputs: Counter[str] = Counter()
         moved_change = None
+        moved: tuple[str, str] | None = None
         for ch in event.changes:
             before, _ = self._net.place_for(ch.before)
             after, _ = self._net.place_for(ch.after)
             if ch.object == event.object:
-                moved_change = ch
+                moved_change, moved = ch, (before.id, after.id)
             if ch.before != ch.after or ch.object == event.object:
                 inputs[before.id] += 1
                 outputs[after.id] += 1
@@ -108,7 +109,7 @@ class PaperLearner:
         match = next((t for t in same_kind if t.inputs == dict(inputs) and t.outputs == dict(outputs)), None)
         if match is None:
             label = describe_motion(moved_change.before, moved_change.after) if moved_change else event.kind
-            t = self._net.add_transition(event.kind, inputs, outputs, label)
+            t = self._net.add_transition(event.kind, inputs, outputs, label, moved)
             if same_kind:
                 self.conflicts.append({
                     "demo": event.demo, "index": event.index, "kind": event.kind,

@@ -159,6 +159,7 @@ class NetTransition(msgspec.Struct, forbid_unknown_fields=True):
     label: str
     inputs: list[NetArc]
     outputs: list[NetArc]
+    moved: list[str] = []  # [place before, place after] of the moved object
 
 
 class NetMsg(Msg, tag="net"):

@@ -47,7 +47,8 @@ def net_to_json(net: PetriNet) -> dict[str, Any]:
         "places": [{"id": p.id, "location": p.location, "relation": p.relation, "meaning": p.meaning}
                    for p in net.places.values()],
         "transitions": [{"id": t.id, "kind": t.kind, "label": t.label, "inputs": t.inputs,
-                         "outputs": t.outputs} for t in net.transitions.values()],
+                         "outputs": t.outputs, "moved": list(t.moved) if t.moved else None}
+                        for t in net.transitions.values()],
         "initial_marking": net.initial_marking,
         "revision": net.revision,
     }
@@ -64,7 +65,8 @@ def net_from_json(doc: dict[str, Any], where: str = "model.json") -> PetriNet:
             net.transitions[str(t["id"])] = Transition(
                 str(t["id"]), str(t["kind"]),
                 {str(k): int(v) for k, v in t["inputs"].items()},
-                {str(k): int(v) for k, v in t["outputs"].items()}, str(t.get("label", "")))
+                {str(k): int(v) for k, v in t["outputs"].items()}, str(t.get("label", "")),
+                tuple(t["moved"]) if t.get("moved") else None)
         net.initial_marking = {str(k): int(v) for k, v in doc.get("initial_marking", {}).items()}
         net.revision = int(doc.get("revision", 0))
         net.check()

@@ -52,6 +52,7 @@ class Transition:
     inputs: dict[str, int] = field(default_factory=dict)
     outputs: dict[str, int] = field(default_factory=dict)
     label: str = ""
+    moved: tuple[str, str] | None = None  # (place before, place after) of the object that was moved
 
     @property
     def is_self_loop(self) -> bool:
@@ -86,11 +87,11 @@ class PetriNet:
         return p, True
 
     def add_transition(self, kind: str, inputs: Mapping[str, int], outputs: Mapping[str, int],
-                       label: str = "") -> Transition:
+                       label: str = "", moved: tuple[str, str] | None = None) -> Transition:
         tid = f"t{len(self.transitions) + 1}"
         while tid in self.transitions:
             tid = f"t{int(tid[1:]) + 1}"
-        t = Transition(tid, kind, dict(inputs), dict(outputs), label)
+        t = Transition(tid, kind, dict(inputs), dict(outputs), label, moved)
         self.transitions[tid] = t
         return t
 
@@ -144,7 +145,7 @@ class PetriNet:
             transitions=[
                 m.NetTransition(t.id, t.kind, t.label,
                                 [m.NetArc(p, w) for p, w in t.inputs.items()],
-                                [m.NetArc(p, w) for p, w in t.outputs.items()])
+                                [m.NetArc(p, w) for p, w in t.outputs.items()], list(t.moved or []))
                 for t in self.transitions.values()
             ],
             initial_marking=dict(self.initial_marking),
@@ -157,7 +158,8 @@ class PetriNet:
             net.places[p.id] = Place(p.id, p.location, p.relation)
         for t in msg.transitions:
             net.transitions[t.id] = Transition(t.id, t.kind, {a.place: a.weight for a in t.inputs},
-                                               {a.place: a.weight for a in t.outputs}, t.label)
+                                               {a.place: a.weight for a in t.outputs}, t.label,
+                                               tuple(t.moved) if len(t.moved) == 2 else None)
         net.initial_marking = dict(msg.initial_marking)
         net.revision = msg.revision
         net.check()

@@ -41,7 +41,10 @@ def write_pnml(net: PetriNet, name: str = "demonet") -> str:
         et = ET.SubElement(page, q("transition"), id=t.id)
         _text(ET.SubElement(et, q("name")), q, f"{t.id}: {t.label or t.kind}")
         ts = ET.SubElement(et, q("toolspecific"), tool=TOOL, version="1")
-        ET.SubElement(ts, q("motion"), kind=t.kind, label=t.label)
+        attrs = {"kind": t.kind, "label": t.label}
+        if t.moved:
+            attrs.update({"moved_from": t.moved[0], "moved_to": t.moved[1]})
+        ET.SubElement(ts, q("motion"), **attrs)
     n = 0
     for t in net.transitions.values():
         for src, dst, w in [(p, t.id, w) for p, w in t.inputs.items()] + [(t.id, p, w) for p, w in t.outputs.items()]:
@@ -137,7 +140,8 @@ def read_pnml(source: str | Path) -> PetriNet:
             mo = _tool(el, "motion")
             kind = mo.get("kind", eid) if mo is not None else eid
             label = mo.get("label", "") if mo is not None else name
-            net.transitions[eid] = Transition(eid, kind, {}, {}, label)
+            moved = (mo.get("moved_from"), mo.get("moved_to")) if mo is not None and mo.get("moved_from") else None
+            net.transitions[eid] = Transition(eid, kind, {}, {}, label, moved)
     for el in elements:
         if _local(el.tag) != "arc":
             continue

@@ -75,7 +75,7 @@ class Demonstrator:
         self.height = height or scenario.height
         opts = WorldOptions(blocks=scenario.blocks, width=self.width, height=self.height, light=light,
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
-                            camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=True,
+                            camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=False,
                             colours=rgb)
         self.world = World(opts)
         self.dt = 1.0 / scenario.fps

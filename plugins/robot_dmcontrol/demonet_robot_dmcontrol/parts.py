@@ -86,7 +86,8 @@ class Block(composer.Entity):
         r, g, b = rgb or COLOURS[colour]
         self.body = self._mjcf_root.worldbody.add("body", name="block")
         self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1),
-                                  mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=4)
+                                  mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=3,  # no torsional friction: the pad may turn above it
+                                  contype=1, conaffinity=3)
 
     @property
     def mjcf_model(self):
@@ -111,25 +112,25 @@ class NaoArm(composer.Robot):
         base.add("geom", name="torso", type="box", size=(0.06, 0.05, 0.12), pos=(0.09, -0.06, -0.08), rgba=grey)
         # NAO frame (x forward, y left, z up) -> world: forward = +y, left = -x, up = +z
         fwd, left, upv = (0, 1, 0), (-1, 0, 0), (0, 0, 1)
-        sp = base.add("body", name="shoulder")
+        sp = base.add("body", name="shoulder", gravcomp=1)
         sp.add("joint", name="shoulder_pitch", axis=left, range=NAO_JOINTS[0][1], limited=True)
-        sr = sp.add("body", name="shoulder_roll_link")
+        sr = sp.add("body", name="shoulder_roll_link", gravcomp=1)
         sr.add("joint", name="shoulder_roll", axis=upv, range=NAO_JOINTS[1][1], limited=True)
         sr.add("geom", name="upper_arm", type="capsule", fromto=(0, 0, 0, 0, up, 0), size=(0.018,), rgba=grey)
-        ey = sr.add("body", name="elbow", pos=(0, up, 0))
+        ey = sr.add("body", name="elbow", pos=(0, up, 0), gravcomp=1)
         ey.add("joint", name="elbow_yaw", axis=fwd, range=NAO_JOINTS[2][1], limited=True)
-        er = ey.add("body", name="elbow_roll_link")
+        er = ey.add("body", name="elbow_roll_link", gravcomp=1)
         er.add("joint", name="elbow_roll", axis=upv, range=NAO_JOINTS[3][1], limited=True)
         er.add("geom", name="lower_arm", type="capsule", fromto=(0, 0, 0, 0, low, 0), size=(0.016,), rgba=grey)
-        wy = er.add("body", name="wrist", pos=(0, low, 0))
+        wy = er.add("body", name="wrist", pos=(0, low, 0), gravcomp=1)
         wy.add("joint", name="wrist_yaw", axis=fwd, range=NAO_JOINTS[4][1], limited=True)
-        self.hand = wy.add("body", name="hand")
+        self.hand = wy.add("body", name="hand", gravcomp=1)
         self.hand.add("geom", name="hand", type="capsule", fromto=(0, 0, 0, 0, hand - 0.01, 0), size=(0.014,),
                       rgba=grey)
         # the electromagnet: a flat pad on the palm near the tip (its face looks along the hand's -z),
         # the only part of the arm that touches blocks
-        self.pad = self.hand.add("geom", name="pad", type="cylinder", size=(0.02, 0.004), pos=(0, hand - 0.02, -0.016),
-                                 rgba=(0.25, 0.25, 0.28, 1), contype=1, conaffinity=1,
+        self.pad = self.hand.add("geom", name="pad", type="sphere", size=(0.006,), pos=(0, hand - 0.02, -0.014),
+                                 rgba=(0.25, 0.25, 0.28, 1), contype=2, conaffinity=2,  # touches blocks only
                                  margin=0.004, gap=0.0, friction=(1.0, 0.02, 0.001), mass=0.01)
         self.tip = self.hand.add("site", name="tip", pos=(0, hand - 0.02, -0.02), size=(0.004,))
         self.joints = [root.find("joint", j) for j, _ in NAO_JOINTS]

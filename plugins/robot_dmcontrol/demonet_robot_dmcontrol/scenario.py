@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-LOCATIONS = {"LL": -4.0, "L": -3.0, "LC": -1.6, "CL": -0.55, "C": 0.0, "CR": 0.55, "RC": 1.6, "R": 3.0, "RR": 4.0}
+LOCATIONS = {"LL": -4.0, "L": -3.0, "LC": -1.6, "CL": -0.6, "C": 0.0, "CR": 0.6, "RC": 1.6, "R": 3.0, "RR": 4.0}
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
 

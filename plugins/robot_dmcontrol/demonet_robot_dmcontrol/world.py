@@ -97,6 +97,19 @@ class World:
         f = 0.5 * h / np.tan(fovy / 2)
         return np.array([w / 2 + f * rel[0] / -rel[2], h / 2 - f * rel[1] / -rel[2]])
 
+    def unproject(self, u: float, v: float, plane_y: float = 0.0, width: int | None = None,
+                  height: int | None = None) -> np.ndarray:
+        """The world point at pixel (u, v) on the vertical plane y = ``plane_y`` (the blocks' fixed depth,
+        as in the paper: one camera, the distance to the blocks known)."""
+        w, h = width or self.options.width, height or self.options.height
+        cam = self.physics.bind(self.arena.camera)
+        pos, mat = np.array(cam.xpos), np.array(cam.xmat).reshape(3, 3)
+        fovy = np.deg2rad(self.physics.model.cam_fovy[cam.element_id])
+        f = 0.5 * h / np.tan(fovy / 2)
+        ray = mat @ np.array([(u - w / 2) / f, -(v - h / 2) / f, -1.0])
+        t = (plane_y - pos[1]) / ray[1]
+        return pos + t * ray
+
     def step(self, n: int = 1) -> None:
         self.physics.step(n)
 

@@ -1,0 +1,161 @@
+"""The embedded pipeline: source -> vision -> motion -> learner as threads of one process, over zenoh.
+
+The stages are the same runners ``demonet run`` starts as processes, on one local
+zenoh session (no network: no listen, no connect, no scouting), exchanging the same
+messages. ``learn`` plays each video with back-pressure and waits until the learner
+has seen the video's end before it starts the next.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from .bus import Bus, BusConfig
+from .plugins import manager
+from .stage import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
+
+
+@dataclass
+class LearnResult:
+    model_dir: Path
+    net: Any
+    videos: list[str]
+    frames: int
+    seconds: float
+    dropped: int
+
+
+def progress_bar(label: str, total: int) -> Callable[[int], None]:
+    width = 30
+    tty = sys.stderr.isatty()
+    last = [-1]
+
+    def show(done: int) -> None:
+        pct = int(100 * done / max(1, total))
+        if not tty and pct // 25 == last[0] // 25 and done < total:
+            return
+        if pct == last[0] and done < total:
+            return
+        last[0] = pct
+        filled = int(width * done / max(1, total))
+        end = "\n" if done >= total else ("\r" if tty else "\n")
+        sys.stderr.write(f"  {label:<28} [{'#' * filled}{'.' * (width - filled)}] {done}/{total} frames{end}")
+        sys.stderr.flush()
+
+    return show
+
+
+def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", motion: str = "dmp-ap",
+          learner: str = "paper", model: str | Path | None = None, cell: str = "embedded",
+          quiet: bool = False, options: dict[str, dict[str, Any]] | None = None) -> LearnResult:
+    """Learn (or add to) a model folder from videos; returns the net."""
+    from .modelio import ModelError
+    from .sources import SourceError
+
+    out = Path(out)
+    if model is not None and Path(model).resolve() != out.resolve():
+        import shutil
+
+        if not (Path(model) / "model.json").exists():
+            raise ModelError(f"{model} is not a model folder: it has no model.json")
+        out.mkdir(parents=True, exist_ok=True)
+        for f in Path(model).iterdir():
+            if f.is_file():
+                shutil.copy2(f, out / f.name)
+    out.mkdir(parents=True, exist_ok=True)
+    pm = manager()
+    opts = options or {}
+    sources = []
+    for v in videos:
+        src = pm.create("source", "video", {"path": str(v)})
+        sources.append(src)
+    common = {"model_dir": str(out)}
+    vis = pm.create("vision", vision, {**common, **opts.get("vision", {})})
+    mot = pm.create("motion", motion, {**common, **opts.get("motion", {})})
+    lrn = pm.create("learner", learner, {**common, **opts.get("learner", {})})
+    t0 = time.perf_counter()
+    frames = 0
+    with Bus(BusConfig(mode="peer"), cell=cell) as bus:
+        runners = [VisionRunner(bus, vis, token=False), MotionRunner(bus, mot, model_dir=str(out), token=False),
+                   LearnerRunner(bus, lrn, model_dir=str(out), token=False, on_change=_notify(out))]
+        for r in runners:
+            r.start()
+        try:
+            for src in sources:
+                bar = None if quiet else progress_bar(Path(src.path).name, src.count + 1)
+                runner = SourceRunner(bus, _Counted(src, bar), token=False)
+                runner.start()
+                runner.finished.wait()
+                if runner.error:
+                    raise SourceError(runner.error)
+                frames += runner.sent
+                if not runners[2].wait_demo_end(src.demo, timeout=60):
+                    raise RuntimeError(f"the learner did not see the end of {src.path} within 60 s "
+                                       f"(vision: {runners[0].last_problem or 'ok'}, motion: "
+                                       f"{runners[1].last_problem or 'ok'})")
+                problems = [f"{r.stage}: {r.last_problem}" for r in runners if r.errors]
+                if problems:
+                    raise RuntimeError("; ".join(problems))
+        finally:
+            for r in runners:
+                r.stop()
+            for r in runners:
+                r.join(timeout=2)
+    dropped = sum(r.dropped for r in runners)
+    return LearnResult(out, lrn.net, [str(v) for v in videos], frames, time.perf_counter() - t0, dropped)
+
+
+def _notify(model_dir: Path) -> Callable[[Any], None]:
+    def on_change(learner: Any) -> None:
+        manager().pm.hook.demonet_net_changed(net=learner.net, model_dir=str(model_dir))
+
+    return on_change
+
+
+class _Counted:
+    """A source that reports its progress."""
+
+    def __init__(self, src: Any, bar: Callable[[int], None] | None):
+        self.src, self.bar = src, bar
+        self.live = src.live
+
+    def frames(self):
+        for i, frame in enumerate(self.src.frames()):
+            if self.bar is not None:
+                self.bar(i + 1)
+            yield frame
+
+
+def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str = "som",
+                         strict_colours: bool = True) -> tuple[dict[str, int], dict[str, int]]:
+    """The markings of two pictures, through the vision stage with the model's maps."""
+    from .modelio import load_net
+
+    if not initial or not final:
+        raise ValueError("give both --initial and --final pictures")
+    net = load_net(model_dir)
+    vis = manager().create("vision", vision, {"model_dir": str(model_dir), "learn": False})
+    if hasattr(vis, "labeller"):
+        vis.labeller.strict = strict_colours
+    return (marking_of(net, vis, initial, "initial"), marking_of(net, vis, final, "final"))
+
+
+def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
+    try:
+        states = vis.states_in_image(image)
+    except ValueError as exc:
+        raise ValueError(f"the {what} picture {image}: {exc}") from None
+    marking: Counter[str] = Counter()
+    for colour, state in states:
+        place = next((p for p in net.places.values()
+                      if p.location == state.location and p.relation == state.relation), None)
+        if place is None:
+            raise ValueError(f"the {what} picture shows the {colour} block in a state the net has no place for "
+                             f"({state.describe()}); the demonstrations never showed it")
+        marking[place.id] += 1
+    return dict(marking)

@@ -1,0 +1,90 @@
+"""CLI commands of the whole pipeline: learn, demonstrate, imitate, demo.
+
+``demonstrate`` and ``imitate`` need a simulator plugin; they find it through the
+plugin manager (a robot implementation whose object offers ``demonstrate`` /
+``imitate``), never by importing it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from .cli import COMMANDS, EXTRA_PARSERS
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from .draw import write_pictures
+    from .pipeline import learn
+
+    res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
+                model=args.model, quiet=args.quiet)
+    write_pictures(res.net, Path(args.out))
+    print(f"learned from {len(res.videos)} video(s), {res.frames} frames in {res.seconds:.2f} s -> {args.out}")
+    print(res.net.summary())
+    return 0
+
+
+def simulator(options: dict[str, Any] | None = None) -> Any:
+    """The simulator: the robot implementation ``dmcontrol``'s object (it also films demonstrations)."""
+    from .plugins import manager
+
+    return manager().create("robot", "dmcontrol", options or {})
+
+
+def _demonstrate(args: argparse.Namespace) -> int:
+    sim = simulator()
+    paths = sim.demonstrate(args.scenario, args.out, size=args.size)
+    for k, v in paths.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+def _imitate(args: argparse.Namespace) -> int:
+    sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
+    result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario)
+    print(json.dumps(result, indent=1))
+    return 0 if result.get("success") else 1
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from .demo import run_demo
+
+    return run_demo(Path(args.out), quick=args.quick, planners=args.planners.split(","))
+
+
+def register(sub: Any) -> None:
+    s = sub.add_parser("learn", help="learn a model folder from demonstration videos")
+    s.add_argument("videos", nargs="+")
+    s.add_argument("--out", required=True, help="the model folder to write")
+    s.add_argument("--model", help="an existing model to add to")
+    s.add_argument("--impl-vision", default="som")
+    s.add_argument("--impl-motion", default="dmp-ap")
+    s.add_argument("--impl-learner", default="paper")
+    s.add_argument("--quiet", action="store_true")
+
+    s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
+    s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")
+    s.add_argument("--out", required=True)
+    s.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 640x480")
+
+    s = sub.add_parser("imitate", help="plan from two pictures and carry the plan out in the simulator")
+    s.add_argument("model")
+    s.add_argument("--initial", required=True)
+    s.add_argument("--final", required=True)
+    s.add_argument("--out", required=True)
+    s.add_argument("--planner", default="dfs-tree")
+    s.add_argument("--impl-vision", default="som")
+    s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
+
+    s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")
+    s.add_argument("--out", default="demo-output")
+    s.add_argument("--quick", action="store_true", help="skip the imitations")
+    s.add_argument("--planners", default="dfs-tree,bfs,astar")
+
+
+COMMANDS.update({"learn": _learn, "demonstrate": _demonstrate, "imitate": _imitate, "demo": _demo})
+EXTRA_PARSERS.append(register)

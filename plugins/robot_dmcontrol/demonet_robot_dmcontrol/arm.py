@@ -1,0 +1,111 @@
+"""Driving the simulated arm: IK per waypoint into the position servos, the magnet ramped on and off."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from .ik import ArmIK
+from .parts import BLOCK
+from .world import HOME, World
+
+PAD = 0.0  # the tip site is the pad's lowest point
+SAFE_Z = 0.17  # above every stack of three
+READY_TIP = np.array([0.0, 0.0, SAFE_Z])  # above the table's centre, clear of every stack
+READY = np.array([0.056, 0.729, -0.042, -1.457, 0.042])  # an IK solution for READY_TIP, pad down
+# Between home (hanging in front of the table edge) and the table the pad must not sweep through the
+# blocks: it rises in joint space to FRONT (high, right, in front of every block), and from there moves
+# in straight lines no lower than SAFE_Z. (The workspace close to the shoulder is hollow.)
+FRONT_TIP = np.array([0.25, -0.08, 0.2])
+FRONT = np.array([-0.083, -0.049, 0.014, -1.356, -0.085])
+
+
+class SimArm:
+    """The arm interface the executor talks to (the hardware stub offers the same calls)."""
+
+    def __init__(self, world: World, record: Callable[[], None] | None = None, frame_dt: float = 1 / 30):
+        if world.arm is None:
+            raise ValueError("this world has no arm")
+        self.world = world
+        ph = world.physics
+        self.ik = ArmIK(ph.model.ptr, [ph.bind(j).element_id for j in world.arm.joints],
+                        ph.bind(world.arm.tip).element_id, ph.bind(world.arm.hand).element_id)
+        self.q = np.array(world.arm_joints.qpos, float)
+        self.record = record
+        self.frame_dt = frame_dt
+        self._since = 0.0
+        self.max_error = 0.0
+
+    def _step(self, seconds: float) -> None:
+        dt = self.world.physics.model.opt.timestep
+        for _ in range(max(1, int(round(seconds / dt)))):
+            self.world.step(1)
+            self._since += dt
+            if self.record is not None and self._since >= self.frame_dt - 1e-9:
+                self._since = 0.0
+                self.record()
+
+    def tip(self) -> np.ndarray:
+        return np.array(self.world.physics.bind(self.world.arm.tip).xpos, float)
+
+    def follow(self, points: np.ndarray, seconds: float) -> float:
+        """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error."""
+        worst = 0.0
+        per = seconds / max(1, len(points))
+        for p in points:
+            self.q, err = self.ik.solve(np.asarray(p, float), self.q, iters=60)
+            worst = max(worst, err)
+            self.world.arm_actuators.ctrl[:] = self.q
+            self._step(per)
+        self.max_error = max(self.max_error, worst)
+        return worst
+
+    def move_to(self, target: np.ndarray, seconds: float, samples: int = 40) -> float:
+        """Straight-line interpolation from where the tip is (the paper's grasp and release motions)."""
+        start = self.tip()
+        s = np.linspace(0, 1, samples)[:, None]
+        s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        return self.follow(start + (np.asarray(target) - start) * s, seconds)
+
+    def _joints_to(self, q: np.ndarray, seconds: float) -> None:
+        start = self.q.copy()
+        n = max(2, int(seconds / 0.02))
+        for a in np.linspace(0, 1, n):
+            self.q = start + (q - start) * (10 * a ** 3 - 15 * a ** 4 + 6 * a ** 5)
+            self.world.arm_actuators.ctrl[:] = self.q
+            self._step(seconds / n)
+
+    def approach(self, target: np.ndarray, seconds: float = 1.6) -> float:
+        """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``."""
+        target = np.asarray(target, float)
+        if np.linalg.norm(self.q - HOME) < 0.05:
+            self._joints_to(FRONT, seconds * 0.35)
+        err = self.move_to(READY_TIP, seconds * 0.25)
+        err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], SAFE_Z)]), seconds * 0.2))
+        return max(err, self.move_to(target, seconds * 0.2))
+
+    def home(self, seconds: float = 1.2) -> None:
+        """Up clear of every stack, to FRONT, then hang down out of the camera's view."""
+        tip = self.tip()
+        if tip[2] < SAFE_Z:
+            self.move_to(np.array([tip[0], tip[1], SAFE_Z]), seconds * 0.2)
+        self.move_to(READY_TIP, seconds * 0.2)
+        self.move_to(FRONT_TIP, seconds * 0.25)
+        self._joints_to(HOME, seconds * 0.35)
+
+    def magnet(self, on: bool, seconds: float = 0.25) -> None:
+        """Ramp the electromagnet (a step tears the pad off the block or flings it)."""
+        a, b = (0.0, 1.0) if on else (1.0, 0.0)
+        n = 10
+        for v in np.linspace(a, b, n):
+            self.world.magnet.ctrl = v
+            self._step(seconds / n)
+
+    def settle(self, seconds: float) -> None:
+        self._step(seconds)
+
+
+def grasp_point(block_centre: np.ndarray) -> np.ndarray:
+    """Where the tip goes to hold a block by its top face."""
+    return np.asarray(block_centre, float) + np.array([0.0, 0.0, BLOCK / 2 + PAD])

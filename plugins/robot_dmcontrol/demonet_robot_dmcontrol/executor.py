@@ -1,0 +1,302 @@
+"""The executor (robot implementation ``dmcontrol``): carries a plan out with the NAO-style arm.
+
+One step (DESIGN.md, "Executing a transition"): look with the camera; find the block
+in the moved block's input state; work out the goal from the output state's meaning
+(the location's position, on top of which blocks); have the motion stage generate
+the transition's exemplar motion from here to there; approach, magnet on, follow,
+magnet off, home; look again. When the marking seen is not the one expected, plan
+again from what is seen (the paper's future work: recovery from failed actions).
+Everything the executor knows of the world comes through the camera and the vision
+stage, never from the simulator's state.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demonet import Budget, PlanStep, StepResult
+from demonet import messages as m
+from demonet.modelio import load_net
+from demonet.plugins import manager
+
+from .arm import SimArm, grasp_point
+from .parts import BLOCK, COLOURS
+from .world import World, WorldOptions
+
+log = logging.getLogger("demonet.robot")
+
+
+class ExecutionError(RuntimeError):
+    pass
+
+
+class SimRobot:
+    """Options: ``model_dir`` (the model to execute with), ``planner`` (dfs-tree), ``vision`` (som),
+    ``motion`` (dmp-ap), ``max_replans`` (3)."""
+
+    def __init__(self, options: dict[str, Any] | None = None):
+        o = dict(options or {})
+        self.options = o
+        self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
+        self.planner_name = o.get("planner") or "dfs-tree"
+        self.vision_name = o.get("vision") or "som"
+        self.motion_name = o.get("motion") or "dmp-ap"
+        self.max_replans = int(o.get("max_replans", 3))
+        self.world: World | None = None
+        self.arm: SimArm | None = None
+        self.frames: list[np.ndarray] = []
+        self._net = None
+        self._vision = None
+        self._motion = None
+
+    # ------------------------------------------------------------ the model
+    def _load(self, model_dir: Path) -> None:
+        if self._net is not None and self.model_dir == model_dir:
+            return
+        self.model_dir = Path(model_dir)
+        pm = manager()
+        self._net = load_net(self.model_dir)
+        self._vision = pm.create("vision", self.vision_name, {"model_dir": str(self.model_dir), "learn": False})
+        self._motion = pm.create("motion", self.motion_name, {"model_dir": str(self.model_dir)})
+
+    # ---------------------------------------------------------- demonstrate
+    def demonstrate(self, scenario: str, out: str | Path, size: str | None = None) -> dict[str, Path]:
+        from .demonstrator import demonstrate
+        from .scenario import load_scenario
+
+        width = height = None
+        if size:
+            try:
+                width, height = (int(v) for v in size.lower().split("x"))
+            except ValueError:
+                raise ValueError(f"--size {size!r} must be WIDTHxHEIGHT, e.g. 640x480") from None
+        return demonstrate(load_scenario(scenario), Path(out), width, height)
+
+    # ------------------------------------------------------------- the world
+    def setup_world(self, layout: dict[str, np.ndarray], record: bool = True) -> None:
+        self.world = World(WorldOptions(blocks=list(layout), with_hand=False))
+        for colour, pos in layout.items():
+            self.world.set_block(colour, pos)
+        self.world.physics.forward()
+        self.world.step(300)
+        self.frames = []
+        self.arm = SimArm(self.world, record=self._record if record else None)
+
+    def _record(self) -> None:
+        self.frames.append(np.ascontiguousarray(self.world.render()[:, :, ::-1]))
+
+    def look(self) -> list[dict[str, Any]]:
+        """What the camera and the vision stage see now: every block with its world position."""
+        img = np.ascontiguousarray(self.world.render()[:, :, ::-1])
+        blocks = self._vision.blocks_in_image(img)
+        for b in blocks:
+            b["world"] = self.world.unproject(*b["pixel"])
+        return blocks
+
+    def marking(self, blocks: list[dict[str, Any]]) -> dict[str, int]:
+        out: Counter[str] = Counter()
+        for b in blocks:
+            p = self._place_of(b["state"])
+            if p is None:
+                raise ExecutionError(f"the {b['colour']} block is in a state the net has no place for "
+                                     f"({b['state'].describe()})")
+            out[p] += 1
+        return dict(out)
+
+    def _place_of(self, state: m.State) -> str | None:
+        return next((p.id for p in self._net.places.values()
+                     if p.location == state.location and p.relation == state.relation), None)
+
+    # ------------------------------------------------------------------ step
+    def execute_step(self, step: PlanStep) -> StepResult:
+        if self.model_dir is None and step.model_dir:
+            self._load(Path(step.model_dir))
+        if self._net is None:
+            return StepResult(False, "the robot has no model loaded")
+        t = self._net.transitions.get(step.transition)
+        if t is None:
+            return StepResult(False, f"refused: transition {step.transition} is not in the model "
+                                     f"{self.model_dir} (it has {', '.join(self._net.transitions)})")
+        if self.world is None:
+            return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
+        try:
+            self._carry_out(t)
+        except ExecutionError as exc:
+            return StepResult(False, str(exc))
+        return StepResult(True, f"{t.id} done", observed_marking=self.marking(self.look()))
+
+    def _carry_out(self, t: Any) -> None:
+        blocks = self.look()
+        if t.moved is None:
+            raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
+                                 "tool data?)")
+        src_place, dst_place = t.moved
+        src = self._net.places[src_place]
+        dst = self._net.places[dst_place]
+        block = next((b for b in blocks if self._place_of(b["state"]) == src_place), None)
+        if block is None:
+            raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
+        start = np.array(block["world"])
+        start[2] = max(start[2], BLOCK / 2)
+        goal = self._goal(dst, block, blocks, start)
+        g0, g1 = grasp_point(start), grasp_point(goal)
+        path = self._motion.generate(t.kind, g0, g1 + np.array([0, 0, 0.003]), samples=80)
+        if t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK:
+            path = self._motion.generate(t.kind, g0, g1, samples=40)
+        arm = self.arm
+        arm.approach(g0 + np.array([0, 0, 0.05]), 1.4)
+        arm.move_to(g0 + np.array([0, 0, -0.002]), 0.4)
+        arm.magnet(True)
+        arm.follow(path, 1.8)
+        arm.settle(0.2)
+        arm.magnet(False)
+        arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
+        arm.home(1.0)
+        arm.settle(0.5)
+
+    def _goal(self, dst: Any, moved: dict[str, Any], blocks: list[dict[str, Any]], start: np.ndarray) -> np.ndarray:
+        x = self._vision.location_x(dst.location)
+        if x is None:
+            raise ExecutionError(f"the vision model does not know where location {dst.location!r} is")
+        gx = x * BLOCK
+        if dst.relation == "none" and dst.location == self._location_of(moved):
+            return start + np.array([0.15 * BLOCK, 0, 0])  # a tap: a nudge that keeps the state
+        others = [b for b in blocks if b is not moved]
+        supports = [b for b in others if abs(b["world"][0] - gx) < 0.85 * BLOCK]
+        if dst.relation in ("below", "both"):
+            if not supports:
+                raise ExecutionError(f"{dst.id} ({dst.meaning}) puts the block on something, but nothing is "
+                                     f"at {dst.location}")
+            top = max(b["world"][2] for b in supports)
+            level = [b for b in supports if b["world"][2] > top - BLOCK / 2]
+            gx = float(np.mean([b["world"][0] for b in level]))
+            return np.array([gx, 0.0, top + BLOCK])
+        if supports:
+            raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
+        return np.array([gx, 0.0, BLOCK / 2])
+
+    @staticmethod
+    def _location_of(block: dict[str, Any]) -> str:
+        return block["state"].location
+
+    # ----------------------------------------------------------- a whole plan
+    def run_plan(self, plan: list[str], goal: dict[str, int]) -> dict[str, Any]:
+        planner = manager().create("planner", self.planner_name)
+        steps: list[dict[str, Any]] = []
+        replans = 0
+        todo = list(plan)
+        expected = self.marking(self.look())
+        while todo:
+            tid = todo.pop(0)
+            t = self._net.transitions.get(tid)
+            if t is None:
+                steps.append({"transition": tid, "ok": False, "message": f"refused: {tid} is not in the model"})
+                break
+            want = self._net.fire(expected, tid)
+            res = self.execute_step(PlanStep(tid, t.inputs, t.outputs, {}, t.kind, str(self.model_dir)))
+            seen = res.observed_marking or {}
+            steps.append({"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
+                          "marking_expected": want})
+            if not res.ok and res.observed_marking is None:
+                try:
+                    seen = self.marking(self.look())
+                except ExecutionError:
+                    break
+            if seen != want:
+                if replans >= self.max_replans:
+                    break
+                replans += 1
+                try:
+                    reply = planner.plan(self._net, seen, goal, Budget(max_seconds=10))
+                except Exception as exc:  # PlanningError: nothing to do from here
+                    steps.append({"replan": str(exc)})
+                    break
+                todo = list(reply.plan)
+                steps.append({"replan": todo, "from": seen})
+            expected = seen
+        final = self.marking(self.look())
+        return {"steps": steps, "replans": replans, "final_marking_seen": final, "goal": goal,
+                "success": final == goal}
+
+    def execute_plan(self, req: m.ExecuteRequest) -> m.ExecuteReply:
+        if req.model_dir:
+            self._load(Path(req.model_dir))
+        if self._net is None:
+            return m.ExecuteReply(ok=False, error="the robot has no model loaded")
+        unknown = [t for t in req.plan if t not in self._net.transitions]
+        if unknown:
+            return m.ExecuteReply(ok=False, error=f"refused: transition(s) {', '.join(unknown)} not in the model")
+        if self.world is None:
+            return m.ExecuteReply(ok=False, error="the simulator has no world set up")
+        marking = self.marking(self.look())
+        goal = self._net.run(marking, req.plan)
+        result = self.run_plan(req.plan, goal)
+        done = sum(1 for s in result["steps"] if s.get("ok"))
+        return m.ExecuteReply(ok=result["success"], steps_done=done, final_marking=result["final_marking_seen"],
+                              error="" if result["success"] else "the goal marking was not reached")
+
+    # --------------------------------------------------------------- imitate
+    def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
+        """A start layout that matches a picture: the blocks' colours, positions and stacking, as seen."""
+        blocks = sorted(self._vision.blocks_in_image(image), key=lambda b: b["y"])
+        layout: dict[str, np.ndarray] = {}
+        for b in blocks:
+            colour = "".join(c for c in b["colour"] if c.isalpha())
+            if colour not in COLOURS:
+                raise ExecutionError(f"the picture shows a {b['colour']} block; the simulator has "
+                                     f"{', '.join(COLOURS)}")
+            x = b["x"] * BLOCK
+            level = max(0, int(round(b["y"] - 0.5)))
+            below = [p for p in layout.values() if abs(p[0] - x) < 0.85 * BLOCK]
+            z = (max(p[2] for p in below) + BLOCK) if (level and below) else BLOCK / 2
+            layout[colour] = np.array([x, 0.0, z + 0.0005])
+        return layout
+
+    def imitate(self, model_dir: str | Path, initial: str | Path, final: str | Path, out: str | Path,
+                scenario: str | None = None) -> dict[str, Any]:
+        import cv2
+
+        from demonet.pipeline import marking_of
+
+        self._load(Path(model_dir))
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        if scenario:
+            from .demonstrator import Demonstrator
+            from .scenario import load_scenario
+
+            demo = Demonstrator(load_scenario(scenario))
+            demo.place_initial()
+            layout = demo.world.block_positions()
+        else:
+            from demonet.sources import read_image
+
+            layout = self.layout_from_picture(read_image(initial))
+        goal = marking_of(self._net, self._vision, str(final), "final")
+        self.setup_world(layout)
+        self._record()
+        start = self.marking(self.look())
+        want_start = marking_of(self._net, self._vision, str(initial), "initial")
+        planner = manager().create("planner", self.planner_name)
+        reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
+        result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
+                  "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}
+        result.update(self.run_plan(reply.plan, goal))
+        video = out / "imitation.mp4"
+        if self.frames:
+            h, w = self.frames[0].shape[:2]
+            writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (w, h))
+            for f in self.frames:
+                writer.write(f)
+            writer.release()
+            cv2.imwrite(str(out / "imitation-final.png"), self.frames[-1])
+        result["video"] = str(video)
+        result["ik_max_error_m"] = round(self.arm.max_error, 5)
+        (out / "result.json").write_text(json.dumps(result, indent=1))
+        return result

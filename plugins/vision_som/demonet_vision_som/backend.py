@@ -1,0 +1,192 @@
+"""The vision stage objects: ``som`` (the paper's two SOMs) and ``grid`` (fixed colour bins and a position grid)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from demonet import messages as m
+from demonet.modelio import atomic_write
+from demonet.sources import array_from_frame
+
+from .segment import Blob, hue_name
+from .som import GrowingSom
+from .tracker import Tracker, states_of_image, tracks_of_image
+
+log = logging.getLogger("demonet.vision")
+FILE = "vision.json"
+
+
+def region(x: float) -> str:
+    return "L" if x < -1.2 else "R" if x > 1.2 else "C"
+
+
+class SomLabeller:
+    """SOM 1: a block's colour -> object label; SOM 2: its location (x) -> location label.
+    With the relation to other blocks, the location label makes the state label.
+
+    A colour enters SOM 1 as its hue on the unit circle (cos, sin): brightness and the
+    share of lit top face change a block's mean RGB or Lab a lot, its hue hardly."""
+
+    def __init__(self, colour_novelty: float = 0.2, location_novelty: float = 0.5):
+        self.colours = GrowingSom(2, colour_novelty)
+        self.locations = GrowingSom(1, location_novelty)
+        self.hue_of: dict[str, float] = {}
+        self.strict = False
+
+    def colour(self, blob: Blob, learn: bool) -> str:
+        angle = np.deg2rad(blob.hue * 2.0)
+        x = np.array([np.cos(angle), np.sin(angle)])
+        if not learn:
+            label, d = self.colours.label(x)
+            if label is None or d > self.colours.novelty:
+                if self.strict:
+                    raise UnknownColour(f"a {hue_name(blob.hue)} block (hue {blob.hue:.0f}) whose colour the model "
+                                        "has never seen")
+                return label or hue_name(blob.hue)
+            return label
+        taken = {u.label for u in self.colours.units}
+
+        def name(_: np.ndarray) -> str:
+            base = hue_name(blob.hue)
+            label, k = base, 2
+            while label in taken:
+                label, k = f"{base}{k}", k + 1
+            self.hue_of[label] = blob.hue
+            return label
+
+        return self.colours.learn(x, name)
+
+    def location(self, x: float, learn: bool) -> str:
+        v = np.array([x])
+        if not learn:
+            label, _ = self.locations.label(v)
+            return label if label is not None else f"{region(x)}{x:+.1f}"
+        taken = {u.label for u in self.locations.units}
+
+        def name(_: np.ndarray) -> str:
+            r = region(x)
+            return r if r not in taken else f"{r}{x:+.1f}"
+
+        return self.locations.learn(v, name)
+
+    def location_x(self, label: str) -> float | None:
+        for u in self.locations.units:
+            if u.label == label:
+                return float(u.w[0])
+        return None
+
+    def to_json(self) -> dict:
+        return {"colours": self.colours.to_json(), "locations": self.locations.to_json(), "hues": self.hue_of}
+
+    def from_json(self, doc: dict) -> None:
+        self.colours = GrowingSom.from_json(doc["colours"])
+        self.locations = GrowingSom.from_json(doc["locations"])
+        self.hue_of = {k: float(v) for k, v in doc.get("hues", {}).items()}
+
+
+class GridLabeller:
+    """No learning: colour from fixed hue bins, location from a half-block grid across the table."""
+
+    strict = False
+
+    def colour(self, blob: Blob, learn: bool) -> str:
+        return hue_name(blob.hue)
+
+    def location(self, x: float, learn: bool) -> str:
+        return f"x{round(x * 2) / 2:+.1f}"
+
+    def location_x(self, label: str) -> float | None:
+        try:
+            return float(label[1:])
+        except ValueError:
+            return None
+
+    def to_json(self) -> dict:
+        return {}
+
+    def from_json(self, doc: dict) -> None:
+        pass
+
+
+class UnknownColour(ValueError):
+    pass
+
+
+class VisionBackend:
+    """Frames -> observations; pictures -> states. Options: ``model_dir`` (load vision.json),
+    ``move_threshold`` (0.1 block), ``rest_frames`` (6), ``learn`` (True)."""
+
+    kind = "som"
+
+    def __init__(self, labeller: Any, options: dict[str, Any] | None = None):
+        o = dict(options or {})
+        self.labeller = labeller
+        self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
+                               rest_frames=int(o.get("rest_frames", 6)), learn=bool(o.get("learn", True)))
+        if o.get("model_dir") and (Path(o["model_dir"]) / FILE).exists():
+            self.load(Path(o["model_dir"]))
+        self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
+
+    def process(self, frame: m.Frame) -> m.Observations:
+        if frame.demo != self.tracker.demo:
+            self.tracker.reset(frame.demo)
+        if frame.eos:
+            if self.model_dir is not None:
+                self.save(self.model_dir)
+            return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
+                                  demo=frame.demo, eos=True)
+        img = array_from_frame(frame)
+        objects, initial, seg = self.tracker.update(img, frame.stamp)
+        return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=objects,
+                              demo=frame.demo, segment=seg, initial=initial)
+
+    def states_in_image(self, image: Any) -> list[tuple[str, m.State]]:
+        if isinstance(image, (str, Path)):
+            from demonet.sources import read_image
+
+            image = read_image(image)
+        return states_of_image(self.labeller, image)
+
+    def blocks_in_image(self, image: Any) -> list[dict[str, Any]]:
+        """Every block of a picture: colour, pixel centre, position (block widths), state."""
+        if isinstance(image, (str, Path)):
+            from demonet.sources import read_image
+
+            image = read_image(image)
+        return [{"colour": t.colour, "pixel": t.px, "x": float(t.rest_pos[0]), "y": float(t.rest_pos[1]),
+                 "state": t.state} for t in tracks_of_image(self.labeller, image)]
+
+    def location_x(self, label: str) -> float | None:
+        return self.labeller.location_x(label)
+
+    def save(self, model_dir: Path) -> None:
+        doc = {"format": "demonet-vision", "version": 1, "kind": self.kind, "maps": self.labeller.to_json()}
+        atomic_write(Path(model_dir) / FILE, json.dumps(doc))
+
+    def load(self, model_dir: Path) -> None:
+        path = Path(model_dir) / FILE
+        try:
+            doc = json.loads(path.read_text())
+            if doc.get("format") != "demonet-vision" or doc.get("version") != 1:
+                raise ValueError("wrong format or version")
+            if doc.get("kind") != self.kind:
+                raise ValueError(f"it was written by the {doc.get('kind')!r} vision, not {self.kind!r}")
+            self.labeller.from_json(doc["maps"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a readable vision model ({type(exc).__name__}: {exc})") from None
+
+
+def som_vision(options: dict[str, Any]) -> VisionBackend:
+    return VisionBackend(SomLabeller(float(options.get("colour_novelty", 0.2)),
+                                     float(options.get("location_novelty", 0.5))), options)
+
+
+def grid_vision(options: dict[str, Any]) -> VisionBackend:
+    v = VisionBackend(GridLabeller(), options)
+    v.kind = "grid"
+    return v

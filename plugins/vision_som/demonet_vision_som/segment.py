@@ -1,0 +1,122 @@
+"""Segmenting saturated, primary-coloured blocks from a frame (the paper's "simple vision techniques").
+
+Pixels of high saturation and enough brightness are the blocks (the table, the
+background, a grey arm and a skin-toned hand are of low saturation). The hue
+histogram of those pixels is split into its modes; each pixel joins the nearest
+mode, and the connected regions of each mode are the blobs. One colour = one
+block, so the regions of one mode are one block (a hand across its middle splits
+it in two; the pieces are merged when they lie within a block of each other).
+Large frames are segmented at half resolution and the results scaled back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+SAT_MIN = 120
+VAL_MIN = 50
+
+
+@dataclass
+class Blob:
+    hue: float  # OpenCV hue, 0..180
+    lab: tuple[float, float]  # mean chroma (a, b) in Lab, -1..1
+    bbox: tuple[float, float, float, float]  # x, y, w, h in pixels
+    area: float
+    centroid: tuple[float, float]
+    base_width: float = 0.0  # width of the blob's lowest rows: the front face's bottom edge, no side face
+
+    @property
+    def bottom(self) -> float:
+        return self.bbox[1] + self.bbox[3]
+
+
+def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
+    h, w = bgr.shape[:2]
+    scale = 2 if w > 400 else 1
+    small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
+    hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+    mask = cv2.inRange(hsv, (0, SAT_MIN, VAL_MIN), (180, 255, 255))
+    sh, sw = mask.shape
+    min_area = min_area_frac * sh * sw
+    hue = hsv[:, :, 0]
+    hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
+    if hist.sum() < min_area:
+        return []
+    modes = _hue_modes_hist(hist, weights_min=max(4.0, min_area / 6))
+    if not modes:
+        return []
+    # every hue value -> the index of its mode (+1), 0 when no mode is within 12
+    lut = np.zeros(256, np.uint8)
+    hs = np.arange(180, dtype=float)
+    dist = np.abs(((hs[:, None] - np.array(modes)[None, :] + 90) % 180) - 90)
+    near = dist.argmin(axis=1)
+    lut[:180] = np.where(dist[np.arange(180), near] <= 12, near + 1, 0)
+    labels = cv2.LUT(hue, lut)
+    labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where saturated
+    blobs: list[Blob] = []
+    kernel = np.ones((3, 3), np.uint8)
+    for i, mode in enumerate(modes):
+        m = cv2.compare(labels, i + 1, cv2.CMP_EQ)
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
+        n, cc, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+        if n <= 1:
+            continue
+        parts = [j for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
+        if not parts:
+            continue
+        parts.sort(key=lambda j: -stats[j, cv2.CC_STAT_AREA])
+        main = parts[0]
+        x0, y0, bw, bh, area = (int(v) for v in stats[main][:5])
+        if area < min_area:
+            continue
+        x1, y1 = x0 + bw, y0 + bh
+        keep = [main]
+        size = max(bw, bh)
+        for j in parts[1:]:  # pieces of the same block split by an occluder
+            px, py, pw, ph, pa = (int(v) for v in stats[j][:5])
+            if px < x1 + size * 0.5 and px + pw > x0 - size * 0.5 and py < y1 + size * 0.5 and py + ph > y0 - size * 0.5:
+                keep.append(j)
+                x0, y0, x1, y1 = min(x0, px), min(y0, py), max(x1, px + pw), max(y1, py + ph)
+        areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
+        total = float(areas.sum())
+        cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
+        sub = (slice(y0, y1), slice(x0, x1))
+        piece = m[sub] if len(keep) == 1 else cv2.compare(cc[sub].astype(np.int32), main, cv2.CMP_EQ)
+        mean = cv2.mean(small[sub], mask=piece)[:3]
+        lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
+        rows = piece[max(0, piece.shape[0] - 3):piece.shape[0] - 1]
+        cols = np.flatnonzero(rows.any(axis=0)) if rows.size else np.array([])
+        base = float((cols[-1] - cols[0] + 1) * scale) if len(cols) else float((x1 - x0) * scale)
+        blobs.append(Blob(hue=mode, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
+                          bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
+                          area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
+                          base_width=base))
+    return blobs
+
+
+def _hue_modes_hist(hist: np.ndarray, weights_min: float) -> list[float]:
+    k = np.array([1, 2, 3, 2, 1], float)
+    smooth = np.convolve(np.concatenate([hist[-2:], hist, hist[:2]]), k / k.sum(), mode="valid")
+    modes: list[float] = []
+    for h in np.argsort(-smooth):
+        if smooth[h] < weights_min:
+            break
+        if any(abs(((h - m + 90) % 180) - 90) < 7 for m in modes):
+            continue
+        modes.append(float(h))
+    return sorted(modes)
+
+
+HUE_NAMES = [(8, "red"), (21, "orange"), (34, "yellow"), (80, "green"), (98, "cyan"), (128, "blue"),
+             (160, "purple"), (181, "red")]
+
+
+def hue_name(hue: float) -> str:
+    for limit, name in HUE_NAMES:
+        if hue < limit:
+            return name
+    return "red"
