@@ -4,8 +4,14 @@ Features of a motion (what makes two motions "the same kind"):
 
 * its displacement (goal - start), in block units: direction and how far, and so the
   height it ends at relative to where it began;
-* its DMP weights expressed in the start->goal frame (translated to the start and
-  rotated so that the displacement lies on the first axis, not rescaled): the shape;
+* its shape: the DMP's own motion (its rollout) at ``SHAPE_SAMPLES`` fixed phases, in the
+  start->goal frame (translated to the start and rotated so that the displacement lies on
+  the first axis, not rescaled), as the deviation from the straight line across. We first
+  used the raw forcing weights here, as the paper's companion does; on tracked video they
+  proved unstable: a few frames' difference in when a block starts to move changes the
+  weights of one and the same motion by as much as those of different motions, because
+  the forcing term absorbs the timing. The rollout at fixed phases is the same DMP, read
+  where it is stable;
 * optionally its duration (weight 0 by default: a demonstrator's speed varies).
 
 Similarity is the negative squared distance between features; scikit-learn's
@@ -47,11 +53,16 @@ def canonical_frame(d: np.ndarray) -> np.ndarray:
     return rotation_between(d / n, e1)
 
 
+SHAPE_SAMPLES = 8
+
+
 def features(dmp: DMP, shape_weight: float = 1.0, time_weight: float = 0.0) -> np.ndarray:
     d = dmp.g - dmp.y0
     r = canonical_frame(d)
-    w = dmp.w @ r.T  # forcing weights in the start->goal frame
-    shape = w.ravel() * (shape_weight / np.sqrt(w.shape[0]))
+    path = dmp.rollout(samples=SHAPE_SAMPLES + 2)[1:-1]
+    local = (path - dmp.y0) @ r.T  # in the start->goal frame: first axis along the displacement
+    across = local[:, 0] - np.linspace(0, 1, SHAPE_SAMPLES + 2)[1:-1] * np.linalg.norm(d)
+    shape = np.concatenate([local[:, 1:].ravel(), 0.5 * across]) * (shape_weight / np.sqrt(SHAPE_SAMPLES))
     return np.concatenate([d, shape, [dmp.tau * time_weight]])
 
 

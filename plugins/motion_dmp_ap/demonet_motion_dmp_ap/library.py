@@ -18,14 +18,26 @@ FILE = "motion.json"
 VERSION = 1
 
 
+def trim(t: np.ndarray, xy: np.ndarray, still: float = 0.03) -> tuple[np.ndarray, np.ndarray]:
+    """Drop the rest before the motion starts and after it ends: how long a block waits before
+    the segment closes says nothing about the motion, but would change its DMP's weights."""
+    d0 = np.linalg.norm(xy - xy[0], axis=1)
+    d1 = np.linalg.norm(xy - xy[-1], axis=1)
+    first = max(0, int(np.argmax(d0 > still)) - 1) if (d0 > still).any() else 0
+    last = min(len(xy) - 1, len(xy) - int(np.argmax(d1[::-1] > still))) if (d1 > still).any() else len(xy) - 1
+    if last - first < 3:
+        return t, xy
+    return t[first:last + 1], xy[first:last + 1]
+
+
 def resample(traj: list[m.TrajectoryPoint], samples: int | None = None) -> tuple[np.ndarray, float]:
-    """Uniform-time samples of a (t, x, y) trajectory and its duration."""
+    """Uniform-time samples of a (t, x, y) trajectory, its rest trimmed off, and its duration."""
     if len(traj) < 2:
         raise ValueError(f"a motion needs at least 2 trajectory points, got {len(traj)}")
     t = np.array([p.t for p in traj], float)
     xy = np.array([[p.x, p.y] for p in traj], float)
     order = np.argsort(t, kind="stable")
-    t, xy = t[order], xy[order]
+    t, xy = trim(t[order], xy[order])
     duration = float(t[-1] - t[0])
     if duration <= 0:
         raise ValueError("a motion's trajectory has no duration (all time stamps equal)")
@@ -37,12 +49,12 @@ def resample(traj: list[m.TrajectoryPoint], samples: int | None = None) -> tuple
 
 class DmpApMotion:
     """Options: ``n_basis`` (20), ``radius`` (AP preference radius in feature units, 0.6),
-    ``shape_weight`` (0.15), ``time_weight`` (0), ``model_dir`` (load motion.json from it)."""
+    ``shape_weight`` (0.3), ``time_weight`` (0), ``model_dir`` (load motion.json from it)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
         self.n_basis = int(o.get("n_basis", 20))
-        self.shape_weight = float(o.get("shape_weight", 0.15))
+        self.shape_weight = float(o.get("shape_weight", 0.3))
         self.time_weight = float(o.get("time_weight", 0.0))
         self.lib = KindLibrary(radius=float(o.get("radius", 0.6)), max_iter=int(o.get("max_iter", 400)),
                                damping=float(o.get("damping", 0.7)))
@@ -56,10 +68,13 @@ class DmpApMotion:
 
     def identify(self, segment: m.MotionSegment, demo: str, index: int) -> m.MotionEvent:
         dmp = self.fit(segment.trajectory)
-        motion = Motion(demo, index, segment.object, dmp, features(dmp, self.shape_weight, self.time_weight), "")
+        motion = Motion(demo, index, segment.object, dmp, self.features(dmp), "")
         kind = self.lib.add(motion)
         return m.MotionEvent(demo=demo, index=index, object=segment.object, kind=kind, changes=segment.changes,
                              trajectory=segment.trajectory, duration=dmp.tau)
+
+    def features(self, dmp: DMP) -> np.ndarray:
+        return features(dmp, self.shape_weight, self.time_weight)
 
     def generate(self, kind: str, start: Any, goal: Any, samples: int = 100, duration: float | None = None,
                  dims: int | None = None) -> np.ndarray:
@@ -97,7 +112,7 @@ class DmpApMotion:
             for x in doc["motions"]:
                 dmp = DMP.from_json(x["dmp"])
                 self.lib.motions.append(Motion(x["demo"], int(x["index"]), x["object"], dmp,
-                                               features(dmp, self.shape_weight, self.time_weight), x["kind"]))
+                                               self.features(dmp), x["kind"]))
             index = {(x.demo, x.index): i for i, x in enumerate(self.lib.motions)}
             self.lib.exemplars = {k: index[(d, int(i))] for k, (d, i) in doc["exemplars"].items()}
             self.lib.next_id = int(doc["next_id"])

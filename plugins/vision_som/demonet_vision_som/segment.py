@@ -28,6 +28,7 @@ class Blob:
     area: float
     centroid: tuple[float, float]
     base_width: float = 0.0  # width of the blob's lowest rows: the front face's bottom edge, no side face
+    base_centre: float = 0.0  # the middle of that edge: a block's horizontal centre without the side face's bias
 
     @property
     def bottom(self) -> float:
@@ -91,10 +92,11 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
         rows = piece[max(0, piece.shape[0] - 3):piece.shape[0] - 1]
         cols = np.flatnonzero(rows.any(axis=0)) if rows.size else np.array([])
         base = float((cols[-1] - cols[0] + 1) * scale) if len(cols) else float((x1 - x0) * scale)
+        mid = float((x0 + (cols[0] + cols[-1] + 1) / 2) * scale) if len(cols) else float((x0 + x1) / 2 * scale)
         blobs.append(Blob(hue=mode, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
                           bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                           area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
-                          base_width=base))
+                          base_width=base, base_centre=mid))
     return blobs
 
 

@@ -2,8 +2,9 @@
 
 Positions are in block widths with the table as origin: ``x`` from the image's
 vertical centre line, ``y`` up from the table line (the bottom of the blocks that
-stand on the table). A block's position is its bounding box's horizontal centre and
-its bottom edge raised by half a block: a hand covers a carried block from above and
+stand on the table). A block's position is its horizontal centre (the middle of the
+front face's bottom edge: the box's centre leans toward the side face that shows off the
+camera's axis) and its bottom edge raised by half a block: a hand covers a carried block from above and
 in front, and a block on top covers one's top face, but neither hides the bottom
 edge, so the position holds under occlusion and does not jump when a hand leaves.
 
@@ -87,6 +88,12 @@ class Tracker:
         if blobs and self.table_v is None:
             self.table_v = max(b.bottom for b in blobs)
 
+    def _centre_x(self, blob: Blob) -> float:
+        """The middle of the front face's bottom edge, unless a hand hides part of that edge (then the box's)."""
+        if self.block_px and blob.base_width > 0.8 * self.block_px:
+            return blob.base_centre
+        return blob.bbox[0] + blob.bbox[2] / 2
+
     def to_blocks(self, px: float, py: float) -> np.ndarray:
         return np.array([(px - self.width / 2) / self.block_px, (self.table_v - py) / self.block_px])
 
@@ -126,10 +133,13 @@ class Tracker:
         tr.area = blob.area
         tr.bbox = blob.bbox
         height = tr.rest_height or h
-        px = (x + w / 2, y + h - height / 2)
-        pos = self.to_blocks(x + w / 2, y + h) + np.array([0.0, 0.5])  # from the bottom edge: see the docstring
+        cx = self._centre_x(blob)
+        px = (cx, y + h - height / 2)
+        pos = self.to_blocks(cx, y + h) + np.array([0.0, 0.5])  # from the bottom edge: see the docstring
         tr.occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
-        change = np.linalg.norm(pos - tr.pos) if tr.history else 0.0
+        # still: within 0.04 block of where it was three frames ago (a slow nudge is not still)
+        ref = tr.history[-3] if len(tr.history) >= 3 else (tr.history[0] if tr.history else pos)
+        change = float(np.linalg.norm(pos - ref))
         tr.still = tr.still + 1 if change < 0.04 else 0
         tr.px, tr.pos = px, pos
         tr.history.append(pos)
@@ -154,8 +164,7 @@ class Tracker:
             self.in_motion = True
             self.before = {t.colour: t.state for t in tracks if t.state is not None}
             self.motion_start = {t.colour: t.rest_pos.copy() for t in tracks if t.rest_pos is not None}
-            self.trajectory = {t.colour: [m.TrajectoryPoint(stamp, float(t.rest_pos[0]), float(t.rest_pos[1]))]
-                               for t in tracks if t.rest_pos is not None}
+            self.trajectory = {t.colour: self._backfill(t, stamp) for t in tracks if t.rest_pos is not None}
         if self.in_motion:
             for t in tracks:
                 if t.visible and not (t.occluded and not t.moving):
@@ -164,8 +173,10 @@ class Tracker:
             if settled:
                 seg = self._end_motion()
         elif settled and not any(t.moving for t in tracks):
-            for t in tracks:  # at rest: refresh rest positions and states
-                t.rest_pos = np.mean(t.history[-self.rest_frames:], axis=0)
+            for t in tracks:  # at rest: refresh rest positions (against compression noise, never creeping)
+                now = np.mean(t.history[-self.rest_frames:], axis=0)
+                if np.linalg.norm(now - t.rest_pos) < 0.03:
+                    t.rest_pos = now
                 if not t.occluded:
                     t.rest_area = max(t.rest_area * 0.9, t.area) if t.rest_area else t.area
                     t.rest_height = t.bbox[3]
@@ -178,6 +189,19 @@ class Tracker:
                                    state=t.state if not (t.moving or self.in_motion) else None)
                    for t in sorted(tracks, key=lambda t: t.id)]
         return objects, initial, seg
+
+    def _backfill(self, t: Track, stamp: float) -> list[m.TrajectoryPoint]:
+        """The path since the block first left its rest (it is flagged moving only two frames later)."""
+        dt = 1.0 / 30
+        back = []
+        for k, pos in enumerate(reversed(t.history[:-1])):
+            if np.linalg.norm(pos - t.rest_pos) <= 0.02 or k > 15:
+                break
+            back.append(pos)
+        pts = [m.TrajectoryPoint(stamp - (len(back) + 1) * dt, float(t.rest_pos[0]), float(t.rest_pos[1]))]
+        for i, pos in enumerate(reversed(back)):
+            pts.append(m.TrajectoryPoint(stamp - (len(back) - i) * dt, float(pos[0]), float(pos[1])))
+        return pts
 
     def _end_motion(self) -> m.MotionSegment | None:
         tracks = list(self.tracks.values())
@@ -238,8 +262,9 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray) -> list[Track]:
             continue
         t = Track(id=len(tr.tracks) + 1, colour=colour)
         x, y, w, h = blob.bbox
-        t.px = (x + w / 2, y + h - height / 2)
-        t.rest_pos = tr.to_blocks(x + w / 2, y + h) + np.array([0.0, 0.5])
+        cx = tr._centre_x(blob)
+        t.px = (cx, y + h - height / 2)
+        t.rest_pos = tr.to_blocks(cx, y + h) + np.array([0.0, 0.5])
         tr.tracks[colour] = t
     tr._label_states()
     return sorted(tr.tracks.values(), key=lambda t: t.id)
