@@ -261,6 +261,18 @@ class Bus:
                 log.warning("query %s: %s", key, exc)
         return out
 
+    def wait_connected(self, timeout: float = 3.0) -> bool:
+        """Wait until the session reaches a router or a peer (only when it was told to connect)."""
+        if not self.config.connect:
+            return True
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            info = self.session.info
+            if list(info.routers_zid()) or list(info.peers_zid()):
+                return True
+            time.sleep(0.02)
+        return False
+
     # ------------------------------------------------------------ liveliness
     def token(self, stage: str) -> None:
         self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))

@@ -12,6 +12,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -168,6 +169,9 @@ def cmd_status(args: argparse.Namespace) -> int:
     from .bus import Bus
 
     with Bus(bus_config(args), cell=args.cell) as bus:
+        if not bus.wait_connected(timeout=max(2.0, args.timeout)):
+            raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
+        time.sleep(0.05)  # let the router declare the liveliness tokens it knows to this new session
         alive = bus.alive(timeout=args.timeout)
     if args.json:
         print(json.dumps({"cell": args.cell, "alive": alive}))

@@ -85,6 +85,36 @@ class SimArm:
         err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], SAFE_Z)]), seconds * 0.2))
         return max(err, self.move_to(target, seconds * 0.2))
 
+    def touching(self) -> bool:
+        """Does the magnet pad touch a block?"""
+        ph = self.world.physics
+        pad = ph.bind(self.world.arm.pad).element_id
+        d = ph.data
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if (c.geom1 == pad or c.geom2 == pad) and c.dist < 0.003:  # within the adhesion margin
+                return True
+        return False
+
+    def descend_until_contact(self, target: np.ndarray, extra: float = 0.015, seconds: float = 0.5) -> bool:
+        """A guarded move: down toward ``target`` and on by up to ``extra`` until the pad touches."""
+        start = self.tip()
+        end = np.asarray(target, float) - np.array([0.0, 0.0, extra])
+        n = 30
+        for a in np.linspace(0, 1, n)[1:]:
+            p = start + (end - start) * a
+            self.q, _ = self.ik.solve(p, self.q, iters=40)
+            self.world.arm_actuators.ctrl[:] = self.q
+            self._step(seconds / n)
+            if self.touching():
+                self.move_to(self.tip() - np.array([0, 0, 0.002]), 0.08, samples=3)
+                return True
+        for _ in range(20):  # the servos lag the command: give them time to arrive
+            self._step(0.02)
+            if self.touching():
+                return True
+        return False
+
     def home(self, seconds: float = 1.2) -> None:
         """Up clear of every stack, to FRONT, then hang down out of the camera's view."""
         tip = self.tip()

@@ -32,6 +32,9 @@ from .world import World, WorldOptions
 log = logging.getLogger("demonet.robot")
 
 
+LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
+
+
 class ExecutionError(RuntimeError):
     pass
 
@@ -96,7 +99,10 @@ class SimRobot:
         img = np.ascontiguousarray(self.world.render()[:, :, ::-1])
         blocks = self._vision.blocks_in_image(img)
         for b in blocks:
-            b["world"] = self.world.unproject(*b["pixel"])
+            # the bottom edge of the front face is what occlusion leaves alone: unproject it on the
+            # front face's plane (the blocks' depth is fixed, as in the paper) and go up half a block
+            base = self.world.unproject(*b["base_pixel"], plane_y=-BLOCK / 2)
+            b["world"] = base + np.array([0.0, BLOCK / 2, BLOCK / 2])
         return blocks
 
     def marking(self, blocks: list[dict[str, Any]]) -> dict[str, int]:
@@ -127,9 +133,10 @@ class SimRobot:
             return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
         try:
             self._carry_out(t)
+            seen = self.marking(self.look())
         except ExecutionError as exc:
             return StepResult(False, str(exc))
-        return StepResult(True, f"{t.id} done", observed_marking=self.marking(self.look()))
+        return StepResult(True, f"{t.id} done", observed_marking=seen)
 
     def _carry_out(self, t: Any) -> None:
         blocks = self.look()
@@ -146,14 +153,22 @@ class SimRobot:
         start[2] = max(start[2], BLOCK / 2)
         goal = self._goal(dst, block, blocks, start)
         g0, g1 = grasp_point(start), grasp_point(goal)
-        path = self._motion.generate(t.kind, g0, g1 + np.array([0, 0, 0.003]), samples=80)
+        # the learned motion carries the block from just above where it was to just above where it goes:
+        # lifted clear first and set down last, so that it never drags across what it stood on
+        lift = np.array([0.0, 0.0, LIFT])
         if t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK:
-            path = self._motion.generate(t.kind, g0, g1, samples=40)
+            path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=40)
+        else:
+            path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=80)
         arm = self.arm
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4)
-        arm.move_to(g0 + np.array([0, 0, -0.002]), 0.4)
+        if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
+            raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
+        arm.move_to(g0 + lift, 0.3, samples=10)
         arm.follow(path, 1.8)
+        # press the block onto its support so that it stands flat before the magnet lets go
+        arm.move_to(g1 + np.array([0, 0, -0.004]), 0.35, samples=12)
         arm.settle(0.2)
         arm.magnet(False)
         arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
@@ -218,11 +233,15 @@ class SimRobot:
                     steps.append({"replan": str(exc)})
                     break
                 todo = list(reply.plan)
-                steps.append({"replan": todo, "from": seen})
+                steps.append({"replan": list(todo), "from": seen})
             expected = seen
-        final = self.marking(self.look())
+        try:
+            final = self.marking(self.look())
+            problem = ""
+        except ExecutionError as exc:
+            final, problem = {}, str(exc)
         return {"steps": steps, "replans": replans, "final_marking_seen": final, "goal": goal,
-                "success": final == goal}
+                "success": final == goal, "problem": problem}
 
     def execute_plan(self, req: m.ExecuteRequest) -> m.ExecuteReply:
         if req.model_dir:

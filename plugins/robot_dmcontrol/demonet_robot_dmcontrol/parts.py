@@ -129,17 +129,17 @@ class NaoArm(composer.Robot):
                       rgba=grey)
         # the electromagnet: a flat pad on the palm near the tip (its face looks along the hand's -z),
         # the only part of the arm that touches blocks
-        self.pad = self.hand.add("geom", name="pad", type="sphere", size=(0.006,), pos=(0, hand - 0.02, -0.014),
+        self.pad = self.hand.add("geom", name="pad", type="box", size=(0.012, 0.012, 0.003), pos=(0, hand - 0.02, -0.017),
                                  rgba=(0.25, 0.25, 0.28, 1), contype=2, conaffinity=2,  # touches blocks only
                                  margin=0.004, gap=0.0, friction=(1.0, 0.02, 0.001), mass=0.01)
         self.tip = self.hand.add("site", name="tip", pos=(0, hand - 0.02, -0.02), size=(0.004,))
         self.joints = [root.find("joint", j) for j, _ in NAO_JOINTS]
         for j in self.joints:
-            root.actuator.add("position", name=j.name, joint=j, kp=60.0, ctrllimited=True, ctrlrange=j.range,
+            root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,
                               forcelimited=True, forcerange=(-40, 40))
         root.default.joint.damping = 2.0
         for j in self.joints:
-            j.damping = 3.0
+            j.damping = 1.0
         self.magnet = root.actuator.add("adhesion", name="magnet", body=self.hand, ctrlrange=(0, 1), gain=8.0)
 
     @property

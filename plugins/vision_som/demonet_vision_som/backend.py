@@ -126,6 +126,7 @@ class VisionBackend:
     def __init__(self, labeller: Any, options: dict[str, Any] | None = None):
         o = dict(options or {})
         self.labeller = labeller
+        self.block_scale: float | None = None  # a block's width / the image width, measured in the first video
         self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
                                rest_frames=int(o.get("rest_frames", 6)), learn=bool(o.get("learn", True)))
         if o.get("model_dir") and (Path(o["model_dir"]) / FILE).exists():
@@ -142,6 +143,8 @@ class VisionBackend:
                                   demo=frame.demo, eos=True)
         img = array_from_frame(frame)
         objects, initial, seg = self.tracker.update(img, frame.stamp)
+        if self.block_scale is None and self.tracker.block_px:
+            self.block_scale = self.tracker.block_scale = self.tracker.block_px / img.shape[1]
         return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=objects,
                               demo=frame.demo, segment=seg, initial=initial)
 
@@ -150,22 +153,25 @@ class VisionBackend:
             from demonet.sources import read_image
 
             image = read_image(image)
-        return states_of_image(self.labeller, image)
+        return states_of_image(self.labeller, image, self.block_scale)
 
     def blocks_in_image(self, image: Any) -> list[dict[str, Any]]:
-        """Every block of a picture: colour, pixel centre, position (block widths), state."""
+        """Every block of a picture: colour, pixel centre, the middle of its bottom edge (``base_pixel``),
+        position (block widths), state."""
         if isinstance(image, (str, Path)):
             from demonet.sources import read_image
 
             image = read_image(image)
-        return [{"colour": t.colour, "pixel": t.px, "x": float(t.rest_pos[0]), "y": float(t.rest_pos[1]),
-                 "state": t.state} for t in tracks_of_image(self.labeller, image)]
+        return [{"colour": t.colour, "pixel": t.px, "base_pixel": (t.px[0], t.bbox[1] + t.bbox[3]),
+                 "x": float(t.rest_pos[0]), "y": float(t.rest_pos[1]), "state": t.state}
+                for t in tracks_of_image(self.labeller, image, self.block_scale)]
 
     def location_x(self, label: str) -> float | None:
         return self.labeller.location_x(label)
 
     def save(self, model_dir: Path) -> None:
-        doc = {"format": "demonet-vision", "version": 1, "kind": self.kind, "maps": self.labeller.to_json()}
+        doc = {"format": "demonet-vision", "version": 1, "kind": self.kind, "maps": self.labeller.to_json(),
+               "block_scale": self.block_scale}
         atomic_write(Path(model_dir) / FILE, json.dumps(doc))
 
     def load(self, model_dir: Path) -> None:
@@ -177,6 +183,8 @@ class VisionBackend:
             if doc.get("kind") != self.kind:
                 raise ValueError(f"it was written by the {doc.get('kind')!r} vision, not {self.kind!r}")
             self.labeller.from_json(doc["maps"])
+            self.block_scale = doc.get("block_scale")
+            self.tracker.block_scale = self.block_scale
         except (OSError, ValueError, KeyError, TypeError) as exc:
             raise ValueError(f"{path}: not a readable vision model ({type(exc).__name__}: {exc})") from None
 

@@ -57,8 +57,9 @@ class Track:
 
 class Tracker:
     def __init__(self, labeller: Labeller, move_threshold: float = 0.1, rest_frames: int = 6,
-                 learn: bool = True):
+                 learn: bool = True, block_scale: float | None = None):
         self.labeller = labeller
+        self.block_scale = block_scale  # a block's width / the image's width, from the model (if known)
         self.move_threshold = move_threshold
         self.rest_frames = rest_frames
         self.learn = learn
@@ -83,6 +84,8 @@ class Tracker:
         # a block's bounding box includes the side face seen off the camera's axis; the bottom edge of
         # its front face does not: that edge is one block width
         widths = [b.base_width for b in blobs]
+        if self.block_px is None and self.block_scale:
+            self.block_px = self.block_scale * self.width
         if widths and self.block_px is None:
             self.block_px = float(np.median(widths))
         if blobs and self.table_v is None:
@@ -242,14 +245,17 @@ class Tracker:
             t.state = m.State(self.labeller.location(float(t.rest_pos[0]), self.learn), relation)
 
 
-def states_of_image(labeller: Labeller, img: np.ndarray) -> list[tuple[str, m.State]]:
+def states_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None
+                    ) -> list[tuple[str, m.State]]:
     """Every block's (colour, state) in one still picture, with the labeller's maps (no learning)."""
-    return [(t.colour, t.state) for t in tracks_of_image(labeller, img)]
+    return [(t.colour, t.state) for t in tracks_of_image(labeller, img, block_scale)]
 
 
-def tracks_of_image(labeller: Labeller, img: np.ndarray) -> list[Track]:
-    """Every block of one still picture as a resting track: pixel centre, position, state."""
-    tr = Tracker(labeller, learn=False)
+def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None) -> list[Track]:
+    """Every block of one still picture as a resting track: pixel centre, position, state. The block
+    size is the model's (``block_scale``, so that positions are in the units the maps learned), or
+    else measured in the picture."""
+    tr = Tracker(labeller, learn=False, block_scale=block_scale)
     tr.width = img.shape[1]
     blobs = segment(img)
     if not blobs:
@@ -264,6 +270,7 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray) -> list[Track]:
         x, y, w, h = blob.bbox
         cx = tr._centre_x(blob)
         t.px = (cx, y + h - height / 2)
+        t.bbox, t.area = blob.bbox, blob.area
         t.rest_pos = tr.to_blocks(cx, y + h) + np.array([0.0, 0.5])
         tr.tracks[colour] = t
     tr._label_states()
