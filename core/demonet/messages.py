@@ -207,9 +207,28 @@ class ExecuteReply(Msg, tag="execute_reply"):
     final_marking: dict[str, int] = {}
 
 
+class HwTrajectory(Msg, tag="hw_trajectory"):
+    """A joint trajectory for a hardware arm bridge: ``positions[i]`` (rad, in ``joints`` order) at
+    ``times[i]`` (s from the start); ``magnet[i]`` is the electromagnet's set-point (0..1) there."""
+
+    step: str
+    joints: list[str]
+    times: list[float]
+    positions: list[list[float]]
+    magnet: list[float]
+
+
+class HwAck(Msg, tag="hw_ack"):
+    """The bridge's answer: ``done`` only once the arm has carried the trajectory out."""
+
+    step: str
+    done: bool
+    message: str = ""
+
+
 Message = Union[
     Frame, Observations, MotionEvent, DemoBoundary, NetMsg, PlanRequest, PlanReply, ExecuteRequest,
-    ExecuteReply,
+    ExecuteReply, HwTrajectory, HwAck,
 ]
 
 _encoder = msgspec.msgpack.Encoder()

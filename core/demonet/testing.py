@@ -40,3 +40,47 @@ def demonet_bus(demonet_endpoint: str) -> Iterator["object"]:
 def paper() -> "object":
     """The paper's section V cases as symbolic motion messages (see :mod:`demonet.paper_cases`)."""
     return paper_cases
+
+
+PAPER_SCENARIOS = ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other")
+PAPER_MODELS = {
+    "2block": ("2block-exact",),
+    "2block+tap": ("2block-exact", "2block-tap"),
+    "3block": ("3block-exact",),
+    "3block+other": ("3block-exact", "3block-other"),
+}
+
+
+def _simulator():
+    from .plugins import manager
+
+    pm = manager()
+    if "dmcontrol" not in pm.names("robot"):
+        pytest.skip("the simulator plugin (robot implementation dmcontrol) is not installed")
+    return pm.create("robot", "dmcontrol", {})
+
+
+@pytest.fixture(scope="session")
+def paper_videos(tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
+    """The paper's demonstrations filmed once per session by the simulator:
+    name -> folder with ``<name>.mp4``, ``initial/intermediate/final.png`` and ``<name>.truth.json``."""
+    sim = _simulator()
+    root = tmp_path_factory.mktemp("paper-videos")
+    out = {}
+    for name in PAPER_SCENARIOS:
+        sim.demonstrate(name, root / name)
+        out[name] = root / name
+    return out
+
+
+@pytest.fixture(scope="session")
+def paper_models(paper_videos: dict, tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
+    """Models learned (vision ``som``) from the filmed demonstrations: 2block, 2block+tap, 3block, 3block+other."""
+    from .pipeline import learn
+
+    root = tmp_path_factory.mktemp("paper-models")
+    out = {}
+    for name, demos in PAPER_MODELS.items():
+        learn([paper_videos[d] / f"{d}.mp4" for d in demos], root / name, quiet=True)
+        out[name] = root / name
+    return out

@@ -25,17 +25,8 @@ COLOURS: dict[str, tuple[float, float, float]] = {
     "purple": (0.50, 0.10, 0.80),
 }
 
-# NAO's left arm (Aldebaran documentation): joint ranges in rad, link lengths in m.
-NAO_JOINTS = [
-    ("shoulder_pitch", (-2.0857, 2.0857)),
-    ("shoulder_roll", (-0.3142, 1.3265)),
-    ("elbow_yaw", (-2.0857, 2.0857)),
-    ("elbow_roll", (-1.5446, -0.0349)),
-    ("wrist_yaw", (-1.8238, 1.8238)),
-]
-NAO_UPPER_ARM = 0.105
-NAO_LOWER_ARM = 0.05595
-NAO_HAND = 0.05775
+# the arm's numbers live in the core (demonet.arm), shared with the hardware bridge
+from demonet.arm import NAO_HAND, NAO_JOINTS, NAO_LOWER_ARM, NAO_UPPER_ARM, SCALE, SHOULDER, TIP  # noqa: E402
 
 
 class TableArena(composer.Arena):
@@ -98,7 +89,7 @@ class NaoArm(composer.Robot):
     """A NAO-style left arm: NAO's five joints and joint ranges, NAO's link proportions scaled by
     ``scale``, and an electromagnet hand (a MuJoCo adhesion actuator on a flat pad)."""
 
-    def _build(self, name: str = "nao", scale: float = 2.3, shoulder: tuple[float, float, float] = (0.0, -0.36, 0.20)):
+    def _build(self, name: str = "nao", scale: float = SCALE, shoulder: tuple[float, float, float] = SHOULDER):
         self._mjcf_root = mjcf.RootElement(model=name)
         root = self._mjcf_root
         root.default.joint.damping = 0.5
@@ -132,7 +123,7 @@ class NaoArm(composer.Robot):
         self.pad = self.hand.add("geom", name="pad", type="box", size=(0.012, 0.012, 0.003), pos=(0, hand - 0.02, -0.017),
                                  rgba=(0.25, 0.25, 0.28, 1), contype=2, conaffinity=2,  # touches blocks only
                                  margin=0.004, gap=0.0, friction=(1.0, 0.02, 0.001), mass=0.01)
-        self.tip = self.hand.add("site", name="tip", pos=(0, hand - 0.02, -0.02), size=(0.004,))
+        self.tip = self.hand.add("site", name="tip", pos=TIP, size=(0.004,))
         self.joints = [root.find("joint", j) for j, _ in NAO_JOINTS]
         for j in self.joints:
             root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,

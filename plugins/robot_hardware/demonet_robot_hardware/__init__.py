@@ -1,1 +1,15 @@
-"""Skeleton: this plugin loads but offers no implementation yet (see its issue)."""
+"""demonet-robot-hardware: the executor for a real NAO-style arm behind a bridge (robot implementation
+``hardware``). Same robot interface as the simulator's; each step becomes a joint trajectory (the
+same arm model and IK, from ``demonet.arm``) sent over zenoh to ``demonet/<cell>/robot/hw/trajectory``."""
+
+from __future__ import annotations
+
+from demonet import Implementation, hookimpl
+
+
+@hookimpl
+def demonet_robot_implementations() -> list[Implementation]:
+    from .stub import HardwareRobot
+
+    return [Implementation("hardware", HardwareRobot,
+                           "a real arm behind a zenoh bridge: joint trajectories out, acknowledgements in")]

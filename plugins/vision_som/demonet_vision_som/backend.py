@@ -121,10 +121,9 @@ class VisionBackend:
     """Frames -> observations; pictures -> states. Options: ``model_dir`` (load vision.json),
     ``move_threshold`` (0.1 block), ``rest_frames`` (6), ``learn`` (True)."""
 
-    kind = "som"
-
-    def __init__(self, labeller: Any, options: dict[str, Any] | None = None):
+    def __init__(self, labeller: Any, options: dict[str, Any] | None = None, kind: str = "som"):
         o = dict(options or {})
+        self.kind = kind
         self.labeller = labeller
         self.block_scale: float | None = None  # a block's width / the image width, measured in the first video
         self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
@@ -195,6 +194,4 @@ def som_vision(options: dict[str, Any]) -> VisionBackend:
 
 
 def grid_vision(options: dict[str, Any]) -> VisionBackend:
-    v = VisionBackend(GridLabeller(), options)
-    v.kind = "grid"
-    return v
+    return VisionBackend(GridLabeller(), options, kind="grid")

@@ -1,0 +1,128 @@
+"""The dm_control world, the arm, the demonstrator and the executor."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from demonet import arm as nao
+from demonet import messages as m
+from demonet.plugins import manager
+from demonet_robot_dmcontrol.arm import READY, SimArm, grasp_point
+from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
+from demonet_robot_dmcontrol.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
+from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy
+
+
+def test_the_world_builds_with_six_blocks_and_renders_both_sizes():
+    w = World(WorldOptions(blocks=list(COLOURS)))
+    for i, c in enumerate(COLOURS):
+        w.set_block(c, place_xy(-4 + 1.6 * i))
+    w.physics.forward()
+    assert w.render(320, 240).shape == (240, 320, 3)
+    img = w.render(640, 480)
+    assert img.shape == (480, 640, 3) and img.std() > 10
+    with pytest.raises(ValueError, match="up to six"):
+        World(WorldOptions(blocks=list(COLOURS) + ["red"]))
+
+
+def test_the_core_arm_model_is_the_simulated_arm():
+    w = World(WorldOptions(blocks=["red"], with_hand=False))
+    arm = SimArm(w)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(nao.LO, nao.HI)
+        tip, normal = arm.ik.forward(q)
+        tip2, rot, _ = nao.forward(q)
+        assert np.allclose(tip, tip2, atol=1e-9) and np.allclose(normal, nao.pad_normal(rot), atol=1e-9)
+    limits = w.physics.model.jnt_range[[w.physics.bind(j).element_id for j in w.arm.joints]]
+    assert np.allclose(limits[:, 0], nao.LO) and np.allclose(limits[:, 1], nao.HI)
+
+
+def test_the_arm_reaches_every_block_position_of_the_scenarios():
+    w = World(WorldOptions(blocks=["red"], with_hand=False))
+    arm = SimArm(w)
+    for name, x in LOCATIONS.items():
+        for level in range(3):  # on the table and on top of one or two blocks
+            target = grasp_point(np.array([x * BLOCK, 0.0, BLOCK / 2 + level * BLOCK]))
+            _, err = arm.ik.solve(target, READY, iters=300)
+            assert err < 0.002, (name, level, err)
+
+
+def test_a_scripted_pick_and_place_stacks_a_block_that_stands_for_two_seconds():
+    w = World(WorldOptions(blocks=["red", "blue"], with_hand=False))
+    w.set_block("red", place_xy(-3))
+    w.set_block("blue", place_xy(0))
+    w.physics.forward()
+    w.step(200)
+    arm = SimArm(w)
+    g = grasp_point(w.block_pos("red"))
+    arm.approach(g + [0, 0, 0.05])
+    assert arm.descend_until_contact(g)
+    arm.magnet(True)
+    goal = grasp_point(w.block_pos("blue") + [0, 0, BLOCK])
+    s = np.linspace(0, 1, 60)[:, None]
+    path = g + 0.012 + (goal - g) * s
+    path[:, 2] += 0.08 * np.sin(np.pi * s[:, 0])
+    arm.follow(path, 1.5)
+    arm.move_to(goal - [0, 0, 0.004], 0.3)
+    arm.magnet(False)
+    arm.home()
+    t0 = w.time
+    arm.settle(2.0)
+    assert w.time - t0 >= 2.0 - 1e-6
+    red, blue = w.block_pos("red"), w.block_pos("blue")
+    assert abs(red[2] - (blue[2] + BLOCK)) < 0.003 and np.linalg.norm(red[:2] - blue[:2]) < 0.4 * BLOCK
+    assert w.block_velocity("red") < 1e-3
+
+
+def test_the_demonstrators_video_decodes_and_its_truth_matches_the_rendered_blocks(paper_videos):
+    d = paper_videos["2block-exact"]
+    truth = json.loads((d / "2block-exact.truth.json").read_text())
+    cap = cv2.VideoCapture(str(d / "2block-exact.mp4"))
+    frames = []
+    while True:
+        ok, img = cap.read()
+        if not ok:
+            break
+        frames.append(img)
+    assert len(frames) == len(truth["frames"]) and cap.get(cv2.CAP_PROP_FPS) == 30
+    for i in (0, len(frames) - 1):  # at rest, the block's colour is where the truth projects it
+        for colour, (u, v) in truth["frames"][i]["pixels"].items():
+            px = frames[i][int(round(v)), int(round(u))].astype(float)
+            want = np.array(COLOURS[colour][::-1]) * 255
+            assert np.argmax(px) == np.argmax(want), (colour, px)
+    for name in ("initial", "intermediate", "final"):
+        assert cv2.imread(str(d / f"{name}.png")) is not None
+    assert [mv["block"] for mv in truth["moves"]] == ["red", "blue"]
+
+
+def test_scenarios_ship_for_the_paper_and_beyond_and_bad_ones_are_clear_errors(tmp_path):
+    names = set(scenario_names())
+    assert {"2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other",
+            "4block-two-stacks", "tower-of-three"} <= names
+    for n in names:
+        load_scenario(n)
+    with pytest.raises(ScenarioError, match="unknown location"):
+        parse_scenario({"blocks": {"red": "nowhere"}})
+    with pytest.raises(ScenarioError, match="unknown block"):
+        parse_scenario({"blocks": {"red": "L"}, "moves": [{"move": "red", "onto": "green"}]})
+    with pytest.raises(ScenarioError, match="no scenario"):
+        load_scenario(str(tmp_path / "missing.yaml"))
+
+
+def test_executing_a_hand_given_plan_on_the_two_block_task_reaches_the_goal(paper_models, paper_videos):
+    robot = manager().create("robot", "dmcontrol", {"model_dir": str(paper_models["2block"])})
+    robot._load(paper_models["2block"])
+    from demonet.sources import read_image
+
+    robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
+                      record=False)
+    refused = robot.execute_plan(m.ExecuteRequest(plan=["t1", "t9"]))
+    assert not refused.ok and "t9" in refused.error
+    reply = robot.execute_plan(m.ExecuteRequest(plan=["t1", "t2"]))
+    assert reply.ok and reply.steps_done == 2
+    assert reply.final_marking == {"p4": 1, "p5": 1}
+    red, blue = robot.world.block_pos("red"), robot.world.block_pos("blue")  # the truth agrees with the camera
+    assert abs(blue[2] - red[2] - BLOCK) < 0.004

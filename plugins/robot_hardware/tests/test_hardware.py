@@ -1,0 +1,87 @@
+"""The hardware stub: with a (fake) bridge it sends checked trajectories; without one it fails at once."""
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from demonet import PlanStep
+from demonet.bus import Bus, BusConfig
+from demonet.learner import PaperLearner
+from demonet import paper_cases as pc
+from demonet.plugins import manager
+from demonet.testing import free_port
+
+
+@pytest.fixture
+def router(demonet_cmd):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([*demonet_cmd, "router", "--listen", ep], stderr=subprocess.DEVNULL)
+    yield ep
+    proc.terminate()
+    proc.wait(5)
+
+
+@pytest.fixture
+def model(tmp_path):
+    """The 2-block net with a motion library of synthetic moves, and stated positions."""
+    import numpy as np
+
+    from demonet import messages as m
+
+    lr = PaperLearner(tmp_path)
+    lr.learn(pc.two_block_exact())
+    mot = manager().create("motion", "dmp-ap", {})
+    for i, (a, b) in enumerate((((-3.0, 0.5), (0.0, 0.5)), ((3.0, 0.5), (0.0, 1.5)))):
+        t = np.linspace(0, 1, 40)
+        s = 10 * t ** 3 - 15 * t ** 4 + 6 * t ** 5
+        pts = [m.TrajectoryPoint(float(tt), a[0] + (b[0] - a[0]) * ss, a[1] + (b[1] - a[1]) * ss + 1.2 * np.sin(np.pi * ss))
+               for tt, ss in zip(t, s)]
+        mot.identify(m.MotionSegment(object="x", trajectory=pts, changes=[]), "syn", i)
+    mot.save(tmp_path)
+    # the learner's kinds are k1, k2; the motion library's are m1, m2: map them as the pipeline would
+    import json
+
+    doc = json.loads((tmp_path / "model.json").read_text())
+    for t, kind in zip(doc["transitions"], ("m1", "m2")):
+        t["kind"] = kind
+    (tmp_path / "model.json").write_text(json.dumps(doc))
+    return tmp_path
+
+
+def step(tid, start, goal):
+    return PlanStep(tid, {}, {}, {}, extra={"start": start, "goal": goal})
+
+
+def test_without_a_bridge_it_fails_at_once_and_moves_nothing(router, model):
+    robot = manager().create("robot", "hardware", {"model_dir": str(model), "connect": [router], "cell": "hw0"})
+    try:
+        t0 = time.monotonic()
+        res = robot.execute_step(step("t1", [-0.15, 0, 0.025], [0.0, 0, 0.025]))
+        assert not res.ok and "no hardware bridge" in res.message and "nothing was moved" in res.message
+        assert time.monotonic() - t0 < 5
+    finally:
+        robot.close()
+
+
+def test_with_a_bridge_each_step_is_a_checked_and_acknowledged_joint_trajectory(router, model):
+    bridge = subprocess.Popen([sys.executable, "-m", "demonet_robot_hardware.fakebridge", "--connect", router,
+                               "--cell", "hw1"], stdout=subprocess.PIPE, text=True)
+    robot = manager().create("robot", "hardware", {"model_dir": str(model), "connect": [router], "cell": "hw1"})
+    try:
+        assert bridge.stdout.readline().startswith("fake bridge ready")
+        with Bus(BusConfig(connect=[router]), cell="hw1") as bus:
+            assert bus.wait_alive(["hw-bridge"], timeout=10)
+        res = robot.execute_step(step("t1", [-0.15, 0, 0.025], [0.0, 0, 0.025]))
+        assert res.ok and "acknowledged" in res.message and res.extra["points"] > 50
+        res = robot.execute_step(step("t2", [0.15, 0, 0.025], [0.0, 0, 0.075]))
+        assert res.ok
+        refused = robot.execute_step(step("t7", [0, 0, 0.025], [0, 0, 0.025]))
+        assert not refused.ok and "not in the model" in refused.message
+        traj = robot.trajectory(step("t2", [0.15, 0, 0.025], [0.0, 0, 0.075]))
+        assert max(traj.magnet) == 1.0 and traj.magnet[0] == 0.0 and traj.magnet[-1] == 0.0
+    finally:
+        robot.close()
+        bridge.terminate()
+        bridge.wait(5)

@@ -1,0 +1,101 @@
+"""The vision stage on the simulator's demonstration videos, against the simulator's ground truth."""
+
+import json
+
+import numpy as np
+import pytest
+
+from demonet.plugins import manager
+from demonet.sources import SourceError, VideoSource
+
+IMPLS = ["som", "grid"]
+
+
+def run(impl, video, **options):
+    vis = manager().create("vision", impl, options)
+    frames = []
+    for fr in VideoSource({"path": str(video)}).frames():
+        frames.append(vis.process(fr))
+    return vis, frames
+
+
+def segments(obs):
+    return [o.segment for o in obs if o.segment is not None]
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_resting_blocks_are_tracked_within_a_tenth_of_a_block(paper_videos, impl):
+    d = paper_videos["3block-exact"]
+    truth = json.loads((d / "3block-exact.truth.json").read_text())
+    vis, obs = run(impl, d / "3block-exact.mp4")
+    block_px = vis.tracker.block_px
+    errors = []
+    ids = {}
+    for o, ft in zip(obs, truth["frames"]):
+        moving = {m["block"] for m in truth["moves"] if m["first_frame"] <= ft["frame"] <= m["last_frame"]}
+        for t in o.objects:
+            ids.setdefault(t.colour, set()).add(t.id)
+            if t.colour in moving or t.colour not in ft["pixels"]:
+                continue
+            errors.append(np.linalg.norm(np.array(t.centroid) - ft["pixels"][t.colour]) / block_px)
+    assert len(errors) > 300
+    assert np.percentile(errors, 95) < 0.1, np.percentile(errors, 95)
+    assert all(len(v) == 1 for v in ids.values())  # each block keeps one id throughout
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_the_papers_motions_and_state_changes_come_out_of_each_video(paper_videos, impl):
+    for name in ("2block-exact", "2block-tap", "3block-exact", "3block-other"):
+        truth = json.loads((paper_videos[name] / f"{name}.truth.json").read_text())
+        _, obs = run(impl, paper_videos[name] / f"{name}.mp4")
+        segs = segments(obs)
+        # one segment per move, the tap included, and nothing from a hand passing over a block
+        assert [s.object for s in segs] == [m["block"] for m in truth["moves"]], name
+        for s, mv in zip(segs, truth["moves"]):
+            moved = next(c for c in s.changes if c.object == s.object)
+            if mv["tap"]:
+                assert moved.before == moved.after  # a tap leaves the block in its state
+            else:
+                assert moved.before != moved.after
+            if mv["onto"]:
+                assert moved.after.relation == "below"
+                for b in mv["onto"]:
+                    assert next(c for c in s.changes if c.object == b).after.relation == "above"
+        assert sum(o.initial is not None for o in obs) == 1 and obs[-1].eos
+
+
+def test_the_tap_is_a_small_motion_of_its_own(paper_videos):
+    _, obs = run("som", paper_videos["2block-tap"] / "2block-tap.mp4")
+    tap = segments(obs)[1]
+    xs = [p.x for p in tap.trajectory]
+    assert 0.08 < abs(xs[-1] - xs[0]) < 0.3
+
+
+def test_states_are_the_same_places_across_videos_and_pictures(paper_videos, paper_models):
+    vis = manager().create("vision", "som", {"model_dir": str(paper_models["2block+tap"]), "learn": False})
+    start = vis.states_in_image(paper_videos["2block-greenblue"] / "initial.png")
+    goal = vis.states_in_image(paper_videos["2block-greenblue"] / "final.png")
+    assert sorted(s.key for _, s in start) == ["L|none", "R|none"]
+    assert sorted(s.key for _, s in goal) == ["C|above", "C|below"]
+
+
+def test_every_frame_size_the_camera_offers(tmp_path):
+    sim = manager().create("robot", "dmcontrol", {})
+    for size in ("320x240", "640x480"):
+        paths = sim.demonstrate("2block-exact", tmp_path / size, size=size)
+        _, obs = run("som", paths["video"])
+        assert [s.object for s in segments(obs)] == ["red", "blue"], size
+
+
+def test_bad_input_is_a_clear_error(tmp_path):
+    bad = tmp_path / "broken.mp4"
+    bad.write_bytes(b"\x00\x01 not a video at all" * 50)
+    with pytest.raises(SourceError, match="cannot open|no frames"):
+        list(VideoSource({"path": str(bad)}).frames())
+    blank = tmp_path / "blank.png"
+    import cv2
+
+    cv2.imwrite(str(blank), np.full((240, 320, 3), 128, np.uint8))
+    vis = manager().create("vision", "som", {})
+    with pytest.raises(ValueError, match="no blocks"):
+        vis.states_in_image(blank)
