@@ -16,9 +16,11 @@ def demonet_learner_implementations() -> list[Implementation]:
 
 @hookimpl
 def demonet_source_implementations() -> list[Implementation]:
+    from .record import McapSource
     from .sources import ImageSource, VideoSource
 
     return [
         Implementation("video", VideoSource, "a video file, any container OpenCV reads"),
         Implementation("image", ImageSource, "a still image"),
+        Implementation("mcap", McapSource, "the frames of an MCAP recording"),
     ]

@@ -129,10 +129,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         kwargs["model_dir"] = args.model
     if args.stage == "planner":
         kwargs["planner_name"] = impl
-        if args.model:
+        if args.model and (Path(args.model) / "model.json").exists():
             from .modelio import load_net
 
-            kwargs["net"] = load_net(args.model)
+            kwargs["net"] = load_net(args.model)  # until the learner publishes a newer one
     if args.stage == "source":
         kwargs["camera"] = options.get("camera", "front")
     stop = threading.Event()

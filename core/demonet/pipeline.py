@@ -52,7 +52,8 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
 
 def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", motion: str = "dmp-ap",
           learner: str = "paper", model: str | Path | None = None, cell: str = "embedded",
-          quiet: bool = False, options: dict[str, dict[str, Any]] | None = None) -> LearnResult:
+          quiet: bool = False, options: dict[str, dict[str, Any]] | None = None,
+          record: str | Path | None = None) -> LearnResult:
     """Learn (or add to) a model folder from videos; returns the net."""
     from .modelio import ModelError
     from .sources import SourceError
@@ -81,6 +82,11 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
     t0 = time.perf_counter()
     frames = 0
     with Bus(BusConfig(mode="peer"), cell=cell) as bus:
+        recorder = None
+        if record is not None:
+            from .record import Recorder
+
+            recorder = Recorder(bus, record)
         runners = [VisionRunner(bus, vis, token=False), MotionRunner(bus, mot, model_dir=str(out), token=False),
                    LearnerRunner(bus, lrn, model_dir=str(out), token=False, on_change=_notify(out))]
         for r in runners:
@@ -106,6 +112,9 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
                 r.stop()
             for r in runners:
                 r.join(timeout=2)
+            if recorder is not None:
+                time.sleep(0.1)
+                recorder.close()
     dropped = sum(r.dropped for r in runners)
     return LearnResult(out, lrn.net, [str(v) for v in videos], frames, time.perf_counter() - t0, dropped)
 

@@ -21,7 +21,7 @@ def _learn(args: argparse.Namespace) -> int:
     from .pipeline import learn
 
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
-                model=args.model, quiet=args.quiet)
+                model=args.model, quiet=args.quiet, record=args.record)
     write_pictures(res.net, Path(args.out))
     print(f"learned from {len(res.videos)} video(s), {res.frames} frames in {res.seconds:.2f} s -> {args.out}")
     print(res.net.summary())
@@ -65,6 +65,7 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-motion", default="dmp-ap")
     s.add_argument("--impl-learner", default="paper")
     s.add_argument("--quiet", action="store_true")
+    s.add_argument("--record", help="also record every message of the run to this MCAP file")
 
     s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
     s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")

@@ -155,6 +155,7 @@ class SourceRunner(StageRunner):
                 if self.stop_event.is_set():
                     break
                 frame.camera = self.camera
+                frame.seq = self.sent  # numbered by this runner: the credit counts what it sent
                 if not live and not self._wait_credit(frame.seq - self.window):
                     self.error = f"no vision stage acknowledged frame {frame.seq - self.window} within {self.ack_timeout:.0f} s"
                     log.error("source: %s", self.error)

@@ -53,6 +53,8 @@ class Track:
     still: int = 0  # frames in a row without change
     history: list[np.ndarray] = field(default_factory=list)
     state: m.State | None = None
+    seen: int = 0  # frames in which it was seen
+    last_seen: int = 0  # the frame it was last seen in
 
 
 class Tracker:
@@ -68,6 +70,7 @@ class Tracker:
     def reset(self, demo: str) -> None:
         self.demo = demo
         self.tracks: dict[str, Track] = {}
+        self.next_id = 0
         self.block_px: float | None = None
         self.table_v: float | None = None
         self.width = 0
@@ -120,19 +123,27 @@ class Tracker:
                 continue
             self._observe(tr, blob)
         for blob, colour in sorted(new, key=lambda bc: (bc[0].centroid[0], bc[0].centroid[1])):
-            tr = Track(id=len(self.tracks) + 1, colour=colour)
+            if self.block_px and blob.area < 0.25 * self.block_px ** 2:
+                continue  # too small to be a block coming into view: a fleck (compression, an edge)
+            self.next_id += 1
+            tr = Track(id=self.next_id, colour=colour)
             self.tracks[colour] = tr
             self._observe(tr, blob)
-        for colour, tr in self.tracks.items():
+        for colour, tr in list(self.tracks.items()):
             if colour not in seen:
                 tr.visible = False
                 tr.occluded = True
-                tr.still = 0
+                if tr.moving:
+                    tr.still = 0  # a block hidden at rest is taken to stay where it was; one in motion is not
+                if tr.seen < self.rest_frames and self.frames - tr.last_seen > 2 * self.rest_frames:
+                    del self.tracks[colour]  # seen for a moment only, then gone: it was never a block
         return self._segment_motion(stamp)
 
     def _observe(self, tr: Track, blob: Blob) -> None:
         x, y, w, h = blob.bbox
         tr.visible = True
+        tr.seen += 1
+        tr.last_seen = self.frames
         tr.area = blob.area
         tr.bbox = blob.bbox
         height = tr.rest_height or h
@@ -159,7 +170,7 @@ class Tracker:
             tr.moving = True
 
     def _segment_motion(self, stamp: float):
-        tracks = list(self.tracks.values())
+        tracks = [t for t in self.tracks.values() if t.seen >= min(self.rest_frames, self.frames)]
         settled = all(t.still >= self.rest_frames for t in tracks) if tracks else False
         initial = None
         seg = None

@@ -1,0 +1,205 @@
+"""``demonet launch FILE.yaml``: a cell's stages as separate processes, each restarted when it dies.
+
+```yaml
+cell: default
+bus: {connect: ["tcp/127.0.0.1:7447"]}      # or {config: deploy/zenoh/learning.json5}
+router: {listen: ["tcp/127.0.0.1:7447"]}    # optional: run a router in this launch too
+model: /var/lib/demonet/cell                # the model folder the stages share on this host
+restart: {max: 10, window: 60, backoff: 0.5}
+stages:
+  - {stage: vision, impl: som}
+  - {stage: motion, impl: dmp-ap}
+  - {stage: learner, impl: paper}
+  - {stage: planner, impl: dfs-tree, name: planner}
+  - {stage: robot, impl: dmcontrol, options: {planner: dfs-tree}}
+```
+
+Each stage runs as ``demonet run STAGE --impl NAME ...``. A stage that exits with a
+failure or is killed is started again after ``backoff`` seconds (doubling, up to 5 s),
+at most ``max`` times within ``window`` seconds; the learner resumes from the model it
+persisted. SIGTERM/SIGINT stops every stage (SIGTERM, then SIGKILL after 3 s).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .cli import COMMANDS, EXTRA_PARSERS
+
+STAGE_NAMES = ("source", "vision", "motion", "learner", "planner", "robot")
+
+
+class LaunchError(ValueError):
+    pass
+
+
+@dataclass
+class Proc:
+    name: str
+    argv: list[str]
+    popen: subprocess.Popen | None = None
+    starts: list[float] = field(default_factory=list)
+    given_up: bool = False
+    exits: list[int] = field(default_factory=list)
+
+
+def load_launch(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise LaunchError(f"{path}: no such launch file")
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise LaunchError(f"{path}: not valid YAML ({exc})") from None
+    if not isinstance(doc, dict) or not isinstance(doc.get("stages", []), list):
+        raise LaunchError(f"{path}: a launch file is a mapping with a list of stages")
+    for i, st in enumerate(doc.get("stages", [])):
+        if not isinstance(st, dict) or st.get("stage") not in STAGE_NAMES:
+            raise LaunchError(f"{path}: stage {i + 1} needs 'stage' (one of {', '.join(STAGE_NAMES)})")
+    doc["_dir"] = str(path.parent)
+    return doc
+
+
+def commands(doc: dict[str, Any], exe: list[str], cell: str | None = None,
+             connect: list[str] | None = None) -> list[Proc]:
+    base = Path(doc.get("_dir", "."))
+    cell = cell or doc.get("cell", "default")
+    bus = doc.get("bus") or {}
+    bus_args: list[str] = []
+    for ep in (connect or bus.get("connect") or []):
+        bus_args += ["--connect", ep]
+    for ep in bus.get("listen") or []:
+        bus_args += ["--listen", ep]
+    if bus.get("config"):
+        bus_args += ["--config", str((base / bus["config"]).resolve())]
+    if bus.get("mode"):
+        bus_args += ["--mode", bus["mode"]]
+    procs = []
+    if doc.get("router"):
+        r = doc["router"]
+        argv = [*exe, "router"]
+        for ep in r.get("listen") or []:
+            argv += ["--listen", ep]
+        if r.get("config"):
+            argv += ["--config", str((base / r["config"]).resolve())]
+        procs.append(Proc("router", argv))
+    model = doc.get("model")
+    for st in doc.get("stages", []):
+        name = st.get("name") or st["stage"]
+        argv = [*exe, "run", st["stage"], "--cell", cell, "--name", name, *bus_args]
+        if st.get("impl"):
+            argv += ["--impl", st["impl"]]
+        stage_model = st.get("model", model)
+        if stage_model:
+            argv += ["--model", str((base / stage_model).resolve()) if not Path(stage_model).is_absolute()
+                     else stage_model]
+        for k, v in (st.get("options") or {}).items():
+            argv += ["--option", f"{k}={json.dumps(v) if not isinstance(v, str) else v}"]
+        procs.append(Proc(name, argv))
+    return procs
+
+
+class Launcher:
+    def __init__(self, procs: list[Proc], max_restarts: int = 10, window: float = 60.0, backoff: float = 0.5,
+                 log=print):
+        self.procs = procs
+        self.max_restarts = max_restarts
+        self.window = window
+        self.backoff = backoff
+        self.stop = threading.Event()
+        self.log = log
+        self.restarts = 0
+
+    def _start(self, p: Proc) -> None:
+        p.starts.append(time.monotonic())
+        p.popen = subprocess.Popen(p.argv)
+        self.log(f"launch: started {p.name} (pid {p.popen.pid})")
+
+    def run(self) -> int:
+        for p in self.procs:
+            self._start(p)
+            if p.name == "router":
+                time.sleep(0.3)
+        pending: dict[str, float] = {}
+        while not self.stop.is_set():
+            now = time.monotonic()
+            for p in self.procs:
+                if p.given_up or p.popen is None:
+                    continue
+                code = p.popen.poll()
+                if code is None:
+                    continue
+                if p.name in pending:
+                    if now >= pending[p.name]:
+                        del pending[p.name]
+                        self._start(p)
+                        self.restarts += 1
+                    continue
+                p.exits.append(code)
+                recent = [t for t in p.starts if now - t < self.window]
+                if code == 0 and p.argv[2:3] == ["source"]:
+                    p.given_up = True  # a source that finished its file is done
+                    continue
+                if len(recent) > self.max_restarts:
+                    p.given_up = True
+                    self.log(f"launch: {p.name} exited {code} {len(recent)} times in {self.window:g} s; giving up")
+                    continue
+                delay = min(5.0, self.backoff * 2 ** max(0, len(recent) - 1))
+                self.log(f"launch: {p.name} exited with {code}; restarting in {delay:.1f} s")
+                pending[p.name] = now + delay
+            self.stop.wait(0.05)
+        self.shutdown()
+        return 0
+
+    def shutdown(self) -> None:
+        for p in reversed(self.procs):
+            if p.popen is not None and p.popen.poll() is None:
+                p.popen.send_signal(signal.SIGTERM)
+        deadline = time.monotonic() + 3.0
+        for p in reversed(self.procs):
+            if p.popen is None:
+                continue
+            try:
+                p.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.popen.kill()
+                p.popen.wait()
+
+
+def _launch(args: argparse.Namespace) -> int:
+    doc = load_launch(args.file)
+    exe = [str(Path(sys.executable).parent / "demonet")]
+    procs = commands(doc, exe, cell=args.cell, connect=args.connect or None)
+    if args.dry_run:
+        for p in procs:
+            print(" ".join(p.argv))
+        return 0
+    r = doc.get("restart") or {}
+    launcher = Launcher(procs, int(r.get("max", 10)), float(r.get("window", 60)), float(r.get("backoff", 0.5)),
+                        log=lambda s: print(s, file=sys.stderr, flush=True))
+    signal.signal(signal.SIGTERM, lambda *a: launcher.stop.set())
+    signal.signal(signal.SIGINT, lambda *a: launcher.stop.set())
+    return launcher.run()
+
+
+def register(sub: Any) -> None:
+    s = sub.add_parser("launch", help="run a cell's stages as processes from a launch file, restarting them")
+    s.add_argument("file")
+    s.add_argument("--cell")
+    s.add_argument("--connect", action="append")
+    s.add_argument("--dry-run", action="store_true", help="print the commands and exit")
+
+
+COMMANDS["launch"] = _launch
+EXTRA_PARSERS.append(register)

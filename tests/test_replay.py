@@ -1,0 +1,126 @@
+"""Recorded streams replayed into stages running as separate processes (router + vision + motion +
+learner + planner, started by `demonet launch`), and MCAP record/replay themselves."""
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from demonet import messages as m
+from demonet import paper_cases as pc
+from demonet.bus import Bus, BusConfig
+from demonet.record import read_messages
+from demonet.testing import free_port
+
+DATA = Path(__file__).parent / "data"
+
+
+def launch_file(tmp_path, router, vision="som"):
+    doc = {"cell": "replay", "router": {"listen": [router]}, "bus": {"connect": [router]},
+           "model": str(tmp_path / "model"),
+           "stages": [{"stage": "vision", "impl": vision}, {"stage": "motion", "impl": "dmp-ap"},
+                      {"stage": "learner", "impl": "paper"}, {"stage": "planner", "impl": "bfs"}]}
+    path = tmp_path / "cell.yaml"
+    path.write_text(json.dumps(doc))  # JSON is YAML
+    return path
+
+
+@pytest.fixture
+def cell(demonet_cmd, tmp_path, request):
+    vision = getattr(request, "param", "som")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    log = open(tmp_path / "launch.log", "w")
+    proc = subprocess.Popen([*demonet_cmd, "launch", str(launch_file(tmp_path, router, vision))],
+                            stderr=log, stdout=log, text=True)
+    try:
+        with Bus(BusConfig(connect=[router]), cell="replay") as bus:
+            assert bus.wait_alive(["vision", "motion", "learner", "planner"], timeout=30), bus.alive()
+        yield router, tmp_path
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+        log.close()
+
+
+def replay(demonet_cmd, router, name):
+    res = subprocess.run([*demonet_cmd, "replay", str(DATA / f"{name}.mcap"), "--frames-only", "--connect", router,
+                          "--cell", "replay"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+
+
+def wait_plan(router, initial, final, places, timeout=20):
+    nets = None
+    with Bus(BusConfig(connect=[router]), cell="replay") as bus:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=3)
+            if nets and len(nets[0].places) >= places:
+                replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
+                                    m.PlanReply, timeout=5)
+                if replies and replies[0].ok:
+                    return nets[0], replies[0]
+            time.sleep(0.2)
+    from demonet.petri import PetriNet
+
+    raise AssertionError("no plan within the time allowed; the net: " +
+                         (PetriNet.from_message(nets[0]).summary() if nets else "none"))
+
+
+@pytest.mark.parametrize("cell", ["som", "grid"], indirect=True)
+def test_replayed_two_block_stream_gives_the_papers_net_and_plan(demonet_cmd, cell):
+    router, _ = cell
+    replay(demonet_cmd, router, "2block-exact")
+    net, reply = wait_plan(router, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"], 5)
+    assert (len(net.places), len(net.transitions)) == (5, 2)
+    assert reply.plan == ["t1", "t2"]
+
+
+def test_replayed_three_block_streams_in_both_orders_give_one_net_and_both_plans(demonet_cmd, cell):
+    router, tmp = cell
+    replay(demonet_cmd, router, "3block-exact")
+    replay(demonet_cmd, router, "3block-other")
+    net, reply = wait_plan(router, pc.THREE_BLOCK["initial"], pc.THREE_BLOCK["final"], 9)
+    assert (len(net.places), len(net.transitions)) == (9, 3)
+    assert reply.plan == pc.THREE_BLOCK["plan"] and reply.shortest_plans == pc.THREE_BLOCK["shortest_plans"]
+    assert (tmp / "model" / "model.json").exists() and (tmp / "model" / "motion.json").exists()
+
+
+def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
+    router = f"tcp/127.0.0.1:{free_port()}"
+    r = subprocess.Popen([*demonet_cmd, "router", "--listen", router], stderr=subprocess.DEVNULL)
+    out = tmp_path / "again.mcap"
+    try:
+        rec = subprocess.Popen([*demonet_cmd, "record", "--out", str(out), "--connect", router, "--cell", "rr"],
+                               stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert "recording" in rec.stderr.readline()
+        time.sleep(0.5)
+        res = subprocess.run([*demonet_cmd, "replay", str(DATA / "2block-exact.mcap"), "--as-fast-as-possible",
+                              "--connect", router, "--cell", "rr"], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        time.sleep(1.0)
+        rec.send_signal(signal.SIGINT)
+        rec.wait(10)
+    finally:
+        r.terminate()
+        r.wait(5)
+    original = [(t, d) for t, _, d in read_messages(DATA / "2block-exact.mcap")]
+    again = [(t, d) for t, _, d in read_messages(out)]
+    assert again == original  # every message, in order, byte for byte (frames were already JPEG)
+    from mcap.reader import make_reader
+
+    with open(out, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    schemas = {s.name for s in summary.schemas.values()}
+    assert {"demonet.Frame", "demonet.Observations", "demonet.NetMsg"} <= schemas
+    assert {c.topic for c in summary.channels.values()} >= {"frames/front", "observations", "motions", "net"}
+
+
+def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes((DATA / "2block-exact.mcap").read_bytes()[:5000])
+    res = subprocess.run([*demonet_cmd, "replay", str(bad), "--as-fast-as-possible"], capture_output=True,
+                         text=True, timeout=60)
+    assert res.returncode != 0 and "not a readable MCAP" in res.stderr and "Traceback" not in res.stderr
