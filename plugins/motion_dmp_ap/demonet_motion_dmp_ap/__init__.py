@@ -4,12 +4,14 @@ from __future__ import annotations
 
 from demonet import Implementation, hookimpl
 
-from .library import DmpApMotion
 
-__all__ = ["DmpApMotion"]
+def _motion(options: dict) -> object:
+    from .library import DmpApMotion  # scikit-learn loads only when motions are to be learned
+
+    return DmpApMotion(options)
 
 
 @hookimpl
 def demonet_motion_implementations() -> list[Implementation]:
-    return [Implementation("dmp-ap", DmpApMotion,
+    return [Implementation("dmp-ap", _motion,
                            "DMP per motion, affinity propagation over DMP features, exemplar generation")]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from demonet import messages as m
-from demonet_motion_dmp_ap import DmpApMotion
+from demonet_motion_dmp_ap.library import DmpApMotion
 from demonet_motion_dmp_ap.dmp import DMP, minimum_jerk
 
 T = 200

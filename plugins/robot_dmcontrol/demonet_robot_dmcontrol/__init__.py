@@ -6,17 +6,23 @@ from __future__ import annotations
 from demonet import Implementation, hookimpl
 
 
+def _robot(options: dict) -> object:
+    from .executor import SimRobot  # MuJoCo and dm_control load only when a simulator is wanted
+
+    return SimRobot(options)
+
+
+def _camera(options: dict) -> object:
+    from .camera import SimCameraSource
+
+    return SimCameraSource(options)
+
+
 @hookimpl
 def demonet_robot_implementations() -> list[Implementation]:
-    from .executor import SimRobot
-
-    return [Implementation("dmcontrol", SimRobot,
-                           "MuJoCo NAO-style arm with a magnet hand; also films demonstrations")]
+    return [Implementation("dmcontrol", _robot, "MuJoCo NAO-style arm with a magnet hand; also films demonstrations")]
 
 
 @hookimpl
 def demonet_source_implementations() -> list[Implementation]:
-    from .camera import SimCameraSource
-
-    return [Implementation("sim-camera", SimCameraSource,
-                           "the simulator's front camera performing a scenario, live")]
+    return [Implementation("sim-camera", _camera, "the simulator's front camera performing a scenario, live")]

@@ -7,9 +7,13 @@ from __future__ import annotations
 from demonet import Implementation, hookimpl
 
 
-@hookimpl
-def demonet_robot_implementations() -> list[Implementation]:
+def _robot(options: dict) -> object:
     from .stub import HardwareRobot
 
-    return [Implementation("hardware", HardwareRobot,
+    return HardwareRobot(options)
+
+
+@hookimpl
+def demonet_robot_implementations() -> list[Implementation]:
+    return [Implementation("hardware", _robot,
                            "a real arm behind a zenoh bridge: joint trajectories out, acknowledgements in")]

@@ -123,7 +123,7 @@ class HardwareRobot:
             return StepResult(False, f"refused: transition {step.transition} is not in the model {self.model_dir}")
         bus = self.bus()
         bus.wait_connected(2.0)
-        if BRIDGE not in bus.alive(timeout=1.0):
+        if not bus.wait_alive([BRIDGE], timeout=1.5):
             return StepResult(False, f"no hardware bridge is alive in cell {self.cell} "
                                      f"(no liveliness token {bus.keys.alive(BRIDGE)}); nothing was moved")
         try:
