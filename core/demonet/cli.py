@@ -196,7 +196,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
-    planner = manager().create("planner", args.planner)
+    model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
+    planner = manager().create("planner", args.planner, {"model_dir": model_dir})
     budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
     try:
         reply = planner.plan(net, initial, final, budget)

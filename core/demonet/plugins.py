@@ -144,12 +144,12 @@ class PluginManager:
         except (ValueError, FileNotFoundError, LookupError) as exc:
             raise
         except Exception as exc:
-            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} failed to start: "
+            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} failed to start: "
                               f"{type(exc).__name__}: {exc}") from exc
         proto = PROTOCOLS[stage]
         if not isinstance(obj, proto):
             missing = [a for a in _protocol_members(proto) if not hasattr(obj, a)]
-            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} returned "
+            raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} returned "
                               f"{type(obj).__name__}, which is not a {proto.__name__} (missing: {', '.join(missing)})")
         return obj
 

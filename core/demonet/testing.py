@@ -84,3 +84,61 @@ def paper_models(paper_videos: dict, tmp_path_factory: pytest.TempPathFactory) -
         learn([paper_videos[d] / f"{d}.mp4" for d in demos], root / name, quiet=True)
         out[name] = root / name
     return out
+
+
+# what each stage reads from a recording and what it publishes
+STAGE_IO = {"vision": ("frames/", "observations"), "motion": ("observations", "motions"),
+            "learner": ("motions", "net")}
+
+
+def run_stage_on_recording(stage: str, impl: str, recording: "str | object", options: dict | None = None,
+                           timeout: float = 120.0) -> dict[str, list]:
+    """Run one stage implementation (embedded, on its own zenoh session) on the input messages of an
+    MCAP recording; return what it published, decoded: ``{"observations": [...]}`` for a vision, and so on."""
+    import time
+
+    from . import messages as m
+    from .bus import Bus, BusConfig
+    from .plugins import manager
+    from .record import McapSource, read_messages
+    from .stage import RUNNERS, SourceRunner
+
+    if stage not in STAGE_IO:
+        raise ValueError(f"run_stage runs {', '.join(STAGE_IO)} on recordings, not {stage!r}")
+    src_topic, out_topic = STAGE_IO[stage]
+    kinds = {"observations": m.Observations, "motions": m.MotionMsg, "net": m.NetMsg}
+    with Bus(BusConfig(), cell=f"run{free_port()}") as bus:
+        obj = manager().create(stage, impl, dict(options or {}))
+        runner = RUNNERS[stage](bus, obj, token=False)
+        out = bus.subscribe(f"{bus.keys.prefix}/{out_topic}")
+        runner.start()
+        try:
+            if stage == "vision":
+                src = SourceRunner(bus, McapSource({"path": str(recording)}), token=False)
+                src.start()
+                if not src.finished.wait(timeout) or src.error:
+                    raise RuntimeError(f"replaying {recording}: {src.error or 'timed out'}")
+            else:
+                pub = bus.publisher(f"{bus.keys.prefix}/{src_topic}")
+                sent = 0
+                for _topic, _t, data in read_messages(recording, src_topic):
+                    pub.put_bytes(data)
+                    sent += 1
+                deadline = time.monotonic() + timeout
+                while runner.handled + runner.dropped + runner.errors < sent and time.monotonic() < deadline:
+                    time.sleep(0.01)
+            time.sleep(0.1)
+        finally:
+            runner.stop()
+            runner.join(2)
+        got = []
+        while (item := out.get(timeout=0.05)) is not None:
+            got.append(m.decode(kinds[out_topic], item[1]))
+    return {out_topic: got, "dropped": runner.dropped, "errors": runner.errors}
+
+
+@pytest.fixture
+def run_stage():
+    """``run_stage(stage, impl, recording.mcap, options=None)`` -> what the stage published (see
+    :func:`run_stage_on_recording`)."""
+    return run_stage_on_recording

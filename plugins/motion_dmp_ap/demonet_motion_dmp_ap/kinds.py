@@ -22,7 +22,9 @@ arrives, but kinds are never renamed: a motion already issued keeps its kind; a 
 motion takes the kind that most of its AP cluster-mates hold, or a new kind when its
 cluster holds no issued motion. The exemplar of a kind is the AP exemplar of the
 cluster that holds most of its members when it belongs to that kind, else the kind's
-medoid. When AP does not converge (scikit-learn warns and labels everything -1) the
+medoid. A motion within half the radius of a member of a kind joins that kind at once (AP
+would put it there too; skipping it keeps a library of a thousand motions cheap). When AP
+does not converge (scikit-learn warns and labels everything -1) the
 library falls back to the nearest kind within ``radius`` (or a new kind) and records it.
 """
 
@@ -84,6 +86,7 @@ class KindLibrary:
     motions: list[Motion] = field(default_factory=list)
     exemplars: dict[str, int] = field(default_factory=dict)
     fallbacks: int = 0
+    fast_joins: int = 0
     next_id: int = 1
 
     def kinds(self) -> list[str]:
@@ -94,6 +97,17 @@ class KindLibrary:
         for old in self.motions:
             if (old.demo, old.index) == (motion.demo, motion.index):
                 return old.kind  # the same motion again (a replay): same kind
+        if self.motions:
+            # a motion well inside a kind (within half the radius of one of its members) joins it
+            # without re-running AP: AP would put it there too, and this keeps a large library cheap
+            feats_old = np.stack([m.feature for m in self.motions])
+            d = np.sqrt(((feats_old - motion.feature[None, :]) ** 2).sum(axis=1))
+            i = int(np.argmin(d))
+            if d[i] < 0.5 * self.radius:
+                motion.kind = self.motions[i].kind
+                self.motions.append(motion)
+                self.fast_joins += 1
+                return motion.kind
         self.motions.append(motion)
         feats = np.stack([m.feature for m in self.motions])
         labels, centres = self._cluster(feats)

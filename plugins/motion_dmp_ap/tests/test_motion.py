@@ -157,3 +157,13 @@ def test_library_saves_and_loads_and_generates_the_exemplar(tmp_path):
     assert out3[:, 2].max() > 0.2  # lifted on the way, like the exemplar
     with pytest.raises(KeyError, match="not in the motion library"):
         again.generate("m9", [0, 0], [1, 1])
+
+
+def test_on_a_recorded_stream_the_three_moves_are_three_kinds(run_stage):
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[3] / "tests" / "data" / "3block-exact.mcap"
+    out = run_stage("motion", "dmp-ap", data)
+    events = [e for e in out["motions"] if isinstance(e, m.MotionEvent)]
+    assert [e.object for e in events] == ["red", "blue", "green"]
+    assert len({e.kind for e in events}) == 3

@@ -99,3 +99,14 @@ def test_bad_input_is_a_clear_error(tmp_path):
     vis = manager().create("vision", "som", {})
     with pytest.raises(ValueError, match="no blocks"):
         vis.states_in_image(blank)
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_on_a_recorded_stream_through_demonet_testing(run_stage, impl):
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parents[3] / "tests" / "data" / "3block-exact.mcap"
+    out = run_stage("vision", impl, data)
+    segs = [o.segment.object for o in out["observations"] if o.segment]
+    assert segs == ["red", "blue", "green"] and out["dropped"] == out["errors"] == 0
+    assert out["observations"][-1].eos

@@ -1,0 +1,330 @@
+"""``demonet new-plugin STAGE NAME [--dir DIR]``: a new plugin distribution to start from.
+
+It writes ``DIR/demonet-NAME/`` with a pyproject (entry point in the group ``demonet``), a
+package with a working implementation of the stage, a README and a passing test that uses
+``demonet.testing``. ``pip install -e DIR/demonet-NAME`` makes it show in ``demonet plugins``
+and selectable with ``--impl NAME`` (``--planner NAME`` for ``demonet plan``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import keyword
+import re
+from pathlib import Path
+from typing import Any
+
+from .cli import COMMANDS, EXTRA_PARSERS
+from .interfaces import STAGES
+
+PYPROJECT = '''[build-system]
+requires = ["setuptools>=64"]
+build-backend = "setuptools.build_meta"
+
+[project]
+name = "demonet-{name}"
+version = "0.1.0"
+description = "A demonet {stage} plugin: {name}"
+requires-python = ">=3.10"
+dependencies = ["demonet"]
+
+[project.entry-points.demonet]
+{module} = "{module}"
+
+[tool.setuptools]
+packages = ["{module}"]
+'''
+
+README = '''# demonet-{name}
+
+A demonet **{stage}** plugin. Install it next to demonet and it is found through its entry point:
+
+```
+pip install -e .
+demonet plugins          # lists {stage} '{name}'
+{usage}
+pytest tests             # its own test, with demonet.testing's fixtures
+```
+
+The hook it implements is `demonet_{stage}_implementations` (see demonet's docs/plugins.md);
+the object its factory returns follows `demonet.interfaces.{proto}`.
+'''
+
+IMPLS = {
+    "source": '''from demonet.messages import Frame
+from demonet.sources import eos_frame, frame_from_array
+
+
+class {cls}:
+    """Frames of a red block sliding across a grey table (replace with your camera or files)."""
+
+    live = False
+
+    def __init__(self, options: dict[str, Any]):
+        self.count = int(options.get("frames", 30))
+
+    def frames(self) -> Iterator[Frame]:
+        import numpy as np
+
+        for i in range(self.count):
+            img = np.full((240, 320, 3), 128, np.uint8)
+            x = 40 + 6 * i
+            img[150:180, x:x + 30] = (30, 30, 220)
+            yield frame_from_array(img, i, i / 30, "{name}")
+        yield eos_frame(self.count, "{name}")
+''',
+    "vision": '''from demonet import messages as m
+
+
+class {cls}:
+    """Observations with the blocks found by a saturation threshold (replace with your detector)."""
+
+    def __init__(self, options: dict[str, Any]):
+        self.options = options
+
+    def process(self, frame: m.Frame) -> m.Observations:
+        if frame.eos:
+            return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
+                                  demo=frame.demo, eos=True)
+        return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, demo=frame.demo,
+                              objects=self._objects(frame))
+
+    def _objects(self, frame: m.Frame) -> list[m.TrackedObject]:
+        import cv2
+
+        from demonet.sources import array_from_frame
+
+        hsv = cv2.cvtColor(array_from_frame(frame), cv2.COLOR_BGR2HSV)
+        mask = cv2.inRange(hsv, (0, 120, 50), (180, 255, 255))
+        n, _, stats, cents = cv2.connectedComponentsWithStats(mask)
+        return [m.TrackedObject(id=i, colour=f"blob{{i}}", centroid=(float(cents[i][0]), float(cents[i][1])),
+                                bbox=tuple(float(v) for v in stats[i][:4])) for i in range(1, n)
+                if stats[i][4] > 50]
+
+    def states_in_image(self, image: Any) -> list[tuple[str, m.State]]:
+        return []
+
+    def save(self, model_dir: Path) -> None:
+        pass
+
+    def load(self, model_dir: Path) -> None:
+        pass
+''',
+    "motion": '''import numpy as np
+
+from demonet import messages as m
+
+
+class {cls}:
+    """Motion kinds by direction alone (replace with your model); generation is a straight line."""
+
+    def __init__(self, options: dict[str, Any]):
+        self.options = options
+
+    def identify(self, segment: m.MotionSegment, demo: str, index: int) -> m.MotionEvent:
+        a, b = segment.trajectory[0], segment.trajectory[-1]
+        kind = "right" if b.x > a.x else "left"
+        return m.MotionEvent(demo=demo, index=index, object=segment.object, kind=kind, changes=segment.changes,
+                             trajectory=segment.trajectory, duration=b.t - a.t)
+
+    def generate(self, kind: str, start: Any, goal: Any, samples: int = 100) -> Any:
+        s = np.linspace(0, 1, samples)[:, None]
+        return np.asarray(start, float) + (np.asarray(goal, float) - np.asarray(start, float)) * s
+
+    def save(self, model_dir: Path) -> None:
+        pass
+
+    def load(self, model_dir: Path) -> None:
+        pass
+''',
+    "learner": '''from demonet import messages as m
+from demonet.learner import PaperLearner
+
+
+class {cls}:
+    """The paper's learner, wrapped (override begin/observe to change how the net is built)."""
+
+    def __init__(self, options: dict[str, Any]):
+        self.inner = PaperLearner(options.get("model_dir"))
+
+    def begin(self, boundary: m.DemoBoundary) -> bool:
+        return self.inner.begin(boundary)
+
+    def observe(self, event: m.MotionEvent) -> bool:
+        return self.inner.observe(event)
+
+    @property
+    def net(self) -> Any:
+        return self.inner.net
+''',
+    "planner": '''from collections import deque
+
+from demonet import Budget, PetriNet
+from demonet import messages as m
+from demonet.planning import Clock, make_reply, prepare, unreachable
+
+
+class {cls}:
+    """Breadth-first search for one shortest plan (replace with your search)."""
+
+    def __init__(self, options: dict[str, Any]):
+        self.options = options
+
+    def plan(self, net: PetriNet, initial: dict[str, int], final: dict[str, int], budget: Budget) -> m.PlanReply:
+        cn, start, goal = prepare(net, initial, final)
+        clock = Clock(budget, "{name}")
+        parent = {{start: None}}
+        queue = deque([start])
+        while queue:
+            vec = queue.popleft()
+            if vec == goal:
+                break
+            for k in cn.enabled(vec):
+                nxt = cn.fire(vec, k)
+                if nxt not in parent:
+                    clock.tick()
+                    parent[nxt] = (vec, k)
+                    queue.append(nxt)
+        if goal not in parent:
+            raise unreachable("{name}", clock.states)
+        plan, cur = [], goal
+        while parent[cur] is not None:
+            cur, k = parent[cur]
+            plan.append(cn.transition_ids[k])
+        return make_reply("{name}", net, initial, final, [plan[::-1]], False, clock)
+''',
+    "robot": '''from demonet import PlanStep, StepResult
+
+
+class {cls}:
+    """A robot that logs each step and reports it not done (replace with your arm's driver).
+    A robot must never report a step done that it did not carry out."""
+
+    def __init__(self, options: dict[str, Any]):
+        self.log: list[str] = []
+
+    def execute_step(self, step: PlanStep) -> StepResult:
+        self.log.append(step.transition)
+        return StepResult(False, f"{name}: no arm connected; {{step.transition}} not carried out")
+''',
+}
+
+TESTS = {
+    "source": '''    src = create({{}})
+    frames = list(src.frames())
+    assert frames[-1].eos and len(frames) == 31
+''',
+    "vision": '''    import numpy as np
+
+    from demonet.sources import frame_from_array
+
+    img = np.full((240, 320, 3), 128, np.uint8)
+    img[100:130, 100:130] = (30, 30, 220)
+    obs = create({{}}).process(frame_from_array(img, 0, 0.0, "t"))
+    assert len(obs.objects) == 1
+''',
+    "motion": '''    from demonet import messages as m
+
+    seg = m.MotionSegment(object="red", changes=[], trajectory=[m.TrajectoryPoint(t / 10, t * 0.1, 0.5)
+                                                               for t in range(10)])
+    assert create({{}}).identify(seg, "d", 0).kind == "right"
+''',
+    "learner": '''    lr = create({{}})
+    for msg in paper.two_block_exact():
+        lr.begin(msg) if msg.__class__.__name__ == "DemoBoundary" else lr.observe(msg)
+    assert len(lr.net.places) == 5 and len(lr.net.transitions) == 2
+''',
+    "planner": '''    from demonet import Budget
+    from demonet.learner import PaperLearner
+
+    lr = PaperLearner()
+    lr.learn(paper.two_block_exact())
+    reply = create({{}}).plan(lr.net, paper.TWO_BLOCK["initial"], paper.TWO_BLOCK["final"], Budget())
+    assert reply.plan == ["t1", "t2"]
+''',
+    "robot": '''    from demonet import PlanStep
+
+    assert not create({{}}).execute_step(PlanStep("t1", {{}}, {{}}, {{}})).ok
+''',
+}
+
+PACKAGE = '''"""demonet-{name}: a {stage} plugin for demonet (written by `demonet new-plugin`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterator
+
+from demonet import Implementation, hookimpl
+
+{impl}
+
+@hookimpl
+def demonet_{stage}_implementations() -> list[Implementation]:
+    return [Implementation("{name}", {cls}, "{stage} '{name}' (from the template)")]
+'''
+
+TEST = '''"""The plugin's own test: it is installed, found by name, and does its stage's work."""
+
+from demonet.plugins import manager
+
+
+def create(options):
+    return manager().create("{stage}", "{name}", options)
+
+
+def test_the_plugin_is_found_through_its_entry_point():
+    assert "{name}" in manager().names("{stage}")
+
+
+def test_it_does_its_stages_work(paper):
+{body}'''
+
+USAGE = {
+    "planner": "demonet plan MODEL --initial-marking p1=1,p2=1 --final-marking p4=1,p5=1 --planner {name}",
+    "vision": "demonet learn VIDEO --out MODEL --impl-vision {name}",
+}
+
+PROTO = {"source": "Source", "vision": "Vision", "motion": "Motion", "learner": "Learner", "planner": "Planner",
+         "robot": "Robot"}
+
+
+def new_plugin(stage: str, name: str, where: Path) -> Path:
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}; stages are {', '.join(STAGES)}")
+    if not re.fullmatch(r"[a-z][a-z0-9_-]*", name):
+        raise ValueError(f"plugin name {name!r}: use lower-case letters, digits, - and _, starting with a letter")
+    module = "demonet_" + name.replace("-", "_")
+    if keyword.iskeyword(module):
+        raise ValueError(f"plugin name {name!r} makes an invalid module name")
+    root = Path(where) / f"demonet-{name}"
+    if root.exists():
+        raise ValueError(f"{root} exists already; choose another name or --dir")
+    cls = "".join(part.capitalize() for part in re.split(r"[-_]", name)) + stage.capitalize()
+    fmt = {"name": name, "stage": stage, "module": module, "cls": cls, "proto": PROTO[stage]}
+    (root / module).mkdir(parents=True)
+    (root / "tests").mkdir()
+    (root / "pyproject.toml").write_text(PYPROJECT.format(**fmt))
+    usage = USAGE.get(stage, "demonet run {stage} --impl {name}").format(**fmt)
+    (root / "README.md").write_text(README.format(usage=usage, **fmt))
+    impl = IMPLS[stage].format(**fmt)
+    (root / module / "__init__.py").write_text(PACKAGE.format(impl=impl, **fmt))
+    (root / "tests" / f"test_{module}.py").write_text(TEST.format(body=TESTS[stage].format(**fmt), **fmt))
+    return root
+
+
+def _new_plugin(args: argparse.Namespace) -> int:
+    root = new_plugin(args.stage, args.name, Path(args.dir))
+    print(f"wrote {root}\nnext: pip install -e {root} && demonet plugins")
+    return 0
+
+
+def register(sub: Any) -> None:
+    s = sub.add_parser("new-plugin", help="write a new plugin distribution for a stage, from the template")
+    s.add_argument("stage", choices=list(STAGES))
+    s.add_argument("name")
+    s.add_argument("--dir", default=".")
+
+
+COMMANDS["new-plugin"] = _new_plugin
+EXTRA_PARSERS.append(register)

@@ -1,0 +1,69 @@
+"""demonet-planner-cost: the quickest plan, with the demonstrated motions' durations as costs."""
+
+from __future__ import annotations
+
+import heapq
+import json
+import statistics
+from pathlib import Path
+from typing import Any
+
+from demonet import Budget, Implementation, PetriNet, hookimpl
+from demonet import messages as m
+from demonet.planning import Clock, make_reply, prepare, unreachable
+
+
+def durations(model_dir: Path) -> dict[str, float]:
+    """Median duration of each transition's demonstrated motions, from model.json."""
+    doc = json.loads((Path(model_dir) / "model.json").read_text())
+    seen: dict[str, list[float]] = {}
+    for demo in doc.get("demonstrations", []):
+        for mo in demo.get("motions", []):
+            if mo.get("duration"):
+                seen.setdefault(mo["transition"], []).append(float(mo["duration"]))
+    return {t: statistics.median(v) for t, v in seen.items()}
+
+
+class CostPlanner:
+    def __init__(self, options: dict[str, Any]):
+        self.costs = dict(options.get("costs") or {})
+        if not self.costs and options.get("model_dir") and (Path(options["model_dir"]) / "model.json").exists():
+            self.costs = durations(Path(options["model_dir"]))
+        self.default = float(options.get("default_cost", 1.0))
+
+    def plan(self, net: PetriNet, initial: dict[str, int], final: dict[str, int], budget: Budget) -> m.PlanReply:
+        cn, start, goal = prepare(net, initial, final)
+        clock = Clock(budget, "cost")
+        cost = [float(self.costs.get(t, self.default)) for t in cn.transition_ids]
+        best = {start: 0.0}
+        came: dict[tuple, tuple | None] = {start: None}
+        heap = [(0.0, 0, start)]
+        n = 1
+        while heap:
+            c, _, vec = heapq.heappop(heap)
+            if c > best[vec]:
+                continue
+            if vec == goal:
+                break
+            clock.tick()
+            for k in cn.enabled(vec):
+                nxt = cn.fire(vec, k)
+                nc = c + cost[k]
+                if nc < best.get(nxt, float("inf")):
+                    best[nxt] = nc
+                    came[nxt] = (vec, k)
+                    heapq.heappush(heap, (nc, n, nxt))
+                    n += 1
+        if goal not in came:
+            raise unreachable("cost", clock.states)
+        plan, cur = [], goal
+        while came[cur] is not None:
+            cur, k = came[cur]
+            plan.append(cn.transition_ids[k])
+        plan.reverse()
+        return make_reply("cost", net, initial, final, [plan], False, clock)
+
+
+@hookimpl
+def demonet_planner_implementations() -> list[Implementation]:
+    return [Implementation("cost", CostPlanner, "the quickest plan: demonstrated motion durations as costs")]

@@ -1,0 +1,151 @@
+"""Plugin authoring: new-plugin for every stage end to end, errors for broken plugins, docs vs hook specs."""
+
+import inspect
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from demonet import hookspecs
+from demonet.bus import Bus, BusConfig
+from demonet.testing import free_port
+
+ROOT = Path(__file__).resolve().parent.parent
+PIP = [sys.executable, "-m", "pip"]
+
+
+@pytest.fixture(scope="module")
+def new_plugins(tmp_path_factory):
+    """One plugin per stage from `demonet new-plugin`, pip-installed editable into this environment."""
+    exe = str(Path(sys.executable).parent / "demonet")
+    where = tmp_path_factory.mktemp("new-plugins")
+    stages = ["source", "vision", "motion", "learner", "planner", "robot"]
+    dirs = []
+    for st in stages:
+        res = subprocess.run([exe, "new-plugin", st, f"tpl-{st}", "--dir", str(where)], capture_output=True, text=True)
+        assert res.returncode == 0, res.stderr
+        dirs.append(where / f"demonet-tpl-{st}")
+    args = [a for d in dirs for a in ("-e", str(d))]
+    res = subprocess.run([*PIP, "install", "-q", "--no-deps", *args], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    yield dict(zip(stages, dirs))
+    subprocess.run([*PIP, "uninstall", "-q", "-y", *[f"demonet-tpl-{st}" for st in stages]], capture_output=True)
+
+
+def test_new_plugins_appear_in_demonet_plugins_and_their_own_tests_pass(demonet_cmd, new_plugins):
+    out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, timeout=60).stdout
+    for stage, d in new_plugins.items():
+        assert re.search(rf"^{stage}\s+tpl-{stage}\s+demonet-tpl-{stage} 0.1.0", out, re.M), out
+        res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(d / "tests")],
+                             capture_output=True, text=True, timeout=120, cwd=d)
+        assert res.returncode == 0, res.stdout[-2000:]
+
+
+@pytest.mark.parametrize("stage", ["vision", "motion", "learner", "robot"])
+def test_a_new_stage_runs_as_a_process_selected_by_name(demonet_cmd, new_plugins, stage, tmp_path):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen([*demonet_cmd, "run", stage, "--impl", f"tpl-{stage}", "--listen", ep, "--cell", "tpl",
+                             "--model", str(tmp_path)], stderr=subprocess.PIPE, text=True)
+    try:
+        with Bus(BusConfig(connect=[ep]), cell="tpl") as bus:
+            assert bus.wait_alive([stage], timeout=15), proc.stderr.read() if proc.poll() is not None else ""
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(5) == 0
+
+
+def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, new_plugins, tmp_path):
+    from demonet import paper_cases as pc
+    from demonet.learner import PaperLearner
+
+    PaperLearner(tmp_path / "m").learn(pc.two_block_exact())
+    res = subprocess.run([*demonet_cmd, "plan", str(tmp_path / "m"), "--initial-marking", "p1,p2", "--final-marking",
+                          "p4,p5", "--planner", "tpl-planner", "--json"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and '"plan": ["t1", "t2"]' in res.stdout, res.stderr
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    vis = subprocess.Popen([*demonet_cmd, "run", "vision", "--impl", "tpl-vision", "--listen", ep, "--cell", "src"],
+                           stderr=subprocess.DEVNULL)
+    try:
+        with Bus(BusConfig(connect=[ep]), cell="src") as bus:
+            assert bus.wait_alive(["vision"], timeout=15)
+            inbox = bus.subscribe(bus.keys.observations)
+            src = subprocess.run([*demonet_cmd, "run", "source", "--impl", "tpl-source", "--connect", ep, "--cell",
+                                  "src"], capture_output=True, text=True, timeout=60)
+            assert src.returncode == 0, src.stderr
+            time.sleep(0.3)
+            assert len(inbox) == 31  # every frame, the end of stream included, went through the new source
+    finally:
+        vis.terminate()
+        vis.wait(5)
+
+
+def broken_distribution(where: Path, name: str, module_source: str) -> None:
+    (where / f"{name}.py").write_text(textwrap.dedent(module_source))
+    info = where / f"{name}-9.9.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name.replace('_', '-')}\nVersion: 9.9\n")
+    (info / "entry_points.txt").write_text(f"[demonet]\n{name} = {name}\n")
+
+
+def test_broken_plugins_are_named_with_their_distribution_and_the_rest_still_loads(demonet_cmd, tmp_path):
+    broken_distribution(tmp_path, "bad_import", "import no_such_module_anywhere\n")
+    broken_distribution(tmp_path, "bad_hook", """
+        import demonet
+        @demonet.hookimpl
+        def demonet_no_such_hook():
+            return []
+    """)
+    broken_distribution(tmp_path, "bad_type", """
+        import demonet
+        @demonet.hookimpl
+        def demonet_planner_implementations():
+            return "not a list"
+    """)
+    broken_distribution(tmp_path, "bad_object", """
+        import demonet
+        @demonet.hookimpl
+        def demonet_planner_implementations():
+            return [demonet.Implementation("bad-object", lambda o: object())]
+    """)
+    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, env=env, timeout=60)
+    assert out.returncode == 0
+    assert "bad-import 9.9 failed to import: ModuleNotFoundError" in out.stderr
+    assert "bad-hook 9.9 implements an unknown hook" in out.stderr and "demonet_no_such_hook" in out.stderr
+    assert "(bad-type) returned str from demonet_planner_implementations" in out.stderr
+    assert "dfs-tree" in out.stdout and "demonet-planner-reach" in out.stdout  # the rest still loads
+    res = subprocess.run([*demonet_cmd, "run", "planner", "--impl", "bad-object"], capture_output=True, text=True,
+                         env=env, timeout=60)
+    assert res.returncode != 0 and "bad-object" in res.stderr and "bad-object 9.9" in res.stderr
+    assert "not a Planner" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_docs_plugins_md_documents_every_hook_as_specified():
+    doc = (ROOT / "docs" / "plugins.md").read_text()
+    specs = {n: f for n, f in inspect.getmembers(hookspecs, inspect.isfunction) if n.startswith("demonet_")}
+    assert specs
+    for name, fn in specs.items():
+        sig = f"def {name}{inspect.signature(fn)}"
+        assert sig.replace("'", "") in doc.replace("'", ""), f"docs/plugins.md lacks `{sig}`"
+        first = inspect.getdoc(fn).splitlines()[0]
+        assert first in doc, f"docs/plugins.md lacks the summary of {name}: {first}"
+    documented = set(re.findall(r"def (demonet_\w+)\(", doc))
+    assert documented == set(specs), documented ^ set(specs)
+
+
+def test_the_third_party_cost_planner_plans_with_durations_learned_from_video(demonet_cmd, paper_models):
+    import json
+
+    model = paper_models["3block+other"]
+    doc = json.loads((model / "model.json").read_text())
+    assert all(mo["duration"] > 0 for d in doc["demonstrations"] for mo in d["motions"])
+    res = subprocess.run([*demonet_cmd, "plan", str(model), "--initial-marking", "p1,p2,p3", "--final-marking",
+                          "p7,p8,p9", "--planner", "cost", "--json"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert out["planner"] == "cost" and out["plan"] in (["t1", "t2", "t3"], ["t2", "t1", "t3"])
