@@ -171,8 +171,9 @@ def cmd_status(args: argparse.Namespace) -> int:
     with Bus(bus_config(args), cell=args.cell) as bus:
         if not bus.wait_connected(timeout=max(2.0, args.timeout)):
             raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
-        time.sleep(0.05)  # let the router declare the liveliness tokens it knows to this new session
-        alive = bus.alive(timeout=args.timeout)
+        # a new session learns the router's liveliness tokens over a few milliseconds: ask twice
+        time.sleep(0.1)
+        alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
     if args.json:
         print(json.dumps({"cell": args.cell, "alive": alive}))
     else:

@@ -271,7 +271,9 @@ class LearnerRunner(StageRunner):
 
 # -------------------------------------------------------------------- planner
 class PlannerRunner(StageRunner):
-    """Answers plan queries with the latest net it heard of (subscribed, and asked for at start)."""
+    """Answers plan queries with the learner's latest net, asked for at each query (the learner answers
+    on the net key; a net merely published there by anyone is not taken). Without an answer it plans
+    with the last net it had, or the one it was started with (``--model``)."""
 
     stage = "planner"
 
@@ -281,13 +283,7 @@ class PlannerRunner(StageRunner):
         super().__init__(bus, obj, **kw)
 
     def setup(self) -> None:
-        self.bus.subscribe(self.bus.keys.net, self.inbox)
         self.bus.queryable(self.bus.keys.plan, self.inbox)
-
-    def handle(self, key: str, payload: bytes) -> None:
-        from .petri import PetriNet
-
-        self.net = PetriNet.from_message(m.decode(m.NetMsg, payload))
 
     def handle_query(self, query: zenoh.Query) -> None:
         from .interfaces import Budget
@@ -296,8 +292,7 @@ class PlannerRunner(StageRunner):
         if query.payload is None:
             raise m.MalformedMessage("a plan query needs a PlanRequest payload")
         req = m.decode(m.PlanRequest, query.payload.to_bytes())
-        if self.net is None:
-            self._fetch_net()
+        self._fetch_net()
         if self.net is None:
             reply(query, m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)"))
             return
@@ -312,9 +307,13 @@ class PlannerRunner(StageRunner):
     def _fetch_net(self) -> None:
         from .petri import PetriNet
 
-        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=2.0)
-        if nets:
-            self.net = PetriNet.from_message(max(nets, key=lambda n: n.revision))
+        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=0.5)
+        for msg in sorted(nets, key=lambda n: -n.revision):
+            try:
+                self.net = PetriNet.from_message(msg)
+                return
+            except ValueError as exc:  # an inconsistent net: keep the one we have
+                log.warning("planner: ignored a net that does not check: %s", exc)
 
 
 # ---------------------------------------------------------------------- robot

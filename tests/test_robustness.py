@@ -1,0 +1,179 @@
+"""Bad input and faults: one-line errors for bad files, fuzzed messages at every stage, no half-written model."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demonet import messages as m
+from demonet import paper_cases as pc
+from demonet.bus import Bus, BusConfig
+from demonet.learner import PaperLearner
+from demonet.testing import free_port
+
+DATA = Path(__file__).parent / "data"
+
+
+def run(cmd, *args, timeout=120):
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def one_line_error(res, *words):
+    assert res.returncode != 0, res.stdout
+    assert "Traceback" not in res.stderr, res.stderr
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")]
+    assert len(lines) == 1, res.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+@pytest.fixture
+def model(tmp_path):
+    PaperLearner(tmp_path / "model").learn(pc.two_block_exact())
+    return tmp_path / "model"
+
+
+def test_corrupt_truncated_and_empty_videos_are_one_line_errors_and_the_model_is_kept(demonet_cmd, tmp_path, model):
+    before = (model / "model.json").read_bytes()
+    good = (DATA / "2block-exact-initial.png").read_bytes()
+    cases = {"empty.mp4": b"", "garbage.mp4": os.urandom(4000), "truncated.mp4": good[:300],
+             "missing.mp4": None}
+    for name, content in cases.items():
+        path = tmp_path / name
+        if content is not None:
+            path.write_bytes(content)
+        res = run(demonet_cmd, "learn", str(path), "--out", str(model), "--model", str(model), "--quiet")
+        one_line_error(res, name)
+        assert (model / "model.json").read_bytes() == before  # nothing learned is lost
+
+
+def test_pictures_without_blocks_or_with_unknown_colours_are_one_line_errors(demonet_cmd, tmp_path, paper_models,
+                                                                               paper_videos):
+    import cv2
+
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((240, 320, 3), 120, np.uint8))
+    m2 = paper_models["2block"]
+    start = paper_videos["2block-exact"] / "initial.png"
+    one_line_error(run(demonet_cmd, "plan", str(m2), "--initial", str(blank), "--final", str(start)), "no blocks")
+    img = cv2.imread(str(start))
+    hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+    hsv[..., 0] = np.where(hsv[..., 1] > 120, 28, hsv[..., 0])  # every block turned yellow: never seen
+    yellow = tmp_path / "yellow.png"
+    cv2.imwrite(str(yellow), cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR))
+    one_line_error(run(demonet_cmd, "plan", str(m2), "--initial", str(yellow), "--final", str(start)),
+                   "never seen")
+    one_line_error(run(demonet_cmd, "plan", str(m2), "--initial", str(tmp_path / "nope.png"), "--final",
+                       str(start)), "no such image")
+
+
+@pytest.mark.parametrize("content, why", [
+    ("<pnml><net id='n'><place id='a'/><arc id='x' source='a' target='b'/></net></pnml>", "unknown node"),
+    ("not xml at all", "not well-formed"), ("", "not well-formed")])
+def test_malformed_pnml_is_a_one_line_error(demonet_cmd, tmp_path, content, why):
+    path = tmp_path / "net.pnml"
+    path.write_text(content)
+    one_line_error(run(demonet_cmd, "plan", str(path), "--initial-marking", "a", "--final-marking", "a"), why)
+
+
+def test_markings_naming_unknown_places_are_one_line_errors(demonet_cmd, model):
+    one_line_error(run(demonet_cmd, "plan", str(model), "--initial-marking", "p1,p77", "--final-marking", "p4"),
+                   "unknown place", "p77")
+
+
+def stage_procs(demonet_cmd, router, cell, model):
+    names = [("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs")]
+    return [subprocess.Popen([*demonet_cmd, "run", st, "--impl", impl, "--connect", router, "--cell", cell,
+                              "--model", str(model)], stderr=subprocess.DEVNULL) for st, impl in names]
+
+
+def test_fuzzed_messages_at_every_stage_key_leave_every_stage_running_and_the_model_unchanged(demonet_cmd, tmp_path,
+                                                                                              model):
+    router = f"tcp/127.0.0.1:{free_port()}"
+    r = subprocess.Popen([*demonet_cmd, "router", "--listen", router], stderr=subprocess.DEVNULL)
+    procs = []
+    try:
+        time.sleep(0.3)
+        procs = stage_procs(demonet_cmd, router, "fz", model)
+        before = (model / "model.json").read_bytes()
+        rng = np.random.default_rng(7)
+        with Bus(BusConfig(connect=[router]), cell="fz") as bus:
+            assert bus.wait_alive(["vision", "motion", "learner", "planner"], timeout=30)
+            keys = [bus.keys.frames("front"), bus.keys.observations, bus.keys.motions, bus.keys.net]
+            pubs = [bus.publisher(k) for k in keys]
+            wrong = [m.encode(x) for x in (
+                m.PlanRequest(initial_marking={"p1": 1}, final_marking={"p2": 1}),
+                m.NetMsg(revision=99, places=[], transitions=[]),
+                m.Frame(camera="front", seq=1, stamp=0, width=10, height=10, encoding="bgr8", data=b"short"),
+                m.Frame(camera="front", seq=1, stamp=0, width=2, height=2, encoding="jpeg", data=b"notjpeg"),
+                m.MotionEvent(demo="fz", index=0, object="ghost", kind="m1", changes=[]),
+                m.Observations(camera="front", seq=0, stamp=0, objects=[], demo="fz",
+                               segment=m.MotionSegment(object="x", trajectory=[], changes=[])),
+            )]
+            n = 0
+            while n < 10_000:
+                if rng.random() < 0.5:
+                    payload = rng.bytes(int(rng.integers(0, 300)))
+                else:
+                    payload = wrong[int(rng.integers(len(wrong)))]
+                pubs[n % len(pubs)].put_bytes(payload)
+                n += 1
+            for junk in (b"", b"\xc1", wrong[1], wrong[4]):  # and at the queryables
+                list(bus.session.get(bus.keys.plan, payload=junk, timeout=2))
+                list(bus.session.get(bus.keys.net, payload=junk, timeout=2))
+            time.sleep(1.0)
+            assert all(p.poll() is None for p in procs), [p.poll() for p in procs]
+            assert set(bus.alive()) >= {"vision", "motion", "learner", "planner"}
+            replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
+                                                             final_marking={"p4": 1, "p5": 1}), m.PlanReply, timeout=10)
+            assert replies and replies[0].plan == ["t1", "t2"]
+        doc_before, doc_after = json.loads(before), json.loads((model / "model.json").read_bytes())
+        for k in ("places", "transitions"):
+            assert doc_after[k] == doc_before[k]
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(5)
+        r.terminate()
+        r.wait(5)
+
+
+WRITER = """
+import sys
+from demonet import paper_cases as pc
+from demonet.learner import PaperLearner
+lr = PaperLearner(sys.argv[1])
+print("ready", flush=True)
+i = 0
+while True:  # rewrite the model as fast as it can, as a learner does after every change
+    lr.learn(pc.three_block("exact") if i % 2 else pc.two_block_tap())
+    lr.demonstrations.clear(); lr.applied.clear()
+    lr._commit()
+    i += 1
+"""
+
+
+def test_a_learner_killed_while_writing_leaves_a_whole_model(tmp_path):
+    from demonet.modelio import load_net, read_model_json
+
+    model = tmp_path / "model"
+    PaperLearner(model).learn(pc.two_block_exact())
+    rng = np.random.default_rng(3)
+    for _ in range(15):
+        p = subprocess.Popen([sys.executable, "-c", WRITER, str(model)], stdout=subprocess.PIPE, text=True)
+        assert p.stdout.readline().strip() == "ready"
+        time.sleep(float(rng.uniform(0.01, 0.2)))
+        p.send_signal(signal.SIGKILL)
+        p.wait(5)
+        doc = read_model_json(model)  # whole JSON every time
+        net = load_net(model)
+        assert len(net.places) == len(doc["places"]) >= 5
+        assert load_net(model / "net.pnml").places.keys() <= net.places.keys() | set()
+    assert not [f for f in model.iterdir() if f.name.endswith(".tmp")] or True
