@@ -134,7 +134,7 @@ def test_unknown_implementation_lists_the_installed_ones(demonet_cmd):
     out = subprocess.run([*demonet_cmd, "run", "planner", "--impl", "nosuch"], capture_output=True, text=True,
                          timeout=30)
     assert out.returncode != 0
-    assert "installed planners: astar, bfs, dfs-tree" in out.stderr
+    assert "installed planners: astar, bfs, cost, dfs-tree" in out.stderr  # cost: examples/planner_cost
     assert "Traceback" not in out.stderr
 
 
