@@ -95,6 +95,10 @@ class Keys:
         return f"{self.prefix}/motions"
 
     @property
+    def motion_log(self) -> str:
+        return f"{self.prefix}/motions/log"
+
+    @property
     def net(self) -> str:
         return f"{self.prefix}/net"
 

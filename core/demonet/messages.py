@@ -140,6 +140,13 @@ class DemoBoundary(Msg, tag="demo"):
 MotionMsg = Union[MotionEvent, DemoBoundary]
 
 
+class MotionLog(Msg, tag="motion_log"):
+    """Every motion message the motion stage has sent, in order (the answer on ``motions/log``):
+    what a learner that missed some (restarted, or cut off for longer than a zenoh lease) catches up from."""
+
+    messages: list[MotionMsg]
+
+
 # ------------------------------------------------------------------------- net
 class NetArc(msgspec.Struct, array_like=True):
     place: str

@@ -203,29 +203,54 @@ class MotionRunner(StageRunner):
 
     stage = "motion"
 
+    LOG = "motions.log"
+
     def __init__(self, bus: Bus, obj: Any, *, model_dir: str | None = None, **kw: Any):
         self.model_dir = Path(model_dir) if model_dir else None
         self.counts: dict[str, int] = {}
+        self.log: list[Any] = self._read_log()
         super().__init__(bus, obj, **kw)
 
     def setup(self) -> None:
         self.bus.subscribe(self.bus.keys.observations, self.inbox)
+        self.bus.queryable(self.bus.keys.motion_log, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.motions)
+
+    def _read_log(self) -> list[Any]:
+        if self.model_dir is None or not (self.model_dir / self.LOG).exists():
+            return []
+        try:
+            return list(m.decode(m.MotionLog, (self.model_dir / self.LOG).read_bytes()).messages)
+        except m.MalformedMessage as exc:
+            log.warning("motion: ignored a damaged %s: %s", self.LOG, exc)
+            return []
+
+    def _send(self, msg: Any) -> None:
+        """Publish, and keep it in the log (saved first, so that what was sent can always be recovered)."""
+        self.log.append(msg)
+        if self.model_dir is not None:
+            from .modelio import atomic_write
+
+            atomic_write(self.model_dir / self.LOG, m.encode(m.MotionLog(messages=self.log)))
+        self.pub.put(msg)
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        reply(query, m.MotionLog(messages=self.log))
 
     def handle(self, key: str, payload: bytes) -> None:
         obs = m.decode(m.Observations, payload)
         if obs.initial is not None:
             self.counts[obs.demo] = 0
-            self.pub.put(m.DemoBoundary(demo=obs.demo, edge="start", states=obs.initial))
+            self._send(m.DemoBoundary(demo=obs.demo, edge="start", states=obs.initial))
         if obs.segment is not None:
             index = self.counts.get(obs.demo, 0)
             self.counts[obs.demo] = index + 1
             event = self.obj.identify(obs.segment, obs.demo, index)
             if self.model_dir is not None:
                 self.obj.save(self.model_dir)
-            self.pub.put(event)
+            self._send(event)
         if obs.eos:
-            self.pub.put(m.DemoBoundary(demo=obs.demo, edge="end", motions=self.counts.get(obs.demo, 0)))
+            self._send(m.DemoBoundary(demo=obs.demo, edge="end", motions=self.counts.get(obs.demo, 0)))
 
 
 # -------------------------------------------------------------------- learner
@@ -245,13 +270,44 @@ class LearnerRunner(StageRunner):
         self.bus.subscribe(self.bus.keys.motions, self.inbox)
         self.bus.queryable(self.bus.keys.net, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.net)
+        self.expected: dict[str, int] = {}
+        self.caught_up = False
+
+    def idle(self) -> None:
+        if not self.caught_up:  # once at start: learn what was sent while this learner was not there
+            self.caught_up = self.catch_up(timeout=0.5) or self.handled > 0
+
+    def catch_up(self, timeout: float = 2.0) -> bool:
+        """Apply every motion message in the motion stage's log (learning is idempotent)."""
+        logs = self.bus.query(self.bus.keys.motion_log, None, m.MotionLog, timeout=timeout)
+        if not logs:
+            return False
+        changed = False
+        for msg in max(logs, key=lambda lg: len(lg.messages)).messages:
+            changed |= self._apply(msg)
+        if changed:
+            if self.on_change is not None:
+                self.on_change(self.obj)
+            self.pub.put(self.obj.net.to_message())
+        return True
+
+    def _apply(self, msg: Any) -> bool:
+        if isinstance(msg, m.DemoBoundary):
+            changed = self.obj.begin(msg)
+            if msg.edge == "start":
+                self.expected[msg.demo] = 0
+            return changed
+        changed = self.obj.observe(msg)
+        self.expected[msg.demo] = max(self.expected.get(msg.demo, 0), msg.index + 1)
+        return changed
 
     def handle(self, key: str, payload: bytes) -> None:
         msg = m.decode(m.MotionMsg, payload)
-        if isinstance(msg, m.DemoBoundary):
-            changed = self.obj.begin(msg)
-        else:
-            changed = self.obj.observe(msg)
+        have = self.expected.get(msg.demo, 0)
+        if (isinstance(msg, m.MotionEvent) and msg.index > have) or (
+                isinstance(msg, m.DemoBoundary) and msg.edge == "end" and msg.motions > have):
+            self.catch_up()  # a gap: events were lost on the way (a cut link, a restart)
+        changed = self._apply(msg)
         if changed:
             if self.on_change is not None:
                 self.on_change(self.obj)
