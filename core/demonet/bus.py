@@ -38,7 +38,7 @@ _log_started = False
 class BusConfig:
     """Where a session connects. ``config_file`` is a zenoh JSON5 file; flags override it."""
 
-    mode: str = "peer"
+    mode: str | None = None  # peer, client or router; None: the config file's, else peer
     connect: list[str] = field(default_factory=list)
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
@@ -52,7 +52,8 @@ class BusConfig:
             conf = zenoh.Config.from_json5(path.read_text())
         else:
             conf = zenoh.Config()
-        conf.insert_json5("mode", _json(self.mode))
+        if self.mode or not self.config_file:
+            conf.insert_json5("mode", _json(self.mode or "peer"))
         if not self.config_file or self.multicast:
             conf.insert_json5("scouting/multicast/enabled", "true" if self.multicast else "false")
         if self.connect:

@@ -67,7 +67,8 @@ def add_bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="a zenoh JSON5 config file (see deploy/)")
     p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
     p.add_argument("--listen", action="append", default=[], help="zenoh endpoint to listen on")
-    p.add_argument("--mode", default="peer", choices=["peer", "client", "router"])
+    p.add_argument("--mode", choices=["peer", "client", "router"],
+                   help="zenoh mode (default: the config file's, else peer)")
 
 
 def bus_config(args: argparse.Namespace):
