@@ -14,22 +14,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
-
 from demonet.plugins import manager
-from demonet.sources import frame_from_array
+from demonet.sources import frame_from_array, read_video
 
 
 def decode(path: Path) -> tuple[list, float]:
     t0 = time.perf_counter()
-    cap = cv2.VideoCapture(str(path))
-    frames = []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            break
-        frames.append(img)
-    cap.release()
+    frames, _fps = read_video(path)
     return frames, time.perf_counter() - t0
 
 

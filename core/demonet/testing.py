@@ -37,6 +37,15 @@ def demonet_bus(demonet_endpoint: str) -> Iterator["object"]:
 
 
 @pytest.fixture
+def demonet_cmd() -> list[str]:
+    """The ``demonet`` command of the running environment, as an argv prefix for subprocesses."""
+    import sys
+    from pathlib import Path
+
+    return [str(Path(sys.executable).parent / "demonet")]
+
+
+@pytest.fixture
 def paper() -> "object":
     """The paper's section V cases as symbolic motion messages (see :mod:`demonet.paper_cases`)."""
     return paper_cases

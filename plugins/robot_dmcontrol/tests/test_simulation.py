@@ -9,6 +9,7 @@ import pytest
 from demonet import arm as nao
 from demonet import messages as m
 from demonet.plugins import manager
+from demonet.sources import read_video
 from demonet_robot_dmcontrol.arm import READY, SimArm, grasp_point
 from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
 from demonet_robot_dmcontrol.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
@@ -80,14 +81,8 @@ def test_a_scripted_pick_and_place_stacks_a_block_that_stands_for_two_seconds():
 def test_the_demonstrators_video_decodes_and_its_truth_matches_the_rendered_blocks(paper_videos):
     d = paper_videos["2block-exact"]
     truth = json.loads((d / "2block-exact.truth.json").read_text())
-    cap = cv2.VideoCapture(str(d / "2block-exact.mp4"))
-    frames = []
-    while True:
-        ok, img = cap.read()
-        if not ok:
-            break
-        frames.append(img)
-    assert len(frames) == len(truth["frames"]) and cap.get(cv2.CAP_PROP_FPS) == 30
+    frames, fps = read_video(d / "2block-exact.mp4")
+    assert len(frames) == len(truth["frames"]) and fps == 30
     for i in (0, len(frames) - 1):  # at rest, the block's colour is where the truth projects it
         for colour, (u, v) in truth["frames"][i]["pixels"].items():
             px = frames[i][int(round(v)), int(round(u))].astype(float)
