@@ -183,9 +183,15 @@ class SourceRunner(StageRunner):
 
 # --------------------------------------------------------------------- vision
 class VisionRunner(StageRunner):
+    """Frames in, observations out. The inbox is a ring of ``RING`` frames: a file or recording is
+    played with a credit of 8 frames and never fills it; a live camera that outruns the vision loses
+    its oldest frames instead of growing a queue without bound (latest-frame semantics)."""
+
     stage = "vision"
+    RING = 32
 
     def setup(self) -> None:
+        self.inbox = Inbox(ring=self.RING)
         self.bus.subscribe(self.bus.keys.frames("*"), self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.observations)
 

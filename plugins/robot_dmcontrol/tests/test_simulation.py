@@ -121,3 +121,35 @@ def test_executing_a_hand_given_plan_on_the_two_block_task_reaches_the_goal(pape
     assert reply.final_marking == {"p4": 1, "p5": 1}
     red, blue = robot.world.block_pos("red"), robot.world.block_pos("blue")  # the truth agrees with the camera
     assert abs(blue[2] - red[2] - BLOCK) < 0.004
+
+
+def test_the_colour_map_tells_all_six_block_colours_apart():
+    w = World(WorldOptions(blocks=list(COLOURS), with_arm=False, with_hand=False))
+    for i, c in enumerate(COLOURS):
+        w.set_block(c, place_xy(-4 + 1.6 * i))
+    w.physics.forward()
+    vis = manager().create("vision", "som", {})
+    img = np.ascontiguousarray(w.render()[:, :, ::-1])
+    labels = [colour for colour, _ in vis.states_in_image(img)]
+    assert len(labels) == 6 and len(set(labels)) == 6
+    assert sorted(labels) == sorted(COLOURS)  # and they are named by their hues
+
+
+def test_the_simulator_camera_publishes_frames_live_on_the_bus(demonet_cmd):
+    import subprocess
+
+    from demonet.bus import Bus, BusConfig
+    from demonet.testing import free_port
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    with Bus(BusConfig(listen=[ep]), cell="cam") as bus:
+        inbox = bus.subscribe(bus.keys.frames("front"))
+        res = subprocess.run([*demonet_cmd, "run", "source", "--impl", "sim-camera", "--option", "scenario=2block-exact",
+                              "--option", "realtime=false", "--connect", ep, "--cell", "cam"], capture_output=True,
+                             text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+        frames = []
+        while (item := inbox.get(timeout=0.5)) is not None:
+            frames.append(m.decode(m.Frame, item[1]))
+    assert frames and frames[-1].eos and frames[0].width == 320 and frames[0].demo == "2block-exact"
+    assert len(frames) > 150  # live: latest frame wins, but on loopback nearly every frame arrives

@@ -110,3 +110,48 @@ def test_on_a_recorded_stream_through_demonet_testing(run_stage, impl):
     segs = [o.segment.object for o in out["observations"] if o.segment]
     assert segs == ["red", "blue", "green"] and out["dropped"] == out["errors"] == 0
     assert out["observations"][-1].eos
+
+
+def drawn_video(path, seed=0):
+    """A video that is not the simulator's: OpenCV-drawn blocks on an unevenly lit grey table, a
+    skin-toned hand that carries the yellow block and hides it completely for a moment, sensor noise
+    and JPEG compression on every frame."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    w, h, s = 320, 240, 30
+    yy, xx = np.mgrid[0:h, 0:w]
+    base = (90 + 60 * xx / w + 20 * (yy > 120)).astype(np.float32)  # uneven light, a table
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30, (w, h))
+    for f in range(110):
+        img = np.repeat(base[:, :, None], 3, axis=2)
+        t = np.clip((f - 30) / 30, 0, 1)
+        ease = 10 * t ** 3 - 15 * t ** 4 + 6 * t ** 5
+        yx = 60 + 90 * ease
+        ybot = 180 - 40 * np.sin(np.pi * ease)
+        cv2.rectangle(img, (240, 180 - s), (240 + s, 180), (200, 60, 20), -1)            # blue, resting
+        cv2.rectangle(img, (int(yx), int(ybot - s)), (int(yx + s), int(ybot)), (20, 200, 230), -1)  # yellow
+        if 20 <= f < 75:  # the hand: down over the yellow block, along with it, then away
+            hx = int(yx) - 4
+            top = -10 if f < 25 or f > 68 else int(ybot - s) - 60
+            bottom = int(ybot - s * 0.55) if not 42 <= f < 47 else int(ybot) + 3  # hides it all, for a moment
+            cv2.rectangle(img, (hx, top), (hx + s + 8, bottom), (140, 170, 220), -1)
+        img = np.clip(img + rng.normal(0, 4, img.shape), 0, 255).astype(np.uint8)
+        img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 60])[1], cv2.IMREAD_COLOR)
+        writer.write(img)
+    writer.release()
+
+
+@pytest.mark.parametrize("impl", IMPLS)
+def test_a_video_not_from_the_simulator_drawn_noisy_and_compressed(tmp_path, impl):
+    drawn_video(tmp_path / "drawn.mp4")
+    _, obs = run(impl, tmp_path / "drawn.mp4")
+    segs = segments(obs)
+    assert [s.object for s in segs] == ["yellow"]
+    moved = next(c for c in segs[0].changes if c.object == "yellow")
+    still = next(c for c in segs[0].changes if c.object == "blue")
+    assert moved.before != moved.after and still.before == still.after
+    ids = {(t.colour, t.id) for o in obs for t in o.objects}
+    assert ids == {("yellow", 1), ("blue", 2)}  # the hidden block kept its id
+    xs = [p.x for p in segs[0].trajectory]
+    assert 2.5 < xs[-1] - xs[0] < 3.5  # 90 px = 3 block widths
