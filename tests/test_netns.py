@@ -262,3 +262,38 @@ def test_the_router_restarted_the_stages_reconnect_by_themselves(cell3):
     assert res.returncode == 0, res.stderr
     got = cell3.plan_from_robot_host("rr", pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"], 5)
     assert got.get("plan") == ["t1", "t2"], (got, cell3.tmp)
+
+
+def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
+    from test_security import COMMAND, ROBOT, TLS
+
+    certs = tmp_path / "certs"
+    res = sh("bash", str(TLS / "make-certs.sh"), str(certs), "router", "learning", "robot", "intruder", check=False)
+    if res.returncode != 0:
+        pytest.skip(f"openssl could not make the development certificates: {res.stderr.strip()}")
+    port = PORT + 1
+    (tmp_path / "router.json5").write_text((TLS / "router-tls.json5").read_text().replace("CERTS", str(certs))
+                                           .replace("tls/0.0.0.0:7447", f"tls/0.0.0.0:{port}"))
+    hosts = {"learning": ("learning", "127.0.0.1"), "robot": ("robot", cell3.ip["learning-r"]),
+             "intruder": ("perception", cell3.ip["learning-p"])}
+    for name, (_ns, addr) in hosts.items():
+        (tmp_path / f"{name}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(certs))
+                                                .replace("HOST", name).replace("tls/ROUTER:7447", f"tls/{addr}:{port}"))
+    cell3.run("learning", EXE, "router", "--config", str(tmp_path / "router.json5"), log="tls-router.log")
+    time.sleep(1.5)
+    # the perception host without a certificate: no session at all
+    for ep in (f"tls/{cell3.ip['learning-p']}:{port}", f"tcp/{cell3.ip['learning-p']}:{port}"):
+        res = cell3.call("perception", EXE, "status", "--mode", "client", "--connect", ep, "--cell", "sec", timeout=60)
+        assert res.returncode != 0 and "cannot open a zenoh session" in res.stderr, ep
+    robot = cell3.run("robot", sys.executable, "-c", ROBOT, str(tmp_path / "robot.json5"), log="tls-robot.log")
+    deadline = time.monotonic() + 20
+    while "ready" not in (tmp_path / "tls-robot.log").read_text() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert robot.poll() is None
+    out = {}
+    for name in ("learning", "intruder"):
+        res = cell3.call(hosts[name][0], sys.executable, "-c", COMMAND, str(tmp_path / f"{name}.json5"), timeout=60)
+        assert res.returncode == 0, res.stderr
+        out[name] = res.stdout.split()
+    assert out["learning"] == ["alive", "commanded"]   # the planner's host commands the robot across hosts
+    assert out["intruder"] == ["alive", "refused"]     # a certificate-holding host that is not the planner's
