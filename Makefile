@@ -19,7 +19,9 @@ test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q
 
 bench: $(STAMP)
-	@for b in benchmarks/*.py; do echo "== $$b"; $(VENV)/bin/python $$b || exit 1; done
+	$(VENV)/bin/python -m pip install -q -e ".[test,bench]"
+	@for b in planner_scaling vision_fps motion pipeline imitation_success load; do \
+	  echo "== benchmarks/$$b.py"; $(VENV)/bin/python benchmarks/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) demo-output

@@ -1,10 +1,8 @@
 """Mutual TLS and access control with deploy/tls/: no certificate, no connection; a certificate-holding
 host other than the planner's cannot command the robot."""
 
-import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest

@@ -217,7 +217,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         print(json.dumps(doc))
     else:
         print(f"{args.planner}: plan {' '.join(reply.plan) or '(nothing to do)'}")
-        print(f"  shortest plans: " + "; ".join(" ".join(p) or "()" for p in reply.shortest_plans)
+        print("  shortest plans: " + "; ".join(" ".join(p) or "()" for p in reply.shortest_plans)
               + (" ..." if reply.shortest_plans_truncated else ""))
         print(f"  {reply.states_explored} markings explored in {reply.seconds:.4f} s")
     return 0

@@ -141,7 +141,7 @@ class PluginManager:
         impl = self.get(stage, name)
         try:
             obj = impl.factory(dict(options or {}))
-        except (ValueError, FileNotFoundError, LookupError) as exc:
+        except (ValueError, FileNotFoundError, LookupError):
             raise
         except Exception as exc:
             raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} failed to start: "

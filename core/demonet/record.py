@@ -26,7 +26,7 @@ from typing import Any, Iterator
 import msgspec
 
 from . import messages as m
-from .bus import Bus, BusConfig
+from .bus import Bus
 from .cli import COMMANDS, EXTRA_PARSERS, add_bus_args, bus_config, wait_for_signal
 
 # the message type carried on each key (below demonet/<cell>/)
