@@ -149,3 +149,44 @@ def test_the_third_party_cost_planner_plans_with_durations_learned_from_video(de
     assert res.returncode == 0, res.stderr
     out = json.loads(res.stdout)
     assert out["planner"] == "cost" and out["plan"] in (["t1", "t2", "t3"], ["t2", "t1", "t3"])
+
+
+def test_the_watcher_hooks_are_called(tmp_path):
+    from demonet import messages as m
+    from demonet import paper_cases as pc
+    from demonet.bus import Bus, BusConfig
+    from demonet.plugins import hookimpl, manager
+    from demonet.stage import LearnerRunner, PlannerRunner
+
+    seen = {"nets": [], "plans": []}
+
+    class Watcher:
+        @hookimpl
+        def demonet_net_changed(self, net, model_dir):
+            seen["nets"].append((len(net.places), model_dir))
+
+        @hookimpl
+        def demonet_plan_ready(self, reply):
+            seen["plans"].append(reply.plan)
+
+    pm = manager()
+    watcher = Watcher()
+    pm.pm.register(watcher, name="watcher")
+    try:
+        with Bus(BusConfig(), cell="watch") as bus:
+            lr = LearnerRunner(bus, pm.create("learner", "paper", {"model_dir": str(tmp_path)}),
+                               model_dir=str(tmp_path), token=False)
+            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False)
+            lr.start(), pl.start()
+            pub = bus.publisher(bus.keys.motions)
+            for msg in pc.two_block_exact():
+                pub.put(msg)
+            assert lr.wait_demo_end("2block-exact", 10)
+            replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
+                                                             final_marking={"p4": 1, "p5": 1}), m.PlanReply)
+            lr.stop(), pl.stop()
+            lr.join(2), pl.join(2)
+    finally:
+        pm.pm.unregister(watcher)
+    assert replies[0].plan == ["t1", "t2"]
+    assert seen["nets"][-1] == (5, str(tmp_path)) and seen["plans"] == [["t1", "t2"]]

@@ -88,7 +88,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
 
             recorder = Recorder(bus, record)
         runners = [VisionRunner(bus, vis, token=False), MotionRunner(bus, mot, model_dir=str(out), token=False),
-                   LearnerRunner(bus, lrn, model_dir=str(out), token=False, on_change=_notify(out))]
+                   LearnerRunner(bus, lrn, model_dir=str(out), token=False)]
         for r in runners:
             r.start()
         try:
@@ -117,13 +117,6 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
                 recorder.close()
     dropped = sum(r.dropped for r in runners)
     return LearnResult(out, lrn.net, [str(v) for v in videos], frames, time.perf_counter() - t0, dropped)
-
-
-def _notify(model_dir: Path) -> Callable[[Any], None]:
-    def on_change(learner: Any) -> None:
-        manager().pm.hook.demonet_net_changed(net=learner.net, model_dir=str(model_dir))
-
-    return on_change
 
 
 class _Counted:

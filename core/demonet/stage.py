@@ -292,10 +292,17 @@ class LearnerRunner(StageRunner):
         for msg in max(logs, key=lambda lg: len(lg.messages)).messages:
             changed |= self._apply(msg)
         if changed:
-            if self.on_change is not None:
-                self.on_change(self.obj)
-            self.pub.put(self.obj.net.to_message())
+            self._changed()
         return True
+
+    def _changed(self) -> None:
+        """The net changed (and the learner saved it): tell the plugins, then the cell."""
+        from .plugins import manager
+
+        if self.on_change is not None:
+            self.on_change(self.obj)
+        manager().pm.hook.demonet_net_changed(net=self.obj.net, model_dir=self.model_dir)
+        self.pub.put(self.obj.net.to_message())
 
     def _apply(self, msg: Any) -> bool:
         if isinstance(msg, m.DemoBoundary):
@@ -315,9 +322,7 @@ class LearnerRunner(StageRunner):
             self.catch_up()  # a gap: events were lost on the way (a cut link, a restart)
         changed = self._apply(msg)
         if changed:
-            if self.on_change is not None:
-                self.on_change(self.obj)
-            self.pub.put(self.obj.net.to_message())
+            self._changed()
         if isinstance(msg, m.DemoBoundary) and msg.edge == "end":
             with self.ended_cv:
                 self.ended.append(msg.demo)
@@ -364,6 +369,9 @@ class PlannerRunner(StageRunner):
         except PlanningError as exc:
             answer = m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
                                  initial_marking=req.initial_marking, final_marking=req.final_marking)
+        from .plugins import manager
+
+        manager().pm.hook.demonet_plan_ready(reply=answer)
         reply(query, answer)
 
     def _fetch_net(self) -> None:
