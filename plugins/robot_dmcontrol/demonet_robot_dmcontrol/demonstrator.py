@@ -9,7 +9,7 @@ the block about 0.15 block widths and leaves it in its state.
 
 Output (``demonstrate``): ``<name>.mp4`` (30 fps), ``initial.png``,
 ``intermediate.png`` (after the first move), ``final.png`` and ``<name>.truth.json``:
-per frame every block's position (world, metres; image, pixels) and the move
+per frame every block's pose (position in metres and orientation; image position in pixels) and the move
 boundaries (first and last frame in which the block moves).
 """
 
@@ -42,6 +42,7 @@ class FrameTruth:
     blocks: dict[str, list[float]]
     pixels: dict[str, list[float]]
     carried: str | None = None
+    quats: dict[str, list[float]] = field(default_factory=dict)  # orientation (w, x, y, z) of each block
 
 
 @dataclass
@@ -187,7 +188,8 @@ class Demonstrator:
         def record() -> None:
             pos = self.world.block_positions()
             ft = FrameTruth(counter[0], counter[0] * self.dt, {b: p.round(5).tolist() for b, p in pos.items()},
-                            {b: self.world.project(p).round(2).tolist() for b, p in pos.items()}, self.carried)
+                            {b: self.world.project(p).round(2).tolist() for b, p in pos.items()}, self.carried,
+                            {b: self.world.block_quat(b).round(4).tolist() for b in pos})
             truth.frames.append(ft)
             on_frame(self.world.render(), ft)
             counter[0] += 1
