@@ -64,4 +64,4 @@ def test_show_draws_the_net_and_the_reachability_graph(demonet_cmd, model, tmp_p
     for name in ("net.svg", "net.png", "reachability.svg", "reachability.png"):
         assert (tmp_path / "pics" / name).stat().st_size > 100
     svg = (tmp_path / "pics" / "net.svg").read_text()
-    assert "t3: move onto (C)" in svg and "CL, under" in svg
+    assert ">t3<" in svg and "move onto (C)" in svg and "CL, under" in svg

@@ -21,14 +21,15 @@ def _tokens(n: int) -> str:
 
 def net_graph(net: PetriNet, marking: Mapping[str, int] | None = None) -> graphviz.Digraph:
     marking = net.initial_marking if marking is None else marking
-    g = graphviz.Digraph("net", graph_attr={"rankdir": "LR", "fontname": "Helvetica"},
-                         node_attr={"fontname": "Helvetica", "fontsize": "11"})
+    g = graphviz.Digraph("net", graph_attr={"rankdir": "LR", "fontname": "Helvetica", "nodesep": "0.9",
+                                            "ranksep": "1.3", "forcelabels": "true", "pad": "0.3"},
+                         node_attr={"fontname": "Helvetica", "fontsize": "11"}, edge_attr={"fontsize": "10"})
     for p in net.places.values():
         g.node(p.id, label=_tokens(marking.get(p.id, 0)), shape="circle", width="0.45", fixedsize="true",
                xlabel=f"{p.id}\n{p.meaning}")
     for t in net.transitions.values():
-        g.node(t.id, label="", shape="box", style="filled", fillcolor="black", width="0.08", height="0.5",
-               xlabel=f"{t.id}: {t.label or t.kind}")
+        g.node(t.id, label="", shape="box", style="filled", fillcolor="black", width="0.1", height="0.6",
+               xlabel=f"{t.id}\n{t.label or t.kind}")
         for p, w in t.inputs.items():
             g.edge(p, t.id, label="" if w == 1 else str(w))
         for p, w in t.outputs.items():
