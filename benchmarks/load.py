@@ -108,13 +108,15 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--max-cells", type=int, default=8)
     ap.add_argument("--min-cells", type=int, default=1, help="start at this many cells (the smaller were measured)")
+    ap.add_argument("--cells", help="comma-separated cell counts to try instead of min..max, e.g. 12,16,20")
     ap.add_argument("--send", nargs=3)
     args = ap.parse_args()
     if args.send:
         sender(args.send[0], args.send[1], float(args.send[2]))
         return 0
     best = args.min_cells - 1
-    for n in range(args.min_cells, args.max_cells + 1):
+    counts = [int(c) for c in args.cells.split(",")] if args.cells else range(args.min_cells, args.max_cells + 1)
+    for n in counts:
         ok, lines = run(n, args.seconds)
         print(f"{n} cell(s), {args.seconds:.0f} s at 30 fps each: {'every cell keeps up' if ok else 'falls behind'}")
         for line in lines:
