@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import zenoh
 
@@ -313,5 +313,3 @@ def _err_text(reply: Any) -> str:
     except Exception:
         return str(reply.err)
 
-
-Handler = Callable[[str, bytes], None]

@@ -37,7 +37,6 @@ class StageRunner(threading.Thread):
         self.alive_name = name or self.stage
         self.inbox = Inbox()
         self.stop_event = threading.Event()
-        self.ready = threading.Event()
         self.handled = 0
         self.dropped = 0
         self.errors = 0
@@ -46,7 +45,6 @@ class StageRunner(threading.Thread):
         self.setup()
         if token:
             bus.token(self.alive_name)
-        self.ready.set()
 
     # subclasses ------------------------------------------------------------
     def setup(self) -> None:
@@ -89,18 +87,6 @@ class StageRunner(threading.Thread):
             log.exception("%s: error handling a message", self.alive_name)
             if not isinstance(item, tuple):
                 _reply_error(item, self.last_problem)
-
-    def drain(self, timeout: float = 30.0) -> bool:
-        """Wait until the inbox is empty and the current item done (embedded use)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if len(self.inbox) == 0 and self._idle_now():
-                return True
-            time.sleep(0.005)
-        return False
-
-    def _idle_now(self) -> bool:
-        return True
 
     def stop(self) -> None:
         self.stop_event.set()
