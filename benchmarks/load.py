@@ -77,7 +77,7 @@ def run(n: int, seconds: float) -> tuple[bool, list[str]]:
             for c in range(n):
                 def count(sample, c=c):
                     counts[c] += 1
-                bus._keep(bus.session.declare_subscriber(f"demonet/load{c}/observations", count))
+                bus.on_sample(f"demonet/load{c}/observations", count)
             deadline = time.monotonic() + 60
             while time.monotonic() < deadline and not all(alive_in(bus, f"load{c}") >= {"vision", "motion", "learner"}
                                                           for c in range(n)):

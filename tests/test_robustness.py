@@ -175,5 +175,4 @@ def test_a_learner_killed_while_writing_leaves_a_whole_model(tmp_path):
         doc = read_model_json(model)  # whole JSON every time
         net = load_net(model)
         assert len(net.places) == len(doc["places"]) >= 5
-        assert load_net(model / "net.pnml").places.keys() <= net.places.keys() | set()
-    assert not [f for f in model.iterdir() if f.name.endswith(".tmp")] or True
+        assert load_net(model / "net.pnml").places.keys() <= net.places.keys()

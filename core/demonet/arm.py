@@ -27,6 +27,11 @@ SHOULDER = (0.0, -0.36, 0.20)
 # the magnet's tip, in the hand's frame: near the end of the hand, under the palm
 TIP = (0.0, NAO_HAND * SCALE - 0.02, -0.02)
 
+# named poses (joint angles, rad), shared by the simulator and the hardware bridge
+HOME = np.array([1.5, 0.2, 0.0, -1.2, 0.0])  # hanging down in front of the table, out of the camera's view
+READY = np.array([0.056, 0.729, -0.042, -1.457, 0.042])  # tip at (0, 0, 0.17), pad down: above the table's centre
+FRONT = np.array([-0.083, -0.049, 0.014, -1.356, -0.085])  # tip at (0.25, -0.08, 0.2): high, in front of every block
+
 FWD, LEFT, UP = np.array([0.0, 1.0, 0.0]), np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])
 AXES = [LEFT, UP, FWD, UP, FWD]  # joint axes in the zero pose
 LO = np.array([r[0] for _, r in NAO_JOINTS])

@@ -246,6 +246,11 @@ class Bus:
         self._keep(self.session.declare_subscriber(key, on_sample))
         return inbox
 
+    def on_sample(self, key: str, callback: Any) -> None:
+        """Call ``callback(sample)`` from zenoh's thread for every sample on ``key``. It must not block
+        or call zenoh (count, stamp, enqueue, notify); use :meth:`subscribe` for anything more."""
+        self._keep(self.session.declare_subscriber(key, callback))
+
     def queryable(self, key: str, inbox: Inbox | None = None) -> Inbox:
         """Queue every query on ``key``; the stage thread answers it with :func:`reply`."""
         inbox = Inbox() if inbox is None else inbox

@@ -193,7 +193,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.initial or args.final:
         from .pipeline import markings_from_images
 
-        initial, final = markings_from_images(Path(args.model), args.initial, args.final, args.impl_vision)
+        initial, final = markings_from_images(Path(args.model), args.initial, args.final, args.impl_vision,
+                                              net=net)
     else:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")

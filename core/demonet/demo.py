@@ -64,12 +64,11 @@ def say(text: str) -> None:
 
 
 def vector(net: Any, marking: dict[str, int]) -> str:
-    return "(" + ",".join(str(marking.get(p, 0)) for p in net.places) + ")"
+    return "(" + ",".join(map(str, net.vector(marking))) + ")"
 
 
 def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) -> int:
     from .draw import write_pictures
-    from .modelio import load_net
 
     planners = planners or ["dfs-tree", "bfs", "astar"]
     t0 = time.perf_counter()
@@ -88,7 +87,7 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
     for name, demos in MODELS.items():
         res = learn([out / "demonstrations" / d / f"{d}.mp4" for d in demos], out / "models" / name, quiet=False)
         write_pictures(res.net, out / "models" / name)
-        nets[name] = load_net(out / "models" / name)
+        nets[name] = res.net
         say(f"  {name}: {len(res.net.places)} places, {len(res.net.transitions)} transitions "
             f"({res.seconds:.1f} s for {res.frames} frames)")
     say("[3/4] planning every case from its pictures with " + ", ".join(planners))
@@ -98,7 +97,8 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
         net = nets[c.model]
         mdir = out / "models" / c.model
         pic = lambda s, p: str(out / "demonstrations" / s / f"{p}.png")  # noqa: E731
-        initial, final = markings_from_images(mdir, pic(c.pictures[0], c.pictures[1]), pic(c.pictures[2], c.pictures[3]))
+        initial, final = markings_from_images(mdir, pic(c.pictures[0], c.pictures[1]),
+                                              pic(c.pictures[2], c.pictures[3]), net=net)
         answers = {}
         for pl in planners:
             try:

@@ -74,11 +74,16 @@ class PetriNet:
         self.revision = 0
 
     # ---------------------------------------------------------------- building
+    def find_place(self, state: m.State) -> Place | None:
+        """The place of a state, or None when the net has none for it."""
+        return next((p for p in self.places.values()
+                     if p.location == state.location and p.relation == state.relation), None)
+
     def place_for(self, state: m.State) -> tuple[Place, bool]:
         """The place of a state; created (next id) when never seen. Returns (place, created)."""
-        for p in self.places.values():
-            if p.location == state.location and p.relation == state.relation:
-                return p, False
+        found = self.find_place(state)
+        if found is not None:
+            return found, False
         pid = f"p{len(self.places) + 1}"
         while pid in self.places:
             pid = f"p{int(pid[1:]) + 1}"

@@ -134,13 +134,14 @@ class _Counted:
 
 
 def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str = "som",
-                         strict_colours: bool = True) -> tuple[dict[str, int], dict[str, int]]:
-    """The markings of two pictures, through the vision stage with the model's maps."""
+                         strict_colours: bool = True, net: Any = None) -> tuple[dict[str, int], dict[str, int]]:
+    """The markings of two pictures, through the vision stage with the model's maps (and its net,
+    loaded from ``model_dir`` unless given)."""
     from .modelio import load_net
 
     if not initial or not final:
         raise ValueError("give both --initial and --final pictures")
-    net = load_net(model_dir)
+    net = net if net is not None else load_net(model_dir)
     vis = manager().create("vision", vision, {"model_dir": str(model_dir), "learn": False})
     if hasattr(vis, "labeller"):
         vis.labeller.strict = strict_colours
@@ -154,8 +155,7 @@ def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
         raise ValueError(f"the {what} picture {image}: {exc}") from None
     marking: Counter[str] = Counter()
     for colour, state in states:
-        place = next((p for p in net.places.values()
-                      if p.location == state.location and p.relation == state.relation), None)
+        place = net.find_place(state)
         if place is None:
             raise ValueError(f"the {what} picture shows the {colour} block in a state the net has no place for "
                              f"({state.describe()}); the demonstrations never showed it")

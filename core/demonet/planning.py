@@ -61,6 +61,16 @@ def check_unbounded(planner: str, vec: Vec, total: int, ancestors: Iterable[tupl
                             "the marking), so the search cannot be complete; no plan is given")
 
 
+def ancestors(vec: Vec, came: Mapping[Vec, tuple[Vec, int] | None]) -> Iterable[tuple[Vec, int]]:
+    """``vec`` and the markings it was reached from, back to the start, each with its token total
+    (``came`` maps a marking to the (marking, transition) it was first reached by, None at the start)."""
+    cur: Vec | None = vec
+    while cur is not None:
+        yield cur, sum(cur)
+        link = came[cur]
+        cur = link[0] if link else None
+
+
 def unreachable(planner: str, explored: int) -> Unreachable:
     return Unreachable(f"{planner}: the final marking is not reachable from the initial marking in this net "
                        f"({explored} markings explored)")

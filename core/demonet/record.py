@@ -81,7 +81,7 @@ class Recorder:
         self.quality = jpeg_quality
         self.count = 0
         self._closed = False
-        bus._keep(bus.session.declare_subscriber(f"{bus.keys.prefix}/{keys}", self._on_sample))
+        bus.on_sample(f"{bus.keys.prefix}/{keys}", self._on_sample)
 
     def _channel(self, topic: str) -> int:
         if topic not in self._channels:

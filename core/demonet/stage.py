@@ -41,7 +41,6 @@ class StageRunner(threading.Thread):
         self.dropped = 0
         self.errors = 0
         self.last_problem = ""
-        self._token = token
         self.setup()
         if token:
             bus.token(self.alive_name)
@@ -132,7 +131,7 @@ class SourceRunner(StageRunner):
                     with self._acked_cv:
                         self.acked = max(self.acked, obs.seq)
                         self._acked_cv.notify_all()
-            self.bus._keep(self.bus.session.declare_subscriber(self.bus.keys.observations, on_obs))
+            self.bus.on_sample(self.bus.keys.observations, on_obs)
 
     def run(self) -> None:
         live = bool(getattr(self.obj, "live", False))
@@ -263,11 +262,11 @@ class LearnerRunner(StageRunner):
         self.bus.queryable(self.bus.keys.net, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.net)
         self.expected: dict[str, int] = {}
-        self.caught_up = False
+        self.catch_up_tries = 10  # at start, for ~5 s: the session may still be connecting
 
     def idle(self) -> None:
-        if not self.caught_up:  # once at start: learn what was sent while this learner was not there
-            self.caught_up = self.catch_up(timeout=0.5) or self.handled > 0
+        if self.catch_up_tries > 0:  # at start: learn what was sent while this learner was not there
+            self.catch_up_tries = 0 if (self.catch_up(timeout=0.5) or self.handled) else self.catch_up_tries - 1
 
     def catch_up(self, timeout: float = 2.0) -> bool:
         """Apply every motion message in the motion stage's log (learning is idempotent)."""

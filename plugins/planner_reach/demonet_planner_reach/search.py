@@ -22,7 +22,8 @@ from typing import Mapping
 from demonet import messages as m
 from demonet.interfaces import Budget
 from demonet.petri import CompiledNet, PetriNet
-from demonet.planning import Clock, Vec, check_unbounded, linearizations, make_reply, prepare, unreachable
+from demonet.planning import (Clock, Vec, ancestors, check_unbounded, linearizations, make_reply, prepare,
+                              unreachable)
 
 
 def _names(cn: CompiledNet, plans: list[list[int]]) -> list[list[str]]:
@@ -38,8 +39,7 @@ class DfsTreePlanner:
         clock = Clock(budget, self.name)
         # 1. the reachability tree: node -> marking, parent, and children (transition, node)
         marks: list[Vec] = [start]
-        totals = [sum(start)]
-        parent = [-1]
+        came: dict[Vec, tuple[Vec, int] | None] = {start: None}
         children: list[list[tuple[int, int]]] = [[]]
         first: dict[Vec, int] = {start: 0}
         frontier = deque([0])
@@ -50,12 +50,11 @@ class DfsTreePlanner:
                 nxt = cn.fire(marks[i], k)
                 j = first.get(nxt)
                 if j is None:  # a new node
-                    check_unbounded(self.name, nxt, sum(nxt), self._ancestors(i, marks, totals, parent))
+                    check_unbounded(self.name, nxt, sum(nxt), ancestors(marks[i], came))
                     clock.tick()
                     j = len(marks)
                     marks.append(nxt)
-                    totals.append(sum(nxt))
-                    parent.append(i)
+                    came[nxt] = (marks[i], k)
                     children.append([])
                     first[nxt] = j
                     frontier.append(j)
@@ -94,12 +93,6 @@ class DfsTreePlanner:
         truncated = len(best) > budget.max_plans
         return make_reply(self.name, net, initial, final, _names(cn, best[:budget.max_plans]), truncated, clock)
 
-    @staticmethod
-    def _ancestors(i: int, marks: list[Vec], totals: list[int], parent: list[int]):
-        while i >= 0:
-            yield marks[i], totals[i]
-            i = parent[i]
-
 
 class BfsPlanner:
     name = "bfs"
@@ -109,7 +102,7 @@ class BfsPlanner:
         cn, start, goal = prepare(net, initial, final)
         clock = Clock(budget, self.name)
         dist = {start: 0}
-        parent: dict[Vec, Vec | None] = {start: None}
+        came: dict[Vec, tuple[Vec, int] | None] = {start: None}
         preds: dict[Vec, list[tuple[int, Vec]]] = {start: []}
         level = [start]
         clock.tick()
@@ -122,10 +115,10 @@ class BfsPlanner:
                     nxt = cn.fire(vec, k)
                     seen = dist.get(nxt)
                     if seen is None:
-                        check_unbounded(self.name, nxt, sum(nxt), self._ancestors(vec, parent))
+                        check_unbounded(self.name, nxt, sum(nxt), ancestors(vec, came))
                         clock.tick()
                         dist[nxt] = d + 1
-                        parent[nxt] = vec
+                        came[nxt] = (vec, k)
                         preds[nxt] = [(k, vec)]
                         nxt_level.append(nxt)
                         found |= nxt == goal
@@ -136,13 +129,6 @@ class BfsPlanner:
             raise unreachable(self.name, clock.states)
         plans, truncated = shortest_from_preds(preds, start, goal, budget.max_plans)
         return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
-
-    @staticmethod
-    def _ancestors(vec: Vec, parent: dict[Vec, Vec | None]):
-        cur: Vec | None = vec
-        while cur is not None:
-            yield cur, sum(cur)
-            cur = parent[cur]
 
 
 def shortest_from_preds(preds: dict[Vec, list[tuple[int, Vec]]], start: Vec, goal: Vec,
@@ -265,7 +251,7 @@ class AStarPlanner:
                     if hn == math.inf:
                         continue
                     if nxt not in g:
-                        check_unbounded(self.name, nxt, sum(nxt), self._ancestors(vec, came))
+                        check_unbounded(self.name, nxt, sum(nxt), ancestors(vec, came))
                     g[nxt] = gv + 1
                     came[nxt] = (vec, k)
                     heapq.heappush(heap, (gv + 1 + hn, -(gv + 1), counter, nxt))
@@ -282,11 +268,3 @@ class AStarPlanner:
         seq.reverse()
         plans, truncated = linearizations(cn, seq, budget.max_plans)
         return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
-
-    @staticmethod
-    def _ancestors(vec: Vec, came: dict[Vec, tuple[Vec, int] | None]):
-        cur: Vec | None = vec
-        while cur is not None:
-            yield cur, sum(cur)
-            link = came[cur]
-            cur = link[0] if link else None

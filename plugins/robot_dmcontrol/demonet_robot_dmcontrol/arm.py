@@ -6,19 +6,20 @@ from typing import Callable
 
 import numpy as np
 
+from demonet.arm import FRONT, HOME
+
 from .ik import ArmIK
 from .parts import BLOCK
-from .world import HOME, World
+from .world import World
 
 PAD = 0.0  # the tip site is the pad's lowest point
 SAFE_Z = 0.17  # above every stack of three
 READY_TIP = np.array([0.0, 0.0, SAFE_Z])  # above the table's centre, clear of every stack
-READY = np.array([0.056, 0.729, -0.042, -1.457, 0.042])  # an IK solution for READY_TIP, pad down
+# demonet.arm.READY is an IK solution for READY_TIP, pad down; HOME and FRONT come from there too
 # Between home (hanging in front of the table edge) and the table the pad must not sweep through the
 # blocks: it rises in joint space to FRONT (high, right, in front of every block), and from there moves
 # in straight lines no lower than SAFE_Z. (The workspace close to the shoulder is hollow.)
 FRONT_TIP = np.array([0.25, -0.08, 0.2])
-FRONT = np.array([-0.083, -0.049, 0.014, -1.356, -0.085])
 
 
 class SimArm:

@@ -116,8 +116,8 @@ class SimRobot:
         return dict(out)
 
     def _place_of(self, state: m.State) -> str | None:
-        return next((p.id for p in self._net.places.values()
-                     if p.location == state.location and p.relation == state.relation), None)
+        place = self._net.find_place(state)
+        return place.id if place is not None else None
 
     # ------------------------------------------------------------------ step
     def execute_step(self, step: PlanStep) -> StepResult:
@@ -156,10 +156,8 @@ class SimRobot:
         # the learned motion carries the block from just above where it was to just above where it goes:
         # lifted clear first and set down last, so that it never drags across what it stood on
         lift = np.array([0.0, 0.0, LIFT])
-        if t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK:
-            path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=40)
-        else:
-            path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=80)
+        short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
+        path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=40 if short else 80)
         arm = self.arm
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):

@@ -7,9 +7,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from dm_control import mjcf
 
-from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
+from demonet.arm import HOME  # the arm's rest pose, out of the camera's view
 
-HOME = np.array([1.5, 0.2, 0.0, -1.2, 0.0])  # the arm hangs down in front of the table, out of the camera's view
+from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 
 
 @dataclass

@@ -10,7 +10,8 @@ from demonet import arm as nao
 from demonet import messages as m
 from demonet.plugins import manager
 from demonet.sources import read_video
-from demonet_robot_dmcontrol.arm import READY, SimArm, grasp_point
+from demonet.arm import READY
+from demonet_robot_dmcontrol.arm import SimArm, grasp_point
 from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
 from demonet_robot_dmcontrol.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
 from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy

@@ -18,13 +18,12 @@ import numpy as np
 
 from demonet import PlanStep, StepResult
 from demonet import arm as nao
+from demonet.arm import HOME, READY
 from demonet import messages as m
 from demonet.bus import Bus, BusConfig, DEFAULT_ROUTER
 from demonet.plugins import manager
 
 BLOCK = 0.05
-HOME = np.array([1.5, 0.2, 0.0, -1.2, 0.0])
-READY = np.array([0.056, 0.729, -0.042, -1.457, 0.042])
 BRIDGE = "hw-bridge"
 
 
