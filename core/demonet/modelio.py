@@ -2,7 +2,9 @@
 
 Every file is written atomically (temporary file in the same folder, fsync,
 ``os.replace``), so a crash or a kill during a write leaves the previous version.
-``model.json`` is written last: a reader that finds it finds a whole model.
+``model.json`` is the truth and is written first; ``net.pnml`` is derived from it and
+written after, so a kill between the two leaves a PNML at most one change behind, never
+ahead of the model (the learner's next change brings it up to date).
 """
 
 from __future__ import annotations
@@ -91,8 +93,8 @@ def save_model(learner: Any, model_dir: Path) -> None:
         "conflicts": learner.conflicts,
         "applied": sorted([list(k) for k in learner.applied]),
     }
-    atomic_write(model_dir / "net.pnml", write_pnml(net))
     atomic_write(model_dir / "model.json", json.dumps(doc, indent=1, sort_keys=False))
+    atomic_write(model_dir / "net.pnml", write_pnml(net))  # derived from the truth: at most one change behind
 
 
 def read_model_json(model_dir: Path) -> dict[str, Any]:
