@@ -28,7 +28,7 @@ def main() -> int:
     pm = manager()
     sim = pm.create("robot", "dmcontrol", {})
     from demonet_robot_dmcontrol.demonstrator import demonstrate
-    from demonet_robot_dmcontrol.scenario import load_scenario
+    from demonet.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

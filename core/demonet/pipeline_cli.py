@@ -35,8 +35,21 @@ def simulator(options: dict[str, Any] | None = None) -> Any:
 
 
 def _demonstrate(args: argparse.Namespace) -> int:
-    sim = simulator()
-    paths = sim.demonstrate(args.scenario, args.out, size=args.size)
+    from .conditions import conditions_for
+
+    cond = conditions_for(args.conditions or [], seed=args.seed)
+    if args.fps:
+        from dataclasses import replace
+
+        cond = replace(cond, fps=args.fps)
+    if args.renderer == "drawn":
+        from .drawn import film
+        from .scenario import load_scenario, parse_size
+
+        w, h = parse_size(args.size) if args.size else (None, None)
+        paths = film(load_scenario(args.scenario), args.out, cond, w, h)
+    else:
+        paths = simulator().demonstrate(args.scenario, args.out, size=args.size, conditions=cond)
     for k, v in paths.items():
         print(f"{k}: {v}")
     return 0
@@ -70,6 +83,13 @@ def register(sub: Any) -> None:
     s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")
     s.add_argument("--out", required=True)
     s.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 640x480")
+    s.add_argument("--conditions", default="",
+                   help="webcam conditions, comma-separated: light, shake, shadows, raised, skin, clutter, "
+                        "timing, or all (default: a clean render)")
+    s.add_argument("--seed", type=int, default=0, help="which draw of the conditions")
+    s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")
+    s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
+                   help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet.drawn), not the simulator")
 
     s = sub.add_parser("imitate", help="plan from two pictures and carry the plan out in the simulator")
     s.add_argument("model")

@@ -23,7 +23,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .parts import BLOCK, COLOURS
-from .scenario import LOCATIONS, Move, Scenario
+from demonet.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions
+from demonet.scenario import LOCATIONS, Move, Scenario
 from .world import World, WorldOptions
 
 GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it
@@ -63,8 +64,15 @@ class Truth:
 
 
 class Demonstrator:
-    def __init__(self, scenario: Scenario, width: int | None = None, height: int | None = None):
+    """Performs a scenario; ``conditions`` (:class:`demonet.conditions.Conditions`) make it look like a
+    webcam filming a person: the camera shakes and drifts (its pose moves every frame), exposure and white
+    balance drift, shadows, a raised camera, a hand of any skin tone in a sleeve, clutter, pauses in
+    mid-air, hesitations and a re-grasp."""
+
+    def __init__(self, scenario: Scenario, width: int | None = None, height: int | None = None,
+                 conditions: Conditions | None = None):
         self.sc = scenario
+        self.cond = c = conditions or Conditions()
         self.rng = np.random.default_rng(scenario.seed)
         rgb = {}
         if scenario.colours:
@@ -77,9 +85,15 @@ class Demonstrator:
         opts = WorldOptions(blocks=scenario.blocks, width=self.width, height=self.height, light=light,
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
                             camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=False,
-                            colours=rgb)
+                            colours=rgb, shadows=c.shadows, raise_camera=c.elevation, clutter=c.clutter,
+                            skin=SKIN_TONES[c.skin] if c.skin else None,
+                            sleeve=SLEEVES[c.sleeve] if c.sleeve else None)
         self.world = World(opts)
-        self.dt = 1.0 / scenario.fps
+        self.fps = int(c.fps or scenario.fps)
+        self.dt = 1.0 / self.fps
+        self.fx = CameraEffects(c, self.width, duration=2.0 + 3.2 * len(scenario.moves))
+        self.stills = self.fx.picture()
+        self._timing = np.random.default_rng([scenario.seed, c.seed, 5])
         self.substeps = max(1, int(round(self.dt / self.world.physics.model.opt.timestep)))
         self.hand = PARK.copy()
         self.carried: str | None = None
@@ -152,12 +166,28 @@ class Demonstrator:
             self.world.step(self.substeps)
             record()
 
+    def hold_hand(self, seconds: float, record: Callable[[], None]) -> None:
+        """The hand (and what it holds) kept still, with its tremor."""
+        here = self.hand.copy()
+        self._frames((here.copy() for _ in range(max(1, int(round(seconds / self.dt))))), True, record)
+        self.hand = here
+
+    def _speed(self) -> float:
+        return float(self._timing.uniform(0.65, 1.6)) if self.cond.hesitate else 1.0
+
     def perform(self, mv: Move, record: Callable[[], None]) -> None:
+        c = self.cond
         start = self.world.block_pos(mv.block)
         grasp = start + np.array([0, 0, GRASP_Z])
         above = grasp + np.array([0, 0.02, 0.08])
-        self._frames(self._path(self.hand, above, 0.6), False, record)
-        self._frames(self._path(above, grasp, 0.3), False, record)
+        self._frames(self._path(self.hand, above, 0.6 * self._speed()), False, record)
+        if c.hesitate:
+            self.hold_hand(float(self._timing.uniform(0.2, 0.5)), record)
+        self._frames(self._path(above, grasp, 0.3 * self._speed()), False, record)
+        if c.hesitate and not mv.tap:  # a re-grasp: let go, lift the hand a little, take it again
+            up = grasp + np.array([0, -0.003, 0.015])
+            self._frames(self._path(grasp, up, 0.2), False, record)
+            self._frames(self._path(up, grasp, 0.2), False, record)
         if mv.tap:
             nudge = grasp + np.array([0.15 * BLOCK, 0, 0])
             self.carried = mv.block
@@ -169,33 +199,62 @@ class Demonstrator:
             self.carried = mv.block
             top = max(start[2], target[2])
             lift = top - max(grasp[2], target[2]) + 1.4 * BLOCK
-            self._frames(self._path(grasp, target, 1.1, lift=lift), True, record)
+            seconds = 1.1 * self._speed()
+            if c.pause:  # up to the apex, held still in mid-air, then on down to the target
+                apex = (grasp + target) / 2
+                apex[2] = max(grasp[2], target[2]) + lift
+                self._frames(self._path(grasp, apex, seconds / 2), True, record)
+                self.hold_hand(c.pause, record)
+                self._frames(self._path(apex, target, seconds / 2), True, record)
+            else:
+                self._frames(self._path(grasp, target, seconds, lift=lift), True, record)
             self.carried = None
             end = target
         self._frames(self._path(end, end + np.array([0, 0.02, 0.06]), 0.25), False, record)
-        self._frames(self._path(self.hand, PARK + [end[0] * 0.5, 0, 0], 0.5), False, record)
+        self._frames(self._path(self.hand, PARK + [end[0] * 0.5, 0, 0], 0.5 * self._speed()), False, record)
 
     # ------------------------------------------------------------- filming
     def film(self, on_frame: Callable[[np.ndarray, FrameTruth], None],
-             on_mark: Callable[[str], None] = lambda name: None) -> Truth:
+             on_mark: Callable[[str, np.ndarray], None] = lambda name, rgb: None) -> Truth:
         """Perform the whole scenario, calling ``on_frame(rgb, truth)`` for every video frame and
-        ``on_mark(name)`` right after the frames that are the initial, intermediate and final pictures."""
+        ``on_mark(name, rgb)`` with the initial, intermediate and final pictures (taken right after the
+        frames they follow; under conditions, with their own exposure and camera offset)."""
         sc = self.sc
-        truth = Truth(sc.name, sc.fps, self.width, self.height, BLOCK)
+        truth = Truth(sc.name, self.fps, self.width, self.height, BLOCK)
         self.place_initial()
         counter = [0]
+        shaky = bool(self.cond.shake or self.cond.drift)
+
+        def shot(fx: CameraEffects) -> np.ndarray:
+            rgb = self.world.render()
+            if self.cond.clean:
+                return rgb
+            return fx.finish(np.ascontiguousarray(rgb[:, :, ::-1]), self.world.time)[:, :, ::-1]
+
+        def mark(name: str) -> None:
+            if not self.cond.clean:
+                if shaky:
+                    self.world.move_camera(*self.stills.offset(self.world.time))
+                on_mark(name, shot(self.stills))
+            else:
+                on_mark(name, last[0])
+
+        last: list[np.ndarray] = []
 
         def record() -> None:
+            if shaky:
+                self.world.move_camera(*self.fx.offset(self.world.time))
             pos = self.world.block_positions()
             ft = FrameTruth(counter[0], counter[0] * self.dt, {b: p.round(5).tolist() for b, p in pos.items()},
                             {b: self.world.project(p).round(2).tolist() for b, p in pos.items()}, self.carried,
                             {b: self.world.block_quat(b).round(4).tolist() for b in pos})
             truth.frames.append(ft)
-            on_frame(self.world.render(), ft)
+            last[:] = [shot(self.fx)]
+            on_frame(last[0], ft)
             counter[0] += 1
 
         self.hold(0.5, record)
-        on_mark("initial")
+        mark("initial")
         for i, mv in enumerate(sc.moves):
             first = counter[0]
             self.perform(mv, record)
@@ -204,38 +263,36 @@ class Demonstrator:
                                 "first_frame": first, "last_frame": counter[0] - 1})
             if i == 0:
                 truth.intermediate_frame = counter[0] - 1
-                on_mark("intermediate")
+                mark("intermediate")
         self.hold(0.3, record)
-        on_mark("final")
+        mark("final")
         return truth
 
 
 def demonstrate(scenario: Scenario, out_dir: Path, width: int | None = None, height: int | None = None,
-                progress: Callable[[int], None] | None = None) -> dict[str, Path]:
+                progress: Callable[[int], None] | None = None, conditions: Conditions | None = None
+                ) -> dict[str, Path]:
     """Film a scenario into ``out_dir``; returns the paths written."""
     import cv2
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    demo = Demonstrator(scenario, width, height)
+    demo = Demonstrator(scenario, width, height, conditions)
     video_path = out_dir / f"{scenario.name}.mp4"
-    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), scenario.fps,
+    writer = cv2.VideoWriter(str(video_path), cv2.VideoWriter_fourcc(*"mp4v"), demo.fps,
                              (demo.width, demo.height))
     if not writer.isOpened():
         raise RuntimeError(f"OpenCV cannot write {video_path} (no mp4v encoder?)")
-    last: list[np.ndarray] = []
     paths = {"video": video_path}
 
     def on_frame(rgb: np.ndarray, ft: FrameTruth) -> None:
-        bgr = np.ascontiguousarray(rgb[:, :, ::-1])
-        writer.write(bgr)
-        last[:] = [bgr]
+        writer.write(np.ascontiguousarray(rgb[:, :, ::-1]))
         if progress is not None:
             progress(ft.frame)
 
-    def on_mark(name: str) -> None:
+    def on_mark(name: str, rgb: np.ndarray) -> None:
         paths[name] = out_dir / f"{name}.png"
-        cv2.imwrite(str(paths[name]), last[0])
+        cv2.imwrite(str(paths[name]), np.ascontiguousarray(rgb[:, :, ::-1]))
 
     try:
         truth = demo.film(on_frame, on_mark)

@@ -69,17 +69,14 @@ class SimRobot:
         self._motion = pm.create("motion", self.motion_name, {"model_dir": str(self.model_dir)})
 
     # ---------------------------------------------------------- demonstrate
-    def demonstrate(self, scenario: str, out: str | Path, size: str | None = None) -> dict[str, Path]:
+    def demonstrate(self, scenario: str, out: str | Path, size: str | None = None,
+                    conditions: Any = None) -> dict[str, Path]:
+        """Film a scenario; ``conditions``: a :class:`demonet.conditions.Conditions` (webcam-like video)."""
         from .demonstrator import demonstrate
-        from .scenario import load_scenario
+        from demonet.scenario import load_scenario, parse_size
 
-        width = height = None
-        if size:
-            try:
-                width, height = (int(v) for v in size.lower().split("x"))
-            except ValueError:
-                raise ValueError(f"--size {size!r} must be WIDTHxHEIGHT, e.g. 640x480") from None
-        return demonstrate(load_scenario(scenario), Path(out), width, height)
+        width, height = parse_size(size) if size else (None, None)
+        return demonstrate(load_scenario(scenario), Path(out), width, height, conditions=conditions)
 
     # ------------------------------------------------------------- the world
     def setup_world(self, layout: dict[str, np.ndarray], record: bool = True) -> None:
@@ -286,7 +283,7 @@ class SimRobot:
         out.mkdir(parents=True, exist_ok=True)
         if scenario:
             from .demonstrator import Demonstrator
-            from .scenario import load_scenario
+            from demonet.scenario import load_scenario
 
             demo = Demonstrator(load_scenario(scenario))
             demo.place_initial()

@@ -34,10 +34,12 @@ class TableArena(composer.Arena):
 
     def _build(self, name: str = "table", camera_tilt: float = 0.637, light: float = 0.7,
                light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = 34.0,
-               camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+               camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), shadows: bool = False,
+               raise_camera: float = 0.0, clutter: bool = False) -> None:
         super()._build(name=name)
         root = self._mjcf_root
-        root.visual.quality.shadowsize = 0  # shadows cost ~10x render time on this CPU (docs/simulation.md)
+        # shadows cost ~10x render time on this CPU (docs/simulation.md): only under the shadows condition
+        root.visual.quality.shadowsize = 2048 if shadows else 0
         root.visual.headlight.ambient = (0.25, 0.25, 0.25)
         root.visual.headlight.diffuse = (0.35, 0.35, 0.35)
         root.visual.headlight.specular = (0.0, 0.0, 0.0)
@@ -59,12 +61,23 @@ class TableArena(composer.Arena):
                            rgba=(0.4, 0.4, 0.4, 1))
         lx, ly = light_offset
         root.worldbody.add("light", name="key", pos=(-0.4 + lx, -0.5 + ly, 0.9), dir=(0.4, 0.5, -0.9),
-                           diffuse=(light, light, light * 0.95), castshadow=False)
+                           diffuse=(light, light, light * 0.95), castshadow=bool(shadows))
         root.worldbody.add("light", name="fill", pos=(0.6, 0.2, 0.6), dir=(-0.6, -0.2, -0.6),
                            diffuse=(0.25, 0.25, 0.27), castshadow=False)
+        if clutter:  # still things of low saturation behind the blocks and on the wall: never objects
+            root.worldbody.add("geom", name="mug", type="cylinder", size=(0.03, 0.035), pos=(-0.30, 0.22, 0.035),
+                               rgba=(0.50, 0.57, 0.60, 1), contype=0, conaffinity=0)
+            root.worldbody.add("geom", name="box", type="box", size=(0.045, 0.035, 0.03), pos=(0.30, 0.25, 0.03),
+                               euler=(0, 0, 0.3), rgba=(0.58, 0.52, 0.44, 1), contype=0, conaffinity=0)
+            root.worldbody.add("geom", name="poster", type="box", size=(0.08, 0.002, 0.06), pos=(0.15, 0.585, 0.25),
+                               rgba=(0.62, 0.60, 0.66, 1), contype=0, conaffinity=0)
         cx, cy, cz = camera_offset
-        s, c = np.sin(camera_tilt), np.cos(camera_tilt)
-        self.camera = root.worldbody.add("camera", name="front", pos=(cx, -0.50 + cy, 0.42 + cz),
+        # the camera looks at about (0, 0.034, 0.025) from 0.664 m; raising it swings it up on that circle
+        tilt = camera_tilt + np.deg2rad(raise_camera)
+        s, c = np.sin(tilt), np.cos(tilt)
+        target, dist = np.array([0.0, 0.034, 0.025]), 0.664
+        pos = target + dist * np.array([0.0, -c, s]) if raise_camera else np.array([0.0, -0.50, 0.42])
+        self.camera = root.worldbody.add("camera", name="front", pos=tuple(pos + [cx, cy, cz]),
                                          xyaxes=(1, 0, 0, 0, s, c), fovy=fovy)
 
 
@@ -149,8 +162,11 @@ class DemonstratorHand:
     wraps an entity in an attachment body; so this part installs itself into the arena's
     worldbody instead of being attached."""
 
-    def __init__(self, arena: composer.Arena, name: str = "demonstrator") -> None:
-        skin = (0.87, 0.67, 0.55, 1)
+    def __init__(self, arena: composer.Arena, name: str = "demonstrator",
+                 skin_rgb: tuple[float, float, float] | None = None,
+                 sleeve_rgb: tuple[float, float, float] | None = None) -> None:
+        skin = (*(skin_rgb or (0.87, 0.67, 0.55)), 1)
+        arm = (*sleeve_rgb, 1) if sleeve_rgb else (*(np.array(skin[:3]) * 0.96), 1)
         self.body = arena.mjcf_model.worldbody.add("body", name=name, mocap=True, pos=(0.0, 0.5, 1.2))
         # the palm hangs in front of the block's upper part (toward the camera) and the forearm
         # rises back and up to the demonstrator across the table
@@ -159,4 +175,4 @@ class DemonstratorHand:
         self.body.add("geom", name="fingers", type="capsule", fromto=(-0.016, -0.032, -0.014, 0.016, -0.032, -0.014),
                       size=(0.006,), rgba=skin, contype=0, conaffinity=0)
         self.body.add("geom", name="forearm", type="capsule", fromto=(0, -0.02, 0.04, 0, 0.25, 0.35), size=(0.026,),
-                      rgba=(0.83, 0.63, 0.52, 1), contype=0, conaffinity=0)
+                      rgba=arm, contype=0, conaffinity=0)

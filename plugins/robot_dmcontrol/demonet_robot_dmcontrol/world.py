@@ -23,6 +23,11 @@ class WorldOptions:
     with_arm: bool = True
     with_hand: bool = True
     colours: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    shadows: bool = False
+    raise_camera: float = 0.0  # degrees
+    clutter: bool = False
+    skin: tuple[float, float, float] | None = None
+    sleeve: tuple[float, float, float] | None = None
 
 
 class World:
@@ -35,7 +40,8 @@ class World:
         unknown = [b for b in o.blocks if b not in COLOURS and b not in o.colours]
         if unknown:
             raise ValueError(f"unknown block colour(s) {', '.join(unknown)}; known: {', '.join(COLOURS)}")
-        self.arena = TableArena(light=o.light, light_offset=o.light_offset, camera_offset=o.camera_offset)
+        self.arena = TableArena(light=o.light, light_offset=o.light_offset, camera_offset=o.camera_offset,
+                                shadows=o.shadows, raise_camera=o.raise_camera, clutter=o.clutter)
         self.blocks: dict[str, Block] = {}
         self._frames = {}
         for i, colour in enumerate(o.blocks):
@@ -47,7 +53,7 @@ class World:
         self.arm = NaoArm() if o.with_arm else None
         if self.arm is not None:
             self.arena.attach(self.arm)
-        self.hand = DemonstratorHand(self.arena) if o.with_hand else None
+        self.hand = DemonstratorHand(self.arena, skin_rgb=o.skin, sleeve_rgb=o.sleeve) if o.with_hand else None
         self.physics = mjcf.Physics.from_mjcf_model(self.arena.mjcf_model)
         self._joint_of = {c: self._frames[c].find_all("joint")[0] for c in self.blocks}
         if self.arm is not None:
@@ -109,6 +115,19 @@ class World:
         ray = mat @ np.array([(u - w / 2) / f, -(v - h / 2) / f, -1.0])
         t = (plane_y - pos[1]) / ray[1]
         return pos + t * ray
+
+    def move_camera(self, dx: float, dy: float) -> None:
+        """Shift the camera so that the scene moves by (dx, dy) pixels at the blocks' depth (a shaking
+        or drifting camera; (0, 0) puts it back)."""
+        cam = self.physics.bind(self.arena.camera)
+        if getattr(self, "_cam_base", None) is None:
+            self._cam_base = np.array(cam.pos, float)
+        mat = np.array(cam.xmat).reshape(3, 3)
+        fovy = np.deg2rad(self.physics.model.cam_fovy[cam.element_id])
+        f = 0.5 * self.options.height / np.tan(fovy / 2)
+        depth = 0.664  # the camera's distance to the blocks' row
+        cam.pos = self._cam_base + (-dx * mat[:, 0] + dy * mat[:, 1]) * depth / f
+        self.physics.forward()
 
     def step(self, n: int = 1) -> None:
         self.physics.step(n)

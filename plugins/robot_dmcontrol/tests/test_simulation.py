@@ -13,7 +13,7 @@ from demonet.sources import read_video
 from demonet.arm import READY
 from demonet_robot_dmcontrol.arm import SimArm, grasp_point
 from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
-from demonet_robot_dmcontrol.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
+from demonet.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
 from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy
 
 

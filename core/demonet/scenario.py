@@ -57,6 +57,17 @@ class Scenario:
         return list(self.layout)
 
 
+def parse_size(size: str) -> tuple[int, int]:
+    """'640x480' -> (640, 480), with a clear error."""
+    try:
+        w, h = (int(v) for v in str(size).lower().split("x"))
+    except ValueError:
+        raise ValueError(f"size {size!r} must be WIDTHxHEIGHT, e.g. 640x480") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise ValueError(f"size {size!r}: width and height must be 16 to 4096 pixels")
+    return w, h
+
+
 def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
 
