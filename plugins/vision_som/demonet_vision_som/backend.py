@@ -38,9 +38,18 @@ class SomLabeller:
         self.hue_of: dict[str, float] = {}
         self.strict = False
 
-    def colour(self, blob: Blob, learn: bool) -> str:
+    @staticmethod
+    def _hue_vector(blob: Blob) -> np.ndarray:
         angle = np.deg2rad(blob.hue * 2.0)
-        x = np.array([np.cos(angle), np.sin(angle)])
+        return np.array([np.cos(angle), np.sin(angle)])
+
+    def match(self, blob: Blob) -> str | None:
+        """The colour label this blob has if it is a colour already learned, else None (no learning)."""
+        label, d = self.colours.label(self._hue_vector(blob))
+        return label if label is not None and d <= self.colours.novelty else None
+
+    def colour(self, blob: Blob, learn: bool) -> str:
+        x = self._hue_vector(blob)
         if not learn:
             label, d = self.colours.label(x)
             if label is None or d > self.colours.novelty:
@@ -93,6 +102,9 @@ class GridLabeller:
     """No learning: colour from fixed hue bins, location from a half-block grid across the table."""
 
     strict = False
+
+    def match(self, blob: Blob) -> str | None:
+        return hue_name(blob.hue)
 
     def colour(self, blob: Blob, learn: bool) -> str:
         return hue_name(blob.hue)

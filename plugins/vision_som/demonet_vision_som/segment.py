@@ -1,12 +1,18 @@
 """Segmenting saturated, primary-coloured blocks from a frame (the paper's "simple vision techniques").
 
-Pixels of high saturation and enough brightness are the blocks (the table, the
-background, a grey arm and a skin-toned hand are of low saturation). The hue
+First the frame's colour is made constant: a webcam's white balance and exposure drift,
+so every frame is white-balanced on its own background (grey-world on the median of
+each channel; the blocks are a small part of the picture) and brightness thresholds are
+relative to the background's median. Pixels of high saturation and enough brightness
+are then the blocks (the table, the background, clutter and sleeves are of low
+saturation). Skin is not: every skin tone, light to dark and reddish, has a red-orange
+hue and a saturation of at most ~0.6, so in the red-orange hues a pixel must be more
+saturated than any skin to count. The hue
 histogram of those pixels is split into its modes; each pixel joins the nearest
 mode, and the connected regions of each mode are the blobs. One colour = one
 block, so the regions of one mode are one block (a hand across its middle splits
 it in two; the pieces are merged when they lie within a block of each other).
-Large frames are segmented at half resolution and the results scaled back.
+Large frames are segmented at 240-480 pixels wide and the results scaled back.
 """
 
 from __future__ import annotations
@@ -17,7 +23,9 @@ import cv2
 import numpy as np
 
 SAT_MIN = 120
-VAL_MIN = 50
+VAL_MIN = 0.3  # of the background's median brightness
+SKIN_HUES = (22, 168)  # OpenCV hues below the first or above the second are where skin lies
+SKIN_SAT_MAX = 172  # no skin tone is more saturated than this (0.67), white-balanced
 
 
 @dataclass
@@ -35,12 +43,31 @@ class Blob:
         return self.bbox[1] + self.bbox[3]
 
 
+def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
+    """The frame white-balanced on its background (grey world on per-channel medians), and the
+    background's median brightness."""
+    sample = bgr[::4, ::4].reshape(-1, 3)
+    med = np.median(sample, axis=0).astype(np.float64) + 1.0
+    gains = np.clip(med.mean() / med, 0.6, 1.7)
+    if np.all(np.abs(gains - 1.0) < 0.02):
+        return bgr, float(med.max())
+    lut = np.clip(np.arange(256)[:, None] * gains[None, :], 0, 255).astype(np.uint8)
+    out = cv2.merge([cv2.LUT(bgr[:, :, i], lut[:, i]) for i in range(3)])
+    return out, float(med.mean())
+
+
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     h, w = bgr.shape[:2]
-    scale = 2 if w > 400 else 1
+    scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
+    small, background = white_balance(small)
     hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
-    mask = cv2.inRange(hsv, (0, SAT_MIN, VAL_MIN), (180, 255, 255))
+    vmin = max(20, int(VAL_MIN * background))
+    mask = cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255))
+    # red-orange hues: only what is more saturated than skin
+    skin = cv2.inRange(hsv, (0, 0, 0), (SKIN_HUES[0], SKIN_SAT_MAX, 255))
+    skin |= cv2.inRange(hsv, (SKIN_HUES[1], 0, 0), (180, SKIN_SAT_MAX, 255))
+    mask &= ~skin
     sh, sw = mask.shape
     min_area = min_area_frac * sh * sw
     hue = hsv[:, :, 0]

@@ -8,17 +8,34 @@ camera's axis) and its bottom edge raised by half a block: a hand covers a carri
 in front, and a block on top covers one's top face, but neither hides the bottom
 edge, so the position holds under occlusion and does not jump when a hand leaves.
 
+What a webcam and a person bring, and the rules that meet it:
+
+- **A shaking, drifting camera.** Every frame's camera offset is found from the blocks
+  themselves: the displacement from its rest that most resting blocks share (a
+  consensus; a carried block, or one a hand covers, counts less, and the offset may
+  not leave the slow drift by more than a shake can). Positions are measured with the
+  offset taken out, so a shake never moves a block and a carried block still does.
+- **Objects are blocks, never the hand.** A new coloured region is only a *candidate*
+  until it has rested, supported, block-sized and still; then it becomes an object and
+  its colour is learned. A hand, whatever its colour, is never still on a support.
+- **States need support and release.** A block is at rest only when it is still,
+  *supported* (its bottom on the table line, or on a block below it) and, if it was
+  moving, *released* (no hand covering it). A block held still in mid-air, or held
+  down on its new support, is in no state; a motion ends when every block has rested
+  so for ``rest_time``.
+- **Human timing.** Rest and stillness are measured in seconds from the frames'
+  time stamps (15-60 fps), not in frames.
+
 A block is *moving* once it is displaced by more than ``move_threshold`` (0.1 block)
 from where it last rested, for two frames running; a reading taken while most of
 the block is hidden counts only for displacements over half a block, so a hand
-passing over a resting block does not move it. A motion starts when the first block
-moves and ends when every block has rested for ``rest_frames`` frames; the moved
-object is the one displaced most, and every object's state before and after goes
-with the segment.
+passing over a resting block does not move it. The moved object is the one
+displaced most, and every object's state before and after goes with the segment.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -30,15 +47,21 @@ from .segment import Blob, segment
 
 
 class Labeller(Protocol):
+    def match(self, blob: Blob) -> str | None: ...
+
     def colour(self, blob: Blob, learn: bool) -> str: ...
 
     def location(self, x: float, learn: bool) -> str: ...
+
+
+HISTORY = 64  # positions kept per track (a few seconds at the highest frame rate)
 
 
 @dataclass
 class Track:
     id: int
     colour: str
+    hue: float = 0.0
     px: tuple[float, float] = (0.0, 0.0)
     bbox: tuple[float, float, float, float] = (0, 0, 0, 0)
     pos: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -51,10 +74,17 @@ class Track:
     moving: bool = False
     over: int = 0  # frames in a row displaced over the threshold
     still: int = 0  # frames in a row without change
-    history: list[np.ndarray] = field(default_factory=list)
+    history: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
     state: m.State | None = None
     seen: int = 0  # frames in which it was seen
     last_seen: int = 0  # the frame it was last seen in
+    blob: Blob | None = None
+    anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
+    unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
+
+
+def _hue_dist(a: float, b: float) -> float:
+    return abs(((a - b + 90) % 180) - 90)
 
 
 class Tracker:
@@ -63,13 +93,14 @@ class Tracker:
         self.labeller = labeller
         self.block_scale = block_scale  # a block's width / the image's width, from the model (if known)
         self.move_threshold = move_threshold
-        self.rest_frames = rest_frames
+        self.rest_time = rest_frames / 30.0  # seconds a block must rest (``rest_frames`` at 30 fps)
         self.learn = learn
         self.reset("")
 
     def reset(self, demo: str) -> None:
         self.demo = demo
         self.tracks: dict[str, Track] = {}
+        self.candidates: list[Track] = []
         self.next_id = 0
         self.block_px: float | None = None
         self.table_v: float | None = None
@@ -79,21 +110,30 @@ class Tracker:
         self.before: dict[str, m.State] = {}
         self.trajectory: dict[str, list[m.TrajectoryPoint]] = {}
         self.initial_sent = False
-        self.all_rest = 0
         self.frames = 0
+        self.offset = np.zeros(2)  # the camera's offset (pixels) from where it was when the objects were found
+        self.drift = np.zeros(2)  # its slow part
+        self.stamps: deque = deque(maxlen=16)
+        self.dt = 1.0 / 30
+
+    # ---------------------------------------------------------------- time
+    def _clock(self, stamp: float) -> None:
+        self.stamps.append(stamp)
+        if len(self.stamps) >= 3:
+            d = np.diff(np.asarray(self.stamps))
+            d = d[(d > 1e-4) & (d < 1.0)]
+            if len(d):
+                self.dt = float(np.clip(np.median(d), 1 / 120, 1 / 5))
+
+    @property
+    def rest_frames(self) -> int:
+        return max(3, int(round(self.rest_time / self.dt)))
+
+    @property
+    def still_lag(self) -> int:
+        return max(2, int(round(0.12 / self.dt)))  # stillness: compared with ~0.12 s ago
 
     # ---------------------------------------------------------------- geometry
-    def _calibrate(self, blobs: list[Blob]) -> None:
-        # a block's bounding box includes the side face seen off the camera's axis; the bottom edge of
-        # its front face does not: that edge is one block width
-        widths = [b.base_width for b in blobs]
-        if self.block_px is None and self.block_scale:
-            self.block_px = self.block_scale * self.width
-        if widths and self.block_px is None:
-            self.block_px = float(np.median(widths))
-        if blobs and self.table_v is None:
-            self.table_v = max(b.bottom for b in blobs)
-
     def _centre_x(self, blob: Blob) -> float:
         """The middle of the front face's bottom edge, unless a hand hides part of that edge (then the box's)."""
         if self.block_px and blob.base_width > 0.8 * self.block_px:
@@ -103,65 +143,196 @@ class Tracker:
     def to_blocks(self, px: float, py: float) -> np.ndarray:
         return np.array([(px - self.width / 2) / self.block_px, (self.table_v - py) / self.block_px])
 
+    def rest_pixel(self, t: Track) -> np.ndarray:
+        """Where a track's rest position is in the image, without the camera's offset: (centre x, bottom)."""
+        return np.array([t.rest_pos[0] * self.block_px + self.width / 2,
+                         self.table_v - (t.rest_pos[1] - 0.5) * self.block_px])
+
+    def _supported(self, t: Track, pos: np.ndarray | None = None) -> bool:
+        """On the table line, or on a resting block below it."""
+        x, y = t.pos if pos is None else pos
+        if abs(y - 0.5) < 0.25:
+            return True
+        for o in self.tracks.values():
+            if o is t or o.rest_pos is None or o.moving:
+                continue
+            if abs(o.rest_pos[0] - x) < 0.85 and 0.6 < y - o.rest_pos[1] < 1.35:
+                return True
+        return False
+
     # ------------------------------------------------------------------ frames
     def update(self, img: np.ndarray, stamp: float) -> tuple[list[m.TrackedObject], list[m.ObjectChange] | None,
                                                             m.MotionSegment | None]:
         self.frames += 1
+        self._clock(stamp)
         self.width = img.shape[1]
-        blobs = segment(img)
-        self._calibrate(blobs)
-        seen = set()
-        new = []
+        if self.block_px is None and self.block_scale:
+            self.block_px = self.block_scale * self.width
+        blobs = sorted(segment(img), key=lambda b: -b.area)
+        matched: list[tuple[Track, Blob]] = []
+        rest: list[Blob] = []
         for blob in blobs:
-            colour = self.labeller.colour(blob, self.learn)
-            if colour in seen:  # two blobs of one colour: keep the larger (already first)
-                continue
-            seen.add(colour)
-            tr = self.tracks.get(colour)
-            if tr is None:
-                new.append((blob, colour))
-                continue
+            label = self.labeller.match(blob) if self.tracks else None
+            tr = self.tracks.get(label) if label is not None else None
+            if tr is not None and all(tr is not t for t, _ in matched):
+                matched.append((tr, blob))
+            else:
+                rest.append(blob)
+        if self.block_px and self.table_v is not None:
+            self._stabilise(matched)
+        seen = set()
+        for tr, blob in matched:
+            seen.add(tr.colour)
             self._observe(tr, blob)
-        for blob, colour in sorted(new, key=lambda bc: (bc[0].centroid[0], bc[0].centroid[1])):
-            if self.block_px and blob.area < 0.25 * self.block_px ** 2:
-                continue  # too small to be a block coming into view: a fleck (compression, an edge)
-            self.next_id += 1
-            tr = Track(id=self.next_id, colour=colour)
-            self.tracks[colour] = tr
-            self._observe(tr, blob)
-        for colour, tr in list(self.tracks.items()):
+        self._candidates(rest)
+        for colour, tr in self.tracks.items():
             if colour not in seen:
                 tr.visible = False
                 tr.occluded = True
                 if tr.moving:
                     tr.still = 0  # a block hidden at rest is taken to stay where it was; one in motion is not
-                if tr.seen < self.rest_frames and self.frames - tr.last_seen > 2 * self.rest_frames:
-                    del self.tracks[colour]  # seen for a moment only, then gone: it was never a block
         return self._segment_motion(stamp)
 
-    def _observe(self, tr: Track, blob: Blob) -> None:
+    def _stabilise(self, matched: list[tuple[Track, Blob]]) -> None:
+        """The camera's offset this frame: the displacement most resting blocks share."""
+        bp = self.block_px
+        disp = []
+        for tr, blob in matched:
+            if tr.rest_pos is None:
+                continue
+            raw = np.array([self._centre_x(blob), blob.bottom])
+            occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
+            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving else 0.6 if occluded else 1.0))
+        if not disp:
+            return
+        limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
+        tol = 0.05 * bp
+        best, key = None, None
+        for d, _ in disp + [(self.offset, 0.0)]:
+            if np.linalg.norm(d - self.drift) > limit:
+                continue
+            support = sum(w for e, w in disp if np.linalg.norm(e - d) < tol)
+            k = (round(support, 3), -float(np.linalg.norm(d - self.offset)))
+            if key is None or k > key:
+                best, key = d, k
+        if best is None:
+            return
+        near = [(e, w) for e, w in disp if np.linalg.norm(e - best) < tol]
+        if near:
+            ws = np.array([w for _, w in near])
+            best = (np.array([e for e, _ in near]) * ws[:, None]).sum(axis=0) / ws.sum()
+        self.offset = np.asarray(best, float)
+        self.drift = 0.9 * self.drift + 0.1 * self.offset
+
+    def _candidates(self, blobs: list[Blob]) -> None:
+        """Coloured regions that are not (yet) objects: each becomes one once it rests like a block."""
+        if not self.tracks and len(blobs) >= 2:
+            self._bootstrap_offset(blobs)
+        for blob in blobs:
+            best = None
+            for c in self.candidates:
+                if c.last_seen == self.frames or _hue_dist(c.hue, blob.hue) > 10:
+                    continue
+                best = c
+                break
+            if best is None:
+                best = Track(id=0, colour="", hue=blob.hue)
+                best.anchor = np.array([self._centre_x(blob), blob.bottom]) - self.offset
+                self.candidates.append(best)
+            best.hue = blob.hue
+            self._observe(best, blob, candidate=True)
+        self.candidates = [c for c in self.candidates if self.frames - c.last_seen <= self.rest_frames]
+        ready = [c for c in self.candidates if c.seen >= self.rest_frames and c.still >= self.rest_frames
+                 and c.last_seen == self.frames and self._block_like(c.blob)]
+        if not ready:
+            return
+        if self.block_px is None or self.table_v is None:  # the first objects set the scale and the table line
+            here = [c for c in self.candidates if c.last_seen == self.frames and self._block_like(c.blob)]
+            self.block_px = self.block_px or float(np.median([c.blob.base_width for c in ready]))
+            self.table_v = max(c.blob.bottom - self.offset[1] for c in here)
+            for c in self.candidates:  # from now on in block widths
+                if c.blob is not None:
+                    self._observe_pos(c, c.blob)
+                    c.history.clear()
+                    c.history.extend([c.pos.copy()] * self.still_lag)
+            ready = [c for c in ready if self._block_like(c.blob)]
+        # lowest first, so that a block on top of a new block finds its support; then left to right
+        for c in sorted(ready, key=lambda c: (round(float(c.pos[1])), float(c.pos[0]))):
+            if not self._supported(c):
+                continue
+            colour = self.labeller.colour(c.blob, self.learn)
+            self.candidates.remove(c)
+            if colour in self.tracks:
+                continue  # one colour, one block
+            self.next_id += 1
+            tr = Track(id=self.next_id, colour=colour, hue=c.hue)
+            self.tracks[colour] = tr
+            self._observe(tr, c.blob)
+            tr.history.extend([c.pos.copy()] * self.rest_frames)
+            tr.still = c.still
+            tr.seen = c.seen
+            tr.rest_pos, tr.rest_area, tr.rest_height = c.pos.copy(), c.blob.area, c.blob.bbox[3]
+            if self.in_motion:
+                self.motion_start[colour] = tr.rest_pos.copy()
+
+    def _bootstrap_offset(self, blobs: list[Blob]) -> None:
+        """Before there are objects to register on: the camera's offset is the median displacement of
+        the candidates from where each was first seen (at the start of a demonstration they all rest)."""
+        moves = []
+        for blob in blobs:
+            for c in self.candidates:
+                if c.last_seen == self.frames - 1 and c.anchor is not None and _hue_dist(c.hue, blob.hue) <= 10:
+                    moves.append(np.array([self._centre_x(blob), blob.bottom]) - c.anchor)
+                    break
+        if len(moves) >= 2:
+            self.offset = np.median(np.array(moves), axis=0)
+            self.drift = self.offset.copy()
+
+    def _block_like(self, blob: Blob | None) -> bool:
+        if blob is None:
+            return False
+        x, y, w, h = blob.bbox
+        if not 0.45 < w / max(h, 1.0) < 2.2:
+            return False
+        bp = self.block_px
+        return bp is None or (0.6 * bp < w < 1.9 * bp and 0.5 * bp < h < 2.4 * bp and blob.area > 0.4 * bp * bp)
+
+    def _observe_pos(self, tr: Track, blob: Blob) -> np.ndarray | None:
+        if not self.block_px or self.table_v is None:
+            return None
+        x, y, w, h = blob.bbox
+        cx = self._centre_x(blob) - self.offset[0]
+        tr.pos = self.to_blocks(cx, y + h - self.offset[1]) + np.array([0.0, 0.5])
+        return tr.pos
+
+    def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
         x, y, w, h = blob.bbox
         tr.visible = True
         tr.seen += 1
         tr.last_seen = self.frames
         tr.area = blob.area
         tr.bbox = blob.bbox
-        height = tr.rest_height or h
-        cx = self._centre_x(blob)
-        px = (cx, y + h - height / 2)
-        pos = self.to_blocks(cx, y + h) + np.array([0.0, 0.5])  # from the bottom edge: see the docstring
+        tr.blob = blob
+        # the box's own height unless something hides part of it (then the height it had at rest)
+        height = h if not tr.rest_area or blob.area >= 0.85 * tr.rest_area else (tr.rest_height or h)
+        tr.px = (self._centre_x(blob), y + h - height / 2)
+        if self.block_px and self.table_v is not None:
+            pos = self._observe_pos(tr, blob)
+            scale = 1.0
+        else:  # no scale yet: a candidate's stillness in pixels, as a fraction of its size
+            tr.unit = tr.unit or max(w, 1.0)
+            pos = (np.array([tr.px[0], y + h]) - self.offset) / tr.unit
+            tr.pos = pos
+            scale = 1.0
         tr.occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
-        # still: within 0.04 block of where it was three frames ago (a slow nudge is not still)
-        ref = tr.history[-3] if len(tr.history) >= 3 else (tr.history[0] if tr.history else pos)
-        change = float(np.linalg.norm(pos - ref))
-        tr.still = tr.still + 1 if change < 0.04 else 0
-        tr.px, tr.pos = px, pos
-        tr.history.append(pos)
+        hist = tr.history
+        ref = hist[-self.still_lag] if len(hist) >= self.still_lag else (hist[0] if hist else pos)
+        change = float(np.linalg.norm(pos - ref)) * scale
+        tr.still = tr.still + 1 if change < 0.07 else 0
+        hist.append(pos.copy())
+        if candidate:
+            return
         if tr.rest_pos is None:
-            if tr.still >= 2 or len(tr.history) == 1:
-                tr.rest_pos = pos.copy()
-                tr.rest_area = blob.area
-                tr.rest_height = h
             return
         disp = float(np.linalg.norm(pos - tr.rest_pos))
         limit = 0.5 if tr.occluded else self.move_threshold
@@ -169,9 +340,15 @@ class Tracker:
         if tr.over >= 2:
             tr.moving = True
 
+    def _at_rest(self, t: Track) -> bool:
+        """Still for the rest time, and if it moved: supported and released (no hand on it)."""
+        if t.still < self.rest_frames:
+            return False
+        return not t.moving or (t.visible and not t.occluded and self._supported(t))
+
     def _segment_motion(self, stamp: float):
-        tracks = [t for t in self.tracks.values() if t.seen >= min(self.rest_frames, self.frames)]
-        settled = all(t.still >= self.rest_frames for t in tracks) if tracks else False
+        tracks = list(self.tracks.values())
+        settled = all(self._at_rest(t) for t in tracks) if tracks else False
         initial = None
         seg = None
         if not self.in_motion and any(t.moving for t in tracks):
@@ -187,16 +364,22 @@ class Tracker:
             if settled:
                 seg = self._end_motion()
         elif settled and not any(t.moving for t in tracks):
+            n = self.rest_frames
             for t in tracks:  # at rest: refresh rest positions (against compression noise, never creeping)
-                now = np.mean(t.history[-self.rest_frames:], axis=0)
+                now = np.mean(list(t.history)[-n:], axis=0)
                 if np.linalg.norm(now - t.rest_pos) < 0.03:
                     t.rest_pos = now
-                if not t.occluded:
+                if not t.occluded and t.visible:
                     t.rest_area = max(t.rest_area * 0.9, t.area) if t.rest_area else t.area
                     t.rest_height = t.bbox[3]
+                    if self.learn and t.blob is not None and self.labeller.match(t.blob) == t.colour:
+                        self.labeller.colour(t.blob, True)  # the colour map learns from blocks at rest only
             self._label_states()
-            if not self.initial_sent and tracks:
+            pending = any(c.seen >= 2 and self._block_like(c.blob) and (self.table_v is None or self._supported(c))
+                          for c in self.candidates)
+            if not self.initial_sent and tracks and not pending:
                 self.initial_sent = True
+                self._number(tracks)
                 initial = [m.ObjectChange(t.colour, t.state, t.state) for t in sorted(tracks, key=lambda t: t.id)]
         objects = [m.TrackedObject(id=t.id, colour=t.colour, centroid=(float(t.px[0]), float(t.px[1])),
                                    bbox=tuple(float(v) for v in t.bbox), moving=t.moving,
@@ -204,11 +387,26 @@ class Tracker:
                    for t in sorted(tracks, key=lambda t: t.id)]
         return objects, initial, seg
 
+    @staticmethod
+    def _number(tracks: list[Track]) -> None:
+        """The objects' ids, from left to right (a stack from the top down), as the paper numbers them."""
+        from functools import cmp_to_key
+
+        def cmp(a: Track, b: Track) -> int:
+            dx = a.rest_pos[0] - b.rest_pos[0]
+            if abs(dx) < 0.5:
+                return -1 if a.rest_pos[1] > b.rest_pos[1] else 1
+            return -1 if dx < 0 else 1
+
+        for i, t in enumerate(sorted(tracks, key=cmp_to_key(cmp))):
+            t.id = i + 1
+
     def _backfill(self, t: Track, stamp: float) -> list[m.TrajectoryPoint]:
         """The path since the block first left its rest (it is flagged moving only two frames later)."""
-        dt = 1.0 / 30
+        dt = self.dt
         back = []
-        for k, pos in enumerate(reversed(t.history[:-1])):
+        hist = list(t.history)
+        for k, pos in enumerate(reversed(hist[:-1])):
             if np.linalg.norm(pos - t.rest_pos) <= 0.02 or k > 15:
                 break
             back.append(pos)
@@ -219,8 +417,9 @@ class Tracker:
 
     def _end_motion(self) -> m.MotionSegment | None:
         tracks = list(self.tracks.values())
+        n = self.rest_frames
         for t in tracks:
-            t.rest_pos = np.mean(t.history[-self.rest_frames:], axis=0)
+            t.rest_pos = np.mean(list(t.history)[-n:], axis=0)
             t.moving = False
             t.over = 0
             t.rest_area = t.area
@@ -271,7 +470,8 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     blobs = segment(img)
     if not blobs:
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
-    tr._calibrate(blobs)
+    tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in blobs]))
+    tr.table_v = max(b.bottom for b in blobs)
     height = max(b.bbox[3] for b in blobs)  # a block's full height (one that nothing hides)
     for blob in sorted(blobs, key=lambda b: (b.centroid[0], b.centroid[1])):
         colour = labeller.colour(blob, False)
