@@ -17,10 +17,12 @@ def demonet_learner_implementations() -> list[Implementation]:
 @hookimpl
 def demonet_source_implementations() -> list[Implementation]:
     from .record import McapSource
-    from .sources import ImageSource, VideoSource
+    from .sources import CameraSource, ImageSource, VideoSource
 
     return [
         Implementation("video", VideoSource, "a video file, any container OpenCV reads"),
         Implementation("image", ImageSource, "a still image"),
         Implementation("mcap", McapSource, "the frames of an MCAP recording"),
+        Implementation("camera", CameraSource, "a live camera (OpenCV device index or URL; a video file plays "
+                                               "live at its real rate); a pause ends a demonstration"),
     ]

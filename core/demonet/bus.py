@@ -22,7 +22,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import zenoh
 
@@ -125,10 +125,12 @@ class Keys:
 class Inbox:
     """What a subscription or queryable delivers, queued for the stage's own thread."""
 
-    def __init__(self, ring: int | None = None):
+    def __init__(self, ring: int | None = None, precious: Callable[[Any], bool] | None = None):
+        """``ring``: keep at most that many items, dropping the oldest, except ``precious`` ones."""
         self._ring = ring
+        self._precious = precious
         if ring:
-            self._dq: collections.deque = collections.deque(maxlen=ring)
+            self._dq: collections.deque = collections.deque()
             self._cv = threading.Condition()
         else:
             self._q: queue.SimpleQueue = queue.SimpleQueue()
@@ -139,9 +141,17 @@ class Inbox:
         if self._ring:
             with self._cv:
                 self._dq.append(item)
+                if len(self._dq) > self._ring:
+                    self._drop_oldest()
                 self._cv.notify()
         else:
             self._q.put_nowait(item)
+
+    def _drop_oldest(self) -> None:
+        for i, old in enumerate(self._dq):
+            if self._precious is None or not self._precious(old):
+                del self._dq[i]
+                return
 
     def get(self, timeout: float | None = None) -> Any | None:
         if self._ring:

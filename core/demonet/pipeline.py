@@ -53,8 +53,11 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
 def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", motion: str = "dmp-ap",
           learner: str = "paper", model: str | Path | None = None, cell: str = "embedded",
           quiet: bool = False, options: dict[str, dict[str, Any]] | None = None,
-          record: str | Path | None = None) -> LearnResult:
-    """Learn (or add to) a model folder from videos; returns the net."""
+          record: str | Path | None = None, camera: dict[str, Any] | None = None,
+          on_source: Callable[[Any], None] | None = None) -> LearnResult:
+    """Learn (or add to) a model folder from videos, or from a live camera (``camera``: the camera
+    source's options; every demonstration it ends is learned as it ends); returns the net.
+    ``on_source(src)`` is called with each source before it plays (to end a camera's demonstration)."""
     from .modelio import ModelError
     from .sources import SourceError
 
@@ -75,6 +78,8 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
     for v in videos:
         src = pm.create("source", "video", {"path": str(v)})
         sources.append(src)
+    if camera is not None:
+        sources.append(pm.create("source", "camera", camera))
     common = {"model_dir": str(out)}
     vis = pm.create("vision", vision, {**common, **opts.get("vision", {})})
     mot = pm.create("motion", motion, {**common, **opts.get("motion", {})})
@@ -93,17 +98,28 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
             r.start()
         try:
             for src in sources:
-                bar = None if quiet else progress_bar(Path(src.path).name, src.count + 1)
+                live = bool(getattr(src, "live", False))
+                name = Path(src.path).name if getattr(src, "path", None) else str(getattr(src, "device", "camera"))
+                bar = None if quiet or live else progress_bar(name, src.count + 1)
+                if on_source is not None:
+                    on_source(src)
                 runner = SourceRunner(bus, _Counted(src, bar), token=False)
                 runner.start()
-                runner.finished.wait()
+                try:
+                    runner.finished.wait()
+                except KeyboardInterrupt:  # Ctrl-C: a live demonstration ends here, and is learned
+                    if not live:
+                        raise
+                    src.stop()
+                    runner.finished.wait()
                 if runner.error:
                     raise SourceError(runner.error)
                 frames += runner.sent
-                if not runners[2].wait_demo_end(src.demo, timeout=60):
-                    raise RuntimeError(f"the learner did not see the end of {src.path} within 60 s "
-                                       f"(vision: {runners[0].last_problem or 'ok'}, motion: "
-                                       f"{runners[1].last_problem or 'ok'})")
+                for demo in getattr(src, "demos", None) or [src.demo]:
+                    if not runners[2].wait_demo_end(demo, timeout=60):
+                        raise RuntimeError(f"the learner did not see the end of {name} ({demo}) within 60 s "
+                                           f"(vision: {runners[0].last_problem or 'ok'}, motion: "
+                                           f"{runners[1].last_problem or 'ok'})")
                 problems = [f"{r.stage}: {r.last_problem}" for r in runners if r.errors]
                 if problems:
                     raise RuntimeError("; ".join(problems))

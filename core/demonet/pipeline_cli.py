@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,26 @@ def _learn(args: argparse.Namespace) -> int:
     from .draw import write_pictures
     from .pipeline import learn
 
+    camera = on_source = None
+    if args.camera is not None:
+        camera = {"device": args.camera, "idle": args.idle, "seconds": args.seconds}
+        if not args.videos and not args.quiet:
+            print("demonstrate in front of the camera; a pause of "
+                  f"{args.idle:g} s (or Enter) ends a demonstration, Ctrl-C ends learning", flush=True)
+
+        def on_source(src: Any) -> None:
+            if getattr(src, "live", False) and sys.stdin is not None and sys.stdin.isatty():
+                import threading
+
+                def keys() -> None:
+                    for _ in sys.stdin:
+                        src.end_demo()
+
+                threading.Thread(target=keys, daemon=True).start()
+    elif not args.videos:
+        raise ValueError("give one or more videos, or --camera DEVICE")
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
-                model=args.model, quiet=args.quiet, record=args.record)
+                model=args.model, quiet=args.quiet, record=args.record, camera=camera, on_source=on_source)
     write_pictures(res.net, Path(args.out))
     print(f"learned from {len(res.videos)} video(s), {res.frames} frames in {res.seconds:.2f} s -> {args.out}")
     print(res.net.summary())
@@ -70,7 +89,12 @@ def _demo(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     s = sub.add_parser("learn", help="learn a model folder from demonstration videos")
-    s.add_argument("videos", nargs="+")
+    s.add_argument("videos", nargs="*")
+    s.add_argument("--camera", help="learn live from a camera: an OpenCV device index (0), a stream URL, or a "
+                                    "video file played live at its real rate")
+    s.add_argument("--idle", type=float, default=3.0, help="with --camera: seconds without motion that end a "
+                                                          "demonstration (0: only Enter ends one)")
+    s.add_argument("--seconds", type=float, default=0.0, help="with --camera: stop after this long (0: never)")
     s.add_argument("--out", required=True, help="the model folder to write")
     s.add_argument("--model", help="an existing model to add to")
     s.add_argument("--impl-vision", default="som")

@@ -141,3 +141,153 @@ class ImageSource:
     def frames(self) -> Iterator[Frame]:
         yield frame_from_array(self.img, 0, 0.0, self.demo)
         yield eos_frame(1, self.demo)
+
+
+class CameraSource:
+    """A live camera: an OpenCV capture (a device index such as ``0``, a stream URL, or a video file,
+    which is then played at its real frame rate through the same live path).
+
+    Frames are live: a reader thread keeps only the newest frame, and the stream hands out whatever is
+    newest when asked (latest-frame semantics; ``dropped`` counts the frames nobody took). Stamps are
+    seconds since the camera opened. A demonstration ends (an ``eos`` frame, and the next frames belong to
+    a new one, ``<demo>-2``, ``<demo>-3`` ...) when
+
+    - nothing has moved for ``idle`` seconds (default 3; 0: never) after something did: a person who
+      stops and steps back has finished a demonstration;
+    - ``end_demo()`` is called (``demonet learn --camera`` calls it when Enter is pressed);
+    - the capture ends (a file's last frame, a camera unplugged), or ``seconds`` have passed.
+
+    Options: ``device`` (required), ``demo`` (default ``camera``), ``idle``, ``seconds``,
+    ``fps`` (the pace of a file; default the file's own)."""
+
+    live = True
+
+    def __init__(self, options: dict[str, Any]):
+        if "device" not in options:
+            raise ValueError("the camera source needs a device (--option device=0, a URL or a video file)")
+        dev = str(options["device"])
+        self.device: int | str = int(dev) if dev.isdigit() else dev
+        self.prefix = str(options.get("demo") or "camera")
+        self.idle = float(options.get("idle", 3.0))
+        self.seconds = float(options.get("seconds", 0) or 0)
+        self.pace = float(options.get("fps", 0) or 0)
+        self.camera = str(options.get("camera", "front"))
+        self.demos: list[str] = []
+        self.dropped = 0
+        self._end = self._stop = False
+        self.path = Path(dev) if isinstance(self.device, str) and Path(dev).is_file() else None
+        import cv2
+
+        cap = cv2.VideoCapture(self.device)
+        ok = cap.isOpened()
+        self.fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+        self.count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0) if self.path else 0
+        cap.release()
+        if not ok:
+            raise SourceError(f"camera {dev!r}: OpenCV cannot open it (no such device, URL or video)")
+        self.demo = f"{self.prefix}-1"
+
+    def end_demo(self) -> None:
+        """End the current demonstration now (thread-safe)."""
+        self._end = True
+
+    def stop(self) -> None:
+        """End the current demonstration and the stream (thread-safe)."""
+        self._stop = True
+
+    def _reader(self, slot: dict, cv: "threading.Condition", stop: "threading.Event") -> None:
+        import cv2
+
+        cap = cv2.VideoCapture(self.device)
+        rate = self.pace or (self.fps if self.path else 0)
+        t0 = time.monotonic()
+        n = 0
+        try:
+            while not stop.is_set():
+                ok, img = cap.read()
+                if not ok:
+                    break
+                if rate:  # a file: as fast as a camera would give it
+                    delay = t0 + n / rate - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                n += 1
+                with cv:
+                    if slot.get("img") is not None:
+                        self.dropped += 1
+                    slot["img"], slot["t"] = img, time.monotonic() - t0
+                    cv.notify_all()
+        finally:
+            cap.release()
+            with cv:
+                slot["done"] = True
+                cv.notify_all()
+
+    def frames(self) -> Iterator[Frame]:
+        import threading
+
+        slot: dict = {}
+        cv = threading.Condition()
+        stop = threading.Event()
+        reader = threading.Thread(target=self._reader, args=(slot, cv, stop), daemon=True, name="camera")
+        reader.start()
+        idle = IdleDetector(self.idle)
+        seq, k = 0, 1
+        self.demo = f"{self.prefix}-{k}"
+        self.demos = [self.demo]
+        t = 0.0
+        try:
+            while True:
+                with cv:
+                    cv.wait_for(lambda: slot.get("img") is not None or slot.get("done"), timeout=5.0)
+                    img, t, done = slot.pop("img", None), slot.get("t", t), slot.get("done", False)
+                if img is None:
+                    if done:
+                        break
+                    continue
+                yield frame_from_array(img, seq, t, self.demo, self.camera)
+                seq += 1
+                if (self.seconds and t >= self.seconds) or self._stop:
+                    break
+                if idle.update(img, t) or self._end:
+                    self._end = False
+                    idle = IdleDetector(self.idle)
+                    yield eos_frame(seq, self.demo, self.camera)
+                    seq += 1
+                    k += 1
+                    self.demo = f"{self.prefix}-{k}"
+                    self.demos.append(self.demo)
+        finally:
+            stop.set()
+            reader.join(timeout=2)
+        if seq == 0:
+            raise SourceError(f"camera {self.device!r}: no frames")
+        yield eos_frame(seq, self.demo, self.camera)
+
+
+class IdleDetector:
+    """Has the scene been still for ``seconds`` after it moved? Frame differencing on a small, blurred
+    grey image against the image of ~0.3 s before: a moving hand changes a good part of it; sensor noise,
+    compression and a camera's small shake change next to nothing."""
+
+    def __init__(self, seconds: float):
+        self.seconds = seconds
+        self.history: list[tuple[float, np.ndarray]] = []
+        self.moved = False
+        self.last_motion = 0.0
+
+    def update(self, img: np.ndarray, t: float) -> bool:
+        if self.seconds <= 0:
+            return False
+        import cv2
+
+        small = cv2.GaussianBlur(cv2.cvtColor(cv2.resize(img, (64, 48), interpolation=cv2.INTER_AREA),
+                                              cv2.COLOR_BGR2GRAY), (5, 5), 0).astype(np.int16)
+        self.history.append((t, small))
+        while len(self.history) > 2 and self.history[1][0] <= t - 0.3:
+            self.history.pop(0)
+        ref = self.history[0][1]
+        changed = float(np.mean(np.abs(small - ref) > 18))
+        if changed > 0.01:
+            self.moved, self.last_motion = True, t
+        return self.moved and t - self.last_motion >= self.seconds

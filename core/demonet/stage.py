@@ -120,8 +120,11 @@ class SourceRunner(StageRunner):
         super().__init__(bus, obj, **kw)
 
     def setup(self) -> None:
-        self.pub = self.bus.publisher(self.bus.keys.frames(self.camera), frames=bool(getattr(self.obj, "live", False)))
-        if not getattr(self.obj, "live", False):
+        live = bool(getattr(self.obj, "live", False))
+        self.pub = self.bus.publisher(self.bus.keys.frames(self.camera), frames=live)
+        # a live stream's frames may drop; its end-of-demonstration marks may not
+        self.eos_pub = self.bus.publisher(self.bus.keys.frames(self.camera)) if live else self.pub
+        if not live:
             def on_obs(sample: zenoh.Sample) -> None:
                 try:
                     obs = m.decode(m.Observations, sample.payload.to_bytes())
@@ -145,7 +148,7 @@ class SourceRunner(StageRunner):
                     self.error = f"no vision stage acknowledged frame {frame.seq - self.window} within {self.ack_timeout:.0f} s"
                     log.error("source: %s", self.error)
                     break
-                self.pub.put(frame)
+                (self.eos_pub if frame.eos else self.pub).put(frame)
                 self.sent += 1
                 if frame.eos and not live:
                     self._wait_credit(frame.seq)
@@ -176,7 +179,8 @@ class VisionRunner(StageRunner):
     RING = 32
 
     def setup(self) -> None:
-        self.inbox = Inbox(ring=self.RING)
+        # the ring never drops an end-of-demonstration mark (a frame without pixels: a small payload)
+        self.inbox = Inbox(ring=self.RING, precious=lambda item: len(item[1]) < 1024)
         self.bus.subscribe(self.bus.keys.frames("*"), self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.observations)
 

@@ -1,0 +1,188 @@
+"""The vision on webcam-like video: every paper case, and two tasks past the paper, under each condition
+a real camera and a real person bring, alone and all together, drawn by two renderers that share
+nothing (the simulator, and demonet.drawn's OpenCV renderer), at two frame sizes and 15-60 fps; the
+tracker against the renderers' ground truth; a live camera.
+
+Learning here is from the videos only: the ground truth checks the tracker, never feeds the learner.
+"""
+
+import json
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from demonet.conditions import NAMES, SKIN_TONES, SLEEVES, conditions_for
+from demonet.visioncheck import check_cases, film_set
+
+_films: dict = {}
+
+
+def films(tmp_path_factory, renderer, cond, size, seed=0, scenarios=None, fps=None):
+    key = (renderer, cond, size, seed, scenarios, fps)
+    if key not in _films:
+        c = conditions_for(cond, seed)
+        if fps:
+            c = replace(c, fps=fps)
+        root = tmp_path_factory.mktemp(f"{renderer}-{cond}-{size[0]}")
+        kw = {"scenarios": scenarios} if scenarios else {}
+        _films[key] = (film_set(renderer, c, size, root / "videos", **kw), root)
+    return _films[key]
+
+
+def assert_all_hold(results):
+    assert results, "nothing was checked"
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert not bad, "\n".join(bad)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cond", [*NAMES, "all"])
+def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
+    videos, root = films(tmp_path_factory, "drawn", cond, (320, 240), seed=1)
+    results = check_cases(videos, root / "models")
+    assert len(results) == 9
+    assert_all_hold(results)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cond", ["all", "clean"])
+def test_every_case_holds_at_640x480_drawn(tmp_path_factory, cond):
+    videos, root = films(tmp_path_factory, "drawn", cond, (640, 480), seed=2)
+    assert_all_hold(check_cases(videos, root / "models"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size", [(320, 240), (640, 480)])
+def test_every_case_holds_under_all_conditions_in_the_simulator(tmp_path_factory, size):
+    pytest.importorskip("demonet_robot_dmcontrol")
+    scen = None if size[0] == 320 else ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact")
+    videos, root = films(tmp_path_factory, "sim", "all", size, seed=3, scenarios=scen)
+    results = check_cases(videos, root / "models")
+    assert len(results) >= (9 if scen is None else 6)
+    assert_all_hold(results)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fps", [15, 60])
+def test_frame_rates_from_15_to_60(tmp_path_factory, fps):
+    scen = ("2block-exact", "2block-tap", "2block-greenblue")
+    videos, root = films(tmp_path_factory, "drawn", "timing,shake,light", (320, 240), seed=4, scenarios=scen,
+                         fps=fps)
+    results = check_cases(videos, root / "models")
+    assert len(results) == 5
+    assert_all_hold(results)
+
+
+@pytest.mark.slow
+def test_a_1280x720_video(tmp_path_factory):
+    videos, root = films(tmp_path_factory, "drawn", "all", (1280, 720), seed=5, scenarios=("2block-exact",))
+    results = check_cases(videos, root / "models")
+    assert len(results) == 3
+    assert_all_hold(results)
+
+
+def _run_vision(video):
+    from demonet.plugins import manager
+    from demonet.sources import VideoSource
+
+    vis = manager().create("vision", "som", {})
+    return vis, [vis.process(fr) for fr in VideoSource({"path": str(video)}).frames()]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("renderer", ["drawn", "sim"])
+def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory, renderer):
+    """Resting blocks within a tenth of a block of the truth (shake included); a held block, even still in
+    mid-air, is in no state; one segment per move."""
+    if renderer == "sim":
+        pytest.importorskip("demonet_robot_dmcontrol")
+    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3)
+    for name in ("2block-exact", "3block-exact"):
+        truth = json.loads((videos[name] / f"{name}.truth.json").read_text())
+        vis, obs = _run_vision(videos[name] / f"{name}.mp4")
+        bp = vis.tracker.block_px
+        errors, held_states = [], []
+        for o, ft in zip(obs, truth["frames"]):
+            busy = {mv["block"] for mv in truth["moves"] if mv["first_frame"] <= ft["frame"] <= mv["last_frame"]}
+            for t in o.objects:
+                if t.colour == ft.get("carried") and t.state is not None:
+                    held_states.append((ft["frame"], t.colour))
+                if t.colour in busy or t.colour not in ft["pixels"]:
+                    continue
+                errors.append(np.linalg.norm(np.array(t.centroid) - ft["pixels"][t.colour]) / bp)
+        assert len(errors) > 200
+        assert np.percentile(errors, 95) < 0.1, (name, np.percentile(errors, 95))
+        assert not held_states, held_states[:5]
+        segs = [o.segment for o in obs if o.segment is not None]
+        assert [s.object for s in segs] == [mv["block"] for mv in truth["moves"]], name
+        # a segment ends only after its block was put down: never while the truth says it is carried
+        ends = [i for i, o in enumerate(obs) if o.segment is not None]
+        for i in ends:
+            assert truth["frames"][min(i, len(truth["frames"]) - 1)]["carried"] is None
+
+
+def test_no_skin_tone_or_sleeve_is_ever_a_block():
+    """Every skin tone and sleeve, lit from dark to bright, under warm and cool casts, JPEG-compressed:
+    nothing is segmented."""
+    from demonet_vision_som.segment import segment
+
+    rng = np.random.default_rng(0)
+    for name, rgb in {**SKIN_TONES, **SLEEVES}.items():
+        for light in (0.55, 0.8, 1.0, 1.15):
+            for cast in ((1.1, 1.0, 0.9), (0.9, 1.0, 1.1), (1, 1, 1)):
+                img = np.full((240, 320, 3), (120, 124, 128), np.float32)  # a grey table
+                colour = np.array(rgb[::-1]) * 255 * light
+                yy, xx = np.mgrid[0:240, 0:320]
+                shade = 0.75 + 0.25 * np.sin(xx / 30.0)[..., None]  # a rounded, unevenly lit hand
+                hand = (xx - 160) ** 2 / 50 ** 2 + (yy - 100) ** 2 / 80 ** 2 < 1
+                img[hand] = (colour * shade)[hand]
+                img = np.clip(img * np.array(cast[::-1]) + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+                img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 75])[1], cv2.IMREAD_COLOR)
+                assert segment(img) == [], (name, light, cast)
+
+
+def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_path):
+    """Six colours (red, green, blue, yellow, magenta, cyan), warm/cool cast, +-15 % exposure, shadows."""
+    from demonet.conditions import CameraEffects
+    from demonet.drawn import Drawer
+    from demonet.scenario import parse_scenario
+    from demonet_vision_som.segment import hue_name, segment
+
+    sc = parse_scenario({"blocks": {"red": "LL", "green": "L", "blue": "LC", "yellow": "RC", "magenta": "R",
+                                    "cyan": "RR"}, "moves": []})
+    for seed in range(4):
+        c = conditions_for("light,shadows,clutter,raised", seed)
+        d = Drawer(sc, c, 640, 480)
+        d.place_initial()
+        img = CameraEffects(c, 640, stream=seed).finish(d.scene.render(), float(seed))
+        names = sorted(hue_name(b.hue) for b in segment(img))
+        assert len(names) == 6, (seed, names)
+        assert {"red", "green", "blue", "yellow"} <= set(names)
+
+
+@pytest.mark.slow
+def test_a_live_camera_learns_as_the_file_does(tmp_path, paper_videos):
+    """A video file opened through the live camera path at its real frame rate learns the 2-block net;
+    a still pause of 4 s ends a demonstration, so one video becomes two demonstrations."""
+    from demonet.pipeline import learn
+    from demonet.sources import read_video
+
+    src = paper_videos["2block-exact"]
+    res = learn([], tmp_path / "live", quiet=True, camera={"device": str(src / "2block-exact.mp4"), "idle": 0})
+    assert (len(res.net.places), len(res.net.transitions)) == (5, 2)
+    # a pause in the middle: the scene still for 4 s after the first move
+    truth = json.loads((src / "2block-exact.truth.json").read_text())
+    frames, fps = read_video(src / "2block-exact.mp4")
+    cut = truth["moves"][0]["last_frame"]
+    paused = frames[:cut + 1] + [frames[cut]] * int(4 * fps) + frames[cut + 1:]
+    video = tmp_path / "paused.mp4"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), fps, frames[0].shape[1::-1])
+    for f in paused:
+        w.write(f)
+    w.release()
+    res = learn([], tmp_path / "split", quiet=True, camera={"device": str(video), "idle": 2.5})
+    assert (len(res.net.places), len(res.net.transitions)) == (5, 2)
+    doc = json.loads((tmp_path / "split" / "model.json").read_text())
+    assert [d["name"] for d in doc["demonstrations"]] == ["camera-1", "camera-2"]
