@@ -85,7 +85,7 @@ def conditions_for(names: Iterable[str] | str, seed: int = 0) -> Conditions:
     if "shadows" in names:
         c = replace(c, shadows=True)
     if "raised" in names:
-        c = replace(c, elevation=float(rng.uniform(12.0, 20.0)))
+        c = replace(c, elevation=float(rng.uniform(8.0, 14.0)))
     if "skin" in names:
         tones = list(SKIN_TONES)
         c = replace(c, skin=tones[int(rng.integers(len(tones)))],

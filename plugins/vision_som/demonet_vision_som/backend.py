@@ -32,7 +32,7 @@ class SomLabeller:
     A colour enters SOM 1 as its hue on the unit circle (cos, sin): brightness and the
     share of lit top face change a block's mean RGB or Lab a lot, its hue hardly."""
 
-    def __init__(self, colour_novelty: float = 0.2, location_novelty: float = 0.5):
+    def __init__(self, colour_novelty: float = 0.2, location_novelty: float = 0.35):
         self.colours = GrowingSom(2, colour_novelty)
         self.locations = GrowingSom(1, location_novelty)
         self.hue_of: dict[str, float] = {}
@@ -44,15 +44,17 @@ class SomLabeller:
         return np.array([np.cos(angle), np.sin(angle)])
 
     def match(self, blob: Blob) -> str | None:
-        """The colour label this blob has if it is a colour already learned, else None (no learning)."""
+        """The colour label this blob has if it is near a colour already learned, else None (no learning).
+        Near is within twice the novelty radius: a block's hue shifts a little as its top face turns into
+        view or the light changes, and it stays the same block."""
         label, d = self.colours.label(self._hue_vector(blob))
-        return label if label is not None and d <= self.colours.novelty else None
+        return label if label is not None and d <= 2 * self.colours.novelty else None
 
     def colour(self, blob: Blob, learn: bool) -> str:
         x = self._hue_vector(blob)
         if not learn:
             label, d = self.colours.label(x)
-            if label is None or d > self.colours.novelty:
+            if label is None or d > 2 * self.colours.novelty:
                 if self.strict:
                     raise UnknownColour(f"a {hue_name(blob.hue)} block (hue {blob.hue:.0f}) whose colour the model "
                                         "has never seen")
@@ -82,6 +84,9 @@ class SomLabeller:
             return r if r not in taken else f"{r}{x:+.1f}"
 
         return self.locations.learn(v, name)
+
+    def location_prototypes(self) -> list[float]:
+        return [float(u.w[0]) for u in self.locations.units]
 
     def location_x(self, label: str) -> float | None:
         for u in self.locations.units:
@@ -202,7 +207,7 @@ class VisionBackend:
 
 def som_vision(options: dict[str, Any]) -> VisionBackend:
     return VisionBackend(SomLabeller(float(options.get("colour_novelty", 0.2)),
-                                     float(options.get("location_novelty", 0.5))), options)
+                                     float(options.get("location_novelty", 0.35))), options)
 
 
 def grid_vision(options: dict[str, Any]) -> VisionBackend:

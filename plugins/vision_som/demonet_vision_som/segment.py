@@ -124,7 +124,44 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
                           bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                           area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
                           base_width=base, base_centre=mid))
-    return blobs
+    return _merge_faces(blobs, gap=2 * scale)
+
+
+def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob]:
+    """One block whose faces are lit differently (a top face brighter and warmer than the front, seen
+    from a raised camera) can fall into two neighbouring hue modes: regions of hues within ``hues``
+    whose boxes touch are one block. Its bottom edge is the lower region's; its hue the area-weighted
+    mean."""
+    out = list(blobs)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                if abs(((a.hue - b.hue + 90) % 180) - 90) > hues:
+                    continue
+                ax, ay, aw, ah = a.bbox
+                bx, by, bw, bh = b.bbox
+                if ax > bx + bw + gap or bx > ax + aw + gap or ay > by + bh + gap or by > ay + ah + gap:
+                    continue
+                low = a if a.bottom >= b.bottom else b
+                x0, y0 = min(ax, bx), min(ay, by)
+                x1, y1 = max(ax + aw, bx + bw), max(ay + ah, by + bh)
+                area = a.area + b.area
+                ang = np.deg2rad(np.array([a.hue, b.hue]) * 2)
+                wts = np.array([a.area, b.area])
+                hue = float(np.rad2deg(np.arctan2((np.sin(ang) * wts).sum(), (np.cos(ang) * wts).sum())) / 2) % 180
+                out[i] = Blob(hue=hue, lab=tuple((np.array(a.lab) * a.area + np.array(b.lab) * b.area) / area),
+                              bbox=(x0, y0, x1 - x0, y1 - y0), area=area,
+                              centroid=tuple((np.array(a.centroid) * a.area + np.array(b.centroid) * b.area) / area),
+                              base_width=low.base_width, base_centre=low.base_centre)
+                del out[j]
+                merged = True
+                break
+            if merged:
+                break
+    return out
 
 
 def _hue_modes_hist(hist: np.ndarray, weights_min: float) -> list[float]:

@@ -79,6 +79,7 @@ class Track:
     seen: int = 0  # frames in which it was seen
     last_seen: int = 0  # the frame it was last seen in
     blob: Blob | None = None
+    top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
 
@@ -148,17 +149,23 @@ class Tracker:
         return np.array([t.rest_pos[0] * self.block_px + self.width / 2,
                          self.table_v - (t.rest_pos[1] - 0.5) * self.block_px])
 
+    @staticmethod
+    def _on(upper_x: float, upper_y: float, lower: Track, lower_y: float, tol: float = 0.25) -> bool:
+        """Does a block (centre x, position y) stand on ``lower``? Its bottom edge lies on the lower
+        block's top as the image shows it: above the lower block's front face (at least 0.4 block high
+        from any camera height up to ~65 degrees) and not above the top of its top face. A camera that
+        looks down shows less of a front face and more of a top, so no fixed height difference would do."""
+        bottom, lower_bottom = upper_y - 0.5, lower_y - 0.5
+        return (abs(lower.rest_pos[0] - upper_x) < 0.85 and bottom > lower_bottom + 0.4
+                and bottom < max(lower.top, lower_bottom + 1.0) + tol)
+
     def _supported(self, t: Track, pos: np.ndarray | None = None) -> bool:
         """On the table line, or on a resting block below it."""
         x, y = t.pos if pos is None else pos
         if abs(y - 0.5) < 0.25:
             return True
-        for o in self.tracks.values():
-            if o is t or o.rest_pos is None or o.moving:
-                continue
-            if abs(o.rest_pos[0] - x) < 0.85 and 0.6 < y - o.rest_pos[1] < 1.35:
-                return True
-        return False
+        return any(self._on(x, y, o, o.rest_pos[1]) for o in self.tracks.values()
+                   if o is not t and o.rest_pos is not None and not o.moving)
 
     # ------------------------------------------------------------------ frames
     def update(self, img: np.ndarray, stamp: float) -> tuple[list[m.TrackedObject], list[m.ObjectChange] | None,
@@ -250,6 +257,12 @@ class Tracker:
             here = [c for c in self.candidates if c.last_seen == self.frames and self._block_like(c.blob)]
             self.block_px = self.block_px or float(np.median([c.blob.base_width for c in ready]))
             self.table_v = max(c.blob.bottom - self.offset[1] for c in here)
+            # a later demonstration is filmed from wherever the camera is now: register its first
+            # blocks on the locations learned so far (as pictures are)
+            xs = [(self._centre_x(c.blob) - self.offset[0] - self.width / 2) / self.block_px for c in here]
+            dx = register_to_locations(self.labeller, xs)
+            self.offset[0] -= dx * self.block_px
+            self.drift[0] -= dx * self.block_px
             for c in self.candidates:  # from now on in block widths
                 if c.blob is not None:
                     self._observe_pos(c, c.blob)
@@ -303,6 +316,8 @@ class Tracker:
         x, y, w, h = blob.bbox
         cx = self._centre_x(blob) - self.offset[0]
         tr.pos = self.to_blocks(cx, y + h - self.offset[1]) + np.array([0.0, 0.5])
+        if not (tr.rest_area and blob.area < 0.6 * tr.rest_area):  # what a hand hides is not its top
+            tr.top = float((self.table_v - (y - self.offset[1])) / self.block_px)
         return tr.pos
 
     def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
@@ -341,10 +356,12 @@ class Tracker:
             tr.moving = True
 
     def _at_rest(self, t: Track) -> bool:
-        """Still for the rest time, and if it moved: supported and released (no hand on it)."""
+        """Still for the rest time, and if it moved: supported and released (all of it in view again:
+        no hand on it)."""
         if t.still < self.rest_frames:
             return False
-        return not t.moving or (t.visible and not t.occluded and self._supported(t))
+        released = t.visible and (not t.rest_area or t.area >= 0.8 * t.rest_area)
+        return not t.moving or (released and self._supported(t))
 
     def _segment_motion(self, stamp: float):
         tracks = list(self.tracks.values())
@@ -445,12 +462,10 @@ class Tracker:
             for o in tracks:
                 if o is t:
                     continue
-                dx = abs(o.rest_pos[0] - t.rest_pos[0])
-                dy = o.rest_pos[1] - t.rest_pos[1]
-                if dx < 0.85 and 0.6 < dy < 1.4:
-                    above = True
-                if dx < 0.85 and -1.4 < dy < -0.6:
-                    below = True
+                if self._on(o.rest_pos[0], o.rest_pos[1], t, t.rest_pos[1], tol=0.3):
+                    above = True  # something stands on it
+                if self._on(t.rest_pos[0], t.rest_pos[1], o, o.rest_pos[1], tol=0.3):
+                    below = True  # it stands on something
             relation = "both" if above and below else "above" if above else "below" if below else "none"
             t.state = m.State(self.labeller.location(float(t.rest_pos[0]), self.learn), relation)
 
@@ -483,6 +498,29 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
         t.px = (cx, y + h - height / 2)
         t.bbox, t.area = blob.bbox, blob.area
         t.rest_pos = tr.to_blocks(cx, y + h) + np.array([0.0, 0.5])
+        t.top = float((tr.table_v - y) / tr.block_px)
         tr.tracks[colour] = t
+    dx = register_to_locations(labeller, [float(t.rest_pos[0]) for t in tr.tracks.values()])
+    for t in tr.tracks.values():
+        t.rest_pos[0] += dx
     tr._label_states()
     return sorted(tr.tracks.values(), key=lambda t: t.id)
+
+
+def register_to_locations(labeller: Labeller, xs: list[float], reach: float = 0.3) -> float:
+    """A picture is taken from wherever the (hand-held, bumped) camera is then, not from where it was when
+    the maps learned: the horizontal shift, within ``reach`` block, that brings the picture's blocks
+    nearest the learned locations (a 1-D registration on the location map's prototypes). 0 when the
+    labeller has no prototypes."""
+    protos = getattr(labeller, "location_prototypes", lambda: [])()
+    if not protos or not xs:
+        return 0.0
+    p = np.asarray(protos, float)
+    x = np.asarray(xs, float)
+    best, cost = 0.0, None
+    for dx in np.linspace(-reach, reach, 25):
+        d = np.abs((x + dx)[:, None] - p[None, :]).min(axis=1)
+        c = float(np.minimum(d, 0.5) ** 2 @ np.ones(len(d))) + 1e-3 * abs(dx)
+        if cost is None or c < cost - 1e-9:
+            best, cost = float(dx), c
+    return best
