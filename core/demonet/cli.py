@@ -136,8 +136,16 @@ def cmd_run(args: argparse.Namespace) -> int:
             kwargs["net"] = load_net(args.model)  # until the learner publishes a newer one
     if args.stage == "source":
         kwargs["camera"] = options.get("camera", "front")
+    if args.stage == "robot" and args.model:
+        from .modelio import load_net
+
+        kwargs["net"] = load_net(args.model)
+        kwargs["model_dir"] = args.model
+        kwargs["planner"] = pm.create("planner", str(options.get("planner") or "astar"))
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:
+        if callable(getattr(obj, "attach_bus", None)):
+            obj.attach_bus(bus)  # a robot that talks to hardware over the cell uses the stage's session
         runner = RUNNERS[args.stage](bus, obj, **kwargs)
         runner.start()
         print(f"demonet: {args.stage} stage '{impl}' running in cell {args.cell}", file=sys.stderr, flush=True)

@@ -153,6 +153,7 @@ class CameraEffects:
             img = cv2.multiply(img, (float(g[0]), float(g[1]), float(g[2]), 0.0))
         if c.noise:
             noise = np.empty_like(img)
+            cv2.setRNGSeed(int(self.rng.integers(1 << 31)))  # reproducible: OpenCV's generator is global
             cv2.randn(noise, 0.0, float(c.noise))
             img = cv2.add(img, noise)
         out = np.clip(img, 0, 255, out=img).astype(np.uint8)

@@ -107,7 +107,12 @@ class Planner(Protocol):
 
 @runtime_checkable
 class Robot(Protocol):
-    """Carries out one plan step at a time and says what happened."""
+    """Carries out one plan step at a time and says what happened. The loop over a plan (look, compare
+    the marking, re-plan) is the core's (:mod:`demonet.executor`); a robot only does steps.
+
+    Optional: ``observe() -> dict[str, int]``, the marking it sees now (a robot without one is blind:
+    the executor takes an acknowledged step as done and a failed one as not done); ``attach_bus(bus)``,
+    to talk to hardware over the robot stage's own zenoh session."""
 
     def execute_step(self, step: "PlanStep") -> "StepResult": ...
 

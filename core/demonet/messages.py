@@ -203,8 +203,14 @@ class PlanReply(Msg, tag="plan_reply"):
 
 # ----------------------------------------------------------------------- robot
 class ExecuteRequest(Msg, tag="execute"):
+    """Carry ``plan`` out. ``initial``/``goal``: the markings it starts from and should reach (default:
+    what the robot sees, or the net's initial marking; where the plan leads). ``model_dir`` may only name
+    the model the robot stage was started with (anything else is refused)."""
+
     plan: list[str]
     model_dir: str = ""
+    initial: dict[str, int] = {}
+    goal: dict[str, int] = {}
 
 
 class ExecuteReply(Msg, tag="execute_reply"):
@@ -212,6 +218,8 @@ class ExecuteReply(Msg, tag="execute_reply"):
     error: str = ""
     steps_done: int = 0
     final_marking: dict[str, int] = {}
+    replans: int = 0
+    steps: list[str] = []  # one line per step or re-plan, in order
 
 
 class HwTrajectory(Msg, tag="hw_trajectory"):

@@ -377,26 +377,48 @@ class PlannerRunner(StageRunner):
 
 # ---------------------------------------------------------------------- robot
 class RobotRunner(StageRunner):
-    """Answers execute queries: runs each step of the plan with the robot object."""
+    """Answers execute queries through the core's executor (:mod:`demonet.executor`): each step with the
+    robot object, looking after each (when the robot can see), re-planning with ``planner`` from what is
+    seen. It executes only the model it was started with (``net``, from ``model_dir``)."""
 
     stage = "robot"
 
-    def __init__(self, bus: Bus, obj: Any, *, model: Any = None, **kw: Any):
-        self.model = model
+    def __init__(self, bus: Bus, obj: Any, *, net: Any = None, model_dir: str | None = None, planner: Any = None,
+                 max_replans: int = 3, **kw: Any):
+        self.net = net
+        self.model_dir = Path(model_dir).resolve() if model_dir else None
+        self.planner = planner
+        self.max_replans = max_replans
         super().__init__(bus, obj, **kw)
 
     def setup(self) -> None:
         self.bus.queryable(self.bus.keys.execute, self.inbox)
 
     def handle_query(self, query: zenoh.Query) -> None:
+        from .executor import Executor
+
         if query.payload is None:
             raise m.MalformedMessage("an execute query needs an ExecuteRequest payload")
         req = m.decode(m.ExecuteRequest, query.payload.to_bytes())
-        if hasattr(self.obj, "execute_plan"):
-            result = self.obj.execute_plan(req)
-        else:
-            result = m.ExecuteReply(ok=False, error="this robot only executes single steps")
-        reply(query, result)
+        if req.model_dir and (self.model_dir is None or Path(req.model_dir).resolve() != self.model_dir):
+            reply(query, m.ExecuteReply(ok=False, error=f"refused: this robot executes only its own model "
+                                                        f"({self.model_dir or 'none'}), not {req.model_dir}"))
+            return
+        if self.net is None:
+            reply(query, m.ExecuteReply(ok=False, error="the robot stage has no model (start it with --model)"))
+            return
+        ex = Executor(self.obj, self.net, self.planner, model_dir=str(self.model_dir or ""),
+                      max_replans=self.max_replans, name=self.alive_name)
+        res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None)
+        lines = []
+        for s in res.steps:
+            if "replan" in s:
+                lines.append(f"re-plan: {s['replan'] if isinstance(s['replan'], str) else ' '.join(s['replan'])}")
+            else:
+                lines.append(f"{s['transition']}: {'done' if s['ok'] else 'failed'}: {s.get('message', '')}")
+        reply(query, m.ExecuteReply(ok=res.success, error="" if res.success else (res.problem or
+                                    "the goal marking was not reached"), steps_done=res.steps_done,
+                                    final_marking=res.final_marking, replans=res.replans, steps=lines))
 
 
 RUNNERS: dict[str, type[StageRunner]] = {

@@ -1,11 +1,12 @@
 """The executor (robot implementation ``dmcontrol``): carries a plan out with the NAO-style arm.
 
-One step (DESIGN.md, "Executing a transition"): look with the camera; find the block
+One step: look with the camera; find the block
 in the moved block's input state; work out the goal from the output state's meaning
 (the location's position, on top of which blocks); have the motion stage generate
 the transition's exemplar motion from here to there; approach, magnet on, follow,
-magnet off, home; look again. When the marking seen is not the one expected, plan
-again from what is seen (the paper's future work: recovery from failed actions).
+magnet off, home; look again (``observe``). The loop over a plan (compare the marking seen with
+the one expected, plan again from what is seen) is the core's executor (demonet.executor), the
+same for every robot.
 Everything the executor knows of the world comes through the camera and the vision
 stage, never from the simulator's state.
 """
@@ -195,65 +196,11 @@ class SimRobot:
     def _location_of(block: dict[str, Any]) -> str:
         return block["state"].location
 
-    # ----------------------------------------------------------- a whole plan
-    def run_plan(self, plan: list[str], goal: dict[str, int]) -> dict[str, Any]:
-        planner = manager().create("planner", self.planner_name)
-        steps: list[dict[str, Any]] = []
-        replans = 0
-        todo = list(plan)
-        expected = self.marking(self.look())
-        while todo:
-            tid = todo.pop(0)
-            t = self._net.transitions.get(tid)
-            if t is None:
-                steps.append({"transition": tid, "ok": False, "message": f"refused: {tid} is not in the model"})
-                break
-            want = self._net.fire(expected, tid)
-            res = self.execute_step(PlanStep(tid, t.inputs, t.outputs, {}, t.kind, str(self.model_dir)))
-            seen = res.observed_marking or {}
-            steps.append({"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
-                          "marking_expected": want})
-            if not res.ok and res.observed_marking is None:
-                try:
-                    seen = self.marking(self.look())
-                except ExecutionError:
-                    break
-            if seen != want:
-                if replans >= self.max_replans:
-                    break
-                replans += 1
-                try:
-                    reply = planner.plan(self._net, seen, goal, Budget(max_seconds=10))
-                except Exception as exc:  # PlanningError: nothing to do from here
-                    steps.append({"replan": str(exc)})
-                    break
-                todo = list(reply.plan)
-                steps.append({"replan": list(todo), "from": seen})
-            expected = seen
-        try:
-            final = self.marking(self.look())
-            problem = ""
-        except ExecutionError as exc:
-            final, problem = {}, str(exc)
-        return {"steps": steps, "replans": replans, "final_marking_seen": final, "goal": goal,
-                "success": final == goal, "problem": problem}
-
-    def execute_plan(self, req: m.ExecuteRequest) -> m.ExecuteReply:
-        if req.model_dir:
-            self._load(Path(req.model_dir))
-        if self._net is None:
-            return m.ExecuteReply(ok=False, error="the robot has no model loaded")
-        unknown = [t for t in req.plan if t not in self._net.transitions]
-        if unknown:
-            return m.ExecuteReply(ok=False, error=f"refused: transition(s) {', '.join(unknown)} not in the model")
+    def observe(self) -> dict[str, int]:
+        """The marking the camera sees now, through the vision stage (the core executor asks after each step)."""
         if self.world is None:
-            return m.ExecuteReply(ok=False, error="the simulator has no world set up")
-        marking = self.marking(self.look())
-        goal = self._net.run(marking, req.plan)
-        result = self.run_plan(req.plan, goal)
-        done = sum(1 for s in result["steps"] if s.get("ok"))
-        return m.ExecuteReply(ok=result["success"], steps_done=done, final_marking=result["final_marking_seen"],
-                              error="" if result["success"] else "the goal marking was not reached")
+            raise ExecutionError("the simulator has no world set up (imitate sets it up from a picture)")
+        return self.marking(self.look())
 
     # --------------------------------------------------------------- imitate
     def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
@@ -301,7 +248,11 @@ class SimRobot:
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
         result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
                   "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}
-        result.update(self.run_plan(reply.plan, goal))
+        from demonet.executor import Executor
+
+        ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
+                      name="dmcontrol")
+        result.update(ex.run(reply.plan, goal).to_json())
         video = out / "imitation.mp4"
         if self.frames:
             h, w = self.frames[0].shape[:2]

@@ -108,17 +108,35 @@ def test_scenarios_ship_for_the_paper_and_beyond_and_bad_ones_are_clear_errors(t
         load_scenario(str(tmp_path / "missing.yaml"))
 
 
-def test_executing_a_hand_given_plan_on_the_two_block_task_reaches_the_goal(paper_models, paper_videos):
-    robot = manager().create("robot", "dmcontrol", {"model_dir": str(paper_models["2block"])})
-    robot._load(paper_models["2block"])
+def test_a_plan_over_the_bus_through_the_core_executor_reaches_the_goal(paper_models, paper_videos, demonet_bus):
+    """The robot stage (the core's executor) runs the simulator: refused transitions, then a whole plan."""
+    from demonet.modelio import load_net
     from demonet.sources import read_image
+    from demonet.stage import RobotRunner
 
+    model = paper_models["2block"]
+    robot = manager().create("robot", "dmcontrol", {"model_dir": str(model)})
+    robot._load(model)
     robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
                       record=False)
-    refused = robot.execute_plan(m.ExecuteRequest(plan=["t1", "t9"]))
-    assert not refused.ok and "t9" in refused.error
-    reply = robot.execute_plan(m.ExecuteRequest(plan=["t1", "t2"]))
-    assert reply.ok and reply.steps_done == 2
+    runner = RobotRunner(demonet_bus, robot, net=load_net(model), model_dir=str(model),
+                         planner=manager().create("planner", "astar"), token=False)
+    runner.start()
+    try:
+        def ask(req):
+            got = demonet_bus.query(demonet_bus.keys.execute, req, m.ExecuteReply, timeout=120)
+            assert got, "no reply from the robot stage"
+            return got[0]
+
+        refused = ask(m.ExecuteRequest(plan=["t1", "t9"]))
+        assert not refused.ok and "t9" in refused.error
+        elsewhere = ask(m.ExecuteRequest(plan=["t1"], model_dir=str(paper_models["3block"])))
+        assert not elsewhere.ok and "only its own model" in elsewhere.error
+        reply = ask(m.ExecuteRequest(plan=["t1", "t2"]))
+    finally:
+        runner.stop()
+        runner.join(2)
+    assert reply.ok and reply.steps_done == 2, reply
     assert reply.final_marking == {"p4": 1, "p5": 1}
     red, blue = robot.world.block_pos("red"), robot.world.block_pos("blue")  # the truth agrees with the camera
     assert abs(blue[2] - red[2] - BLOCK) < 0.004

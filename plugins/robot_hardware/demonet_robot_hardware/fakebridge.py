@@ -37,7 +37,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--connect", action="append", default=[])
     ap.add_argument("--cell", default="default")
+    ap.add_argument("--fail", action="append", default=[],
+                    help="report this step not done the first time it comes (a slipped grasp), e.g. --fail t2")
     args = ap.parse_args(argv)
+    fail = set(args.fail)
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: stop.set())
     signal.signal(signal.SIGINT, lambda *a: stop.set())
@@ -55,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
                 reply(q, m.HwAck(step="?", done=False, message=str(exc)))
                 continue
             problem = check(traj)
+            if not problem and traj.step in fail:
+                fail.discard(traj.step)
+                problem = "the magnet lost the block (a scripted fault)"
             reply(q, m.HwAck(step=traj.step, done=not problem, message=problem or "done"))
     return 0
 

@@ -58,6 +58,12 @@ class HardwareRobot:
         if "som" in pm.names("vision") and (self.model_dir / "vision.json").exists():
             self._vision = pm.create("vision", "som", {"model_dir": str(self.model_dir), "learn": False})
 
+    def attach_bus(self, bus: Bus) -> None:
+        """Use the robot stage's own session (``demonet run robot`` calls this) instead of opening one."""
+        self.close()
+        self._bus = bus
+        self.cell = bus.keys.cell
+
     def bus(self) -> Bus:
         if self._bus is None:
             self._own_bus = self._bus = Bus(BusConfig(connect=self.connect), cell=self.cell)

@@ -85,3 +85,34 @@ def test_with_a_bridge_each_step_is_a_checked_and_acknowledged_joint_trajectory(
         robot.close()
         bridge.terminate()
         bridge.wait(5)
+
+
+def test_the_robot_stage_runs_a_whole_plan_on_the_hardware_stub_over_the_bus(router, paper_models, demonet_cmd):
+    """`demonet run robot --impl hardware` (its own process) with the fake bridge executes the 3-block plan
+    through the core executor; a step the bridge reports not done is planned again and retried; a request
+    naming another model is refused."""
+    from demonet import messages as m
+
+    cell = f"hwbus{free_port()}"
+    model = paper_models["3block"]
+    bridge = subprocess.Popen([sys.executable, "-m", "demonet_robot_hardware.fakebridge", "--connect", router,
+                               "--cell", cell, "--fail", "t2"], stdout=subprocess.PIPE, text=True)
+    stage = subprocess.Popen([*demonet_cmd, "run", "robot", "--impl", "hardware", "--model", str(model),
+                              "--connect", router, "--cell", cell], stderr=subprocess.PIPE, text=True)
+    try:
+        assert bridge.stdout.readline().startswith("fake bridge ready")
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["hw-bridge", "robot"], timeout=30), stage.stderr.read() if stage.poll() else ""
+            got = bus.query(bus.keys.execute, m.ExecuteRequest(plan=["t1", "t2", "t3"]), m.ExecuteReply, timeout=60)
+            assert got, "the robot stage did not answer"
+            reply = got[0]
+            assert reply.ok, reply
+            assert reply.steps_done == 3 and reply.replans == 1, reply
+            assert any("t2: failed" in s for s in reply.steps) and reply.final_marking == {"p7": 1, "p8": 1, "p9": 1}
+            other = bus.query(bus.keys.execute, m.ExecuteRequest(plan=["t1"], model_dir=str(paper_models["2block"])),
+                              m.ExecuteReply, timeout=30)
+            assert other and not other[0].ok and "only its own model" in other[0].error
+    finally:
+        for p in (stage, bridge):
+            p.terminate()
+            p.wait(10)

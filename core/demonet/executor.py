@@ -1,0 +1,138 @@
+"""The core's executor: the closed loop every robot runs through.
+
+Fire a step with the robot, look (the robot's own observation of the marking, when it
+has one), compare with the marking the net expects, and when they differ plan again
+from what is seen, within ``max_replans``. A robot plugin implements the small
+:class:`demonet.interfaces.Robot` protocol: ``execute_step`` (and, if it can see,
+``observe``); the loop, the bookkeeping and the re-planning are here, the same for
+the simulator, the hardware stub and any third-party robot. The robot stage
+(``demonet run robot``) answers execute requests on the bus with it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+from .interfaces import Budget, PlanStep, StepResult
+
+log = logging.getLogger("demonet.executor")
+
+
+@dataclass
+class ExecutionResult:
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    replans: int = 0
+    initial_marking: dict[str, int] = field(default_factory=dict)
+    final_marking: dict[str, int] = field(default_factory=dict)
+    goal: dict[str, int] = field(default_factory=dict)
+    success: bool = False
+    problem: str = ""
+    observed: bool = True  # False: the robot cannot see; markings after a step are what the net expects
+
+    @property
+    def steps_done(self) -> int:
+        return sum(1 for s in self.steps if s.get("ok"))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"steps": self.steps, "replans": self.replans, "initial_marking": self.initial_marking,
+                "final_marking_seen": self.final_marking, "goal": self.goal, "success": self.success,
+                "problem": self.problem, "observed": self.observed}
+
+
+class Executor:
+    """Runs a plan on ``robot`` with ``net``; ``planner`` (a Planner object, or None: no re-planning)."""
+
+    def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
+                 budget: Budget | None = None, name: str = "robot"):
+        self.robot, self.net, self.planner = robot, net, planner
+        self.model_dir = model_dir
+        self.max_replans = max_replans
+        self.budget = budget or Budget(max_seconds=10)
+        self.name = name
+        self.can_see = callable(getattr(robot, "observe", None))
+
+    def observe(self) -> dict[str, int] | None:
+        """The marking the robot sees now (None when it cannot see)."""
+        if not self.can_see:
+            return None
+        seen = self.robot.observe()
+        if seen is not None and not isinstance(seen, dict):
+            raise TypeError(f"{self.name}.observe() returned {type(seen).__name__}, not a marking (dict)")
+        return seen
+
+    def step(self, tid: str) -> StepResult:
+        t = self.net.transitions[tid]
+        res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), {}, t.kind, self.model_dir))
+        if not isinstance(res, StepResult):
+            raise TypeError(f"{self.name}.execute_step() returned {type(res).__name__}, not a StepResult")
+        return res
+
+    def run(self, plan: list[str], goal: dict[str, int] | None = None,
+            initial: dict[str, int] | None = None) -> ExecutionResult:
+        """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
+        what the robot sees, or the net's initial marking)."""
+        out = ExecutionResult(observed=self.can_see)
+        unknown = [t for t in plan if t not in self.net.transitions]
+        if unknown:
+            out.problem = f"refused: transition(s) {', '.join(unknown)} not in the model"
+            return out
+        try:
+            expected = self.observe()
+        except Exception as exc:  # noqa: BLE001 - what the robot cannot see is a result
+            out.problem = f"before the first step: {exc}"
+            return out
+        if expected is None:
+            expected = dict(initial) if initial else dict(self.net.initial_marking)
+        out.initial_marking = dict(expected)
+        try:
+            goal = dict(goal) if goal else self.net.run(expected, plan)
+        except Exception as exc:  # noqa: BLE001 - a plan that does not fire from here
+            out.problem = f"the plan does not fire from {expected}: {exc}"
+            return out
+        out.goal = goal
+        todo = list(plan)
+        while todo:
+            tid = todo.pop(0)
+            try:
+                want = self.net.fire(expected, tid)
+            except Exception as exc:  # noqa: BLE001
+                out.steps.append({"transition": tid, "ok": False, "message": f"not enabled in {expected}: {exc}"})
+                break
+            res = self.step(tid)
+            seen = res.observed_marking
+            if seen is None:
+                try:
+                    seen = self.observe()
+                except Exception as exc:  # noqa: BLE001 - a state outside the net
+                    out.steps.append({"transition": tid, "ok": res.ok, "message": res.message})
+                    out.problem = str(exc)
+                    break
+            if seen is None:  # a robot that cannot see: the net's expectation if the step was done,
+                seen = want if res.ok else expected  # else nothing changed (re-planning retries it)
+            out.steps.append({"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
+                              "marking_expected": want})
+            if seen != want:
+                if self.planner is None or out.replans >= self.max_replans:
+                    out.problem = (f"after {tid} the robot sees {seen}, not {want}" if res.ok or self.can_see
+                                   else f"{tid} failed: {res.message}")
+                    break
+                out.replans += 1
+                try:
+                    reply = self.planner.plan(self.net, seen, goal, self.budget)
+                except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
+                    out.steps.append({"replan": str(exc)})
+                    out.problem = f"no plan from {seen}: {exc}"
+                    break
+                todo = list(reply.plan)
+                out.steps.append({"replan": list(todo), "from": seen})
+                log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
+            expected = seen
+        try:
+            final = self.observe()
+        except Exception as exc:  # noqa: BLE001
+            final, out.problem = {}, out.problem or str(exc)
+        out.final_marking = final if final is not None else expected
+        out.success = out.final_marking == goal and not todo and not (out.problem and out.final_marking != goal)
+        return out
