@@ -228,9 +228,18 @@ class Bus:
         return r
 
     # --------------------------------------------------------------- traffic
-    def publisher(self, key: str, *, frames: bool = False) -> Publisher:
-        """Frames: best effort, DROP, and express (latest matters). Everything else: RELIABLE + BLOCK."""
-        if frames:
+    def publisher(self, key: str, *, frames: bool = False, marks: bool = False) -> Publisher:
+        """Live frames: DROP (latest matters). Everything else: RELIABLE + BLOCK. ``marks``: the
+        end-of-demonstration marks of a live stream, BLOCK at the frames' priority, so that they are never
+        dropped and never overtake the frames before them."""
+        if marks:
+            pub = self.session.declare_publisher(
+                key,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+                reliability=zenoh.Reliability.RELIABLE,
+                priority=zenoh.Priority.DATA,
+            )
+        elif frames:
             pub = self.session.declare_publisher(
                 key,
                 congestion_control=zenoh.CongestionControl.DROP,

@@ -123,7 +123,7 @@ class SourceRunner(StageRunner):
         live = bool(getattr(self.obj, "live", False))
         self.pub = self.bus.publisher(self.bus.keys.frames(self.camera), frames=live)
         # a live stream's frames may drop; its end-of-demonstration marks may not
-        self.eos_pub = self.bus.publisher(self.bus.keys.frames(self.camera)) if live else self.pub
+        self.eos_pub = self.bus.publisher(self.bus.keys.frames(self.camera), marks=True) if live else self.pub
         if not live:
             def on_obs(sample: zenoh.Sample) -> None:
                 try:
