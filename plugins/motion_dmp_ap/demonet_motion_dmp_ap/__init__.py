@@ -6,7 +6,7 @@ from demonet import Implementation, hookimpl
 
 
 def _motion(options: dict) -> object:
-    from .library import DmpApMotion  # scikit-learn loads only when motions are to be learned
+    from .library import DmpApMotion
 
     return DmpApMotion(options)
 

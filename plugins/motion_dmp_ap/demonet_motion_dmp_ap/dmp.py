@@ -22,8 +22,8 @@ Fitting: the demonstration is smoothed and differentiated with a Savitzky-Golay 
 window instead of raw samples, so tracking noise does not swamp the second derivative;
 the forcing-term target is then fitted by ridge-regularised least squares, all
 dimensions at once. Rollout integrates the (linear, given s(t)) system exactly with a
-first-order hold: the error of ``y - y0`` is a zero-state LTI response, computed with
-``scipy.signal.lfilter`` over all dimensions in C.
+first-order hold: the error of ``y - y0`` is a zero-state LTI response (SciPy's FOH discretisation and
+filter, written out in numpy: see below).
 """
 
 from __future__ import annotations
@@ -32,7 +32,102 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy import signal
+
+
+# The three signal-processing steps below are SciPy's (savgol_filter with mode="interp",
+# cont2discrete with method="foh", lfilter), written out in numpy: importing scipy.signal takes
+# ~1.2 s, more than learning a 10 s demonstration may take in all. A test checks each against SciPy.
+
+
+def _expm(m: np.ndarray) -> np.ndarray:
+    """Matrix exponential by scaling and squaring of a Taylor series (small matrices, double precision)."""
+    norm = np.abs(m).sum(axis=1).max()
+    k = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
+    a = m / (2.0 ** k)
+    out = np.eye(len(m))
+    term = np.eye(len(m))
+    for i in range(1, 20):
+        term = term @ a / i
+        out = out + term
+    for _ in range(k):
+        out = out @ out
+    return out
+
+
+def foh_filter(num: list[float], den: list[float], dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """The discrete transfer function (b, a) of a continuous one under a first-order hold
+    (scipy.signal.cont2discrete(..., method="foh"))."""
+    den = np.asarray(den, float) / den[0]
+    num = np.asarray(num, float) / float(np.asarray(den)[0])
+    n = len(den) - 1
+    num = np.concatenate([np.zeros(n + 1 - len(num)), num])
+    # controllable canonical form (scipy.signal.tf2ss)
+    a = np.zeros((n, n))
+    a[0, :] = -den[1:]
+    a[1:, :-1] = np.eye(n - 1)
+    b = np.zeros((n, 1))
+    b[0, 0] = 1.0
+    c = (num[1:] - num[0] * den[1:]).reshape(1, n)
+    d = num[0]
+    em = np.zeros((n + 2, n + 2))
+    em[:n, :n] = a * dt
+    em[:n, n:n + 1] = b * dt
+    em[n, n + 1] = 1.0
+    ms = _expm(em)
+    ad, ms12, ms13 = ms[:n, :n], ms[:n, n:n + 1], ms[:n, n + 1:]
+    bd = ms12 - ms13 + ad @ ms13
+    dd = d + (c @ ms13)[0, 0]
+    # back to a transfer function (scipy.signal.ss2tf)
+    den_d = np.poly(ad)
+    num_d = np.poly(ad - bd @ c) + (dd - 1.0) * den_d
+    return np.real(num_d), np.real(den_d)
+
+
+@lru_cache(maxsize=256)
+def _impulse(b: tuple[float, ...], a: tuple[float, ...], n: int) -> np.ndarray:
+    h = np.zeros(n)
+    x = [0.0] * len(a)
+    y = [0.0] * len(a)
+    for k in range(n):
+        x = [1.0 if k == 0 else 0.0] + x[:-1]
+        v = sum(bi * xi for bi, xi in zip(b, x)) - sum(ai * yi for ai, yi in zip(a[1:], y[:-1]))
+        y = [v / a[0]] + y[:-1]
+        h[k] = y[0]
+    return h
+
+
+def lfilter(b: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """scipy.signal.lfilter(b, a, u, axis=0) from rest: the impulse response convolved (exact, linear)."""
+    n = len(u)
+    h = _impulse(tuple(float(v) for v in b), tuple(float(v) for v in a), n)
+    return np.stack([np.convolve(u[:, j], h)[:n] for j in range(u.shape[1])], axis=1)
+
+
+@lru_cache(maxsize=128)
+def _savgol_coeffs(win: int, order: int, deriv: int, delta: float) -> np.ndarray:
+    from math import factorial
+
+    half = win // 2
+    x = np.arange(-half, win - half, dtype=float)[::-1]
+    a = x[None, :] ** np.arange(order + 1)[:, None]
+    y = np.zeros(order + 1)
+    y[deriv] = factorial(deriv) / (delta ** deriv)
+    return np.linalg.lstsq(a, y, rcond=None)[0]
+
+
+def savgol_filter(y: np.ndarray, win: int, order: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:
+    """scipy.signal.savgol_filter(y, win, order, deriv, delta, axis=0, mode="interp")."""
+    c = _savgol_coeffs(win, order, deriv, float(delta))
+    t = len(y)
+    out = np.stack([np.convolve(y[:, j], c, mode="same") for j in range(y.shape[1])], axis=1)
+    half = win // 2
+    xs = np.arange(win, dtype=float)
+    for lo, hi, at in ((0, win, np.arange(half)), (t - win, t, np.arange(win - half, win))):
+        p = np.polyfit(xs, y[lo:hi], order)  # one polynomial per column
+        for j in range(y.shape[1]):
+            pj = np.polyder(p[:, j], deriv) if deriv else p[:, j]
+            out[lo + at, j] = np.polyval(pj, at) / delta ** deriv
+    return out
 
 ALPHA_S = float(np.log(100.0))  # s(tau) = 0.01
 
@@ -58,7 +153,7 @@ def _filter(k: float, d: float, tau: float, dt: float) -> tuple[np.ndarray, np.n
     # e'' = (-K e - D tau e' + u) / tau^2 :  E/U = (1/tau^2) / (s^2 + D/tau s + K/tau^2)
     num = [1.0 / tau ** 2]
     den = [1.0, d / tau, k / tau ** 2]
-    b, a, _ = signal.cont2discrete((num, den), dt, method="foh")
+    b, a = foh_filter(num, den, dt)
     return np.ravel(b), np.ravel(a)
 
 
@@ -68,9 +163,9 @@ def smooth(y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     win = max(7, int(0.15 * t) | 1)
     win = min(win, t if t % 2 else t - 1)
     order = min(5, win - 2)
-    ys = signal.savgol_filter(y, win, order, axis=0, mode="interp")
-    yd = signal.savgol_filter(y, win, order, deriv=1, delta=dt, axis=0, mode="interp")
-    ydd = signal.savgol_filter(y, win, order, deriv=2, delta=dt, axis=0, mode="interp")
+    ys = savgol_filter(y, win, order)
+    yd = savgol_filter(y, win, order, deriv=1, delta=dt)
+    ydd = savgol_filter(y, win, order, deriv=2, delta=dt)
     return ys, yd, ydd
 
 
@@ -178,7 +273,7 @@ class DMP:
         u = self.k * ((g - y0)[None, :] * (1.0 - s)[:, None] + f)
         dt = tau / (n - 1)
         b, a = _filter(self.k, self.d, tau, dt)
-        e = signal.lfilter(b, a, u, axis=0)
+        e = lfilter(b, a, u)
         return y0[None, :] + e
 
     def to_json(self) -> dict:

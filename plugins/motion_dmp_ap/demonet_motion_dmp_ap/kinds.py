@@ -30,13 +30,11 @@ library falls back to the nearest kind within ``radius`` (or a new kind) and rec
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.cluster import AffinityPropagation
-from sklearn.exceptions import ConvergenceWarning
 
+from .ap import affinity_propagation
 from .dmp import DMP, rotation_between
 
 
@@ -131,17 +129,11 @@ class KindLibrary:
         # older motion, which also keeps exemplars stable as motions arrive.
         n = len(feats)
         preference = -self.radius ** 2 * (1.0 + 0.05 * np.arange(n) / n)
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", ConvergenceWarning)
-            warnings.filterwarnings("ignore", message="All samples have mutually equal similarities")
-            try:
-                ap = AffinityPropagation(affinity="precomputed", preference=preference, damping=self.damping,
-                                         max_iter=self.max_iter, convergence_iter=30, random_state=0).fit(sim)
-            except ConvergenceWarning:
-                return None, None
-        if (ap.labels_ < 0).any() or len(ap.cluster_centers_indices_) == 0:
+        centres, labels, converged = affinity_propagation(sim, preference, damping=self.damping,
+                                                          max_iter=self.max_iter, convergence_iter=30)
+        if not converged or (labels < 0).any() or len(centres) == 0:
             return None, None
-        return ap.labels_, ap.cluster_centers_indices_
+        return labels, centres
 
     def _nearest(self, feats: np.ndarray) -> str | None:
         n = len(feats) - 1

@@ -167,3 +167,49 @@ def test_on_a_recorded_stream_the_three_moves_are_three_kinds(run_stage):
     events = [e for e in out["motions"] if isinstance(e, m.MotionEvent)]
     assert [e.object for e in events] == ["red", "blue", "green"]
     assert len({e.kind for e in events}) == 3
+
+
+def test_affinity_propagation_is_scikit_learns():
+    """The numpy AP gives scikit-learn's exemplars and labels (and convergence) on random inputs."""
+    import warnings
+
+    from sklearn.cluster import AffinityPropagation
+    from sklearn.exceptions import ConvergenceWarning
+
+    from demonet_motion_dmp_ap.ap import affinity_propagation
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        n = int(rng.integers(2, 30))
+        x = rng.normal(size=(n, 4)) * rng.uniform(0.1, 3)
+        s = -((x[:, None] - x[None]) ** 2).sum(-1)
+        pref = -rng.uniform(0.3, 5) * (1 + 0.05 * np.arange(n) / n)
+        damping = float(rng.uniform(0.5, 0.9))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            ref = AffinityPropagation(affinity="precomputed", preference=pref, damping=damping, max_iter=200,
+                                      convergence_iter=30, random_state=0).fit(s)
+        centres, labels, converged = affinity_propagation(s, pref, damping=damping, max_iter=200, convergence_iter=30)
+        assert np.array_equal(ref.labels_, labels) and np.array_equal(ref.cluster_centers_indices_, centres)
+        assert converged == (not any(issubclass(w.category, ConvergenceWarning) for w in caught))
+
+
+def test_the_signal_steps_are_scipys():
+    from scipy import signal
+
+    from demonet_motion_dmp_ap import dmp
+
+    rng = np.random.default_rng(2)
+    for k, d, tau, dt in [(150.0, 2 * np.sqrt(150.0), 1.0, 0.01), (150.0, 20.0, 2.3, 0.02), (80.0, 15.0, 0.7, 0.005)]:
+        b, a, _ = signal.cont2discrete(([1 / tau ** 2], [1, d / tau, k / tau ** 2]), dt, method="foh")
+        b2, a2 = dmp.foh_filter([1 / tau ** 2], [1, d / tau, k / tau ** 2], dt)
+        assert np.allclose(np.ravel(b), b2, atol=1e-14) and np.allclose(np.ravel(a), a2, atol=1e-14)
+        u = rng.normal(size=(300, 3))
+        assert np.allclose(signal.lfilter(np.ravel(b), np.ravel(a), u, axis=0), dmp.lfilter(b2, a2, u), atol=1e-12)
+    for t in (7, 9, 40, 101, 300):
+        y = np.cumsum(rng.normal(size=(t, 3)), axis=0)
+        win = min(max(7, int(0.15 * t) | 1), t if t % 2 else t - 1)
+        order = min(5, win - 2)
+        for der in (0, 1, 2):
+            ref = signal.savgol_filter(y, win, order, deriv=der, delta=0.03, axis=0, mode="interp")
+            assert np.allclose(ref, dmp.savgol_filter(y, win, order, deriv=der, delta=0.03), rtol=1e-9, atol=1e-9)

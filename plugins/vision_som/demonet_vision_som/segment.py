@@ -46,14 +46,13 @@ class Blob:
 def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
     """The frame white-balanced on its background (grey world on per-channel medians), and the
     background's median brightness."""
-    sample = bgr[::4, ::4].reshape(-1, 3)
+    sample = bgr[::6, ::6].reshape(-1, 3)
     med = np.median(sample, axis=0).astype(np.float64) + 1.0
     gains = np.clip(med.mean() / med, 0.6, 1.7)
     if np.all(np.abs(gains - 1.0) < 0.02):
         return bgr, float(med.max())
-    lut = np.clip(np.arange(256)[:, None] * gains[None, :], 0, 255).astype(np.uint8)
-    out = cv2.merge([cv2.LUT(bgr[:, :, i], lut[:, i]) for i in range(3)])
-    return out, float(med.mean())
+    lut = np.clip(np.arange(256)[:, None] * gains[None, :], 0, 255).astype(np.uint8).reshape(256, 1, 3)
+    return cv2.LUT(bgr, lut), float(med.mean())  # one pass: a per-channel table
 
 
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
@@ -89,10 +88,17 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     kernel = np.ones((3, 3), np.uint8)
     for i, mode in enumerate(modes):
         m = cv2.compare(labels, i + 1, cv2.CMP_EQ)
-        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
+        rx, ry, rw, rh = cv2.boundingRect(m)  # work on the mode's own region only
+        if rw * rh == 0:
+            continue
+        rx0, ry0 = max(0, rx - 1), max(0, ry - 1)
+        m = cv2.morphologyEx(m[ry0:ry + rh + 1, rx0:rx + rw + 1], cv2.MORPH_OPEN, kernel)
         n, cc, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
         if n <= 1:
             continue
+        stats[:, 0] += rx0
+        stats[:, 1] += ry0
+        cents = cents + np.array([rx0, ry0])
         parts = [j for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
         if not parts:
             continue
@@ -113,7 +119,8 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
         total = float(areas.sum())
         cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
         sub = (slice(y0, y1), slice(x0, x1))
-        piece = m[sub] if len(keep) == 1 else cv2.compare(cc[sub].astype(np.int32), main, cv2.CMP_EQ)
+        loc = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
+        piece = m[loc] if len(keep) == 1 else cv2.compare(cc[loc].astype(np.int32), main, cv2.CMP_EQ)
         mean = cv2.mean(small[sub], mask=piece)[:3]
         lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
         rows = piece[max(0, piece.shape[0] - 3):piece.shape[0] - 1]
@@ -168,12 +175,13 @@ def _hue_modes_hist(hist: np.ndarray, weights_min: float) -> list[float]:
     k = np.array([1, 2, 3, 2, 1], float)
     smooth = np.convolve(np.concatenate([hist[-2:], hist, hist[:2]]), k / k.sum(), mode="valid")
     modes: list[float] = []
-    for h in np.argsort(-smooth):
-        if smooth[h] < weights_min:
-            break
-        if any(abs(((h - m + 90) % 180) - 90) < 7 for m in modes):
+    free = np.ones(180, bool)  # not within 7 of a mode taken already
+    order = np.argsort(-smooth)
+    for h in order[: int(np.count_nonzero(smooth >= weights_min))]:
+        if not free[h]:
             continue
         modes.append(float(h))
+        free[(np.arange(h - 6, h + 7)) % 180] = False
     return sorted(modes)
 
 

@@ -38,10 +38,13 @@ class GrowingSom:
     def winner(self, x: np.ndarray) -> tuple[int, float]:
         if not self.units:
             return -1, float("inf")
-        w = np.stack([u.w for u in self.units])
-        d = np.sqrt(((w - x[None, :]) ** 2).sum(axis=1))
-        i = int(np.argmin(d))
-        return i, float(d[i])
+        best, bd = -1, float("inf")
+        xs = [float(v) for v in x]
+        for i, u in enumerate(self.units):  # a handful of units: plain Python beats stacking arrays
+            d = sum((a - b) * (a - b) for a, b in zip(u.w.tolist(), xs))
+            if d < bd:
+                best, bd = i, d
+        return best, float(np.sqrt(bd))
 
     def label(self, x: np.ndarray) -> tuple[str | None, float]:
         """The label of the nearest unit, without learning (None if the map is empty)."""
