@@ -20,7 +20,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pip install -q -e ".[test,bench]"
-	@for b in planner_scaling vision_fps motion pipeline imitation_success load; do \
+	@for b in planner_scaling vision_fps vision_conditions learn_speed motion pipeline imitation_success load; do \
 	  echo "== benchmarks/$$b.py"; $(VENV)/bin/python benchmarks/$$b.py || exit 1; done
 
 clean:

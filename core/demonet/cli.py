@@ -139,8 +139,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.stage == "robot" and args.model:
         from .modelio import load_net
 
-        kwargs["net"] = load_net(args.model)
         kwargs["model_dir"] = args.model
+        if (Path(args.model) / "model.json").exists():
+            kwargs["net"] = load_net(args.model)  # without one it answers every request "no model"
         kwargs["planner"] = pm.create("planner", str(options.get("planner") or "astar"))
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:

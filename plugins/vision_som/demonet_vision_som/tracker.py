@@ -79,6 +79,7 @@ class Track:
     seen: int = 0  # frames in which it was seen
     last_seen: int = 0  # the frame it was last seen in
     blob: Blob | None = None
+    full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
@@ -328,9 +329,13 @@ class Tracker:
         tr.area = blob.area
         tr.bbox = blob.bbox
         tr.blob = blob
-        # the box's own height unless something hides part of it (then the height it had at rest)
-        height = h if not tr.rest_area or blob.area >= 0.85 * tr.rest_area else (tr.rest_height or h)
-        tr.px = (self._centre_x(blob), y + h - height / 2)
+        # the block's centre in the image: its silhouette's centre when all of it shows; else from the
+        # bottom edge, with the height it has when nothing hides it (a hand, or a block on its top face)
+        whole = not tr.rest_area or blob.area >= 0.85 * tr.rest_area
+        covered = tr.state is not None and tr.state.relation in ("above", "both") and not tr.moving
+        full = tr.full_height or max((t.full_height for t in self.tracks.values()), default=0.0)  # equal blocks
+        height = (full or h) if covered else h if whole else (tr.rest_height or h)
+        tr.px = (x + w / 2 if whole and not covered else self._centre_x(blob), y + h - height / 2)
         if self.block_px and self.table_v is not None:
             pos = self._observe_pos(tr, blob)
             scale = 1.0
@@ -349,7 +354,11 @@ class Tracker:
             return
         if tr.rest_pos is None:
             return
-        disp = float(np.linalg.norm(pos - tr.rest_pos))
+        # displaced: the median of the last few readings, so that an edge flickering by a pixel or two
+        # (a block's bottom against the block it stands on, under compression) never starts a motion
+        k = max(3, int(round(0.1 / self.dt)))
+        recent = np.median(np.array(list(hist)[-k:]), axis=0) if len(hist) >= k else pos
+        disp = float(np.linalg.norm(recent - tr.rest_pos))
         limit = 0.5 if tr.occluded else self.move_threshold
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
@@ -392,6 +401,9 @@ class Tracker:
                     if self.learn and t.blob is not None and self.labeller.match(t.blob) == t.colour:
                         self.labeller.colour(t.blob, True)  # the colour map learns from blocks at rest only
             self._label_states()
+            for t in tracks:
+                if t.visible and not t.occluded and t.state is not None and t.state.relation in ("none", "below"):
+                    t.full_height = t.bbox[3]
             pending = any(c.seen >= 2 and self._block_like(c.blob) and (self.table_v is None or self._supported(c))
                           for c in self.candidates)
             if not self.initial_sent and tracks and not pending:
@@ -446,19 +458,48 @@ class Tracker:
         disp = {t.colour: float(np.linalg.norm(t.rest_pos - self.motion_start.get(t.colour, t.rest_pos)))
                 for t in tracks}
         moved = max(disp, key=disp.get)
-        if disp[moved] < self.move_threshold * 0.8 or not self.before:
+        if disp[moved] < self.move_threshold or not self.before:
             return None  # it settled back where it was: jitter, not a motion
-        traj = self.trajectory.get(moved, [])
+        traj = self._without_pauses(self.trajectory.get(moved, []))
         if len(traj) < 3:
             return None
         changes = [m.ObjectChange(t.colour, self.before.get(t.colour, t.state), t.state)
                    for t in sorted(tracks, key=lambda t: t.id) if t.state is not None]
         return m.MotionSegment(object=moved, trajectory=traj, changes=changes)
 
+    def _without_pauses(self, traj: list[m.TrajectoryPoint], still: float = 0.02,
+                        pause: float = 0.25) -> list[m.TrajectoryPoint]:
+        """The path without the stretches where the block was held still for more than ``pause``
+        seconds (a person pausing in mid-air): a motion's kind is its path, not how long someone
+        hesitated along it. A pause becomes one frame interval; slow stretches of the path stay."""
+        if len(traj) < 3:
+            return traj
+        out: list[m.TrajectoryPoint] = []
+        shift = 0.0
+        i = 0
+        while i < len(traj):
+            j = i
+            while j + 1 < len(traj) and np.hypot(traj[j + 1].x - traj[i].x, traj[j + 1].y - traj[i].y) < still:
+                j += 1
+            if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1:
+                out.append(m.TrajectoryPoint(traj[i].t - shift, traj[i].x, traj[i].y))
+                shift += traj[j + 1].t - traj[i].t - self.dt  # the next point comes one interval later
+                i = j + 1
+                continue
+            for k in range(i, j + 1):
+                out.append(m.TrajectoryPoint(traj[k].t - shift, traj[k].x, traj[k].y))
+            i = j + 1
+        return out
+
     def _label_states(self) -> None:
-        tracks = [t for t in self.tracks.values() if t.rest_pos is not None]
+        """A state is (location, relation). A block standing on one block is where that block is (its
+        location label), so a stack's top never drifts into a location of its own as it is put down a
+        little off-centre; a block on the table, or bridging two blocks, is located by its own position."""
+        tracks = sorted((t for t in self.tracks.values() if t.rest_pos is not None), key=lambda t: t.rest_pos[1])
+        labels: dict[int, str] = {}
         for t in tracks:
             above = below = False
+            supports = []
             for o in tracks:
                 if o is t:
                     continue
@@ -466,8 +507,14 @@ class Tracker:
                     above = True  # something stands on it
                 if self._on(t.rest_pos[0], t.rest_pos[1], o, o.rest_pos[1], tol=0.3):
                     below = True  # it stands on something
+                    supports.append(o)
             relation = "both" if above and below else "above" if above else "below" if below else "none"
-            t.state = m.State(self.labeller.location(float(t.rest_pos[0]), self.learn), relation)
+            if len(supports) == 1 and id(supports[0]) in labels:
+                loc = labels[id(supports[0])]
+            else:
+                loc = self.labeller.location(float(t.rest_pos[0]), self.learn)
+            labels[id(t)] = loc
+            t.state = m.State(loc, relation)
 
 
 def states_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None
