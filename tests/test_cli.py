@@ -65,3 +65,16 @@ def test_show_draws_the_net_and_the_reachability_graph(demonet_cmd, model, tmp_p
         assert (tmp_path / "pics" / name).stat().st_size > 100
     svg = (tmp_path / "pics" / "net.svg").read_text()
     assert ">t3<" in svg and "move onto (C)" in svg and "CL, under" in svg
+
+
+def test_python_dash_m_demonet_lists_every_command():
+    import subprocess
+    import sys
+
+    from demonet.cli import COMMANDS, _load_extra_commands
+
+    _load_extra_commands()
+    for argv in (["-m", "demonet"], ["-m", "demonet.cli"]):
+        out = subprocess.run([sys.executable, *argv, "--help"], capture_output=True, text=True, timeout=60).stdout
+        missing = [c for c in COMMANDS if f"    {c} " not in out and f"    {c}\n" not in out]
+        assert len(COMMANDS) >= 14 and not missing, (argv, missing)

@@ -335,5 +335,7 @@ def _load_extra_commands() -> None:
                 raise
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m demonet.cli: run the real module, where every command registers
+    from demonet.cli import main as _main
+
+    sys.exit(_main())

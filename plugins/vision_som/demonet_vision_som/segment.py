@@ -76,12 +76,13 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     modes = _hue_modes_hist(hist, weights_min=max(4.0, min_area / 6))
     if not modes:
         return []
-    # every hue value -> the index of its mode (+1), 0 when no mode is within 12
+    # every hue value -> the index of its mode (+1), 0 when no mode is within 8 (the pixels where two
+    # blocks meet, their colours mixed by compression, belong to neither)
     lut = np.zeros(256, np.uint8)
     hs = np.arange(180, dtype=float)
     dist = np.abs(((hs[:, None] - np.array(modes)[None, :] + 90) % 180) - 90)
     near = dist.argmin(axis=1)
-    lut[:180] = np.where(dist[np.arange(180), near] <= 12, near + 1, 0)
+    lut[:180] = np.where(dist[np.arange(180), near] <= 8, near + 1, 0)
     labels = cv2.LUT(hue, lut)
     labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where saturated
     blobs: list[Blob] = []

@@ -79,6 +79,7 @@ class Track:
     seen: int = 0  # frames in which it was seen
     last_seen: int = 0  # the frame it was last seen in
     blob: Blob | None = None
+    rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
     full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
@@ -286,6 +287,7 @@ class Tracker:
             tr.still = c.still
             tr.seen = c.seen
             tr.rest_pos, tr.rest_area, tr.rest_height = c.pos.copy(), c.blob.area, c.blob.bbox[3]
+            tr.rest_anchor = tr.rest_pos.copy()
             if self.in_motion:
                 self.motion_start[colour] = tr.rest_pos.copy()
 
@@ -359,7 +361,10 @@ class Tracker:
         k = max(3, int(round(0.1 / self.dt)))
         recent = np.median(np.array(list(hist)[-k:]), axis=0) if len(hist) >= k else pos
         disp = float(np.linalg.norm(recent - tr.rest_pos))
-        limit = 0.5 if tr.occluded else self.move_threshold
+        # a block standing on another has a noisier bottom edge (where the two meet, compression mixes
+        # their colours), so it must be displaced further before it counts as moving
+        stacked = tr.state is not None and tr.state.relation in ("below", "both")
+        limit = 0.5 if tr.occluded else self.move_threshold * (1.6 if stacked else 1.0)
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
             tr.moving = True
@@ -393,7 +398,9 @@ class Tracker:
             n = self.rest_frames
             for t in tracks:  # at rest: refresh rest positions (against compression noise, never creeping)
                 now = np.mean(list(t.history)[-n:], axis=0)
-                if np.linalg.norm(now - t.rest_pos) < 0.03:
+                # never while a hand is on it (it may be being pushed), never creeping from where it settled
+                anchor = t.rest_anchor if t.rest_anchor is not None else t.rest_pos
+                if t.visible and not t.occluded and np.linalg.norm(now - anchor) < 0.03:
                     t.rest_pos = now
                 if not t.occluded and t.visible:
                     t.rest_area = max(t.rest_area * 0.9, t.area) if t.rest_area else t.area
@@ -449,6 +456,7 @@ class Tracker:
         n = self.rest_frames
         for t in tracks:
             t.rest_pos = np.mean(list(t.history)[-n:], axis=0)
+            t.rest_anchor = t.rest_pos.copy()
             t.moving = False
             t.over = 0
             t.rest_area = t.area
@@ -458,7 +466,7 @@ class Tracker:
         disp = {t.colour: float(np.linalg.norm(t.rest_pos - self.motion_start.get(t.colour, t.rest_pos)))
                 for t in tracks}
         moved = max(disp, key=disp.get)
-        if disp[moved] < self.move_threshold or not self.before:
+        if disp[moved] < self.move_threshold * 0.8 or not self.before:
             return None  # it settled back where it was: jitter, not a motion
         traj = self._without_pauses(self.trajectory.get(moved, []))
         if len(traj) < 3:
