@@ -374,7 +374,7 @@ class Tracker:
         no hand on it)."""
         if t.still < self.rest_frames:
             return False
-        released = t.visible and (not t.rest_area or t.area >= 0.8 * t.rest_area)
+        released = t.visible and (not t.rest_area or t.area >= 0.7 * t.rest_area)
         return not t.moving or (released and self._supported(t))
 
     def _segment_motion(self, stamp: float):
@@ -403,7 +403,11 @@ class Tracker:
                 if t.visible and not t.occluded and np.linalg.norm(now - anchor) < 0.03:
                     t.rest_pos = now
                 if not t.occluded and t.visible:
-                    t.rest_area = max(t.rest_area * 0.9, t.area) if t.rest_area else t.area
+                    # its full area shrinks only when a block stands on it (its top face hidden for good);
+                    # a hand resting on it must not make the covered area its new normal
+                    covered = t.state is not None and t.state.relation in ("above", "both")
+                    t.rest_area = (max(t.rest_area * 0.9, t.area) if covered else max(t.rest_area, t.area)) \
+                        if t.rest_area else t.area
                     t.rest_height = t.bbox[3]
                     if self.learn and t.blob is not None and self.labeller.match(t.blob) == t.colour:
                         self.labeller.colour(t.blob, True)  # the colour map learns from blocks at rest only
