@@ -28,7 +28,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions
-from .scenario import LOCATIONS, Move, Scenario
+from .scenario import LOCATIONS, Move, Scenario, reach
 
 # block colours (RGB 0..1): saturated, not pure
 COLOURS = {
@@ -37,11 +37,6 @@ COLOURS = {
     "orange": (0.92, 0.45, 0.08), "purple": (0.45, 0.15, 0.75),
 }
 LIGHT = np.array([-0.45, -0.55, 1.0]) / np.linalg.norm([-0.45, -0.55, 1.0])  # toward the key light
-
-
-def minjerk(n: int) -> np.ndarray:
-    x = np.linspace(0.0, 1.0, n)
-    return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
 
 
 @dataclass
@@ -278,12 +273,7 @@ class Drawer:
         return np.array([LOCATIONS[mv.to], 0.0, 0.0]) + self._jitter()
 
     def _path(self, a: np.ndarray, b: np.ndarray, seconds: float, lift: float = 0.0) -> Iterator[np.ndarray]:
-        n = max(2, int(round(seconds / self.dt)))
-        s = minjerk(n)
-        for i in range(1, n):
-            p = a + (b - a) * s[i]
-            p[2] += lift * np.sin(np.pi * s[i])
-            yield p
+        return reach(a, b, seconds, self.dt, lift)
 
     def _move(self, path: Iterator[np.ndarray], record: Callable[[], None], tremor: float = 0.0) -> None:
         s = self.scene

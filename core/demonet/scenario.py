@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import yaml
 
@@ -55,6 +55,22 @@ class Scenario:
     @property
     def blocks(self) -> list[str]:
         return list(self.layout)
+
+
+def reach(a: Any, b: Any, seconds: float, dt: float, lift: float = 0.0) -> Iterator[Any]:
+    """A person's reach from ``a`` to ``b`` (3-D points), one point a frame after the start: minimum-jerk
+    timing, raised by ``lift`` at its middle on a sine arc. Both renderers of demonstrations move the
+    hand this way."""
+    import numpy as np
+
+    n = max(2, int(round(seconds / dt)))
+    x = np.linspace(0.0, 1.0, n)
+    s = 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    for i in range(1, n):
+        p = a + (b - a) * s[i]
+        p[2] += lift * np.sin(np.pi * s[i])
+        yield p
 
 
 def parse_size(size: str) -> tuple[int, int]:

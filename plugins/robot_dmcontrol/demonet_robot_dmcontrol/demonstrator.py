@@ -24,16 +24,11 @@ import numpy as np
 
 from .parts import BLOCK, COLOURS
 from demonet.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions
-from demonet.scenario import LOCATIONS, Move, Scenario
+from demonet.scenario import LOCATIONS, Move, Scenario, reach
 from .world import World, WorldOptions
 
 GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it
 PARK = np.array([0.0, 0.45, 0.55])
-
-
-def minjerk(n: int) -> np.ndarray:
-    x = np.linspace(0.0, 1.0, n)
-    return 10 * x ** 3 - 15 * x ** 4 + 6 * x ** 5
 
 
 @dataclass
@@ -142,12 +137,7 @@ class Demonstrator:
         return amp * np.sin(2 * np.pi * self._tremor_freq * t + self._tremor_phase).sum(axis=1) / 3
 
     def _path(self, a: np.ndarray, b: np.ndarray, seconds: float, lift: float = 0.0) -> Iterator[np.ndarray]:
-        n = max(2, int(round(seconds / self.dt)))
-        s = minjerk(n)
-        for i in range(1, n):
-            p = a + (b - a) * s[i]
-            p[2] += lift * np.sin(np.pi * s[i])
-            yield p
+        return reach(a, b, seconds, self.dt, lift)
 
     def _frames(self, path: Iterator[np.ndarray], tremor: bool, record: Callable[[], None]) -> None:
         for p in path:
