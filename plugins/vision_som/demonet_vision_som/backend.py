@@ -143,7 +143,7 @@ class VisionBackend:
         self.kind = kind
         self.labeller = labeller
         self.block_scale: float | None = None  # a block's width / the image width, measured in the first video
-        self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.08)),
+        self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
                                rest_frames=int(o.get("rest_frames", 6)), learn=bool(o.get("learn", True)))
         if o.get("model_dir") and (Path(o["model_dir"]) / FILE).exists():
             self.load(Path(o["model_dir"]))

@@ -124,10 +124,17 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
         piece = m[loc] if len(keep) == 1 else cv2.compare(cc[loc].astype(np.int32), main, cv2.CMP_EQ)
         mean = cv2.mean(small[sub], mask=piece)[:3]
         lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
-        rows = piece[max(0, piece.shape[0] - 3):piece.shape[0] - 1]
-        cols = np.flatnonzero(rows.any(axis=0)) if rows.size else np.array([])
-        base = float((cols[-1] - cols[0] + 1) * scale) if len(cols) else float((x1 - x0) * scale)
-        mid = float((x0 + (cols[0] + cols[-1] + 1) / 2) * scale) if len(cols) else float((x0 + x1) / 2 * scale)
+        # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
+        # two, the very last left out), each row's ends taken by the median, so that one row of noise
+        # at the mask's edge does not move it
+        hh = piece.shape[0]
+        rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1]
+        ends = [(np.flatnonzero(r)[0], np.flatnonzero(r)[-1]) for r in rows if r.any()]
+        if ends:
+            lo, hi = float(np.median([e[0] for e in ends])), float(np.median([e[1] for e in ends]))
+            base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
+        else:
+            base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
         blobs.append(Blob(hue=mode, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
                           bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                           area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),

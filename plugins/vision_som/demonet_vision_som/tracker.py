@@ -287,7 +287,7 @@ class Tracker:
             tr.still = c.still
             tr.seen = c.seen
             tr.rest_pos, tr.rest_area, tr.rest_height = c.pos.copy(), c.blob.area, c.blob.bbox[3]
-            tr.rest_anchor = tr.rest_pos.copy()
+            tr.rest_anchor = None  # settles freely on the mean of its readings until the first state is sent
             if self.in_motion:
                 self.motion_start[colour] = tr.rest_pos.copy()
 
@@ -352,10 +352,9 @@ class Tracker:
         change = float(np.linalg.norm(pos - ref)) * scale
         tr.still = tr.still + 1 if change < 0.07 else 0
         hist.append(pos.copy())
-        if candidate:
-            return
-        if tr.rest_pos is None:
-            return
+        if candidate or tr.rest_pos is None or (tr.rest_anchor is None and not tr.occluded and not self.in_motion
+                                                and not self.initial_sent):
+            return  # a block just found is settling, not moving
         # displaced: the median of the last few readings, so that an edge flickering by a pixel or two
         # (a block's bottom against the block it stands on, under compression) never starts a motion
         k = max(3, int(round(0.1 / self.dt)))
@@ -399,8 +398,9 @@ class Tracker:
             for t in tracks:  # at rest: refresh rest positions (against compression noise, never creeping)
                 now = np.mean(list(t.history)[-n:], axis=0)
                 # never while a hand is on it (it may be being pushed), never creeping from where it settled
-                anchor = t.rest_anchor if t.rest_anchor is not None else t.rest_pos
-                if t.visible and not t.occluded and np.linalg.norm(now - anchor) < 0.03:
+                if t.rest_anchor is None:
+                    t.rest_pos = now
+                elif t.visible and not t.occluded and np.linalg.norm(now - t.rest_anchor) < 0.03:
                     t.rest_pos = now
                 if not t.occluded and t.visible:
                     # its full area shrinks only when a block stands on it (its top face hidden for good);
@@ -420,6 +420,8 @@ class Tracker:
             if not self.initial_sent and tracks and not pending:
                 self.initial_sent = True
                 self._number(tracks)
+                for t in tracks:
+                    t.rest_anchor = t.rest_pos.copy()
                 initial = [m.ObjectChange(t.colour, t.state, t.state) for t in sorted(tracks, key=lambda t: t.id)]
         objects = [m.TrackedObject(id=t.id, colour=t.colour, centroid=(float(t.px[0]), float(t.px[1])),
                                    bbox=tuple(float(v) for v in t.bbox), moving=t.moving,
