@@ -83,6 +83,16 @@ def test_a_1280x720_video(tmp_path_factory):
     assert_all_hold(results)
 
 
+def _truth_runs(tmp_path_factory, renderer):
+    """(name, truth, vision, observations) for the 2- and 3-block videos under all conditions."""
+    if renderer == "sim":
+        pytest.importorskip("demonet_robot_dmcontrol")
+    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3)
+    for name in ("2block-exact", "3block-exact"):
+        truth = json.loads((videos[name] / f"{name}.truth.json").read_text())
+        yield (name, truth, *_run_vision(videos[name] / f"{name}.mp4"))
+
+
 def _run_vision(video):
     from demonet.plugins import manager
     from demonet.sources import VideoSource
@@ -96,12 +106,7 @@ def _run_vision(video):
 @pytest.mark.xfail(reason="known gap, open in #12: a block put down on its support but still held, the hand "
                           "covering less than 30 % of it, is read as released and gets a state a few frames early")
 def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, renderer):
-    if renderer == "sim":
-        pytest.importorskip("demonet_robot_dmcontrol")
-    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3)
-    for name in ("2block-exact", "3block-exact"):
-        truth = json.loads((videos[name] / f"{name}.truth.json").read_text())
-        _, obs = _run_vision(videos[name] / f"{name}.mp4")
+    for name, truth, _, obs in _truth_runs(tmp_path_factory, renderer):
         held = [(ft["frame"], t.colour) for o, ft in zip(obs, truth["frames"]) for t in o.objects
                 if t.colour == ft.get("carried") and t.state is not None]
         assert not held, held[:5]
@@ -112,12 +117,7 @@ def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, rend
 def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory, renderer):
     """Resting blocks within a tenth of a block of the truth (shake included); one segment per move, each
     ending after its block was put down."""
-    if renderer == "sim":
-        pytest.importorskip("demonet_robot_dmcontrol")
-    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3)
-    for name in ("2block-exact", "3block-exact"):
-        truth = json.loads((videos[name] / f"{name}.truth.json").read_text())
-        vis, obs = _run_vision(videos[name] / f"{name}.mp4")
+    for name, truth, vis, obs in _truth_runs(tmp_path_factory, renderer):
         bp = vis.tracker.block_px
         errors = []
         for o, ft in zip(obs, truth["frames"]):

@@ -232,27 +232,10 @@ class Bus:
         """Live frames: DROP (latest matters). Everything else: RELIABLE + BLOCK. ``marks``: the
         end-of-demonstration marks of a live stream, BLOCK at the frames' priority, so that they are never
         dropped and never overtake the frames before them."""
-        if marks:
-            pub = self.session.declare_publisher(
-                key,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-                reliability=zenoh.Reliability.RELIABLE,
-                priority=zenoh.Priority.DATA,
-            )
-        elif frames:
-            pub = self.session.declare_publisher(
-                key,
-                congestion_control=zenoh.CongestionControl.DROP,
-                reliability=zenoh.Reliability.RELIABLE,
-                priority=zenoh.Priority.DATA,
-            )
-        else:
-            pub = self.session.declare_publisher(
-                key,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-                reliability=zenoh.Reliability.RELIABLE,
-                priority=zenoh.Priority.DATA_HIGH,
-            )
+        congestion = zenoh.CongestionControl.DROP if frames and not marks else zenoh.CongestionControl.BLOCK
+        priority = zenoh.Priority.DATA if frames or marks else zenoh.Priority.DATA_HIGH
+        pub = self.session.declare_publisher(key, congestion_control=congestion,
+                                             reliability=zenoh.Reliability.RELIABLE, priority=priority)
         return Publisher(self._keep(pub))
 
     def subscribe(self, key: str, inbox: Inbox | None = None) -> Inbox:

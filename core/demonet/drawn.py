@@ -149,7 +149,6 @@ class Scene:
         px = self.cam.project(pts)
         c, s = np.cos(yaw), np.sin(yaw)
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        centre = bottom + [0, 0, size[2] / 2]
         for idx, n in FACES:
             n = rot @ np.array(n, float)
             fc = pts[list(idx)].mean(axis=0)
@@ -159,7 +158,6 @@ class Scene:
             colour = to_bgr(rgb) * k
             poly = np.round(px[list(idx)] * 16).astype(np.int32)
             cv2.fillConvexPoly(img, poly, colour.tolist(), cv2.LINE_AA, shift=4)
-        del centre
 
     def _shadow_mask(self) -> np.ndarray:
         """Soft shadows on the table: every block's and the hand's, cast along the key light."""

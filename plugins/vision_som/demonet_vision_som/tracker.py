@@ -340,16 +340,14 @@ class Tracker:
         tr.px = (x + w / 2 if whole and not covered else self._centre_x(blob), y + h - height / 2)
         if self.block_px and self.table_v is not None:
             pos = self._observe_pos(tr, blob)
-            scale = 1.0
         else:  # no scale yet: a candidate's stillness in pixels, as a fraction of its size
             tr.unit = tr.unit or max(w, 1.0)
             pos = (np.array([tr.px[0], y + h]) - self.offset) / tr.unit
             tr.pos = pos
-            scale = 1.0
         tr.occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
         hist = tr.history
         ref = hist[-self.still_lag] if len(hist) >= self.still_lag else (hist[0] if hist else pos)
-        change = float(np.linalg.norm(pos - ref)) * scale
+        change = float(np.linalg.norm(pos - ref))
         tr.still = tr.still + 1 if change < 0.07 else 0
         hist.append(pos.copy())
         if candidate or tr.rest_pos is None or (tr.rest_anchor is None and not tr.occluded and not self.in_motion
