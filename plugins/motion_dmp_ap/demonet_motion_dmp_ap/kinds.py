@@ -4,14 +4,16 @@ Features of a motion (what makes two motions "the same kind"):
 
 * its displacement (goal - start), in block units: direction and how far, and so the
   height it ends at relative to where it began;
-* its shape: the DMP's own motion (its rollout) at ``SHAPE_SAMPLES`` fixed phases, in the
-  start->goal frame (translated to the start and rotated so that the displacement lies on
-  the first axis, not rescaled), as the deviation from the straight line across. We first
-  used the raw forcing weights here, as the paper's companion does; on tracked video they
-  proved unstable: a few frames' difference in when a block starts to move changes the
-  weights of one and the same motion by as much as those of different motions, because
-  the forcing term absorbs the timing. The rollout at fixed phases is the same DMP, read
-  where it is stable;
+* its shape: the DMP's own path (its rollout) at ``SHAPE_SAMPLES`` points evenly spaced *along
+  the path* (by arc length), in the start->goal frame (translated to the start and rotated so
+  that the displacement lies on the first axis, not rescaled), as the deviation from the
+  straight line across. We first used the raw forcing weights here, as the paper's companion
+  does; on tracked video they proved unstable: a few frames' difference in when a block starts
+  to move changes the weights of one and the same motion by as much as those of different
+  motions, because the forcing term absorbs the timing. Reading the rollout at fixed phases was
+  stable on even-paced demonstrations but not under human timing (a hesitation, a slow start, a
+  fast finish move the phases along the path); read by arc length, the shape is the path's
+  geometry alone, whatever the speed along it;
 * optionally its duration (weight 0 by default: a demonstrator's speed varies).
 
 Similarity is the negative squared distance between features; scikit-learn's
@@ -54,12 +56,24 @@ def canonical_frame(d: np.ndarray) -> np.ndarray:
 
 
 SHAPE_SAMPLES = 8
+ROLLOUT_SAMPLES = 120
+
+
+def along_path(path: np.ndarray, n: int) -> np.ndarray:
+    """``n`` points of ``path`` evenly spaced by arc length, its first and last included (the
+    path's own samples when it has no length)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] < 1e-9:
+        return path[np.linspace(0, len(path) - 1, n).round().astype(int)]
+    q = np.linspace(0.0, s[-1], n)
+    return np.stack([np.interp(q, s, path[:, k]) for k in range(path.shape[1])], axis=1)
 
 
 def features(dmp: DMP, shape_weight: float = 1.0, time_weight: float = 0.0) -> np.ndarray:
     d = dmp.g - dmp.y0
     r = canonical_frame(d)
-    path = dmp.rollout(samples=SHAPE_SAMPLES + 2)[1:-1]
+    path = along_path(dmp.rollout(samples=ROLLOUT_SAMPLES), SHAPE_SAMPLES + 2)[1:-1]
     local = (path - dmp.y0) @ r.T  # in the start->goal frame: first axis along the displacement
     across = local[:, 0] - np.linspace(0, 1, SHAPE_SAMPLES + 2)[1:-1] * np.linalg.norm(d)
     shape = np.concatenate([local[:, 1:].ravel(), 0.5 * across]) * (shape_weight / np.sqrt(SHAPE_SAMPLES))

@@ -30,14 +30,25 @@ def trim(t: np.ndarray, xy: np.ndarray, still: float = 0.03) -> tuple[np.ndarray
     return t[first:last + 1], xy[first:last + 1]
 
 
+def despike(xy: np.ndarray, window: int = 5) -> np.ndarray:
+    """A running median over ``window`` readings, per axis: a tracked block's position jumps for a
+    frame or two when the hand covers part of it; a median drops such jumps and keeps the path's
+    corners (a mean would round them off). Paths shorter than the window are left as they are."""
+    if len(xy) < window:
+        return xy
+    h = window // 2
+    padded = np.concatenate([np.repeat(xy[:1], h, axis=0), xy, np.repeat(xy[-1:], h, axis=0)])
+    return np.median(np.lib.stride_tricks.sliding_window_view(padded, window, axis=0), axis=-1)
+
+
 def resample(traj: list[m.TrajectoryPoint], samples: int | None = None) -> tuple[np.ndarray, float]:
-    """Uniform-time samples of a (t, x, y) trajectory, its rest trimmed off, and its duration."""
+    """Uniform-time samples of a (t, x, y) trajectory, despiked, its rest trimmed off, and its duration."""
     if len(traj) < 2:
         raise ValueError(f"a motion needs at least 2 trajectory points, got {len(traj)}")
     t = np.array([p.t for p in traj], float)
     xy = np.array([[p.x, p.y] for p in traj], float)
     order = np.argsort(t, kind="stable")
-    t, xy = trim(t[order], xy[order])
+    t, xy = trim(t[order], despike(xy[order]))
     duration = float(t[-1] - t[0])
     if duration <= 0:
         raise ValueError("a motion's trajectory has no duration (all time stamps equal)")

@@ -479,11 +479,14 @@ class Tracker:
                    for t in sorted(tracks, key=lambda t: t.id) if t.state is not None]
         return m.MotionSegment(object=moved, trajectory=traj, changes=changes)
 
-    def _without_pauses(self, traj: list[m.TrajectoryPoint], still: float = 0.02,
+    def _without_pauses(self, traj: list[m.TrajectoryPoint], still: float = 0.1,
                         pause: float = 0.25) -> list[m.TrajectoryPoint]:
         """The path without the stretches where the block was held still for more than ``pause``
         seconds (a person pausing in mid-air): a motion's kind is its path, not how long someone
-        hesitated along it. A pause becomes one frame interval; slow stretches of the path stay."""
+        hesitated along it. A pause becomes one frame interval; slow stretches of the path stay.
+        "Still" is every reading within ``still`` blocks of the stretch's median (a held block's
+        readings scatter by a few hundredths of a block as the hand covers it; the threshold is
+        the one a resting block must move by to count as moved)."""
         if len(traj) < 3:
             return traj
         out: list[m.TrajectoryPoint] = []
@@ -491,7 +494,12 @@ class Tracker:
         i = 0
         while i < len(traj):
             j = i
-            while j + 1 < len(traj) and np.hypot(traj[j + 1].x - traj[i].x, traj[j + 1].y - traj[i].y) < still:
+            while j + 1 < len(traj):
+                xs = [p.x for p in traj[i:j + 2]]
+                ys = [p.y for p in traj[i:j + 2]]
+                cx, cy = float(np.median(xs)), float(np.median(ys))
+                if max(np.hypot(x - cx, y - cy) for x, y in zip(xs, ys)) >= still:
+                    break
                 j += 1
             if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1:
                 out.append(m.TrajectoryPoint(traj[i].t - shift, traj[i].x, traj[i].y))
