@@ -41,10 +41,7 @@ def plan(cmd, model, start, goal, planner, vision):
     return json.loads(res.stdout)
 
 
-@pytest.mark.parametrize("vision", ["som", pytest.param("grid", marks=pytest.mark.xfail(
-    reason="regressed this session, open in #12: grid's fixed half-block cells put the 3-block starting "
-           "positions (x ~ +-2.75) on a cell boundary, and the new bottom-edge estimate moved 3block-other's "
-           "across it (12 places instead of 9)"))])
+@pytest.mark.parametrize("vision", ["som", "grid"])
 def test_learn_gives_the_papers_nets(learned, vision):
     sizes = {"2block": (5, 2), "2block+tap": (5, 3), "3block": (9, 3), "3block+other": (9, 3)}
     for name, (places, transitions) in sizes.items():

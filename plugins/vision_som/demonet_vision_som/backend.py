@@ -104,9 +104,18 @@ class SomLabeller:
 
 
 class GridLabeller:
-    """No learning: colour from fixed hue bins, location from a half-block grid across the table."""
+    """No SOM: colour from fixed hue bins; a location is a cell of fixed radius (0.4 block) around
+    the mean of the resting positions it has held, founded where a block first rests outside every
+    cell so far (leader clustering with running means), so no cell boundary is fixed in advance where
+    blocks may be put down. ``learn=False`` (a picture) founds and moves none."""
 
     strict = False
+    RADIUS = 0.4  # block widths: more than a person's scatter in putting a block down, less than the
+    # 0.5 block between a block on the table and one bridging two
+
+    def __init__(self) -> None:
+        self.cells: dict[str, float] = {}
+        self.counts: dict[str, int] = {}
 
     def match(self, blob: Blob) -> str | None:
         return hue_name(blob.hue)
@@ -115,19 +124,38 @@ class GridLabeller:
         return hue_name(blob.hue)
 
     def location(self, x: float, learn: bool) -> str:
-        return f"x{round(x * 2) / 2:+.1f}"
+        if self.cells:
+            label, cx = min(self.cells.items(), key=lambda kv: abs(kv[1] - x))
+            if abs(cx - x) <= self.RADIUS:
+                if learn:
+                    n = self.counts.get(label, 1) + 1
+                    self.cells[label] = cx + (x - cx) / n
+                    self.counts[label] = n
+                return label
+        label = f"x{x:+.1f}"
+        if learn:
+            while label in self.cells:
+                label += "'"
+            self.cells[label], self.counts[label] = float(x), 1
+        return label
+
+    def location_prototypes(self) -> list[float]:
+        return list(self.cells.values())
 
     def location_x(self, label: str) -> float | None:
+        if label in self.cells:
+            return self.cells[label]
         try:
             return float(label[1:])
         except ValueError:
             return None
 
     def to_json(self) -> dict:
-        return {}
+        return {"cells": self.cells, "counts": self.counts}
 
     def from_json(self, doc: dict) -> None:
-        pass
+        self.cells = {k: float(v) for k, v in doc.get("cells", {}).items()}
+        self.counts = {k: int(v) for k, v in doc.get("counts", {}).items()}
 
 
 class UnknownColour(ValueError):

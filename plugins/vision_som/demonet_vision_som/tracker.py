@@ -77,6 +77,7 @@ class Track:
     history: deque = field(default_factory=lambda: deque(maxlen=HISTORY))
     state: m.State | None = None
     seen: int = 0  # frames in which it was seen
+    readings: int = 0  # frames in which it was seen as an object (not as a candidate)
     last_seen: int = 0  # the frame it was last seen in
     blob: Blob | None = None
     rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
@@ -327,6 +328,7 @@ class Tracker:
         x, y, w, h = blob.bbox
         tr.visible = True
         tr.seen += 1
+        tr.readings += 0 if candidate else 1
         tr.last_seen = self.frames
         tr.area = blob.area
         tr.bbox = blob.bbox
@@ -415,16 +417,20 @@ class Tracker:
                     t.full_height = t.bbox[3]
             pending = any(c.seen >= 2 and self._block_like(c.blob) and (self.table_v is None or self._supported(c))
                           for c in self.candidates)
-            if not self.initial_sent and tracks and not pending:
+            # the first states wait until every object has been read as an object for the rest time:
+            # its rest position is then the mean of its own readings, not of the one it was found in
+            measured = all(t.readings >= n for t in tracks)
+            if not self.initial_sent and tracks and not pending and measured:
                 self.initial_sent = True
                 self._number(tracks)
                 for t in tracks:
                     t.rest_anchor = t.rest_pos.copy()
                 initial = [m.ObjectChange(t.colour, t.state, t.state) for t in sorted(tracks, key=lambda t: t.id)]
+        # objects are reported once numbered (with the first states), so an object's id never changes
         objects = [m.TrackedObject(id=t.id, colour=t.colour, centroid=(float(t.px[0]), float(t.px[1])),
                                    bbox=tuple(float(v) for v in t.bbox), moving=t.moving,
                                    state=t.state if not (t.moving or self.in_motion) else None)
-                   for t in sorted(tracks, key=lambda t: t.id)]
+                   for t in sorted(tracks, key=lambda t: t.id)] if self.initial_sent else []
         return objects, initial, seg
 
     @staticmethod
