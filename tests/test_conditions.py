@@ -103,8 +103,6 @@ def _run_vision(video):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("renderer", ["drawn", "sim"])
-@pytest.mark.xfail(reason="known gap, open in #12: a block put down on its support but still held, the hand "
-                          "covering less than 30 % of it, is read as released and gets a state a few frames early")
 def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, renderer):
     for name, truth, _, obs in _truth_runs(tmp_path_factory, renderer):
         held = [(ft["frame"], t.colour) for o, ft in zip(obs, truth["frames"]) for t in o.objects

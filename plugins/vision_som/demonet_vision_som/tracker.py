@@ -373,8 +373,13 @@ class Tracker:
         no hand on it)."""
         if t.still < self.rest_frames:
             return False
-        released = t.visible and (not t.rest_area or t.area >= 0.7 * t.rest_area)
-        return not t.moving or (released and self._supported(t))
+        return not t.moving or (self._released(t) and self._supported(t))
+
+    @staticmethod
+    def _released(t: Track) -> bool:
+        """In view with at least 70 % of its area at rest: no hand on it (side faces show or hide as a
+        block moves across the view, so not more)."""
+        return t.visible and (not t.rest_area or t.area >= 0.7 * t.rest_area)
 
     def _segment_motion(self, stamp: float):
         tracks = list(self.tracks.values())
@@ -426,10 +431,12 @@ class Tracker:
                 for t in tracks:
                     t.rest_anchor = t.rest_pos.copy()
                 initial = [m.ObjectChange(t.colour, t.state, t.state) for t in sorted(tracks, key=lambda t: t.id)]
-        # objects are reported once numbered (with the first states), so an object's id never changes
+        # objects are reported once numbered (with the first states), so an object's id never changes;
+        # a block is reported in a state only while nothing moves and it shows as released (no hand on
+        # it: a hand grasping it covers part of it before the block itself stirs)
         objects = [m.TrackedObject(id=t.id, colour=t.colour, centroid=(float(t.px[0]), float(t.px[1])),
                                    bbox=tuple(float(v) for v in t.bbox), moving=t.moving,
-                                   state=t.state if not (t.moving or self.in_motion) else None)
+                                   state=None if t.moving or self.in_motion or not self._released(t) else t.state)
                    for t in sorted(tracks, key=lambda t: t.id)] if self.initial_sent else []
         return objects, initial, seg
 
