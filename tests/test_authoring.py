@@ -1,12 +1,12 @@
 """Plugin authoring: new-plugin for every stage end to end, errors for broken plugins, docs vs hook specs."""
 
 import inspect
+import json
 import re
 import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -77,11 +77,50 @@ def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, ne
             src = subprocess.run([*demonet_cmd, "run", "source", "--impl", "tpl-source", "--connect", ep, "--cell",
                                   "src"], capture_output=True, text=True, timeout=60)
             assert src.returncode == 0, src.stderr
-            time.sleep(0.3)
-            assert len(inbox) == 31  # every frame, the end of stream included, went through the new source
+            got = []
+            while len(got) < 31 and (item := inbox.get(timeout=10)) is not None:
+                got.append(item)
+            assert len(got) == 31  # every frame, the end of stream included, went through the new source
     finally:
         vis.terminate()
         vis.wait(5)
+
+
+def test_a_new_vision_learns_the_2_block_net_and_plans_from_pictures_with_its_own_model(demonet_cmd, new_plugins,
+                                                                                      tmp_path):
+    """The template's vision supplies only labellers (the core's toolkit does the rest): `learn` with it gives
+    the paper's 2-block net, and `plan` reads the pictures with the vision that learned the model (no
+    --impl-vision), not the default one."""
+    film = subprocess.run([*demonet_cmd, "demonstrate", "2block-exact", "--renderer", "drawn", "--size", "320x240",
+                           "--out", str(tmp_path / "v")], capture_output=True, text=True, timeout=300)
+    assert film.returncode == 0, film.stderr
+    res = subprocess.run([*demonet_cmd, "learn", str(tmp_path / "v" / "2block-exact.mp4"), "--out",
+                          str(tmp_path / "m"), "--impl-vision", "tpl-vision", "--quiet"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "5 places, 2 transitions" in res.stdout, res.stdout
+    assert json.loads((tmp_path / "m" / "stages.json").read_text())["vision"]["distribution"] == "demonet-tpl-vision"
+    plan = subprocess.run([*demonet_cmd, "plan", str(tmp_path / "m"), "--initial", str(tmp_path / "v" / "initial.png"),
+                           "--final", str(tmp_path / "v" / "final.png"), "--json"],
+                          capture_output=True, text=True, timeout=120)
+    assert plan.returncode == 0, plan.stderr
+    assert json.loads(plan.stdout)["plan"] == ["t1", "t2"]
+
+
+def test_learn_exits_non_zero_when_no_model_is_written(demonet_cmd, tmp_path):
+    """A video in which nothing moves gives no net: `learn` says so and fails, it does not report 0 places."""
+    import cv2
+    import numpy as np
+
+    path = tmp_path / "still.mp4"
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 30, (320, 240))
+    for _ in range(30):
+        out.write(np.full((240, 320, 3), 120, np.uint8))
+    out.release()
+    res = subprocess.run([*demonet_cmd, "learn", str(path), "--out", str(tmp_path / "m"), "--quiet"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode != 0
+    assert "no model was written" in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
 def broken_distribution(where: Path, name: str, module_source: str) -> None:
@@ -119,6 +158,10 @@ def test_broken_plugins_are_named_with_their_distribution_and_the_rest_still_loa
     assert "bad-hook 9.9 implements an unknown hook" in out.stderr and "demonet_no_such_hook" in out.stderr
     assert "(bad-type) returned str from demonet_planner_implementations" in out.stderr
     assert "dfs-tree" in out.stdout and "demonet-planner-reach" in out.stdout  # the rest still loads
+    check = subprocess.run([*demonet_cmd, "plugins", "--check"], capture_output=True, text=True, env=env, timeout=60)
+    assert check.returncode == 1 and "bad-import" in check.stderr
+    clean = subprocess.run([*demonet_cmd, "plugins", "--check"], capture_output=True, text=True, timeout=60)
+    assert clean.returncode == 0, clean.stderr
     res = subprocess.run([*demonet_cmd, "run", "planner", "--impl", "bad-object"], capture_output=True, text=True,
                          env=env, timeout=60)
     assert res.returncode != 0 and "bad-object" in res.stderr and "bad-object 9.9" in res.stderr

@@ -137,7 +137,7 @@ def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory,
 def test_no_skin_tone_or_sleeve_is_ever_a_block():
     """Every skin tone and sleeve, lit from dark to bright, under warm and cool casts, JPEG-compressed:
     nothing is segmented."""
-    from demonet_vision_som.segment import segment
+    from demonet.vision.segment import segment
 
     rng = np.random.default_rng(0)
     for name, rgb in {**SKIN_TONES, **SLEEVES}.items():
@@ -159,7 +159,7 @@ def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_
     from demonet.conditions import CameraEffects
     from demonet.drawn import Drawer
     from demonet.scenario import parse_scenario
-    from demonet_vision_som.segment import hue_name, segment
+    from demonet.vision.segment import hue_name, segment
 
     sc = parse_scenario({"blocks": {"red": "LL", "green": "L", "blue": "LC", "yellow": "RC", "magenta": "R",
                                     "cyan": "RR"}, "moves": []})

@@ -5,13 +5,14 @@ The public surface of the core; everything else is in single-purpose modules.
 
 from __future__ import annotations
 
-from .interfaces import Budget, Implementation, PlanStep, StepResult
+from .interfaces import Block, Budget, Implementation, PlanStep, StepResult
 from .petri import PetriNet, PlanningError
 from .plugins import PluginManager, hookimpl
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "Block",
     "Budget",
     "Implementation",
     "PetriNet",

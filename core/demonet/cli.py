@@ -110,7 +110,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
         print("\nplugins: " + ", ".join(f"{i.name} ({i.distribution} {i.version})" for i in pm.plugins.values()))
     for problem in pm.problems:
         print(f"problem: {problem}", file=sys.stderr)
-    return 0
+    return 1 if args.check and pm.problems else 0
 
 
 @command("run")
@@ -125,6 +125,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.model:
         options.setdefault("model_dir", args.model)
     obj = pm.create(args.stage, impl, options)
+    if args.stage in ("vision", "motion", "learner") and args.model:
+        from .modelio import record_stage
+
+        Path(args.model).mkdir(parents=True, exist_ok=True)
+        record_stage(args.model, args.stage, pm.get(args.stage, impl))  # which one makes this part of the model
     kwargs: dict[str, Any] = {"name": args.name or args.stage}
     if args.stage in ("motion", "learner") and args.model:
         kwargs["model_dir"] = args.model
@@ -255,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("plugins", help="list installed plugins and their implementations")
     s.add_argument("--json", action="store_true")
+    s.add_argument("--check", action="store_true", help="exit 1 when a plugin failed to load or clashes")
 
     s = sub.add_parser("run", help="run one stage as a process")
     s.add_argument("stage", choices=["source", "vision", "motion", "learner", "planner", "robot"])
@@ -281,7 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--initial-marking", help="e.g. p1=1,p2=1")
     s.add_argument("--final-marking", help="e.g. p4=1,p5=1")
     s.add_argument("--planner", default="dfs-tree")
-    s.add_argument("--impl-vision", default="som")
+    s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
+                                                     "that learned the model)")
     s.add_argument("--json", action="store_true")
     s.add_argument("--max-plans", type=int, default=16)
     s.add_argument("--max-states", type=int, default=1_000_000)

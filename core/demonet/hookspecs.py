@@ -41,7 +41,10 @@ def demonet_vision_implementations() -> list[Implementation]:
     example ``{"model_dir": ...}`` to reuse a model's SOMs) and returns a
     :class:`~demonet.interfaces.Vision`: ``process(frame) -> Observations`` for every
     frame, a :class:`~demonet.messages.MotionSegment` in the observations when a
-    motion ends, and ``states_in_image(image)`` for the planner's pictures.
+    motion ends, ``blocks_in_image(image) -> list[Block]`` for pictures (planning, a
+    robot that looks) and ``location_x(label)`` for where a location is.
+    :class:`demonet.vision.TrackingVision` is all of it for a vision that supplies
+    only a :class:`demonet.vision.Labeller`.
     """
 
 

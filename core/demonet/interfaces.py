@@ -54,14 +54,39 @@ class Source(Protocol):
     def frames(self) -> Iterator[Frame]: ...
 
 
+@dataclass(frozen=True)
+class Block:
+    """One block a vision sees in a still picture.
+
+    ``colour``: its object label (what the model calls it). ``pixel``: its centre in the image;
+    ``base_pixel``: the middle of its bottom edge (where it stands; what a robot aims at). ``position``:
+    (x, y) in block widths in the table frame, x from the image's vertical centre line, y up from the
+    table line to the block's centre, None when the vision does not measure it. ``state``: its state
+    (location label, relation), None when it is in none (held, or not at rest)."""
+
+    colour: str
+    pixel: tuple[float, float]
+    base_pixel: tuple[float, float]
+    position: tuple[float, float] | None
+    state: State | None
+
+
 @runtime_checkable
 class Vision(Protocol):
-    """Frames in, per-frame observations out (tracked objects, states, finished motion segments)."""
+    """Frames in, per-frame observations out (tracked objects, states, finished motion segments); still
+    pictures in, blocks out. :mod:`demonet.vision` is a toolkit that does all of it for a vision that
+    supplies only its labellers; a vision may also be written from scratch against this protocol."""
 
     def process(self, frame: Frame) -> Observations: ...
 
-    def states_in_image(self, image: Any) -> list[tuple[str, State]]:
-        """The (colour label, state) of every block in a still picture (for planning)."""
+    def blocks_in_image(self, image: Any) -> list[Block]:
+        """Every block of a still picture (a path or a BGR array): for planning from pictures, and for a
+        robot that looks at its work."""
+        ...
+
+    def location_x(self, label: str) -> float | None:
+        """Where a location label of this vision's model is (block widths, the table frame), None if
+        it has no such location: a robot turns a place into a target with it."""
         ...
 
     def save(self, model_dir: Path) -> None: ...

@@ -133,3 +133,33 @@ def load_net(path: str | Path) -> PetriNet:
     from .pnml import read_pnml
 
     return read_pnml(path)
+
+
+STAGES_FILE = "stages.json"
+
+
+def record_stage(model_dir: str | Path, stage: str, impl: Any) -> None:
+    """Note in the model folder which implementation (name, distribution, version) made its ``stage``
+    part, so that the model is read back with the same one (``plan``, ``imitate``, a robot that looks)."""
+    path = Path(model_dir) / STAGES_FILE
+    try:
+        doc = json.loads(path.read_text()) if path.exists() else {}
+        if not isinstance(doc, dict):
+            doc = {}
+    except (OSError, ValueError):
+        doc = {}
+    entry = {"name": impl.name, "distribution": impl.distribution, "version": impl.version}
+    if doc.get(stage) != entry:
+        doc[stage] = entry
+        atomic_write(path, json.dumps(doc, indent=1))
+
+
+def learned_with(model_dir: str | Path, stage: str) -> str | None:
+    """The name of the implementation that made the model's ``stage`` part, None when not recorded (a
+    model from before stages.json, or none of this stage)."""
+    try:
+        doc = json.loads((Path(model_dir) / STAGES_FILE).read_text())
+        name = doc.get(stage, {}).get("name")
+        return name if isinstance(name, str) and name else None
+    except (OSError, ValueError, AttributeError):
+        return None

@@ -50,8 +50,8 @@ def progress_bar(label: str, total: int) -> Callable[[int], None]:
     return show
 
 
-def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", motion: str = "dmp-ap",
-          learner: str = "paper", model: str | Path | None = None, cell: str = "embedded",
+def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = None, motion: str | None = None,
+          learner: str | None = None, model: str | Path | None = None, cell: str = "embedded",
           quiet: bool = False, options: dict[str, dict[str, Any]] | None = None,
           record: str | Path | None = None, camera: dict[str, Any] | None = None,
           on_source: Callable[[Any], None] | None = None) -> LearnResult:
@@ -73,6 +73,8 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
                 shutil.copy2(f, out / f.name)
     out.mkdir(parents=True, exist_ok=True)
     pm = manager()
+    vision, motion, learner = (vision or pm.default("vision"), motion or pm.default("motion"),
+                               learner or pm.default("learner"))
     opts = options or {}
     sources = []
     for v in videos:
@@ -131,6 +133,10 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str = "som", mot
             if recorder is not None:
                 time.sleep(0.1)
                 recorder.close()
+    from .modelio import record_stage
+
+    for stage, name in (("vision", vision), ("motion", motion), ("learner", learner)):
+        record_stage(out, stage, pm.get(stage, name))
     dropped = sum(r.dropped for r in runners)
     return LearnResult(out, lrn.net, [str(v) for v in videos], frames, time.perf_counter() - t0, dropped)
 
@@ -149,28 +155,37 @@ class _Counted:
             yield frame
 
 
-def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str = "som",
+def model_vision(model_dir: str | Path, vision: str | None = None) -> str:
+    """The vision to read a model's pictures with: ``vision`` if given, else the one that learned the
+    model (its stages.json), else the default."""
+    from .modelio import learned_with
+
+    return vision or learned_with(model_dir, "vision") or manager().default("vision")
+
+
+def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str | None = None,
                          strict_colours: bool = True, net: Any = None) -> tuple[dict[str, int], dict[str, int]]:
-    """The markings of two pictures, through the vision stage with the model's maps (and its net,
-    loaded from ``model_dir`` unless given)."""
+    """The markings of two pictures, through the vision stage with the model's maps (the vision that
+    learned the model unless ``vision`` is given; its net, loaded from ``model_dir`` unless given)."""
     from .modelio import load_net
 
     if not initial or not final:
         raise ValueError("give both --initial and --final pictures")
     net = net if net is not None else load_net(model_dir)
-    vis = manager().create("vision", vision, {"model_dir": str(model_dir), "learn": False})
-    if hasattr(vis, "labeller"):
-        vis.labeller.strict = strict_colours
+    vis = manager().create("vision", model_vision(model_dir, vision),
+                           {"model_dir": str(model_dir), "learn": False, "strict_colours": strict_colours})
     return (marking_of(net, vis, initial, "initial"), marking_of(net, vis, final, "final"))
 
 
 def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
     try:
-        states = vis.states_in_image(image)
+        states = [(b.colour, b.state) for b in vis.blocks_in_image(image)]
     except ValueError as exc:
         raise ValueError(f"the {what} picture {image}: {exc}") from None
     marking: Counter[str] = Counter()
     for colour, state in states:
+        if state is None:
+            raise ValueError(f"the {what} picture shows the {colour} block in no state (held, or not at rest)")
         place = net.find_place(state)
         if place is None:
             raise ValueError(f"the {what} picture shows the {colour} block in a state the net has no place for "

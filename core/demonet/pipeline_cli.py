@@ -40,6 +40,9 @@ def _learn(args: argparse.Namespace) -> int:
         raise ValueError("give one or more videos, or --camera DEVICE")
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
                 model=args.model, quiet=args.quiet, record=args.record, camera=camera, on_source=on_source)
+    if not res.net.places or not (Path(args.out) / "model.json").exists():
+        raise ValueError(f"no model was written to {args.out}: in {res.frames} frames the vision saw no block "
+                         f"go from one resting state to another")
     write_pictures(res.net, Path(args.out))
     print(f"learned from {len(res.videos)} video(s), {res.frames} frames in {res.seconds:.2f} s -> {args.out}")
     print(res.net.summary())
@@ -97,9 +100,9 @@ def register(sub: Any) -> None:
     s.add_argument("--seconds", type=float, default=0.0, help="with --camera: stop after this long (0: never)")
     s.add_argument("--out", required=True, help="the model folder to write")
     s.add_argument("--model", help="an existing model to add to")
-    s.add_argument("--impl-vision", default="som")
-    s.add_argument("--impl-motion", default="dmp-ap")
-    s.add_argument("--impl-learner", default="paper")
+    s.add_argument("--impl-vision", default=None, help="default: the installed default (som)")
+    s.add_argument("--impl-motion", default=None, help="default: the installed default (dmp-ap)")
+    s.add_argument("--impl-learner", default=None, help="default: the installed default (paper)")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--record", help="also record every message of the run to this MCAP file")
 
@@ -121,7 +124,8 @@ def register(sub: Any) -> None:
     s.add_argument("--final", required=True)
     s.add_argument("--out", required=True)
     s.add_argument("--planner", default="dfs-tree")
-    s.add_argument("--impl-vision", default="som")
+    s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
+                                                     "that learned the model)")
     s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
 
     s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")

@@ -73,42 +73,52 @@ class {cls}:
             yield frame_from_array(img, i, i / 30, "{name}")
         yield eos_frame(self.count, "{name}")
 ''',
-    "vision": '''from demonet import messages as m
+    "vision": '''from demonet.vision import Blob, TrackingVision, hue_name
 
 
-class {cls}:
-    """Observations with the blocks found by a saturation threshold (replace with your detector)."""
+class {cls}Labeller:
+    """Names for colours and locations; the core's vision toolkit (demonet.vision) does the rest:
+    segmentation, tracking, support and release, states, motion segments, pictures.
+
+    Colours: fixed hue bins (replace with your classifier). Locations: a new location where a block
+    first rests more than half a block from every location so far (replace with your map)."""
+
+    def __init__(self) -> None:
+        self.places: dict[str, float] = {{}}
+
+    def match(self, blob: Blob) -> str | None:
+        return hue_name(blob.hue)
+
+    def colour(self, blob: Blob, learn: bool) -> str:
+        return hue_name(blob.hue)
+
+    def location(self, x: float, learn: bool) -> str:
+        near = min(self.places.items(), key=lambda kv: abs(kv[1] - x), default=None)
+        if near is not None and abs(near[1] - x) <= 0.45:
+            return near[0]
+        label = f"at{{x:+.1f}}"
+        if learn:
+            self.places[label] = x
+        return label
+
+    def location_x(self, label: str) -> float | None:
+        return self.places.get(label)
+
+    def location_prototypes(self) -> list[float]:
+        return list(self.places.values())
+
+    def to_json(self) -> dict:
+        return {{"places": self.places}}
+
+    def from_json(self, doc: dict) -> None:
+        self.places = {{k: float(v) for k, v in doc.get("places", {{}}).items()}}
+
+
+class {cls}(TrackingVision):
+    """A vision stage: the toolkit with the labeller above (options: demonet.vision.TrackingVision's)."""
 
     def __init__(self, options: dict[str, Any]):
-        self.options = options
-
-    def process(self, frame: m.Frame) -> m.Observations:
-        if frame.eos:
-            return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
-                                  demo=frame.demo, eos=True)
-        return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, demo=frame.demo,
-                              objects=self._objects(frame))
-
-    def _objects(self, frame: m.Frame) -> list[m.TrackedObject]:
-        import cv2
-
-        from demonet.sources import array_from_frame
-
-        hsv = cv2.cvtColor(array_from_frame(frame), cv2.COLOR_BGR2HSV)
-        mask = cv2.inRange(hsv, (0, 120, 50), (180, 255, 255))
-        n, _, stats, cents = cv2.connectedComponentsWithStats(mask)
-        return [m.TrackedObject(id=i, colour=f"blob{{i}}", centroid=(float(cents[i][0]), float(cents[i][1])),
-                                bbox=tuple(float(v) for v in stats[i][:4])) for i in range(1, n)
-                if stats[i][4] > 50]
-
-    def states_in_image(self, image: Any) -> list[tuple[str, m.State]]:
-        return []
-
-    def save(self, model_dir: Path) -> None:
-        pass
-
-    def load(self, model_dir: Path) -> None:
-        pass
+        super().__init__({cls}Labeller(), options, kind="{name}")
 ''',
     "motion": '''import numpy as np
 
@@ -214,14 +224,16 @@ TESTS = {
     frames = list(src.frames())
     assert frames[-1].eos and len(frames) == 31
 ''',
-    "vision": '''    import numpy as np
+    "vision": '''    from demonet.conditions import conditions_for
+    from demonet.drawn import film
+    from demonet.pipeline import learn
+    from demonet.scenario import load_scenario
 
-    from demonet.sources import frame_from_array
-
-    img = np.full((240, 320, 3), 128, np.uint8)
-    img[100:130, 100:130] = (30, 30, 220)
-    obs = create({{}}).process(frame_from_array(img, 0, 0.0, "t"))
-    assert len(obs.objects) == 1
+    # a demonstration drawn by demonet's OpenCV renderer, learned with this vision: the paper's 2-block net
+    video = tmp_path / "video"
+    film(load_scenario("2block-exact"), video, conditions_for([]), 320, 240)
+    res = learn([video / "2block-exact.mp4"], tmp_path / "model", vision="{name}", quiet=True)
+    assert (len(res.net.places), len(res.net.transitions)) == (5, 2)
 ''',
     "motion": '''    from demonet import messages as m
 
@@ -277,7 +289,7 @@ def test_the_plugin_is_found_through_its_entry_point():
     assert "{name}" in manager().names("{stage}")
 
 
-def test_it_does_its_stages_work(paper):
+def test_it_does_its_stages_work(paper, tmp_path):
 {body}'''
 
 USAGE = {

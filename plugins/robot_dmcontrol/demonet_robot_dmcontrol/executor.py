@@ -16,14 +16,15 @@ from __future__ import annotations
 import json
 import logging
 from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from demonet import Budget, PlanStep, StepResult
+from demonet import Block, Budget, PlanStep, StepResult
 from demonet import messages as m
-from demonet.modelio import load_net
+from demonet.modelio import learned_with, load_net
 from demonet.plugins import manager
 
 from .arm import SimArm, grasp_point
@@ -40,17 +41,25 @@ class ExecutionError(RuntimeError):
     pass
 
 
+@dataclass
+class Seen:
+    """A block the robot's camera sees, and where it is in the world (metres)."""
+
+    block: Block
+    world: np.ndarray
+
+
 class SimRobot:
-    """Options: ``model_dir`` (the model to execute with), ``planner`` (dfs-tree), ``vision`` (som),
-    ``motion`` (dmp-ap), ``max_replans`` (3)."""
+    """Options: ``model_dir`` (the model to execute with), ``planner`` (dfs-tree), ``vision`` (the one
+    that learned the model), ``motion`` (likewise), ``max_replans`` (3)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
         self.options = o
         self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
         self.planner_name = o.get("planner") or "dfs-tree"
-        self.vision_name = o.get("vision") or "som"
-        self.motion_name = o.get("motion") or "dmp-ap"
+        self.vision_name = o.get("vision")
+        self.motion_name = o.get("motion")
         self.max_replans = int(o.get("max_replans", 3))
         self.world: World | None = None
         self.arm: SimArm | None = None
@@ -66,8 +75,10 @@ class SimRobot:
         self.model_dir = Path(model_dir)
         pm = manager()
         self._net = load_net(self.model_dir)
-        self._vision = pm.create("vision", self.vision_name, {"model_dir": str(self.model_dir), "learn": False})
-        self._motion = pm.create("motion", self.motion_name, {"model_dir": str(self.model_dir)})
+        vision = self.vision_name or learned_with(self.model_dir, "vision") or pm.default("vision")
+        motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
+        self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
+        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
 
     # ---------------------------------------------------------- demonstrate
     def demonstrate(self, scenario: str, out: str | Path, size: str | None = None,
@@ -92,28 +103,30 @@ class SimRobot:
     def _record(self) -> None:
         self.frames.append(np.ascontiguousarray(self.world.render()[:, :, ::-1]))
 
-    def look(self) -> list[dict[str, Any]]:
+    def look(self) -> list[Seen]:
         """What the camera and the vision stage see now: every block with its world position."""
         img = np.ascontiguousarray(self.world.render()[:, :, ::-1])
-        blocks = self._vision.blocks_in_image(img)
-        for b in blocks:
+        seen = []
+        for b in self._vision.blocks_in_image(img):
             # the bottom edge of the front face is what occlusion leaves alone: unproject it on the
             # front face's plane (the blocks' depth is fixed, as in the paper) and go up half a block
-            base = self.world.unproject(*b["base_pixel"], plane_y=-BLOCK / 2)
-            b["world"] = base + np.array([0.0, BLOCK / 2, BLOCK / 2])
-        return blocks
+            base = self.world.unproject(*b.base_pixel, plane_y=-BLOCK / 2)
+            seen.append(Seen(b, base + np.array([0.0, BLOCK / 2, BLOCK / 2])))
+        return seen
 
-    def marking(self, blocks: list[dict[str, Any]]) -> dict[str, int]:
+    def marking(self, blocks: list[Seen]) -> dict[str, int]:
         out: Counter[str] = Counter()
-        for b in blocks:
-            p = self._place_of(b["state"])
+        for s in blocks:
+            p = self._place_of(s.block.state)
             if p is None:
-                raise ExecutionError(f"the {b['colour']} block is in a state the net has no place for "
-                                     f"({b['state'].describe()})")
+                what = s.block.state.describe() if s.block.state is not None else "held, or not at rest"
+                raise ExecutionError(f"the {s.block.colour} block is in a state the net has no place for ({what})")
             out[p] += 1
         return dict(out)
 
-    def _place_of(self, state: m.State) -> str | None:
+    def _place_of(self, state: m.State | None) -> str | None:
+        if state is None:
+            return None
         place = self._net.find_place(state)
         return place.id if place is not None else None
 
@@ -144,10 +157,10 @@ class SimRobot:
         src_place, dst_place = t.moved
         src = self._net.places[src_place]
         dst = self._net.places[dst_place]
-        block = next((b for b in blocks if self._place_of(b["state"]) == src_place), None)
+        block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
         if block is None:
             raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
-        start = np.array(block["world"])
+        start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
         goal = self._goal(dst, block, blocks, start)
         g0, g1 = grasp_point(start), grasp_point(goal)
@@ -171,7 +184,7 @@ class SimRobot:
         arm.home(1.0)
         arm.settle(0.5)
 
-    def _goal(self, dst: Any, moved: dict[str, Any], blocks: list[dict[str, Any]], start: np.ndarray) -> np.ndarray:
+    def _goal(self, dst: Any, moved: Seen, blocks: list[Seen], start: np.ndarray) -> np.ndarray:
         x = self._vision.location_x(dst.location)
         if x is None:
             raise ExecutionError(f"the vision model does not know where location {dst.location!r} is")
@@ -179,22 +192,22 @@ class SimRobot:
         if dst.relation == "none" and dst.location == self._location_of(moved):
             return start + np.array([0.15 * BLOCK, 0, 0])  # a tap: a nudge that keeps the state
         others = [b for b in blocks if b is not moved]
-        supports = [b for b in others if abs(b["world"][0] - gx) < 0.85 * BLOCK]
+        supports = [b for b in others if abs(b.world[0] - gx) < 0.85 * BLOCK]
         if dst.relation in ("below", "both"):
             if not supports:
                 raise ExecutionError(f"{dst.id} ({dst.meaning}) puts the block on something, but nothing is "
                                      f"at {dst.location}")
-            top = max(b["world"][2] for b in supports)
-            level = [b for b in supports if b["world"][2] > top - BLOCK / 2]
-            gx = float(np.mean([b["world"][0] for b in level]))
+            top = max(b.world[2] for b in supports)
+            level = [b for b in supports if b.world[2] > top - BLOCK / 2]
+            gx = float(np.mean([b.world[0] for b in level]))
             return np.array([gx, 0.0, top + BLOCK])
         if supports:
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
         return np.array([gx, 0.0, BLOCK / 2])
 
     @staticmethod
-    def _location_of(block: dict[str, Any]) -> str:
-        return block["state"].location
+    def _location_of(seen: Seen) -> str | None:
+        return seen.block.state.location if seen.block.state is not None else None
 
     def observe(self) -> dict[str, int]:
         """The marking the camera sees now, through the vision stage (the core executor asks after each step)."""
@@ -205,15 +218,17 @@ class SimRobot:
     # --------------------------------------------------------------- imitate
     def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
         """A start layout that matches a picture: the blocks' colours, positions and stacking, as seen."""
-        blocks = sorted(self._vision.blocks_in_image(image), key=lambda b: b["y"])
+        blocks = sorted(self._vision.blocks_in_image(image), key=lambda b: b.position[1] if b.position else 0.0)
         layout: dict[str, np.ndarray] = {}
         for b in blocks:
-            colour = "".join(c for c in b["colour"] if c.isalpha())
+            colour = "".join(c for c in b.colour if c.isalpha())
             if colour not in COLOURS:
-                raise ExecutionError(f"the picture shows a {b['colour']} block; the simulator has "
+                raise ExecutionError(f"the picture shows a {b.colour} block; the simulator has "
                                      f"{', '.join(COLOURS)}")
-            x = b["x"] * BLOCK
-            level = max(0, int(round(b["y"] - 0.5)))
+            if b.position is None:
+                raise ExecutionError(f"the vision gives no position for the {b.colour} block of the picture")
+            x = b.position[0] * BLOCK
+            level = max(0, int(round(b.position[1] - 0.5)))
             below = [p for p in layout.values() if abs(p[0] - x) < 0.85 * BLOCK]
             z = (max(p[2] for p in below) + BLOCK) if (level and below) else BLOCK / 2
             layout[colour] = np.array([x, 0.0, z + 0.0005])

@@ -29,7 +29,8 @@ BRIDGE = "hw-bridge"
 
 class HardwareRobot:
     """Options: ``model_dir``, ``cell`` (default), ``connect`` (endpoint list), ``timeout`` (s, 30),
-    ``motion`` (dmp-ap), ``bus`` (an open demonet Bus to use instead of opening one)."""
+    ``motion`` and ``vision`` (default: the ones that learned the model, from its stages.json), ``bus`` (an
+    open demonet Bus to use instead of opening one)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
@@ -38,7 +39,8 @@ class HardwareRobot:
         connect = o.get("connect") or [DEFAULT_ROUTER]
         self.connect = [connect] if isinstance(connect, str) else list(connect)
         self.timeout = float(o.get("timeout", 30.0))
-        self.motion_name = o.get("motion", "dmp-ap")
+        self.motion_name = o.get("motion")
+        self.vision_name = o.get("vision")
         self._bus = o.get("bus")
         self._own_bus = None
         self._net = None
@@ -50,13 +52,16 @@ class HardwareRobot:
     def _load(self) -> None:
         if self._net is not None or self.model_dir is None:
             return
-        from demonet.modelio import load_net
+        from demonet.modelio import learned_with, load_net
 
         pm = manager()
         self._net = load_net(self.model_dir)
-        self._motion = pm.create("motion", self.motion_name, {"model_dir": str(self.model_dir)})
-        if "som" in pm.names("vision") and (self.model_dir / "vision.json").exists():
-            self._vision = pm.create("vision", "som", {"model_dir": str(self.model_dir), "learn": False})
+        motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
+        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
+        # where a place is comes from the vision that learned the model (its location_x), if it is installed
+        vision = self.vision_name or learned_with(self.model_dir, "vision")
+        if vision and vision in pm.names("vision"):
+            self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
 
     def attach_bus(self, bus: Bus) -> None:
         """Use the robot stage's own session (``demonet run robot`` calls this) instead of opening one."""

@@ -1,17 +1,18 @@
-"""demonet-vision-som: segment and track blocks; label objects by colour and states by place with two SOMs."""
+"""demonet-vision-som: label objects by colour and states by place with two SOMs (``som``) or fixed bins and
+cells (``grid``), on the core's vision toolkit (segmentation, tracking, states, motion segments)."""
 
 from __future__ import annotations
 
 from demonet import Implementation, hookimpl
 
-from .backend import VisionBackend, grid_vision, som_vision
+from .backend import GridLabeller, SomLabeller, grid_vision, som_vision
 
-__all__ = ["VisionBackend", "grid_vision", "som_vision"]
+__all__ = ["GridLabeller", "SomLabeller", "grid_vision", "som_vision"]
 
 
 @hookimpl
 def demonet_vision_implementations() -> list[Implementation]:
     return [
         Implementation("som", som_vision, "the paper's vision: colour SOM -> object, location SOM + relation -> state"),
-        Implementation("grid", grid_vision, "no learning: fixed hue bins for objects, a half-block grid for states"),
+        Implementation("grid", grid_vision, "no SOM: fixed hue bins for objects, fixed-radius location cells for states"),
     ]

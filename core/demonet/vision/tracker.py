@@ -47,11 +47,30 @@ from .segment import Blob, segment
 
 
 class Labeller(Protocol):
+    """What a vision built on this toolkit supplies: names for colours and for locations.
+
+    ``match(blob)``: the colour label of a blob near a colour already learned, else None (no learning).
+    ``colour(blob, learn)``: its colour label, learning a new colour when ``learn``.
+    ``location(x, learn)``: the label of a resting position ``x`` (block widths from the image's centre
+    line), learning a new location when ``learn``.
+    ``location_x(label)``: where a location label is (block widths), None when unknown.
+    ``location_prototypes()``: where every learned location is (for registering a bumped camera's
+    pictures on them; an empty list turns registration off).
+    ``to_json()`` / ``from_json(doc)``: the labeller's maps, saved in vision.json."""
+
     def match(self, blob: Blob) -> str | None: ...
 
     def colour(self, blob: Blob, learn: bool) -> str: ...
 
     def location(self, x: float, learn: bool) -> str: ...
+
+    def location_x(self, label: str) -> float | None: ...
+
+    def location_prototypes(self) -> list[float]: ...
+
+    def to_json(self) -> dict: ...
+
+    def from_json(self, doc: dict) -> None: ...
 
 
 HISTORY = 64  # positions kept per track (a few seconds at the highest frame rate)
@@ -576,7 +595,7 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
         x, y, w, h = blob.bbox
         cx = tr._centre_x(blob)
         t.px = (cx, y + h - height / 2)
-        t.bbox, t.area = blob.bbox, blob.area
+        t.bbox, t.area, t.blob = blob.bbox, blob.area, blob
         t.rest_pos = tr.to_blocks(cx, y + h) + np.array([0.0, 0.5])
         t.top = float((tr.table_v - y) / tr.block_px)
         tr.tracks[colour] = t
@@ -590,9 +609,9 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
 def register_to_locations(labeller: Labeller, xs: list[float], reach: float = 0.3) -> float:
     """A picture is taken from wherever the (hand-held, bumped) camera is then, not from where it was when
     the maps learned: the horizontal shift, within ``reach`` block, that brings the picture's blocks
-    nearest the learned locations (a 1-D registration on the location map's prototypes). 0 when the
-    labeller has no prototypes."""
-    protos = getattr(labeller, "location_prototypes", lambda: [])()
+    nearest the learned locations (a 1-D registration on the labeller's location prototypes). 0 when the
+    labeller has none."""
+    protos = labeller.location_prototypes()
     if not protos or not xs:
         return 0.0
     p = np.asarray(protos, float)

@@ -1,0 +1,95 @@
+"""``TrackingVision``: a complete vision stage from a labeller (see :mod:`demonet.vision`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from .. import messages as m
+from ..interfaces import Block
+from ..modelio import atomic_write
+from ..sources import array_from_frame, read_image
+from .segment import hue_name
+from .tracker import Labeller, Tracker, tracks_of_image
+
+FILE = "vision.json"
+
+
+class UnknownColour(ValueError):
+    """A picture shows a block of a colour the model has never seen (with ``strict_colours``)."""
+
+
+class TrackingVision:
+    """Frames -> observations; pictures -> blocks, with ``labeller``'s names for colours and locations.
+
+    ``kind`` names the vision in vision.json (a model written by one kind is not loaded by another).
+    Options: ``model_dir`` (load vision.json from it, and save it there at the end of every
+    demonstration), ``learn`` (True: the labeller learns; False for pictures and for a robot that
+    looks), ``strict_colours`` (False: a picture's block of a colour never learned is an error
+    rather than a new label), ``move_threshold`` (0.1 block), ``rest_frames`` (6, i.e. 0.2 s)."""
+
+    def __init__(self, labeller: Labeller, options: dict[str, Any] | None = None, kind: str = "tracking"):
+        o = dict(options or {})
+        self.kind = kind
+        self.labeller = labeller
+        self.strict_colours = bool(o.get("strict_colours", False))
+        self.block_scale: float | None = None  # a block's width / the image width, measured in the first video
+        self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
+                               rest_frames=int(o.get("rest_frames", 6)), learn=bool(o.get("learn", True)))
+        if o.get("model_dir") and (Path(o["model_dir"]) / FILE).exists():
+            self.load(Path(o["model_dir"]))
+        self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
+
+    def process(self, frame: m.Frame) -> m.Observations:
+        if frame.demo != self.tracker.demo:
+            self.tracker.reset(frame.demo)
+        if frame.eos:
+            if self.model_dir is not None:
+                self.save(self.model_dir)
+            return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
+                                  demo=frame.demo, eos=True)
+        img = array_from_frame(frame)
+        objects, initial, seg = self.tracker.update(img, frame.stamp)
+        if self.block_scale is None and self.tracker.block_px:
+            self.block_scale = self.tracker.block_scale = self.tracker.block_px / img.shape[1]
+        return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=objects,
+                              demo=frame.demo, segment=seg, initial=initial)
+
+    def blocks_in_image(self, image: Any) -> list[Block]:
+        img = read_image(image) if isinstance(image, (str, Path)) else image
+        tracks = tracks_of_image(self.labeller, img, self.block_scale)
+        if self.strict_colours:
+            for t in tracks:
+                if t.blob is not None and self.labeller.match(t.blob) is None:
+                    raise UnknownColour(f"a {hue_name(t.blob.hue)} block (hue {t.blob.hue:.0f}) whose colour the "
+                                        f"model has never seen")
+        return [Block(colour=t.colour, pixel=(float(t.px[0]), float(t.px[1])),
+                      base_pixel=(float(t.px[0]), float(t.bbox[1] + t.bbox[3])),
+                      position=(float(t.rest_pos[0]), float(t.rest_pos[1])), state=t.state) for t in tracks]
+
+    def states_in_image(self, image: Any) -> list[tuple[str, m.State]]:
+        """(colour, state) of every block of a picture (a shorthand of ``blocks_in_image``)."""
+        return [(b.colour, b.state) for b in self.blocks_in_image(image)]
+
+    def location_x(self, label: str) -> float | None:
+        return self.labeller.location_x(label)
+
+    def save(self, model_dir: Path) -> None:
+        doc = {"format": "demonet-vision", "version": 1, "kind": self.kind, "maps": self.labeller.to_json(),
+               "block_scale": self.block_scale}
+        atomic_write(Path(model_dir) / FILE, json.dumps(doc))
+
+    def load(self, model_dir: Path) -> None:
+        path = Path(model_dir) / FILE
+        try:
+            doc = json.loads(path.read_text())
+            if doc.get("format") != "demonet-vision" or doc.get("version") != 1:
+                raise ValueError("wrong format or version")
+            if doc.get("kind") != self.kind:
+                raise ValueError(f"it was written by the {doc.get('kind')!r} vision, not {self.kind!r}")
+            self.labeller.from_json(doc["maps"])
+            self.block_scale = doc.get("block_scale")
+            self.tracker.block_scale = self.block_scale
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path}: not a readable vision model ({type(exc).__name__}: {exc})") from None
