@@ -233,3 +233,27 @@ def test_the_watcher_hooks_are_called(tmp_path):
         pm.pm.unregister(watcher)
     assert replies[0].plan == ["t1", "t2"]
     assert seen["nets"][-1] == (5, str(tmp_path)) and seen["plans"] == [["t1", "t2"]]
+
+
+def test_a_plan_request_naming_another_planner_is_refused_not_silently_served(tmp_path):
+    """PlanRequest.planner is honoured within what the host offers: the planner it runs, or a clear refusal."""
+    from demonet import messages as m
+    from demonet.learner import PaperLearner
+    from demonet.plugins import manager
+    from demonet.stage import PlannerRunner
+
+    lr = PaperLearner()
+    lr.learn(__import__("demonet.paper_cases", fromlist=["x"]).two_block_exact())
+    with Bus(BusConfig(), cell=f"pick{free_port()}") as bus:
+        pl = PlannerRunner(bus, manager().create("planner", "bfs"), net=lr.net, planner_name="bfs", token=False)
+        pl.start()
+        try:
+            ask = dict(initial_marking={"p1": 1, "p2": 1}, final_marking={"p4": 1, "p5": 1})
+            other = bus.query(bus.keys.plan, m.PlanRequest(planner="astar", **ask), m.PlanReply)
+            same = bus.query(bus.keys.plan, m.PlanRequest(planner="bfs", **ask), m.PlanReply)
+            anyone = bus.query(bus.keys.plan, m.PlanRequest(**ask), m.PlanReply)
+        finally:
+            pl.stop()
+            pl.join(2)
+    assert not other[0].ok and "runs 'bfs', not 'astar'" in other[0].error
+    assert same[0].ok and same[0].plan == ["t1", "t2"] and anyone[0].plan == ["t1", "t2"]

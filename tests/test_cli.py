@@ -78,3 +78,18 @@ def test_python_dash_m_demonet_lists_every_command():
         out = subprocess.run([sys.executable, *argv, "--help"], capture_output=True, text=True, timeout=60).stdout
         missing = [c for c in COMMANDS if f"    {c} " not in out and f"    {c}\n" not in out]
         assert len(COMMANDS) >= 14 and not missing, (argv, missing)
+
+
+@pytest.mark.slow
+def test_learn_with_connect_can_be_watched_from_another_session(demonet_cmd, demonet_bus, demonet_endpoint,
+                                                                paper_videos):
+    """`learn --connect EP --cell C` joins the cell there: another session sees its observations and nets."""
+    nets = demonet_bus.subscribe(demonet_bus.keys.net)
+    obs = demonet_bus.subscribe(demonet_bus.keys.observations)
+    res = subprocess.run([*demonet_cmd, "learn", str(paper_videos["2block-exact"] / "2block-exact.mp4"), "--out",
+                          str(paper_videos["2block-exact"].parent / "watched"), "--quiet", "--connect",
+                          demonet_endpoint, "--cell", demonet_bus.keys.cell], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert nets.get(timeout=10) is not None  # the learner's net, published as it learned
+    assert obs.get(timeout=10) is not None

@@ -2,7 +2,7 @@
 
 Rules this module enforces (measured with zenoh 1.10.2, see docs/architecture.md):
 
-* Everything but frames is published RELIABLE with BLOCK congestion control: the
+* Everything but live frames is published RELIABLE with BLOCK congestion control: the
   default DROP loses messages silently after ~1 ms of congestion.
 * zenoh callbacks never block and never call zenoh: a subscription's callback only
   appends the raw sample to a Python queue; the stage's own thread decodes it.
@@ -43,6 +43,7 @@ class BusConfig:
     listen: list[str] = field(default_factory=list)
     config_file: str | None = None
     multicast: bool = False
+    local: bool = False  # no listening socket at all: the session serves its own process only
 
     def to_zenoh(self) -> zenoh.Config:
         if self.config_file:
@@ -60,6 +61,8 @@ class BusConfig:
             conf.insert_json5("connect/endpoints", _json_list(self.connect))
         if self.listen:
             conf.insert_json5("listen/endpoints", _json_list(self.listen))
+        elif self.local:  # a peer otherwise listens on every interface, on a random port
+            conf.insert_json5("listen/endpoints", "[]")
         return conf
 
 
@@ -76,7 +79,7 @@ def _json_list(items: Iterable[str]) -> str:
 
 
 class Keys:
-    """The key-space of one cell (DESIGN.md): ``demonet/<cell>/...``."""
+    """The key-space of one cell (docs/architecture.md): ``demonet/<cell>/...``."""
 
     def __init__(self, cell: str = "default"):
         if not cell or any(c in cell for c in "/*$?#"):

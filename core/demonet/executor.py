@@ -64,7 +64,7 @@ class Executor:
 
     def step(self, tid: str) -> StepResult:
         t = self.net.transitions[tid]
-        res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), {}, t.kind, self.model_dir))
+        res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), t.kind, self.model_dir))
         if not isinstance(res, StepResult):
             raise TypeError(f"{self.name}.execute_step() returned {type(res).__name__}, not a StepResult")
         return res

@@ -158,7 +158,6 @@ class PlanStep:
     transition: str
     inputs: dict[str, int]
     outputs: dict[str, int]
-    place_meanings: dict[str, dict[str, str]]
     kind: str = ""
     model_dir: str = ""
     extra: dict[str, Any] = field(default_factory=dict)

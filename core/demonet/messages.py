@@ -241,11 +241,6 @@ class HwAck(Msg, tag="hw_ack"):
     message: str = ""
 
 
-Message = Union[
-    Frame, Observations, MotionEvent, DemoBoundary, NetMsg, PlanRequest, PlanReply, ExecuteRequest,
-    ExecuteReply, HwTrajectory, HwAck,
-]
-
 _encoder = msgspec.msgpack.Encoder()
 _decoders: dict[object, msgspec.msgpack.Decoder] = {}
 

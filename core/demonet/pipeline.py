@@ -1,8 +1,10 @@
 """The embedded pipeline: source -> vision -> motion -> learner as threads of one process, over zenoh.
 
-The stages are the same runners ``demonet run`` starts as processes, on one local
-zenoh session (no network: no listen, no connect, no scouting), exchanging the same
-messages. ``learn`` plays each video with back-pressure and waits until the learner
+The stages are the same runners ``demonet run`` starts as processes, on one zenoh
+session exchanging the same messages. By default the session is local (no listening
+socket, no connect, no scouting); given ``connect`` endpoints (``demonet learn
+--connect``), it joins a router there, so that ``demonet record``, ``status`` or a
+viewer elsewhere can watch the cell (``cell``) as it learns. ``learn`` plays each video with back-pressure and waits until the learner
 has seen the video's end before it starts the next.
 """
 
@@ -54,7 +56,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
           learner: str | None = None, model: str | Path | None = None, cell: str = "embedded",
           quiet: bool = False, options: dict[str, dict[str, Any]] | None = None,
           record: str | Path | None = None, camera: dict[str, Any] | None = None,
-          on_source: Callable[[Any], None] | None = None) -> LearnResult:
+          on_source: Callable[[Any], None] | None = None, connect: list[str] | None = None) -> LearnResult:
     """Learn (or add to) a model folder from videos, or from a live camera (``camera``: the camera
     source's options; every demonstration it ends is learned as it ends); returns the net.
     ``on_source(src)`` is called with each source before it plays (to end a camera's demonstration)."""
@@ -88,7 +90,8 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
     lrn = pm.create("learner", learner, {**common, **opts.get("learner", {})})
     t0 = time.perf_counter()
     frames = 0
-    with Bus(BusConfig(mode="peer"), cell=cell) as bus:
+    config = BusConfig(mode="peer", connect=list(connect)) if connect else BusConfig(mode="peer", local=True)
+    with Bus(config, cell=cell) as bus:
         recorder = None
         if record is not None:
             from .record import Recorder

@@ -39,7 +39,8 @@ def _learn(args: argparse.Namespace) -> int:
     elif not args.videos:
         raise ValueError("give one or more videos, or --camera DEVICE")
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
-                model=args.model, quiet=args.quiet, record=args.record, camera=camera, on_source=on_source)
+                model=args.model, quiet=args.quiet, record=args.record, camera=camera, on_source=on_source,
+                cell=args.cell, connect=args.connect)
     if not res.net.places or not (Path(args.out) / "model.json").exists():
         raise ValueError(f"no model was written to {args.out}: in {res.frames} frames the vision saw no block "
                          f"go from one resting state to another")
@@ -105,6 +106,10 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-learner", default=None, help="default: the installed default (paper)")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--record", help="also record every message of the run to this MCAP file")
+    s.add_argument("--cell", default="embedded", help="the cell name of its keys (demonet/<cell>/...)")
+    s.add_argument("--connect", action="append", default=[],
+                   help="join the zenoh router at this endpoint, so that `demonet record/status --cell C` elsewhere "
+                        "can watch (default: a local session with no socket)")
 
     s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
     s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")

@@ -256,7 +256,7 @@ TESTS = {
 ''',
     "robot": '''    from demonet import PlanStep
 
-    assert not create({{}}).execute_step(PlanStep("t1", {{}}, {{}}, {{}})).ok
+    assert not create({{}}).execute_step(PlanStep("t1", {{}}, {{}})).ok
 ''',
 }
 

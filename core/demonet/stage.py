@@ -352,6 +352,11 @@ class PlannerRunner(StageRunner):
         if self.net is None:
             reply(query, m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)"))
             return
+        if req.planner and self.planner_name and req.planner != self.planner_name:
+            reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
+                                     final_marking=req.final_marking,
+                                     error=f"this planner host runs {self.planner_name!r}, not {req.planner!r}"))
+            return
         budget = Budget(max_states=req.max_states, max_seconds=req.max_seconds, max_plans=req.max_plans)
         try:
             answer = self.obj.plan(self.net, req.initial_marking, req.final_marking, budget)

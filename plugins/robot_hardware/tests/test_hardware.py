@@ -51,7 +51,7 @@ def model(tmp_path):
 
 
 def step(tid, start, goal):
-    return PlanStep(tid, {}, {}, {}, extra={"start": start, "goal": goal})
+    return PlanStep(tid, {}, {}, extra={"start": start, "goal": goal})
 
 
 def test_without_a_bridge_it_fails_at_once_and_moves_nothing(router, model):
