@@ -71,9 +71,8 @@ def test_python_dash_m_demonet_lists_every_command():
     import subprocess
     import sys
 
-    from demonet.cli import COMMANDS, _load_extra_commands
+    from demonet.cli import COMMANDS
 
-    _load_extra_commands()
     for argv in (["-m", "demonet"], ["-m", "demonet.cli"]):
         out = subprocess.run([sys.executable, *argv, "--help"], capture_output=True, text=True, timeout=60).stdout
         missing = [c for c in COMMANDS if f"    {c} " not in out and f"    {c}\n" not in out]

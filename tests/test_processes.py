@@ -123,11 +123,12 @@ def test_sigterm_stops_a_stage_cleanly_within_two_seconds(demonet_cmd, router, c
     planner = stage(demonet_cmd, router, cell, "planner", "--impl", "dfs-tree")
     with Bus(BusConfig(connect=[router]), cell=cell) as bus:
         assert bus.wait_alive(["planner"], timeout=15)
-    t0 = time.monotonic()
     planner.send_signal(signal.SIGTERM)
-    code = planner.wait(timeout=2.0)
-    assert code == 0, planner.stderr.read()
-    assert time.monotonic() - t0 < 2.0 or code == 0
+    code = planner.wait(timeout=2.0)  # raises if it is still running after 2 s
+    err = planner.stderr.read()
+    assert code == 0 and "Traceback" not in err, err
+    with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+        assert "planner" not in bus.alive()  # its liveliness token went with it
 
 
 def test_unknown_implementation_lists_the_installed_ones(demonet_cmd):

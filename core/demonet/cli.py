@@ -1,4 +1,5 @@
-"""The ``demonet`` command line.
+"""The ``demonet`` command line: the parser and the error policy; the commands are in
+:mod:`demonet.commands`.
 
 Errors a user can fix (a missing file, an unknown implementation, an unreachable
 goal) are one line on stderr and a non-zero exit; tracebacks are for bugs.
@@ -7,308 +8,31 @@ goal) are one line on stderr and a non-zero exit; tracebacks are for bugs.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
-import signal
 import sys
-import threading
-import time
-from pathlib import Path
-from typing import Any, Callable
 
 from . import __version__
+from .commands import GROUPS
+from .commands.common import EXIT_UNREACHABLE, EXIT_USAGE
 
 log = logging.getLogger("demonet")
 
-EXIT_USAGE = 2
-EXIT_UNREACHABLE = 3
-
-COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
-
-
-def command(name: str) -> Callable:
-    def deco(fn: Callable[[argparse.Namespace], int]) -> Callable:
-        COMMANDS[name] = fn
-        return fn
-
-    return deco
-
-
-def parse_options(items: list[str] | None) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items or []:
-        if "=" not in item:
-            raise ValueError(f"--option {item!r} must be KEY=VALUE")
-        k, v = item.split("=", 1)
-        try:
-            out[k] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k] = v
-    return out
-
-
-def parse_marking(text: str) -> dict[str, int]:
-    """``p1=1,p2=1`` (or ``p1,p2``) -> {"p1": 1, "p2": 1}."""
-    marking: dict[str, int] = {}
-    for part in filter(None, (s.strip() for s in text.split(","))):
-        name, _, count = part.partition("=")
-        try:
-            n = int(count) if count else 1
-        except ValueError:
-            raise ValueError(f"marking {text!r}: {part!r} is not PLACE=COUNT") from None
-        if n < 0:
-            raise ValueError(f"marking {text!r}: negative count for {name}")
-        marking[name.strip()] = marking.get(name.strip(), 0) + n
-    return marking
-
-
-def add_bus_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--cell", default="default", help="the cell (robot workspace) name: keys demonet/<cell>/...")
-    p.add_argument("--config", help="a zenoh JSON5 config file (see deploy/)")
-    p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
-    p.add_argument("--listen", action="append", default=[], help="zenoh endpoint to listen on")
-    p.add_argument("--mode", choices=["peer", "client", "router"],
-                   help="zenoh mode (default: the config file's, else peer)")
-
-
-def bus_config(args: argparse.Namespace):
-    from .bus import DEFAULT_ROUTER, BusConfig
-
-    connect = list(args.connect)
-    if not connect and not args.config and not args.listen and args.mode != "router":
-        connect = [DEFAULT_ROUTER]
-    return BusConfig(mode=args.mode, connect=connect, listen=list(args.listen), config_file=args.config)
-
-
-def wait_for_signal(stop: threading.Event, also: Callable[[], bool] | None = None) -> None:
-    def handler(signum: int, frame: Any) -> None:
-        stop.set()
-
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
-    while not stop.is_set():
-        if also is not None and also():
-            break
-        stop.wait(0.05)
-
-
-# ------------------------------------------------------------------ commands
-@command("plugins")
-def cmd_plugins(args: argparse.Namespace) -> int:
-    from .plugins import manager
-
-    pm = manager()
-    rows = [(impl.stage, impl.name, f"{impl.distribution} {impl.version}", impl.summary)
-            for stage, impls in pm.table().items() for impl in impls.values()]
-    if args.json:
-        print(json.dumps([dict(zip(("stage", "name", "distribution", "summary"), r)) for r in rows], indent=1))
-    else:
-        w = [max([len(r[i]) for r in rows] + [5]) for i in range(3)]
-        print(f"{'stage':<{w[0]}}  {'name':<{w[1]}}  {'distribution':<{w[2]}}  summary")
-        for r in rows:
-            print(f"{r[0]:<{w[0]}}  {r[1]:<{w[1]}}  {r[2]:<{w[2]}}  {r[3]}")
-        print("\nplugins: " + ", ".join(f"{i.name} ({i.distribution} {i.version})" for i in pm.plugins.values()))
-    for problem in pm.problems:
-        print(f"problem: {problem}", file=sys.stderr)
-    return 1 if args.check and pm.problems else 0
-
-
-@command("run")
-def cmd_run(args: argparse.Namespace) -> int:
-    from .bus import Bus
-    from .plugins import manager
-    from .stage import RUNNERS
-
-    pm = manager()
-    impl = args.impl or pm.default(args.stage)
-    options = parse_options(args.option)
-    if args.model:
-        options.setdefault("model_dir", args.model)
-    obj = pm.create(args.stage, impl, options)
-    if args.stage in ("vision", "motion", "learner") and args.model:
-        from .modelio import record_stage
-
-        Path(args.model).mkdir(parents=True, exist_ok=True)
-        record_stage(args.model, args.stage, pm.get(args.stage, impl))  # which one makes this part of the model
-    kwargs: dict[str, Any] = {"name": args.name or args.stage}
-    if args.stage in ("motion", "learner") and args.model:
-        kwargs["model_dir"] = args.model
-    if args.stage == "planner":
-        kwargs["planner_name"] = impl
-        if args.model and (Path(args.model) / "model.json").exists():
-            from .modelio import load_net
-
-            kwargs["net"] = load_net(args.model)  # until the learner publishes a newer one
-    if args.stage == "source":
-        kwargs["camera"] = options.get("camera", "front")
-    if args.stage == "robot" and args.model:
-        from .modelio import load_net
-
-        kwargs["model_dir"] = args.model
-        if (Path(args.model) / "model.json").exists():
-            kwargs["net"] = load_net(args.model)  # without one it answers every request "no model"
-        kwargs["planner"] = pm.create("planner", str(options.get("planner") or "astar"))
-    stop = threading.Event()
-    with Bus(bus_config(args), cell=args.cell) as bus:
-        if callable(getattr(obj, "attach_bus", None)):
-            obj.attach_bus(bus)  # a robot that talks to hardware over the cell uses the stage's session
-        runner = RUNNERS[args.stage](bus, obj, **kwargs)
-        runner.start()
-        print(f"demonet: {args.stage} stage '{impl}' running in cell {args.cell}", file=sys.stderr, flush=True)
-        finished = getattr(runner, "finished", None)
-        wait_for_signal(stop, (lambda: finished.is_set()) if finished is not None else None)
-        runner.stop()
-        runner.join(timeout=1.5)
-        error = getattr(runner, "error", "")
-    if error:
-        print(f"demonet: error: {error}", file=sys.stderr)
-        return 1
-    return 0
-
-
-@command("router")
-def cmd_router(args: argparse.Namespace) -> int:
-    from .bus import DEFAULT_ROUTER, Bus, BusConfig
-
-    listen = args.listen or ([] if args.config else [DEFAULT_ROUTER])
-    stop = threading.Event()
-    with Bus(BusConfig(mode="router", listen=listen, connect=args.connect, config_file=args.config)):
-        print(f"demonet: zenoh router listening on {', '.join(listen) or 'the config endpoints'}",
-              file=sys.stderr, flush=True)
-        wait_for_signal(stop)
-    return 0
-
-
-@command("status")
-def cmd_status(args: argparse.Namespace) -> int:
-    from .bus import Bus
-
-    with Bus(bus_config(args), cell=args.cell) as bus:
-        if not bus.wait_connected(timeout=max(2.0, args.timeout)):
-            raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
-        # a new session learns the router's liveliness tokens over a few milliseconds: ask twice
-        time.sleep(0.1)
-        alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
-    if args.json:
-        print(json.dumps({"cell": args.cell, "alive": alive}))
-    else:
-        print(f"cell {args.cell}: " + (", ".join(alive) if alive else "no stage alive"))
-    return 0
-
-
-@command("plan")
-def cmd_plan(args: argparse.Namespace) -> int:
-    from .interfaces import Budget
-    from .modelio import load_net
-    from .petri import PlanningError
-    from .plugins import manager
-
-    net = load_net(args.model)
-    if args.initial or args.final:
-        from .pipeline import markings_from_images
-
-        initial, final = markings_from_images(Path(args.model), args.initial, args.final, args.impl_vision,
-                                              net=net)
-    else:
-        if not (args.initial_marking and args.final_marking):
-            raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
-        initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
-    model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
-    planner = manager().create("planner", args.planner, {"model_dir": model_dir})
-    budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
-    try:
-        reply = planner.plan(net, initial, final, budget)
-    except PlanningError as exc:
-        if args.json:
-            print(json.dumps({"ok": False, "error": str(exc), "planner": args.planner}))
-        print(f"demonet: error: {exc}", file=sys.stderr)
-        return EXIT_UNREACHABLE
-    from .messages import to_builtins
-
-    doc = to_builtins(reply)
-    doc.pop("schema", None)
-    doc.pop("type", None)
-    if args.json:
-        print(json.dumps(doc))
-    else:
-        print(f"{args.planner}: plan {' '.join(reply.plan) or '(nothing to do)'}")
-        print("  shortest plans: " + "; ".join(" ".join(p) or "()" for p in reply.shortest_plans)
-              + (" ..." if reply.shortest_plans_truncated else ""))
-        print(f"  {reply.states_explored} markings explored in {reply.seconds:.4f} s")
-    return 0
-
-
-@command("show")
-def cmd_show(args: argparse.Namespace) -> int:
-    from .draw import write_pictures
-    from .modelio import load_net
-
-    net = load_net(args.model)
-    out = Path(args.out or (args.model if Path(args.model).is_dir() else Path(args.model).parent))
-    marking = parse_marking(args.marking) if args.marking else None
-    for path in write_pictures(net, out, marking):
-        print(path)
-    print(net.summary())
-    return 0
+COMMANDS = {name: fn for group in GROUPS for name, fn in group.COMMANDS.items()}
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="demonet", description=__doc__.splitlines()[0] if __doc__ else "")
+    p = argparse.ArgumentParser(prog="demonet", description="Learn a Petri net of a task from videos of it being "
+                                "done, plan with it, and have a robot imitate it.")
     p.add_argument("--version", action="version", version=f"demonet {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    s = sub.add_parser("plugins", help="list installed plugins and their implementations")
-    s.add_argument("--json", action="store_true")
-    s.add_argument("--check", action="store_true", help="exit 1 when a plugin failed to load or clashes")
-
-    s = sub.add_parser("run", help="run one stage as a process")
-    s.add_argument("stage", choices=["source", "vision", "motion", "learner", "planner", "robot"])
-    s.add_argument("--impl", help="implementation name (see `demonet plugins`)")
-    s.add_argument("--name", help="liveliness name (default: the stage)")
-    s.add_argument("--model", help="model folder (learner persists to it; planner/robot read it)")
-    s.add_argument("--option", "-o", action="append", help="KEY=VALUE option for the implementation")
-    add_bus_args(s)
-
-    s = sub.add_parser("router", help="run a zenoh router (no Rust binary needed)")
-    s.add_argument("--listen", action="append", default=[])
-    s.add_argument("--connect", action="append", default=[])
-    s.add_argument("--config")
-
-    s = sub.add_parser("status", help="which stages of a cell are alive")
-    s.add_argument("--timeout", type=float, default=1.0)
-    s.add_argument("--json", action="store_true")
-    add_bus_args(s)
-
-    s = sub.add_parser("plan", help="plan from an initial to a final marking (or picture)")
-    s.add_argument("model", help="model folder, model.json or .pnml")
-    s.add_argument("--initial", help="picture of the start")
-    s.add_argument("--final", help="picture of the goal")
-    s.add_argument("--initial-marking", help="e.g. p1=1,p2=1")
-    s.add_argument("--final-marking", help="e.g. p4=1,p5=1")
-    s.add_argument("--planner", default="dfs-tree")
-    s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
-                                                     "that learned the model)")
-    s.add_argument("--json", action="store_true")
-    s.add_argument("--max-plans", type=int, default=16)
-    s.add_argument("--max-states", type=int, default=1_000_000)
-    s.add_argument("--max-seconds", type=float, default=60.0)
-
-    s = sub.add_parser("show", help="draw the net and its reachability graph (SVG, PNG)")
-    s.add_argument("model")
-    s.add_argument("--out")
-    s.add_argument("--marking")
-
-    for extra in EXTRA_PARSERS:
-        extra(sub)
+    for group in GROUPS:
+        group.register(sub)
     return p
 
 
-EXTRA_PARSERS: list[Callable[[Any], None]] = []
-
-
 def main(argv: list[str] | None = None) -> int:
-    _load_extra_commands()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
@@ -330,19 +54,5 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
-def _load_extra_commands() -> None:
-    """Commands that live in their own modules (pipeline, record/replay, scaffolding)."""
-    import importlib
-
-    for mod in ("demonet.pipeline_cli", "demonet.record", "demonet.scaffold", "demonet.launch"):
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
-                raise
-
-
-if __name__ == "__main__":  # python -m demonet.cli: run the real module, where every command registers
-    from demonet.cli import main as _main
-
-    sys.exit(_main())
+if __name__ == "__main__":  # python -m demonet.cli
+    sys.exit(main())

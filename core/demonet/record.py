@@ -15,9 +15,7 @@ another process sees every frame however fast the replay runs.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import threading
 import time
 from pathlib import Path
@@ -27,7 +25,6 @@ import msgspec
 
 from . import messages as m
 from .bus import Bus
-from .cli import COMMANDS, EXTRA_PARSERS, add_bus_args, bus_config, wait_for_signal
 
 # the message type carried on each key (below demonet/<cell>/)
 KEY_TYPES: list[tuple[str, Any]] = [
@@ -179,57 +176,3 @@ def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, ke
         pub.put_bytes(data)
         n += 1
     return n
-
-
-# ----------------------------------------------------------------------- CLI
-def _record(args: argparse.Namespace) -> int:
-    stop = threading.Event()
-    with Bus(bus_config(args), cell=args.cell) as bus:
-        rec = Recorder(bus, args.out, args.keys)
-        print(f"demonet: recording demonet/{args.cell}/{args.keys} to {args.out}", file=sys.stderr, flush=True)
-        deadline = time.monotonic() + args.duration if args.duration else None
-        wait_for_signal(stop, (lambda: time.monotonic() > deadline) if deadline else None)
-        rec.close()
-    print(f"{rec.count} messages -> {args.out}")
-    return 0
-
-
-def _replay(args: argparse.Namespace) -> int:
-    with Bus(bus_config(args), cell=args.cell) as bus:
-        bus.wait_connected(3.0)
-        if args.frames_only:
-            from .stage import SourceRunner
-
-            runner = SourceRunner(bus, McapSource({"path": args.file}), token=False, camera=args.camera)
-            runner.start()
-            runner.finished.wait()
-            if runner.error:
-                raise RuntimeError(runner.error)
-            n = runner.sent
-        else:
-            n = replay(bus, args.file, rate=args.rate, fast=args.as_fast_as_possible, keys=args.keys)
-        time.sleep(0.2)  # let the last samples leave before the session closes
-    print(f"replayed {n} messages from {args.file}")
-    return 0
-
-
-def register(sub: Any) -> None:
-    s = sub.add_parser("record", help="record a cell's messages to an MCAP file")
-    s.add_argument("--out", required=True)
-    s.add_argument("--keys", default="**", help="key expression below demonet/<cell>/ (default: everything)")
-    s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (default: on a signal)")
-    add_bus_args(s)
-    s = sub.add_parser("replay", help="publish a recording's messages again, in order")
-    s.add_argument("file")
-    g = s.add_mutually_exclusive_group()
-    g.add_argument("--rate", type=float, default=1.0)
-    g.add_argument("--as-fast-as-possible", action="store_true")
-    s.add_argument("--keys", help="only topics below this prefix, e.g. frames/")
-    s.add_argument("--frames-only", action="store_true",
-                   help="play only the frames, with back-pressure from the vision stage (no frame lost)")
-    s.add_argument("--camera", default="front")
-    add_bus_args(s)
-
-
-COMMANDS.update({"record": _record, "replay": _replay})
-EXTRA_PARSERS.append(register)

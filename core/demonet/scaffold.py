@@ -8,13 +8,10 @@ and selectable with ``--impl NAME`` (``--planner NAME`` for ``demonet plan``).
 
 from __future__ import annotations
 
-import argparse
 import keyword
 import re
 from pathlib import Path
-from typing import Any
 
-from .cli import COMMANDS, EXTRA_PARSERS
 from .interfaces import STAGES
 
 PYPROJECT = '''[build-system]
@@ -323,20 +320,3 @@ def new_plugin(stage: str, name: str, where: Path) -> Path:
     (root / module / "__init__.py").write_text(PACKAGE.format(impl=impl, **fmt))
     (root / "tests" / f"test_{module}.py").write_text(TEST.format(body=TESTS[stage].format(**fmt), **fmt))
     return root
-
-
-def _new_plugin(args: argparse.Namespace) -> int:
-    root = new_plugin(args.stage, args.name, Path(args.dir))
-    print(f"wrote {root}\nnext: pip install -e {root} && demonet plugins")
-    return 0
-
-
-def register(sub: Any) -> None:
-    s = sub.add_parser("new-plugin", help="write a new plugin distribution for a stage, from the template")
-    s.add_argument("stage", choices=list(STAGES))
-    s.add_argument("name")
-    s.add_argument("--dir", default=".")
-
-
-COMMANDS["new-plugin"] = _new_plugin
-EXTRA_PARSERS.append(register)

@@ -6,6 +6,7 @@ is an ``eos`` marker so downstream stages know a demonstration ended.
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 from typing import Any, Iterator

@@ -13,21 +13,21 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from .cli import COMMANDS, EXTRA_PARSERS
 
 
 def _learn(args: argparse.Namespace) -> int:
-    from .draw import write_pictures
-    from .pipeline import learn
+    from ..draw import write_pictures
+    from ..pipeline import learn
 
-    camera = on_source = None
+    camera: dict[str, Any] | None = None
+    on_source: Any = None
     if args.camera is not None:
         camera = {"device": args.camera, "idle": args.idle, "seconds": args.seconds}
         if not args.videos and not args.quiet:
             print("demonstrate in front of the camera; a pause of "
                   f"{args.idle:g} s (or Enter) ends a demonstration, Ctrl-C ends learning", flush=True)
 
-        def on_source(src: Any) -> None:
+        def on_live(src: Any) -> None:
             if getattr(src, "live", False) and sys.stdin is not None and sys.stdin.isatty():
                 import threading
 
@@ -36,6 +36,8 @@ def _learn(args: argparse.Namespace) -> int:
                         src.end_demo()
 
                 threading.Thread(target=keys, daemon=True).start()
+
+        on_source = on_live
     elif not args.videos:
         raise ValueError("give one or more videos, or --camera DEVICE")
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
@@ -52,13 +54,13 @@ def _learn(args: argparse.Namespace) -> int:
 
 def simulator(options: dict[str, Any] | None = None) -> Any:
     """The simulator: the robot implementation ``dmcontrol``'s object (it also films demonstrations)."""
-    from .plugins import manager
+    from ..plugins import manager
 
     return manager().create("robot", "dmcontrol", options or {})
 
 
 def _demonstrate(args: argparse.Namespace) -> int:
-    from .conditions import conditions_for
+    from ..conditions import conditions_for
 
     cond = conditions_for(args.conditions or [], seed=args.seed)
     if args.fps:
@@ -66,8 +68,8 @@ def _demonstrate(args: argparse.Namespace) -> int:
 
         cond = replace(cond, fps=args.fps)
     if args.renderer == "drawn":
-        from .drawn import film
-        from .scenario import load_scenario, parse_size
+        from ..drawn import film
+        from ..scenario import load_scenario, parse_size
 
         w, h = parse_size(args.size) if args.size else (None, None)
         paths = film(load_scenario(args.scenario), args.out, cond, w, h)
@@ -86,7 +88,7 @@ def _imitate(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from .demo import run_demo
+    from ..demo import run_demo
 
     return run_demo(Path(args.out), quick=args.quick, planners=args.planners.split(","))
 
@@ -139,5 +141,4 @@ def register(sub: Any) -> None:
     s.add_argument("--planners", default="dfs-tree,bfs,astar")
 
 
-COMMANDS.update({"learn": _learn, "demonstrate": _demonstrate, "imitate": _imitate, "demo": _demo})
-EXTRA_PARSERS.append(register)
+COMMANDS = {"learn": _learn, "demonstrate": _demonstrate, "imitate": _imitate, "demo": _demo}

@@ -1,0 +1,70 @@
+"""What every command shares: exit codes, option and marking parsing, the zenoh flags, signals."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import threading
+from typing import Any, Callable
+
+EXIT_USAGE = 2
+EXIT_UNREACHABLE = 3
+
+
+def parse_options(items: list[str] | None) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ValueError(f"--option {item!r} must be KEY=VALUE")
+        k, v = item.split("=", 1)
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
+
+
+def parse_marking(text: str) -> dict[str, int]:
+    """``p1=1,p2=1`` (or ``p1,p2``) -> {"p1": 1, "p2": 1}."""
+    marking: dict[str, int] = {}
+    for part in filter(None, (s.strip() for s in text.split(","))):
+        name, _, count = part.partition("=")
+        try:
+            n = int(count) if count else 1
+        except ValueError:
+            raise ValueError(f"marking {text!r}: {part!r} is not PLACE=COUNT") from None
+        if n < 0:
+            raise ValueError(f"marking {text!r}: negative count for {name}")
+        marking[name.strip()] = marking.get(name.strip(), 0) + n
+    return marking
+
+
+def add_bus_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cell", default="default", help="the cell (robot workspace) name: keys demonet/<cell>/...")
+    p.add_argument("--config", help="a zenoh JSON5 config file (see deploy/)")
+    p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
+    p.add_argument("--listen", action="append", default=[], help="zenoh endpoint to listen on")
+    p.add_argument("--mode", choices=["peer", "client", "router"],
+                   help="zenoh mode (default: the config file's, else peer)")
+
+
+def bus_config(args: argparse.Namespace):
+    from ..bus import DEFAULT_ROUTER, BusConfig
+
+    connect = list(args.connect)
+    if not connect and not args.config and not args.listen and args.mode != "router":
+        connect = [DEFAULT_ROUTER]
+    return BusConfig(mode=args.mode, connect=connect, listen=list(args.listen), config_file=args.config)
+
+
+def wait_for_signal(stop: threading.Event, also: Callable[[], bool] | None = None) -> None:
+    def handler(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+    while not stop.is_set():
+        if also is not None and also():
+            break
+        stop.wait(0.05)
