@@ -168,6 +168,52 @@ def test_broken_plugins_are_named_with_their_distribution_and_the_rest_still_loa
     assert "not a Planner" in res.stderr and "Traceback" not in res.stderr
 
 
+def test_a_plugin_that_raises_or_returns_the_wrong_type_is_named_and_fails_fast(demonet_cmd, tmp_path):
+    """A vision raising on every frame stops `learn` at once with the plugin named (not a 30 s wait for
+    acknowledgements); a planner returning the wrong type is named, with no TypeError traceback."""
+    import cv2
+    import numpy as np
+
+    broken_distribution(tmp_path, "bad_calls", """
+        import demonet
+        class Raises:
+            def __init__(self, o): pass
+            def process(self, frame): return 1 / 0
+            def blocks_in_image(self, image): return []
+            def location_x(self, label): return None
+            def save(self, d): pass
+            def load(self, d): pass
+        class WrongType:
+            def __init__(self, o): pass
+            def plan(self, net, initial, final, budget): return "a plan"
+        @demonet.hookimpl
+        def demonet_vision_implementations():
+            return [demonet.Implementation("raises", Raises)]
+        @demonet.hookimpl
+        def demonet_planner_implementations():
+            return [demonet.Implementation("wrong-type", WrongType)]
+    """)
+    env = {**__import__("os").environ, "PYTHONPATH": str(tmp_path)}
+    video = tmp_path / "v.mp4"
+    out = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (160, 120))
+    for _ in range(20):
+        out.write(np.full((120, 160, 3), 120, np.uint8))
+    out.release()
+    res = subprocess.run([*demonet_cmd, "learn", str(video), "--out", str(tmp_path / "m"), "--impl-vision", "raises",
+                          "--quiet"], capture_output=True, text=True, env=env, timeout=120)
+    assert res.returncode != 0
+    assert "vision 'raises' (bad-calls 9.9) raised ZeroDivisionError in process" in res.stderr, res.stderr
+    assert "acknowledged" not in res.stderr
+    from demonet import paper_cases as pc
+    from demonet.learner import PaperLearner
+
+    PaperLearner(tmp_path / "net").learn(pc.two_block_exact())
+    res = subprocess.run([*demonet_cmd, "plan", str(tmp_path / "net"), "--initial-marking", "p1,p2", "--final-marking",
+                          "p4,p5", "--planner", "wrong-type"], capture_output=True, text=True, env=env, timeout=60)
+    assert res.returncode != 0 and "Traceback" not in res.stderr, res.stderr
+    assert "planner 'wrong-type' (bad-calls 9.9) returned str from plan, not PlanReply" in res.stderr, res.stderr
+
+
 def test_docs_plugins_md_documents_every_hook_as_specified():
     doc = (ROOT / "docs" / "plugins.md").read_text()
     specs = {n: f for n, f in inspect.getmembers(hookspecs, inspect.isfunction) if n.startswith("demonet_")}

@@ -109,6 +109,7 @@ class Observations(Msg, tag="observations"):
     segment: MotionSegment | None = None
     eos: bool = False
     initial: list[ObjectChange] | None = None  # first resting states of a demo (before == after)
+    error: str = ""  # the vision failed on this frame (and says why): a file source stops, it does not wait
 
 
 # --------------------------------------------------------------------- motions

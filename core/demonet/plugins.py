@@ -15,6 +15,7 @@ from typing import Any, Iterable
 import pluggy
 
 from . import hookspecs
+from .guard import Guarded, PluginError
 from .interfaces import PROTOCOLS, STAGES, Implementation
 
 log = logging.getLogger("demonet.plugins")
@@ -25,10 +26,6 @@ hookimpl = pluggy.HookimplMarker("demonet")
 
 class UnknownImplementation(LookupError):
     """``--impl NAME`` names nothing installed for that stage."""
-
-
-class PluginError(RuntimeError):
-    """A plugin misbehaved; the message names its distribution."""
 
 
 @dataclasses.dataclass
@@ -151,7 +148,7 @@ class PluginManager:
             missing = [a for a in _protocol_members(proto) if not hasattr(obj, a)]
             raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} returned "
                               f"{type(obj).__name__}, which is not a {proto.__name__} (missing: {', '.join(missing)})")
-        return obj
+        return Guarded(obj, impl)
 
     def default(self, stage: str) -> str:
         names = self.names(stage)

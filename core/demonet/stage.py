@@ -116,6 +116,7 @@ class SourceRunner(StageRunner):
         self.sent = 0
         self.finished = threading.Event()
         self.error = ""
+        self.vision_error = ""  # what the vision said when it failed on a frame
         self._acked_cv = threading.Condition()
         super().__init__(bus, obj, **kw)
 
@@ -132,6 +133,8 @@ class SourceRunner(StageRunner):
                     return
                 if obs.camera == self.camera:
                     with self._acked_cv:
+                        if obs.error and not self.vision_error:
+                            self.vision_error = obs.error
                         self.acked = max(self.acked, obs.seq)
                         self._acked_cv.notify_all()
             self.bus.on_sample(self.bus.keys.observations, on_obs)
@@ -145,13 +148,19 @@ class SourceRunner(StageRunner):
                 frame.camera = self.camera
                 frame.seq = self.sent  # numbered by this runner: the credit counts what it sent
                 if not live and not self._wait_credit(frame.seq - self.window):
-                    self.error = f"no vision stage acknowledged frame {frame.seq - self.window} within {self.ack_timeout:.0f} s"
+                    self.error = self.vision_error or (f"no vision stage acknowledged frame "
+                                                       f"{frame.seq - self.window} within {self.ack_timeout:.0f} s")
+                    log.error("source: %s", self.error)
+                    break
+                if self.vision_error:
+                    self.error = self.vision_error
                     log.error("source: %s", self.error)
                     break
                 (self.eos_pub if frame.eos else self.pub).put(frame)
                 self.sent += 1
                 if frame.eos and not live:
                     self._wait_credit(frame.seq)
+                    self.error = self.error or self.vision_error
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
             log.error("source: %s", self.error)
@@ -186,9 +195,16 @@ class VisionRunner(StageRunner):
 
     def handle(self, key: str, payload: bytes) -> None:
         frame = m.decode(m.Frame, payload)
-        obs = self.obj.process(frame)
-        if not isinstance(obs, m.Observations):
-            raise TypeError(f"vision returned {type(obs).__name__}, not Observations")
+        try:
+            obs = self.obj.process(frame)
+            if not isinstance(obs, m.Observations):
+                raise TypeError(f"vision returned {type(obs).__name__}, not Observations")
+        except Exception as exc:
+            # answer the frame all the same, with the reason: the source stops instead of waiting for a credit
+            # that will never come
+            self.pub.put(m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
+                                        demo=frame.demo, error=f"frame {frame.seq}: {exc}"))
+            raise
         self.pub.put(obs)
 
 

@@ -1,0 +1,105 @@
+"""Every call the core makes into a stage object, checked: who failed, and how.
+
+:meth:`demonet.plugins.PluginManager.create` hands out the stage object wrapped in a
+:class:`Guarded`. A call of one of the stage protocol's methods that raises, or returns
+something of the wrong type, becomes a :class:`PluginError` that names the
+implementation, its distribution and version ("vision 'x' (demonet-x 0.1) raised
+ZeroDivisionError in process: ..."), so a broken plugin fails fast and is easy to find. What a
+protocol says a method may raise passes unchanged: a planner's :class:`~demonet.PlanningError`
+(no plan), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
+as a :class:`PluginInputError` (a ``ValueError`` too) with the implementation named. A call slower
+than ``SLOW`` seconds is named in a warning (planning and robot steps excepted: they may take long).
+Every other attribute reads and writes through to the object itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+from . import messages as m
+from .interfaces import Implementation, StepResult
+
+log = logging.getLogger("demonet.plugins")
+
+SLOW = 1.0
+
+# stage -> method -> the type its result must have (None: anything)
+RETURNS: dict[str, dict[str, Any]] = {
+    "source": {"frames": None},
+    "vision": {"process": m.Observations, "blocks_in_image": list, "location_x": (float, int, type(None)),
+               "save": None, "load": None},
+    "motion": {"identify": m.MotionEvent, "generate": None, "save": None, "load": None},
+    "learner": {"begin": bool, "observe": bool},
+    "planner": {"plan": m.PlanReply},
+    "robot": {"execute_step": StepResult, "observe": dict},
+}
+PATIENT = {("planner", "plan"), ("robot", "execute_step"), ("robot", "observe"), ("source", "frames")}
+
+
+class PluginError(RuntimeError):
+    """A plugin misbehaved; the message names its implementation and distribution."""
+
+
+class PluginInputError(ValueError):
+    """A stage object refused its input (a ``ValueError``), with the implementation named."""
+
+
+class Guarded:
+    """A stage object, with its protocol's methods checked (see the module's docstring)."""
+
+    __slots__ = ("_obj", "_impl", "_slow")
+
+    def __init__(self, obj: Any, impl: Implementation):
+        object.__setattr__(self, "_obj", obj)
+        object.__setattr__(self, "_impl", impl)
+        object.__setattr__(self, "_slow", set())
+
+    @property
+    def wrapped(self) -> Any:
+        """The stage object itself."""
+        return self._obj
+
+    def _who(self) -> str:
+        i = self._impl
+        return f"{i.stage} {i.name!r} ({i.distribution} {i.version})"
+
+    def __getattr__(self, name: str) -> Any:
+        value = getattr(self._obj, name)
+        checks = RETURNS.get(self._impl.stage, {})
+        if name not in checks or not callable(value):
+            return value
+        want = checks[name]
+
+        def call(*args: Any, **kwargs: Any) -> Any:
+            from .petri import PlanningError
+
+            t0 = time.perf_counter()
+            try:
+                out = value(*args, **kwargs)
+            except PlanningError:
+                raise
+            except ValueError as exc:
+                raise PluginInputError(f"{self._who()}: {exc}") from exc
+            except Exception as exc:
+                raise PluginError(f"{self._who()} raised {type(exc).__name__} in {name}: {exc}") from exc
+            took = time.perf_counter() - t0
+            if took > SLOW and (self._impl.stage, name) not in PATIENT and name not in self._slow:
+                self._slow.add(name)
+                log.warning("%s took %.1f s in %s (a stage call should take well under a second)",
+                            self._who(), took, name)
+            if want is not None and not isinstance(out, want):
+                wanted = " or ".join(t.__name__ for t in (want if isinstance(want, tuple) else (want,)))
+                raise PluginError(f"{self._who()} returned {type(out).__name__} from {name}, not {wanted}")
+            return out
+
+        call.__name__ = name
+        call.__doc__ = getattr(value, "__doc__", None)
+        return call
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self._obj, name, value)
+
+    def __repr__(self) -> str:
+        return f"<{self._who()}: {self._obj!r}>"
