@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from . import messages as m
+from .model import Model
 from .petri import PetriNet
 
 log = logging.getLogger("demonet.learner")
@@ -49,18 +50,23 @@ class PaperLearner:
 
     def __init__(self, model_dir: str | Path | None = None):
         self.model_dir = Path(model_dir) if model_dir else None
-        self._net = PetriNet()
-        self.demonstrations: dict[str, dict[str, Any]] = {}
-        self.conflicts: list[dict[str, Any]] = []
-        self.applied: set[tuple[str, int]] = set()
-        if self.model_dir is not None and (self.model_dir / "model.json").exists():
-            from .modelio import load_learner_state
-
-            load_learner_state(self, self.model_dir)
+        self.model = Model.open(self.model_dir)  # what was learned before, if the folder has a model
 
     @property
     def net(self) -> PetriNet:
-        return self._net
+        return self.model.net
+
+    @property
+    def demonstrations(self) -> dict[str, dict[str, Any]]:
+        return self.model.demonstrations
+
+    @property
+    def conflicts(self) -> list[dict[str, Any]]:
+        return self.model.conflicts
+
+    @property
+    def applied(self) -> set[tuple[str, int]]:
+        return self.model.applied
 
     # --------------------------------------------------------------- step 1
     def begin(self, boundary: m.DemoBoundary) -> bool:
@@ -70,7 +76,7 @@ class PaperLearner:
         changed = False
         marking: Counter[str] = Counter()
         for ch in boundary.states:
-            place, created = self._net.place_for(ch.before)
+            place, created = self.net.place_for(ch.before)
             changed |= created
             marking[place.id] += 1
         demo = self.demonstrations.get(boundary.demo)
@@ -78,8 +84,8 @@ class PaperLearner:
             self.demonstrations[boundary.demo] = {"name": boundary.demo, "initial_marking": dict(marking),
                                                   "motions": []}
             changed = True
-        if dict(marking) != self._net.initial_marking:
-            self._net.initial_marking = dict(marking)
+        if dict(marking) != self.net.initial_marking:
+            self.net.initial_marking = dict(marking)
             changed = True
         if changed:
             self._commit()
@@ -98,18 +104,18 @@ class PaperLearner:
         moved_change = None
         moved: tuple[str, str] | None = None
         for ch in event.changes:
-            before, _ = self._net.place_for(ch.before)
-            after, _ = self._net.place_for(ch.after)
+            before, _ = self.net.place_for(ch.before)
+            after, _ = self.net.place_for(ch.after)
             if ch.object == event.object:
                 moved_change, moved = ch, (before.id, after.id)
             if ch.before != ch.after or ch.object == event.object:
                 inputs[before.id] += 1
                 outputs[after.id] += 1
-        same_kind = [t for t in self._net.transitions.values() if t.kind == event.kind]
+        same_kind = [t for t in self.net.transitions.values() if t.kind == event.kind]
         match = next((t for t in same_kind if t.inputs == dict(inputs) and t.outputs == dict(outputs)), None)
         if match is None:
             label = describe_motion(moved_change.before, moved_change.after) if moved_change else event.kind
-            t = self._net.add_transition(event.kind, inputs, outputs, label, moved)
+            t = self.net.add_transition(event.kind, inputs, outputs, label, moved)
             if same_kind:
                 self.conflicts.append({
                     "demo": event.demo, "index": event.index, "kind": event.kind,
@@ -128,11 +134,9 @@ class PaperLearner:
         return True
 
     def _commit(self) -> None:
-        self._net.revision += 1
+        self.net.revision += 1
         if self.model_dir is not None:
-            from .modelio import save_model
-
-            save_model(self, self.model_dir)
+            self.model.save()
 
     def learn(self, messages: list[m.MotionEvent | m.DemoBoundary]) -> PetriNet:
         """Apply a whole symbolic demonstration (tests, ``demonet.testing``)."""
@@ -141,4 +145,4 @@ class PaperLearner:
                 self.begin(msg)
             else:
                 self.observe(msg)
-        return self._net
+        return self.net

@@ -79,24 +79,6 @@ def net_from_json(doc: dict[str, Any], where: str = "model.json") -> PetriNet:
     return net
 
 
-def save_model(learner: Any, model_dir: Path) -> None:
-    from .pnml import write_pnml
-
-    model_dir = Path(model_dir)
-    model_dir.mkdir(parents=True, exist_ok=True)
-    net = learner.net
-    doc = {
-        "format": FORMAT,
-        "version": VERSION,
-        **net_to_json(net),
-        "demonstrations": list(learner.demonstrations.values()),
-        "conflicts": learner.conflicts,
-        "applied": sorted([list(k) for k in learner.applied]),
-    }
-    atomic_write(model_dir / "model.json", json.dumps(doc, indent=1, sort_keys=False))
-    atomic_write(model_dir / "net.pnml", write_pnml(net))  # derived from the truth: at most one change behind
-
-
 def read_model_json(model_dir: Path) -> dict[str, Any]:
     path = Path(model_dir)
     path = path if path.suffix == ".json" else path / "model.json"
@@ -111,14 +93,6 @@ def read_model_json(model_dir: Path) -> dict[str, Any]:
     if doc.get("version") != VERSION:
         raise ModelError(f"{path}: model version {doc.get('version')!r}, this demonet reads version {VERSION}")
     return doc
-
-
-def load_learner_state(learner: Any, model_dir: Path) -> None:
-    doc = read_model_json(model_dir)
-    learner._net = net_from_json(doc, str(Path(model_dir) / "model.json"))
-    learner.demonstrations = {d["name"]: d for d in doc.get("demonstrations", [])}
-    learner.conflicts = list(doc.get("conflicts", []))
-    learner.applied = {(str(a), int(b)) for a, b in doc.get("applied", [])}
 
 
 def load_net(path: str | Path) -> PetriNet:

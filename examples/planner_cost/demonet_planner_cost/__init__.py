@@ -3,32 +3,19 @@
 from __future__ import annotations
 
 import heapq
-import json
-import statistics
-from pathlib import Path
 from typing import Any
 
 from demonet import Budget, Implementation, PetriNet, hookimpl
 from demonet import messages as m
+from demonet.model import Model
 from demonet.planning import Clock, make_reply, prepare, unreachable
-
-
-def durations(model_dir: Path) -> dict[str, float]:
-    """Median duration of each transition's demonstrated motions, from model.json."""
-    doc = json.loads((Path(model_dir) / "model.json").read_text())
-    seen: dict[str, list[float]] = {}
-    for demo in doc.get("demonstrations", []):
-        for mo in demo.get("motions", []):
-            if mo.get("duration"):
-                seen.setdefault(mo["transition"], []).append(float(mo["duration"]))
-    return {t: statistics.median(v) for t, v in seen.items()}
 
 
 class CostPlanner:
     def __init__(self, options: dict[str, Any]):
         self.costs = dict(options.get("costs") or {})
-        if not self.costs and options.get("model_dir") and (Path(options["model_dir"]) / "model.json").exists():
-            self.costs = durations(Path(options["model_dir"]))
+        if not self.costs and options.get("model_dir") and Model.exists(options["model_dir"]):
+            self.costs = Model.load(options["model_dir"]).durations()  # the demonstrated motions' medians
         self.default = float(options.get("default_cost", 1.0))
 
     def plan(self, net: PetriNet, initial: dict[str, int], final: dict[str, int], budget: Budget) -> m.PlanReply:
