@@ -264,8 +264,8 @@ def test_the_watcher_hooks_are_called(tmp_path):
     try:
         with Bus(BusConfig(), cell="watch") as bus:
             lr = LearnerRunner(bus, pm.create("learner", "paper", {"model_dir": str(tmp_path)}),
-                               model_dir=str(tmp_path), token=False)
-            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False)
+                               model_dir=str(tmp_path), token=False, hooks=pm.pm.hook)
+            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
             lr.start(), pl.start()
             pub = bus.publisher(bus.keys.motions)
             for msg in pc.two_block_exact():

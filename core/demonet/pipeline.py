@@ -98,7 +98,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
 
             recorder = Recorder(bus, record)
         runners = [VisionRunner(bus, vis, token=False), MotionRunner(bus, mot, model_dir=str(out), token=False),
-                   LearnerRunner(bus, lrn, model_dir=str(out), token=False)]
+                   LearnerRunner(bus, lrn, model_dir=str(out), token=False, hooks=pm.pm.hook)]
         for r in runners:
             r.start()
         try:

@@ -134,10 +134,14 @@ class PluginManager:
         return impls[name]
 
     def create(self, stage: str, name: str, options: dict[str, Any] | None = None) -> Any:
-        """Build the stage object of implementation ``name`` and check it against the stage protocol."""
+        """Build the stage object of implementation ``name``, check it against the stage protocol, and hand it
+        out guarded (:mod:`demonet.guard`). The factory's options get ``stages``: this manager, for a stage
+        that builds others (``options["stages"].create("vision", ...)``) without looking one up."""
         impl = self.get(stage, name)
+        opts = dict(options or {})
+        opts.setdefault("stages", self)  # injected: a stage that needs others (a robot's vision) builds them with it
         try:
-            obj = impl.factory(dict(options or {}))
+            obj = impl.factory(opts)
         except (ValueError, FileNotFoundError, LookupError):
             raise
         except Exception as exc:

@@ -30,10 +30,13 @@ class StageRunner(threading.Thread):
     stage = "stage"
     poll = 0.05
 
-    def __init__(self, bus: Bus, obj: Any, *, name: str | None = None, token: bool = True):
+    def __init__(self, bus: Bus, obj: Any, *, name: str | None = None, token: bool = True, hooks: Any = None):
+        """``obj``: the stage object (as :meth:`demonet.plugins.PluginManager.create` builds it); ``hooks``: the
+        plugin manager's hook relay (``manager().pm.hook``), for the notification hooks (None: none)."""
         super().__init__(name=f"demonet-{name or self.stage}", daemon=True)
         self.bus = bus
         self.obj = obj
+        self.hooks = hooks
         self.alive_name = name or self.stage
         self.inbox = Inbox()
         self.stop_event = threading.Event()
@@ -302,11 +305,10 @@ class LearnerRunner(StageRunner):
 
     def _changed(self) -> None:
         """The net changed (and the learner saved it): tell the plugins, then the cell."""
-        from .plugins import manager
-
         if self.on_change is not None:
             self.on_change(self.obj)
-        manager().pm.hook.demonet_net_changed(net=self.obj.net, model_dir=self.model_dir)
+        if self.hooks is not None:
+            self.hooks.demonet_net_changed(net=self.obj.net, model_dir=self.model_dir)
         self.pub.put(self.obj.net.to_message())
 
     def _apply(self, msg: Any) -> bool:
@@ -379,9 +381,8 @@ class PlannerRunner(StageRunner):
         except PlanningError as exc:
             answer = m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
                                  initial_marking=req.initial_marking, final_marking=req.final_marking)
-        from .plugins import manager
-
-        manager().pm.hook.demonet_plan_ready(reply=answer)
+        if self.hooks is not None:
+            self.hooks.demonet_plan_ready(reply=answer)
         reply(query, answer)
 
     def _fetch_net(self) -> None:

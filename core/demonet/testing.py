@@ -117,8 +117,9 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
     src_topic, out_topic = STAGE_IO[stage]
     kinds = {"observations": m.Observations, "motions": m.MotionMsg, "net": m.NetMsg}
     with Bus(BusConfig(), cell=f"run{free_port()}") as bus:
-        obj = manager().create(stage, impl, dict(options or {}))
-        runner = RUNNERS[stage](bus, obj, token=False)
+        pm = manager()
+        obj = pm.create(stage, impl, dict(options or {}))
+        runner = RUNNERS[stage](bus, obj, token=False, hooks=pm.pm.hook)
         out = bus.subscribe(f"{bus.keys.prefix}/{out_topic}")
         runner.start()
         try:

@@ -47,7 +47,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         Path(args.model).mkdir(parents=True, exist_ok=True)
         record_stage(args.model, args.stage, pm.get(args.stage, impl))  # which one makes this part of the model
-    kwargs: dict[str, Any] = {"name": args.name or args.stage}
+    kwargs: dict[str, Any] = {"name": args.name or args.stage, "hooks": pm.pm.hook}
     if args.stage in ("motion", "learner") and args.model:
         kwargs["model_dir"] = args.model
     if args.stage == "planner":

@@ -25,7 +25,6 @@ import numpy as np
 from demonet import Block, Budget, PlanStep, StepResult
 from demonet import messages as m
 from demonet.modelio import learned_with, load_net
-from demonet.plugins import manager
 
 from .arm import SimArm, grasp_point
 from .parts import BLOCK, COLOURS
@@ -56,6 +55,7 @@ class SimRobot:
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
         self.options = o
+        self.stages = o.get("stages")  # injected by the core: builds the vision, motion and planner it uses
         self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
         self.planner_name = o.get("planner") or "dfs-tree"
         self.vision_name = o.get("vision")
@@ -73,12 +73,18 @@ class SimRobot:
         if self._net is not None and self.model_dir == model_dir:
             return
         self.model_dir = Path(model_dir)
-        pm = manager()
+        pm = self._stages()
         self._net = load_net(self.model_dir)
         vision = self.vision_name or learned_with(self.model_dir, "vision") or pm.default("vision")
         motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
         self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
+
+    def _stages(self) -> Any:
+        if self.stages is None:
+            raise ExecutionError("the simulator robot needs the core's stage factory (options['stages']): build it "
+                                 "with demonet.plugins.manager().create('robot', 'dmcontrol', ...)")
+        return self.stages
 
     # ---------------------------------------------------------- demonstrate
     def demonstrate(self, scenario: str, out: str | Path, size: str | None = None,
@@ -259,7 +265,7 @@ class SimRobot:
         self._record()
         start = self.marking(self.look())
         want_start = marking_of(self._net, self._vision, str(initial), "initial")
-        planner = manager().create("planner", self.planner_name)
+        planner = self._stages().create("planner", self.planner_name)
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
         result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
                   "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}

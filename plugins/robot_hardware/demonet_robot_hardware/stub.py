@@ -21,7 +21,6 @@ from demonet import arm as nao
 from demonet.arm import HOME, READY
 from demonet import messages as m
 from demonet.bus import Bus, BusConfig, DEFAULT_ROUTER
-from demonet.plugins import manager
 
 BLOCK = 0.05
 BRIDGE = "hw-bridge"
@@ -39,6 +38,7 @@ class HardwareRobot:
         connect = o.get("connect") or [DEFAULT_ROUTER]
         self.connect = [connect] if isinstance(connect, str) else list(connect)
         self.timeout = float(o.get("timeout", 30.0))
+        self.stages = o.get("stages")  # injected by the core: builds the motion and vision it uses
         self.motion_name = o.get("motion")
         self.vision_name = o.get("vision")
         self._bus = o.get("bus")
@@ -54,7 +54,10 @@ class HardwareRobot:
             return
         from demonet.modelio import learned_with, load_net
 
-        pm = manager()
+        pm = self.stages
+        if pm is None:
+            raise ValueError("the hardware robot needs the core's stage factory (options['stages']): build it with "
+                             "demonet.plugins.manager().create('robot', 'hardware', ...)")
         self._net = load_net(self.model_dir)
         motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
         self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
