@@ -44,9 +44,20 @@ class StageRunner(threading.Thread):
         self.dropped = 0
         self.errors = 0
         self.last_problem = ""
+        self._token = token
+
+    def start(self) -> None:
+        """Declare the inputs (:meth:`setup`), then the liveliness token, then run: a subclass's fields are
+        all set by then, whatever order its ``__init__`` sets them in."""
         self.setup()
-        if token:
-            bus.token(self.alive_name)
+        if self._token:
+            self.bus.token(self.alive_name)
+        super().start()
+
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        """The keyword arguments ``demonet run STAGE`` gives this runner, beyond the stage object."""
+        return {}
 
     # subclasses ------------------------------------------------------------
     def setup(self) -> None:
@@ -122,6 +133,10 @@ class SourceRunner(StageRunner):
         self.vision_error = ""  # what the vision said when it failed on a frame
         self._acked_cv = threading.Condition()
         super().__init__(bus, obj, **kw)
+
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        return {"camera": options.get("camera", "front")}
 
     def setup(self) -> None:
         live = bool(getattr(self.obj, "live", False))
@@ -225,6 +240,10 @@ class MotionRunner(StageRunner):
         self.log: list[Any] = self._read_log()
         super().__init__(bus, obj, **kw)
 
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        return {"model_dir": model} if model else {}
+
     def setup(self) -> None:
         self.bus.subscribe(self.bus.keys.observations, self.inbox)
         self.bus.queryable(self.bus.keys.motion_log, self.inbox)
@@ -279,6 +298,10 @@ class LearnerRunner(StageRunner):
         self.ended: list[str] = []
         self.ended_cv = threading.Condition()
         super().__init__(bus, obj, **kw)
+
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        return {"model_dir": model} if model else {}
 
     def setup(self) -> None:
         self.bus.subscribe(self.bus.keys.motions, self.inbox)
@@ -356,6 +379,15 @@ class PlannerRunner(StageRunner):
         self.planner_name = planner_name
         super().__init__(bus, obj, **kw)
 
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        from .model import Model
+
+        out: dict[str, Any] = {"planner_name": impl}
+        if model and Model.exists(model):
+            out["net"] = Model.load(model).net  # until the learner publishes a newer one
+        return out
+
     def setup(self) -> None:
         self.bus.queryable(self.bus.keys.plan, self.inbox)
 
@@ -412,6 +444,18 @@ class RobotRunner(StageRunner):
         self.planner = planner
         self.max_replans = max_replans
         super().__init__(bus, obj, **kw)
+
+    @classmethod
+    def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        from .model import Model
+
+        if not model:
+            return {}
+        out: dict[str, Any] = {"model_dir": model,
+                               "planner": stages.create("planner", str(options.get("planner") or "astar"))}
+        if Model.exists(model):
+            out["net"] = Model.load(model).net  # without one it answers every request "no model"
+        return out
 
     def setup(self) -> None:
         self.bus.queryable(self.bus.keys.execute, self.inbox)

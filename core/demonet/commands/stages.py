@@ -47,24 +47,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         Path(args.model).mkdir(parents=True, exist_ok=True)
         record_stage(args.model, args.stage, pm.get(args.stage, impl))  # which one makes this part of the model
-    kwargs: dict[str, Any] = {"name": args.name or args.stage, "hooks": pm.pm.hook}
-    if args.stage in ("motion", "learner") and args.model:
-        kwargs["model_dir"] = args.model
-    if args.stage == "planner":
-        kwargs["planner_name"] = impl
-        if args.model and (Path(args.model) / "model.json").exists():
-            from ..modelio import load_net
-
-            kwargs["net"] = load_net(args.model)  # until the learner publishes a newer one
-    if args.stage == "source":
-        kwargs["camera"] = options.get("camera", "front")
-    if args.stage == "robot" and args.model:
-        from ..modelio import load_net
-
-        kwargs["model_dir"] = args.model
-        if (Path(args.model) / "model.json").exists():
-            kwargs["net"] = load_net(args.model)  # without one it answers every request "no model"
-        kwargs["planner"] = pm.create("planner", str(options.get("planner") or "astar"))
+    kwargs: dict[str, Any] = {"name": args.name or args.stage, "hooks": pm.pm.hook,
+                              **RUNNERS[args.stage].host_options(impl=impl, model=args.model, options=options,
+                                                                 stages=pm)}
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:
         if callable(getattr(obj, "attach_bus", None)):
