@@ -105,3 +105,24 @@ def test_building_the_plugin_table_imports_neither_the_cli_nor_argparse():
             "print('argparse' in sys.modules, any(m.startswith(('demonet.cli', 'demonet.commands')) for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stdout.split() == ["False", "False"], out.stderr
+
+
+def test_the_core_names_no_plugin_outside_its_table_of_defaults():
+    """Which implementation a stage gets by default is configured in one place (demonet.plugins.DEFAULTS);
+    no other core module names a plugin's implementation in its code."""
+    from demonet.plugins import manager
+
+    pm = manager()
+    names = {n for stage in ("vision", "motion", "planner", "robot") for n in pm.names(stage)
+             if pm.get(stage, n).distribution != "demonet"}
+    assert {"som", "dmcontrol", "astar"} <= names
+    for f in sorted((ROOT / "core" / "demonet").rglob("*.py")):
+        if f.name in ("plugins.py", "scaffold.py"):  # the defaults table; the template's example text
+            continue
+        tree = ast.parse(f.read_text())
+        docs = {id(n.body[0].value) for n in ast.walk(tree)
+                if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))
+                and n.body and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+        named = [n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)
+                 and id(n) not in docs and n.value in names]
+        assert not named, f"{f.relative_to(ROOT)} names {named}"

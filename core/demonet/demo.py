@@ -17,7 +17,7 @@ from typing import Any
 
 from .interfaces import Budget
 from .pipeline import learn, markings_from_images
-from .plugins import manager
+from .plugins import COMPARED_PLANNERS, manager
 
 
 @dataclass
@@ -70,12 +70,12 @@ def vector(net: Any, marking: dict[str, int]) -> str:
 def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) -> int:
     from .draw import write_pictures
 
-    planners = planners or ["dfs-tree", "bfs", "astar"]
+    pm = manager()
+    planners = planners or [p for p in COMPARED_PLANNERS if p in pm.names("planner")] or [pm.default("planner")]
     t0 = time.perf_counter()
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    pm = manager()
-    sim = pm.create("robot", "dmcontrol", {})
+    sim = pm.simulator()
     scenarios = sorted({s for c in CASES for s in (c.pictures[0], c.pictures[2])} |
                        {s for v in MODELS.values() for s in v})
     say(f"[1/4] filming {len(scenarios)} demonstrations in the simulator")
@@ -127,7 +127,7 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
             d = out / "imitations" / f"{i + 1}-{c.model}-{c.name.replace(' ', '-').replace('(', '').replace(')', '')}"
             start_pic = out / "demonstrations" / c.pictures[0] / f"{c.pictures[1]}.png"
             goal_pic = out / "demonstrations" / c.pictures[2] / f"{c.pictures[3]}.png"
-            robot = pm.create("robot", "dmcontrol", {"model_dir": str(out / "models" / c.model)})
+            robot = pm.simulator({"model_dir": str(out / "models" / c.model)})
             try:
                 res = robot.imitate(out / "models" / c.model, start_pic, goal_pic, d)
                 row["imitation"] = "success" if res["success"] else f"failed (saw {vector(nets[c.model], res['final_marking_seen'])})"

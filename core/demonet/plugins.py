@@ -154,6 +154,23 @@ class PluginManager:
                               f"{type(obj).__name__}, which is not a {proto.__name__} (missing: {', '.join(missing)})")
         return Guarded(obj, impl)
 
+    def simulator(self, options: dict[str, Any] | None = None) -> Any:
+        """A robot that can also film demonstrations (its object has ``demonstrate``): the default robot if
+        it can, else the first installed one that can."""
+        names = self.names("robot")
+        for name in sorted(names, key=lambda n: n != DEFAULTS.get("robot")):
+            obj = self.create("robot", name, options)
+            if callable(getattr(obj, "demonstrate", None)):
+                return obj
+        raise UnknownImplementation("no installed robot can film a demonstration (a simulator: a robot "
+                                    "implementation whose object has demonstrate()); installed robots: "
+                                    f"{', '.join(names) or 'none'}")
+
+    def replanner(self) -> str:
+        """The planner a robot re-plans with when none is asked for."""
+        want = DEFAULTS["replanner"]
+        return want if want in self.names("planner") else self.default("planner")
+
     def default(self, stage: str) -> str:
         names = self.names(stage)
         if not names:
@@ -161,6 +178,9 @@ class PluginManager:
         return DEFAULTS.get(stage) if DEFAULTS.get(stage) in names else names[0]
 
 
+# The one place that names plugins: which implementation a stage gets when none is asked for (each
+# falls back to the first installed one when its default is not installed), and the planner a robot
+# re-plans with (a search that does not enumerate every plan).
 DEFAULTS = {
     "source": "video",
     "vision": "som",
@@ -168,7 +188,9 @@ DEFAULTS = {
     "learner": "paper",
     "planner": "dfs-tree",
     "robot": "dmcontrol",
+    "replanner": "astar",
 }
+COMPARED_PLANNERS = ("dfs-tree", "bfs", "astar")  # what `demonet demo` compares, as the paper's section V does
 
 
 def _protocol_members(proto: type) -> list[str]:

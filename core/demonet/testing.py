@@ -63,10 +63,12 @@ PAPER_MODELS = {
 def _simulator():
     from .plugins import manager
 
-    pm = manager()
-    if "dmcontrol" not in pm.names("robot"):
-        pytest.skip("the simulator plugin (robot implementation dmcontrol) is not installed")
-    return pm.create("robot", "dmcontrol", {})
+    from .plugins import UnknownImplementation
+
+    try:
+        return manager().simulator()
+    except UnknownImplementation as exc:
+        pytest.skip(str(exc))
 
 
 @pytest.fixture(scope="session")

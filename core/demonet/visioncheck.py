@@ -47,20 +47,21 @@ def film_set(renderer: str, conditions: Conditions, size: tuple[int, int], root:
             else:
                 from .plugins import manager
 
-                manager().create("robot", "dmcontrol", {}).demonstrate(
+                manager().simulator().demonstrate(
                     name, d, size=f"{size[0]}x{size[1]}", conditions=conditions)
         out[name] = d
     return out
 
 
-def check_cases(videos: dict[str, Path], root: str | Path, vision: str = "som",
+def check_cases(videos: dict[str, Path], root: str | Path, vision: str | None = None,
                 models: dict[str, Any] | None = None) -> list[CaseResult]:
-    """Learn the models from ``videos`` with ``vision`` and check every paper case and task."""
+    """Learn the models from ``videos`` with ``vision`` (default: the installed default) and check every paper
+    case and task."""
     from .pipeline import learn, markings_from_images
     from .plugins import manager
 
     root = Path(root)
-    planner = manager().create("planner", "astar")
+    planner = manager().create("planner", manager().replanner())
     results: list[CaseResult] = []
     nets: dict[str, Any] = {}
     errors: dict[str, str] = {}

@@ -53,10 +53,10 @@ def _learn(args: argparse.Namespace) -> int:
 
 
 def simulator(options: dict[str, Any] | None = None) -> Any:
-    """The simulator: the robot implementation ``dmcontrol``'s object (it also films demonstrations)."""
+    """The simulator: a robot that also films demonstrations (:meth:`PluginManager.simulator`)."""
     from ..plugins import manager
 
-    return manager().create("robot", "dmcontrol", options or {})
+    return manager().simulator(options)
 
 
 def _demonstrate(args: argparse.Namespace) -> int:
@@ -90,7 +90,7 @@ def _imitate(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     from ..demo import run_demo
 
-    return run_demo(Path(args.out), quick=args.quick, planners=args.planners.split(","))
+    return run_demo(Path(args.out), quick=args.quick, planners=[p for p in args.planners.split(",") if p])
 
 
 def register(sub: Any) -> None:
@@ -130,7 +130,7 @@ def register(sub: Any) -> None:
     s.add_argument("--initial", required=True)
     s.add_argument("--final", required=True)
     s.add_argument("--out", required=True)
-    s.add_argument("--planner", default="dfs-tree")
+    s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
@@ -138,7 +138,7 @@ def register(sub: Any) -> None:
     s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")
     s.add_argument("--out", default="demo-output")
     s.add_argument("--quick", action="store_true", help="skip the imitations")
-    s.add_argument("--planners", default="dfs-tree,bfs,astar")
+    s.add_argument("--planners", default="", help="comma-separated (default: the paper's dfs-tree, bfs and astar)")
 
 
 COMMANDS = {"learn": _learn, "demonstrate": _demonstrate, "imitate": _imitate, "demo": _demo}

@@ -102,6 +102,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from ..petri import PlanningError
     from ..plugins import manager
 
+    args.planner = args.planner or manager().default("planner")
     net = load_net(args.model)
     if args.initial or args.final:
         from ..pipeline import markings_from_images
@@ -179,7 +180,7 @@ def register(sub: Any) -> None:
     s.add_argument("--final", help="picture of the goal")
     s.add_argument("--initial-marking", help="e.g. p1=1,p2=1")
     s.add_argument("--final-marking", help="e.g. p4=1,p5=1")
-    s.add_argument("--planner", default="dfs-tree")
+    s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--json", action="store_true")

@@ -49,7 +49,7 @@ class Seen:
 
 
 class SimRobot:
-    """Options: ``model_dir`` (the model to execute with), ``planner`` (dfs-tree), ``vision`` (the one
+    """Options: ``model_dir`` (the model to execute with), ``planner`` (the default planner), ``vision`` (the one
     that learned the model), ``motion`` (likewise), ``max_replans`` (3)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
@@ -57,7 +57,7 @@ class SimRobot:
         self.options = o
         self.stages = o.get("stages")  # injected by the core: builds the vision, motion and planner it uses
         self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
-        self.planner_name = o.get("planner") or "dfs-tree"
+        self.planner_name = o.get("planner")  # default: the installed default planner
         self.vision_name = o.get("vision")
         self.motion_name = o.get("motion")
         self.max_replans = int(o.get("max_replans", 3))
@@ -265,7 +265,8 @@ class SimRobot:
         self._record()
         start = self.marking(self.look())
         want_start = marking_of(self._net, self._vision, str(initial), "initial")
-        planner = self._stages().create("planner", self.planner_name)
+        stages = self._stages()
+        planner = stages.create("planner", self.planner_name or stages.default("planner"))
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
         result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
                   "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}
