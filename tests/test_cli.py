@@ -92,3 +92,15 @@ def test_learn_with_connect_can_be_watched_from_another_session(demonet_cmd, dem
     assert res.returncode == 0, res.stderr
     assert nets.get(timeout=10) is not None  # the learner's net, published as it learned
     assert obs.get(timeout=10) is not None
+
+
+def test_model_files_are_readable_by_others_like_any_file_written_under_the_umask(tmp_path):
+    import os
+    import stat
+
+    from demonet.modelio import atomic_write
+
+    atomic_write(tmp_path / "model.json", "{}")
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE((tmp_path / "model.json").stat().st_mode) == 0o666 & ~mask

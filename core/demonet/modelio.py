@@ -31,6 +31,7 @@ def atomic_write(path: Path, data: bytes | str) -> None:
     raw = data.encode() if isinstance(data, str) else data
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # what open() would give (mkstemp makes it 0600): others may read a model
         with os.fdopen(fd, "wb") as fh:
             fh.write(raw)
             fh.flush()
@@ -42,6 +43,15 @@ def atomic_write(path: Path, data: bytes | str) -> None:
         except FileNotFoundError:
             pass
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()  # read once, at import: os.umask can only be read by setting it, which no thread may race
 
 
 def net_to_json(net: PetriNet) -> dict[str, Any]:
