@@ -80,3 +80,46 @@ def test_hand_written_standard_file_with_or_without_namespace(ns):
 def test_malformed_pnml_is_a_clear_error(text, why):
     with pytest.raises(PnmlError, match=why):
         read_pnml(text)
+
+
+def test_pnml_carries_net_svgs_layout_and_pm4py_still_reads_it(tmp_path):
+    """Every place and transition has a <graphics><position> where net.svg draws it (Graphviz's layout of the
+    same graph), and PM4Py imports the file as before."""
+    import xml.etree.ElementTree as ET
+
+    from demonet import paper_cases as pc
+    from demonet.draw import layout
+    from demonet.learner import PaperLearner
+    from demonet.pnml import read_pnml, write_pnml
+
+    lr = PaperLearner()
+    lr.learn(pc.two_block_exact())
+    text = write_pnml(lr.net)
+    ns = {"p": "http://www.pnml.org/version-2009/grammar/pnml"}
+    root = ET.fromstring(text)
+    where = layout(lr.net)
+    nodes = root.findall(".//p:place", ns) + root.findall(".//p:transition", ns)
+    assert len(nodes) == 7
+    for el in nodes:
+        pos = el.find("p:graphics/p:position", ns)
+        assert pos is not None, el.get("id")
+        assert (float(pos.get("x")), float(pos.get("y"))) == where[el.get("id")]
+    assert len({where[el.get("id")] for el in nodes}) == 7  # a real layout: no two nodes in one spot
+    (tmp_path / "net.pnml").write_text(text)
+    back = read_pnml(tmp_path / "net.pnml")
+    assert set(back.places) == set(lr.net.places) and set(back.transitions) == set(lr.net.transitions)
+    pm4py = __import__("pytest").importorskip("pm4py")
+    pn, im, fm = pm4py.read_pnml(str(tmp_path / "net.pnml"))
+    assert len(pn.places) == 5 and len(pn.transitions) == 2
+
+
+def test_the_reachability_picture_names_places_by_meaning():
+    from demonet import paper_cases as pc
+    from demonet.draw import reachability_graph
+    from demonet.learner import PaperLearner
+
+    lr = PaperLearner()
+    lr.learn(pc.two_block_exact())
+    src = reachability_graph(lr.net).source
+    first = next(p for p in lr.net.places.values())
+    assert f"{first.id} {first.meaning}" in src and "(1,1,0,0,0)" not in src

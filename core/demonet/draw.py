@@ -37,16 +37,45 @@ def net_graph(net: PetriNet, marking: Mapping[str, int] | None = None) -> graphv
     return g
 
 
+def layout(net: PetriNet) -> dict[str, tuple[float, float]]:
+    """Where net.svg puts each place and transition: node id -> (x, y) in points, y downwards from the
+    top (PNML's convention), from Graphviz's own layout of :func:`net_graph`. Empty when Graphviz's
+    ``dot`` is not installed."""
+    import json
+
+    try:
+        doc = json.loads(net_graph(net).pipe(format="json"))
+    except graphviz.ExecutableNotFound:
+        return {}
+    height = float(doc["bb"].split(",")[3])
+    out = {}
+    for obj in doc.get("objects", []):
+        if "pos" in obj:
+            x, y = (float(v) for v in obj["pos"].split(","))
+            out[obj["name"]] = (round(x, 1), round(height - y, 1))
+    return out
+
+
+def marking_label(net: PetriNet, vec: tuple[int, ...]) -> str:
+    """A marking as the places it marks, each with its meaning: ``p1 L`` / ``p5 R, on`` (tokens if more than one)."""
+    ids = list(net.places)
+    lines = [f"{ids[i]} {net.places[ids[i]].meaning}" + (f" x{n}" if n > 1 else "") for i, n in enumerate(vec) if n]
+    return "\n".join(lines) or "(empty)"
+
+
 def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None,
                        max_nodes: int = 200) -> graphviz.Digraph:
-    """The reachability graph from a marking (repeated markings linked back), cut at ``max_nodes``."""
+    """The reachability graph from a marking (repeated markings linked back), cut at ``max_nodes``: each
+    marking as the places it marks with their meanings, in net.svg's style."""
     cn = net.compiled()
     start = net.vector(net.initial_marking if marking is None else marking)
-    g = graphviz.Digraph("reach", graph_attr={"rankdir": "TB"}, node_attr={"shape": "box", "fontname": "Courier",
-                                                                           "fontsize": "10"})
+    g = graphviz.Digraph("reach", graph_attr={"rankdir": "TB", "fontname": "Helvetica", "pad": "0.3"},
+                         node_attr={"shape": "box", "style": "rounded", "fontname": "Helvetica", "fontsize": "11"},
+                         edge_attr={"fontname": "Helvetica", "fontsize": "10"})
+    labels = {t.id: f"{t.id} {t.label or t.kind}" for t in net.transitions.values()}
     seen = {start: 0}
     queue = deque([start])
-    g.node("m0", "(" + ",".join(map(str, start)) + ")", style="bold")
+    g.node("m0", marking_label(net, start), style="rounded,bold")
     while queue:
         vec = queue.popleft()
         for k in cn.enabled(vec):
@@ -55,9 +84,9 @@ def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None,
                 if len(seen) >= max_nodes:
                     continue
                 seen[nxt] = len(seen)
-                g.node(f"m{seen[nxt]}", "(" + ",".join(map(str, nxt)) + ")")
+                g.node(f"m{seen[nxt]}", marking_label(net, nxt))
                 queue.append(nxt)
-            g.edge(f"m{seen[vec]}", f"m{seen[nxt]}", label=cn.transition_ids[k])
+            g.edge(f"m{seen[vec]}", f"m{seen[nxt]}", label=labels.get(cn.transition_ids[k], cn.transition_ids[k]))
     return g
 
 
@@ -74,7 +103,7 @@ def write_pictures(net: PetriNet, out_dir: Path, marking: Mapping[str, int] | No
             except graphviz.ExecutableNotFound:
                 raise RuntimeError("Graphviz's `dot` is not installed (Debian package graphviz; `make` installs it)") from None
             path = out_dir / f"{stem}.{fmt}"
-            from .modelio import atomic_write
+            from .files import atomic_write
 
             atomic_write(path, data)
             written.append(path)

@@ -29,9 +29,19 @@ def write_pnml(net: PetriNet, name: str = "demonet") -> str:
     enet = ET.SubElement(root, q("net"), id="net1", type=PTNET)
     _text(ET.SubElement(enet, q("name")), q, name)
     page = ET.SubElement(enet, q("page"), id="page1")
+    from .draw import layout
+
+    where = layout(net)  # the positions net.svg has, so that other tools need not lay the net out
+
+    def graphics(el: ET.Element, node: str) -> None:
+        if node in where:
+            x, y = where[node]
+            ET.SubElement(ET.SubElement(el, q("graphics")), q("position"), x=f"{x:g}", y=f"{y:g}")
+
     for p in net.places.values():
         ep = ET.SubElement(page, q("place"), id=p.id)
         _text(ET.SubElement(ep, q("name")), q, f"{p.id}: {p.meaning}")
+        graphics(ep, p.id)
         tokens = net.initial_marking.get(p.id, 0)
         if tokens:
             _text(ET.SubElement(ep, q("initialMarking")), q, str(tokens))
@@ -40,6 +50,7 @@ def write_pnml(net: PetriNet, name: str = "demonet") -> str:
     for t in net.transitions.values():
         et = ET.SubElement(page, q("transition"), id=t.id)
         _text(ET.SubElement(et, q("name")), q, f"{t.id}: {t.label or t.kind}")
+        graphics(et, t.id)
         ts = ET.SubElement(et, q("toolspecific"), tool=TOOL, version="1")
         attrs = {"kind": t.kind, "label": t.label}
         if t.moved:
