@@ -106,16 +106,21 @@ def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
     finally:
         r.terminate()
         r.wait(5)
-    original = [(t, d) for t, _, d in read_messages(DATA / "2block-exact.mcap")]
-    again = [(t, d) for t, _, d in read_messages(out)]
-    assert again == original  # every message, in order, byte for byte (frames were already JPEG)
+    from demonet.record import type_of
+
+    original = [(t, m.decode(type_of(t), d)) for t, _, d in read_messages(DATA / "2block-exact.mcap")]
+    again = [(t, m.decode(type_of(t), d)) for t, _, d in read_messages(out)]
+    assert again == original  # every message, in order, field for field (frames were already JPEG), though the
+    # new recording stores them as JSON and the old one as MessagePack
     from mcap.reader import make_reader
 
     with open(out, "rb") as fh:
         summary = make_reader(fh).get_summary()
     schemas = {s.name for s in summary.schemas.values()}
-    assert {"demonet.Frame", "demonet.Observations", "demonet.NetMsg"} <= schemas
-    assert {c.topic for c in summary.channels.values()} >= {"frames/front", "observations", "motions", "net"}
+    assert {"demonet.Frame", "demonet.Observations", "demonet.MotionMsg", "demonet.NetMsg"} <= schemas
+    assert {c.topic for c in summary.channels.values()} >= {f"demonet/rr/{k}" for k in
+                                                            ("frames/front", "observations", "motions", "net")}
+    assert summary.statistics.message_count > len(original)  # and the channels Foxglove's panels show
 
 
 def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):
@@ -124,3 +129,55 @@ def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):
     res = subprocess.run([*demonet_cmd, "replay", str(bad), "--as-fast-as-possible"], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode != 0 and "not a readable MCAP" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.slow
+def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_path, paper_videos):
+    """`learn --record` on the 3-block demonstration: no msgpack channel; every message of every channel decodes
+    with what Foxglove reads (JSON against its channel's JSON Schema; protobuf from the schema's descriptors
+    alone); frames are JPEG images, blocks are annotated, the net is a picture; and replay gives the bus
+    messages back."""
+    import json as _json
+
+    import jsonschema
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    rec = tmp_path / "learn.mcap"
+    res = subprocess.run([*demonet_cmd, "learn", str(paper_videos["3block-exact"] / "3block-exact.mp4"), "--out",
+                          str(tmp_path / "m"), "--quiet", "--record", str(rec)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    counts: dict[str, int] = {}
+    images = annotated = pictures = 0
+    decoders = DecoderFactory()
+    with open(rec, "rb") as fh:
+        reader = make_reader(fh)
+        header = reader.get_header()
+        assert header.profile == "demonet" and header.library.startswith("demonet ")
+        for schema, channel, message in reader.iter_messages():
+            assert channel.message_encoding in ("json", "protobuf"), channel
+            assert channel.topic.startswith("demonet/embedded/")
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.message_encoding == "json":
+                assert schema.encoding == "jsonschema"
+                jsonschema.validate(_json.loads(message.data), _json.loads(schema.data))
+            else:
+                assert schema.encoding == "protobuf"
+                decoded = decoders.decoder_for("protobuf", schema)(message.data)
+                if schema.name == "foxglove.CompressedImage" and channel.topic.endswith("/image"):
+                    assert decoded.format == "jpeg" and decoded.data[:2] == b"\xff\xd8"
+                    images += 1
+                elif schema.name == "foxglove.CompressedImage":
+                    assert channel.topic.endswith("/net/picture") and decoded.data[:4] == b"\x89PNG"
+                    pictures += 1
+                else:
+                    assert schema.name == "foxglove.ImageAnnotations"
+                    annotated += bool(decoded.points) and all(len(p.points) == 4 for p in decoded.points)
+    frames = counts["demonet/embedded/frames/front"]
+    assert images == frames - 1  # every frame but the end-of-stream mark
+    assert annotated > frames / 2 and pictures >= 2
+    assert {"demonet/embedded/observations", "demonet/embedded/motions", "demonet/embedded/net"} <= set(counts)
+    back = list(read_messages(rec))
+    assert [t for t, _, _ in back].count("frames/front") == frames
+    assert all(not t.endswith(("/image", "/annotations", "/picture")) for t, _, _ in back)

@@ -1,11 +1,23 @@
-"""Recording a cell's traffic to MCAP and playing it back.
+"""Recording a cell's traffic to MCAP that Foxglove decodes, and playing it back.
 
-A recording has one MCAP channel per key (the topic is the key below the cell,
-``frames/front``, ``motions``, ...), each message is the MessagePack payload as it
-travelled, and each channel's schema is the JSON schema of its message type
-(msgspec), so Foxglove and other MCAP tools can list and decode it. Raw frames are
-stored re-encoded as JPEG (a recording of a video costs a few MB). Chunks are zstd
-compressed.
+A recording has one MCAP channel per zenoh key, its topic the full key
+(``demonet/<cell>/frames/front``, ``demonet/<cell>/motions``, ...). Each message is the bus
+message as JSON (``message_encoding`` ``json``; bytes such as a frame's image as base64), its
+channel's schema the message type's JSON Schema (``jsonschema``, from msgspec) named
+``demonet.<Type>``: any MCAP tool, Foxglove included, decodes every field. The bus itself stays
+MessagePack; the conversion is made here, at record time, and undone at replay, so a replayed
+message is the one that travelled, byte for byte. Raw frames are stored as JPEG.
+
+Beside them, what Foxglove's panels show, as protobuf with Foxglove's own schemas (from
+foxglove-sdk): each camera's frames as ``foxglove.CompressedImage`` on ``<frames key>/image``;
+the vision's tracked blocks as ``foxglove.ImageAnnotations`` on ``<frames key>/annotations``
+(a box per block, its colour label and state); and the net, drawn with the marking the tracked
+blocks are in, as a PNG ``foxglove.CompressedImage`` on ``demonet/<cell>/net/picture``. Replay
+skips these derived channels.
+
+Recordings made before this format (one channel per key below the cell, MessagePack payloads,
+as in tests/data) are read and replayed as well. Chunks are zstd compressed; the header says
+profile ``demonet`` and library ``demonet <version>``.
 
 Replay publishes the messages again in their recorded order, at the recorded pace
 times ``rate`` or as fast as possible. ``frames_only`` plays just the frames, through
@@ -26,89 +38,108 @@ import msgspec
 from . import messages as m
 from .bus import Bus
 
-# the message type carried on each key (below demonet/<cell>/)
-KEY_TYPES: list[tuple[str, Any]] = [
-    ("frames/", m.Frame), ("observations", m.Observations), ("motions", m.MotionMsg), ("net", m.NetMsg),
-    ("robot/hw/", m.HwTrajectory),
+# the message type carried on each key (below demonet/<cell>/), and its schema's name
+KEY_TYPES: list[tuple[str, Any, str]] = [
+    ("frames/", m.Frame, "Frame"), ("observations", m.Observations, "Observations"),
+    ("motions", m.MotionMsg, "MotionMsg"), ("net", m.NetMsg, "NetMsg"), ("robot/hw/", m.HwTrajectory, "HwTrajectory"),
 ]
+DERIVED = ("/image", "/annotations", "net/picture")  # what Foxglove shows; not bus messages
+# a sample that is no demonet message (a key demonet does not know, or a malformed payload), kept as it came
+RAW_SCHEMA = ("demonet.Raw", "jsonschema", json.dumps({
+    "type": "object", "properties": {"base64": {"type": "string", "contentEncoding": "base64"}},
+    "required": ["base64"]}).encode())
+
+
+def _below_cell(topic: str) -> str:
+    """A channel's topic as the key below the cell: ``demonet/<cell>/frames/front`` -> ``frames/front``
+    (recordings of the first format already have it so)."""
+    parts = topic.split("/")
+    return "/".join(parts[2:]) if len(parts) > 2 and parts[0] == "demonet" else topic
 
 
 def type_of(topic: str) -> Any:
-    for prefix, kind in KEY_TYPES:
+    entry = _entry(topic)
+    return entry[1] if entry else None
+
+
+def _entry(topic: str) -> tuple[str, Any, str] | None:
+    topic = _below_cell(topic)
+    if topic.endswith(DERIVED):
+        return None
+    for prefix, kind, name in KEY_TYPES:
         if topic == prefix or (prefix.endswith("/") and topic.startswith(prefix)):
-            return kind
+            return prefix, kind, name
     return None
 
 
-def _schema_name(kind: Any) -> str:
-    return getattr(kind, "__name__", None) or "|".join(a.__name__ for a in kind.__args__)
-
-
-def jpeg_frame(payload: bytes, quality: int = 80) -> bytes:
-    """A raw bgr8 frame's payload re-encoded as JPEG (others unchanged)."""
-    import cv2
-    import numpy as np
-
-    frame = m.decode(m.Frame, payload)
-    if frame.encoding != "bgr8" or frame.eos:
-        return payload
-    img = np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
-    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
-    if not ok:
-        return payload
-    frame.data, frame.encoding = buf.tobytes(), "jpeg"
-    return m.encode(frame)
-
-
 class Recorder:
-    """Subscribes to a cell (or ``keys`` below it) and writes every sample to an MCAP file."""
+    """Subscribes to a cell (or ``keys`` below it) and writes every sample to an MCAP file (see the module's
+    docstring for what is written). ``foxglove``: also write the derived channels Foxglove's panels show."""
 
-    def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80):
+    def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
         from mcap.writer import CompressionType, Writer
+
+        from . import __version__
 
         self.path = Path(out)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._fh = open(self.path, "wb")
         self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library="demonet")
+        self._writer.start(profile="demonet", library=f"demonet {__version__}")
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._lock = threading.Lock()
-        self._prefix = bus.keys.prefix + "/"
+        self._cell = bus.keys.prefix
         self.quality = jpeg_quality
+        self.foxglove = foxglove
+        self.view = FoxgloveView() if foxglove else None
         self.count = 0
         self._closed = False
         bus.on_sample(f"{bus.keys.prefix}/{keys}", self._on_sample)
 
-    def _channel(self, topic: str) -> int:
+    def _schema(self, name: str, encoding: str, data: bytes) -> int:
+        if name not in self._schemas:
+            self._schemas[name] = self._writer.register_schema(name=name, encoding=encoding, data=data)
+        return self._schemas[name]
+
+    def _channel(self, topic: str, encoding: str = "json", schema: tuple[str, str, bytes] | None = None) -> int:
         if topic not in self._channels:
-            kind = type_of(topic)
-            name = _schema_name(kind) if kind is not None else "bytes"
-            if name not in self._schemas:
-                schema = msgspec.json.schema(kind) if kind is not None else {"type": "string"}
-                self._schemas[name] = self._writer.register_schema(name=f"demonet.{name}", encoding="jsonschema",
-                                                                   data=json.dumps(schema).encode())
+            if schema is None:
+                entry = _entry(topic)
+                schema = (f"demonet.{entry[2]}", "jsonschema", json.dumps(msgspec.json.schema(entry[1])).encode()) \
+                    if entry is not None else RAW_SCHEMA
             self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="msgpack", schema_id=self._schemas[name],
+                topic=topic, message_encoding=encoding, schema_id=self._schema(*schema),
                 metadata={"schema_version": str(m.SCHEMA)})
         return self._channels[topic]
 
     def _on_sample(self, sample: Any) -> None:
-        key = str(sample.key_expr)
-        topic = key[len(self._prefix):] if key.startswith(self._prefix) else key
+        import base64
+
+        topic = str(sample.key_expr)
         payload = sample.payload.to_bytes()
-        if topic.startswith("frames/"):
+        kind = type_of(topic)
+        msg = None
+        if kind is not None:
             try:
-                payload = jpeg_frame(payload, self.quality)
+                msg = m.decode(kind, payload)
             except m.MalformedMessage:
-                pass
+                msg = None
+        if isinstance(msg, m.Frame):
+            msg = jpeg(msg, self.quality)
+        data = msgspec.json.encode(msg) if msg is not None else json.dumps(
+            {"base64": base64.b64encode(payload).decode()}).encode()
+        extra = self.view.derive(topic, msg, self._cell) if self.view is not None and msg is not None else []
         now = time.time_ns()
         with self._lock:
             if self._closed:
                 return
-            self._writer.add_message(self._channel(topic), log_time=now, data=payload, publish_time=now,
-                                     sequence=self.count)
+            channel = self._channel(topic) if msg is not None else self._channel(topic + "/raw", schema=RAW_SCHEMA)
+            self._writer.add_message(channel, log_time=now, data=data, publish_time=now, sequence=self.count)
             self.count += 1
+            for dtopic, schema, dbytes in extra:
+                self._writer.add_message(self._channel(dtopic, "protobuf", schema), log_time=now, data=dbytes,
+                                         publish_time=now, sequence=self.count)
 
     def close(self) -> None:
         with self._lock:
@@ -119,20 +150,151 @@ class Recorder:
             self._fh.close()
 
 
+def jpeg(frame: m.Frame, quality: int = 80) -> m.Frame:
+    """A raw bgr8 frame re-encoded as JPEG (others unchanged)."""
+    import cv2
+    import numpy as np
+
+    if frame.encoding != "bgr8" or frame.eos:
+        return frame
+    img = np.frombuffer(frame.data, np.uint8).reshape(frame.height, frame.width, 3)
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    if not ok:
+        return frame
+    frame.data, frame.encoding = buf.tobytes(), "jpeg"
+    return frame
+
+
+class FoxgloveView:
+    """Bus messages -> what Foxglove's panels show: (topic, (schema name, encoding, schema data), protobuf bytes).
+
+    Frames become ``foxglove.CompressedImage``; observations ``foxglove.ImageAnnotations`` (a box per tracked
+    block, labelled with its colour and state); a net, or the marking the blocks are in changing, a PNG of the
+    net with that marking (``net/picture``). The messages and their schemas are foxglove-sdk's."""
+
+    def __init__(self) -> None:
+        self.net: Any = None
+        self.marking: dict[str, int] | None = None
+        self._drawn: tuple[int, tuple] | None = None
+
+    @staticmethod
+    def _stamp(t: float) -> Any:
+        from foxglove import messages as fm
+
+        sec = int(t)
+        return fm.Timestamp(sec=max(0, sec), nsec=max(0, int(round((t - sec) * 1e9))) % 1_000_000_000)
+
+    @staticmethod
+    def _schema(cls: Any) -> tuple[str, str, bytes]:
+        s = cls.get_schema()
+        return s.name, s.encoding, bytes(s.data)
+
+    def derive(self, topic: str, msg: Any, cell_prefix: str) -> list[tuple[str, tuple[str, str, bytes], bytes]]:
+        from foxglove import messages as fm
+
+        out = []
+        if isinstance(msg, m.Frame) and not msg.eos and msg.encoding in ("jpeg", "png"):
+            img = fm.CompressedImage(timestamp=self._stamp(msg.stamp), frame_id=msg.camera, data=msg.data,
+                                     format=msg.encoding)
+            out.append((f"{topic}/image", self._schema(fm.CompressedImage), img.encode()))
+        elif isinstance(msg, m.Observations) and not msg.eos:
+            out.append((f"{cell_prefix}/frames/{msg.camera}/annotations", self._schema(fm.ImageAnnotations),
+                        self._annotations(msg).encode()))
+            marking = self._marking(msg)
+            if marking is not None:
+                self.marking = marking
+        elif isinstance(msg, m.NetMsg):
+            from .petri import PetriNet
+
+            self.net = PetriNet.from_message(msg)
+        picture = self._picture(cell_prefix)
+        if picture is not None:
+            out.append(picture)
+        return out
+
+    def _annotations(self, obs: m.Observations) -> Any:
+        from foxglove import messages as fm
+
+        stamp = self._stamp(obs.stamp)
+        points, texts = [], []
+        for o in obs.objects:
+            x, y, w, h = o.bbox
+            colour = fm.Color(r=1.0, g=0.55, b=0.0, a=1.0) if o.moving else fm.Color(r=0.1, g=0.9, b=0.2, a=1.0)
+            points.append(fm.PointsAnnotation(
+                timestamp=stamp, type=fm.PointsAnnotationType.LineLoop, outline_color=colour, thickness=2.0,
+                points=[fm.Point2(x=x, y=y), fm.Point2(x=x + w, y=y), fm.Point2(x=x + w, y=y + h),
+                        fm.Point2(x=x, y=y + h)]))
+            label = o.colour + (f" {o.state.describe()}" if o.state is not None else " (moving)" if o.moving else "")
+            texts.append(fm.TextAnnotation(timestamp=stamp, position=fm.Point2(x=x, y=max(0.0, y - 4)), text=label,
+                                           font_size=12.0, text_color=colour,
+                                           background_color=fm.Color(r=0, g=0, b=0, a=0.6)))
+        return fm.ImageAnnotations(points=points, texts=texts)
+
+    def _marking(self, obs: m.Observations) -> dict[str, int] | None:
+        """The net's marking the tracked blocks are in, when every block is in a state the net has."""
+        if self.net is None or not obs.objects or any(o.state is None for o in obs.objects):
+            return None
+        marking: dict[str, int] = {}
+        for o in obs.objects:
+            place = self.net.find_place(o.state)
+            if place is None:
+                return None
+            marking[place.id] = marking.get(place.id, 0) + 1
+        return marking
+
+    def _picture(self, cell_prefix: str) -> tuple[str, tuple[str, str, bytes], bytes] | None:
+        """The net drawn with the current marking, when either changed since the last picture."""
+        from foxglove import messages as fm
+
+        if self.net is None:
+            return None
+        marking = self.marking if self.marking is not None else self.net.initial_marking
+        key = (self.net.revision, tuple(sorted(marking.items())))
+        if key == self._drawn:
+            return None
+        self._drawn = key
+        try:
+            from .draw import net_graph
+
+            png = net_graph(self.net, marking).pipe(format="png")
+        except Exception:  # no Graphviz: no picture (the net's own channel still has it all)
+            return None
+        img = fm.CompressedImage(timestamp=self._stamp(time.time()), frame_id="net", data=png, format="png")
+        return f"{cell_prefix}/net/picture", self._schema(fm.CompressedImage), img.encode()
+
+
 def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[str, int, bytes]]:
-    """(topic, log time in ns, payload) in recorded order; ``keys``: a topic prefix such as ``frames/``."""
+    """(topic below the cell, log time in ns, the bus payload: MessagePack) in recorded order, from a recording
+    of either format (Foxglove's derived channels skipped); ``keys``: a topic prefix such as ``frames/``."""
+    import base64
+
     from mcap.reader import make_reader
 
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{path}: no such recording")
+    prefix = keys.rstrip("*").rstrip("/") if keys else ""
     with open(path, "rb") as fh:
         try:
             reader = make_reader(fh)
             for _schema, channel, message in reader.iter_messages(log_time_order=True):
-                if keys and not channel.topic.startswith(keys.rstrip("*").rstrip("/")):
+                topic = _below_cell(channel.topic)
+                if topic.endswith("/raw"):
+                    topic = topic[:-4]
+                elif topic.endswith(DERIVED):
                     continue
-                yield channel.topic, message.log_time, message.data
+                if prefix and not topic.startswith(prefix):
+                    continue
+                data = message.data
+                if channel.message_encoding == "json":
+                    kind = type_of(topic)
+                    if kind is not None and not channel.topic.endswith("/raw"):
+                        data = m.encode(msgspec.json.decode(data, type=kind))
+                    else:
+                        data = base64.b64decode(json.loads(data)["base64"])
+                yield topic, message.log_time, data
+        except ValueError:
+            raise
         except Exception as exc:  # the mcap library raises several types for a damaged file
             raise ValueError(f"{path}: not a readable MCAP recording ({type(exc).__name__}: {exc})") from None
 
