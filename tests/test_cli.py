@@ -104,3 +104,23 @@ def test_model_files_are_readable_by_others_like_any_file_written_under_the_umas
     mask = os.umask(0o022)
     os.umask(mask)
     assert stat.S_IMODE((tmp_path / "model.json").stat().st_mode) == 0o666 & ~mask
+
+
+def test_docs_wire_md_is_generated_from_the_message_types_and_is_up_to_date():
+    from pathlib import Path
+
+    from demonet.wire import markdown
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "wire.md").read_text()
+    assert doc == markdown(), "docs/wire.md is out of date: python -m demonet.wire > docs/wire.md"
+    for field in ("`initial_marking`", "`trajectory`", "`encoding`", "(array)"):
+        assert field in doc
+
+
+def test_demonet_schema_prints_a_keys_json_schema(demonet_cmd):
+    res = subprocess.run([*demonet_cmd, "schema", "plan"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    doc = json.loads(res.stdout)
+    assert "PlanRequest" in json.dumps(doc["request"]) and "PlanReply" in json.dumps(doc["reply"])
+    res = subprocess.run([*demonet_cmd, "schema", "no/such/key"], capture_output=True, text=True, timeout=60)
+    assert res.returncode != 0 and "no such key" in res.stderr and "Traceback" not in res.stderr

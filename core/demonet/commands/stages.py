@@ -151,7 +151,22 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_schema(args: argparse.Namespace) -> int:
+    from ..wire import KEYS, name_of, schema
+
+    if not args.key:
+        for k, use, req, rep, _qos in KEYS:
+            kinds = " -> ".join(name_of(t) for t in (req, rep) if t is not None) or "-"
+            print(f"{k:<22} {use:<17} {kinds}")
+        return 0
+    print(json.dumps(schema(args.key), indent=1))
+    return 0
+
+
 def register(sub: Any) -> None:
+    s = sub.add_parser("schema", help="the wire format: every key, or one key's JSON Schema (docs/wire.md)")
+    s.add_argument("key", nargs="?", help="a key below demonet/<cell>/, e.g. observations or frames/front")
+
     s = sub.add_parser("plugins", help="list installed plugins and their implementations")
     s.add_argument("--json", action="store_true")
     s.add_argument("--check", action="store_true", help="exit 1 when a plugin failed to load or clashes")
@@ -194,4 +209,4 @@ def register(sub: Any) -> None:
     s.add_argument("--marking")
 
 
-COMMANDS = {"plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show}
+COMMANDS = {"schema": cmd_schema, "plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show}
