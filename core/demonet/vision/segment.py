@@ -17,6 +17,7 @@ Large frames are segmented at 240-480 pixels wide and the results scaled back.
 
 from __future__ import annotations
 
+import statistics
 from dataclasses import dataclass
 
 import cv2
@@ -128,10 +129,13 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
         # two, the very last left out), each row's ends taken by the median, so that one row of noise
         # at the mask's edge does not move it
         hh = piece.shape[0]
-        rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1]
-        ends = [(np.flatnonzero(r)[0], np.flatnonzero(r)[-1]) for r in rows if r.any()]
-        if ends:
-            lo, hi = float(np.median([e[0] for e in ends])), float(np.median([e[1] for e in ends]))
+        rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1] > 0
+        filled = rows.any(axis=1)
+        if filled.any():
+            rows = rows[filled]
+            firsts = rows.argmax(axis=1).tolist()
+            lasts = (rows.shape[1] - 1 - rows[:, ::-1].argmax(axis=1)).tolist()
+            lo, hi = float(statistics.median(firsts)), float(statistics.median(lasts))
             base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
         else:
             base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)

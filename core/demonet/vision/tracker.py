@@ -35,6 +35,7 @@ displaced most, and every object's state before and after goes with the segment.
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -106,6 +107,13 @@ class Track:
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
 
 
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """np.median(a, axis=0) of a small array, without np.median's overhead (it is called per block per frame)."""
+    s = np.sort(a, axis=0)
+    n = len(s)
+    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
+
+
 def _hue_dist(a: float, b: float) -> float:
     return abs(((a - b + 90) % 180) - 90)
 
@@ -146,7 +154,7 @@ class Tracker:
             d = np.diff(np.asarray(self.stamps))
             d = d[(d > 1e-4) & (d < 1.0)]
             if len(d):
-                self.dt = float(np.clip(np.median(d), 1 / 120, 1 / 5))
+                self.dt = float(np.clip(statistics.median(d.tolist()), 1 / 120, 1 / 5))
 
     @property
     def rest_frames(self) -> int:
@@ -377,7 +385,7 @@ class Tracker:
         # displaced: the median of the last few readings, so that an edge flickering by a pixel or two
         # (a block's bottom against the block it stands on, under compression) never starts a motion
         k = max(3, int(round(0.1 / self.dt)))
-        recent = np.median(np.array(list(hist)[-k:]), axis=0) if len(hist) >= k else pos
+        recent = _median_rows(np.array(list(hist)[-k:])) if len(hist) >= k else pos
         disp = float(np.linalg.norm(recent - tr.rest_pos))
         # a block standing on another has a noisier bottom edge (where the two meet, compression mixes
         # their colours), so it must be displaced further before it counts as moving
