@@ -96,11 +96,22 @@ def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
         rec = subprocess.Popen([*demonet_cmd, "record", "--out", str(out), "--connect", router, "--cell", "rr"],
                                stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
         assert "recording" in rec.stderr.readline()
-        time.sleep(0.5)
-        res = subprocess.run([*demonet_cmd, "replay", str(DATA / "2block-exact.mcap"), "--as-fast-as-possible",
-                              "--connect", router, "--cell", "rr"], capture_output=True, text=True, timeout=120)
-        assert res.returncode == 0, res.stderr
-        time.sleep(1.0)
+        with Bus(BusConfig(connect=[router]), cell="rr") as bus:
+            probe = bus.session.declare_publisher("demonet/rr/frames/front")
+            deadline = time.monotonic() + 30
+            while not probe.matching_status.matching and time.monotonic() < deadline:  # the recorder's subscription
+                bus.session.liveliness().get("demonet/rr/alive/**", timeout=0.05)  # (a round trip to the router)
+            assert probe.matching_status.matching
+            probe.undeclare()
+            seen = bus.subscribe("demonet/rr/**")  # a second listener: when it has every message, so has the recorder
+            res = subprocess.run([*demonet_cmd, "replay", str(DATA / "2block-exact.mcap"), "--as-fast-as-possible",
+                                  "--connect", router, "--cell", "rr"], capture_output=True, text=True, timeout=120)
+            assert res.returncode == 0, res.stderr
+            sent = int(res.stdout.split()[1])
+            got = 0
+            while got < sent and seen.get(timeout=10) is not None:
+                got += 1
+            assert got == sent
         rec.send_signal(signal.SIGINT)
         rec.wait(10)
     finally:

@@ -99,7 +99,8 @@ def test_fuzzed_messages_at_every_stage_key_leave_every_stage_running_and_the_mo
     r = subprocess.Popen([*demonet_cmd, "router", "--listen", router], stderr=subprocess.DEVNULL)
     procs = []
     try:
-        time.sleep(0.3)
+        with Bus(BusConfig(connect=[router]), cell="fz") as probe:
+            assert probe.wait_connected(10)  # the router is up
         procs = stage_procs(demonet_cmd, router, "fz", model)
         before = (model / "model.json").read_bytes()
         rng = np.random.default_rng(7)
@@ -127,7 +128,10 @@ def test_fuzzed_messages_at_every_stage_key_leave_every_stage_running_and_the_mo
             for junk in (b"", b"\xc1", wrong[1], wrong[4]):  # and at the queryables
                 list(bus.session.get(bus.keys.plan, payload=junk, timeout=2))
                 list(bus.session.get(bus.keys.net, payload=junk, timeout=2))
-            time.sleep(1.0)
+            # a stage answers a query only after everything queued before it in its inbox: once the motion
+            # stage has answered its log and the learner the net, they have handled all the junk
+            assert bus.query(bus.keys.motion_log, None, m.MotionLog, timeout=30)
+            assert bus.query(bus.keys.net, None, m.NetMsg, timeout=30)
             assert all(p.poll() is None for p in procs), [p.poll() for p in procs]
             assert set(bus.alive()) >= {"vision", "motion", "learner", "planner"}
             replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},

@@ -28,6 +28,8 @@ another process sees every frame however fast the replay runs.
 from __future__ import annotations
 
 import json
+import logging
+import queue
 import threading
 import time
 from pathlib import Path
@@ -37,6 +39,8 @@ import msgspec
 
 from . import messages as m
 from .bus import Bus
+
+log = logging.getLogger("demonet.record")
 
 # the message type carried on each key (below demonet/<cell>/), and its schema's name
 KEY_TYPES: list[tuple[str, Any, str]] = [
@@ -95,6 +99,10 @@ class Recorder:
         self.view = FoxgloveView() if foxglove else None
         self.count = 0
         self._closed = False
+        self._last = time.monotonic()
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._write_loop, name="demonet-record", daemon=True)
+        self._thread.start()
         bus.on_sample(f"{bus.keys.prefix}/{keys}", self._on_sample)
 
     def _schema(self, name: str, encoding: str, data: bytes) -> int:
@@ -114,10 +122,24 @@ class Recorder:
         return self._channels[topic]
 
     def _on_sample(self, sample: Any) -> None:
+        """zenoh's callback: only queue the sample, with its arrival time (callbacks never block; the
+        conversion, and drawing the net, happen on the writer thread, in arrival order)."""
+        self._last = time.monotonic()
+        self._queue.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes()))
+
+    def _write_loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            try:
+                self._write(*item)
+            except Exception as exc:  # one sample that cannot be written must not end the recording
+                log.warning("record: could not write a sample on %s: %s", item[1], exc)
+
+    def _write(self, now: int, topic: str, payload: bytes) -> None:
         import base64
 
-        topic = str(sample.key_expr)
-        payload = sample.payload.to_bytes()
         kind = type_of(topic)
         msg = None
         if kind is not None:
@@ -130,24 +152,30 @@ class Recorder:
         data = msgspec.json.encode(msg) if msg is not None else json.dumps(
             {"base64": base64.b64encode(payload).decode()}).encode()
         extra = self.view.derive(topic, msg, self._cell) if self.view is not None and msg is not None else []
-        now = time.time_ns()
-        with self._lock:
-            if self._closed:
-                return
-            channel = self._channel(topic) if msg is not None else self._channel(topic + "/raw", schema=RAW_SCHEMA)
-            self._writer.add_message(channel, log_time=now, data=data, publish_time=now, sequence=self.count)
-            self.count += 1
-            for dtopic, schema, dbytes in extra:
-                self._writer.add_message(self._channel(dtopic, "protobuf", schema), log_time=now, data=dbytes,
-                                         publish_time=now, sequence=self.count)
+        channel = self._channel(topic) if msg is not None else self._channel(topic + "/raw", schema=RAW_SCHEMA)
+        self._writer.add_message(channel, log_time=now, data=data, publish_time=now, sequence=self.count)
+        self.count += 1
+        for dtopic, schema, dbytes in extra:
+            self._writer.add_message(self._channel(dtopic, "protobuf", schema), log_time=now, data=dbytes,
+                                     publish_time=now, sequence=self.count)
+
+    def settle(self, quiet: float = 0.2, longest: float = 2.0) -> None:
+        """Wait until no sample has arrived for ``quiet`` seconds (at most ``longest``): a stop asked for
+        while messages are still arriving keeps them."""
+        deadline = time.monotonic() + longest
+        while time.monotonic() < deadline and time.monotonic() - self._last < quiet:
+            time.sleep(0.02)
 
     def close(self) -> None:
+        """Write what is queued, then finish the file."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
-            self._writer.finish()
-            self._fh.close()
+        self._queue.put(None)
+        self._thread.join()
+        self._writer.finish()
+        self._fh.close()
 
 
 def jpeg(frame: m.Frame, quality: int = 80) -> m.Frame:

@@ -20,6 +20,7 @@ def _record(args: argparse.Namespace) -> int:
         print(f"demonet: recording demonet/{args.cell}/{args.keys} to {args.out}", file=sys.stderr, flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
         wait_for_signal(stop, (lambda: time.monotonic() > deadline) if deadline else None)
+        rec.settle()  # what is already on its way is written too
         rec.close()
     print(f"{rec.count} messages -> {args.out}")
     return 0
