@@ -144,3 +144,22 @@ def test_plugins_lists_the_five_plugin_distributions(demonet_cmd):
     for dist in ("demonet-vision-som", "demonet-motion-dmp-ap", "demonet-planner-reach",
                  "demonet-robot-dmcontrol", "demonet-robot-hardware"):
         assert dist in out.stdout
+
+
+def test_the_launcher_exits_non_zero_when_it_gives_up_on_a_stage(demonet_cmd, tmp_path):
+    """A learner that crash-loops on a damaged model.json: the launcher gives up, stops the rest, and exits 1,
+    so that systemd's Restart=on-failure restarts the host (it used to keep running and exit 0)."""
+    import json
+
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "model.json").write_text("{damaged")
+    router = f"tcp/127.0.0.1:{free_port()}"
+    doc = {"cell": "giveup", "router": {"listen": [router]}, "bus": {"connect": [router]}, "model": str(model),
+           "restart": {"max": 2, "window": 60, "backoff": 0.05},
+           "stages": [{"stage": "learner", "impl": "paper"}, {"stage": "planner", "impl": "bfs"}]}
+    (tmp_path / "cell.yaml").write_text(json.dumps(doc))
+    res = subprocess.run([*demonet_cmd, "launch", str(tmp_path / "cell.yaml")], capture_output=True, text=True,
+                         timeout=120)
+    assert res.returncode == 1, res.stderr[-2000:]
+    assert "giving up" in res.stderr

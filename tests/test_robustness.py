@@ -180,3 +180,26 @@ def test_a_learner_killed_while_writing_leaves_a_whole_model(tmp_path):
         net = load_net(model)
         assert len(net.places) == len(doc["places"]) >= 5
         assert load_net(model / "net.pnml").places.keys() <= net.places.keys()
+
+
+def test_an_out_path_that_is_a_file_and_a_huge_picture_are_one_line_errors(demonet_cmd, tmp_path, model):
+    """`learn --out FILE` and a 20000x20000 PNG (refused from its header, before any decoding) are one-line
+    errors."""
+    import struct
+    import zlib
+
+    (tmp_path / "afile").write_text("x")
+    res = subprocess.run([*demonet_cmd, "learn", str(DATA / "2block-exact.mcap"), "--out", str(tmp_path / "afile")],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode != 0 and "is a file" in res.stderr and "Traceback" not in res.stderr, res.stderr
+
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+    huge = tmp_path / "huge.png"
+    huge.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 20000, 20000, 8, 2, 0, 0, 0))
+                     + chunk(b"IEND", b""))
+    res = subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(huge), "--final", str(huge)],
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode != 0 and "20000x20000" in res.stderr and "Traceback" not in res.stderr, res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1

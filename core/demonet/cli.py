@@ -46,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         return COMMANDS[args.command](args)
-    except (ValueError, ModelError, UnknownImplementation, PluginError, PlanningError, FileNotFoundError,
-            ConnectionError, RuntimeError) as exc:
+    except (ValueError, ModelError, UnknownImplementation, PluginError, PlanningError, OSError,
+            RuntimeError) as exc:  # OSError: a path that exists as a file, a folder that cannot be written, ...
         print(f"demonet: error: {exc}", file=sys.stderr)
         return EXIT_UNREACHABLE if isinstance(exc, PlanningError) else 1
     except KeyboardInterrupt:

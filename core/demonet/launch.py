@@ -117,6 +117,7 @@ class Launcher:
         self.stop = threading.Event()
         self.log = log
         self.restarts = 0
+        self.failed = ""  # the stage given up on, if any
 
     def _start(self, p: Proc) -> None:
         p.starts.append(time.monotonic())
@@ -150,14 +151,17 @@ class Launcher:
                     continue
                 if len(recent) > self.max_restarts:
                     p.given_up = True
-                    self.log(f"launch: {p.name} exited {code} {len(recent)} times in {self.window:g} s; giving up")
-                    continue
+                    self.failed = p.name
+                    self.log(f"launch: {p.name} exited {code} {len(recent)} times in {self.window:g} s; giving up: "
+                             "stopping the host's other stages and exiting 1 (a service manager restarts it)")
+                    self.stop.set()
+                    break
                 delay = min(5.0, self.backoff * 2 ** max(0, len(recent) - 1))
                 self.log(f"launch: {p.name} exited with {code}; restarting in {delay:.1f} s")
                 pending[p.name] = now + delay
             self.stop.wait(0.05)
         self.shutdown()
-        return 0
+        return 1 if self.failed else 0
 
     def shutdown(self) -> None:
         for p in reversed(self.procs):

@@ -64,6 +64,8 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
     from .sources import SourceError
 
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; the model goes in a folder")
     if model is not None and Path(model).resolve() != out.resolve():
         import shutil
 

@@ -73,12 +73,42 @@ def read_video(path: str | Path) -> tuple[list[np.ndarray], float]:
     return frames, float(fps if 0 < fps < 1000 else 30.0)
 
 
+MAX_PIXELS = 40_000_000  # a picture larger than this (40 MP, e.g. 7700x5200) is refused before decoding
+
+
+def image_size(path: Path) -> tuple[int, int] | None:
+    """(width, height) from a PNG's or JPEG's header, without decoding it; None for other formats."""
+    with open(path, "rb") as fh:
+        head = fh.read(32)
+        if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+            return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+        if head[:2] != b"\xff\xd8":
+            return None
+        fh.seek(2)
+        while True:  # JPEG markers up to the frame header (SOF0-SOF15 but DHT, JPG, DAC)
+            marker = fh.read(2)
+            if len(marker) < 2 or marker[0] != 0xFF:
+                return None
+            kind = marker[1]
+            if kind in (0xD8, 0x01) or 0xD0 <= kind <= 0xD7:
+                continue
+            length = int.from_bytes(fh.read(2), "big")
+            if 0xC0 <= kind <= 0xCF and kind not in (0xC4, 0xC8, 0xCC):
+                body = fh.read(5)
+                return int.from_bytes(body[3:5], "big"), int.from_bytes(body[1:3], "big")
+            fh.seek(length - 2, 1)
+
+
 def read_image(path: str | Path) -> np.ndarray:
     import cv2
 
     path = Path(path)
     if not path.is_file():
         raise SourceError(f"{path}: no such image file")
+    size = image_size(path)
+    if size is not None and size[0] * size[1] > MAX_PIXELS:
+        raise SourceError(f"{path}: a {size[0]}x{size[1]} picture is larger than the {MAX_PIXELS // 1_000_000} "
+                          "megapixels demonet reads")
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise SourceError(f"{path}: not an image OpenCV can read")
