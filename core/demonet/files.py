@@ -8,12 +8,19 @@ from pathlib import Path
 
 
 def _umask() -> int:
+    """The process's umask, read without changing it (Linux's /proc); else by setting and restoring it."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
     mask = os.umask(0)
     os.umask(mask)
     return mask
 
 
-_UMASK = _umask()  # read once, at import: os.umask can only be read by setting it, which no thread may race
+_UMASK = _umask()  # read once, at import
 
 
 def atomic_write(path: Path, data: bytes | str) -> None:

@@ -33,7 +33,7 @@ RETURNS: dict[str, dict[str, Any]] = {
     "motion": {"identify": m.MotionEvent, "generate": None, "save": None, "load": None},
     "learner": {"begin": bool, "observe": bool},
     "planner": {"plan": m.PlanReply},
-    "robot": {"execute_step": StepResult, "observe": dict},
+    "robot": {"execute_step": StepResult, "observe": (dict, type(None))},  # None: cannot see now
 }
 PATIENT = {("planner", "plan"), ("robot", "execute_step"), ("robot", "observe"), ("source", "frames")}
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .modelio import FORMAT, VERSION, atomic_write, net_from_json, net_to_json, read_model_json
+from .modelio import FORMAT, VERSION, ModelError, atomic_write, net_from_json, net_to_json, read_model_json
 from .petri import PetriNet
 
 FILE = "model.json"
@@ -53,10 +53,13 @@ class Model:
         damaged one)."""
         folder = Path(folder)
         doc = read_model_json(folder)
-        return cls(net=net_from_json(doc, str(folder / FILE)),
-                   demonstrations={d["name"]: d for d in doc.get("demonstrations", [])},
-                   conflicts=list(doc.get("conflicts", [])),
-                   applied={(str(a), int(b)) for a, b in doc.get("applied", [])}, folder=folder)
+        net = net_from_json(doc, str(folder / FILE))
+        try:
+            return cls(net=net, demonstrations={str(d["name"]): d for d in doc.get("demonstrations", [])},
+                       conflicts=list(doc.get("conflicts", [])),
+                       applied={(str(a), int(b)) for a, b in doc.get("applied", [])}, folder=folder)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"{folder / FILE}: not a demonet model ({type(exc).__name__}: {exc})") from None
 
     @classmethod
     def open(cls, folder: str | Path | None) -> "Model":

@@ -95,17 +95,22 @@ STAGES_FILE = "stages.json"
 def record_stage(model_dir: str | Path, stage: str, impl: Any) -> None:
     """Note in the model folder which implementation (name, distribution, version) made its ``stage``
     part, so that the model is read back with the same one (``plan``, ``imitate``, a robot that looks)."""
+    import fcntl
+
     path = Path(model_dir) / STAGES_FILE
-    try:
-        doc = json.loads(path.read_text()) if path.exists() else {}
-        if not isinstance(doc, dict):
-            doc = {}
-    except (OSError, ValueError):
-        doc = {}
     entry = {"name": impl.name, "distribution": impl.distribution, "version": impl.version}
-    if doc.get(stage) != entry:
-        doc[stage] = entry
-        atomic_write(path, json.dumps(doc, indent=1))
+    # the stages of one host start together and share the folder: one at a time reads, changes, writes
+    with open(Path(model_dir) / f".{STAGES_FILE}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            doc = json.loads(path.read_text()) if path.exists() else {}
+            if not isinstance(doc, dict):
+                doc = {}
+        except (OSError, ValueError):
+            doc = {}
+        if doc.get(stage) != entry:
+            doc[stage] = entry
+            atomic_write(path, json.dumps(doc, indent=1))
 
 
 def learned_with(model_dir: str | Path, stage: str) -> str | None:

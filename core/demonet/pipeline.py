@@ -77,8 +77,12 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
                 shutil.copy2(f, out / f.name)
     out.mkdir(parents=True, exist_ok=True)
     pm = manager()
-    vision, motion, learner = (vision or pm.default("vision"), motion or pm.default("motion"),
-                               learner or pm.default("learner"))
+    from .modelio import learned_with
+
+    # adding to a model: with what learned it, unless told otherwise
+    vision, motion, learner = (vision or learned_with(out, "vision") or pm.default("vision"),
+                               motion or learned_with(out, "motion") or pm.default("motion"),
+                               learner or learned_with(out, "learner") or pm.default("learner"))
     opts = options or {}
     sources = []
     for v in videos:

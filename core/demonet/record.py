@@ -6,7 +6,8 @@ message as JSON (``message_encoding`` ``json``; bytes such as a frame's image as
 channel's schema the message type's JSON Schema (``jsonschema``, from msgspec) named
 ``demonet.<Type>``: any MCAP tool, Foxglove included, decodes every field. The bus itself stays
 MessagePack; the conversion is made here, at record time, and undone at replay, so a replayed
-message is the one that travelled, byte for byte. Raw frames are stored as JPEG.
+message is the one that travelled, field for field (raw frames are stored as JPEG; a message JSON
+cannot hold, with a NaN in it, say, is kept as it came, base64, on ``<key>/raw``).
 
 Beside them, what Foxglove's panels show, as protobuf with Foxglove's own schemas (from
 foxglove-sdk): each camera's frames as ``foxglove.CompressedImage`` on ``<frames key>/image``;
@@ -149,12 +150,23 @@ class Recorder:
                 msg = None
         if isinstance(msg, m.Frame):
             msg = jpeg(msg, self.quality)
-        data = msgspec.json.encode(msg) if msg is not None else json.dumps(
-            {"base64": base64.b64encode(payload).decode()}).encode()
-        extra = self.view.derive(topic, msg, self._cell) if self.view is not None and msg is not None else []
+        data = msgspec.json.encode(msg) if msg is not None else b""
+        if msg is not None:
+            try:  # JSON has no NaN or infinity (msgspec writes null): such a message is kept as it came
+                msgspec.json.decode(data, type=kind)
+            except msgspec.MsgspecError:
+                msg = None
+        if msg is None:
+            data = json.dumps({"base64": base64.b64encode(payload).decode()}).encode()
         channel = self._channel(topic) if msg is not None else self._channel(topic + "/raw", schema=RAW_SCHEMA)
         self._writer.add_message(channel, log_time=now, data=data, publish_time=now, sequence=self.count)
         self.count += 1
+        extra = []
+        if self.view is not None and msg is not None:
+            try:  # what Foxglove's panels show is derived after the message itself is safely written
+                extra = self.view.derive(topic, msg, self._cell)
+            except Exception as exc:
+                log.warning("record: no Foxglove view of a sample on %s: %s", topic, exc)
         for dtopic, schema, dbytes in extra:
             self._writer.add_message(self._channel(dtopic, "protobuf", schema), log_time=now, data=dbytes,
                                      publish_time=now, sequence=self.count)
@@ -316,10 +328,14 @@ def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[s
                 data = message.data
                 if channel.message_encoding == "json":
                     kind = type_of(topic)
-                    if kind is not None and not channel.topic.endswith("/raw"):
-                        data = m.encode(msgspec.json.decode(data, type=kind))
-                    else:
-                        data = base64.b64decode(json.loads(data)["base64"])
+                    try:
+                        if kind is not None and not channel.topic.endswith("/raw"):
+                            data = m.encode(msgspec.json.decode(data, type=kind))
+                        else:
+                            data = base64.b64decode(json.loads(data)["base64"])
+                    except (msgspec.MsgspecError, ValueError, KeyError, TypeError) as exc:
+                        log.warning("%s: skipped a message on %s that does not decode: %s", path, channel.topic, exc)
+                        continue
                 yield topic, message.log_time, data
         except ValueError:
             raise

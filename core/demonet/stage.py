@@ -452,7 +452,8 @@ class RobotRunner(StageRunner):
         if not model:
             return {}
         out: dict[str, Any] = {"model_dir": model,
-                               "planner": stages.create("planner", str(options.get("planner") or stages.replanner()))}
+                               "planner": stages.create("planner", str(options.get("planner") or stages.replanner()),
+                                                        {"model_dir": model})}
         if Model.exists(model):
             out["net"] = Model.load(model).net  # without one it answers every request "no model"
         return out

@@ -110,8 +110,8 @@ def register(sub: Any) -> None:
     s.add_argument("--record", help="also record every message of the run to this MCAP file")
     s.add_argument("--cell", default="embedded", help="the cell name of its keys (demonet/<cell>/...)")
     s.add_argument("--connect", action="append", default=[],
-                   help="join the zenoh router at this endpoint, so that `demonet record/status --cell C` elsewhere "
-                        "can watch (default: a local session with no socket)")
+                   help="join the zenoh router at this endpoint, so that `demonet record --cell C` elsewhere can "
+                        "watch (default: a local session with no socket); give each learn its own --cell")
 
     s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
     s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")

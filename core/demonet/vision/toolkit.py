@@ -10,14 +10,9 @@ from .. import messages as m
 from ..interfaces import Block
 from ..modelio import atomic_write
 from ..sources import array_from_frame, read_image
-from .segment import hue_name
-from .tracker import Labeller, Tracker, tracks_of_image
+from .tracker import Labeller, Tracker, UnknownColour, tracks_of_image  # noqa: F401 (UnknownColour: re-exported)
 
 FILE = "vision.json"
-
-
-class UnknownColour(ValueError):
-    """A picture shows a block of a colour the model has never seen (with ``strict_colours``)."""
 
 
 class TrackingVision:
@@ -58,12 +53,7 @@ class TrackingVision:
 
     def blocks_in_image(self, image: Any) -> list[Block]:
         img = read_image(image) if isinstance(image, (str, Path)) else image
-        tracks = tracks_of_image(self.labeller, img, self.block_scale)
-        if self.strict_colours:
-            for t in tracks:
-                if t.blob is not None and self.labeller.match(t.blob) is None:
-                    raise UnknownColour(f"a {hue_name(t.blob.hue)} block (hue {t.blob.hue:.0f}) whose colour the "
-                                        f"model has never seen")
+        tracks = tracks_of_image(self.labeller, img, self.block_scale, strict=self.strict_colours)
         return [Block(colour=t.colour, pixel=(float(t.px[0]), float(t.px[1])),
                       base_pixel=(float(t.px[0]), float(t.bbox[1] + t.bbox[3])),
                       position=(float(t.rest_pos[0]), float(t.rest_pos[1])), state=t.state) for t in tracks]

@@ -583,7 +583,12 @@ def states_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     return [(t.colour, t.state) for t in tracks_of_image(labeller, img, block_scale)]
 
 
-def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None) -> list[Track]:
+class UnknownColour(ValueError):
+    """A picture shows a block of a colour the model has never seen (with ``strict``)."""
+
+
+def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None,
+                    strict: bool = False) -> list[Track]:
     """Every block of one still picture as a resting track: pixel centre, position, state. The block
     size is the model's (``block_scale``, so that positions are in the units the maps learned), or
     else measured in the picture."""
@@ -596,6 +601,11 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     tr.table_v = max(b.bottom for b in blobs)
     height = max(b.bbox[3] for b in blobs)  # a block's full height (one that nothing hides)
     for blob in sorted(blobs, key=lambda b: (b.centroid[0], b.centroid[1])):
+        if strict and labeller.match(blob) is None:  # before duplicates are dropped: an unknown colour never hides
+            from .segment import hue_name
+
+            raise UnknownColour(f"a {hue_name(blob.hue)} block (hue {blob.hue:.0f}) whose colour the model has "
+                                "never seen")
         colour = labeller.colour(blob, False)
         if colour in tr.tracks:
             continue

@@ -62,7 +62,8 @@ class HardwareRobot:
         motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
         self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
         # where a place is comes from the vision that learned the model (its location_x), if it is installed
-        vision = self.vision_name or learned_with(self.model_dir, "vision")
+        vision = self.vision_name or learned_with(self.model_dir, "vision") or (
+            pm.default("vision") if (self.model_dir / "vision.json").exists() else None)  # a model from before stages.json
         if vision and vision in pm.names("vision"):
             self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
 

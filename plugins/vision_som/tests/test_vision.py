@@ -155,3 +155,24 @@ def test_a_video_not_from_the_simulator_drawn_noisy_and_compressed(tmp_path, imp
     assert ids == {("yellow", 1), ("blue", 2)}  # the hidden block kept its id
     xs = [p.x for p in segs[0].trajectory]
     assert 2.5 < xs[-1] - xs[0] < 3.5  # 90 px = 3 block widths
+
+
+def test_a_picture_with_an_unknown_colour_is_refused_even_beside_a_known_one():
+    """strict_colours: a block of a colour never learned is an error, also when the nearest learned colour is
+    already in the picture (it used to be dropped as a second block of that colour, silently)."""
+    import numpy as np
+    import pytest
+
+    from demonet.vision import Blob, UnknownColour
+    from demonet.vision.tracker import tracks_of_image
+    from demonet_vision_som.backend import SomLabeller
+
+    img = np.full((240, 320, 3), 120, np.uint8)
+    img[150:180, 60:90] = (20, 20, 200)    # red (BGR)
+    img[150:180, 200:230] = (0, 140, 255)  # orange, to its right
+    lab = SomLabeller()
+    lab.colour(Blob(hue=2.0, lab=(0.5, 0.3), bbox=(0, 0, 1, 1), area=1, centroid=(0, 0), base_width=1,
+                    base_centre=0), True)  # the model knows red only
+    assert len(tracks_of_image(lab, img)) == 1  # not strict: orange is read as a second red, and dropped
+    with pytest.raises(UnknownColour, match="never seen"):
+        tracks_of_image(lab, img, strict=True)
