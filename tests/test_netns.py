@@ -192,12 +192,27 @@ def test_the_cell_learns_both_tasks_across_three_hosts_and_the_planner_host_answ
             assert got["shortest"] == case["shortest_plans"] and got["transitions"] == 3
 
 
+def motions_learned(model: Path, n: int, timeout: float = 120) -> None:
+    """Wait until the learner has saved ``n`` motions of the demonstration (its model.json: the event the
+    fault is timed on)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            doc = json.loads((model / "model.json").read_text())
+            if sum(len(d["motions"]) for d in doc["demonstrations"]) >= n:
+                return
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.02)
+    raise AssertionError(f"the learner saved fewer than {n} motions in {timeout:g} s ({model})")
+
+
 def test_a_link_cut_for_three_seconds_loses_no_motion_event(cell3):
     start_cell(cell3, "cut")
     replay = subprocess.Popen(["ip", "netns", "exec", cell3.ns["perception"], EXE, "replay",
                                str(DATA / "3block-exact.mcap"), "--frames-only", "--cell", "cut", "--connect",
                                cell3.router_p, "--mode", "client"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)  # mid-demonstration
+    motions_learned(cell3.tmp / "learn-cut", 1)  # mid-demonstration: after the first motion, before the last
     sh("ip", "-n", cell3.ns["perception"], "link", "set", cell3.link_p, "down")
     time.sleep(3.0)
     sh("ip", "-n", cell3.ns["perception"], "link", "set", cell3.link_p, "up")
@@ -214,7 +229,7 @@ def test_a_learner_killed_mid_demonstration_is_restarted_and_ends_with_the_same_
     replay = subprocess.Popen(["ip", "netns", "exec", cell3.ns["perception"], EXE, "replay",
                                str(DATA / "3block-exact.mcap"), "--frames-only", "--cell", "kill", "--connect",
                                cell3.router_p, "--mode", "client"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # after the first motion, before the last
+    motions_learned(cell3.tmp / "learn-kill", 1)  # after the first motion, before the last
     pids = sh("pgrep", "-f", "demonet run learner --cell kill", check=False).stdout.split()
     assert pids
     for pid in pids:
