@@ -20,6 +20,7 @@ from typing import Any
 
 from . import messages as m
 from .interfaces import Implementation, StepResult
+from .petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")
 
@@ -73,8 +74,6 @@ class Guarded:
         want = checks[name]
 
         def call(*args: Any, **kwargs: Any) -> Any:
-            from .petri import PlanningError
-
             t0 = time.perf_counter()
             try:
                 out = value(*args, **kwargs)

@@ -77,12 +77,9 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
                 shutil.copy2(f, out / f.name)
     out.mkdir(parents=True, exist_ok=True)
     pm = manager()
-    from .modelio import learned_with
-
     # adding to a model: with what learned it, unless told otherwise
-    vision, motion, learner = (vision or learned_with(out, "vision") or pm.default("vision"),
-                               motion or learned_with(out, "motion") or pm.default("motion"),
-                               learner or learned_with(out, "learner") or pm.default("learner"))
+    vision, motion, learner = (pm.for_model("vision", out, vision), pm.for_model("motion", out, motion),
+                               pm.for_model("learner", out, learner))
     opts = options or {}
     sources = []
     for v in videos:
@@ -167,9 +164,7 @@ class _Counted:
 def model_vision(model_dir: str | Path, vision: str | None = None) -> str:
     """The vision to read a model's pictures with: ``vision`` if given, else the one that learned the
     model (its stages.json), else the default."""
-    from .modelio import learned_with
-
-    return vision or learned_with(model_dir, "vision") or manager().default("vision")
+    return manager().for_model("vision", model_dir, vision)
 
 
 def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str | None = None,

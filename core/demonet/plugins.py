@@ -166,6 +166,13 @@ class PluginManager:
                                     "implementation whose object has demonstrate()); installed robots: "
                                     f"{', '.join(names) or 'none'}")
 
+    def for_model(self, stage: str, model_dir: Any, name: str | None = None) -> str:
+        """The implementation to read a model's ``stage`` part with: ``name`` if given, else the one that
+        made it (the model's stages.json), else the default."""
+        from .modelio import learned_with
+
+        return name or learned_with(model_dir, stage) or self.default(stage)
+
     def replanner(self) -> str:
         """The planner a robot re-plans with when none is asked for."""
         want = DEFAULTS["replanner"]

@@ -24,7 +24,7 @@ import numpy as np
 
 from demonet import Block, Budget, PlanStep, StepResult
 from demonet import messages as m
-from demonet.modelio import learned_with, load_net
+from demonet.modelio import load_net
 
 from .arm import SimArm, grasp_point
 from .parts import BLOCK, COLOURS
@@ -75,8 +75,8 @@ class SimRobot:
         self.model_dir = Path(model_dir)
         pm = self._stages()
         self._net = load_net(self.model_dir)
-        vision = self.vision_name or learned_with(self.model_dir, "vision") or pm.default("vision")
-        motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
+        vision = pm.for_model("vision", self.model_dir, self.vision_name)
+        motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
         self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
 

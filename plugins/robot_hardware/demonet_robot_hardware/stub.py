@@ -59,7 +59,7 @@ class HardwareRobot:
             raise ValueError("the hardware robot needs the core's stage factory (options['stages']): build it with "
                              "demonet.plugins.manager().create('robot', 'hardware', ...)")
         self._net = load_net(self.model_dir)
-        motion = self.motion_name or learned_with(self.model_dir, "motion") or pm.default("motion")
+        motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
         # where a place is comes from the vision that learned the model (its location_x), if it is installed
         vision = self.vision_name or learned_with(self.model_dir, "vision") or (
