@@ -303,3 +303,50 @@ def test_a_plan_request_naming_another_planner_is_refused_not_silently_served(tm
             pl.join(2)
     assert not other[0].ok and "runs 'bfs', not 'astar'" in other[0].error
     assert same[0].ok and same[0].plan == ["t1", "t2"] and anyone[0].plan == ["t1", "t2"]
+
+
+def test_a_watcher_that_raises_or_is_slow_is_named_and_the_cell_goes_on(tmp_path, caplog):
+    """A watcher hook that raises is logged with its plugin's name and the net is still published; one
+    slower than a second is named in a warning."""
+    import logging
+    import time as _time
+
+    from demonet import hookimpl
+    from demonet import messages as m
+    from demonet import paper_cases as pc
+    from demonet.plugins import manager
+    from demonet.stage import LearnerRunner, PlannerRunner
+
+    class Broken:
+        @hookimpl
+        def demonet_net_changed(self, net, model_dir):
+            raise RuntimeError("watcher bug")
+
+        @hookimpl
+        def demonet_plan_ready(self, reply):
+            _time.sleep(1.1)  # a plugin that does slow work in a hook (what the warning is for)
+
+    pm = manager()
+    pm.pm.register(Broken(), name="broken-watcher")
+    try:
+        with caplog.at_level(logging.WARNING, logger="demonet.stage"), \
+                Bus(BusConfig(), cell=f"w{free_port()}") as bus:
+            nets = bus.subscribe(bus.keys.net)
+            lr = LearnerRunner(bus, pm.create("learner", "paper"), token=False, hooks=pm.pm.hook)
+            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
+            lr.start(), pl.start()
+            pub = bus.publisher(bus.keys.motions)
+            for msg in pc.two_block_exact():
+                pub.put(msg)
+            assert lr.wait_demo_end("2block-exact", 10)
+            assert nets.get(timeout=10) is not None  # published despite the watcher
+            replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
+                                                             final_marking={"p4": 1, "p5": 1}), m.PlanReply)
+            lr.stop(), pl.stop()
+            lr.join(2), pl.join(2)
+    finally:
+        pm.pm.unregister(name="broken-watcher")
+    assert replies[0].plan == ["t1", "t2"]
+    text = caplog.text
+    assert "'broken-watcher' raised RuntimeError in demonet_net_changed" in text
+    assert "'broken-watcher' took" in text and "demonet_plan_ready" in text

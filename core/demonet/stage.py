@@ -59,6 +59,25 @@ class StageRunner(threading.Thread):
         """The keyword arguments ``demonet run STAGE`` gives this runner, beyond the stage object."""
         return {}
 
+    def notify(self, hook: str, **kwargs: Any) -> None:
+        """Call a watcher hook's every implementation, one by one: one that raises is logged with its
+        plugin's name (the stage goes on: a watcher must not stop the net being published), one slower
+        than a second is named in a warning."""
+        if self.hooks is None:
+            return
+        for impl in getattr(self.hooks, hook).get_hookimpls():
+            t0 = time.perf_counter()
+            try:
+                impl.function(**{k: v for k, v in kwargs.items() if k in impl.argnames})
+            except Exception as exc:
+                log.error("%s: plugin %r raised %s in %s: %s", self.alive_name, impl.plugin_name,
+                          type(exc).__name__, hook, exc)
+                continue
+            took = time.perf_counter() - t0
+            if took > 1.0:
+                log.warning("%s: plugin %r took %.1f s in %s (a hook should take well under a second)",
+                            self.alive_name, impl.plugin_name, took, hook)
+
     # subclasses ------------------------------------------------------------
     def setup(self) -> None:
         """Declare subscriptions/queryables into ``self.inbox``."""
@@ -330,8 +349,7 @@ class LearnerRunner(StageRunner):
         """The net changed (and the learner saved it): tell the plugins, then the cell."""
         if self.on_change is not None:
             self.on_change(self.obj)
-        if self.hooks is not None:
-            self.hooks.demonet_net_changed(net=self.obj.net, model_dir=self.model_dir)
+        self.notify("demonet_net_changed", net=self.obj.net, model_dir=self.model_dir)
         self.pub.put(self.obj.net.to_message())
 
     def _apply(self, msg: Any) -> bool:
@@ -413,8 +431,7 @@ class PlannerRunner(StageRunner):
         except PlanningError as exc:
             answer = m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
                                  initial_marking=req.initial_marking, final_marking=req.final_marking)
-        if self.hooks is not None:
-            self.hooks.demonet_plan_ready(reply=answer)
+        self.notify("demonet_plan_ready", reply=answer)
         reply(query, answer)
 
     def _fetch_net(self) -> None:
