@@ -192,6 +192,16 @@ def test_the_cell_learns_both_tasks_across_three_hosts_and_the_planner_host_answ
             assert got["shortest"] == case["shortest_plans"] and got["transitions"] == 3
 
 
+def log_says(path: Path, text: str, times: int = 1, timeout: float = 60) -> None:
+    """Wait until a process's log has said ``text`` (``times`` times): the event a step waits on."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_text(errors="replace").count(text) >= times:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"{path} never said {text!r} {times} time(s) within {timeout:g} s")
+
+
 def motions_learned(model: Path, n: int, timeout: float = 120) -> None:
     """Wait until the learner has saved ``n`` motions of the demonstration (its model.json: the event the
     fault is timed on)."""
@@ -271,7 +281,7 @@ def test_the_router_restarted_the_stages_reconnect_by_themselves(cell3):
     assert pids
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)  # the launch file starts it again
-    time.sleep(1.0)
+    log_says(cell3.tmp / "launch-rr.log", "started router", times=2)
     cell3.wait_alive("rr", ["motion", "learner", "planner", "vision"], timeout=60)
     res = cell3.replay("rr", "2block-exact")
     assert res.returncode == 0, res.stderr
@@ -295,7 +305,7 @@ def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
         (tmp_path / f"{name}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(certs))
                                                 .replace("HOST", name).replace("tls/ROUTER:7447", f"tls/{addr}:{port}"))
     cell3.run("learning", EXE, "router", "--config", str(tmp_path / "router.json5"), log="tls-router.log")
-    time.sleep(1.5)
+    log_says(cell3.tmp / "tls-router.log", "listening")  # the router says so once its endpoints are open
     # the perception host without a certificate: no session at all
     for ep in (f"tls/{cell3.ip['learning-p']}:{port}", f"tcp/{cell3.ip['learning-p']}:{port}"):
         res = cell3.call("perception", EXE, "status", "--mode", "client", "--connect", ep, "--cell", "sec", timeout=60)
