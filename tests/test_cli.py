@@ -31,6 +31,21 @@ def test_plan_json_has_the_documented_shape(demonet_cmd, model, planner):
     assert doc["plan"] == ["t1", "t2", "t3"] and doc["shortest_plans"] == [["t1", "t2", "t3"], ["t2", "t1", "t3"]]
 
 
+def test_plan_with_connect_puts_its_plan_on_the_cell_for_watchers(demonet_cmd, model, demonet_bus, demonet_endpoint):
+    from demonet import messages as m
+
+    plans = demonet_bus.subscribe(demonet_bus.keys.plans)
+    out = run(demonet_cmd, "plan", str(model), "--initial-marking", "p1=1,p2=1,p3=1", "--final-marking",
+              "p7=1,p8=1,p9=1", "--json", "--connect", demonet_endpoint, "--cell", demonet_bus.keys.cell)
+    assert out.returncode == 0, out.stderr
+    got = plans.get(timeout=10)
+    assert got is not None and got[0] == demonet_bus.keys.plans
+    assert m.decode(m.PlanReply, got[1]).plan == json.loads(out.stdout)["plan"] == ["t1", "t2", "t3"]
+    out = run(demonet_cmd, "plan", str(model), "--initial-marking", "p1", "--final-marking", "p7",
+              "--connect", f"tcp/127.0.0.1:{__import__('demonet.testing').testing.free_port()}", "--cell", "x")
+    assert out.returncode != 0 and "no zenoh router or peer answered" in out.stderr and "Traceback" not in out.stderr
+
+
 def test_plan_from_pnml_and_max_plans(demonet_cmd, model):
     out = run(demonet_cmd, "plan", str(model / "net.pnml"), "--initial-marking", "p1,p2,p3",
               "--final-marking", "p7,p8,p9", "--max-plans", "1", "--json")
@@ -111,8 +126,12 @@ def test_docs_wire_md_is_generated_from_the_message_types_and_is_up_to_date():
 
     from demonet.wire import markdown
 
+    from demonet.wire import SCHEMA_DIR, schema_files
+
     doc = (Path(__file__).resolve().parent.parent / "docs" / "wire.md").read_text()
-    assert doc == markdown(), "docs/wire.md is out of date: python -m demonet.wire > docs/wire.md"
+    assert doc == markdown(), "docs/wire.md is out of date: python -m demonet.wire"
+    shipped = {p.name: p.read_text() for p in SCHEMA_DIR.glob("*.json")}
+    assert shipped == schema_files(), "demonet/schemas/ is out of date: python -m demonet.wire"
     for field in ("`initial_marking`", "`trajectory`", "`encoding`", "(array)"):
         assert field in doc
 

@@ -84,12 +84,26 @@ def test_an_unreachable_goal_says_so(demonet_cmd, learned, paper_videos):
 
 
 @pytest.mark.parametrize("case", ["2block", "3block"])
-def test_imitate_succeeds_on_the_exact_cases(demonet_cmd, learned, paper_videos, case, tmp_path):
+def test_imitate_succeeds_on_the_exact_cases(demonet_cmd, learned, paper_videos, case, tmp_path, demonet_bus,
+                                             demonet_endpoint):
+    """... and with --connect it can be watched: its plan on `plans`, each step and the end on `robot/steps`."""
+    from demonet import messages as m
+
+    plans, steps = demonet_bus.subscribe(demonet_bus.keys.plans), demonet_bus.subscribe(demonet_bus.keys.steps)
     model = learned[("som", case)][0]
     v = paper_videos[f"{case}-exact"]
     res = run(demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final",
-              str(v / "final.png"), "--out", str(tmp_path))
+              str(v / "final.png"), "--out", str(tmp_path), "--connect", demonet_endpoint, "--cell",
+              demonet_bus.keys.cell)
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
     doc = json.loads((tmp_path / "result.json").read_text())
     assert doc["success"] and doc["final_marking_seen"] == doc["final_marking_wanted"]
     assert (tmp_path / "imitation.mp4").stat().st_size > 10_000
+    plan = m.decode(m.PlanReply, plans.get(timeout=10)[1])
+    assert plan.plan == doc["plan"]
+    events = []
+    while not (events and events[-1].done):
+        item = steps.get(timeout=10)
+        assert item is not None, events
+        events.append(m.decode(m.StepEvent, item[1]))
+    assert [e.transition for e in events if e.transition] == doc["plan"] and events[-1].ok

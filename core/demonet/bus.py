@@ -114,6 +114,14 @@ class Keys:
     def execute(self) -> str:
         return f"{self.prefix}/robot/execute"
 
+    @property
+    def plans(self) -> str:
+        return f"{self.prefix}/plans"
+
+    @property
+    def steps(self) -> str:
+        return f"{self.prefix}/robot/steps"
+
     def hw(self, what: str = "**") -> str:
         return f"{self.prefix}/robot/hw/{what}"
 
@@ -171,17 +179,33 @@ class Inbox:
         return len(self._dq) if self._ring else self._q.qsize()
 
 
+_encodings: dict[Any, zenoh.Encoding] = {}
+
+
+def encoding(msg_or_kind: Any) -> zenoh.Encoding:
+    """The zenoh encoding of a message (see :func:`demonet.messages.encoding_of`), made once per type."""
+    cls = msg_or_kind if isinstance(msg_or_kind, type) else type(msg_or_kind)
+    enc = _encodings.get(cls)
+    if enc is None:
+        enc = _encodings[cls] = zenoh.Encoding(m.encoding_of(cls))
+    return enc
+
+
 class Publisher:
-    """A typed publisher: ``put(msg)`` encodes and sends."""
+    """A typed publisher: ``put(msg)`` encodes and sends, with the message's zenoh encoding."""
 
     def __init__(self, pub: zenoh.Publisher):
         self._pub = pub
 
     def put(self, msg: m.Msg) -> None:
-        self._pub.put(m.encode(msg))
+        self._pub.put(m.encode(msg), encoding=encoding(msg))
 
-    def put_bytes(self, payload: bytes) -> None:
-        self._pub.put(payload)
+    def put_bytes(self, payload: bytes, encoding: str | None = None) -> None:
+        """An already encoded message (a replay); ``encoding``: the one it was recorded with, if known."""
+        if encoding:
+            self._pub.put(payload, encoding=zenoh.Encoding(encoding))
+        else:
+            self._pub.put(payload)
 
 
 class Bus:
@@ -266,7 +290,8 @@ class Bus:
         """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped)."""
         payload = m.encode(msg) if msg is not None else None
         out = []
-        for reply in self.session.get(key, payload=payload, timeout=timeout):
+        extra = {"encoding": encoding(msg)} if msg is not None else {}
+        for reply in self.session.get(key, payload=payload, timeout=timeout, **extra):
             if reply.ok is None:
                 log.warning("query %s: error reply %s", key, _err_text(reply))
                 continue
@@ -292,6 +317,11 @@ class Bus:
     def token(self, stage: str) -> None:
         self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))
 
+    def on_liveliness(self, key: str, callback: Any) -> None:
+        """Call ``callback(sample)`` from zenoh's thread for every liveliness token on ``key`` now (history)
+        and as they come (``SampleKind.PUT``) and go (``DELETE``); the same rules as :meth:`on_sample`."""
+        self._keep(self.session.liveliness().declare_subscriber(key, callback, history=True))
+
     def alive(self, timeout: float = 1.0) -> list[str]:
         """Stages alive in this cell, from liveliness tokens."""
         prefix = self.keys.alive("")
@@ -313,8 +343,17 @@ class Bus:
 
 
 def reply(query: zenoh.Query, msg: m.Msg) -> None:
-    query.reply(query.key_expr, m.encode(msg))
+    query.reply(query.key_expr, m.encode(msg), encoding=encoding(msg))
     query.drop()
+
+
+def reply_error(query: zenoh.Query, text: str) -> None:
+    """A zenoh error reply: one line of plain text (``text/plain``)."""
+    try:
+        query.reply_err(text.encode(), encoding=zenoh.Encoding.TEXT_PLAIN)
+        query.drop()
+    except Exception:  # the querier may be gone
+        pass
 
 
 def _err_text(reply: Any) -> str:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Callable
 
 from .interfaces import Budget, PlanStep, StepResult
 
@@ -45,8 +45,11 @@ class Executor:
     """Runs a plan on ``robot`` with ``net``; ``planner`` (a Planner object, or None: no re-planning)."""
 
     def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
-                 budget: Budget | None = None, name: str = "robot"):
+                 budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None):
+        """``on_event``: called with a :class:`~demonet.messages.StepEvent` for every step, re-plan and the end
+        (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on)."""
         self.robot, self.net, self.planner = robot, net, planner
+        self.on_event = on_event
         self.model_dir = model_dir
         self.max_replans = max_replans
         self.budget = budget or Budget(max_seconds=10)
@@ -62,6 +65,34 @@ class Executor:
             raise TypeError(f"{self.name}.observe() returned {type(seen).__name__}, not a marking (dict)")
         return seen
 
+    def _event(self, out: ExecutionResult, entry: dict[str, Any] | None = None, **done: Any) -> None:
+        if self.on_event is None:
+            return
+        from . import messages as m
+
+        if entry is not None:
+            if "replan" in entry:
+                ev = m.StepEvent(robot=self.name, index=len(out.steps), ok=not isinstance(entry["replan"], str),
+                                 replan=entry["replan"] if isinstance(entry["replan"], list) else [],
+                                 message=entry["replan"] if isinstance(entry["replan"], str) else "",
+                                 marking_seen=dict(entry.get("from") or {}))
+            else:
+                ev = m.StepEvent(robot=self.name, index=len(out.steps), transition=entry["transition"],
+                                 ok=bool(entry["ok"]), message=str(entry.get("message") or ""),
+                                 marking_seen=dict(entry.get("marking_seen") or {}),
+                                 marking_expected=dict(entry.get("marking_expected") or {}))
+        else:
+            ev = m.StepEvent(robot=self.name, index=len(out.steps), done=True, ok=out.success, message=out.problem,
+                             marking_seen=dict(out.final_marking), marking_expected=dict(out.goal))
+        try:
+            self.on_event(ev)
+        except Exception as exc:  # noqa: BLE001 - a watcher must not stop the robot
+            log.error("%s: the step watcher raised %s: %s", self.name, type(exc).__name__, exc)
+
+    def _add(self, out: ExecutionResult, entry: dict[str, Any]) -> None:
+        out.steps.append(entry)
+        self._event(out, entry)
+
     def step(self, tid: str) -> StepResult:
         t = self.net.transitions[tid]
         res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), t.kind, self.model_dir))
@@ -73,6 +104,11 @@ class Executor:
             initial: dict[str, int] | None = None) -> ExecutionResult:
         """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
         what the robot sees, or the net's initial marking)."""
+        out = self._run(plan, goal, initial)
+        self._event(out)
+        return out
+
+    def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None) -> ExecutionResult:
         out = ExecutionResult(observed=self.can_see)
         unknown = [t for t in plan if t not in self.net.transitions]
         if unknown:
@@ -98,7 +134,7 @@ class Executor:
             try:
                 want = self.net.fire(expected, tid)
             except Exception as exc:  # noqa: BLE001
-                out.steps.append({"transition": tid, "ok": False, "message": f"not enabled in {expected}: {exc}"})
+                self._add(out, {"transition": tid, "ok": False, "message": f"not enabled in {expected}: {exc}"})
                 break
             res = self.step(tid)
             seen = res.observed_marking
@@ -106,12 +142,12 @@ class Executor:
                 try:
                     seen = self.observe()
                 except Exception as exc:  # noqa: BLE001 - a state outside the net
-                    out.steps.append({"transition": tid, "ok": res.ok, "message": res.message})
+                    self._add(out, {"transition": tid, "ok": res.ok, "message": res.message})
                     out.problem = str(exc)
                     break
             if seen is None:  # a robot that cannot see: the net's expectation if the step was done,
                 seen = want if res.ok else expected  # else nothing changed (re-planning retries it)
-            out.steps.append({"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
+            self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
                               "marking_expected": want})
             if seen != want:
                 if self.planner is None or out.replans >= self.max_replans:
@@ -122,11 +158,11 @@ class Executor:
                 try:
                     reply = self.planner.plan(self.net, seen, goal, self.budget)
                 except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
-                    out.steps.append({"replan": str(exc)})
+                    self._add(out, {"replan": str(exc)})
                     out.problem = f"no plan from {seen}: {exc}"
                     break
                 todo = list(reply.plan)
-                out.steps.append({"replan": list(todo), "from": seen})
+                self._add(out, {"replan": list(todo), "from": seen})
                 log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
             expected = seen
         try:

@@ -112,3 +112,12 @@ def demonet_plan_ready(reply: object) -> None:
 
     Returns: nothing; every plugin that implements it is called.
     """
+
+
+@hookspec
+def demonet_step_done(event: object) -> None:
+    """Called in the robot's process (the robot stage, or ``demonet imitate``) with every
+    :class:`~demonet.messages.StepEvent` of a plan being carried out: each step, each re-plan, the end.
+
+    Returns: nothing; every plugin that implements it is called.
+    """

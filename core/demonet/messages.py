@@ -223,6 +223,23 @@ class ExecuteReply(Msg, tag="execute_reply"):
     steps: list[str] = []  # one line per step or re-plan, in order
 
 
+class StepEvent(Msg, tag="step"):
+    """What a robot does with a plan, as it does it (published on ``robot/steps``, for watchers): a step
+    (``transition`` fired, ``ok``, ``message``, the marking seen and the one the net expected), a re-plan
+    (``replan``: the new plan, from ``marking_seen``), or the run's end (``done``; ``ok``: the goal was
+    reached; ``message``: what went wrong)."""
+
+    robot: str
+    index: int  # 1-based, counting steps and re-plans alike
+    transition: str = ""
+    ok: bool = True
+    message: str = ""
+    marking_seen: dict[str, int] = {}
+    marking_expected: dict[str, int] = {}
+    replan: list[str] | None = None
+    done: bool = False
+
+
 class HwTrajectory(Msg, tag="hw_trajectory"):
     """A joint trajectory for a hardware arm bridge: ``positions[i]`` (rad, in ``joints`` order) at
     ``times[i]`` (s from the start); ``magnet[i]`` is the electromagnet's set-point (0..1) there."""
@@ -262,6 +279,17 @@ def decode(kind: object, payload: bytes | bytearray | memoryview):
     if getattr(msg, "schema", SCHEMA) != SCHEMA:
         raise MalformedMessage(f"{_name(kind)} schema {msg.schema} is not the supported {SCHEMA}")
     return msg
+
+
+ENCODING_PREFIX = "application/msgpack;demonet."
+
+
+def encoding_of(msg_or_kind: object) -> str:
+    """The zenoh encoding every put and reply of this message carries: the MIME type, then the message and
+    its schema version, ``application/msgpack;demonet.Frame/1``. A receiver can tell what a sample is
+    (``MotionEvent`` from ``DemoBoundary``, say) before decoding it."""
+    cls = msg_or_kind if isinstance(msg_or_kind, type) else type(msg_or_kind)
+    return f"{ENCODING_PREFIX}{cls.__name__}/{SCHEMA}"
 
 
 def _name(kind: object) -> str:

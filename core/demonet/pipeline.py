@@ -100,8 +100,10 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
             from .record import Recorder
 
             recorder = Recorder(bus, record)
-        runners = [VisionRunner(bus, vis, token=False), MotionRunner(bus, mot, model_dir=str(out), token=False),
-                   LearnerRunner(bus, lrn, model_dir=str(out), token=False, hooks=pm.pm.hook)]
+        watched = bool(connect)  # joined to a cell: its stages show in `demonet status` / `view` (learn-vision, ...)
+        runners = [VisionRunner(bus, vis, token=watched, name="learn-vision"),
+                   MotionRunner(bus, mot, model_dir=str(out), token=watched, name="learn-motion"),
+                   LearnerRunner(bus, lrn, model_dir=str(out), token=watched, name="learn-learner", hooks=pm.pm.hook)]
         for r in runners:
             r.start()
         try:

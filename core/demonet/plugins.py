@@ -87,6 +87,10 @@ class PluginManager:
         log.warning("%s", text)
         self.problems.append(text)
 
+    def notify(self, hook: str, who: str, **kwargs: Any) -> None:
+        """Call a watcher hook (:func:`notify`) of this manager's plugins; ``who``: the caller, for the log."""
+        notify(self.pm.hook, hook, who, **kwargs)
+
     # ---------------------------------------------------------- implementations
     def table(self) -> dict[str, dict[str, Implementation]]:
         """stage -> name -> Implementation, over every loaded plugin."""
@@ -198,6 +202,27 @@ DEFAULTS = {
     "replanner": "astar",
 }
 COMPARED_PLANNERS = ("dfs-tree", "bfs", "astar")  # what `demonet demo` compares, as the paper's section V does
+
+
+def notify(hooks: Any, hook: str, who: str, **kwargs: Any) -> None:
+    """Call a watcher hook's every implementation, one by one: one that raises is logged with its plugin's
+    name and the caller goes on (a watcher must not stop the net being published or a plan being carried
+    out); one slower than a second is named in a warning. ``hooks``: a pluggy hook relay (or None)."""
+    import time
+
+    if hooks is None:
+        return
+    for impl in getattr(hooks, hook).get_hookimpls():
+        t0 = time.perf_counter()
+        try:
+            impl.function(**{k: v for k, v in kwargs.items() if k in impl.argnames})
+        except Exception as exc:
+            log.error("%s: plugin %r raised %s in %s: %s", who, impl.plugin_name, type(exc).__name__, hook, exc)
+            continue
+        took = time.perf_counter() - t0
+        if took > 1.0:
+            log.warning("%s: plugin %r took %.1f s in %s (a hook should take well under a second)",
+                        who, impl.plugin_name, took, hook)
 
 
 def _protocol_members(proto: type) -> list[str]:

@@ -46,7 +46,8 @@ log = logging.getLogger("demonet.record")
 # the message type carried on each key (below demonet/<cell>/), and its schema's name
 KEY_TYPES: list[tuple[str, Any, str]] = [
     ("frames/", m.Frame, "Frame"), ("observations", m.Observations, "Observations"),
-    ("motions", m.MotionMsg, "MotionMsg"), ("net", m.NetMsg, "NetMsg"), ("robot/hw/", m.HwTrajectory, "HwTrajectory"),
+    ("motions", m.MotionMsg, "MotionMsg"), ("net", m.NetMsg, "NetMsg"), ("plans", m.PlanReply, "PlanReply"),
+    ("robot/steps", m.StepEvent, "StepEvent"), ("robot/hw/", m.HwTrajectory, "HwTrajectory"),
 ]
 DERIVED = ("/image", "/annotations", "net/picture")  # what Foxglove shows; not bus messages
 # a sample that is no demonet message (a key demonet does not know, or a malformed payload), kept as it came
@@ -77,68 +78,57 @@ def _entry(topic: str) -> tuple[str, Any, str] | None:
     return None
 
 
-class Recorder:
-    """Subscribes to a cell (or ``keys`` below it) and writes every sample to an MCAP file (see the module's
-    docstring for what is written). ``foxglove``: also write the derived channels Foxglove's panels show."""
+class CellTap:
+    """Subscribes to a cell (or ``keys`` below it) and hands every sample, converted to what Foxglove reads
+    (see the module's docstring), to :meth:`emit` — on its own thread, in arrival order: zenoh's callback only
+    queues. ``foxglove``: also the derived channels Foxglove's panels show. :class:`Recorder` writes them to
+    MCAP; :class:`demonet.view.LiveView` serves them over Foxglove's WebSocket protocol."""
 
-    def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
-        from mcap.writer import CompressionType, Writer
-
-        from . import __version__
-
-        self.path = Path(out)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "wb")
-        self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
-        self._writer.start(profile="demonet", library=f"demonet {__version__}")
-        self._channels: dict[str, int] = {}
-        self._schemas: dict[str, int] = {}
-        self._lock = threading.Lock()
+    def __init__(self, bus: Bus, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
         self._cell = bus.keys.prefix
         self.quality = jpeg_quality
-        self.foxglove = foxglove
         self.view = FoxgloveView() if foxglove else None
         self.count = 0
+        self._lock = threading.Lock()
         self._closed = False
         self._last = time.monotonic()
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._write_loop, name="demonet-record", daemon=True)
+        self._thread = threading.Thread(target=self._loop, name="demonet-tap", daemon=True)
         self._thread.start()
         bus.on_sample(f"{bus.keys.prefix}/{keys}", self._on_sample)
 
-    def _schema(self, name: str, encoding: str, data: bytes) -> int:
-        if name not in self._schemas:
-            self._schemas[name] = self._writer.register_schema(name=name, encoding=encoding, data=data)
-        return self._schemas[name]
+    def emit(self, topic: str, encoding: str, schema: tuple[str, str, bytes], data: bytes, log_time: int) -> None:
+        """One converted message: ``schema`` is (name, schema encoding, schema data)."""
+        raise NotImplementedError
 
-    def _channel(self, topic: str, encoding: str = "json", schema: tuple[str, str, bytes] | None = None) -> int:
-        if topic not in self._channels:
-            if schema is None:
-                entry = _entry(topic)
-                schema = (f"demonet.{entry[2]}", "jsonschema", json.dumps(msgspec.json.schema(entry[1])).encode()) \
-                    if entry is not None else RAW_SCHEMA
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding=encoding, schema_id=self._schema(*schema),
-                metadata={"schema_version": str(m.SCHEMA)})
-        return self._channels[topic]
+    def finish(self) -> None:
+        """After the last message (the file is written, the server stopped)."""
 
     def _on_sample(self, sample: Any) -> None:
         """zenoh's callback: only queue the sample, with its arrival time (callbacks never block; the
-        conversion, and drawing the net, happen on the writer thread, in arrival order)."""
+        conversion, and drawing the net, happen on the tap's thread, in arrival order)."""
         self._last = time.monotonic()
         self._queue.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes()))
 
-    def _write_loop(self) -> None:
+    def _loop(self) -> None:
         while True:
             item = self._queue.get()
             if item is None:
                 return
             try:
-                self._write(*item)
-            except Exception as exc:  # one sample that cannot be written must not end the recording
-                log.warning("record: could not write a sample on %s: %s", item[1], exc)
+                self._process(item)
+            except Exception as exc:  # one sample that cannot be converted must not end the tap
+                log.warning("%s: could not convert a sample on %s: %s", type(self).__name__, item[1], exc)
 
-    def _write(self, now: int, topic: str, payload: bytes) -> None:
+    def _process(self, item: tuple[int, str, bytes]) -> None:
+        for topic, encoding, schema, data in self.convert(item[1], item[2]):
+            self.emit(topic, encoding, schema, data, item[0])
+            self.count += 1
+
+    def convert(self, topic: str, payload: bytes) -> list[tuple[str, str, tuple[str, str, bytes], bytes]]:
+        """A bus sample -> (topic, message encoding, schema, data): the message as JSON (or, when it is no
+        demonet message or JSON cannot hold it, as it came, base64, on ``<key>/raw``), then what Foxglove's
+        panels show of it."""
         import base64
 
         kind = type_of(topic)
@@ -157,19 +147,16 @@ class Recorder:
             except msgspec.MsgspecError:
                 msg = None
         if msg is None:
-            data = json.dumps({"base64": base64.b64encode(payload).decode()}).encode()
-        channel = self._channel(topic) if msg is not None else self._channel(topic + "/raw", schema=RAW_SCHEMA)
-        self._writer.add_message(channel, log_time=now, data=data, publish_time=now, sequence=self.count)
-        self.count += 1
-        extra = []
-        if self.view is not None and msg is not None:
-            try:  # what Foxglove's panels show is derived after the message itself is safely written
-                extra = self.view.derive(topic, msg, self._cell)
+            return [(topic + "/raw", "json", RAW_SCHEMA,
+                     json.dumps({"base64": base64.b64encode(payload).decode()}).encode())]
+        entry = _entry(topic)
+        out = [(topic, "json", _json_schema(entry[1], entry[2]), data)]
+        if self.view is not None:
+            try:  # what Foxglove's panels show is derived after the message itself is safely converted
+                out += [(t, "protobuf", sch, d) for t, sch, d in self.view.derive(topic, msg, self._cell)]
             except Exception as exc:
-                log.warning("record: no Foxglove view of a sample on %s: %s", topic, exc)
-        for dtopic, schema, dbytes in extra:
-            self._writer.add_message(self._channel(dtopic, "protobuf", schema), log_time=now, data=dbytes,
-                                     publish_time=now, sequence=self.count)
+                log.warning("no Foxglove view of a sample on %s: %s", topic, exc)
+        return out
 
     def settle(self, quiet: float = 0.2, longest: float = 2.0) -> None:
         """Wait until no sample has arrived for ``quiet`` seconds (at most ``longest``): a stop asked for
@@ -179,13 +166,54 @@ class Recorder:
             time.sleep(0.02)
 
     def close(self) -> None:
-        """Write what is queued, then finish the file."""
+        """Emit what is queued, then finish."""
         with self._lock:
             if self._closed:
                 return
             self._closed = True
         self._queue.put(None)
         self._thread.join()
+        self.finish()
+
+
+_schemas: dict[Any, tuple[str, str, bytes]] = {}
+
+
+def _json_schema(kind: Any, name: str) -> tuple[str, str, bytes]:
+    if kind not in _schemas:
+        _schemas[kind] = (f"demonet.{name}", "jsonschema", json.dumps(msgspec.json.schema(kind)).encode())
+    return _schemas[kind]
+
+
+class Recorder(CellTap):
+    """Writes every sample of a cell to an MCAP file (see the module's docstring for what is written)."""
+
+    def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
+        from mcap.writer import CompressionType, Writer
+
+        from . import __version__
+
+        self.path = Path(out)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "wb")
+        self._writer = Writer(self._fh, compression=CompressionType.ZSTD)
+        self._writer.start(profile="demonet", library=f"demonet {__version__}")
+        self._channels: dict[str, int] = {}
+        self._schema_ids: dict[str, int] = {}
+        super().__init__(bus, keys, jpeg_quality, foxglove)
+
+    def emit(self, topic: str, encoding: str, schema: tuple[str, str, bytes], data: bytes, log_time: int) -> None:
+        if topic not in self._channels:
+            name = schema[0]
+            if name not in self._schema_ids:
+                self._schema_ids[name] = self._writer.register_schema(name=name, encoding=schema[1], data=schema[2])
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding=encoding, schema_id=self._schema_ids[name],
+                metadata={"schema_version": str(m.SCHEMA)})
+        self._writer.add_message(self._channels[topic], log_time=log_time, data=data, publish_time=log_time,
+                                 sequence=self.count)
+
+    def finish(self) -> None:
         self._writer.finish()
         self._fh.close()
 
@@ -210,7 +238,8 @@ class FoxgloveView:
 
     Frames become ``foxglove.CompressedImage``; observations ``foxglove.ImageAnnotations`` (a box per tracked
     block, labelled with its colour and state); a net, or the marking the blocks are in changing, a PNG of the
-    net with that marking (``net/picture``). The messages and their schemas are foxglove-sdk's."""
+    net with that marking (``net/picture``); a robot's step, the net with the marking it sees. The messages and
+    their schemas are foxglove-sdk's."""
 
     def __init__(self) -> None:
         self.net: Any = None
@@ -243,6 +272,8 @@ class FoxgloveView:
             marking = self._marking(msg)
             if marking is not None:
                 self.marking = marking
+        elif isinstance(msg, m.StepEvent) and msg.marking_seen:
+            self.marking = dict(msg.marking_seen)  # the robot's view of the marking, step by step
         elif isinstance(msg, m.NetMsg):
             from .petri import PetriNet
 
@@ -379,6 +410,12 @@ def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, ke
         pub = pubs.get(topic)
         if pub is None:
             pub = pubs[topic] = bus.publisher(f"{bus.keys.prefix}/{topic}")
-        pub.put_bytes(data)
+        kind, encoding = type_of(topic), None
+        if kind is not None:  # the encoding it travelled with (recordings do not keep it: it follows from the type)
+            try:
+                encoding = m.encoding_of(m.decode(kind, data))
+            except m.MalformedMessage:
+                pass
+        pub.put_bytes(data, encoding)
         n += 1
     return n

@@ -19,7 +19,7 @@ from typing import Any
 import zenoh
 
 from . import messages as m
-from .bus import Bus, Inbox, reply
+from .bus import Bus, Inbox, reply, reply_error
 
 log = logging.getLogger("demonet.stage")
 
@@ -60,23 +60,10 @@ class StageRunner(threading.Thread):
         return {}
 
     def notify(self, hook: str, **kwargs: Any) -> None:
-        """Call a watcher hook's every implementation, one by one: one that raises is logged with its
-        plugin's name (the stage goes on: a watcher must not stop the net being published), one slower
-        than a second is named in a warning."""
-        if self.hooks is None:
-            return
-        for impl in getattr(self.hooks, hook).get_hookimpls():
-            t0 = time.perf_counter()
-            try:
-                impl.function(**{k: v for k, v in kwargs.items() if k in impl.argnames})
-            except Exception as exc:
-                log.error("%s: plugin %r raised %s in %s: %s", self.alive_name, impl.plugin_name,
-                          type(exc).__name__, hook, exc)
-                continue
-            took = time.perf_counter() - t0
-            if took > 1.0:
-                log.warning("%s: plugin %r took %.1f s in %s (a hook should take well under a second)",
-                            self.alive_name, impl.plugin_name, took, hook)
+        """Call a watcher hook's every implementation (:func:`demonet.plugins.notify`)."""
+        from .plugins import notify
+
+        notify(self.hooks, hook, self.alive_name, **kwargs)
 
     # subclasses ------------------------------------------------------------
     def setup(self) -> None:
@@ -112,24 +99,16 @@ class StageRunner(threading.Thread):
             self.last_problem = str(exc)
             log.warning("%s: dropped a malformed message: %s", self.alive_name, exc)
             if not isinstance(item, tuple):
-                _reply_error(item, str(exc))
+                reply_error(item, str(exc))
         except Exception as exc:
             self.errors += 1
             self.last_problem = f"{type(exc).__name__}: {exc}"
             log.exception("%s: error handling a message", self.alive_name)
             if not isinstance(item, tuple):
-                _reply_error(item, self.last_problem)
+                reply_error(item, self.last_problem)
 
     def stop(self) -> None:
         self.stop_event.set()
-
-
-def _reply_error(query: zenoh.Query, text: str) -> None:
-    try:
-        query.reply_err(text.encode())
-        query.drop()
-    except Exception:  # the querier may be gone
-        pass
 
 
 # --------------------------------------------------------------------- source
@@ -408,6 +387,7 @@ class PlannerRunner(StageRunner):
 
     def setup(self) -> None:
         self.bus.queryable(self.bus.keys.plan, self.inbox)
+        self.plans = self.bus.publisher(self.bus.keys.plans)
 
     def handle_query(self, query: zenoh.Query) -> None:
         from .interfaces import Budget
@@ -433,6 +413,7 @@ class PlannerRunner(StageRunner):
                                  initial_marking=req.initial_marking, final_marking=req.final_marking)
         self.notify("demonet_plan_ready", reply=answer)
         reply(query, answer)
+        self.plans.put(answer)  # for watchers (view, record): every plan this host made
 
     def _fetch_net(self) -> None:
         from .petri import PetriNet
@@ -477,6 +458,11 @@ class RobotRunner(StageRunner):
 
     def setup(self) -> None:
         self.bus.queryable(self.bus.keys.execute, self.inbox)
+        self.steps = self.bus.publisher(self.bus.keys.steps)
+
+    def _on_event(self, event: m.StepEvent) -> None:
+        self.steps.put(event)  # for watchers (view, record): each step as it is done
+        self.notify("demonet_step_done", event=event)
 
     def handle_query(self, query: zenoh.Query) -> None:
         from .executor import Executor
@@ -492,7 +478,7 @@ class RobotRunner(StageRunner):
             reply(query, m.ExecuteReply(ok=False, error="the robot stage has no model (start it with --model)"))
             return
         ex = Executor(self.obj, self.net, self.planner, model_dir=str(self.model_dir or ""),
-                      max_replans=self.max_replans, name=self.alive_name)
+                      max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event)
         res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None)
         lines = []
         for s in res.steps:

@@ -1,12 +1,13 @@
-"""The wire format, from the message types themselves: the reference docs/wire.md is generated from
-here (``python -m demonet.wire > docs/wire.md``; a test fails when it is out of date), and
-``demonet schema [KEY]`` prints a key's JSON Schema. A client in any language that speaks zenoh and
-MessagePack needs nothing else."""
+"""The wire format, from the message types themselves: the reference docs/wire.md and the JSON Schemas
+shipped in the package (``demonet/schemas/<key>.json``) are generated from here (``python -m
+demonet.wire``; a test fails when either is out of date), and ``demonet schema [KEY]`` prints a key's
+JSON Schema. A client in any language that speaks zenoh and MessagePack needs nothing else."""
 
 from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 import msgspec
@@ -24,6 +25,10 @@ KEYS: list[tuple[str, str, Any, Any, str]] = [
     ("net", "put and query", m.NetMsg, m.NetMsg, "put after every change; a query (no payload) gets the latest"),
     ("plan", "query", m.PlanRequest, m.PlanReply, "the planner host answers"),
     ("robot/execute", "query", m.ExecuteRequest, m.ExecuteReply, "the robot stage answers (the core executor)"),
+    ("plans", "put", m.PlanReply, None, "RELIABLE + BLOCK; the planner host (or `demonet plan --cell`) puts every "
+     "plan it answers with, for watchers"),
+    ("robot/steps", "put", m.StepEvent, None, "RELIABLE + BLOCK; the robot stage (or `demonet imitate --cell`) puts "
+     "each step, re-plan and end of a run, for watchers"),
     ("robot/hw/trajectory", "query", m.HwTrajectory, m.HwAck, "the hardware bridge answers the hardware stub"),
     ("alive/<stage>", "liveliness token", None, None, "one per running stage; gone when it stops or dies"),
 ]
@@ -98,8 +103,16 @@ def markdown() -> str:
            "`NetArc`). Images are MessagePack binary. A query's answer is an ordinary reply carrying the reply",
            "type, with `ok=false` and `error` when the request was understood but failed (no plan, a step not",
            "done); a request that could not be decoded, or a plugin that raised, gets a zenoh *error reply* whose",
-           "payload is one line of plain text. Every sample's zenoh encoding is `zenoh/bytes`; there are no",
-           "attachments. `demonet schema KEY` prints a key's JSON Schema.", "",
+           "payload is one line of plain text.", "",
+           "**Encodings.** Every put, query payload and reply carries the zenoh encoding",
+           f"`{m.ENCODING_PREFIX}<Type>/<version>` (`{m.encoding_of(m.Frame)}`, "
+           f"`{m.encoding_of(m.MotionEvent)}`, ...): the",
+           "message's type and schema version, readable before decoding. Error replies are `text/plain`. There",
+           "are no attachments.", "",
+           "**Schemas.** Each key's JSON Schema (the MessagePack map decoded, binary fields as bytes) ships in",
+           "the package as `demonet/schemas/<key>.json` (`/` and `<camera>` as `_`: `frames_camera.json`,",
+           "`robot_execute.json`; a query key's file has `request` and `reply`), and `demonet schema KEY`",
+           "prints it.", "",
            "## Keys", "", "| key | use | payload | reply | QoS / who |", "|---|---|---|---|---|"]
     for k, use, req, rep, qos in KEYS:
         out.append(f"| `{k}` | {use} | {f'`{name_of(req)}`' if req is not None else '—'} | "
@@ -121,5 +134,34 @@ def markdown() -> str:
     return "\n".join(out)
 
 
+def schema_files() -> dict[str, str]:
+    """The shipped schema files: file name -> text (see the module's docstring)."""
+    out = {}
+    for k, _use, req, rep, _qos in KEYS:
+        if req is None and rep is None:
+            continue
+        name = k.replace("<", "").replace(">", "").replace("/", "_") + ".json"
+        out[name] = json.dumps(schema(k.split("/<")[0] if "<" in k else k), indent=1, sort_keys=True) + "\n"
+    return out
+
+
+SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
+DOC = Path(__file__).resolve().parents[2] / "docs" / "wire.md"
+
+
+def write() -> None:
+    """Write docs/wire.md (in a source tree) and the package's schema files."""
+    SCHEMA_DIR.mkdir(exist_ok=True)
+    for old in SCHEMA_DIR.glob("*.json"):
+        old.unlink()
+    for name, text in schema_files().items():
+        (SCHEMA_DIR / name).write_text(text)
+    if DOC.parent.is_dir():
+        DOC.write_text(markdown())
+
+
 if __name__ == "__main__":
-    sys.stdout.write(markdown())
+    if sys.argv[1:] == ["--stdout"]:
+        sys.stdout.write(markdown())
+    else:
+        write()

@@ -49,6 +49,16 @@ def add_bus_args(p: argparse.ArgumentParser) -> None:
                    help="zenoh mode (default: the config file's, else peer)")
 
 
+def add_watch_args(p: argparse.ArgumentParser, cell: str = "embedded") -> None:
+    """``--cell``/``--connect`` of a command that runs in its own process (learn, plan, imitate): with
+    ``--connect`` it joins the cell there, so that `demonet record`, `view` or `status` can watch it."""
+    p.add_argument("--cell", default=cell, help="the cell name of its keys (demonet/<cell>/...)")
+    p.add_argument("--connect", action="append", default=[],
+                   help="join the zenoh router (or peer) at this endpoint, so that `demonet record`, `view` or "
+                        "`status --cell C` elsewhere can watch (default: no session at all, or a local one "
+                        "with no socket); give each its own --cell")
+
+
 def bus_config(args: argparse.Namespace):
     from ..bus import DEFAULT_ROUTER, BusConfig
 

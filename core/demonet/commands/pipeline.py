@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .common import add_watch_args
 
 
 def _learn(args: argparse.Namespace) -> int:
@@ -81,8 +82,11 @@ def _demonstrate(args: argparse.Namespace) -> int:
 
 
 def _imitate(args: argparse.Namespace) -> int:
+    from ..watch import watched
+
     sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
-    result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario)
+    with watched(args.connect, args.cell, "imitate"):
+        result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario)
     print(json.dumps(result, indent=1))
     return 0 if result.get("success") else 1
 
@@ -108,10 +112,7 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-learner", default=None, help="default: the installed default (paper)")
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--record", help="also record every message of the run to this MCAP file")
-    s.add_argument("--cell", default="embedded", help="the cell name of its keys (demonet/<cell>/...)")
-    s.add_argument("--connect", action="append", default=[],
-                   help="join the zenoh router at this endpoint, so that `demonet record --cell C` elsewhere can "
-                        "watch (default: a local session with no socket); give each learn its own --cell")
+    add_watch_args(s)
 
     s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
     s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")
@@ -134,6 +135,7 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
+    add_watch_args(s)
 
     s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")
     s.add_argument("--out", default="demo-output")

@@ -1,4 +1,5 @@
-"""``demonet record`` and ``demonet replay`` (the library: :mod:`demonet.record`)."""
+"""``demonet record``, ``demonet view`` and ``demonet replay`` (the libraries: :mod:`demonet.record`,
+:mod:`demonet.view`)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,24 @@ def _record(args: argparse.Namespace) -> int:
         rec.settle()  # what is already on its way is written too
         rec.close()
     print(f"{rec.count} messages -> {args.out}")
+    return 0
+
+
+def _view(args: argparse.Namespace) -> int:
+    from ..view import LiveView
+
+    stop = threading.Event()
+    with Bus(bus_config(args), cell=args.cell) as bus:
+        try:
+            view = LiveView(bus, host=args.host, port=args.port)
+        except Exception as exc:  # foxglove-sdk raises its own error type for a port in use
+            raise ConnectionError(f"cannot serve on {args.host}:{args.port}: {exc}") from None
+        print(f"demonet: serving cell {args.cell} to Foxglove at {view.url} (Foxglove: Open connection, "
+              f"Foxglove WebSocket)", file=sys.stderr, flush=True)
+        deadline = time.monotonic() + args.duration if args.duration else None
+        wait_for_signal(stop, (lambda: time.monotonic() > deadline) if deadline else None)
+        view.close()
+    print(f"{view.count} messages served")
     return 0
 
 
@@ -51,6 +70,11 @@ def register(sub: Any) -> None:
     s.add_argument("--keys", default="**", help="key expression below demonet/<cell>/ (default: everything)")
     s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (default: on a signal)")
     add_bus_args(s)
+    s = sub.add_parser("view", help="serve a running cell live to Foxglove (its WebSocket protocol)")
+    s.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")
+    s.add_argument("--port", type=int, default=8765, help="port (0: any free one; the URL is printed)")
+    s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (default: on a signal)")
+    add_bus_args(s)
     s = sub.add_parser("replay", help="publish a recording's messages again, in order")
     s.add_argument("file")
     g = s.add_mutually_exclusive_group()
@@ -63,4 +87,4 @@ def register(sub: Any) -> None:
     add_bus_args(s)
 
 
-COMMANDS = {"record": _record, "replay": _replay}
+COMMANDS = {"record": _record, "view": _view, "replay": _replay}

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import EXIT_UNREACHABLE, add_bus_args, bus_config, parse_marking, parse_options, wait_for_signal
+from .common import EXIT_UNREACHABLE, add_bus_args, add_watch_args, bus_config, parse_marking, parse_options, wait_for_signal
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     from ..plugins import manager
@@ -97,6 +97,13 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from ..watch import watched
+
+    with watched(args.connect, args.cell, "plan"):
+        return _plan(args)
+
+
+def _plan(args: argparse.Namespace) -> int:
     from ..interfaces import Budget
     from ..modelio import load_net
     from ..petri import PlanningError
@@ -118,6 +125,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
     try:
         reply = planner.plan(net, initial, final, budget)
+        manager().notify("demonet_plan_ready", "plan", reply=reply)
     except PlanningError as exc:
         if args.json:
             print(json.dumps({"ok": False, "error": str(exc), "planner": args.planner}))
@@ -202,6 +210,7 @@ def register(sub: Any) -> None:
     s.add_argument("--max-plans", type=int, default=16)
     s.add_argument("--max-states", type=int, default=1_000_000)
     s.add_argument("--max-seconds", type=float, default=60.0)
+    add_watch_args(s)
 
     s = sub.add_parser("show", help="draw the net and its reachability graph (SVG, PNG)")
     s.add_argument("model")

@@ -268,12 +268,14 @@ class SimRobot:
         stages = self._stages()
         planner = stages.create("planner", self.planner_name or stages.default("planner"))
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
+        stages.notify("demonet_plan_ready", "dmcontrol", reply=reply)
         result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
                   "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}
         from demonet.executor import Executor
 
         ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
-                      name="dmcontrol")
+                      name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
+                                                                          event=event))
         result.update(ex.run(reply.plan, goal).to_json())
         video = out / "imitation.mp4"
         if self.frames:

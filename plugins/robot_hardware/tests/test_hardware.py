@@ -103,12 +103,22 @@ def test_the_robot_stage_runs_a_whole_plan_on_the_hardware_stub_over_the_bus(rou
         assert bridge.stdout.readline().startswith("fake bridge ready")
         with Bus(BusConfig(connect=[router]), cell=cell) as bus:
             assert bus.wait_alive(["hw-bridge", "robot"], timeout=30), stage.stderr.read() if stage.poll() else ""
+            steps = bus.subscribe(bus.keys.steps)
             got = bus.query(bus.keys.execute, m.ExecuteRequest(plan=["t1", "t2", "t3"]), m.ExecuteReply, timeout=60)
             assert got, "the robot stage did not answer"
             reply = got[0]
             assert reply.ok, reply
             assert reply.steps_done == 3 and reply.replans == 1, reply
             assert any("t2: failed" in s for s in reply.steps) and reply.final_marking == {"p7": 1, "p8": 1, "p9": 1}
+            events = []  # what a watcher (view, record) saw on robot/steps: each step, the re-plan, the end
+            while not (events and events[-1].done):
+                item = steps.get(timeout=10)
+                assert item is not None, events
+                events.append(m.decode(m.StepEvent, item[1]))
+            assert [(e.transition, e.ok) for e in events if e.transition] == [
+                ("t1", True), ("t2", False), ("t2", True), ("t3", True)], events
+            assert sum(1 for e in events if e.replan is not None) == 1
+            assert events[-1].ok and events[-1].marking_seen == reply.final_marking
             other = bus.query(bus.keys.execute, m.ExecuteRequest(plan=["t1"], model_dir=str(paper_models["2block"])),
                               m.ExecuteReply, timeout=30)
             assert other and not other[0].ok and "only its own model" in other[0].error

@@ -1,0 +1,114 @@
+"""`demonet view`: a running cell served live over Foxglove's WebSocket protocol, checked by a client that
+speaks the published protocol (subprotocol ``foxglove.sdk.v1``: JSON ``serverInfo``/``advertise``,
+``subscribe``, binary message-data frames) with the ``websockets`` library — nothing of foxglove-sdk's."""
+
+import asyncio
+import base64
+import json
+import re
+import signal
+import struct
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from demonet.bus import Bus, BusConfig
+from demonet.testing import free_port
+
+DATA = Path(__file__).parent / "data"
+
+
+def protobuf_class(channel):
+    """The message class of a protobuf channel, from the FileDescriptorSet it advertises (as Foxglove does)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
+    pool = descriptor_pool.DescriptorPool()
+    for f in fds.file:
+        pool.Add(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+
+
+async def watch(url, want, timeout=90.0):
+    """Subscribe to every channel as it is advertised; collect decoded messages until ``want(got)``."""
+    import websockets
+
+    got = {}  # topic -> decoded messages
+    channels, subs = {}, {}
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
+        info = json.loads(await ws.recv())
+        assert info["op"] == "serverInfo"
+
+        async def loop():
+            while not want(got):
+                msg = await ws.recv()
+                if isinstance(msg, str):
+                    doc = json.loads(msg)
+                    if doc["op"] == "advertise":
+                        new = []
+                        for ch in doc["channels"]:
+                            sid = len(subs) + 1
+                            channels[ch["id"]], subs[sid] = ch, ch
+                            new.append({"id": sid, "channelId": ch["id"]})
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                    continue
+                assert msg[0] == 0x01, f"opcode {msg[0]}"  # message data
+                sid, _log_time = struct.unpack_from("<IQ", msg, 1)
+                ch, payload = subs[sid], msg[13:]
+                if ch["encoding"] == "protobuf":
+                    value = protobuf_class(ch).FromString(payload)
+                else:
+                    assert ch["encoding"] == "json"
+                    value = json.loads(payload)
+                got.setdefault(ch["topic"], []).append(value)
+
+        await asyncio.wait_for(loop(), timeout)
+    return got, channels
+
+
+@pytest.mark.slow
+def test_view_serves_a_playing_recording_with_camera_annotations_and_stages(demonet_cmd, tmp_path):
+    router, cell = f"tcp/127.0.0.1:{free_port()}", f"v{free_port()}"
+    procs = []
+
+    def spawn(*args):
+        p = subprocess.Popen([*demonet_cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        procs.append(p)
+        return p
+
+    try:
+        r = spawn("router", "--listen", router)
+        assert "listening" in r.stderr.readline()
+        spawn("run", "vision", "--connect", router, "--cell", cell)
+        view = spawn("view", "--port", "0", "--connect", router, "--cell", cell)
+        url = re.search(r"ws://[\d.]+:\d+", view.stderr.readline()).group(0)
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["vision"], timeout=30), bus.alive()
+        spawn("replay", str(DATA / "3block-exact.mcap"), "--frames-only", "--connect", router, "--cell", cell)
+        prefix = f"demonet/{cell}"
+        image, notes, alive = f"{prefix}/frames/front/image", f"{prefix}/frames/front/annotations", f"{prefix}/alive"
+
+        def enough(got):
+            return (len(got.get(image, [])) >= 5 and
+                    sum(1 for a in got.get(notes, []) if len(a.points) == 3) >= 5 and
+                    any("vision" in a["alive"] for a in got.get(alive, [])))
+
+        got, channels = asyncio.run(watch(url, enough))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    topics = {c["topic"]: c for c in channels.values()}
+    assert topics[image]["schemaName"] == "foxglove.CompressedImage"
+    assert topics[notes]["schemaName"] == "foxglove.ImageAnnotations"
+    frame = got[image][-1]
+    assert frame.format == "jpeg" and frame.data[:2] == b"\xff\xd8"  # a real JPEG, as the image panel wants
+    boxes = [a for a in got[notes] if len(a.points) == 3][-1]
+    assert {t.text.split()[0] for t in boxes.texts} == {"red", "green", "blue"}
+    assert f"{prefix}/observations" in topics and topics[f"{prefix}/observations"]["encoding"] == "json"
