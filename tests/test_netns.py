@@ -297,12 +297,13 @@ def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
     if res.returncode != 0:
         pytest.skip(f"openssl could not make the development certificates: {res.stderr.strip()}")
     port = PORT + 1
-    (tmp_path / "router.json5").write_text((TLS / "router-tls.json5").read_text().replace("CERTS", str(certs))
-                                           .replace("tls/0.0.0.0:7447", f"tls/0.0.0.0:{port}"))
+    (tmp_path / "router.json5").write_text((TLS / "router-tls.json5").read_text().replace("CERTS", str(certs / "router"))
+                                           .replace("tls/0.0.0.0:7447", f"tls/0.0.0.0:{port}")
+                                           .replace("demonet/default/", "demonet/sec/"))
     hosts = {"learning": ("learning", "127.0.0.1"), "robot": ("robot", cell3.ip["learning-r"]),
              "intruder": ("perception", cell3.ip["learning-p"])}
     for name, (_ns, addr) in hosts.items():
-        (tmp_path / f"{name}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(certs))
+        (tmp_path / f"{name}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(certs / name))
                                                 .replace("HOST", name).replace("tls/ROUTER:7447", f"tls/{addr}:{port}"))
     cell3.run("learning", EXE, "router", "--config", str(tmp_path / "router.json5"), log="tls-router.log")
     log_says(cell3.tmp / "tls-router.log", "listening")  # the router says so once its endpoints are open
@@ -321,4 +322,4 @@ def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
         assert res.returncode == 0, res.stderr
         out[name] = res.stdout.split()
     assert out["learning"] == ["alive", "commanded"]   # the planner's host commands the robot across hosts
-    assert out["intruder"] == ["alive", "refused"]     # a certificate-holding host that is not the planner's
+    assert out["intruder"] == ["no-robot", "refused"]     # a certificate-holding host that is not the planner's

@@ -49,10 +49,11 @@ def pki(tmp_path_factory):
 
 
 def configs(pki, tmp, port):
-    (tmp / "router.json5").write_text((TLS / "router-tls.json5").read_text().replace("CERTS", str(pki))
-                                      .replace("tls/0.0.0.0:7447", f"tls/127.0.0.1:{port}"))
+    (tmp / "router.json5").write_text((TLS / "router-tls.json5").read_text().replace("CERTS", str(pki / "router"))
+                                      .replace("tls/0.0.0.0:7447", f"tls/127.0.0.1:{port}")
+                                      .replace("demonet/default/", "demonet/sec/"))
     for host in ("learning", "robot", "intruder"):
-        (tmp / f"{host}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(pki))
+        (tmp / f"{host}.json5").write_text((TLS / "host-tls.json5").read_text().replace("CERTS", str(pki / host))
                                            .replace("HOST", host).replace("tls/ROUTER:7447", f"tls/127.0.0.1:{port}"))
 
 
@@ -79,7 +80,7 @@ def test_mutual_tls_and_the_acl(demonet_cmd, pki, tmp_path):
             assert res.returncode == 0, res.stderr
             out[host] = res.stdout.split()
         assert out["learning"] == ["alive", "commanded"]      # the planner's host may command the robot
-        assert out["intruder"] == ["alive", "refused"]        # it holds a certificate, sees the robot, may not command
+        assert out["intruder"] == ["no-robot", "refused"]     # a certificate the ACL names nowhere: it sees nothing
     finally:
         if robot is not None:
             robot.terminate()

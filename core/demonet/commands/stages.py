@@ -171,7 +171,27 @@ def cmd_schema(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_acl(args: argparse.Namespace) -> int:
+    from ..acl import HEADER, access_control, markdown_table, router_config
+
+    if args.table:
+        print(markdown_table())
+    elif args.router_config:
+        print(HEADER.replace('"default"', json.dumps(args.cell)) +
+              json.dumps(router_config(args.cell, args.camera or None), indent=1))
+    else:
+        print(json.dumps(access_control(args.cell, args.camera or None), indent=1))
+    return 0
+
+
 def register(sub: Any) -> None:
+    s = sub.add_parser("acl", help="the cell router's default-deny access control, per certificate identity")
+    s.add_argument("--cell", default="default")
+    s.add_argument("--camera", action="append", default=[], help="a camera name (default: front); repeat for more")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--router-config", action="store_true", help="the whole router config (TLS + access control)")
+    g.add_argument("--table", action="store_true", help="identity x key x allowed roles, as docs/deploy.md shows")
+
     s = sub.add_parser("schema", help="the wire format: every key, or one key's JSON Schema (docs/wire.md)")
     s.add_argument("key", nargs="?", help="a key below demonet/<cell>/, e.g. observations or frames/front")
 
@@ -218,4 +238,4 @@ def register(sub: Any) -> None:
     s.add_argument("--marking")
 
 
-COMMANDS = {"schema": cmd_schema, "plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show}
+COMMANDS = {"acl": cmd_acl, "schema": cmd_schema, "plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show}
