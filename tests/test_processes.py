@@ -163,3 +163,55 @@ def test_the_launcher_exits_non_zero_when_it_gives_up_on_a_stage(demonet_cmd, tm
                          timeout=120)
     assert res.returncode == 1, res.stderr[-2000:]
     assert "giving up" in res.stderr
+
+
+def shuffle_net(places=6):
+    """Tokens passed round a ring of places: with many tokens, far more markings than any budget."""
+    from demonet.messages import State
+    from demonet.petri import PetriNet
+
+    net = PetriNet()
+    ids = [net.place_for(State(f"L{i}", "none"))[0].id for i in range(places)]
+    for i in range(places):
+        net.add_transition(f"pass{i}", {ids[i]: 1}, {ids[(i + 1) % places]: 1}, f"pass {i}")
+    return net, ids
+
+
+def test_the_planner_host_caps_budgets_and_answers_while_a_long_search_runs(demonet_cmd, router, cell, tmp_path):
+    """Limits are the server's: a request asking 10^9 s and 10^12 states gets the host's cap (2 s here), a
+    marking of 10^18 tokens is refused, and a small request sent while the long one runs is answered first."""
+    import threading
+
+    from demonet.model import Model
+
+    net, ids = shuffle_net()
+    Model(net=net).save(tmp_path / "m")
+    planner = stage(demonet_cmd, router, cell, "planner", "--impl", "bfs", "--model", str(tmp_path / "m"),
+                    "--option", "cap_seconds=2")
+    try:
+        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
+            assert bus.wait_alive(["planner"], timeout=30)
+            huge = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={ids[0]: 10**18},
+                                                          final_marking={ids[1]: 10**18}), m.PlanReply, timeout=10)
+            assert huge and not huge[0].ok and "refused" in huge[0].error and "tokens a place" in huge[0].error
+            done, replies = [], {}
+            # sent in this order on one session, so the planner host gets the long one first
+            handlers = {name: bus.session.get(bus.keys.plan, payload=m.encode(req), timeout=60) for name, req in (
+                ("long", m.PlanRequest(initial_marking={ids[0]: 200}, final_marking={ids[1]: 201}, max_seconds=1e9,
+                                       max_states=10**12)),
+                ("small", m.PlanRequest(initial_marking={ids[0]: 1}, final_marking={ids[1]: 1})))}
+
+            def read(name):
+                replies[name] = [m.decode(m.PlanReply, r.ok.payload.to_bytes()) for r in handlers[name] if r.ok]
+                done.append(name)
+
+            threads = [threading.Thread(target=read, args=(name,)) for name in handlers]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join(60)
+    finally:
+        stop_all(planner)
+    assert done == ["small", "long"], done  # the small one was answered while the long one searched
+    assert replies["small"][0].ok and replies["small"][0].plan == ["t1"]
+    assert not replies["long"][0].ok and "time budget of 2 s" in replies["long"][0].error, replies["long"][0]

@@ -133,13 +133,26 @@ class Keys:
         return f"{self.prefix}/**"
 
 
-class Inbox:
-    """What a subscription or queryable delivers, queued for the stage's own thread."""
+INBOX_LIMIT = 10_000
 
-    def __init__(self, ring: int | None = None, precious: Callable[[Any], bool] | None = None):
+
+class Inbox:
+    """What a subscription or queryable delivers, queued for the stage's own thread.
+
+    Bounded, so that a flood cannot grow a stage without end: a ``ring`` (live frames) keeps the newest
+    ``ring`` items, dropping the oldest that is not ``precious`` (an end-of-stream mark is); any other inbox
+    holds at most ``limit`` items and drops what arrives beyond that (counted in :attr:`overflowed`, logged;
+    a dropped query gets no answer, and its querier times out). A stage that keeps up never comes near
+    the limit: sources are credit-based (8 frames in flight), and the learner catches up on missed motions
+    from the motion stage's log."""
+
+    def __init__(self, ring: int | None = None, precious: Callable[[Any], bool] | None = None,
+                 limit: int = INBOX_LIMIT):
         """``ring``: keep at most that many items, dropping the oldest, except ``precious`` ones."""
         self._ring = ring
         self._precious = precious
+        self.limit = limit
+        self.overflowed = 0
         if ring:
             self._dq: collections.deque = collections.deque()
             self._cv = threading.Condition()
@@ -155,6 +168,10 @@ class Inbox:
                 if len(self._dq) > self._ring:
                     self._drop_oldest()
                 self._cv.notify()
+        elif self._q.qsize() >= self.limit:
+            self.overflowed += 1
+            if self.overflowed == 1 or self.overflowed % 1000 == 0:
+                log.warning("an inbox is full (%d items): %d dropped so far", self.limit, self.overflowed)
         else:
             self._q.put_nowait(item)
 

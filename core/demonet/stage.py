@@ -367,20 +367,43 @@ class LearnerRunner(StageRunner):
 class PlannerRunner(StageRunner):
     """Answers plan queries with the learner's latest net, asked for at each query (the learner answers
     on the net key; a net merely published there by anyone is not taken). Without an answer it plans
-    with the last net it had, or the one it was started with (``--model``)."""
+    with the last net it had, or the one it was started with (``--model``).
+
+    Limits are the host's, whatever a request asks: each budget is capped (``caps``: seconds, states, plans),
+    a marking with more than ``max_tokens`` tokens in a place is refused, and plans are made by ``workers``
+    threads so that a long search does not hold up the next request; at most ``max_pending`` wait, and a
+    request beyond that is answered at once, ``ok=false``, "busy"."""
 
     stage = "planner"
 
-    def __init__(self, bus: Bus, obj: Any, *, net: Any = None, planner_name: str = "", **kw: Any):
+    def __init__(self, bus: Bus, obj: Any, *, net: Any = None, planner_name: str = "", caps: Any = None,
+                 max_tokens: int = 1000, workers: int = 2, max_pending: int = 16, **kw: Any):
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .interfaces import Budget
+
         self.net = net
         self.planner_name = planner_name
+        self.caps = caps or Budget(max_states=2_000_000, max_seconds=30.0, max_plans=64)
+        self.max_tokens = max_tokens
+        self.max_pending = max_pending
+        self._pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="demonet-plan")
+        self._pending = 0
+        self._net_lock = threading.Lock()
+        self._count_lock = threading.Lock()
         super().__init__(bus, obj, **kw)
 
     @classmethod
     def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+        """``--option cap_seconds=S cap_states=N cap_plans=N max_tokens=N workers=N max_pending=N``."""
+        from .interfaces import Budget
         from .model import Model
 
-        out: dict[str, Any] = {"planner_name": impl}
+        caps = Budget(max_states=int(options.get("cap_states", 2_000_000)),
+                      max_seconds=float(options.get("cap_seconds", 30.0)), max_plans=int(options.get("cap_plans", 64)))
+        out: dict[str, Any] = {"planner_name": impl, "caps": caps, "max_tokens": int(options.get("max_tokens", 1000)),
+                               "workers": int(options.get("workers", 2)),
+                               "max_pending": int(options.get("max_pending", 16))}
         if model and Model.exists(model):
             out["net"] = Model.load(model).net  # until the learner publishes a newer one
         return out
@@ -389,31 +412,70 @@ class PlannerRunner(StageRunner):
         self.bus.queryable(self.bus.keys.plan, self.inbox)
         self.plans = self.bus.publisher(self.bus.keys.plans)
 
-    def handle_query(self, query: zenoh.Query) -> None:
-        from .interfaces import Budget
-        from .petri import PlanningError
+    def stop(self) -> None:
+        super().stop()
+        self._pool.shutdown(wait=False, cancel_futures=True)
 
+    def handle_query(self, query: zenoh.Query) -> None:
+        """The runner's thread: decode and check the request, then hand it to a worker (or say busy)."""
         if query.payload is None:
             raise m.MalformedMessage("a plan query needs a PlanRequest payload")
         req = m.decode(m.PlanRequest, query.payload.to_bytes())
-        self._fetch_net()
-        if self.net is None:
-            reply(query, m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)"))
-            return
-        if req.planner and self.planner_name and req.planner != self.planner_name:
+        for name, marking in (("initial", req.initial_marking), ("final", req.final_marking)):
+            bad = {p: n for p, n in marking.items() if not 0 <= n <= self.max_tokens}
+            if bad:
+                reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
+                                         final_marking=req.final_marking,
+                                         error=f"refused: the {name} marking has {bad}; this host plans with 0 to "
+                                               f"{self.max_tokens} tokens a place"))
+                return
+        with self._count_lock:
+            busy = self._pending >= self.max_pending
+            if not busy:
+                self._pending += 1
+        if busy:
             reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
                                      final_marking=req.final_marking,
-                                     error=f"this planner host runs {self.planner_name!r}, not {req.planner!r}"))
+                                     error=f"busy: {self.max_pending} plan requests are waiting; ask again later"))
             return
-        budget = Budget(max_states=req.max_states, max_seconds=req.max_seconds, max_plans=req.max_plans)
+        self._pool.submit(self._answer, query, req)
+
+    def _answer(self, query: zenoh.Query, req: m.PlanRequest) -> None:
         try:
-            answer = self.obj.plan(self.net, req.initial_marking, req.final_marking, budget)
+            answer = self._plan(req)
+            self.notify("demonet_plan_ready", reply=answer)
+            reply(query, answer)
+            self.plans.put(answer)  # for watchers (view, record): every plan this host made
+        except Exception as exc:  # a plugin that raised: an error reply, as on the runner's thread
+            self.errors += 1
+            self.last_problem = f"{type(exc).__name__}: {exc}"
+            log.exception("%s: error planning", self.alive_name)
+            reply_error(query, self.last_problem)
+        finally:
+            with self._count_lock:
+                self._pending -= 1
+
+    def _plan(self, req: m.PlanRequest) -> m.PlanReply:
+        from .interfaces import Budget
+        from .petri import PlanningError
+
+        with self._net_lock:
+            self._fetch_net()
+            net = self.net
+        if net is None:
+            return m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)")
+        if req.planner and self.planner_name and req.planner != self.planner_name:
+            return m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
+                               final_marking=req.final_marking,
+                               error=f"this planner host runs {self.planner_name!r}, not {req.planner!r}")
+        budget = Budget(max_states=max(1, min(req.max_states, self.caps.max_states)),
+                        max_seconds=max(0.0, min(req.max_seconds, self.caps.max_seconds)),
+                        max_plans=max(1, min(req.max_plans, self.caps.max_plans)))
+        try:
+            return self.obj.plan(net, req.initial_marking, req.final_marking, budget)
         except PlanningError as exc:
-            answer = m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
-                                 initial_marking=req.initial_marking, final_marking=req.final_marking)
-        self.notify("demonet_plan_ready", reply=answer)
-        reply(query, answer)
-        self.plans.put(answer)  # for watchers (view, record): every plan this host made
+            return m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
+                               initial_marking=req.initial_marking, final_marking=req.final_marking)
 
     def _fetch_net(self) -> None:
         from .petri import PetriNet
