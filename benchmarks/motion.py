@@ -130,19 +130,64 @@ def library_cost():
     return rows
 
 
+def library_worst_case(full_ap: int | None = None):
+    """Identify a motion unlike any stored one (no fast join: AP runs), by library size: the library holds
+    motions of random shapes; the new one is random too."""
+    from demonet import messages as msg
+    from demonet_motion_dmp_ap.library import DmpApMotion
+
+    rng = np.random.default_rng(1)
+
+    def segment():
+        a, b = rng.uniform(-4, 4, 2), rng.uniform(-4, 4, 2)
+        y = minjerk(a, b, 40)
+        y[:, 1] += rng.uniform(-2, 2) * np.sin(np.pi * np.linspace(0, 1, 40) * rng.integers(1, 4))
+        return msg.MotionSegment(object="x", changes=[], trajectory=[
+            msg.TrajectoryPoint(k / 30, float(p[0]), float(p[1])) for k, p in enumerate(y)])
+
+    rows = []
+    for n in (10, 100, 400, 1000):
+        mot = DmpApMotion({})
+        if full_ap is not None:
+            mot.lib.full_ap = full_ap
+        for i in range(n):
+            mot.identify(segment(), "lib", i)
+        times, joins = [], mot.lib.fast_joins
+        for j in range(20):
+            seg = segment()
+            dmp = mot.fit(seg.trajectory)  # the fit is the same at any size: time the identification
+            from demonet_motion_dmp_ap.kinds import Motion
+
+            motion = Motion("new", j, "x", dmp, mot.features(dmp), "")
+            t0 = time.perf_counter()
+            mot.lib.add(motion)
+            times.append(time.perf_counter() - t0)
+            mot.lib.motions.pop()
+        rows.append((n, statistics.median(times) * 1000, len(mot.kinds()), mot.lib.fast_joins - joins))
+    return rows
+
+
 def main() -> int:
     print("3-D minimum-jerk, 200 samples, 20 basis functions; RMSE in metres on a ~1.2 m motion (medians of 20)")
     print(f"{'implementation':<34}{'fit ms':>9}{'rollout ms':>12}{'repro RMSE':>12}{'new-goal RMSE':>15}")
-    rows = [("demonet (Hoffmann + frame transform)", ours)]
-    rows += [("movement_primitives", lambda: movement_primitives(False)),
-             ("movement_primitives smooth_scaling", lambda: movement_primitives(True)),
-             ("pydmps", pydmps)]
+    if "--library" in sys.argv:
+        rows = []
+    else:
+        rows = [("demonet (Hoffmann + frame transform)", ours)]
+        rows += [("movement_primitives", lambda: movement_primitives(False)),
+                 ("movement_primitives smooth_scaling", lambda: movement_primitives(True)),
+                 ("pydmps", pydmps)]
     for name, fn in rows:
         try:
             f, r, rep, new = fn()
             print(f"{name:<34}{f:>9.3f}{r:>12.3f}{rep:>12.5f}{new:>15.5f}")
         except ImportError as exc:
             print(f"{name:<34}  not installed ({exc.name}): pip install -e '.[bench]'")
+    print("\nidentifying a motion unlike any stored (AP runs), by library size (median of 20)")
+    old = dict((n, ms) for n, ms, _k, _j in library_worst_case(full_ap=10**9))
+    for n, ms, kinds, joins in library_worst_case():
+        print(f"  {n:>5} motions ({kinds} kinds, {joins}/20 fast joins): {ms:.2f} ms "
+              f"(AP over the whole library: {old[n]:.2f} ms)")
     print("\nfit + identify + generate of one new motion, by library size (median of 20)")
     for n, ms, kinds in library_cost():
         print(f"  {n:>5} motions in the library ({kinds} kinds): {ms:.2f} ms")

@@ -213,3 +213,24 @@ def test_the_signal_steps_are_scipys():
         for der in (0, 1, 2):
             ref = signal.savgol_filter(y, win, order, deriv=der, delta=0.03, axis=0, mode="interp")
             assert np.allclose(ref, dmp.savgol_filter(y, win, order, deriv=der, delta=0.03), rtol=1e-9, atol=1e-9)
+
+
+def test_a_large_library_still_tells_the_kinds_apart_and_keeps_them():
+    """Past ``full_ap`` motions a new one joins its nearest kind within the radius (no AP over the whole
+    library): the paper's four moves, each demonstrated ten times with scatter, are still four kinds, a
+    move of each kind joins it, and a motion unlike any starts a fifth."""
+    rng = np.random.default_rng(3)
+    moves = [([-2.0, 0.0], [0.0, 0.0], 1.0), ([2.0, 0.0], [0.0, 1.0], 1.0), ([2.0, 1.0], [0.6, 0.0], 0.8),
+             ([0.0, 0.0], [-2.0, 0.0], 1.0)]
+    motion = DmpApMotion({})
+    kinds = {}
+    for i in range(40):
+        s0, g, h = moves[i % 4]
+        ev = motion.identify(segment("b", arc(np.add(s0, rng.normal(0, 0.05, 2)), np.add(g, rng.normal(0, 0.05, 2)),
+                                              h + rng.normal(0, 0.05))), "d", i)
+        kinds.setdefault(i % 4, set()).add(ev.kind)
+    assert len(motion.lib.motions) > motion.lib.full_ap
+    assert all(len(k) == 1 for k in kinds.values()) and len({next(iter(k)) for k in kinds.values()}) == 4
+    for j, (s0, g, h) in enumerate(moves):
+        assert motion.identify(segment("c", arc(s0, g, h)), "e", j).kind == next(iter(kinds[j]))
+    assert motion.identify(segment("c", tap([0.0, 0.0])), "e", 9).kind not in {next(iter(k)) for k in kinds.values()}
