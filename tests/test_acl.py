@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 TLS = ROOT / "deploy" / "tls"
 CELL = "acl"
 IDENTITIES = [*acl.ROLES, "intruder"]  # the intruder's certificate is from the cell's CA, its name in no rule
-KEYS = ["frames/front", "observations", "motions", "motions/log", "net", "plan", "plans", "robot/execute",
+KEYS = ["frames/front", "observations", "observations/log", "motions", "motions/log", "net", "plan", "plans", "robot/execute",
         "robot/steps", "robot/hw/trajectory", "**", "robot/**", "alive/robot", "alive/vision", "alive/learner"]
 OPS = ["put", "subscribe", "queryable", "query", "token", "liveliness"]
 # what the test's own sentinels need, for every identity (only in the test's router config)

@@ -217,3 +217,56 @@ def test_an_inbox_is_bounded_and_counts_what_it_drops():
     for item in (b"eos", b"1", b"2", b"3", b"4"):
         ring.put(("k", item))
     assert [ring.get(0)[1] for _ in range(3)] == [b"eos", b"3", b"4"]
+
+
+def test_the_motion_log_is_append_only_survives_a_torn_record_and_reads_the_first_format(tmp_path):
+    from demonet import messages as m
+    from demonet.motionlog import HEADER, MotionLogFile, Record
+
+    path = tmp_path / "motions.log"
+    log = MotionLogFile(path)
+    start = m.DemoBoundary(demo="d", edge="start")
+    event = m.MotionEvent(demo="d", index=0, object="red", kind="m1", changes=[])
+    log.append(Record("d", 0, start))
+    size = path.stat().st_size
+    log.append(Record("d", 7, event))
+    grown = path.stat().st_size - size
+    log.append(Record("d", 9, m.MotionEvent(demo="d", index=1, object="red", kind="m1", changes=[])))
+    assert path.stat().st_size - size == 2 * grown  # each record appended, nothing rewritten
+    log.close()
+    with open(path, "ab") as fh:  # a crash in the middle of a record
+        fh.write(b"\x40\x00\x00\x00partial")
+    again = MotionLogFile(path)
+    assert [r.seq for r in again.records] == [0, 7, 9] and path.read_bytes().startswith(HEADER)
+    again.append(Record("d", 7, event))  # the same observation's message again (a stream sent twice)
+    again.close()
+    assert [r.seq for r in MotionLogFile(path).records] == [0, 7, 9]  # compacted on open
+    old = tmp_path / "old.log"
+    old.write_bytes(m.encode(m.MotionLog(messages=[start, event])))
+    first = MotionLogFile(old)
+    assert first.messages == [start, event] and old.read_bytes().startswith(HEADER)
+    first.close()
+
+
+def test_a_restarted_motion_stage_numbers_on_from_its_log_and_skips_what_it_already_sent(tmp_path):
+    from demonet import messages as m
+    from demonet.bus import Bus, BusConfig
+    from demonet.plugins import manager
+    from demonet.stage import MotionRunner
+
+    seg = m.MotionSegment(object="red", changes=[], trajectory=[m.TrajectoryPoint(t / 10, t * 0.1, 0.0)
+                                                                for t in range(12)])
+    with Bus(BusConfig(local=True), cell="mr") as bus:
+        first = MotionRunner(bus, manager().create("motion", "dmp-ap", {}), model_dir=str(tmp_path), token=False)
+        first.setup()
+        for o in (m.Observations(camera="front", seq=0, stamp=0, objects=[], demo="d", initial=[]),
+                  m.Observations(camera="front", seq=40, stamp=1, objects=[], demo="d", segment=seg)):
+            first._observe(o)
+        first.file.close()
+        again = MotionRunner(bus, manager().create("motion", "dmp-ap", {}), model_dir=str(tmp_path), token=False)
+        again.setup()
+        again._observe(m.Observations(camera="front", seq=40, stamp=1, objects=[], demo="d", segment=seg))  # seen
+        again._observe(m.Observations(camera="front", seq=90, stamp=2, objects=[], demo="d", segment=seg))
+        again.file.close()
+    events = [x for x in again.log if isinstance(x, m.MotionEvent)]
+    assert [(e.demo, e.index) for e in events] == [("d", 0), ("d", 1)]

@@ -30,13 +30,15 @@ ROLES: dict[str, dict[str, list[str]]] = {
     "perception": {  # the camera source (or `demonet replay`) and the vision
         "publish": ["frames/<camera>", "observations"],
         "subscribe": ["frames/<camera>", "observations"],  # the vision reads frames; a source its credit
+        "answer": ["observations/log"],  # what the vision reported, for a motion stage catching up
         "token": ["alive/vision", "alive/source"],
+        "watch": ["alive/**"],  # a source sends a stream again to a vision that came back
     },
     "learning": {  # the motion stage, the learner and the planner (and the router)
         "publish": ["motions", "net", "plans"],
         "subscribe": ["observations", "motions"],
         "answer": ["motions/log", "net", "plan"],
-        "ask": ["motions/log", "net", "robot/execute"],  # the learner catches up; the planner asks the net;
+        "ask": ["observations/log", "motions/log", "net", "robot/execute"],  # catching up; the planner's net;
         "token": ["alive/motion", "alive/learner", "alive/planner"],  # only the planner host commands the robot
         "watch": ["alive/**"],
     },

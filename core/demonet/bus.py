@@ -95,6 +95,10 @@ class Keys:
         return f"{self.prefix}/observations"
 
     @property
+    def observation_log(self) -> str:
+        return f"{self.prefix}/observations/log"
+
+    @property
     def motions(self) -> str:
         return f"{self.prefix}/motions"
 

@@ -31,7 +31,10 @@ class Frame(Msg, tag="frame"):
     """One camera image. ``encoding``: ``bgr8`` (raw, height*width*3 bytes), ``jpeg`` or ``png``.
 
     ``eos`` marks the end of a stream (a video or recording ran out): it has no data.
-    ``demo`` names the demonstration the frame belongs to (the video's stem).
+    ``demo`` names the demonstration the frame belongs to (the video's stem). ``stream`` identifies one
+    playing of it (a source draws a new one each time it starts a demonstration; a re-sent stream keeps
+    its own): ``seq`` counts from 0 within a stream, and the same demonstration played twice is two
+    streams, so two demonstrations.
     """
 
     camera: str
@@ -43,6 +46,7 @@ class Frame(Msg, tag="frame"):
     data: bytes
     demo: str = ""
     eos: bool = False
+    stream: str = ""
 
 
 # ---------------------------------------------------------------- observations
@@ -110,6 +114,15 @@ class Observations(Msg, tag="observations"):
     eos: bool = False
     initial: list[ObjectChange] | None = None  # first resting states of a demo (before == after)
     error: str = ""  # the vision failed on this frame (and says why): a file source stops, it does not wait
+    stream: str = ""  # the frame's stream (a source takes credit only from its own)
+
+
+class ObservationsLog(Msg, tag="observations_log"):
+    """The vision stage's recent observations that matter downstream — a demonstration's start, each
+    finished motion, its end — oldest first (the answer on ``observations/log``): what a motion stage
+    that was down catches up from."""
+
+    observations: list[Observations]
 
 
 # --------------------------------------------------------------------- motions

@@ -115,7 +115,13 @@ class StageRunner(threading.Thread):
 class SourceRunner(StageRunner):
     """Publishes a source's frames. A non-live source waits for the vision stage's
     observations (credit of ``window`` frames), so a file is played with back-pressure
-    and no frame is lost; a live source just publishes (latest frame wins)."""
+    and no frame is lost; a live source just publishes (latest frame wins).
+
+    Each demonstration is one stream (``Frame.stream``, a fresh id; ``seq`` counts the runner's frames).
+    Credit comes only from observations of the stream playing, for frames already sent. When a vision
+    stage goes away and one comes back (its liveliness token) while a non-live stream plays, the stream
+    is sent again from its first frame, under the same id: the new vision starts the demonstration afresh,
+    and what the motion stage already had of it is recognised as such (by demonstration and ``seq``)."""
 
     stage = "source"
 
@@ -129,7 +135,11 @@ class SourceRunner(StageRunner):
         self.finished = threading.Event()
         self.error = ""
         self.vision_error = ""  # what the vision said when it failed on a frame
+        self.stream = ""
+        self.resent = 0  # how many times a stream was sent again to a new vision
         self._acked_cv = threading.Condition()
+        self._vision_gone = False
+        self._refeed = threading.Event()
         super().__init__(bus, obj, **kw)
 
     @classmethod
@@ -147,36 +157,81 @@ class SourceRunner(StageRunner):
                     obs = m.decode(m.Observations, sample.payload.to_bytes())
                 except m.MalformedMessage:
                     return
-                if obs.camera == self.camera:
-                    with self._acked_cv:
-                        if obs.error and not self.vision_error:
-                            self.vision_error = obs.error
-                        self.acked = max(self.acked, obs.seq)
-                        self._acked_cv.notify_all()
+                if obs.camera != self.camera or obs.stream != self.stream or not self.stream:
+                    return  # another source's, or no source's: no credit
+                with self._acked_cv:
+                    if obs.seq >= self.sent:
+                        return  # credit for a frame not sent yet: not from the vision
+                    if obs.error and not self.vision_error:
+                        self.vision_error = obs.error
+                    self.acked = max(self.acked, obs.seq)
+                    self._acked_cv.notify_all()
             self.bus.on_sample(self.bus.keys.observations, on_obs)
+
+            def on_token(sample: zenoh.Sample) -> None:
+                name = str(sample.key_expr)[len(self.bus.keys.alive("")):]
+                if not name.startswith("vision"):
+                    return
+                if sample.kind == zenoh.SampleKind.DELETE:
+                    self._vision_gone = True
+                elif self._vision_gone:  # a vision came back: it has none of the stream playing
+                    self._vision_gone = False
+                    self._refeed.set()
+                    with self._acked_cv:
+                        self._acked_cv.notify_all()
+            self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+
+    def _new_stream(self) -> None:
+        import uuid
+
+        self.stream = uuid.uuid4().hex[:16]
 
     def run(self) -> None:
         live = bool(getattr(self.obj, "live", False))
         try:
-            for frame in self.obj.frames():
-                if self.stop_event.is_set():
+            first_seq, skip = 0, 0  # where the stream playing began: its first seq, frames before it
+            self._new_stream()
+            while True:
+                self._refeed.clear()
+                self.sent = first_seq
+                with self._acked_cv:
+                    self.acked = first_seq - 1
+                position = 0
+                refeed = False
+                for frame in self.obj.frames():
+                    position += 1
+                    if position <= skip:
+                        continue
+                    if self.stop_event.is_set():
+                        break
+                    frame.camera, frame.stream = self.camera, self.stream
+                    frame.seq = self.sent  # numbered by this runner: the credit counts what it sent
+                    if not live and not self._wait_credit(frame.seq - self.window):
+                        if self._refeed.is_set():
+                            refeed = True
+                            break
+                        self.error = self.vision_error or (f"no vision stage acknowledged frame "
+                                                           f"{frame.seq - self.window} within {self.ack_timeout:.0f} s")
+                        log.error("source: %s", self.error)
+                        break
+                    if self.vision_error:
+                        self.error = self.vision_error
+                        log.error("source: %s", self.error)
+                        break
+                    (self.eos_pub if frame.eos else self.pub).put(frame)
+                    self.sent += 1
+                    if frame.eos:
+                        if not live:
+                            if not self._wait_credit(frame.seq) and self._refeed.is_set():
+                                refeed = True
+                                break
+                            self.error = self.error or self.vision_error
+                        first_seq, skip = self.sent, position  # the next demonstration is a new stream
+                        self._new_stream()
+                if not refeed:
                     break
-                frame.camera = self.camera
-                frame.seq = self.sent  # numbered by this runner: the credit counts what it sent
-                if not live and not self._wait_credit(frame.seq - self.window):
-                    self.error = self.vision_error or (f"no vision stage acknowledged frame "
-                                                       f"{frame.seq - self.window} within {self.ack_timeout:.0f} s")
-                    log.error("source: %s", self.error)
-                    break
-                if self.vision_error:
-                    self.error = self.vision_error
-                    log.error("source: %s", self.error)
-                    break
-                (self.eos_pub if frame.eos else self.pub).put(frame)
-                self.sent += 1
-                if frame.eos and not live:
-                    self._wait_credit(frame.seq)
-                    self.error = self.error or self.vision_error
+                self.resent += 1
+                log.warning("source: a new vision stage: stream %s sent again from its first frame", self.stream)
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
             log.error("source: %s", self.error)
@@ -188,7 +243,7 @@ class SourceRunner(StageRunner):
         with self._acked_cv:
             while self.acked < seq:
                 left = deadline - time.monotonic()
-                if left <= 0 or self.stop_event.is_set():
+                if left <= 0 or self.stop_event.is_set() or self._refeed.is_set():
                     return False
                 self._acked_cv.wait(min(left, 0.1))
         return True
@@ -198,19 +253,73 @@ class SourceRunner(StageRunner):
 class VisionRunner(StageRunner):
     """Frames in, observations out. The inbox is a ring of ``RING`` frames: a file or recording is
     played with a credit of 8 frames and never fills it; a live camera that outruns the vision loses
-    its oldest frames instead of growing a queue without bound (latest-frame semantics)."""
+    its oldest frames instead of growing a queue without bound (latest-frame semantics).
+
+    Streams (``Frame.stream``) are the runner's, whatever the vision: one camera plays one stream at a
+    time — frames of another while one plays are dropped (a second source, or a forged frame), unless the
+    playing one has sent nothing for ``ABANDON`` s; a stream whose demonstration name was already played is
+    renamed ``NAME#2``, ``#3``... before the vision sees it, so that the same video played twice is two
+    demonstrations and the vision starts afresh (it resets when the name changes). The starts, motions and
+    ends it reports are kept (the last ``KEEP``) and answered on ``observations/log``, for a motion stage
+    that was down."""
 
     stage = "vision"
     RING = 32
+    KEEP = 2000
+    ABANDON = 5.0
 
     def setup(self) -> None:
+        import collections
+
         # the ring never drops an end-of-demonstration mark (a frame without pixels: a small payload)
         self.inbox = Inbox(ring=self.RING, precious=lambda item: len(item[1]) < 1024)
         self.bus.subscribe(self.bus.keys.frames("*"), self.inbox)
+        self.bus.queryable(self.bus.keys.observation_log, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.observations)
+        self.kept: collections.deque = collections.deque(maxlen=self.KEEP)
+        self.playing: dict[str, dict[str, Any]] = {}  # camera -> the stream it plays
+        self.names: dict[str, int] = {}  # demonstration name -> how many streams of it were played
+        self.foreign = 0
+
+    def handle_query(self, query: zenoh.Query) -> None:
+        reply(query, m.ObservationsLog(observations=list(self.kept)))
+
+    def _stream(self, frame: m.Frame) -> str | None:
+        """The demonstration name the vision sees this frame under; "" for a frame of the stream playing
+        already answered (sent again: acknowledged, not processed again); None: drop it."""
+        sid = frame.stream or f"{frame.demo}"  # a stream without an id (an old recording): by name and seq
+        now = time.monotonic()
+        cur = self.playing.get(frame.camera)
+        if cur is not None and cur["id"] == sid and not frame.stream and cur["ended"] and frame.seq <= cur["seq"]:
+            cur = None  # an id-less stream played again from its start: a new playing
+        elif cur is not None and cur["id"] == sid:
+            if frame.seq <= cur["seq"] and not frame.eos:
+                return ""  # a frame of this stream already answered (a duplicate)
+            cur["seq"], cur["last"] = frame.seq, now
+            cur["ended"] = cur["ended"] or frame.eos
+            return cur["name"]
+        if cur is not None and not cur["ended"] and now - cur["last"] < self.ABANDON:
+            self.foreign += 1
+            if self.foreign == 1 or self.foreign % 100 == 0:
+                log.warning("vision: dropped %d frame(s) of stream %r of %r on camera %s while %r plays",
+                            self.foreign, sid, frame.demo, frame.camera, cur["name"])
+            return None
+        n = self.names.get(frame.demo, 0) + 1
+        self.names[frame.demo] = n
+        name = frame.demo if n == 1 else f"{frame.demo}#{n}"
+        self.playing[frame.camera] = {"id": sid, "name": name, "seq": frame.seq, "last": now, "ended": frame.eos}
+        return name
 
     def handle(self, key: str, payload: bytes) -> None:
         frame = m.decode(m.Frame, payload)
+        name = self._stream(frame)
+        if name is None:
+            return
+        if name == "":  # acknowledged again, so that a source sending it again is not held up
+            self.pub.put(m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
+                                        demo=self.playing[frame.camera]["name"], stream=frame.stream))
+            return
+        frame.demo = name
         try:
             obs = self.obj.process(frame)
             if not isinstance(obs, m.Observations):
@@ -219,24 +328,48 @@ class VisionRunner(StageRunner):
             # answer the frame all the same, with the reason: the source stops instead of waiting for a credit
             # that will never come
             self.pub.put(m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
-                                        demo=frame.demo, error=f"frame {frame.seq}: {exc}"))
+                                        demo=frame.demo, error=f"frame {frame.seq}: {exc}", stream=frame.stream))
             raise
+        obs.stream = frame.stream
+        if obs.initial is not None or obs.segment is not None or obs.eos:
+            self.kept.append(obs)
         self.pub.put(obs)
 
 
 # --------------------------------------------------------------------- motion
 class MotionRunner(StageRunner):
-    """Observations in; demo boundaries and motion events (with their kind) out."""
+    """Observations in; demo boundaries and motion events (with their kind) out.
+
+    Everything it sends is in its log first (:mod:`demonet.motionlog`, ``motions.log`` in the model folder),
+    with the observation it came from; a restarted motion stage rebuilds from it what it had (the motion
+    numbers of each demonstration, which observations it has turned into messages), asks the vision stage
+    for what it reported meanwhile (``observations/log``) and goes on: an observation seen again (a stream
+    sent again, or caught up twice) is not turned into a message again."""
 
     stage = "motion"
 
     LOG = "motions.log"
 
     def __init__(self, bus: Bus, obj: Any, *, model_dir: str | None = None, **kw: Any):
+        from .motionlog import MotionLogFile
+
         self.model_dir = Path(model_dir) if model_dir else None
+        self.file = MotionLogFile(self.model_dir / self.LOG) if self.model_dir is not None else None
+        self.records: list[Any] = list(self.file.records) if self.file is not None else []
         self.counts: dict[str, int] = {}
-        self.log: list[Any] = self._read_log()
+        self.done: set[tuple[str, int]] = set()
+        for r in self.records:
+            msg = r.message
+            if r.seq >= 0:
+                self.done.add((r.demo, r.seq))
+            if isinstance(msg, m.MotionEvent):
+                self.counts[msg.demo] = max(self.counts.get(msg.demo, 0), msg.index + 1)
         super().__init__(bus, obj, **kw)
+
+    @property
+    def log(self) -> list[Any]:
+        """Every motion message sent, in order."""
+        return [r.message for r in self.records]
 
     @classmethod
     def host_options(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
@@ -247,41 +380,61 @@ class MotionRunner(StageRunner):
         self.bus.queryable(self.bus.keys.motion_log, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.motions)
 
-    def _read_log(self) -> list[Any]:
-        if self.model_dir is None or not (self.model_dir / self.LOG).exists():
-            return []
+    def run(self) -> None:
+        """First what the vision reported while this stage was not there (a stage of its own, restarted,
+        may have missed some; in order, before anything that arrives now), then the loop."""
         try:
-            return list(m.decode(m.MotionLog, (self.model_dir / self.LOG).read_bytes()).messages)
-        except m.MalformedMessage as exc:
-            log.warning("motion: ignored a damaged %s: %s", self.LOG, exc)
-            return []
+            if self._token:
+                for _ in range(3):
+                    if self.stop_event.is_set() or self.catch_up(timeout=0.5):
+                        break
+            super().run()
+        finally:
+            if self.file is not None:
+                self.file.close()
 
-    def _send(self, msg: Any) -> None:
-        """Publish, and keep it in the log (saved first, so that what was sent can always be recovered)."""
-        self.log.append(msg)
-        if self.model_dir is not None:
-            from .modelio import atomic_write
+    def catch_up(self, timeout: float = 2.0) -> bool:
+        logs = self.bus.query(self.bus.keys.observation_log, None, m.ObservationsLog, timeout=timeout)
+        if not logs:
+            return False
+        for obs in max(logs, key=lambda lg: len(lg.observations)).observations:
+            self._observe(obs)
+        return True
 
-            atomic_write(self.model_dir / self.LOG, m.encode(m.MotionLog(messages=self.log)))
+    def _send(self, msg: Any, obs: m.Observations) -> None:
+        """Log (first, so that what was sent can always be recovered), then publish."""
+        from .motionlog import Record
+
+        rec = Record(obs.demo, obs.seq, msg)
+        if self.file is not None:
+            self.file.append(rec)
+        self.records.append(rec)
         self.pub.put(msg)
 
     def handle_query(self, query: zenoh.Query) -> None:
         reply(query, m.MotionLog(messages=self.log))
 
     def handle(self, key: str, payload: bytes) -> None:
-        obs = m.decode(m.Observations, payload)
+        self._observe(m.decode(m.Observations, payload))
+
+    def _observe(self, obs: m.Observations) -> None:
+        if obs.initial is None and obs.segment is None and not obs.eos:
+            return
+        if (obs.demo, obs.seq) in self.done:
+            return  # already turned into messages (seen again: a stream sent again, or a catch-up)
+        self.done.add((obs.demo, obs.seq))
         if obs.initial is not None:
             self.counts[obs.demo] = 0
-            self._send(m.DemoBoundary(demo=obs.demo, edge="start", states=obs.initial))
+            self._send(m.DemoBoundary(demo=obs.demo, edge="start", states=obs.initial), obs)
         if obs.segment is not None:
             index = self.counts.get(obs.demo, 0)
             self.counts[obs.demo] = index + 1
             event = self.obj.identify(obs.segment, obs.demo, index)
             if self.model_dir is not None:
                 self.obj.save(self.model_dir)
-            self._send(event)
+            self._send(event, obs)
         if obs.eos:
-            self._send(m.DemoBoundary(demo=obs.demo, edge="end", motions=self.counts.get(obs.demo, 0)))
+            self._send(m.DemoBoundary(demo=obs.demo, edge="end", motions=self.counts.get(obs.demo, 0)), obs)
 
 
 # -------------------------------------------------------------------- learner

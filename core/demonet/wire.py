@@ -20,6 +20,8 @@ KEYS: list[tuple[str, str, Any, Any, str]] = [
      "RELIABLE; live cameras DROP under congestion (their end-of-demonstration marks BLOCK); files and recordings "
      "BLOCK, with credit from observations"),
     ("observations", "put", m.Observations, None, "RELIABLE + BLOCK"),
+    ("observations/log", "query", None, m.ObservationsLog, "the vision stage answers with its recent starts, "
+     "motions and ends of demonstrations"),
     ("motions", "put", m.MotionMsg, None, "RELIABLE + BLOCK"),
     ("motions/log", "query", None, m.MotionLog, "the motion stage answers with every motion message it sent"),
     ("net", "put and query", m.NetMsg, m.NetMsg, "put after every change; a query (no payload) gets the latest"),

@@ -1,0 +1,188 @@
+"""A cell that loses nothing: each stage SIGKILLed at a random point of a demonstration (a random number of
+observations in), restarted by `demonet launch`, and the net is the one learned without the kill; the same
+recording replayed twice is two demonstrations (no phantom transition); forged frames and observations
+change nothing. Real processes over a router on loopback. `benchmarks/kills.py` runs the kills 20 times
+per stage (docs/BENCHMARKS.md)."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from demonet import messages as m
+from demonet.bus import Bus, BusConfig
+from demonet.testing import free_port
+
+DATA = Path(__file__).parent / "data"
+STAGES = ("vision", "motion", "learner", "planner")
+
+
+class Cell:
+    """`demonet launch` of a router and the vision, motion, learner and planner stages, in one cell."""
+
+    def __init__(self, demonet_cmd, tmp: Path, name: str = "k"):
+        self.cmd, self.tmp, self.name = demonet_cmd, tmp, name
+        self.router = f"tcp/127.0.0.1:{free_port()}"
+        self.model = tmp / "model"
+        doc = {"cell": name, "router": {"listen": [self.router]}, "bus": {"connect": [self.router]},
+               "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
+               "stages": [{"stage": s, "impl": i} for s, i in
+                          (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))]}
+        (tmp / "cell.yaml").write_text(json.dumps(doc))
+        self.log = open(tmp / "launch.log", "w")
+        self.proc = subprocess.Popen([*demonet_cmd, "launch", str(tmp / "cell.yaml")], stdout=self.log,
+                                     stderr=self.log, start_new_session=True)
+        self.bus = Bus(BusConfig(connect=[self.router]), cell=name)
+        assert self.bus.wait_alive(list(STAGES), timeout=60), f"{self.bus.alive()}; see {tmp / 'launch.log'}"
+
+    def pid(self, stage: str) -> int:
+        """The process of a stage (found by its command line; launch starts it as `demonet run STAGE`)."""
+        for entry in Path("/proc").iterdir():
+            if not entry.name.isdigit():
+                continue
+            try:
+                argv = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"run" in argv and stage.encode() in argv and self.name.encode() in argv and \
+                    str(self.model).encode() in argv:
+                return int(entry.name)
+        raise AssertionError(f"no {stage} process")
+
+    def replay(self, name: str, check: bool = True) -> subprocess.Popen:
+        return subprocess.Popen([*self.cmd, "replay", str(DATA / f"{name}.mcap"), "--frames-only", "--connect",
+                                 self.router, "--cell", self.name], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True)
+
+    def close(self) -> None:
+        self.bus.close()
+        os.killpg(self.proc.pid, signal.SIGTERM)
+        try:
+            self.proc.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.log.close()
+
+
+def structure(model: Path) -> tuple:
+    doc = json.loads((model / "model.json").read_text())
+    return ([(p["id"], p["location"], p["relation"]) for p in doc["places"]],
+            [(t["id"], t["inputs"], t["outputs"]) for t in doc["transitions"]])
+
+
+def learned(cell: Cell, demos: dict[str, int], timeout: float = 90) -> tuple:
+    """Wait until the learner has every demonstration with its motions (what it answers on `net` says so
+    once its model.json does), then return the net's structure."""
+    deadline = time.monotonic() + timeout
+    doc = {}
+    while time.monotonic() < deadline:
+        try:
+            doc = json.loads((cell.model / "model.json").read_text())
+        except (OSError, ValueError):
+            doc = {}
+        have = {d["name"]: len(d["motions"]) for d in doc.get("demonstrations", [])}
+        if all(have.get(k, -1) >= n for k, n in demos.items()):
+            return structure(cell.model)
+        cell.bus.query(cell.bus.keys.net, None, m.NetMsg, timeout=0.5)  # a round trip, not a sleep
+    raise AssertionError(f"not learned in {timeout} s: {doc.get('demonstrations')}; see {cell.tmp}")
+
+
+def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recording: str = "3block-exact"):
+    """Replay ``recording`` into a fresh cell; if ``stage``, SIGKILL it after a random number of
+    observations (seeded). Returns (the net's structure, the kill point, the replay's exit code)."""
+    cell = Cell(demonet_cmd, tmp)
+    try:
+        obs = cell.bus.subscribe(cell.bus.keys.observations)
+        at = random.Random(seed).randint(5, 250)
+        rp = cell.replay(recording)
+        if stage is not None:
+            pid = cell.pid(stage)
+            seen = 0
+            while seen < at and rp.poll() is None:
+                if obs.get(timeout=1) is not None:
+                    seen += 1
+            os.kill(pid, signal.SIGKILL)
+        rp.communicate(timeout=180)
+        net = learned(cell, {recording: 3})
+        return net, at, rp.returncode
+    finally:
+        cell.close()
+
+
+DEMONET = [str(Path(__import__("sys").executable).parent / "demonet")]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    net, _, code = run_with_kill(DEMONET, tmp_path_factory.mktemp("ref"), None, 0)
+    assert code == 0
+    return net
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stage,seed", [("vision", 1), ("vision", 2), ("motion", 3), ("motion", 4),
+                                        ("learner", 5), ("planner", 6)])
+def test_a_stage_killed_mid_demonstration_loses_nothing(demonet_cmd, tmp_path, reference, stage, seed):
+    net, at, code = run_with_kill(demonet_cmd, tmp_path, stage, seed)
+    assert code == 0, f"the replay failed after the {stage} was killed at observation {at}"
+    assert net == reference, f"{stage} killed at observation {at}: another net"
+
+
+@pytest.mark.slow
+def test_the_same_recording_replayed_twice_is_two_demonstrations_and_no_phantom_transition(demonet_cmd, tmp_path,
+                                                                                          reference):
+    cell = Cell(demonet_cmd, tmp_path)
+    try:
+        for _ in range(2):
+            out, err = cell.replay("3block-exact").communicate(timeout=180)
+        net = learned(cell, {"3block-exact": 3, "3block-exact#2": 3})
+    finally:
+        cell.close()
+    assert net == reference
+
+
+@pytest.mark.slow
+def test_forged_frames_and_observations_change_nothing(demonet_cmd, tmp_path, reference):
+    """Mid-demonstration: a frame of another stream under another demonstration name, and observations
+    crediting frames never sent; the demonstration is learned as without them, and the source was not
+    hurried past the vision (it still waited for real credit: every frame answered)."""
+    import numpy as np
+
+    from demonet.sources import frame_from_array
+
+    cell = Cell(demonet_cmd, tmp_path)
+    try:
+        obs = cell.bus.subscribe(cell.bus.keys.observations)
+        forger = cell.bus.publisher(cell.bus.keys.frames("front"))
+        fake_obs = cell.bus.publisher(cell.bus.keys.observations)
+        rp = cell.replay("3block-exact")
+        seen, forged = 0, False
+        real = []
+        while rp.poll() is None or seen < 300:
+            item = obs.get(timeout=2)
+            if item is None:
+                break
+            o = m.decode(m.Observations, item[1])
+            if o.stream:
+                real.append(o)
+            seen += 1
+            if seen == 60 and not forged:
+                forged = True
+                frame = frame_from_array(np.zeros((240, 320, 3), np.uint8), 0, 0.0, "forged-demo", "front")
+                frame.stream = "forged"
+                forger.put(frame)
+                fake_obs.put(m.Observations(camera="front", seq=10**6, stamp=0.0, objects=[], demo="3block-exact"))
+        rp.communicate(timeout=180)
+        net = learned(cell, {"3block-exact": 3})
+        doc = json.loads((cell.model / "model.json").read_text())
+    finally:
+        cell.close()
+    assert rp.returncode == 0
+    assert net == reference
+    assert [d["name"] for d in doc["demonstrations"]] == ["3block-exact"]  # the forged name never became one
+    assert not any(o.demo == "forged-demo" for o in real)
