@@ -24,7 +24,7 @@ TLS = ROOT / "deploy" / "tls"
 CELL = "acl"
 IDENTITIES = [*acl.ROLES, "intruder"]  # the intruder's certificate is from the cell's CA, its name in no rule
 KEYS = ["frames/front", "observations", "observations/log", "motions", "motions/log", "net", "plan", "plans", "robot/execute",
-        "robot/steps", "robot/hw/trajectory", "**", "robot/**", "alive/robot", "alive/vision", "alive/learner"]
+        "robot/steps", "robot/hw/trajectory", "launch/learning", "launch/*", "**", "robot/**", "alive/robot", "alive/vision", "alive/learner"]
 OPS = ["put", "subscribe", "queryable", "query", "token", "liveliness"]
 # what the test's own sentinels need, for every identity (only in the test's router config)
 SENTINELS = {"publish": ["test/mark"], "subscribe": ["test/mark"], "answer": ["test/mark"], "ask": ["test/ping"], "token": ["test/mark"]}
@@ -40,13 +40,15 @@ def allowed(who: str, op: str, key: str) -> bool:
 
 
 def includes(pattern: str, key: str) -> bool:
-    """Does the key expression ``pattern`` include ``key`` (itself perhaps ending in ``**``)?"""
-    if pattern == key or pattern == "**":
-        return True
-    if pattern.endswith("/**"):
-        stem = pattern[:-3]
-        return key == stem or key.startswith(stem + "/")
-    return False
+    """Does the key expression ``pattern`` include ``key`` (which may have wildcards too)? ``*``: one chunk,
+    ``**``: any rest (as the test's keys use them)."""
+    p, k = pattern.split("/"), key.split("/")
+    for i, chunk in enumerate(p):
+        if chunk == "**":
+            return True
+        if i >= len(k) or k[i] == "**" or (k[i] == "*" and chunk != "*") or (chunk not in ("*", k[i])):
+            return False
+    return len(k) == len(p)
 
 
 @pytest.fixture(scope="module")
@@ -172,8 +174,7 @@ def test_each_identity_may_do_exactly_what_the_table_allows(router, pki, who):
         for r in cq:  # (a queryable of its own would answer its own queries below, locally)
             r.undeclare()
         # --- query: the router answers every key; the client gets an answer iff its query passed
-        answer = rsession.declare_queryable(full("**"), lambda q: (q.reply(full("test/answer") if "*" in str(
-            q.key_expr) else q.key_expr, b"a"), q.drop()))
+        answer = rsession.declare_queryable(full("**"), lambda q: (q.reply(q.key_expr, b"a"), q.drop()))
         for k in KEYS:
             outcome[("query", k)] = any(r.ok is not None for r in client.get(full(k), timeout=5))
         answer.undeclare()
@@ -190,7 +191,7 @@ def test_each_identity_may_do_exactly_what_the_table_allows(router, pki, who):
     for (op, k), got in outcome.items():
         want = allowed(who, op, k)
         if op == "query" and "*" in k:
-            want = False  # a query with a wildcard matches no exact allow rule
+            want = k in acl.ROLES.get(who, {}).get("ask", [])  # a wildcard query: only a rule with that wildcard
         if got != want:
             wrong[(op, k)] = got
     assert not wrong, f"{who}: got (True: passed) where the table says otherwise: {wrong}"

@@ -150,6 +150,7 @@ def test_the_launcher_exits_non_zero_when_it_gives_up_on_a_stage(demonet_cmd, tm
     """A learner that crash-loops on a damaged model.json: the launcher gives up, stops the rest, and exits 1,
     so that systemd's Restart=on-failure restarts the host (it used to keep running and exit 0)."""
     import json
+    import re
 
     model = tmp_path / "model"
     model.mkdir()
@@ -163,6 +164,26 @@ def test_the_launcher_exits_non_zero_when_it_gives_up_on_a_stage(demonet_cmd, tm
                          timeout=120)
     assert res.returncode == 1, res.stderr[-2000:]
     assert "giving up" in res.stderr
+    # the service manager starts it again (here with the model mended): `status` says what was given up on
+    (model / "model.json").unlink()
+    again = subprocess.Popen([*demonet_cmd, "launch", str(tmp_path / "cell.yaml")], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        with Bus(BusConfig(connect=[router]), cell="giveup") as bus:
+            assert bus.wait_alive(["learner", "planner", "launch-cell"], timeout=60)  # its token: status is up
+            got = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=10)
+            assert got and got[0].host == "cell"
+        out = subprocess.run([*demonet_cmd, "status", "--connect", router, "--cell", "giveup", "--json"],
+                             capture_output=True, text=True, timeout=60)
+    finally:
+        again.terminate()
+        again.wait(15)
+    doc = json.loads(out.stdout)
+    gave_up = re.search(r"launch: (\w+) exited .* giving up", res.stderr).group(1)  # learner or planner: both
+    assert [g["stage"] for g in doc["given_up"]] == [gave_up] and "given up" in doc["given_up"][0]["message"]
+    assert {s["name"]: s["state"] for s in doc["launches"][0]["stages"]} == {"router": "running",
+                                                                             "learner": "running",
+                                                                             "planner": "running"}
 
 
 def shuffle_net(places=6):

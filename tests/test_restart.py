@@ -27,6 +27,7 @@ class Cell:
 
     def __init__(self, demonet_cmd, tmp: Path, name: str = "k"):
         self.cmd, self.tmp, self.name = demonet_cmd, tmp, name
+        tmp.mkdir(parents=True, exist_ok=True)
         self.router = f"tcp/127.0.0.1:{free_port()}"
         self.model = tmp / "model"
         doc = {"cell": name, "router": {"listen": [self.router]}, "bus": {"connect": [self.router]},
@@ -41,7 +42,8 @@ class Cell:
         assert self.bus.wait_alive(list(STAGES), timeout=60), f"{self.bus.alive()}; see {tmp / 'launch.log'}"
 
     def pid(self, stage: str) -> int:
-        """The process of a stage (found by its command line; launch starts it as `demonet run STAGE`)."""
+        """The process of a stage (found by its command line; launch starts it as `demonet run STAGE`), or
+        of the router (``stage`` "router")."""
         for entry in Path("/proc").iterdir():
             if not entry.name.isdigit():
                 continue
@@ -49,6 +51,8 @@ class Cell:
                 argv = (entry / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
+            if stage == "router" and b"router" in argv and self.router.encode() in argv:
+                return int(entry.name)
             if b"run" in argv and stage.encode() in argv and self.name.encode() in argv and \
                     str(self.model).encode() in argv:
                 return int(entry.name)

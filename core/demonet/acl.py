@@ -30,27 +30,28 @@ ROLES: dict[str, dict[str, list[str]]] = {
     "perception": {  # the camera source (or `demonet replay`) and the vision
         "publish": ["frames/<camera>", "observations"],
         "subscribe": ["frames/<camera>", "observations"],  # the vision reads frames; a source its credit
-        "answer": ["observations/log"],  # what the vision reported, for a motion stage catching up
-        "token": ["alive/vision", "alive/source"],
+        "answer": ["observations/log", "launch/perception"],  # what the vision reported, for a motion stage
+        "token": ["alive/vision", "alive/source", "alive/launch-perception"],
         "watch": ["alive/**"],  # a source sends a stream again to a vision that came back
     },
     "learning": {  # the motion stage, the learner and the planner (and the router)
         "publish": ["motions", "net", "plans"],
         "subscribe": ["observations", "motions"],
-        "answer": ["motions/log", "net", "plan"],
+        "answer": ["motions/log", "net", "plan", "launch/learning"],
         "ask": ["observations/log", "motions/log", "net", "robot/execute"],  # catching up; the planner's net;
-        "token": ["alive/motion", "alive/learner", "alive/planner"],  # only the planner host commands the robot
+        "token": ["alive/motion", "alive/learner", "alive/planner", "alive/launch-learning"],
         "watch": ["alive/**"],
     },
     "robot": {  # the robot stage, and the hardware bridge beside it
         "publish": ["robot/steps"],
-        "answer": ["robot/execute", "robot/hw/trajectory"],
+        "answer": ["robot/execute", "robot/hw/trajectory", "launch/robot"],
         "ask": ["robot/hw/trajectory", "plan", "net"],
-        "token": ["alive/robot", "alive/hw-bridge"],
+        "token": ["alive/robot", "alive/hw-bridge", "alive/launch-robot"],
         "watch": ["alive/**"],
     },
     "viewer": {  # `demonet view`, `record`, `status`: reads everything, sends nothing
         "subscribe": ["**"],
+        "ask": ["launch/*"],  # each host's launch: what runs, what was given up on
         "watch": ["alive/**"],
     },
 }

@@ -94,6 +94,9 @@ class Keys:
     def observations(self) -> str:
         return f"{self.prefix}/observations"
 
+    def launch(self, host: str = "*") -> str:
+        return f"{self.prefix}/launch/{host}"
+
     @property
     def observation_log(self) -> str:
         return f"{self.prefix}/observations/log"

@@ -108,9 +108,19 @@ def commands(doc: dict[str, Any], exe: list[str], cell: str | None = None,
 
 
 class Launcher:
+    """Runs ``procs``, restarting them; ``state_file``: where a stage given up on is remembered (the next
+    launch on the host, started by the service manager, reports it)."""
+
     def __init__(self, procs: list[Proc], max_restarts: int = 10, window: float = 60.0, backoff: float = 0.5,
-                 log=print):
+                 log=print, state_file: str | Path | None = None):
         self.procs = procs
+        self.state_file = Path(state_file) if state_file else None
+        self.earlier: list[dict[str, Any]] = []
+        if self.state_file is not None and self.state_file.is_file():
+            try:
+                self.earlier = list(json.loads(self.state_file.read_text()).get("given_up", []))
+            except (OSError, ValueError, AttributeError):
+                self.earlier = []
         self.max_restarts = max_restarts
         self.window = window
         self.backoff = backoff
@@ -152,6 +162,7 @@ class Launcher:
                 if len(recent) > self.max_restarts:
                     p.given_up = True
                     self.failed = p.name
+                    self._remember(p)
                     self.log(f"launch: {p.name} exited {code} {len(recent)} times in {self.window:g} s; giving up: "
                              "stopping the host's other stages and exiting 1 (a service manager restarts it)")
                     self.stop.set()
@@ -162,6 +173,33 @@ class Launcher:
             self.stop.wait(0.05)
         self.shutdown()
         return 1 if self.failed else 0
+
+    def _remember(self, p: Proc) -> None:
+        entry = {"name": p.name, "exits": p.exits[-20:], "at": time.strftime("%Y-%m-%d %H:%M:%S"),
+                 "message": f"exited {p.exits[-1]} {len(p.exits)} times; given up"}
+        self.earlier = [e for e in self.earlier if e.get("name") != p.name] + [entry]
+        if self.state_file is not None:
+            from .files import atomic_write
+
+            try:
+                atomic_write(self.state_file, json.dumps({"given_up": self.earlier}, indent=1))
+            except OSError as exc:
+                self.log(f"launch: could not write {self.state_file}: {exc}")
+
+    def status(self, host: str) -> Any:
+        """What this launch runs, as the ``launch/<host>`` answer."""
+        from . import messages as m
+
+        stages = []
+        for p in self.procs:
+            running = p.popen is not None and p.popen.poll() is None
+            state = "running" if running else "given up" if p.given_up and p.name == self.failed else \
+                "done" if p.given_up else "restarting"
+            stages.append(m.StageState(name=p.name, state=state, pid=p.popen.pid if running else 0,
+                                       starts=len(p.starts), exits=list(p.exits[-20:])))
+        given = [m.StageState(name=str(e.get("name")), state="given up", exits=[int(x) for x in e.get("exits", [])],
+                              message=f"{e.get('message', '')} at {e.get('at', '?')}") for e in self.earlier]
+        return m.LaunchStatus(host=host, stages=stages, given_up=given)
 
     def shutdown(self) -> None:
         for p in reversed(self.procs):

@@ -253,6 +253,28 @@ class StepEvent(Msg, tag="step"):
     done: bool = False
 
 
+class StageState(msgspec.Struct, forbid_unknown_fields=True):
+    """One stage of a launch: ``state`` is ``running``, ``restarting``, ``done`` (a source that finished)
+    or ``given up``; ``exits`` its exit codes so far (negative: the signal that killed it)."""
+
+    name: str
+    state: str
+    pid: int = 0
+    starts: int = 0
+    exits: list[int] = []
+    message: str = ""
+
+
+class LaunchStatus(Msg, tag="launch_status"):
+    """What ``demonet launch`` on a host runs (the answer on ``launch/<host>``); ``given_up``: stages given
+    up on by this launch or by one before it on the host (kept in the model folder's launch-state.json,
+    since a launcher that gives up exits and its service manager starts a new one)."""
+
+    host: str
+    stages: list[StageState]
+    given_up: list[StageState] = []
+
+
 class HwTrajectory(Msg, tag="hw_trajectory"):
     """A joint trajectory for a hardware arm bridge: ``positions[i]`` (rad, in ``joints`` order) at
     ``times[i]`` (s from the start); ``magnet[i]`` is the electromagnet's set-point (0..1) there."""

@@ -384,14 +384,27 @@ class MotionRunner(StageRunner):
         """First what the vision reported while this stage was not there (a stage of its own, restarted,
         may have missed some; in order, before anything that arrives now), then the loop."""
         try:
-            if self._token:
+            if self._token and self._vision_up(timeout=5.0):
                 for _ in range(3):
-                    if self.stop_event.is_set() or self.catch_up(timeout=0.5):
+                    if self.stop_event.is_set() or self.catch_up(timeout=1.0):
                         break
             super().run()
         finally:
             if self.file is not None:
                 self.file.close()
+
+    def _vision_up(self, timeout: float) -> bool:
+        """Wait (on its liveliness token, which it declares after its queryable) for a vision stage: a query
+        sent before this session has heard of one would find no one and return at once."""
+        seen = threading.Event()
+        prefix = self.bus.keys.alive("")
+
+        def on_token(sample: zenoh.Sample) -> None:
+            if str(sample.key_expr)[len(prefix):].startswith("vision") and sample.kind == zenoh.SampleKind.PUT:
+                seen.set()
+
+        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+        return seen.wait(timeout)
 
     def catch_up(self, timeout: float = 2.0) -> bool:
         logs = self.bus.query(self.bus.keys.observation_log, None, m.ObservationsLog, timeout=timeout)

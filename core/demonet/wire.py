@@ -32,6 +32,8 @@ KEYS: list[tuple[str, str, Any, Any, str]] = [
     ("robot/steps", "put", m.StepEvent, None, "RELIABLE + BLOCK; the robot stage (or `demonet imitate --cell`) puts "
      "each step, re-plan and end of a run, for watchers"),
     ("robot/hw/trajectory", "query", m.HwTrajectory, m.HwAck, "the hardware bridge answers the hardware stub"),
+    ("launch/<host>", "query", None, m.LaunchStatus, "`demonet launch` answers with its stages' states, given-up "
+     "ones included (`demonet status` asks)"),
     ("alive/<stage>", "liveliness token", None, None, "one per running stage; gone when it stops or dies"),
 ]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -20,11 +21,44 @@ def _launch(args: argparse.Namespace) -> int:
             print(" ".join(p.argv))
         return 0
     r = doc.get("restart") or {}
+    host = str(doc.get("host") or Path(args.file).stem)
+    state = (Path(doc["model"]) / "launch-state.json") if doc.get("model") else \
+        Path(args.file).with_name(f".{Path(args.file).stem}.launch-state.json")
     launcher = Launcher(procs, int(r.get("max", 10)), float(r.get("window", 60)), float(r.get("backoff", 0.5)),
-                        log=lambda s: print(s, file=sys.stderr, flush=True))
+                        log=lambda s: print(s, file=sys.stderr, flush=True), state_file=state)
     signal.signal(signal.SIGTERM, lambda *a: launcher.stop.set())
     signal.signal(signal.SIGINT, lambda *a: launcher.stop.set())
-    return launcher.run()
+    served = threading.Thread(target=_serve_status, args=(doc, args, launcher, host), daemon=True)
+    served.start()
+    try:
+        return launcher.run()
+    finally:
+        launcher.stop.set()
+        served.join(5)
+
+
+def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, host: str) -> None:
+    """Answer ``launch/<host>`` with the launcher's stages (for `demonet status`), on the stages' bus."""
+    from ..bus import Bus, BusConfig, reply
+
+    bus_doc = doc.get("bus") or {}
+    base = Path(doc.get("_dir", "."))
+    config = BusConfig(mode=bus_doc.get("mode"), connect=list(args.connect or bus_doc.get("connect") or []),
+                       config_file=str((base / bus_doc["config"]).resolve()) if bus_doc.get("config") else None)
+    try:
+        with Bus(config, cell=args.cell or doc.get("cell", "default")) as bus:
+            inbox = bus.queryable(bus.keys.launch(host))
+            bus.token(f"launch-{host}")  # once its status can be asked for
+            while not launcher.stop.is_set():
+                q = inbox.get(timeout=0.1)
+                if q is not None:
+                    try:
+                        reply(q, launcher.status(host))
+                    except Exception as exc:  # the querier may be gone
+                        print(f"launch: status reply failed: {exc}", file=sys.stderr)
+
+    except Exception as exc:  # no bus: the launch runs all the same; status just cannot ask it
+        print(f"launch: no status queryable ({exc})", file=sys.stderr, flush=True)
 
 
 def register(sub: Any) -> None:

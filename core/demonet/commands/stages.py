@@ -89,10 +89,22 @@ def cmd_status(args: argparse.Namespace) -> int:
         # a new session learns the router's liveliness tokens over a few milliseconds: ask twice
         time.sleep(0.1)
         alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
+        from .. import messages as m
+
+        launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
+    given = [(ls.host, st) for ls in launches for st in ls.given_up]
     if args.json:
-        print(json.dumps({"cell": args.cell, "alive": alive}))
+        print(json.dumps({"cell": args.cell, "alive": alive,
+                          "launches": [m.to_builtins(ls) for ls in launches],
+                          "given_up": [{"host": h, "stage": st.name, "message": st.message} for h, st in given]}))
     else:
         print(f"cell {args.cell}: " + (", ".join(alive) if alive else "no stage alive"))
+        for ls in launches:
+            print(f"  launch on {ls.host}: " + ", ".join(f"{st.name} {st.state}" + (f" ({len(st.exits)} exits)"
+                                                                                   if st.exits else "")
+                                                         for st in ls.stages))
+        for h, st in given:
+            print(f"  given up on {h}: {st.name}: {st.message}")
     return 0
 
 

@@ -1,0 +1,52 @@
+"""SIGKILL each stage of a running cell at random points of a demonstration, N times per stage, and count
+the runs whose net is identical to the one learned without a kill (issue #14; docs/BENCHMARKS.md).
+
+    .venv/bin/python benchmarks/kills.py [--runs 20] [--stages vision,motion,learner,planner,router]
+
+Each run: `demonet launch` of a router and the vision, motion, learner and planner stages on loopback; the
+3-block recording replayed with back-pressure; the stage SIGKILLed after a random number of observations
+(seeded per run, 5 to 250 of the recording's 304) and restarted by the launcher. The helpers are the
+test's (tests/test_restart.py)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from test_restart import DEMONET, run_with_kill  # noqa: E402
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--runs", type=int, default=20)
+    p.add_argument("--stages", default="vision,motion,learner,planner,router")
+    args = p.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        reference, _, code = run_with_kill(DEMONET, Path(tmp) / "ref", None, 0)
+        assert code == 0, "the run without a kill failed"
+    print(f"reference: {len(reference[0])} places, {len(reference[1])} transitions")
+    for stage in args.stages.split(","):
+        same, points, t0 = 0, [], time.perf_counter()
+        for run in range(args.runs):
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    net, at, code = run_with_kill(DEMONET, Path(tmp) / "cell", stage, 1000 * run + 17)
+                    ok = code == 0 and net == reference
+                except AssertionError as exc:
+                    ok, at = False, f"{1000 * run + 17}: {exc}"[:160]
+            same += ok
+            points.append(at)
+            if not ok:
+                print(f"  {stage} run {run}: killed at {at}: NOT the same net", flush=True)
+        print(f"{stage}: {same}/{args.runs} identical nets (killed at observations {sorted(points, key=str)}; "
+              f"{time.perf_counter() - t0:.0f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
