@@ -25,12 +25,17 @@ STAGES = ("vision", "motion", "learner", "planner")
 class Cell:
     """`demonet launch` of a router and the vision, motion, learner and planner stages, in one cell."""
 
-    def __init__(self, demonet_cmd, tmp: Path, name: str = "k"):
+    def __init__(self, demonet_cmd, tmp: Path, name: str = "k", zenoh_config: dict | None = None):
+        """``zenoh_config``: a zenoh config (as a dict) for every stage of the cell, beside connect."""
         self.cmd, self.tmp, self.name = demonet_cmd, tmp, name
         tmp.mkdir(parents=True, exist_ok=True)
         self.router = f"tcp/127.0.0.1:{free_port()}"
         self.model = tmp / "model"
-        doc = {"cell": name, "router": {"listen": [self.router]}, "bus": {"connect": [self.router]},
+        bus = {"connect": [self.router]}
+        if zenoh_config is not None:
+            (tmp / "zenoh.json5").write_text(json.dumps(zenoh_config))
+            bus["config"] = str(tmp / "zenoh.json5")
+        doc = {"cell": name, "router": {"listen": [self.router]}, "bus": bus,
                "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
                "stages": [{"stage": s, "impl": i} for s, i in
                           (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))]}

@@ -50,6 +50,7 @@ def test_corrupt_truncated_and_empty_videos_are_one_line_errors_and_the_model_is
             path.write_bytes(content)
         res = run(demonet_cmd, "learn", str(path), "--out", str(model), "--model", str(model), "--quiet")
         one_line_error(res, name)
+        assert res.stderr.strip().count("\n") == 0, res.stderr  # the error alone: no FFmpeg noise before it
         assert (model / "model.json").read_bytes() == before  # nothing learned is lost
 
 

@@ -224,6 +224,18 @@ class Publisher:
     def put(self, msg: m.Msg) -> None:
         self._pub.put(m.encode(msg), encoding=encoding(msg))
 
+    def wait_matched(self, timeout: float) -> bool:
+        """Wait until some subscriber matches this publisher (a sample put before this session knows of
+        one goes nowhere); False after ``timeout`` s."""
+        if self._pub.matching_status.matching:
+            return True
+        done = threading.Event()
+        listener = self._pub.declare_matching_listener(lambda status: status.matching and done.set())
+        try:
+            return self._pub.matching_status.matching or done.wait(timeout)
+        finally:
+            listener.undeclare()
+
     def put_bytes(self, payload: bytes, encoding: str | None = None) -> None:
         """An already encoded message (a replay); ``encoding``: the one it was recorded with, if known."""
         if encoding:

@@ -6,6 +6,12 @@ is an ``eos`` marker so downstream stages know a demonstration ended.
 
 from __future__ import annotations
 
+import os
+
+# FFmpeg's own messages ("moov atom not found", ...) would come before our one-line error on stderr; the
+# error says what is wrong. (Read by OpenCV when it first opens a video; a user's own setting wins.)
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 import threading
 import time
 from pathlib import Path

@@ -198,6 +198,8 @@ class SourceRunner(StageRunner):
                     self.acked = first_seq - 1
                 position = 0
                 refeed = False
+                if not live:  # frames put before the vision's subscription is known to this session
+                    self.pub.wait_matched(self.ack_timeout)  # is known here would go nowhere
                 for frame in self.obj.frames():
                     position += 1
                     if position <= skip:
@@ -212,11 +214,11 @@ class SourceRunner(StageRunner):
                             break
                         self.error = self.vision_error or (f"no vision stage acknowledged frame "
                                                            f"{frame.seq - self.window} within {self.ack_timeout:.0f} s")
-                        log.error("source: %s", self.error)
+                        log.debug("source: %s", self.error)  # the caller reports it
                         break
                     if self.vision_error:
                         self.error = self.vision_error
-                        log.error("source: %s", self.error)
+                        log.debug("source: %s", self.error)  # the caller reports it
                         break
                     (self.eos_pub if frame.eos else self.pub).put(frame)
                     self.sent += 1
@@ -234,7 +236,7 @@ class SourceRunner(StageRunner):
                 log.warning("source: a new vision stage: stream %s sent again from its first frame", self.stream)
         except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
-            log.error("source: %s", self.error)
+            log.debug("source: %s", self.error)  # the caller reports it
         finally:
             self.finished.set()
 
@@ -472,7 +474,7 @@ class LearnerRunner(StageRunner):
         self.bus.queryable(self.bus.keys.net, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.net)
         self.expected: dict[str, int] = {}
-        self.catch_up_tries = 10  # at start, for ~5 s: the session may still be connecting
+        self.catch_up_tries = 10 if self._token else 0  # a stage of its own, at start: what it missed
 
     def idle(self) -> None:
         if self.catch_up_tries > 0:  # at start: learn what was sent while this learner was not there
