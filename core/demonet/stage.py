@@ -65,6 +65,20 @@ class StageRunner(threading.Thread):
 
         notify(self.hooks, hook, self.alive_name, **kwargs)
 
+    def wait_stage(self, prefix: str, timeout: float) -> bool:
+        """Wait (on its liveliness token, which a stage declares after its queryables) for a stage whose
+        name starts with ``prefix``: a query sent before this session has heard of one finds no one and
+        returns at once."""
+        seen = threading.Event()
+        alive = self.bus.keys.alive("")
+
+        def on_token(sample: zenoh.Sample) -> None:
+            if str(sample.key_expr)[len(alive):].startswith(prefix) and sample.kind == zenoh.SampleKind.PUT:
+                seen.set()
+
+        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+        return seen.wait(timeout)
+
     # subclasses ------------------------------------------------------------
     def setup(self) -> None:
         """Declare subscriptions/queryables into ``self.inbox``."""
@@ -386,7 +400,7 @@ class MotionRunner(StageRunner):
         """First what the vision reported while this stage was not there (a stage of its own, restarted,
         may have missed some; in order, before anything that arrives now), then the loop."""
         try:
-            if self._token and self._vision_up(timeout=5.0):
+            if self._token and self.wait_stage("vision", timeout=5.0):
                 for _ in range(3):
                     if self.stop_event.is_set() or self.catch_up(timeout=1.0):
                         break
@@ -394,19 +408,6 @@ class MotionRunner(StageRunner):
         finally:
             if self.file is not None:
                 self.file.close()
-
-    def _vision_up(self, timeout: float) -> bool:
-        """Wait (on its liveliness token, which it declares after its queryable) for a vision stage: a query
-        sent before this session has heard of one would find no one and return at once."""
-        seen = threading.Event()
-        prefix = self.bus.keys.alive("")
-
-        def on_token(sample: zenoh.Sample) -> None:
-            if str(sample.key_expr)[len(prefix):].startswith("vision") and sample.kind == zenoh.SampleKind.PUT:
-                seen.set()
-
-        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
-        return seen.wait(timeout)
 
     def catch_up(self, timeout: float = 2.0) -> bool:
         logs = self.bus.query(self.bus.keys.observation_log, None, m.ObservationsLog, timeout=timeout)
@@ -474,11 +475,15 @@ class LearnerRunner(StageRunner):
         self.bus.queryable(self.bus.keys.net, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.net)
         self.expected: dict[str, int] = {}
-        self.catch_up_tries = 10 if self._token else 0  # a stage of its own, at start: what it missed
 
-    def idle(self) -> None:
-        if self.catch_up_tries > 0:  # at start: learn what was sent while this learner was not there
-            self.catch_up_tries = 0 if (self.catch_up(timeout=0.5) or self.handled) else self.catch_up_tries - 1
+    def run(self) -> None:
+        """A stage of its own, at start: what was sent while it was not there (once the motion stage's
+        token says its log can be asked for), then the loop."""
+        if self._token and self.wait_stage("motion", timeout=5.0):
+            for _ in range(3):
+                if self.stop_event.is_set() or self.catch_up(timeout=1.0):
+                    break
+        super().run()
 
     def catch_up(self, timeout: float = 2.0) -> bool:
         """Apply every motion message in the motion stage's log (learning is idempotent)."""
