@@ -44,6 +44,10 @@ class BusConfig:
     config_file: str | None = None
     multicast: bool = False
     local: bool = False  # no listening socket at all: the session serves its own process only
+    # zenoh's shared memory between local processes: off unless asked for (or set in a config file). A receiver
+    # maps each sender's pool and keeps it mapped after the sender exits: the vision grew 17 MB with every
+    # `demonet replay` (benchmarks/soak.py: 1047 MB after 50 demonstrations, 84 MB without; as fast)
+    shared_memory: bool = False
 
     def to_zenoh(self) -> zenoh.Config:
         if self.config_file:
@@ -57,6 +61,8 @@ class BusConfig:
             conf.insert_json5("mode", _json(self.mode or "peer"))
         if not self.config_file or self.multicast:
             conf.insert_json5("scouting/multicast/enabled", "true" if self.multicast else "false")
+        if not self.config_file or self.shared_memory:
+            conf.insert_json5("transport/shared_memory/enabled", "true" if self.shared_memory else "false")
         if self.connect:
             conf.insert_json5("connect/endpoints", _json_list(self.connect))
         if self.listen:
