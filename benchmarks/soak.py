@@ -1,12 +1,12 @@
 """50 demonstrations through one running cell: memory of every stage and the size of every file, as they go.
 
-    .venv/bin/python benchmarks/soak.py [--demos 50] [--every 10] [--no-shm]
+    .venv/bin/python benchmarks/soak.py [--demos 50] [--every 10] [--shm]
 
 A `demonet launch` cell (router, vision, motion, learner, planner; loopback), the 2-block recording replayed
 into it again and again (each playing is a new demonstration: 2block-exact, 2block-exact#2, ...). Every
 ``--every`` demonstrations: each stage's resident memory (VmRSS, and RssShmem, the shared memory it maps)
-from /proc, and the model folder's files. ``--no-shm``: the stages' zenoh sessions without shared memory
-(transport/shared_memory/enabled false), to compare."""
+from /proc, and the model folder's files. ``--shm``: the stages' zenoh sessions with shared memory
+(transport/shared_memory/enabled true; demonet turns it off), to compare."""
 
 from __future__ import annotations
 
@@ -36,14 +36,14 @@ def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--every", type=int, default=10)
-    p.add_argument("--no-shm", action="store_true")
+    p.add_argument("--shm", action="store_true")
     args = p.parse_args()
-    config = {"transport": {"shared_memory": {"enabled": False}}} if args.no_shm else None
+    config = {"transport": {"shared_memory": {"enabled": True}}} if args.shm else None
     with tempfile.TemporaryDirectory() as tmp:
         cell = Cell(DEMONET, Path(tmp), "soak", zenoh_config=config)
         try:
             pids = {s: cell.pid(s) for s in STAGES}
-            print(f"shared memory {'off' if args.no_shm else 'on (zenoh default)'}; MB: RSS (of it shared memory)")
+            print(f"zenoh shared memory {'on' if args.shm else 'off (demonet default)'}; MB: RSS (of it shared memory)")
             print("demos  " + "  ".join(f"{s:>16}" for s in STAGES) + "   motions.log  model.json  motion.json")
             t0 = time.perf_counter()
             for k in range(args.demos + 1):
