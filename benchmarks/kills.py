@@ -22,6 +22,9 @@ from test_restart import DEMONET, run_with_kill  # noqa: E402
 
 
 def main() -> int:
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *a: sys.exit(1))  # so that a killed run still stops its cell (finally)
     p = argparse.ArgumentParser()
     p.add_argument("--runs", type=int, default=20)
     p.add_argument("--stages", default="vision,motion,learner,planner,router")

@@ -33,6 +33,9 @@ def memory(pid: int) -> tuple[float, float]:
 
 
 def main() -> int:
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *a: sys.exit(1))  # so that a killed run still stops its cell (finally)
     p = argparse.ArgumentParser()
     p.add_argument("--demos", type=int, default=50)
     p.add_argument("--every", type=int, default=10)
