@@ -81,13 +81,20 @@ def _demonstrate(args: argparse.Namespace) -> int:
     return 0
 
 
+EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (situation.json says which)
+
+
 def _imitate(args: argparse.Namespace) -> int:
     from ..watch import watched
 
     sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
+    extra: dict[str, Any] = {"faults": args.fault, "seed": args.seed} if args.fault else {}
     with watched(args.connect, args.cell, "imitate"):
-        result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario)
+        result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario, **extra)
     print(json.dumps(result, indent=1))
+    if result.get("situation"):
+        print(f"demonet: {result['situation']['problem']} (see {Path(args.out) / 'situation.png'})", file=sys.stderr)
+        return EXIT_OUTSIDE_NET
     return 0 if result.get("success") else 1
 
 
@@ -135,6 +142,10 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
+    s.add_argument("--fault", action="append", default=[],
+                   help="KIND@STEP: the simulated world goes wrong at that step (drop, knock, undo, swap; repeat for "
+                        "more), or 'random' with --seed; exit 4 when a block ends in a state no demonstration showed")
+    s.add_argument("--seed", type=int, default=0, help="with --fault random: which draw")
     add_watch_args(s)
 
     s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")

@@ -40,6 +40,32 @@ class ExecutionError(RuntimeError):
     pass
 
 
+class OutsideNet(ExecutionError):
+    """The camera sees a block in a state no demonstration showed (no place of the net)."""
+
+
+FAULTS = ("drop", "knock", "undo", "swap")
+
+
+def parse_faults(items: list[str] | None, seed: int | None = None, steps: int = 3) -> list[tuple[str, int]]:
+    """``["drop@2", "undo@1"]`` -> [("drop", 2), ("undo", 1)]; ``random`` draws one kind at one step (of
+    ``steps``) with ``seed``. A clear ValueError for anything else."""
+    out = []
+    for item in items or []:
+        if item == "random":
+            import random
+
+            rng = random.Random(seed)
+            out.append((rng.choice(FAULTS), rng.randint(1, max(1, steps))))
+            continue
+        kind, _, step = item.partition("@")
+        if kind not in FAULTS or not step.isdigit() or int(step) < 1:
+            raise ValueError(f"--fault {item!r}: KIND@STEP with KIND one of {', '.join(FAULTS)} and STEP 1, 2, ... "
+                             f"(or 'random' with --seed)")
+        out.append((kind, int(step)))
+    return out
+
+
 @dataclass
 class Seen:
     """A block the robot's camera sees, and where it is in the world (metres)."""
@@ -64,6 +90,10 @@ class SimRobot:
         self.world: World | None = None
         self.arm: SimArm | None = None
         self.frames: list[np.ndarray] = []
+        self.faults: list[tuple[str, int]] = []  # (kind, step): what the simulated world does to the plan
+        self.fault_log: list[dict[str, Any]] = []
+        self.steps_done = 0
+        self.outside: list[Seen] | None = None  # what the camera saw when a block was in no place of the net
         self._net = None
         self._vision = None
         self._motion = None
@@ -125,8 +155,11 @@ class SimRobot:
         for s in blocks:
             p = self._place_of(s.block.state)
             if p is None:
-                what = s.block.state.describe() if s.block.state is not None else "held, or not at rest"
-                raise ExecutionError(f"the {s.block.colour} block is in a state the net has no place for ({what})")
+                self.outside = blocks
+                if s.block.state is None:
+                    raise OutsideNet(f"the {s.block.colour} block is held, or not at rest")
+                raise OutsideNet(f"the {s.block.colour} block lies at {s.block.state.describe()}, which no "
+                                 f"demonstration showed")
             out[p] += 1
         return dict(out)
 
@@ -148,14 +181,87 @@ class SimRobot:
                                      f"{self.model_dir} (it has {', '.join(self._net.transitions)})")
         if self.world is None:
             return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
+        step_no = self.steps_done + 1
         try:
-            self._carry_out(t)
+            self._fault("swap", step_no, t)
+            self._carry_out(t, drop=("drop", step_no) in self.faults)
+            self.steps_done = step_no
+            self._fault("knock", step_no, t)
+            self._fault("undo", step_no, t)
             seen = self.marking(self.look())
+        except OutsideNet as exc:
+            return StepResult(True, f"{t.id} carried out; then {exc}")  # the executor's look says the rest
         except ExecutionError as exc:
+            self.steps_done = step_no
             return StepResult(False, str(exc))
         return StepResult(True, f"{t.id} done", observed_marking=seen)
 
-    def _carry_out(self, t: Any) -> None:
+    # ---------------------------------------------------------------- faults
+    def _fault(self, kind: str, step_no: int, t: Any) -> None:
+        """The simulated world going wrong at this step (``--fault KIND@STEP``): ``swap`` before it, a person
+        exchanging two blocks; ``knock`` after it, a hand pushing the block just placed off its support (or
+        aside, if it went to the table); ``undo`` after it, a person putting the moved block back where it
+        came from. (``drop``: the magnet lets go mid-carry, in :meth:`_carry_out`.)"""
+        if (kind, step_no) not in self.faults or self.world is None:
+            return
+        w = self.world
+        colours = list(w.blocks)
+        entry: dict[str, Any] = {"kind": kind, "step": step_no, "transition": t.id}
+        if kind == "swap":
+            if len(colours) < 2:
+                return
+            a, b = colours[0], colours[1]
+            pa, pb = w.block_pos(a), w.block_pos(b)
+            w.set_block(a, np.array([pb[0], pb[1], pb[2] + 0.0005]))
+            w.set_block(b, np.array([pa[0], pa[1], pa[2] + 0.0005]))
+            entry["what"] = f"the {a} and {b} blocks exchanged"
+        else:
+            moved = self._last_moved
+            if moved is None:
+                return
+            pos = w.block_pos(moved)
+            if kind == "knock":
+                w.set_block(moved, np.array([pos[0] + 1.6 * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
+                entry["what"] = f"the {moved} block pushed off, to the table 1.6 blocks right"
+            else:
+                start = self._last_start
+                w.set_block(moved, np.array([start[0], 0.0, start[2] + 0.0005]))
+                entry["what"] = f"the {moved} block put back where it came from"
+        w.physics.forward()
+        self.arm.settle(0.8)
+        self.fault_log.append(entry)
+
+    def _situation(self, out: Path, problem: str) -> dict[str, Any]:
+        """What the camera sees, written for the person asked to demonstrate a way out of it."""
+        import cv2
+
+        blocks = [{"colour": s.block.colour, "state": s.block.state.describe() if s.block.state else None,
+                   "place": self._place_of(s.block.state), "world_m": [round(float(v), 4) for v in s.world]}
+                  for s in (self.outside or [])]
+        doc = {"problem": problem, "blocks": blocks, "model": str(self.model_dir)}
+        (out / "situation.json").write_text(json.dumps(doc, indent=1))
+        cv2.imwrite(str(out / "situation.png"), np.ascontiguousarray(self.world.render()[:, :, ::-1]))
+        return doc
+
+    def truth(self, goal: dict[str, np.ndarray]) -> tuple[bool, dict[str, Any]]:
+        """The simulator's ground truth against a goal configuration: every block within a quarter block of
+        where the goal picture has it, and level (tilted under 10 degrees)."""
+        report = {}
+        ok = True
+        for colour, want in goal.items():
+            have = self.world.block_pos(colour)
+            q = self.world.block_quat(colour)
+            tilt = float(np.degrees(2 * np.arccos(min(1.0, np.sqrt(q[0] ** 2 + q[3] ** 2)))))
+            err = float(np.linalg.norm((have - want)[[0, 2]]))
+            good = err <= BLOCK / 4 and tilt < 10.0
+            ok &= good
+            report[colour] = {"error_blocks": round(err / BLOCK, 3), "tilt_deg": round(tilt, 1), "ok": good}
+        return ok, report
+
+    _last_moved: str | None = None
+    _last_start: np.ndarray | None = None
+
+    def _carry_out(self, t: Any, drop: bool = False) -> None:
         blocks = self.look()
         if t.moved is None:
             raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
@@ -169,6 +275,9 @@ class SimRobot:
         start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
         goal = self._goal(dst, block, blocks, start)
+        colour = "".join(c for c in block.block.colour if c.isalpha())
+        if colour in self.world.blocks:
+            self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         g0, g1 = grasp_point(start), grasp_point(goal)
         # the learned motion carries the block from just above where it was to just above where it goes:
         # lifted clear first and set down last, so that it never drags across what it stood on
@@ -181,6 +290,16 @@ class SimRobot:
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
         arm.move_to(g0 + lift, 0.3, samples=10)
+        if drop:  # the block slips from the magnet half way, and lands where physics puts it
+            half = len(path) // 2
+            arm.follow(path[:half], 0.9)
+            arm.magnet(False)
+            self.fault_log.append({"kind": "drop", "step": self.steps_done + 1, "transition": t.id,
+                                   "what": f"the {colour} block slipped from the magnet mid-carry"})
+            arm.follow(path[half:], 0.9)
+            arm.settle(0.8)
+            arm.home(1.0)
+            return
         arm.follow(path, 1.8)
         # press the block onto its support so that it stands flat before the magnet lets go
         arm.move_to(g1 + np.array([0, 0, -0.004]), 0.35, samples=12)
@@ -241,7 +360,13 @@ class SimRobot:
         return layout
 
     def imitate(self, model_dir: str | Path, initial: str | Path, final: str | Path, out: str | Path,
-                scenario: str | None = None) -> dict[str, Any]:
+                scenario: str | None = None, faults: list[str] | None = None,
+                seed: int | None = None) -> dict[str, Any]:
+        """Plan from the pictures and carry the plan out; ``faults``: ``KIND@STEP`` items (or ``random`` with
+        ``seed``) the simulated world does to it. The result has ``success`` (the camera sees the goal
+        marking) and ``truth_success`` (the simulator's ground truth: every block within a quarter block of
+        the goal picture's layout, and level); a block left in a state no demonstration showed ends it with
+        ``situation`` (and situation.json / situation.png in ``out``)."""
         import cv2
 
         from demonet.pipeline import marking_of
@@ -261,6 +386,11 @@ class SimRobot:
 
             layout = self.layout_from_picture(read_image(initial))
         goal = marking_of(self._net, self._vision, str(final), "final")
+        from demonet.sources import read_image
+
+        goal_layout = self.layout_from_picture(read_image(final))
+        self.faults = parse_faults(faults, seed, steps=max(1, len(self._net.transitions)))
+        self.fault_log, self.steps_done, self.outside = [], 0, None
         self.setup_world(layout)
         self._record()
         start = self.marking(self.look())
@@ -277,6 +407,14 @@ class SimRobot:
                       name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
                                                                           event=event))
         result.update(ex.run(reply.plan, goal).to_json())
+        truth, report = self.truth(goal_layout)
+        result.update({"truth_success": truth, "truth": report, "faults": self.fault_log,
+                       "faults_asked": [f"{k}@{n}" for k, n in self.faults], "corrections": 0})
+        stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
+        if not result["success"] and (self.outside is not None or stuck):  # demonstration shows a way out
+            if self.outside is None:
+                self.outside = self.look()
+            result["situation"] = self._situation(out, result["problem"])
         video = out / "imitation.mp4"
         if self.frames:
             h, w = self.frames[0].shape[:2]

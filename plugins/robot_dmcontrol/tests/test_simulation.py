@@ -172,3 +172,44 @@ def test_the_simulator_camera_publishes_frames_live_on_the_bus(demonet_cmd):
             frames.append(m.decode(m.Frame, item[1]))
     assert frames and frames[-1].eos and frames[0].width == 320 and frames[0].demo == "2block-exact"
     assert len(frames) > 150  # live: latest frame wins, but on loopback nearly every frame arrives
+
+
+@pytest.mark.slow
+def test_a_fault_the_net_knows_is_recovered_and_judged_by_the_camera_and_the_truth(demonet_cmd, paper_models,
+                                                                                  paper_videos, tmp_path):
+    """`--fault undo@1`: after the first step a person puts the block back; the executor sees it, plans
+    again from what it sees, and reaches the goal — by the camera and by the simulator's ground truth."""
+    import subprocess
+
+    v = paper_videos["2block-exact"]
+    res = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
+                          "--final", str(v / "final.png"), "--out", str(tmp_path), "--fault", "undo@1"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["success"] and doc["truth_success"] and doc["replans"] >= 1
+    assert [f["kind"] for f in doc["faults"]] == ["undo"] and doc["corrections"] == 0
+
+
+@pytest.mark.slow
+def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demonet_cmd, paper_models, paper_videos,
+                                                                            tmp_path):
+    """`--fault knock@1`: the block just placed is pushed beside the other; no demonstration shows a way on
+    from there. The executor stops, says what it sees, writes situation.json and situation.png, and exits 4
+    (not 1: a correction is asked for, not a failure)."""
+    import subprocess
+
+    v = paper_videos["2block-exact"]
+    res = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
+                          "--final", str(v / "final.png"), "--out", str(tmp_path), "--fault", "knock@1"],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 4, res.stderr[-2000:]
+    situation = json.loads((tmp_path / "situation.json").read_text())
+    assert {b["colour"] for b in situation["blocks"]} == {"red", "blue"} and situation["problem"]
+    assert cv2.imread(str(tmp_path / "situation.png")) is not None
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert not doc["success"] and not doc["truth_success"] and doc["situation"] == situation
+    bad = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
+                          "--final", str(v / "final.png"), "--out", str(tmp_path / "x"), "--fault", "melt@1"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "KIND@STEP" in bad.stderr and "Traceback" not in bad.stderr
