@@ -35,6 +35,7 @@ class Move:
     to: str | None = None
     onto: list[str] = field(default_factory=list)
     tap: bool = False
+    x: float | None = None  # ``to_x``: a table position in block widths instead of a named location
 
 
 @dataclass
@@ -51,6 +52,7 @@ class Scenario:
     height: int = 240
     fps: int = 30
     path: Path | None = None
+    positions: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # metres; overrides layout
 
     @property
     def blocks(self) -> list[str]:
@@ -140,18 +142,24 @@ def parse_scenario(doc: Any, path: Path = Path("<scenario>")) -> Scenario:
             onto = mv.get("onto", [])
             onto = [onto] if isinstance(onto, str) else list(onto)
             to = _loc(mv["to"], path) if "to" in mv else None
-            if not to and not onto:
-                raise ScenarioError(f"{path}: move {i + 1} ({block}) needs 'to' or 'onto'")
-            moves.append(Move(block=block, to=to, onto=onto))
+            x = float(mv["to_x"]) if "to_x" in mv else None
+            if not to and not onto and x is None:
+                raise ScenarioError(f"{path}: move {i + 1} ({block}) needs 'to', 'to_x' or 'onto'")
+            moves.append(Move(block=block, to=to, onto=onto, x=x))
         else:
             raise ScenarioError(f"{path}: move {i + 1} needs 'move' or 'tap'")
         for b in [block] + moves[-1].onto:
             if b not in layout:
                 raise ScenarioError(f"{path}: move {i + 1} names unknown block {b!r}")
+    positions = {}
+    for block, pos in (doc.get("positions") or {}).items():
+        if block not in layout or not isinstance(pos, (list, tuple)) or len(pos) != 3:
+            raise ScenarioError(f"{path}: positions: {block!r} needs [x, y, z] in metres and an entry in blocks")
+        positions[block] = tuple(float(v) for v in pos)
     var = doc.get("variation") or {}
     size = doc.get("size", [320, 240])
     return Scenario(name=str(doc.get("name") or path.stem), layout=layout, moves=moves,
                     seed=int(var.get("seed", 0)), jitter=float(var.get("jitter", 0.0)),
                     light=float(var.get("light", 0.0)), camera=float(var.get("camera", 0.0)),
                     colours=float(var.get("colours", 0.0)), width=int(size[0]), height=int(size[1]),
-                    fps=int(doc.get("fps", 30)), path=path)
+                    fps=int(doc.get("fps", 30)), path=path, positions=positions)

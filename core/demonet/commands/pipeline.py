@@ -63,6 +63,13 @@ def simulator(options: dict[str, Any] | None = None) -> Any:
 def _demonstrate(args: argparse.Namespace) -> int:
     from ..conditions import conditions_for
 
+    if args.correct:
+        paths = _film_correction(Path(args.correct), Path(args.out))
+        for k, v in paths.items():
+            print(f"{k}: {v}")
+        return 0
+    if not args.scenario:
+        raise ValueError("give a scenario, or --correct DIR")
     cond = conditions_for(args.conditions or [], seed=args.seed)
     if args.fps:
         from dataclasses import replace
@@ -84,13 +91,48 @@ def _demonstrate(args: argparse.Namespace) -> int:
 EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (situation.json says which)
 
 
+def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
+    """The simulated demonstrator performs the correction of a situation, filmed (demonet.recovery)."""
+    import yaml
+
+    from ..recovery import correction_scenario, read_situation
+
+    doc = correction_scenario(read_situation(situation_dir), name="correction")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "correction.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
+    return simulator().demonstrate(str(out / "correction.yaml"), out)
+
+
 def _imitate(args: argparse.Namespace) -> int:
+    from ..recovery import read_situation
     from ..watch import watched
 
-    sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
-    extra: dict[str, Any] = {"faults": args.fault, "seed": args.seed} if args.fault else {}
+    def run(resume: dict[str, Any] | None, faults: list[str]) -> dict[str, Any]:
+        sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
+        extra: dict[str, Any] = {"faults": faults, "seed": args.seed} if faults else {}
+        if resume is not None:
+            extra["resume"] = resume
+        return sim.imitate(args.model, args.initial or args.final, args.final, args.out, scenario=args.scenario,
+                           **extra)
+
+    if not args.initial and not args.resume:
+        raise ValueError("give --initial IMAGE (or --resume DIR)")
     with watched(args.connect, args.cell, "imitate"):
-        result = sim.imitate(args.model, args.initial, args.final, args.out, scenario=args.scenario, **extra)
+        result = run(read_situation(args.resume) if args.resume else None, args.fault)
+        faults, replans, corrections = list(result.get("faults", [])), int(result.get("replans", 0)), 0
+        while result.get("situation") and args.corrections == "auto" and corrections < 3:
+            # a person shows the way out (here the simulated demonstrator, filmed), it is learned like any
+            # demonstration, and the imitation goes on from where it stopped
+            from ..pipeline import learn
+
+            corrections += 1
+            film = _film_correction(Path(args.out), Path(args.out) / f"correction-{corrections}")
+            learn([film["video"]], args.model, model=args.model, quiet=True)
+            result = run(result["situation"], [])
+            faults += result.get("faults", [])
+            replans += int(result.get("replans", 0))
+        result.update({"faults": faults, "replans": replans, "corrections": corrections})
+        (Path(args.out) / "result.json").write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
     if result.get("situation"):
         print(f"demonet: {result['situation']['problem']} (see {Path(args.out) / 'situation.png'})", file=sys.stderr)
@@ -122,7 +164,9 @@ def register(sub: Any) -> None:
     add_watch_args(s)
 
     s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
-    s.add_argument("scenario", help="a scenario YAML file or the name of a shipped one")
+    s.add_argument("scenario", nargs="?", help="a scenario YAML file or the name of a shipped one")
+    s.add_argument("--correct", metavar="DIR", help="film the correction of the situation imitate left in DIR "
+                                                    "(situation.json): the block put back where the plan needs it")
     s.add_argument("--out", required=True)
     s.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 640x480")
     s.add_argument("--conditions", default="",
@@ -135,7 +179,7 @@ def register(sub: Any) -> None:
 
     s = sub.add_parser("imitate", help="plan from two pictures and carry the plan out in the simulator")
     s.add_argument("model")
-    s.add_argument("--initial", required=True)
+    s.add_argument("--initial", help="picture of the start (not with --resume)")
     s.add_argument("--final", required=True)
     s.add_argument("--out", required=True)
     s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
@@ -146,6 +190,11 @@ def register(sub: Any) -> None:
                    help="KIND@STEP: the simulated world goes wrong at that step (drop, knock, undo, swap; repeat for "
                         "more), or 'random' with --seed; exit 4 when a block ends in a state no demonstration showed")
     s.add_argument("--seed", type=int, default=0, help="with --fault random: which draw")
+    s.add_argument("--resume", metavar="DIR", help="go on from the situation an imitation stopped in (DIR/situation"
+                                                   ".json), once a correction is learned into the model")
+    s.add_argument("--corrections", choices=["ask", "auto"], default="ask",
+                   help="ask (default): stop with exit 4 and situation.json; auto: film the correction with the "
+                        "simulated demonstrator, learn it into MODEL, and go on")
     add_watch_args(s)
 
     s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")

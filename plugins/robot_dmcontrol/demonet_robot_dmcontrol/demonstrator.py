@@ -101,6 +101,13 @@ class Demonstrator:
         return np.array([self.rng.normal(0, j), self.rng.normal(0, 0.3 * j), 0.0])
 
     def place_initial(self) -> None:
+        if self.sc.positions:  # a situation to start from (a correction): exactly where the blocks were
+            for block, pos in self.sc.positions.items():
+                self.world.set_block(block, np.array(pos) + np.array([0.0, 0.0, 0.0005]))
+            self.world.set_hand(self.hand)
+            self.world.physics.forward()
+            self.world.step(200)
+            return
         placed: dict[str, np.ndarray] = {}
         pending = dict(self.sc.layout)
         while pending:
@@ -130,7 +137,8 @@ class Demonstrator:
             y = float(np.mean([pos[b][1] for b in mv.onto]))
             z = max(pos[b][2] for b in mv.onto) + BLOCK + 0.001
             return np.array([x, y, z]) + self._jitter() * 0.3
-        return np.array([LOCATIONS[mv.to] * BLOCK, 0.0, BLOCK / 2 + 0.001]) + self._jitter()
+        x = mv.x if mv.x is not None else LOCATIONS[mv.to]
+        return np.array([x * BLOCK, 0.0, BLOCK / 2 + 0.001]) + self._jitter()
 
     # ------------------------------------------------------------- motion
     def _tremor(self, t: float, amp: float = 0.0007) -> np.ndarray:

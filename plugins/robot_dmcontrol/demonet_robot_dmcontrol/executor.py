@@ -231,14 +231,27 @@ class SimRobot:
         self.arm.settle(0.8)
         self.fault_log.append(entry)
 
-    def _situation(self, out: Path, problem: str) -> dict[str, Any]:
-        """What the camera sees, written for the person asked to demonstrate a way out of it."""
+    def _situation(self, out: Path, problem: str, expected: dict[str, int], final: Any) -> dict[str, Any]:
+        """What the camera sees, written for the person asked to demonstrate a way out of it: every block
+        (colour, state, place, world position, and where the simulator really has it), the marking the plan
+        needed there (``expected``) and the meaning of those places (location, relation, x in blocks)."""
         import cv2
 
-        blocks = [{"colour": s.block.colour, "state": s.block.state.describe() if s.block.state else None,
-                   "place": self._place_of(s.block.state), "world_m": [round(float(v), 4) for v in s.world]}
-                  for s in (self.outside or [])]
-        doc = {"problem": problem, "blocks": blocks, "model": str(self.model_dir)}
+        blocks = []
+        for s in self.outside or []:
+            colour = "".join(c for c in s.block.colour if c.isalpha())
+            truth = self.world.block_pos(colour) if colour in self.world.blocks else s.world
+            blocks.append({"colour": colour, "state": s.block.state.describe() if s.block.state else None,
+                           "place": self._place_of(s.block.state), "world_m": [round(float(v), 4) for v in s.world],
+                           "truth_m": [round(float(v), 4) for v in truth],
+                           "x_blocks": round(float(truth[0]) / BLOCK, 3)})
+        places = {}
+        for pid in set(expected) | {b["place"] for b in blocks if b["place"]}:
+            p = self._net.places[pid]
+            places[pid] = {"location": p.location, "relation": p.relation,
+                           "x": self._vision.location_x(p.location)}
+        doc = {"problem": problem, "blocks": blocks, "model": str(self.model_dir), "expected_marking": expected,
+               "places": places, "final": str(final)}
         (out / "situation.json").write_text(json.dumps(doc, indent=1))
         cv2.imwrite(str(out / "situation.png"), np.ascontiguousarray(self.world.render()[:, :, ::-1]))
         return doc
@@ -361,7 +374,7 @@ class SimRobot:
 
     def imitate(self, model_dir: str | Path, initial: str | Path, final: str | Path, out: str | Path,
                 scenario: str | None = None, faults: list[str] | None = None,
-                seed: int | None = None) -> dict[str, Any]:
+                seed: int | None = None, resume: dict[str, Any] | None = None) -> dict[str, Any]:
         """Plan from the pictures and carry the plan out; ``faults``: ``KIND@STEP`` items (or ``random`` with
         ``seed``) the simulated world does to it. The result has ``success`` (the camera sees the goal
         marking) and ``truth_success`` (the simulator's ground truth: every block within a quarter block of
@@ -374,7 +387,9 @@ class SimRobot:
         self._load(Path(model_dir))
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        if scenario:
+        if resume is not None:  # go on from a situation: the blocks where the simulator had them
+            layout = {b["colour"]: np.array(b["truth_m"]) + np.array([0.0, 0.0, 0.0005]) for b in resume["blocks"]}
+        elif scenario:
             from .demonstrator import Demonstrator
             from demonet.scenario import load_scenario
 
@@ -394,7 +409,7 @@ class SimRobot:
         self.setup_world(layout)
         self._record()
         start = self.marking(self.look())
-        want_start = marking_of(self._net, self._vision, str(initial), "initial")
+        want_start = marking_of(self._net, self._vision, str(initial), "initial") if resume is None else start
         stages = self._stages()
         planner = stages.create("planner", self.planner_name or stages.default("planner"))
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
@@ -414,7 +429,9 @@ class SimRobot:
         if not result["success"] and (self.outside is not None or stuck):  # demonstration shows a way out
             if self.outside is None:
                 self.outside = self.look()
-            result["situation"] = self._situation(out, result["problem"])
+            expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
+                            goal)
+            result["situation"] = self._situation(out, result["problem"], expected, final)
         video = out / "imitation.mp4"
         if self.frames:
             h, w = self.frames[0].shape[:2]

@@ -213,3 +213,46 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
                           "--final", str(v / "final.png"), "--out", str(tmp_path / "x"), "--fault", "melt@1"],
                          capture_output=True, text=True, timeout=120)
     assert bad.returncode != 0 and "KIND@STEP" in bad.stderr and "Traceback" not in bad.stderr
+    # the person shows the way out on video (here the simulated demonstrator, filmed by its camera), it is
+    # learned like any demonstration, and the imitation goes on from the situation
+    import shutil
+
+    model = tmp_path / "model"
+    shutil.copytree(paper_models["2block"], model)
+    corr = tmp_path / "correction"
+    film = subprocess.run([*demonet_cmd, "demonstrate", "--correct", str(tmp_path), "--out", str(corr)],
+                          capture_output=True, text=True, timeout=600)
+    assert film.returncode == 0, film.stderr[-2000:]
+    learned = subprocess.run([*demonet_cmd, "learn", str(corr / "correction.mp4"), "--model", str(model), "--out",
+                              str(model), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert learned.returncode == 0, learned.stderr[-2000:]
+    net = json.loads((model / "model.json").read_text())
+    assert len(net["transitions"]) == 3 and len(net["places"]) == 6  # a new place, and the way out of it
+    on = subprocess.run([*demonet_cmd, "imitate", str(model), "--final", str(v / "final.png"), "--out",
+                         str(tmp_path / "resumed"), "--resume", str(tmp_path)], capture_output=True, text=True,
+                        timeout=600)
+    assert on.returncode == 0, on.stderr[-2000:]
+    doc = json.loads((tmp_path / "resumed" / "result.json").read_text())
+    assert doc["success"] and doc["truth_success"]
+
+
+@pytest.mark.slow
+def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_cmd, paper_models, paper_videos,
+                                                                       tmp_path):
+    import shutil
+    import subprocess
+
+    model = tmp_path / "model"
+    shutil.copytree(paper_models["2block"], model)
+    v = paper_videos["2block-exact"]
+    args = [*demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final", str(v / "final.png"),
+            "--fault", "knock@1"]
+    first = subprocess.run([*args, "--out", str(tmp_path / "a"), "--corrections", "auto"], capture_output=True,
+                           text=True, timeout=900)
+    assert first.returncode == 0, first.stderr[-2000:]
+    a = json.loads((tmp_path / "a" / "result.json").read_text())
+    assert a["success"] and a["truth_success"] and a["corrections"] == 1
+    again = subprocess.run([*args, "--out", str(tmp_path / "b")], capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    b = json.loads((tmp_path / "b" / "result.json").read_text())
+    assert b["success"] and b["truth_success"] and b["corrections"] == 0 and b["replans"] >= 1
