@@ -5,7 +5,8 @@
 The models are learned once from the simulator's videos (as `demonet demo` does). Each run
 films the case's start scenario with a new seed (position jitter 0.08 block, lighting and
 camera jitter), plans from its first picture to the case's goal picture, and has the arm carry
-the plan out; success = the marking the camera sees at the end is the goal marking.
+the plan out; success = the marking the camera sees at the end is the goal marking; truth = the
+simulator's ground truth (every block within a quarter block of the goal picture's layout, and level).
 """
 
 from __future__ import annotations
@@ -36,10 +37,10 @@ def main() -> int:
             sim.demonstrate(s, tmp / "demos" / s)
         models = {name: learn([tmp / "demos" / d / f"{d}.mp4" for d in demos], tmp / "models" / name, quiet=True)
                   for name, demos in MODELS.items()}
-        print(f"{'case':<40}{'success':>10}")
-        total = ok_all = 0
+        print(f"{'case':<40}{'camera':>10}{'truth':>10}")
+        total = ok_all = truth_all = 0
         for c in CASES:
-            ok = 0
+            ok = truth = 0
             for run in range(args.runs):
                 sc = load_scenario(c.pictures[0])
                 sc = replace(sc, seed=1000 + run, jitter=0.08, light=0.15, camera=0.002, name=f"{sc.name}-{run}")
@@ -50,12 +51,14 @@ def main() -> int:
                 try:
                     res = robot.imitate(models[c.model].model_dir, paths[c.pictures[1]], goal, start_dir / "imit")
                     ok += bool(res["success"])
+                    truth += bool(res.get("truth_success"))
                 except Exception as exc:  # an error is a failed run
                     print(f"   run {run}: {type(exc).__name__}: {exc}")
             total += args.runs
             ok_all += ok
-            print(f"{c.setting + ', ' + c.name:<40}{ok:>6}/{args.runs}", flush=True)
-        print(f"{'all':<40}{ok_all:>6}/{total}")
+            truth_all += truth
+            print(f"{c.setting + ', ' + c.name:<40}{ok:>6}/{args.runs}{truth:>6}/{args.runs}", flush=True)
+        print(f"{'all':<40}{ok_all:>6}/{total}{truth_all:>6}/{total}")
     return 0
 
 

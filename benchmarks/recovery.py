@@ -1,0 +1,74 @@
+"""Recovery from faults (issue #16; docs/BENCHMARKS.md): for the 2-block and 3-block tasks, each fault kind
+at each step, N seeds each, with `--corrections auto`: truth-judged success, re-plans, corrections asked
+for; then the same runs again with the corrected model (corrections asked for should be 0).
+
+    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap]
+
+Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --corrections auto`, a process
+of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
+The simulator is deterministic and the start is the demonstration's, so ``--seeds`` only repeats a run
+(issue #16 asks for 10 seeds of varied starts: not built yet). About half a minute a run here."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+DEMONET = str(Path(sys.executable).parent / "demonet")
+TASKS = {"2block": ("2block-exact", 2), "3block": ("3block-exact", 3)}
+
+
+def run(args: list[str]) -> dict:
+    res = subprocess.run([DEMONET, *args], capture_output=True, text=True, timeout=1800)
+    out = Path(args[args.index("--out") + 1]) / "result.json"
+    doc = json.loads(out.read_text()) if out.exists() else {}
+    doc["exit"] = res.returncode
+    return doc
+
+
+def main() -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--seeds", type=int, default=1)
+    p.add_argument("--tasks", default="2block,3block")
+    p.add_argument("--kinds", default="drop,knock,undo,swap")
+    args = p.parse_args()
+    print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
+          f"{'2nd pass truth':>16}{'2nd corrections':>17}")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        for task in args.tasks.split(","):
+            scenario, steps = TASKS[task]
+            demo = tmp / task / "demo"
+            subprocess.run([DEMONET, "demonstrate", scenario, "--out", str(demo)], check=True, capture_output=True)
+            base = tmp / task / "model"
+            subprocess.run([DEMONET, "learn", str(demo / f"{scenario}.mp4"), "--out", str(base), "--quiet"], check=True,
+                           capture_output=True)
+            for kind in args.kinds.split(","):
+                for step in range(1, steps + 1):
+                    first, second = [], []
+                    for seed in range(args.seeds):
+                        model = tmp / task / f"m-{kind}{step}-{seed}"
+                        shutil.copytree(base, model)
+                        common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
+                                  str(demo / "final.png"), "--fault", f"{kind}@{step}"]
+                        first.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r1-{model.name}")]))
+                        second.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r2-{model.name}")]))
+                    n = len(first)
+                    print(f"{task:<8}{kind + '@' + str(step):<9}"
+                          f"{sum(bool(r.get('truth_success')) for r in first):>7}/{n}"
+                          f"{sum(bool(r.get('success')) for r in first):>8}/{n}"
+                          f"{statistics.median(r.get('replans', 0) for r in first):>9}"
+                          f"{sum(r.get('corrections', 0) for r in first):>13}"
+                          f"{sum(bool(r.get('truth_success')) for r in second):>13}/{n}"
+                          f"{sum(r.get('corrections', 0) for r in second):>17}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
