@@ -160,6 +160,11 @@ class SimRobot:
                     raise OutsideNet(f"the {s.block.colour} block is held, or not at rest")
                 raise OutsideNet(f"the {s.block.colour} block lies at {s.block.state.describe()}, which no "
                                  f"demonstration showed")
+            x = self._vision.location_x(s.block.state.location)
+            if x is not None and abs(s.world[0] / BLOCK - x) > 0.85:  # the geometry the steps use disagrees
+                self.outside = blocks
+                raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - x):.1f} blocks from "
+                                 f"{s.block.state.location}, where no demonstration left one")
             out[p] += 1
         return dict(out)
 

@@ -237,8 +237,11 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("fault", ["knock@1", "drop@1"])
 def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_cmd, paper_models, paper_videos,
-                                                                       tmp_path):
+                                                                       tmp_path, fault):
+    """knock: the block just placed pushed aside; drop: the block slips from the magnet mid-carry and lands
+    where physics puts it (the vision reads the nearest location, the geometry says it is not there)."""
     import shutil
     import subprocess
 
@@ -246,7 +249,7 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
     shutil.copytree(paper_models["2block"], model)
     v = paper_videos["2block-exact"]
     args = [*demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final", str(v / "final.png"),
-            "--fault", "knock@1"]
+            "--fault", fault]
     first = subprocess.run([*args, "--out", str(tmp_path / "a"), "--corrections", "auto"], capture_output=True,
                            text=True, timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
