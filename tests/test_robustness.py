@@ -134,7 +134,9 @@ def test_fuzzed_messages_at_every_stage_key_leave_every_stage_running_and_the_mo
             assert bus.query(bus.keys.motion_log, None, m.MotionLog, timeout=30)
             assert bus.query(bus.keys.net, None, m.NetMsg, timeout=30)
             assert all(p.poll() is None for p in procs), [p.poll() for p in procs]
-            assert set(bus.alive()) >= {"vision", "motion", "learner", "planner"}
+            # their tokens are still there (asked until the router answers: right after the flood a first
+            # liveliness query can come back empty within its second)
+            assert bus.wait_alive(["vision", "motion", "learner", "planner"], timeout=15), bus.alive()
             replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
                                                              final_marking={"p4": 1, "p5": 1}), m.PlanReply, timeout=10)
             assert replies and replies[0].plan == ["t1", "t2"]
