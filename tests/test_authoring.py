@@ -240,12 +240,28 @@ def test_the_third_party_cost_planner_plans_with_durations_learned_from_video(de
     assert out["planner"] == "cost" and out["plan"] in (["t1", "t2", "t3"], ["t2", "t1", "t3"])
 
 
+def two_block_cell(bus, pm, model_dir=None):
+    """A learner and a planner runner (with the plugins' hooks) in ``bus``'s cell, fed the paper's 2-block
+    demonstration until the learner has its end."""
+    from demonet import paper_cases as pc
+    from demonet.stage import LearnerRunner, PlannerRunner
+
+    opts = {"model_dir": str(model_dir)} if model_dir else {}
+    lr = LearnerRunner(bus, pm.create("learner", "paper", opts), model_dir=opts.get("model_dir"), token=False,
+                       hooks=pm.pm.hook)
+    pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
+    lr.start(), pl.start()
+    pub = bus.publisher(bus.keys.motions)
+    for msg in pc.two_block_exact():
+        pub.put(msg)
+    assert lr.wait_demo_end("2block-exact", 10)
+    return lr, pl
+
+
 def test_the_watcher_hooks_are_called(tmp_path):
     from demonet import messages as m
-    from demonet import paper_cases as pc
     from demonet.bus import Bus, BusConfig
     from demonet.plugins import hookimpl, manager
-    from demonet.stage import LearnerRunner, PlannerRunner
 
     seen = {"nets": [], "plans": []}
 
@@ -263,14 +279,7 @@ def test_the_watcher_hooks_are_called(tmp_path):
     pm.pm.register(watcher, name="watcher")
     try:
         with Bus(BusConfig(), cell="watch") as bus:
-            lr = LearnerRunner(bus, pm.create("learner", "paper", {"model_dir": str(tmp_path)}),
-                               model_dir=str(tmp_path), token=False, hooks=pm.pm.hook)
-            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
-            lr.start(), pl.start()
-            pub = bus.publisher(bus.keys.motions)
-            for msg in pc.two_block_exact():
-                pub.put(msg)
-            assert lr.wait_demo_end("2block-exact", 10)
+            lr, pl = two_block_cell(bus, pm, tmp_path)
             replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
                                                              final_marking={"p4": 1, "p5": 1}), m.PlanReply)
             lr.stop(), pl.stop()
@@ -313,9 +322,7 @@ def test_a_watcher_that_raises_or_is_slow_is_named_and_the_cell_goes_on(tmp_path
 
     from demonet import hookimpl
     from demonet import messages as m
-    from demonet import paper_cases as pc
     from demonet.plugins import manager
-    from demonet.stage import LearnerRunner, PlannerRunner
 
     class Broken:
         @hookimpl
@@ -329,16 +336,10 @@ def test_a_watcher_that_raises_or_is_slow_is_named_and_the_cell_goes_on(tmp_path
     pm = manager()
     pm.pm.register(Broken(), name="broken-watcher")
     try:
-        with caplog.at_level(logging.WARNING, logger="demonet.stage"), \
+        with caplog.at_level(logging.WARNING, logger="demonet.plugins"), \
                 Bus(BusConfig(), cell=f"w{free_port()}") as bus:
             nets = bus.subscribe(bus.keys.net)
-            lr = LearnerRunner(bus, pm.create("learner", "paper"), token=False, hooks=pm.pm.hook)
-            pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
-            lr.start(), pl.start()
-            pub = bus.publisher(bus.keys.motions)
-            for msg in pc.two_block_exact():
-                pub.put(msg)
-            assert lr.wait_demo_end("2block-exact", 10)
+            lr, pl = two_block_cell(bus, pm)
             assert nets.get(timeout=10) is not None  # published despite the watcher
             replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking={"p1": 1, "p2": 1},
                                                              final_marking={"p4": 1, "p5": 1}), m.PlanReply)

@@ -174,17 +174,22 @@ def test_the_simulator_camera_publishes_frames_live_on_the_bus(demonet_cmd):
     assert len(frames) > 150  # live: latest frame wins, but on loopback nearly every frame arrives
 
 
+def imitate_2block(demonet_cmd, model, videos, out, *extra, timeout=600):
+    """`demonet imitate` of the 2-block task from its demonstration's pictures (a process of its own)."""
+    import subprocess
+
+    v = videos["2block-exact"]
+    return subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final",
+                           str(v / "final.png"), "--out", str(out), *extra], capture_output=True, text=True,
+                          timeout=timeout)
+
+
 @pytest.mark.slow
 def test_a_fault_the_net_knows_is_recovered_and_judged_by_the_camera_and_the_truth(demonet_cmd, paper_models,
                                                                                   paper_videos, tmp_path):
     """`--fault undo@1`: after the first step a person puts the block back; the executor sees it, plans
     again from what it sees, and reaches the goal — by the camera and by the simulator's ground truth."""
-    import subprocess
-
-    v = paper_videos["2block-exact"]
-    res = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
-                          "--final", str(v / "final.png"), "--out", str(tmp_path), "--fault", "undo@1"],
-                         capture_output=True, text=True, timeout=600)
+    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "undo@1")
     assert res.returncode == 0, res.stderr[-2000:]
     doc = json.loads((tmp_path / "result.json").read_text())
     assert doc["success"] and doc["truth_success"] and doc["replans"] >= 1
@@ -200,18 +205,14 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
     import subprocess
 
     v = paper_videos["2block-exact"]
-    res = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
-                          "--final", str(v / "final.png"), "--out", str(tmp_path), "--fault", "knock@1"],
-                         capture_output=True, text=True, timeout=600)
+    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "knock@1")
     assert res.returncode == 4, res.stderr[-2000:]
     situation = json.loads((tmp_path / "situation.json").read_text())
     assert {b["colour"] for b in situation["blocks"]} == {"red", "blue"} and situation["problem"]
     assert cv2.imread(str(tmp_path / "situation.png")) is not None
     doc = json.loads((tmp_path / "result.json").read_text())
     assert not doc["success"] and not doc["truth_success"] and doc["situation"] == situation
-    bad = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
-                          "--final", str(v / "final.png"), "--out", str(tmp_path / "x"), "--fault", "melt@1"],
-                         capture_output=True, text=True, timeout=120)
+    bad = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path / "x", "--fault", "melt@1")
     assert bad.returncode != 0 and "KIND@STEP" in bad.stderr and "Traceback" not in bad.stderr
     # the person shows the way out on video (here the simulated demonstrator, filmed by its camera), it is
     # learned like any demonstration, and the imitation goes on from the situation
@@ -243,19 +244,15 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
     """knock: the block just placed pushed aside; drop: the block slips from the magnet mid-carry and lands
     where physics puts it (the vision reads the nearest location, the geometry says it is not there)."""
     import shutil
-    import subprocess
 
     model = tmp_path / "model"
     shutil.copytree(paper_models["2block"], model)
-    v = paper_videos["2block-exact"]
-    args = [*demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final", str(v / "final.png"),
-            "--fault", fault]
-    first = subprocess.run([*args, "--out", str(tmp_path / "a"), "--corrections", "auto"], capture_output=True,
-                           text=True, timeout=900)
+    first = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "a", "--fault", fault, "--corrections", "auto",
+                           timeout=900)
     assert first.returncode == 0, first.stderr[-2000:]
     a = json.loads((tmp_path / "a" / "result.json").read_text())
     assert a["success"] and a["truth_success"] and a["corrections"] == 1
-    again = subprocess.run([*args, "--out", str(tmp_path / "b")], capture_output=True, text=True, timeout=600)
+    again = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "b", "--fault", fault)
     assert again.returncode == 0, again.stderr[-2000:]
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert b["success"] and b["truth_success"] and b["corrections"] == 0 and b["replans"] >= 1
