@@ -57,10 +57,11 @@ def test_every_case_holds_at_640x480_drawn(tmp_path_factory, cond):
 @pytest.mark.parametrize("size", [(320, 240), (640, 480)])
 def test_every_case_holds_under_all_conditions_in_the_simulator(tmp_path_factory, size):
     pytest.importorskip("demonet_robot_dmcontrol")
-    scen = None if size[0] == 320 else ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact")
+    # at 640x480 two of them (the suite's time; benchmarks/vision_conditions.py films all at both sizes)
+    scen = None if size[0] == 320 else ("2block-exact", "3block-exact")
     videos, root = films(tmp_path_factory, "sim", "all", size, seed=3, scenarios=scen)
     results = check_cases(videos, root / "models")
-    assert len(results) >= (9 if scen is None else 6)
+    assert len(results) >= (9 if scen is None else 4)
     assert_all_hold(results)
 
 

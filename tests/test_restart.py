@@ -25,8 +25,10 @@ STAGES = ("vision", "motion", "learner", "planner")
 class Cell:
     """`demonet launch` of a router and the vision, motion, learner and planner stages, in one cell."""
 
-    def __init__(self, demonet_cmd, tmp: Path, name: str = "k", zenoh_config: dict | None = None):
-        """``zenoh_config``: a zenoh config (as a dict) for every stage of the cell, beside connect."""
+    def __init__(self, demonet_cmd, tmp: Path, name: str = "k", zenoh_config: dict | None = None,
+                 source: str | None = None):
+        """``zenoh_config``: a zenoh config (as a dict) for every stage of the cell, beside connect;
+        ``source``: a recording the launch plays too, as a source stage of its own."""
         self.cmd, self.tmp, self.name = demonet_cmd, tmp, name
         tmp.mkdir(parents=True, exist_ok=True)
         self.router = f"tcp/127.0.0.1:{free_port()}"
@@ -39,6 +41,9 @@ class Cell:
                "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
                "stages": [{"stage": s, "impl": i} for s, i in
                           (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))]}
+        if source is not None:
+            doc["stages"].append({"stage": "source", "impl": "mcap",
+                                  "options": {"path": str(DATA / f"{source}.mcap")}})
         (tmp / "cell.yaml").write_text(json.dumps(doc))
         self.log = open(tmp / "launch.log", "w")
         self.proc = subprocess.Popen([*demonet_cmd, "launch", str(tmp / "cell.yaml")], stdout=self.log,
@@ -103,11 +108,25 @@ def learned(cell: Cell, demos: dict[str, int], timeout: float = 90) -> tuple:
 
 def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recording: str = "3block-exact"):
     """Replay ``recording`` into a fresh cell; if ``stage``, SIGKILL it after a random number of
-    observations (seeded). Returns (the net's structure, the kill point, the replay's exit code)."""
+    observations (seeded). Returns (the net's structure, the kill point, the replay's exit code).
+    The source is `demonet replay`, or for ``stage`` "source" a source stage of the launch (restarted by it).
+    The model must hold the one demonstration: a kill is never a second one."""
+    at = random.Random(seed).randint(5, 250)
+    if stage == "source":
+        cell = Cell(demonet_cmd, tmp, source=recording)
+        obs = cell.bus.subscribe(cell.bus.keys.observations)
+        try:
+            pid, seen, at = cell.pid("source"), 0, min(at, 150)  # it may have begun before this: kill early
+            while seen < at and obs.get(timeout=10) is not None:
+                seen += 1
+            os.kill(pid, signal.SIGKILL)
+            net = learned(cell, {recording: 3})
+            return net, at, 0 if demonstrations(cell) == [recording] else f"demonstrations {demonstrations(cell)}"
+        finally:
+            cell.close()
     cell = Cell(demonet_cmd, tmp)
     try:
         obs = cell.bus.subscribe(cell.bus.keys.observations)
-        at = random.Random(seed).randint(5, 250)
         rp = cell.replay(recording)
         if stage is not None:
             pid = cell.pid(stage)
@@ -118,9 +137,14 @@ def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recordin
             os.kill(pid, signal.SIGKILL)
         rp.communicate(timeout=180)
         net = learned(cell, {recording: 3})
-        return net, at, rp.returncode
+        names = demonstrations(cell)
+        return net, at, rp.returncode if names == [recording] else f"demonstrations {names}"
     finally:
         cell.close()
+
+
+def demonstrations(cell: Cell) -> list[str]:
+    return [d["name"] for d in json.loads((cell.model / "model.json").read_text()).get("demonstrations", [])]
 
 
 DEMONET = [str(Path(__import__("sys").executable).parent / "demonet")]
@@ -135,7 +159,7 @@ def reference(tmp_path_factory):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stage,seed", [("vision", 1), ("vision", 2), ("motion", 3), ("motion", 4),
-                                        ("learner", 5), ("planner", 6)])
+                                        ("learner", 5), ("planner", 6), ("source", 7)])
 def test_a_stage_killed_mid_demonstration_loses_nothing(demonet_cmd, tmp_path, reference, stage, seed):
     net, at, code = run_with_kill(demonet_cmd, tmp_path, stage, seed)
     assert code == 0, f"the replay failed after the {stage} was killed at observation {at}"

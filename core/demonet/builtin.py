@@ -1,4 +1,4 @@
-"""The core's own plugin (entry point ``core``): the paper's learner and the file sources."""
+"""The core's own plugin (entry point ``core``): the paper's learner, the lifted one, and the file sources."""
 
 from __future__ import annotations
 
@@ -10,8 +10,13 @@ from .plugins import hookimpl
 def demonet_learner_implementations() -> list[Implementation]:
     from .learner import PaperLearner
 
+    from .lifted import LiftedLearner
+
     return [Implementation("paper", lambda o: PaperLearner(o.get("model_dir")),
-                           "the paper's five steps: states -> places, motion kinds -> transitions")]
+                           "the paper's five steps: states -> places, motion kinds -> transitions"),
+            Implementation("lifted", lambda o: LiftedLearner(o.get("model_dir")),
+                           "the paper's net, and moves with locations as parameters (lifted.json), grounded "
+                           "for each scene: new layouts, more blocks")]
 
 
 @hookimpl

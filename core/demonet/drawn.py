@@ -243,6 +243,13 @@ class Drawer:
 
     def place_initial(self) -> None:
         s = self.scene
+        if self.sc.positions:  # exactly where the scenario puts them (metres, block centres)
+            from .layouts import BLOCK_M
+
+            for b, (x, y, z) in self.sc.positions.items():
+                s.blocks[b] = np.array([x / BLOCK_M, y / BLOCK_M, z / BLOCK_M - 0.5])
+                s.yaw[b] = float(self.rng.normal(0, 0.04))
+            return
         pending = dict(self.sc.layout)
         while pending:
             for b, (loc, on) in list(pending.items()):

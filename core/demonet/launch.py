@@ -17,12 +17,14 @@ stages:
 Each stage runs as ``demonet run STAGE --impl NAME ...``. A stage that exits with a
 failure or is killed is started again after ``backoff`` seconds (doubling, up to 5 s),
 at most ``max`` times within ``window`` seconds; the learner resumes from the model it
-persisted. SIGTERM/SIGINT stops every stage (SIGTERM, then SIGKILL after 3 s).
+persisted, a file source names its streams as it did before (``DEMONET_LAUNCH_RUN``), so what
+the vision already answered is not a second demonstration. SIGTERM/SIGINT stops every stage (SIGTERM, then SIGKILL after 3 s).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import threading
@@ -35,6 +37,7 @@ import yaml
 
 
 STAGE_NAMES = ("source", "vision", "motion", "learner", "planner", "robot")
+RUN_ENV = "DEMONET_LAUNCH_RUN"  # "<launch id>/<stage name>", in the environment of every stage a launch starts
 
 
 class LaunchError(ValueError):
@@ -128,10 +131,15 @@ class Launcher:
         self.log = log
         self.restarts = 0
         self.failed = ""  # the stage given up on, if any
+        # one id for this launch, the same for every restart of its stages: a file source restarted
+        # mid-file names its streams as before, so the vision takes what it already answered as duplicates
+        import uuid
+
+        self.run_id = uuid.uuid4().hex[:12]
 
     def _start(self, p: Proc) -> None:
         p.starts.append(time.monotonic())
-        p.popen = subprocess.Popen(p.argv)
+        p.popen = subprocess.Popen(p.argv, env={**os.environ, RUN_ENV: f"{self.run_id}/{p.name}"})
         self.log(f"launch: started {p.name} (pid {p.popen.pid})")
 
     def run(self) -> int:

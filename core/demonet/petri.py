@@ -32,9 +32,18 @@ class Unbounded(PlanningError):
 
 @dataclass
 class Place:
+    """A place of the paper's net: an object state (``location``, ``relation``). A place of a net
+    grounded for one scene (:mod:`demonet.lifted`) says more: whose it is (``block``), the block it
+    rests on (``support``, "" for the table), the table spot's position (``x``, block widths), and
+    ``label``, its meaning in words."""
+
     id: str
     location: str
     relation: str = "none"
+    block: str = ""
+    support: str = ""
+    x: float | None = None
+    label: str = ""
 
     @property
     def state(self) -> m.State:
@@ -42,7 +51,7 @@ class Place:
 
     @property
     def meaning(self) -> str:
-        return self.state.describe()
+        return self.label or self.state.describe()
 
 
 @dataclass

@@ -183,6 +183,27 @@ def markings_from_images(model_dir: Path, initial: str | None, final: str | None
     return (marking_of(net, vis, initial, "initial"), marking_of(net, vis, final, "final"))
 
 
+def grounding_for(model_dir: str | Path, initial: Any, final: Any, vision: str | None = None) -> Any:
+    """For a model whose learner grounds its model for a scene (it has ``ground``, as ``lifted`` does): the
+    net of the scene of two pictures (a path or a BGR array each), with their markings; None for a model
+    whose net serves as it is (the paper's)."""
+    pm = manager()
+    learner = pm.create("learner", pm.for_model("learner", model_dir), {"model_dir": str(model_dir)})
+    if not callable(getattr(learner, "ground", None)):
+        return None
+    if initial is None or final is None:
+        raise ValueError("a lifted model is grounded for a scene: give --initial and --final pictures")
+    vis = manager().create("vision", model_vision(model_dir, vision),
+                           {"model_dir": str(model_dir), "learn": False, "strict_colours": False, "measure": True})
+    blocks = []
+    for image, what in ((initial, "initial"), (final, "final")):
+        try:
+            blocks.append(vis.blocks_in_image(image))
+        except ValueError as exc:
+            raise ValueError(f"the {what} picture {image if isinstance(image, (str, Path)) else ''}: {exc}") from None
+    return learner.ground(*blocks)
+
+
 def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
     try:
         states = [(b.colour, b.state) for b in vis.blocks_in_image(image)]

@@ -182,6 +182,12 @@ class PluginManager:
         want = DEFAULTS["replanner"]
         return want if want in self.names("planner") else self.default("planner")
 
+    def scene_planner(self) -> str:
+        """The planner for a net grounded for a scene when none is asked for: the whole reachability tree
+        of six blocks is out of reach of the paper's method."""
+        want = DEFAULTS["scene-planner"]
+        return want if want in self.names("planner") else self.default("planner")
+
     def default(self, stage: str) -> str:
         names = self.names(stage)
         if not names:
@@ -200,6 +206,7 @@ DEFAULTS = {
     "planner": "dfs-tree",
     "robot": "dmcontrol",
     "replanner": "astar",
+    "scene-planner": "astar",  # for a net grounded for a scene (a lifted model): many blocks, many moves
 }
 COMPARED_PLANNERS = ("dfs-tree", "bfs", "astar")  # what `demonet demo` compares, as the paper's section V does
 

@@ -8,6 +8,8 @@ moves:
   - {move: blue, onto: red}          # onto: [blue, red] bridges two blocks
   - {tap: green}
 variation: {seed: 0, jitter: 0.08, light: 0.1, camera: 0.002, colours: 0.03}
+positions: {red: [0.1, 0.0, 0.025]}  # optional: block centres in metres, overriding the layout
+view: wide                           # optional: a wider lens than the demonstrations' (a tower of six fits)
 ```
 
 Locations are named points across the table, in block widths from its centre.
@@ -23,6 +25,7 @@ import yaml
 
 LOCATIONS = {"LL": -4.0, "L": -3.0, "LC": -1.6, "CL": -0.6, "C": 0.0, "CR": 0.6, "RC": 1.6, "R": 3.0, "RR": 4.0}
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
+VIEWS = ("", "wide")  # the camera: the demonstrations' own, or a wider lens (scenes with tall towers)
 
 
 class ScenarioError(ValueError):
@@ -53,6 +56,7 @@ class Scenario:
     fps: int = 30
     path: Path | None = None
     positions: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # metres; overrides layout
+    view: str = ""  # "" the camera of the demonstrations; "wide": a wider lens that sees a tower of six
 
     @property
     def blocks(self) -> list[str]:
@@ -156,10 +160,13 @@ def parse_scenario(doc: Any, path: Path = Path("<scenario>")) -> Scenario:
         if block not in layout or not isinstance(pos, (list, tuple)) or len(pos) != 3:
             raise ScenarioError(f"{path}: positions: {block!r} needs [x, y, z] in metres and an entry in blocks")
         positions[block] = tuple(float(v) for v in pos)
+    view = str(doc.get("view") or "")
+    if view not in VIEWS:
+        raise ScenarioError(f"{path}: view {view!r}: one of {', '.join(repr(v) for v in VIEWS)}")
     var = doc.get("variation") or {}
     size = doc.get("size", [320, 240])
     return Scenario(name=str(doc.get("name") or path.stem), layout=layout, moves=moves,
                     seed=int(var.get("seed", 0)), jitter=float(var.get("jitter", 0.0)),
                     light=float(var.get("light", 0.0)), camera=float(var.get("camera", 0.0)),
                     colours=float(var.get("colours", 0.0)), width=int(size[0]), height=int(size[1]),
-                    fps=int(doc.get("fps", 30)), path=path, positions=positions)
+                    fps=int(doc.get("fps", 30)), path=path, positions=positions, view=view)

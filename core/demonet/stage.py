@@ -135,15 +135,19 @@ class SourceRunner(StageRunner):
     Credit comes only from observations of the stream playing, for frames already sent. When a vision
     stage goes away and one comes back (its liveliness token) while a non-live stream plays, the stream
     is sent again from its first frame, under the same id: the new vision starts the demonstration afresh,
-    and what the motion stage already had of it is recognised as such (by demonstration and ``seq``)."""
+    and what the motion stage already had of it is recognised as such (by demonstration and ``seq``).
+    A vision that replaced another before this session heard the first one go shows no token change (the
+    key stays alive), so credit that stalls ``stall`` s while a vision is alive sends the stream again too:
+    a vision that was only slow acknowledges the frames it has already answered and nothing is lost."""
 
     stage = "source"
 
     def __init__(self, bus: Bus, obj: Any, *, camera: str = "front", window: int = 8,
-                 ack_timeout: float = 30.0, **kw: Any):
+                 ack_timeout: float = 30.0, stall: float = 4.0, **kw: Any):
         self.camera = camera
         self.window = window
         self.ack_timeout = ack_timeout
+        self.stall = stall
         self.acked = -1
         self.sent = 0
         self.finished = threading.Event()
@@ -151,8 +155,11 @@ class SourceRunner(StageRunner):
         self.vision_error = ""  # what the vision said when it failed on a frame
         self.stream = ""
         self.resent = 0  # how many times a stream was sent again to a new vision
+        self._streams = 0
         self._acked_cv = threading.Condition()
         self._vision_gone = False
+        self._visions: set[str] = set()  # vision tokens alive, as this session heard them
+        self._credit_at = time.monotonic()  # when credit last grew (or the stream playing began)
         self._refeed = threading.Event()
         super().__init__(bus, obj, **kw)
 
@@ -178,7 +185,9 @@ class SourceRunner(StageRunner):
                         return  # credit for a frame not sent yet: not from the vision
                     if obs.error and not self.vision_error:
                         self.vision_error = obs.error
-                    self.acked = max(self.acked, obs.seq)
+                    if obs.seq > self.acked:
+                        self.acked = obs.seq
+                        self._credit_at = time.monotonic()
                     self._acked_cv.notify_all()
             self.bus.on_sample(self.bus.keys.observations, on_obs)
 
@@ -187,8 +196,11 @@ class SourceRunner(StageRunner):
                 if not name.startswith("vision"):
                     return
                 if sample.kind == zenoh.SampleKind.DELETE:
+                    self._visions.discard(name)
                     self._vision_gone = True
-                elif self._vision_gone:  # a vision came back: it has none of the stream playing
+                    return
+                self._visions.add(name)
+                if self._vision_gone:  # a vision came back: it has none of the stream playing
                     self._vision_gone = False
                     self._refeed.set()
                     with self._acked_cv:
@@ -196,9 +208,21 @@ class SourceRunner(StageRunner):
             self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
 
     def _new_stream(self) -> None:
+        """A fresh id; under ``demonet launch``, a file's n-th stream has the id it had before the source
+        was restarted (the launch's id, the stage's name, n), so the vision re-acknowledges the frames it
+        answered and goes on where the killed source stopped."""
+        import hashlib
+        import os
         import uuid
 
-        self.stream = uuid.uuid4().hex[:16]
+        from .launch import RUN_ENV
+
+        self._streams += 1
+        run = os.environ.get(RUN_ENV, "")
+        if run and not getattr(self.obj, "live", False):
+            self.stream = hashlib.sha1(f"{run}/{self.camera}/{self._streams}".encode()).hexdigest()[:16]
+        else:
+            self.stream = uuid.uuid4().hex[:16]
 
     def run(self) -> None:
         live = bool(getattr(self.obj, "live", False))
@@ -214,6 +238,8 @@ class SourceRunner(StageRunner):
                 refeed = False
                 if not live:  # frames put before the vision's subscription is known to this session
                     self.pub.wait_matched(self.ack_timeout)  # is known here would go nowhere
+                    if not self.resent:
+                        self._credit_at = time.monotonic()
                 for frame in self.obj.frames():
                     position += 1
                     if position <= skip:
@@ -255,11 +281,20 @@ class SourceRunner(StageRunner):
             self.finished.set()
 
     def _wait_credit(self, seq: int) -> bool:
-        deadline = time.monotonic() + self.ack_timeout
+        """Wait until frame ``seq`` is answered; False when it is not within ``ack_timeout`` s of the last
+        credit (sending again included), or the stream must be sent again."""
+        start = time.monotonic()
         with self._acked_cv:
             while self.acked < seq:
-                left = deadline - time.monotonic()
+                now = time.monotonic()
+                left = self._credit_at + self.ack_timeout - now
                 if left <= 0 or self.stop_event.is_set() or self._refeed.is_set():
+                    return False
+                if now - max(start, self._credit_at) > self.stall and self._visions and self.sent > self.acked + 1:
+                    # frames out, none answered, a vision alive: perhaps not the one they went to
+                    log.info("source: no credit for %.0f s with a vision alive: stream %s sent again",
+                             now - start, self.stream)
+                    self._refeed.set()
                     return False
                 self._acked_cv.wait(min(left, 0.1))
         return True
@@ -275,7 +310,8 @@ class VisionRunner(StageRunner):
     time — frames of another while one plays are dropped (a second source, or a forged frame), unless the
     playing one has sent nothing for ``ABANDON`` s; a stream whose demonstration name was already played is
     renamed ``NAME#2``, ``#3``... before the vision sees it, so that the same video played twice is two
-    demonstrations and the vision starts afresh (it resets when the name changes). The starts, motions and
+    demonstrations and the vision starts afresh (it resets when the name changes). A stream that ended
+    and is sent again (under the same id: its source was restarted) is only acknowledged. The starts, motions and
     ends it reports are kept (the last ``KEEP``) and answered on ``observations/log``, for a motion stage
     that was down."""
 
@@ -295,6 +331,8 @@ class VisionRunner(StageRunner):
         self.kept: collections.deque = collections.deque(maxlen=self.KEEP)
         self.playing: dict[str, dict[str, Any]] = {}  # camera -> the stream it plays
         self.names: dict[str, int] = {}  # demonstration name -> how many streams of it were played
+        self.ended: collections.OrderedDict[str, str] = collections.OrderedDict()  # stream id -> its name
+        self._ack_name = ""
         self.foreign = 0
 
     def handle_query(self, query: zenoh.Query) -> None:
@@ -305,14 +343,19 @@ class VisionRunner(StageRunner):
         already answered (sent again: acknowledged, not processed again); None: drop it."""
         sid = frame.stream or f"{frame.demo}"  # a stream without an id (an old recording): by name and seq
         now = time.monotonic()
+        if frame.stream and sid in self.ended:  # a stream that ended, sent again (its source was restarted)
+            self._ack_name = self.ended[sid]
+            return ""
         cur = self.playing.get(frame.camera)
         if cur is not None and cur["id"] == sid and not frame.stream and cur["ended"] and frame.seq <= cur["seq"]:
             cur = None  # an id-less stream played again from its start: a new playing
         elif cur is not None and cur["id"] == sid:
             if frame.seq <= cur["seq"] and not frame.eos:
+                self._ack_name = cur["name"]
                 return ""  # a frame of this stream already answered (a duplicate)
             cur["seq"], cur["last"] = frame.seq, now
             cur["ended"] = cur["ended"] or frame.eos
+            self._ended(frame, cur["name"])
             return cur["name"]
         if cur is not None and not cur["ended"] and now - cur["last"] < self.ABANDON:
             self.foreign += 1
@@ -324,7 +367,14 @@ class VisionRunner(StageRunner):
         self.names[frame.demo] = n
         name = frame.demo if n == 1 else f"{frame.demo}#{n}"
         self.playing[frame.camera] = {"id": sid, "name": name, "seq": frame.seq, "last": now, "ended": frame.eos}
+        self._ended(frame, name)
         return name
+
+    def _ended(self, frame: m.Frame, name: str) -> None:
+        if frame.eos and frame.stream:
+            self.ended[frame.stream] = name
+            while len(self.ended) > self.KEEP:
+                self.ended.popitem(last=False)
 
     def handle(self, key: str, payload: bytes) -> None:
         frame = m.decode(m.Frame, payload)
@@ -333,7 +383,7 @@ class VisionRunner(StageRunner):
             return
         if name == "":  # acknowledged again, so that a source sending it again is not held up
             self.pub.put(m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
-                                        demo=self.playing[frame.camera]["name"], stream=frame.stream))
+                                        demo=self._ack_name, stream=frame.stream))
             return
         frame.demo = name
         try:

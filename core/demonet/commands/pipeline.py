@@ -61,15 +61,25 @@ def simulator(options: dict[str, Any] | None = None) -> Any:
 
 
 def _demonstrate(args: argparse.Namespace) -> int:
-    from ..conditions import conditions_for
-
     if args.correct:
         paths = _film_correction(Path(args.correct), Path(args.out))
         for k, v in paths.items():
             print(f"{k}: {v}")
         return 0
-    if not args.scenario:
-        raise ValueError("give a scenario, or --correct DIR")
+    if args.blocks:
+        paths = _film_scene(args)
+    elif not args.scenario:
+        raise ValueError("give a scenario, --blocks N (a scene), or --correct DIR")
+    else:
+        paths = _film(args, args.scenario, args.out)
+    for k, v in paths.items():
+        print(f"{k}: {v}")
+    return 0
+
+
+def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str, Any]:
+    from ..conditions import conditions_for
+
     cond = conditions_for(args.conditions or [], seed=args.seed)
     if args.fps:
         from dataclasses import replace
@@ -80,12 +90,32 @@ def _demonstrate(args: argparse.Namespace) -> int:
         from ..scenario import load_scenario, parse_size
 
         w, h = parse_size(args.size) if args.size else (None, None)
-        paths = film(load_scenario(args.scenario), args.out, cond, w, h)
-    else:
-        paths = simulator().demonstrate(args.scenario, args.out, size=args.size, conditions=cond)
-    for k, v in paths.items():
-        print(f"{k}: {v}")
-    return 0
+        return film(load_scenario(scenario), out, cond, w, h)
+    return simulator().demonstrate(scenario, out, size=args.size, conditions=cond)
+
+
+def _film_scene(args: argparse.Namespace) -> dict[str, Any]:
+    """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.layouts), filmed as two
+    scenarios without moves; their pictures are the scene's initial.png and final.png."""
+    import shutil
+
+    import yaml
+
+    from ..layouts import scene
+
+    sc = scene(args.blocks, args.seed, args.goal or f"tower:{args.blocks}",
+               [c.strip() for c in args.colours.split(",")] if args.colours else None)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Any] = {}
+    for which, picture in (("start", "initial"), ("goal", "final")):
+        (out / f"{which}.yaml").write_text(yaml.safe_dump(sc[f"{which}_scenario"], sort_keys=False))
+        filmed = _film(args, str(out / f"{which}.yaml"), out / which)
+        paths[picture] = out / f"{picture}.png"
+        shutil.copyfile(filmed["initial"], paths[picture])
+    paths["scene"] = out / "scene.json"
+    paths["scene"].write_text(json.dumps({k: v for k, v in sc.items() if not k.endswith("_scenario")}, indent=1))
+    return paths
 
 
 EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (situation.json says which)
@@ -172,7 +202,13 @@ def register(sub: Any) -> None:
     s.add_argument("--conditions", default="",
                    help="webcam conditions, comma-separated: light, shake, shadows, raised, skin, clutter, "
                         "timing, or all (default: a clean render)")
-    s.add_argument("--seed", type=int, default=0, help="which draw of the conditions")
+    s.add_argument("--seed", type=int, default=0, help="which draw of the conditions (and of a scene's layout)")
+    s.add_argument("--blocks", type=int, default=0, help="a scene instead of a scenario: N blocks (up to 6) at "
+                                                         "random table positions (--seed), and a goal picture")
+    s.add_argument("--goal", default=None, help="with --blocks: tower:K, tower:K@free, tower:K@X, stacks:A,B,..., "
+                                                "row (default: a tower of all the blocks)")
+    s.add_argument("--colours", default=None, help="with --blocks: the blocks' colours, comma-separated (default: "
+                                                   "red, green, blue, yellow, magenta, cyan, as many as blocks)")
     s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")
     s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
                    help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet.drawn), not the simulator")

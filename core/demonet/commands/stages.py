@@ -121,9 +121,16 @@ def _plan(args: argparse.Namespace) -> int:
     from ..petri import PlanningError
     from ..plugins import manager
 
-    args.planner = args.planner or manager().default("planner")
     net = load_net(args.model)
-    if args.initial or args.final:
+    model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
+    from ..pipeline import grounding_for
+
+    scene = grounding_for(model_dir, args.initial, args.final, args.impl_vision) if args.initial or args.final \
+        else None
+    args.planner = args.planner or (manager().scene_planner() if scene is not None else manager().default("planner"))
+    if scene is not None:  # a lifted model: the net of this scene
+        net, initial, final = scene.net, scene.initial, scene.final
+    elif args.initial or args.final:
         from ..pipeline import markings_from_images
 
         initial, final = markings_from_images(Path(args.model), args.initial, args.final, args.impl_vision,
@@ -132,7 +139,6 @@ def _plan(args: argparse.Namespace) -> int:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
-    model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
     budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
     try:

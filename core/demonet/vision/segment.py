@@ -198,7 +198,7 @@ def _hue_modes_hist(hist: np.ndarray, weights_min: float) -> list[float]:
 
 
 HUE_NAMES = [(8, "red"), (21, "orange"), (34, "yellow"), (80, "green"), (98, "cyan"), (128, "blue"),
-             (160, "purple"), (181, "red")]
+             (147, "purple"), (168, "magenta"), (181, "red")]
 
 
 def hue_name(hue: float) -> str:

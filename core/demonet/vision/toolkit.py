@@ -22,13 +22,16 @@ class TrackingVision:
     Options: ``model_dir`` (load vision.json from it, and save it there at the end of every
     demonstration), ``learn`` (True: the labeller learns; False for pictures and for a robot that
     looks), ``strict_colours`` (False: a picture's block of a colour never learned is an error
-    rather than a new label), ``move_threshold`` (0.1 block), ``rest_frames`` (6, i.e. 0.2 s)."""
+    rather than a new label), ``move_threshold`` (0.1 block), ``rest_frames`` (6, i.e. 0.2 s),
+    ``measure`` (True: a picture's block size is measured in it and its positions are not registered to
+    the learned locations: pictures from another camera, of blocks anywhere on the table)."""
 
     def __init__(self, labeller: Labeller, options: dict[str, Any] | None = None, kind: str = "tracking"):
         o = dict(options or {})
         self.kind = kind
         self.labeller = labeller
         self.strict_colours = bool(o.get("strict_colours", False))
+        self.measure = bool(o.get("measure", False))
         self.block_scale: float | None = None  # a block's width / the image width, measured in the first video
         self.tracker = Tracker(labeller, move_threshold=float(o.get("move_threshold", 0.1)),
                                rest_frames=int(o.get("rest_frames", 6)), learn=bool(o.get("learn", True)))
@@ -53,7 +56,8 @@ class TrackingVision:
 
     def blocks_in_image(self, image: Any) -> list[Block]:
         img = read_image(image) if isinstance(image, (str, Path)) else image
-        tracks = tracks_of_image(self.labeller, img, self.block_scale, strict=self.strict_colours)
+        tracks = tracks_of_image(self.labeller, img, None if self.measure else self.block_scale,
+                                 strict=self.strict_colours, register=not self.measure)
         return [Block(colour=t.colour, pixel=(float(t.px[0]), float(t.px[1])),
                       base_pixel=(float(t.px[0]), float(t.bbox[1] + t.bbox[3])),
                       position=(float(t.rest_pos[0]), float(t.rest_pos[1])), state=t.state) for t in tracks]

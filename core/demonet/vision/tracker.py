@@ -588,10 +588,11 @@ class UnknownColour(ValueError):
 
 
 def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None,
-                    strict: bool = False) -> list[Track]:
+                    strict: bool = False, register: bool = True) -> list[Track]:
     """Every block of one still picture as a resting track: pixel centre, position, state. The block
     size is the model's (``block_scale``, so that positions are in the units the maps learned), or
-    else measured in the picture."""
+    else measured in the picture; ``register``: shift the positions onto the learned locations (a camera
+    bumped since), not for a picture taken by another camera, whose blocks lie anywhere."""
     tr = Tracker(labeller, learn=False, block_scale=block_scale)
     tr.width = img.shape[1]
     blobs = segment(img)
@@ -617,7 +618,7 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
         t.rest_pos = tr.to_blocks(cx, y + h) + np.array([0.0, 0.5])
         t.top = float((tr.table_v - y) / tr.block_px)
         tr.tracks[colour] = t
-    dx = register_to_locations(labeller, [float(t.rest_pos[0]) for t in tr.tracks.values()])
+    dx = register_to_locations(labeller, [float(t.rest_pos[0]) for t in tr.tracks.values()]) if register else 0.0
     for t in tr.tracks.values():
         t.rest_pos[0] += dx
     tr._label_states()

@@ -77,14 +77,18 @@ class SimArm:
             self.world.arm_actuators.ctrl[:] = self.q
             self._step(seconds / n)
 
-    def approach(self, target: np.ndarray, seconds: float = 1.6) -> float:
-        """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``."""
+    def approach(self, target: np.ndarray, seconds: float = 1.6, high: float = SAFE_Z) -> float:
+        """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``;
+        ``high``: the height the hand crosses the table at (above every stack: SAFE_Z clears three)."""
         target = np.asarray(target, float)
         if np.linalg.norm(self.q - HOME) < 0.05:
             self._joints_to(FRONT, seconds * 0.35)
-        err = self.move_to(READY_TIP, seconds * 0.25)
-        err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], SAFE_Z)]), seconds * 0.2))
-        return max(err, self.move_to(target, seconds * 0.2))
+        err = 0.0
+        if high > SAFE_Z:  # up beside the table first (FRONT's x), then across above the stacks
+            err = self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), *_climb(self.tip(), high, seconds * 0.25))
+        err = max(err, self.move_to(np.array([0.0, 0.0, high]), seconds * 0.25))
+        err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], high)]), seconds * 0.2))
+        return max(err, self.move_to(target, *_climb(np.array([0.0, 0.0, high]), target[2], seconds * 0.2)))
 
     def touching(self) -> bool:
         """Does the magnet pad touch a block?"""
@@ -116,11 +120,17 @@ class SimArm:
                 return True
         return False
 
-    def home(self, seconds: float = 1.2) -> None:
-        """Up clear of every stack, to FRONT, then hang down out of the camera's view."""
+    def home(self, seconds: float = 1.2, high: float = SAFE_Z) -> None:
+        """Up clear of every stack (``high``), to FRONT, then hang down out of the camera's view."""
         tip = self.tip()
-        if tip[2] < SAFE_Z:
-            self.move_to(np.array([tip[0], tip[1], SAFE_Z]), seconds * 0.2)
+        if tip[2] < high:
+            self.move_to(np.array([tip[0], tip[1], high]), *_climb(tip, high, seconds * 0.2))
+        if high > SAFE_Z:  # across above the stacks, and down beside the table (FRONT's x)
+            self.move_to(np.array([0.0, 0.0, high]), seconds * 0.3)
+            self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), seconds * 0.3)
+            self.move_to(FRONT_TIP, *_climb(np.array([0.0, 0.0, high]), FRONT_TIP[2], seconds * 0.2))
+            self._joints_to(HOME, seconds * 0.35)
+            return
         self.move_to(READY_TIP, seconds * 0.2)
         self.move_to(FRONT_TIP, seconds * 0.25)
         self._joints_to(HOME, seconds * 0.35)
@@ -135,6 +145,13 @@ class SimArm:
 
     def settle(self, seconds: float) -> None:
         self._step(seconds)
+
+
+def _climb(tip: np.ndarray, z: float, seconds: float) -> tuple[float, int]:
+    """Seconds and waypoints of a vertical move to height ``z``: at least ``seconds``, 6 s a metre and a
+    waypoint every 1.5 cm beyond it (a long fast lift loses the block from the magnet)."""
+    h = abs(float(z) - float(tip[2]))
+    return max(seconds, 6 * h), max(10, int(h / 0.015))
 
 
 def grasp_point(block_centre: np.ndarray) -> np.ndarray:

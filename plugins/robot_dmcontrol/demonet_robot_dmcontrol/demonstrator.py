@@ -82,7 +82,7 @@ class Demonstrator:
                             camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=False,
                             colours=rgb, shadows=c.shadows, raise_camera=c.elevation, clutter=c.clutter,
                             skin=SKIN_TONES[c.skin] if c.skin else None,
-                            sleeve=SLEEVES[c.sleeve] if c.sleeve else None)
+                            sleeve=SLEEVES[c.sleeve] if c.sleeve else None, view=scenario.view)
         self.world = World(opts)
         self.fps = int(c.fps or scenario.fps)
         self.dt = 1.0 / self.fps

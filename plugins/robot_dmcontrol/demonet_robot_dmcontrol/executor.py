@@ -26,11 +26,23 @@ from demonet import Block, Budget, PlanStep, StepResult
 from demonet import messages as m
 from demonet.modelio import load_net
 
-from .arm import SimArm, grasp_point
+from .arm import SAFE_Z, SimArm, grasp_point
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
 
 log = logging.getLogger("demonet.robot")
+
+
+def _name(colour: str) -> str:
+    """A vision's colour label as the simulator's block name (letters only)."""
+    return "".join(c for c in colour if c.isalpha())
+
+
+def _vertical(lift: np.ndarray) -> tuple[float, int]:
+    """Seconds and waypoints of a lift (or a set-down) of ``lift`` metres: 8 s a metre, a waypoint a
+    centimetre, so that a magnet holds the block (faster, coarser lifts of 15 cm lose it)."""
+    h = float(lift[2])
+    return max(0.3, 8 * h), max(10, int(h / 0.01))
 
 
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
@@ -95,16 +107,19 @@ class SimRobot:
         self.steps_done = 0
         self.outside: list[Seen] | None = None  # what the camera saw when a block was in no place of the net
         self._net = None
+        self._model_net = None  # the model's own net (``_net`` is a scene's, when the model is grounded)
+        self._grounding: Any = None  # the scene's grounding (a lifted model), else None
+        self._view = ""  # the camera: "" the demonstrations', "wide" for grounded scenes
         self._vision = None
         self._motion = None
 
     # ------------------------------------------------------------ the model
     def _load(self, model_dir: Path) -> None:
-        if self._net is not None and self.model_dir == model_dir:
+        if self._model_net is not None and self.model_dir == model_dir:
             return
         self.model_dir = Path(model_dir)
         pm = self._stages()
-        self._net = load_net(self.model_dir)
+        self._net = self._model_net = load_net(self.model_dir)
         vision = pm.for_model("vision", self.model_dir, self.vision_name)
         motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
@@ -128,7 +143,8 @@ class SimRobot:
 
     # ------------------------------------------------------------- the world
     def setup_world(self, layout: dict[str, np.ndarray], record: bool = True) -> None:
-        self.world = World(WorldOptions(blocks=list(layout), with_hand=False))
+        size = {"width": 640, "height": 480} if self._view == "wide" else {}  # the wide lens: blocks as many pixels
+        self.world = World(WorldOptions(blocks=list(layout), with_hand=False, view=self._view, **size))
         for colour, pos in layout.items():
             self.world.set_block(colour, pos)
         self.world.physics.forward()
@@ -151,6 +167,8 @@ class SimRobot:
         return seen
 
     def marking(self, blocks: list[Seen]) -> dict[str, int]:
+        if self._grounding is not None:
+            return self._grounded_marking(blocks)
         out: Counter[str] = Counter()
         for s in blocks:
             p = self._place_of(s.block.state)
@@ -167,6 +185,63 @@ class SimRobot:
                                  f"{s.block.state.location}, where no demonstration left one")
             out[p] += 1
         return dict(out)
+
+    # ------------------------------------------------------ grounded scenes
+    def _grounded_marking(self, blocks: list[Seen]) -> dict[str, int]:
+        """The marking of a grounded net: who rests on whom, and at which spot, from where the camera puts
+        the blocks (their world positions: the geometry the steps use)."""
+        from demonet.lifted import GroundingError, scene_from_positions
+
+        items = [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
+        try:
+            return self._grounding.marking_of_scene(scene_from_positions(items, "camera's view"), "camera's view")
+        except GroundingError as exc:
+            self.outside = blocks
+            raise OutsideNet(str(exc)) from None
+
+    def _measured(self, image: Any, camera: World) -> tuple[list[Block], dict[str, np.ndarray]]:
+        """A picture's blocks with their positions measured through ``camera``'s geometry (block widths,
+        x across and height up, as :class:`demonet.Block` has them), and the layout that matches it."""
+        import dataclasses
+
+        from demonet.lifted import scene_from_positions
+        from demonet.sources import read_image
+
+        img = read_image(image) if isinstance(image, (str, Path)) else image
+        h, w = img.shape[:2]
+        found = []
+        for b in self._vision.blocks_in_image(img):
+            base = camera.unproject(*b.base_pixel, plane_y=-BLOCK / 2, width=w, height=h) + \
+                np.array([0.0, BLOCK / 2, BLOCK / 2])
+            found.append(dataclasses.replace(b, colour=_name(b.colour),
+                                             position=(float(base[0]) / BLOCK, float(base[2]) / BLOCK)))
+        for b in found:
+            if b.colour not in COLOURS:
+                raise ExecutionError(f"the picture shows a {b.colour} block; the simulator has {', '.join(COLOURS)}")
+        scene = scene_from_positions([(b.colour, b.position[0], b.position[1]) for b in found])
+        base_x = {}
+        for name in sorted(scene, key=lambda n: scene[n].level):  # a column stands on its bottom block's x
+            sb = scene[name]
+            base_x[name] = base_x[sb.on] if sb.on else sb.x
+        layout = {n: np.array([base_x[n] * BLOCK, 0.0, BLOCK / 2 + sb.level * BLOCK + 0.0005])
+                  for n, sb in scene.items()}
+        return found, layout
+
+    def _ground(self, initial: Any, final: Any) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None:
+        """For a model whose learner grounds it (``lifted``): the scene's net from the two pictures, seen by
+        the wide camera; returns the start and goal layouts, or None for a model whose net serves as it is."""
+        stages = self._stages()
+        learner = stages.create("learner", stages.for_model("learner", self.model_dir), {"model_dir": str(self.model_dir)})
+        if not callable(getattr(learner, "ground", None)):
+            self._grounding, self._view = None, ""
+            return None
+        self._view = "wide"
+        camera = World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view="wide"))
+        start, start_layout = self._measured(initial, camera)
+        goal, goal_layout = self._measured(final, camera)
+        self._grounding = learner.ground(start, goal)
+        self._net = self._grounding.net
+        return start_layout, goal_layout
 
     def _place_of(self, state: m.State | None) -> str | None:
         if state is None:
@@ -287,27 +362,40 @@ class SimRobot:
         src_place, dst_place = t.moved
         src = self._net.places[src_place]
         dst = self._net.places[dst_place]
-        block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
+        if self._grounding is not None:  # a scene's net: the place names the block
+            block = next((b for b in blocks if _name(b.block.colour) == src.block), None)
+        else:
+            block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
         if block is None:
             raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
         start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
-        goal = self._goal(dst, block, blocks, start)
+        goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
+            self._goal(dst, block, blocks, start)
         colour = "".join(c for c in block.block.colour if c.isalpha())
         if colour in self.world.blocks:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         g0, g1 = grasp_point(start), grasp_point(goal)
         # the learned motion carries the block from just above where it was to just above where it goes:
         # lifted clear first and set down last, so that it never drags across what it stood on
-        lift = np.array([0.0, 0.0, LIFT])
+        lift = lift0 = lift1 = np.array([0.0, 0.0, LIFT])
+        high = SAFE_Z
+        if self._grounding is not None:  # a scene's tall towers: carried above every block on the way
+            high = max(SAFE_Z, max(float(b.world[2]) for b in blocks) + BLOCK / 2 + 0.06)
+            lo, hi = sorted((float(start[0]), float(goal[0])))
+            tops = [float(b.world[2]) + BLOCK / 2 for b in blocks
+                    if b is not block and lo - BLOCK <= b.world[0] <= hi + BLOCK]
+            clear = max(tops, default=0.0) + 0.6 * BLOCK + (g0[2] - start[2]) + BLOCK / 2  # the grasp height
+            lift0 = np.array([0.0, 0.0, max(LIFT, clear - g0[2])])
+            lift1 = np.array([0.0, 0.0, max(LIFT, clear - g1[2])])
         short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
-        path = self._motion.generate(t.kind, g0 + lift, g1 + lift, samples=40 if short else 80)
+        path = self._motion.generate(t.kind, g0 + lift0, g1 + lift1, samples=40 if short else 80)
         arm = self.arm
-        arm.approach(g0 + np.array([0, 0, 0.05]), 1.4)
+        arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
-        arm.move_to(g0 + lift, 0.3, samples=10)
+        arm.move_to(g0 + lift0, *_vertical(lift0))
         if drop:  # the block slips from the magnet half way, and lands where physics puts it
             half = len(path) // 2
             arm.follow(path[:half], 0.9)
@@ -319,12 +407,14 @@ class SimRobot:
             arm.home(1.0)
             return
         arm.follow(path, 1.8)
+        if lift1[2] > lift[2]:  # set down from above
+            arm.move_to(g1 + lift, *_vertical(lift1))
         # press the block onto its support so that it stands flat before the magnet lets go
         arm.move_to(g1 + np.array([0, 0, -0.004]), 0.35, samples=12)
         arm.settle(0.2)
         arm.magnet(False)
         arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
-        arm.home(1.0)
+        arm.home(1.0, high=max(high, float(goal[2]) + BLOCK / 2 + 0.06) if high > SAFE_Z else SAFE_Z)
         arm.settle(0.5)
 
     def _goal(self, dst: Any, moved: Seen, blocks: list[Seen], start: np.ndarray) -> np.ndarray:
@@ -345,6 +435,23 @@ class SimRobot:
             gx = float(np.mean([b.world[0] for b in level]))
             return np.array([gx, 0.0, top + BLOCK])
         if supports:
+            raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
+        return np.array([gx, 0.0, BLOCK / 2])
+
+    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen]) -> np.ndarray:
+        """Where a grounded place puts the block: on top of its support block, or at its table spot."""
+        if dst.support:
+            under = next((b for b in blocks if _name(b.block.colour) == dst.support), None)
+            if under is None:
+                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {dst.support} block")
+            # over the column's bottom block, not the top one: a tower's small errors do not add up
+            column = [b for b in blocks if b is not moved and abs(b.world[0] - under.world[0]) < 0.5 * BLOCK
+                      and b.world[2] <= under.world[2] + 0.01]
+            bottom = min(column, key=lambda b: b.world[2])
+            x = float(bottom.world[0]) if abs(bottom.world[0] - under.world[0]) < 0.3 * BLOCK else float(under.world[0])
+            return np.array([x, 0.0, under.world[2] + BLOCK])
+        gx = float(dst.x) * BLOCK
+        if any(abs(b.world[0] - gx) < 0.85 * BLOCK for b in blocks if b is not moved):
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
         return np.array([gx, 0.0, BLOCK / 2])
 
@@ -390,9 +497,18 @@ class SimRobot:
         from demonet.pipeline import marking_of
 
         self._load(Path(model_dir))
+        self._net = self._model_net
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        if resume is not None:  # go on from a situation: the blocks where the simulator had them
+        grounded = self._ground(initial, final) if resume is None else None
+        if grounded is not None:  # a lifted model: the scene's net; the layouts through the wide camera
+            layout, goal_layout = grounded
+            if scenario:
+                from demonet.scenario import load_scenario
+
+                sc = load_scenario(scenario)
+                layout = {b: np.array(p) + np.array([0.0, 0.0, 0.0005]) for b, p in sc.positions.items()} or layout
+        elif resume is not None:  # go on from a situation: the blocks where the simulator had them
             layout = {b["colour"]: np.array(b["truth_m"]) + np.array([0.0, 0.0, 0.0005]) for b in resume["blocks"]}
         elif scenario:
             from .demonstrator import Demonstrator
@@ -405,18 +521,23 @@ class SimRobot:
             from demonet.sources import read_image
 
             layout = self.layout_from_picture(read_image(initial))
-        goal = marking_of(self._net, self._vision, str(final), "final")
-        from demonet.sources import read_image
+        if grounded is not None:
+            goal = self._grounding.final
+        else:
+            goal = marking_of(self._net, self._vision, str(final), "final")
+            from demonet.sources import read_image
 
-        goal_layout = self.layout_from_picture(read_image(final))
+            goal_layout = self.layout_from_picture(read_image(final))
         self.faults = parse_faults(faults, seed, steps=max(1, len(self._net.transitions)))
         self.fault_log, self.steps_done, self.outside = [], 0, None
         self.setup_world(layout)
         self._record()
         start = self.marking(self.look())
-        want_start = marking_of(self._net, self._vision, str(initial), "initial") if resume is None else start
+        want_start = start if resume is not None else self._grounding.initial if grounded is not None else \
+            marking_of(self._net, self._vision, str(initial), "initial")
         stages = self._stages()
-        planner = stages.create("planner", self.planner_name or stages.default("planner"))
+        planner = stages.create("planner", self.planner_name or (stages.scene_planner() if grounded is not None
+                                                                  else stages.default("planner")))
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
         stages.notify("demonet_plan_ready", "dmcontrol", reply=reply)
         result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,

@@ -23,6 +23,8 @@ COLOURS: dict[str, tuple[float, float, float]] = {
     "yellow": (0.92, 0.80, 0.08),
     "orange": (0.95, 0.45, 0.05),
     "purple": (0.50, 0.10, 0.80),
+    "magenta": (0.80, 0.10, 0.65),
+    "cyan": (0.08, 0.70, 0.80),
 }
 
 # the arm's numbers live in the core (demonet.arm), shared with the hardware bridge

@@ -12,6 +12,9 @@ from demonet.arm import HOME  # the arm's rest pose, out of the camera's view
 from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 
 
+WIDE_FOVY = 50.0  # degrees: the "wide" view's lens (the demonstrations' is 34)
+
+
 @dataclass
 class WorldOptions:
     blocks: list[str] = field(default_factory=lambda: ["red", "blue"])
@@ -25,6 +28,7 @@ class WorldOptions:
     colours: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     shadows: bool = False
     raise_camera: float = 0.0  # degrees
+    view: str = ""  # "wide": a wider lens (the scenes of demonet.layouts, where a tower of six must fit)
     clutter: bool = False
     skin: tuple[float, float, float] | None = None
     sleeve: tuple[float, float, float] | None = None
@@ -41,7 +45,8 @@ class World:
         if unknown:
             raise ValueError(f"unknown block colour(s) {', '.join(unknown)}; known: {', '.join(COLOURS)}")
         self.arena = TableArena(light=o.light, light_offset=o.light_offset, camera_offset=o.camera_offset,
-                                shadows=o.shadows, raise_camera=o.raise_camera, clutter=o.clutter)
+                                shadows=o.shadows, raise_camera=o.raise_camera, clutter=o.clutter,
+                                fovy=WIDE_FOVY if o.view == "wide" else 34.0)
         self.blocks: dict[str, Block] = {}
         self._frames = {}
         for i, colour in enumerate(o.blocks):

@@ -18,15 +18,16 @@ from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy
 
 
 def test_the_world_builds_with_six_blocks_and_renders_both_sizes():
-    w = World(WorldOptions(blocks=list(COLOURS)))
-    for i, c in enumerate(COLOURS):
+    six = list(COLOURS)[:6]
+    w = World(WorldOptions(blocks=six))
+    for i, c in enumerate(six):
         w.set_block(c, place_xy(-4 + 1.6 * i))
     w.physics.forward()
     assert w.render(320, 240).shape == (240, 320, 3)
     img = w.render(640, 480)
     assert img.shape == (480, 640, 3) and img.std() > 10
     with pytest.raises(ValueError, match="up to six"):
-        World(WorldOptions(blocks=list(COLOURS) + ["red"]))
+        World(WorldOptions(blocks=six + ["magenta"]))
 
 
 def test_the_core_arm_model_is_the_simulated_arm():
@@ -142,16 +143,19 @@ def test_a_plan_over_the_bus_through_the_core_executor_reaches_the_goal(paper_mo
     assert abs(blue[2] - red[2] - BLOCK) < 0.004
 
 
-def test_the_colour_map_tells_all_six_block_colours_apart():
-    w = World(WorldOptions(blocks=list(COLOURS), with_arm=False, with_hand=False))
-    for i, c in enumerate(COLOURS):
+@pytest.mark.parametrize("six", [["red", "green", "blue", "yellow", "orange", "purple"],
+                                 ["red", "green", "blue", "yellow", "magenta", "cyan"]])  # a scene's
+def test_the_colour_map_tells_six_block_colours_apart(six):
+    assert set(six) <= set(COLOURS)
+    w = World(WorldOptions(blocks=six, with_arm=False, with_hand=False))
+    for i, c in enumerate(six):
         w.set_block(c, place_xy(-4 + 1.6 * i))
     w.physics.forward()
     vis = manager().create("vision", "som", {})
     img = np.ascontiguousarray(w.render()[:, :, ::-1])
     labels = [colour for colour, _ in vis.states_in_image(img)]
     assert len(labels) == 6 and len(set(labels)) == 6
-    assert sorted(labels) == sorted(COLOURS)  # and they are named by their hues
+    assert sorted(labels) == sorted(six)  # and they are named by their hues
 
 
 def test_the_simulator_camera_publishes_frames_live_on_the_bus(demonet_cmd):

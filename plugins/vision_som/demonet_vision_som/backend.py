@@ -44,7 +44,7 @@ class SomLabeller:
         if not learn:
             label, d = self.colours.label(x)
             if label is None or d > 2 * self.colours.novelty:
-                return label or hue_name(blob.hue)
+                return hue_name(blob.hue)  # a colour never learned: its own name, not the nearest one's
             return label
         taken = {u.label for u in self.colours.units}
 

@@ -173,6 +173,7 @@ def test_a_picture_with_an_unknown_colour_is_refused_even_beside_a_known_one():
     lab = SomLabeller()
     lab.colour(Blob(hue=2.0, lab=(0.5, 0.3), bbox=(0, 0, 1, 1), area=1, centroid=(0, 0), base_width=1,
                     base_centre=0), True)  # the model knows red only
-    assert len(tracks_of_image(lab, img)) == 1  # not strict: orange is read as a second red, and dropped
+    # not strict: orange is a block of its own hue's name (it used to be read as a second red, and dropped)
+    assert sorted(t.colour for t in tracks_of_image(lab, img)) == ["orange", "red"]
     with pytest.raises(UnknownColour, match="never seen"):
         tracks_of_image(lab, img, strict=True)

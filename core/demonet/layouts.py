@@ -1,0 +1,119 @@
+"""Scenes for generalization: N blocks at random table positions (seeded), and a goal arrangement of them.
+
+``demonet demonstrate --blocks N --seed S --goal SPEC --out DIR`` films two scenarios without moves (the
+start and the goal: their pictures are ``initial.png`` and ``final.png``), with either renderer. A goal
+``SPEC`` is one of::
+
+    tower:K         the first K blocks (in a seeded order) in a tower on the first one's spot
+    tower:K@free    the same tower on a spot no block starts on (the first block moved there too)
+    tower:K@X       ... on the table at X block widths
+    stacks:A,B,...  stacks of A, B, ... blocks, each on its first block's spot
+    row             every block on the table, evenly spaced across it, in the seeded order
+
+Blocks not named by the goal stay where they start. Positions are in metres (``positions`` of a scenario:
+block centres, blocks 5 cm).
+"""
+
+from __future__ import annotations
+
+import random
+import re
+from typing import Any
+
+BLOCK_M = 0.05  # a block's edge in metres (the unit of a scenario's ``positions``)
+COLOURS = ("red", "green", "blue", "yellow", "magenta", "cyan")  # a scene's blocks' colours, in order (or --colours)
+SPAN = 4.2  # block widths either side of the table's centre that blocks are laid out in
+GAP = 1.6  # block widths between two blocks' centres on the table, at least
+
+
+class LayoutError(ValueError):
+    pass
+
+
+def random_xs(n: int, rng: random.Random, avoid: list[float] | None = None) -> list[float]:
+    """``n`` table positions (block widths) at least ``GAP`` apart, and from those in ``avoid``."""
+    avoid = list(avoid or [])
+    for _ in range(10_000):
+        xs: list[float] = []
+        for _ in range(n):
+            for _ in range(200):
+                x = rng.uniform(-SPAN, SPAN)
+                if all(abs(x - o) >= GAP for o in xs + avoid):
+                    xs.append(round(x, 3))
+                    break
+        if len(xs) == n:
+            return xs
+    raise LayoutError(f"{n} blocks do not fit on the table {GAP} blocks apart")
+
+
+def parse_goal(spec: str, n: int) -> tuple[str, list[int], str]:
+    """(kind, sizes, where) of a goal spec, checked against ``n`` blocks."""
+    spec = spec.strip()
+    if spec == "row":
+        return "row", [], ""
+    mm = re.fullmatch(r"tower:(\d+)(?:@(free|[-+]?\d+(?:\.\d+)?))?", spec)
+    if mm:
+        k = int(mm.group(1))
+        if not 1 <= k <= n:
+            raise LayoutError(f"goal {spec!r}: a tower of {k} from {n} blocks")
+        return "tower", [k], mm.group(2) or ""
+    mm = re.fullmatch(r"stacks:(\d+(?:,\d+)+)", spec)
+    if mm:
+        sizes = [int(v) for v in mm.group(1).split(",")]
+        if min(sizes) < 1 or sum(sizes) > n:
+            raise LayoutError(f"goal {spec!r}: stacks of {'+'.join(map(str, sizes))} blocks from {n} blocks")
+        return "stacks", sizes, ""
+    raise LayoutError(f"goal {spec!r}: one of tower:K, tower:K@free, tower:K@X, stacks:A,B,..., row")
+
+
+def _pos(x: float, level: int) -> list[float]:
+    return [round(x * BLOCK_M, 5), 0.0, round(BLOCK_M / 2 + level * BLOCK_M, 5)]
+
+
+def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dict[str, Any]:
+    """The start and goal of a scene: ``{"blocks": [...], "order": [...], "start": {colour: [x, level]},
+    "goal": {colour: [x, level]}, "start_scenario": {...}, "goal_scenario": {...}}`` (x in block widths)."""
+    if not 1 <= n <= len(COLOURS):
+        raise LayoutError(f"--blocks {n}: a scene has 1 to {len(COLOURS)} blocks")
+    blocks = list(colours or COLOURS[:n])
+    if len(blocks) != n or len(set(blocks)) != n:
+        raise LayoutError(f"--colours {','.join(blocks)}: {n} different colours for {n} blocks")
+    kind, sizes, where = parse_goal(goal, n)
+    rng = random.Random(seed)
+    xs = random_xs(n, rng)
+    start = {b: (x, 0) for b, x in zip(blocks, xs)}
+    order = list(blocks)
+    rng.shuffle(order)
+    final = dict(start)
+    if kind == "tower":
+        k = sizes[0]
+        tower = order[:k]
+        base = start[tower[0]][0]
+        if where == "free":  # a spot no block starts on
+            base = random_xs(1, rng, avoid=[x for x, _ in start.values()])[0]
+        elif where:
+            base = float(where)
+        for level, b in enumerate(tower):
+            final[b] = (base, level)
+    elif kind == "stacks":
+        i = 0
+        for size in sizes:
+            stack = order[i:i + size]
+            for level, b in enumerate(stack):
+                final[b] = (start[stack[0]][0], level)
+            i += size
+    else:  # row
+        step = min(GAP + 0.2, 2 * SPAN / max(1, n - 1))
+        for i, b in enumerate(order):
+            final[b] = (round((i - (n - 1) / 2) * step, 3), 0)
+    name = f"scene-{n}-{seed}"
+
+    def scenario(which: str, where: dict[str, tuple[float, int]]) -> dict[str, Any]:
+        # the blocks are named where they stand (the scenario's layout); positions put them exactly
+        return {"name": f"{name}-{which}", "blocks": {b: "C" for b in blocks},
+                "positions": {b: _pos(x, lv) for b, (x, lv) in where.items()}, "moves": [], "view": "wide",
+                "size": [640, 480]}
+
+    return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed,
+            "start": {b: list(v) for b, v in start.items()}, "goal": {b: list(v) for b, v in final.items()},
+            "start_scenario": scenario("start", start), "goal_scenario": scenario("goal", final)}

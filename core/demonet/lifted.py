@@ -1,0 +1,309 @@
+"""The ``lifted`` learner: the paper's steps, and beside the net they make, moves whose locations are
+parameters — grounded into an ordinary P/T net for each scene.
+
+The paper's places are absolute (a block at L; a block on top at C), so its net serves only scenes laid
+out as demonstrated. This learner keeps that net (``model.json``, section V unchanged) and reads from
+each transition of it what the move needs and makes, with the locations left out: the moved block is
+free (nothing on it) and rests on the table or on a block before; it rests on the table or on a block
+after. Those are four schemas::
+
+    shift    X on the table at s, X free, spot s' free  ->  X at s', s free
+    stack    X on the table at s, X free, Y free         ->  X on Y, s free
+    unstack  X on Y, X free, spot s free                 ->  X at s, Y free
+    restack  X on Y, X free, Z free                      ->  X on Z, Y free
+
+Each keeps the motion kinds that showed it (a robot carries the block with that kind's motion, from
+wherever it is to wherever it goes). They are saved in ``lifted.json`` beside the net. A move the
+schemas do not cover (a tap; a block carried with another on it; a block set across two) stays in the
+paper's net only.
+
+**Grounding** (:meth:`LiftedLearner.ground`): a scene is the blocks of the start picture and of the goal
+picture (colour, position, what each rests on). Its table *spots* are the table positions of either
+picture (within 0.85 block they are one spot). The grounded net has, for every block X, the places
+``X at s`` (each spot), ``X on Y`` (each other block) and ``X free``, and ``s empty`` for every spot; its
+tokens are blocks. Every learned schema gives a transition for each binding of its variables; a schema
+never demonstrated gives none (from a demonstration of stacking alone, nothing is ever put on the
+table). Markings come from pictures (:meth:`Grounding.marking`): each block's one place, the free
+blocks, the empty spots — a block at no spot of the scene, or on nothing, is in no place.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+from .files import atomic_write
+from .learner import PaperLearner
+from .petri import PetriNet, Place, Transition
+
+log = logging.getLogger("demonet.lifted")
+
+FILE = "lifted.json"
+FORMAT = "demonet-lifted"
+VERSION = 1
+NEAR = 0.85  # block widths: two table positions closer than this are one spot; a support is this close
+SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",
+           ("block", "block"): "restack"}
+
+
+class GroundingError(ValueError):
+    """A scene the lifted model cannot be grounded for (one line, for the CLI)."""
+
+
+def schema_of(net: PetriNet, t: Transition) -> str | None:
+    """The schema a transition of the paper's net shows, or None (a tap, a stack carried, a bridge)."""
+    if t.moved is None or t.is_self_loop:
+        return None
+    src, dst = net.places.get(t.moved[0]), net.places.get(t.moved[1])
+    if src is None or dst is None or src.relation in ("above", "both") or dst.relation in ("above", "both"):
+        return None  # something rested on the moved block: not one free block moved
+    key = ("block" if src.relation == "below" else "table", "block" if dst.relation == "below" else "table")
+    # the moved block, the block it left (if any), the block it joined (if any): a block set across two
+    # has one input more than a stack
+    arcs = {("table", "table"): 1, ("table", "block"): 2, ("block", "table"): 2, ("block", "block"): 3}[key]
+    if sum(t.inputs.values()) != arcs or sum(t.outputs.values()) != arcs:
+        return None
+    return SCHEMAS[key]
+
+
+def schemas_of(net: PetriNet) -> dict[str, dict[str, Any]]:
+    """The schemas of a paper net: name -> {"kinds": [motion kinds, most used first], "transitions": [...]}."""
+    found: dict[str, dict[str, Any]] = {}
+    for t in net.transitions.values():
+        name = schema_of(net, t)
+        if name is None:
+            continue
+        entry = found.setdefault(name, {"name": name, "kinds": [], "transitions": []})
+        entry["transitions"].append(t.id)
+        if t.kind not in entry["kinds"]:
+            entry["kinds"].append(t.kind)
+    return {k: found[k] for k in SCHEMAS.values() if k in found}
+
+
+def read_lifted(model_dir: str | Path) -> dict[str, Any]:
+    path = Path(model_dir) / FILE
+    if not path.is_file():
+        raise GroundingError(f"{model_dir}: no {FILE} (learn with --impl-learner lifted)")
+    try:
+        doc = json.loads(path.read_text())
+        if doc.get("format") != FORMAT or not isinstance(doc.get("schemas"), list):
+            raise ValueError("not a lifted model")
+    except (ValueError, AttributeError) as exc:
+        raise GroundingError(f"{path}: damaged ({exc})") from None
+    return doc
+
+
+# ------------------------------------------------------------------ scenes
+@dataclass(frozen=True)
+class SceneBlock:
+    """A block of a picture: ``x`` (block widths), ``level`` (0 on the table), ``on`` (the block it rests
+    on, "" for the table)."""
+
+    name: str
+    x: float
+    level: int
+    on: str = ""
+
+
+def block_name(colour: str) -> str:
+    """A block's name in place and transition ids: its colour, letters and digits only."""
+    name = re.sub(r"[^A-Za-z0-9]", "", colour)
+    if not name:
+        raise GroundingError(f"a block labelled {colour!r} has no name usable in a net")
+    return name
+
+
+def scene_of(blocks: Iterable[Any], what: str = "picture") -> dict[str, SceneBlock]:
+    """A picture's blocks (:class:`demonet.interfaces.Block`, with ``position``) as a scene: what rests on
+    what. Blocks within ``NEAR`` of each other across the table are one column (a perspective leans a tall
+    tower, so each is compared with the one under it), bottom to top by height: the lowest on the table,
+    each other on the one below it — heights only order a column (a camera that looks down shortens them)."""
+    items = []
+    for b in blocks:
+        if b.position is None:
+            raise GroundingError(f"the {what}: the vision gives no position for the {b.colour} block")
+        items.append((block_name(b.colour), float(b.position[0]), float(b.position[1])))
+    return scene_from_positions(items, what)
+
+
+def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = "picture") -> dict[str, SceneBlock]:
+    """(name, x, height) of every block (block widths) -> the scene (see :func:`scene_of`)."""
+    found: dict[str, SceneBlock] = {}
+    tops: list[SceneBlock] = []  # the top block of each column so far
+    for name, x, _ in sorted(items, key=lambda it: it[2]):
+        if name in found:
+            raise GroundingError(f"the {what} shows two {name} blocks; a scene's blocks are one of each colour")
+        under = [t for t in tops if abs(t.x - x) < NEAR]
+        if under:
+            top = min(under, key=lambda t: abs(t.x - x))
+            s = SceneBlock(name, x, top.level + 1, top.name)
+            tops[tops.index(top)] = s
+        else:
+            s = SceneBlock(name, x, 0, "")
+            tops.append(s)
+        found[name] = s
+    if not found:
+        raise GroundingError(f"the {what} shows no block")
+    return found
+
+
+@dataclass
+class Grounding:
+    """The lifted model grounded for one scene: ``net`` (an ordinary P/T net; its places say whose they
+    are), the ``initial`` and ``final`` markings of the two pictures, the ``spots`` (name -> x)."""
+
+    net: PetriNet
+    initial: dict[str, int]
+    final: dict[str, int]
+    spots: dict[str, float]
+    blocks: list[str]
+    schemas: list[str] = field(default_factory=list)
+
+    def spot_of(self, x: float) -> str | None:
+        best = min(self.spots, key=lambda s: abs(self.spots[s] - x))
+        return best if abs(self.spots[best] - x) < NEAR else None
+
+    def marking(self, blocks: Iterable[Any], what: str = "picture") -> dict[str, int]:
+        """The marking of a picture's blocks (a :class:`GroundingError` names a block in no place)."""
+        return self.marking_of_scene(scene_of(blocks, what), what)
+
+    def marking_of_scene(self, scene: dict[str, SceneBlock], what: str = "picture") -> dict[str, int]:
+        missing = [b for b in self.blocks if b not in scene]
+        extra = [b for b in scene if b not in self.blocks]
+        if missing or extra:
+            raise GroundingError(f"the {what} shows blocks {', '.join(sorted(scene))}; the scene has "
+                                 f"{', '.join(self.blocks)}")
+        marking: dict[str, int] = {}
+        used: set[str] = set()
+        for s in scene.values():
+            if s.on:
+                marking[f"{s.name}_on_{s.on}"] = 1
+                continue
+            spot = self.spot_of(s.x)
+            if spot is None or spot in used:
+                raise GroundingError(f"the {what}: the {s.name} block lies at {s.x:+.1f} blocks, at no spot of "
+                                     f"this scene (spots at {', '.join(f'{v:+.1f}' for v in self.spots.values())})")
+            used.add(spot)
+            marking[f"{s.name}_at_{spot}"] = 1
+        covered = {s.on for s in scene.values() if s.on}
+        for b in self.blocks:
+            if b not in covered:
+                marking[f"{b}_free"] = 1
+        for spot in self.spots:
+            if spot not in used:
+                marking[f"{spot}_empty"] = 1
+        return marking
+
+
+def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
+    """The table positions of the scenes, one spot for positions within ``NEAR`` (the first seen wins),
+    named s1, s2... from left to right."""
+    xs: list[float] = []
+    for scene in scenes:
+        for s in scene.values():
+            if not s.on and all(abs(s.x - x) >= NEAR for x in xs):
+                xs.append(s.x)
+    return {f"s{i + 1}": round(x, 3) for i, x in enumerate(sorted(xs))}
+
+
+def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
+           goal: dict[str, SceneBlock]) -> Grounding:
+    """The grounded net of a scene, with the markings of its two pictures."""
+    if sorted(start) != sorted(goal):
+        raise GroundingError(f"the start picture shows {', '.join(sorted(start))}, the goal picture "
+                             f"{', '.join(sorted(goal))}: the same blocks are needed in both")
+    if not schemas:
+        raise GroundingError("the lifted model has no move it can generalize (the demonstrations showed none "
+                             "of shift, stack, unstack, restack)")
+    blocks = sorted(start)
+    spots = spots_of(start, goal)
+    net = PetriNet()
+
+    def place(pid: str, location: str, relation: str, block: str, support: str = "", x: float | None = None,
+              label: str = "") -> None:
+        net.places[pid] = Place(pid, location, relation, block=block, support=support, x=x, label=label)
+
+    for b in blocks:
+        for s, x in spots.items():
+            place(f"{b}_at_{s}", s, "none", b, x=x, label=f"{b} on the table at {s} ({x:+.1f})")
+        for other in blocks:
+            if other != b:
+                place(f"{b}_on_{other}", other, "below", b, support=other, label=f"{b} on {other}")
+        place(f"{b}_free", b, "none", b, label=f"nothing on {b}")
+    for s, x in spots.items():
+        place(f"{s}_empty", s, "none", "", x=x, label=f"{s} ({x:+.1f}) empty")
+
+    def add(name: str, tid: str, ins: list[str], outs: list[str], moved: tuple[str, str], label: str) -> None:
+        kind = schemas[name]["kinds"][0]
+        inputs = {p: 1 for p in ins}
+        outputs = {p: 1 for p in outs}
+        net.transitions[tid] = Transition(tid, kind, inputs, outputs, label, moved)
+
+    for b in blocks:
+        free = f"{b}_free"
+        others = [o for o in blocks if o != b]
+        for s in spots:
+            here = f"{b}_at_{s}"
+            if "shift" in schemas:
+                for s2 in spots:
+                    if s2 != s:
+                        add("shift", f"{b}_{s}_to_{s2}", [here, free, f"{s2}_empty"],
+                            [f"{b}_at_{s2}", free, f"{s}_empty"], (here, f"{b}_at_{s2}"), f"move {b} from {s} to {s2}")
+            if "stack" in schemas:
+                for o in others:
+                    add("stack", f"{b}_{s}_onto_{o}", [here, free, f"{o}_free"],
+                        [f"{b}_on_{o}", free, f"{s}_empty"], (here, f"{b}_on_{o}"), f"move {b} from {s} onto {o}")
+        for o in others:
+            on = f"{b}_on_{o}"
+            if "unstack" in schemas:
+                for s in spots:
+                    add("unstack", f"{b}_off_{o}_to_{s}", [on, free, f"{s}_empty"],
+                        [f"{b}_at_{s}", free, f"{o}_free"], (on, f"{b}_at_{s}"), f"move {b} off {o} to {s}")
+            if "restack" in schemas:
+                for o2 in others:
+                    if o2 != o:
+                        add("restack", f"{b}_off_{o}_onto_{o2}", [on, free, f"{o2}_free"],
+                            [f"{b}_on_{o2}", free, f"{o}_free"], (on, f"{b}_on_{o2}"),
+                            f"move {b} off {o} onto {o2}")
+    g = Grounding(net, {}, {}, spots, blocks, list(schemas))
+    g.initial = g.marking_of_scene(start, "start picture")
+    g.final = g.marking_of_scene(goal, "goal picture")
+    net.initial_marking = dict(g.initial)
+    net.check()
+    return g
+
+
+# ----------------------------------------------------------------- learner
+class LiftedLearner(PaperLearner):
+    """Implementation ``lifted``: the paper's learner, and after every change the schemas its net shows,
+    saved in ``lifted.json``; :meth:`ground` grounds them for a scene."""
+
+    def __init__(self, model_dir: str | Path | None = None):
+        super().__init__(model_dir)
+        self._saved: dict[str, Any] | None = None
+
+    @property
+    def schemas(self) -> dict[str, dict[str, Any]]:
+        return schemas_of(self.net)
+
+    def _commit(self) -> None:
+        super()._commit()
+        self._save_lifted()
+
+    def _save_lifted(self) -> None:
+        if self.model_dir is None:
+            return
+        doc = {"format": FORMAT, "version": VERSION, "learner": "lifted", "revision": self.net.revision,
+               "schemas": list(self.schemas.values())}
+        if self._saved is not None and self._saved["schemas"] == doc["schemas"]:
+            return
+        atomic_write(self.model_dir / FILE, json.dumps(doc, indent=1))
+        self._saved = doc
+
+    def ground(self, start: Iterable[Any], goal: Iterable[Any]) -> Grounding:
+        """The net of a scene: the blocks of the start and goal pictures (:class:`demonet.interfaces.Block`)."""
+        return ground(self.schemas, scene_of(start, "start picture"), scene_of(goal, "goal picture"))

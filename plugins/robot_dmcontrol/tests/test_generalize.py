@@ -1,0 +1,82 @@
+"""Generalization in the simulator (issue #17): models learned with `--impl-learner lifted` from filmed
+demonstrations, imitated on scenes they never showed — random layouts, more blocks, goals given as
+pictures — and judged by the simulator's ground truth. One imitation per acceptance task;
+benchmarks/generalize.py runs 20 layouts of each."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from demonet.pipeline import learn
+
+DEMONET = [str(Path(sys.executable).parent / "demonet")]
+
+
+@pytest.fixture(scope="module")
+def lifted(tmp_path_factory):
+    """Lifted models learned from the simulator's films: the 2-block demonstration, the tower of three, the
+    two stacks (learned from the video through the vision: no ground truth feeds the learner)."""
+    root = tmp_path_factory.mktemp("lifted")
+    out = {}
+    for name in ("2block-exact", "tower-of-three", "4block-two-stacks"):
+        subprocess.run([*DEMONET, "demonstrate", name, "--out", str(root / "v" / name)], check=True,
+                       capture_output=True)
+        learn([root / "v" / name / f"{name}.mp4"], root / name, learner="lifted", quiet=True)
+        out[name] = root / name
+    return out
+
+
+def imitate(demonet_cmd, model, tmp, blocks: int, seed: int, goal: str) -> tuple[dict, dict]:
+    scene = tmp / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", str(blocks), "--seed", str(seed), "--goal", goal,
+                    "--out", str(scene)], check=True, capture_output=True)
+    p = subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(scene / "initial.png"),
+                        "--final", str(scene / "final.png"), "--out", str(tmp / "out")],
+                       capture_output=True, text=True)
+    result = json.loads((tmp / "out" / "result.json").read_text())
+    assert p.returncode == 0, (p.stderr[-1500:], result.get("problem"))
+    return json.loads((scene / "scene.json").read_text()), result
+
+
+def moved(sc: dict) -> int:
+    return sum(sc["start"][b] != sc["goal"][b] for b in sc["blocks"])
+
+
+def test_the_lifted_models_hold_the_moves_their_demonstrations_show(lifted):
+    names = {k: [s["name"] for s in json.loads((v / "lifted.json").read_text())["schemas"]] for k, v in lifted.items()}
+    assert names == {"2block-exact": ["shift", "stack"], "tower-of-three": ["stack"],
+                     "4block-two-stacks": ["stack"]}
+
+
+def test_from_the_two_block_demonstration_a_stack_anywhere_free(lifted, demonet_cmd, tmp_path):
+    sc, res = imitate(demonet_cmd, lifted["2block-exact"], tmp_path, 2, 11, "tower:2@free")
+    assert res["success"] and res["truth_success"], res["truth"]
+    assert len(res["plan"]) == moved(sc) == 2  # the base to the free spot, the other on it
+
+
+def test_from_the_tower_of_three_a_tower_of_five_from_a_random_layout(lifted, demonet_cmd, tmp_path):
+    sc, res = imitate(demonet_cmd, lifted["tower-of-three"], tmp_path, 5, 12, "tower:5")
+    assert res["success"] and res["truth_success"], res["truth"]
+    assert len(res["plan"]) == moved(sc) == 4
+
+
+def test_from_the_two_stacks_two_stacks_of_three(lifted, demonet_cmd, tmp_path):
+    sc, res = imitate(demonet_cmd, lifted["4block-two-stacks"], tmp_path, 6, 13, "stacks:3,3")
+    assert res["success"] and res["truth_success"], res["truth"]
+    assert len(res["plan"]) == moved(sc) == 4
+
+
+def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path):
+    """The contrast: the same films learned by the paper's learner; a layout never shown is refused with
+    a one-line error."""
+    paper = tmp_path / "paper"
+    learn([lifted["2block-exact"].parent / "v" / "2block-exact" / "2block-exact.mp4"], paper, quiet=True)
+    scene = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "2", "--seed", "11", "--goal", "tower:2@free",
+                    "--colours", "red,blue", "--out", str(scene)], check=True, capture_output=True)
+    p = subprocess.run([*demonet_cmd, "plan", str(paper), "--initial", str(scene / "initial.png"),
+                        "--final", str(scene / "final.png")], capture_output=True, text=True)
+    assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr

@@ -1,0 +1,202 @@
+"""The `lifted` learner and grounding (issue #17): the schemas a paper net shows, nets grounded for scenes
+the demonstrations never showed (new layouts, more blocks), their markings, and plans on them with the
+existing planners; scenes laid out and pictured by the OpenCV renderer (not the simulator) and grounded
+through the vision by `demonet plan`."""
+
+import json
+import random
+import subprocess
+
+import pytest
+
+from demonet import paper_cases
+from demonet.interfaces import Block, Budget
+from demonet.layouts import LayoutError, parse_goal, scene
+from demonet.learner import PaperLearner
+from demonet.lifted import (GroundingError, LiftedLearner, SceneBlock, ground, read_lifted, scene_from_positions,
+                            schemas_of)
+from demonet.plugins import manager
+
+
+def learned(*demos) -> LiftedLearner:
+    lr = LiftedLearner()
+    for d in demos:
+        lr.learn(d)
+    return lr
+
+
+def table(**xs: float) -> dict[str, SceneBlock]:
+    return {b: SceneBlock(b, x, 0, "") for b, x in xs.items()}
+
+
+def tower(x: float, *names: str, **rest: float) -> dict[str, SceneBlock]:
+    out = {n: SceneBlock(n, x, i, names[i - 1] if i else "") for i, n in enumerate(names)}
+    out.update(table(**rest))
+    return out
+
+
+def planner(name: str):
+    return manager().create("planner", name, {})
+
+
+def test_the_schemas_of_the_papers_demonstrations():
+    two = learned(paper_cases.two_block_exact())
+    assert list(two.schemas) == ["shift", "stack"]  # red L -> C, then blue onto red
+    three = learned(paper_cases.three_block())
+    # red off green to CR, blue to CL, green across both: the bridge is no single-support move
+    assert list(three.schemas) == ["shift", "unstack"]
+    assert all(s["kinds"] and s["transitions"] for s in three.schemas.values())
+    tap = learned(paper_cases.two_block_tap())
+    assert list(tap.schemas) == ["shift", "stack"]  # the tap is no move
+    # the paper's net is the paper learner's, unchanged
+    paper = PaperLearner()
+    paper.learn(paper_cases.two_block_exact())
+    assert paper.net.same_structure(two.net)
+
+
+def test_a_model_folder_keeps_the_schemas_beside_the_net(tmp_path):
+    lr = LiftedLearner(tmp_path)
+    lr.learn(paper_cases.two_block_exact())
+    doc = read_lifted(tmp_path)
+    assert [s["name"] for s in doc["schemas"]] == ["shift", "stack"]
+    assert (tmp_path / "model.json").is_file()
+    again = LiftedLearner(tmp_path)  # a restarted learner has what it learned
+    assert list(again.schemas) == ["shift", "stack"] and again.net.same_structure(lr.net)
+
+
+def test_grounding_a_two_block_scene_anywhere_on_the_table():
+    g = ground(learned(paper_cases.two_block_exact()).schemas, table(red=-2.2, blue=1.3), tower(3.7, "red", "blue"))
+    assert set(g.spots.values()) == {-2.2, 1.3, 3.7}
+    assert g.initial == {"red_at_s1": 1, "blue_at_s2": 1, "red_free": 1, "blue_free": 1, "s3_empty": 1}
+    assert g.final == {"red_at_s3": 1, "blue_on_red": 1, "blue_free": 1, "s1_empty": 1, "s2_empty": 1}
+    for name in ("bfs", "astar", "dfs-tree"):
+        reply = planner(name).plan(g.net, g.initial, g.final, Budget(max_seconds=10))
+        assert reply.plan == ["red_s1_to_s3", "blue_s2_onto_red"], name
+    # a schema never demonstrated gives no transition: nothing is ever taken off a block here
+    assert not any("_off_" in t for t in g.net.transitions)
+
+
+def test_the_papers_net_refuses_the_same_scene():
+    """The contrast: the paper's places are absolute, so a layout never shown has no marking."""
+    from demonet.pipeline import marking_of
+
+    class Vis:
+        def blocks_in_image(self, image):
+            from demonet import messages as m
+            return [Block("red", (0, 0), (0, 0), (-2.2, 0.5), m.State("L-2.2")),
+                    Block("blue", (0, 0), (0, 0), (1.3, 0.5), m.State("R+1.3"))]
+
+    net = learned(paper_cases.two_block_exact()).net
+    with pytest.raises(ValueError, match="never showed it"):
+        marking_of(net, Vis(), "start.png", "initial")
+
+
+def tower_of_three():
+    """tower-of-three: red L onto green at C, then yellow R onto red — stacks, nothing else."""
+    S = paper_cases.S
+    return paper_cases._demo("tower", {"red": S("L"), "green": S("C"), "yellow": S("R")},
+                             [("red", "k1", {"red": S("C", "below"), "green": S("C", "above")}),
+                              ("yellow", "k2", {"yellow": S("C", "below"), "red": S("C", "both")})])
+
+
+@pytest.mark.parametrize("k", [4, 5, 6])
+def test_towers_taller_than_shown_from_a_random_layout_plan_shortest(k):
+    """From the tower of three alone (it shows stacking and nothing else): a tower of k from a random
+    layout, one move a block moved, the plan found by astar (bfs too, for the smaller)."""
+    lr = learned(tower_of_three())
+    assert list(lr.schemas) == ["stack"] and lr.schemas["stack"]["kinds"] == ["k1", "k2"]
+    rng = random.Random(k)
+    names = ["red", "green", "blue", "yellow", "magenta", "cyan"][:k]
+    rng.shuffle(names)
+    start = table(**{n: -4.0 + 1.6 * i + rng.uniform(-0.2, 0.2) for i, n in enumerate(names)})
+    base = names[rng.randrange(k)]
+    order = [base] + [n for n in names if n != base]
+    g = ground(lr.schemas, start, tower(start[base].x, *order))
+    assert all("_onto_" in t for t in g.net.transitions)  # only stacks
+    for name in ("astar", "bfs") if k < 6 else ("astar",):
+        reply = planner(name).plan(g.net, g.initial, g.final, Budget(max_seconds=60))
+        assert len(reply.plan) == k - 1, name
+        assert [t.split("_")[0] for t in reply.plan] == order[1:], name
+        assert g.net.run(g.initial, reply.plan) == g.final
+
+
+def test_two_stacks_of_three_from_the_two_stacks_demonstration():
+    S = paper_cases.S
+    demo = paper_cases._demo("4block-two-stacks", {"red": S("LL"), "yellow": S("LC"), "blue": S("RC"),
+                                                   "green": S("RR")},
+                             [("yellow", "k1", {"yellow": S("LL", "below"), "red": S("LL", "above")}),
+                              ("green", "k2", {"green": S("RC", "below"), "blue": S("RC", "above")})])
+    lr = learned(demo)
+    assert list(lr.schemas) == ["stack"]
+    names = ["red", "green", "blue", "yellow", "magenta", "cyan"]
+    start = table(**{n: -4.0 + 1.6 * i for i, n in enumerate(names)})
+    goal = tower(-4.0, "red", "green", "blue") | tower(0.8, "yellow", "magenta", "cyan")
+    g = ground(lr.schemas, start, goal)
+    reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=30))
+    assert len(reply.plan) == 4 and g.net.run(g.initial, reply.plan) == g.final
+
+
+def test_markings_of_a_picture_and_what_is_in_no_place():
+    g = ground(learned(paper_cases.two_block_exact()).schemas, table(red=-2.0, blue=2.0), tower(-2.0, "red", "blue"))
+    # a leaning tower seen from above: heights shortened, x drifting; still blue on red
+    seen = scene_from_positions([("red", -2.05, 0.5), ("blue", -1.8, 1.2)])
+    assert g.marking_of_scene(seen) == g.final
+    with pytest.raises(GroundingError, match="at no spot of this scene"):
+        g.marking_of_scene(table(red=-2.0, blue=0.1))
+    with pytest.raises(GroundingError, match="the scene has"):
+        g.marking_of_scene(table(red=-2.0, green=2.0))
+    with pytest.raises(GroundingError, match="same blocks"):
+        ground(learned(paper_cases.two_block_exact()).schemas, table(red=0.0), table(blue=0.0))
+    with pytest.raises(GroundingError, match="no move it can generalize"):
+        ground({}, table(red=0.0), table(red=2.0))
+
+
+def test_scene_layouts_are_seeded_and_their_goals_are_what_they_say():
+    a, b = scene(6, 3, "tower:6"), scene(6, 3, "tower:6")
+    assert a == b and scene(6, 4, "tower:6")["start"] != a["start"]
+    xs = sorted(x for x, _ in a["start"].values())
+    assert all(q - p >= 1.6 for p, q in zip(xs, xs[1:]))
+    assert sorted(lv for _, lv in a["goal"].values()) == list(range(6))
+    two = scene(6, 1, "stacks:3,3")
+    assert sorted(lv for _, lv in two["goal"].values()) == [0, 0, 1, 1, 2, 2]
+    free = scene(2, 5, "tower:2@free")
+    base = [x for x, lv in free["goal"].values() if lv == 0][0]
+    assert all(abs(base - x) >= 1.6 for x, _ in free["start"].values())
+    row = scene(4, 2, "row")
+    assert all(lv == 0 for _, lv in row["goal"].values())
+    for bad in ("tower:7", "stacks:4,3", "pyramid", "tower:x"):
+        with pytest.raises(LayoutError):
+            parse_goal(bad, 6)
+
+
+def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demonet_cmd):
+    """`demonet demonstrate --blocks` with the OpenCV renderer (not the simulator): a start and a goal picture;
+    `demonet plan` reads from the model that its learner grounds, and plans on the scene's net."""
+    model = tmp_path / "model"
+    lr = LiftedLearner(model)
+    lr.learn(paper_cases.two_block_exact())
+    from demonet.modelio import record_stage
+
+    pm = manager()
+    record_stage(model, "learner", pm.get("learner", "lifted"))
+    record_stage(model, "vision", pm.get("vision", "grid"))  # a vision without a learned map: colours by hue
+    out = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "4", "--seed", "2", "--goal", "tower:2@free",
+                    "--renderer", "drawn", "--out", str(out)], check=True, capture_output=True)
+    sc = json.loads((out / "scene.json").read_text())
+    p = subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(out / "initial.png"),
+                        "--final", str(out / "final.png"), "--json"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    moved = [b for b in sc["blocks"] if sc["start"][b] != sc["goal"][b]]
+    assert len(doc["plan"]) == len(moved) == 2
+    assert [t.split("_")[0] for t in doc["plan"]] == sc["order"][:2]
+    # the paper's learner on the same pictures: the demonstrations never showed this layout
+    record_stage(model, "learner", pm.get("learner", "paper"))
+    p = subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(out / "initial.png"),
+                        "--final", str(out / "final.png")], capture_output=True, text=True)
+    assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_schemas_of_an_empty_net_are_none():
+    assert schemas_of(PaperLearner().net) == {}
