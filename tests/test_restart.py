@@ -219,3 +219,61 @@ def test_forged_frames_and_observations_change_nothing(demonet_cmd, tmp_path, re
     assert net == reference
     assert [d["name"] for d in doc["demonstrations"]] == ["3block-exact"]  # the forged name never became one
     assert not any(o.demo == "forged-demo" for o in real)
+
+
+def test_a_live_camera_goes_on_as_a_new_demonstration_when_the_vision_comes_back(demonet_endpoint):
+    """A live source cannot send again what a dead vision saw: once a vision is back (its token gone and come
+    again), the rest of the demonstration is a new stream under a new name (``NAME~2``), never the old
+    stream's tail, which a new vision would begin mid-way under the old name."""
+    import threading
+
+    import numpy as np
+
+    from demonet.sources import eos_frame, frame_from_array
+    from demonet.stage import SourceRunner
+
+    step = threading.Semaphore(0)
+
+    class Camera:
+        live = True
+
+        def frames(self):
+            for i in range(6):
+                step.acquire()
+                yield frame_from_array(np.zeros((24, 32, 3), np.uint8), i, float(i), "live-demo")
+            yield eos_frame(6, "live-demo")
+
+    with Bus(BusConfig(listen=[demonet_endpoint]), cell="live") as bus, \
+            Bus(BusConfig(connect=[demonet_endpoint]), cell="live") as watcher:
+        frames = watcher.subscribe(watcher.keys.frames("front"))
+        assert watcher.wait_connected()
+        vision = Bus(BusConfig(connect=[demonet_endpoint]), cell="live")
+        vision.token("vision")
+        runner = SourceRunner(bus, Camera(), token=False)
+        runner.start()
+        seen = []
+
+        def take(n):
+            for _ in range(n):
+                step.release()
+                item = frames.get(timeout=10)
+                assert item is not None
+                seen.append(m.decode(m.Frame, item[1]))
+
+        take(3)
+        vision.close()  # the vision dies ...
+        deadline = time.monotonic() + 10
+        while "vision" in watcher.alive(timeout=0.5) and time.monotonic() < deadline:
+            pass  # each round is a liveliness query
+        with Bus(BusConfig(connect=[demonet_endpoint]), cell="live") as again:  # ... and comes back
+            again.token("vision")
+            assert runner._vision_back.wait(10), "the source never heard the vision come back"
+            take(3)
+            step.release()
+            item = frames.get(timeout=10)
+            seen.append(m.decode(m.Frame, item[1]))
+            runner.stop()
+            runner.join(timeout=2)
+    names = [f.demo for f in seen]
+    assert names == ["live-demo"] * 3 + ["live-demo~2"] * 4, names
+    assert len({f.stream for f in seen[:3]}) == 1 and seen[3].stream != seen[0].stream and seen[-1].eos

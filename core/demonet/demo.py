@@ -78,11 +78,11 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
     sim = pm.simulator()
     scenarios = sorted({s for c in CASES for s in (c.pictures[0], c.pictures[2])} |
                        {s for v in MODELS.values() for s in v})
-    say(f"[1/4] filming {len(scenarios)} demonstrations in the simulator")
+    say(f"[1/5] filming {len(scenarios)} demonstrations in the simulator")
     for s in scenarios:
         sim.demonstrate(s, out / "demonstrations" / s)
         say(f"  {s}: {out / 'demonstrations' / s / (s + '.mp4')}")
-    say(f"[2/4] learning {len(MODELS)} models from the videos")
+    say(f"[2/5] learning {len(MODELS)} models from the videos")
     nets = {}
     for name, demos in MODELS.items():
         res = learn([out / "demonstrations" / d / f"{d}.mp4" for d in demos], out / "models" / name, quiet=False)
@@ -90,7 +90,7 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
         nets[name] = res.net
         say(f"  {name}: {len(res.net.places)} places, {len(res.net.transitions)} transitions "
             f"({res.seconds:.1f} s for {res.frames} frames)")
-    say("[3/4] planning every case from its pictures with " + ", ".join(planners))
+    say("[3/5] planning every case from its pictures with " + ", ".join(planners))
     rows = []
     ok_all = True
     for c in CASES:
@@ -121,7 +121,7 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
         ok_all &= match and agree
         rows.append(row)
     if not quick:
-        say("[4/4] imitating every plan in the simulator")
+        say("[4/5] imitating every plan in the simulator")
         for i, row in enumerate(rows):
             c = row["paper"]
             d = out / "imitations" / f"{i + 1}-{c.model}-{c.name.replace(' ', '-').replace('(', '').replace(')', '')}"
@@ -139,11 +139,42 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
                 ok_all = False
             say(f"  {c.setting}, {c.name}: {row['imitation']}  ({d / 'imitation.mp4'})")
     print_table(rows)
+    beyond = None
+    if not quick:
+        beyond = generalized(out, pm, sim)
+        ok_all &= bool(beyond.get("truth_success"))
     (out / "results.json").write_text(json.dumps(
-        [{k: v for k, v in r.items() if k != "paper"} for r in rows], indent=1))
+        [{k: v for k, v in r.items() if k != "paper"} for r in rows] + ([beyond] if beyond else []), indent=1))
     print(f"\npictures, videos and models: {out}  ({time.perf_counter() - t0:.0f} s)")
     print("every case matches the paper" if ok_all else "NOT every case matches the paper: see the table")
     return 0 if ok_all else 1
+
+
+def generalized(out: Path, pm: Any, sim: Any) -> dict[str, Any]:
+    """Past the paper (issue #17): the tower of three learned with the ``lifted`` learner, and a tower of
+    five from a random layout it never showed, imitated and judged by the simulator's ground truth."""
+    from .layouts import film_scene, scene
+
+    say("[5/5] past the paper: a tower of five from a random layout, learned from the tower of three (lifted)")
+    film = out / "demonstrations" / "tower-of-three"
+    sim.demonstrate("tower-of-three", film)
+    model = out / "models" / "tower-of-three-lifted"
+    learn([film / "tower-of-three.mp4"], model, learner="lifted", quiet=True)
+    sc = scene(5, 1, "tower:5")
+    pics = film_scene(sc, out / "scenes" / "tower-of-5", lambda scenario, folder: sim.demonstrate(scenario, folder))
+    robot = pm.simulator({"model_dir": str(model)})
+    try:
+        res = robot.imitate(model, pics["initial"], pics["final"], out / "imitations" / "tower-of-5")
+    except Exception as exc:  # noqa: BLE001 - a failure is a result to show
+        res = {"plan": [], "success": False, "truth_success": False, "problem": str(exc)}
+    row = {"case": "tower of 5 from a random layout (lifted, from tower-of-three)", "plan": " ".join(res["plan"]),
+           "moves": len(res["plan"]), "success": res["success"], "truth_success": res["truth_success"],
+           "problem": res.get("problem", ""), "video": str(out / "imitations" / "tower-of-5" / "imitation.mp4")}
+    print(f"\npast the paper (lifted learner): {row['case']}: plan {row['plan']} ({row['moves']} moves); "
+          f"camera {'success' if row['success'] else 'failed'}, ground truth "
+          f"{'success' if row['truth_success'] else 'failed'}{'; ' + row['problem'] if row['problem'] else ''}")
+    say(f"  {row['video']}")
+    return row
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:

@@ -142,7 +142,7 @@ class Executor:
                 try:
                     seen = self.observe()
                 except Exception as exc:  # noqa: BLE001 - a state outside the net
-                    self._add(out, {"transition": tid, "ok": res.ok, "message": res.message})
+                    self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_expected": want})
                     out.problem = str(exc)
                     break
             if seen is None:  # a robot that cannot see: the net's expectation if the step was done,

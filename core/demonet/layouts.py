@@ -117,3 +117,26 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
     return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed,
             "start": {b: list(v) for b, v in start.items()}, "goal": {b: list(v) for b, v in final.items()},
             "start_scenario": scenario("start", start), "goal_scenario": scenario("goal", final)}
+
+
+def film_scene(sc: dict[str, Any], out: Any, film: Any) -> dict[str, Any]:
+    """Film a scene's start and goal (``film(scenario_path, folder)`` -> the paths it wrote, as
+    ``demonstrate`` returns them) into ``out``: ``initial.png``, ``final.png``, ``start.yaml``, ``goal.yaml``,
+    ``scene.json``."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    import yaml
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths: dict[str, Any] = {}
+    for which, picture in (("start", "initial"), ("goal", "final")):
+        (out / f"{which}.yaml").write_text(yaml.safe_dump(sc[f"{which}_scenario"], sort_keys=False))
+        filmed = film(str(out / f"{which}.yaml"), out / which)
+        paths[picture] = out / f"{picture}.png"
+        shutil.copyfile(filmed["initial"], paths[picture])
+    paths["scene"] = out / "scene.json"
+    paths["scene"].write_text(json.dumps({k: v for k, v in sc.items() if not k.endswith("_scenario")}, indent=1))
+    return paths

@@ -161,7 +161,7 @@ class Grounding:
     final: dict[str, int]
     spots: dict[str, float]
     blocks: list[str]
-    schemas: list[str] = field(default_factory=list)
+    schemas: dict[str, dict[str, Any]] = field(default_factory=dict)  # the lifted model's, as grounded
 
     def spot_of(self, x: float) -> str | None:
         best = min(self.spots, key=lambda s: abs(self.spots[s] - x))
@@ -269,7 +269,7 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                         add("restack", f"{b}_off_{o}_onto_{o2}", [on, free, f"{o2}_free"],
                             [f"{b}_on_{o2}", free, f"{o}_free"], (on, f"{b}_on_{o2}"),
                             f"move {b} off {o} onto {o2}")
-    g = Grounding(net, {}, {}, spots, blocks, list(schemas))
+    g = Grounding(net, {}, {}, spots, blocks, dict(schemas))
     g.initial = g.marking_of_scene(start, "start picture")
     g.final = g.marking_of_scene(goal, "goal picture")
     net.initial_marking = dict(g.initial)

@@ -138,7 +138,9 @@ class SourceRunner(StageRunner):
     and what the motion stage already had of it is recognised as such (by demonstration and ``seq``).
     A vision that replaced another before this session heard the first one go shows no token change (the
     key stays alive), so credit that stalls ``stall`` s while a vision is alive sends the stream again too:
-    a vision that was only slow acknowledges the frames it has already answered and nothing is lost."""
+    a vision that was only slow acknowledges the frames it has already answered and nothing is lost. A live
+    source cannot send again: when a vision comes back mid-demonstration, the rest is a demonstration of its
+    own (``NAME~2``, a new stream) that the new vision starts from the blocks at rest."""
 
     stage = "source"
 
@@ -161,6 +163,9 @@ class SourceRunner(StageRunner):
         self._visions: set[str] = set()  # vision tokens alive, as this session heard them
         self._credit_at = time.monotonic()  # when credit last grew (or the stream playing began)
         self._refeed = threading.Event()
+        self._vision_back = threading.Event()  # for a live source: go on as a new demonstration
+        self._cut = 0  # how many times the live demonstration playing was cut by a vision's restart
+        self._cut_of = ""  # the source's demonstration those cuts belong to
         super().__init__(bus, obj, **kw)
 
     @classmethod
@@ -191,21 +196,22 @@ class SourceRunner(StageRunner):
                     self._acked_cv.notify_all()
             self.bus.on_sample(self.bus.keys.observations, on_obs)
 
-            def on_token(sample: zenoh.Sample) -> None:
-                name = str(sample.key_expr)[len(self.bus.keys.alive("")):]
-                if not name.startswith("vision"):
-                    return
-                if sample.kind == zenoh.SampleKind.DELETE:
-                    self._visions.discard(name)
-                    self._vision_gone = True
-                    return
-                self._visions.add(name)
-                if self._vision_gone:  # a vision came back: it has none of the stream playing
-                    self._vision_gone = False
-                    self._refeed.set()
-                    with self._acked_cv:
-                        self._acked_cv.notify_all()
-            self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+        def on_token(sample: zenoh.Sample) -> None:  # the vision's comings and goings matter to every source
+            name = str(sample.key_expr)[len(self.bus.keys.alive("")):]
+            if not name.startswith("vision"):
+                return
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._visions.discard(name)
+                self._vision_gone = True
+                return
+            self._visions.add(name)
+            if self._vision_gone:  # a vision came back: it has none of the stream playing
+                self._vision_gone = False
+                self._refeed.set()
+                self._vision_back.set()
+                with self._acked_cv:
+                    self._acked_cv.notify_all()
+        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
 
     def _new_stream(self) -> None:
         """A fresh id; under ``demonet launch``, a file's n-th stream has the id it had before the source
@@ -246,6 +252,8 @@ class SourceRunner(StageRunner):
                         continue
                     if self.stop_event.is_set():
                         break
+                    if live:
+                        self._live_cut(frame)
                     frame.camera, frame.stream = self.camera, self.stream
                     frame.seq = self.sent  # numbered by this runner: the credit counts what it sent
                     if not live and not self._wait_credit(frame.seq - self.window):
@@ -279,6 +287,23 @@ class SourceRunner(StageRunner):
             log.debug("source: %s", self.error)  # the caller reports it
         finally:
             self.finished.set()
+
+    def _live_cut(self, frame: Any) -> None:
+        """A live camera cannot send again what a vision that died had seen: when one comes back, the rest
+        of the demonstration playing is a new stream and a new demonstration (``NAME~2``), which the new
+        vision starts from the blocks at rest — never the old one's tail under its name, which would
+        begin it again mid-way (a second start, motions numbered from 0 again)."""
+        if frame.demo != self._cut_of:
+            self._cut_of, self._cut = frame.demo, 0
+            self._vision_back.clear()
+        if self._vision_back.is_set():
+            self._vision_back.clear()
+            self._cut += 1
+            self._new_stream()
+            log.warning("source: a new vision stage mid-demonstration: the rest of %s is %s~%d", frame.demo,
+                        frame.demo, self._cut + 1)
+        if self._cut:
+            frame.demo = f"{frame.demo}~{self._cut + 1}"
 
     def _wait_credit(self, seq: int) -> bool:
         """Wait until frame ``seq`` is answered; False when it is not within ``ack_timeout`` s of the last

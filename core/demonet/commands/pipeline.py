@@ -97,25 +97,11 @@ def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str,
 def _film_scene(args: argparse.Namespace) -> dict[str, Any]:
     """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.layouts), filmed as two
     scenarios without moves; their pictures are the scene's initial.png and final.png."""
-    import shutil
-
-    import yaml
-
-    from ..layouts import scene
+    from ..layouts import film_scene, scene
 
     sc = scene(args.blocks, args.seed, args.goal or f"tower:{args.blocks}",
                [c.strip() for c in args.colours.split(",")] if args.colours else None)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    paths: dict[str, Any] = {}
-    for which, picture in (("start", "initial"), ("goal", "final")):
-        (out / f"{which}.yaml").write_text(yaml.safe_dump(sc[f"{which}_scenario"], sort_keys=False))
-        filmed = _film(args, str(out / f"{which}.yaml"), out / which)
-        paths[picture] = out / f"{picture}.png"
-        shutil.copyfile(filmed["initial"], paths[picture])
-    paths["scene"] = out / "scene.json"
-    paths["scene"].write_text(json.dumps({k: v for k, v in sc.items() if not k.endswith("_scenario")}, indent=1))
-    return paths
+    return film_scene(sc, args.out, lambda scenario, folder: _film(args, scenario, folder))
 
 
 EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (situation.json says which)

@@ -243,6 +243,18 @@ class SimRobot:
         self._net = self._grounding.net
         return start_layout, goal_layout
 
+    def _reground(self, final: Any) -> None:
+        """The scene's net again, from the blocks where the camera sees them now and the goal picture."""
+        from demonet.lifted import ground, scene_from_positions
+
+        now = scene_from_positions([(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK)
+                                    for s in self.look()], "camera's view")
+        camera = World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view="wide"))
+        goal, _ = self._measured(final, camera)
+        goal_scene = scene_from_positions([(b.colour, b.position[0], b.position[1]) for b in goal], "goal picture")
+        self._grounding = ground(self._grounding.schemas, now, goal_scene)
+        self._net = self._grounding.net
+
     def _place_of(self, state: m.State | None) -> str | None:
         if state is None:
             return None
@@ -548,11 +560,36 @@ class SimRobot:
                       name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
                                                                           event=event))
         result.update(ex.run(reply.plan, goal).to_json())
+        regrounded = 0
+        while grounded is not None and self.outside is not None and regrounded < self.max_replans:
+            # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene,
+            # not a state no demonstration showed. Ground again from what the camera sees now, and go on.
+            regrounded += 1
+            self.outside = None
+            try:
+                self._reground(final)
+                reply = planner.plan(self._net, self._grounding.initial, self._grounding.final,
+                                     Budget(max_seconds=30))
+            except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
+                result["problem"] = f"grounded again from the camera's view: {exc}"
+                break
+            goal = self._grounding.final
+            ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
+                          name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
+                                                                              event=event))
+            again = ex.run(reply.plan, goal).to_json()
+            result["steps"] = result["steps"] + [{"regrounded": list(self._grounding.spots.values()),
+                                                  "plan": reply.plan}] + again["steps"]
+            result.update({k: v for k, v in again.items() if k != "steps"})
+            result["replans"] = int(result.get("replans", 0)) + 1
+        if regrounded:
+            result["regrounded"] = regrounded
         truth, report = self.truth(goal_layout)
         result.update({"truth_success": truth, "truth": report, "faults": self.fault_log,
                        "faults_asked": [f"{k}@{n}" for k, n in self.faults], "corrections": 0})
         stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
-        if not result["success"] and (self.outside is not None or stuck):  # demonstration shows a way out
+        # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
+        if grounded is None and not result["success"] and (self.outside is not None or stuck):
             if self.outside is None:
                 self.outside = self.look()
             expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),

@@ -80,3 +80,21 @@ def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path
     p = subprocess.run([*demonet_cmd, "plan", str(paper), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png")], capture_output=True, text=True)
     assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("fault", ["swap@1", "knock@2"])
+def test_a_lifted_model_recovers_where_the_papers_cannot(lifted, demonet_cmd, tmp_path, fault):
+    """swap: the paper's places are colour-blind (the camera sees the goal, the truth has the colours
+    wrong); a grounded net's tokens are blocks, so the swap is a marking of its own and the robot
+    re-plans. knock: the block pushed to where no demonstration left one is a new spot of the scene, not a
+    state never shown: the robot grounds the scene again from what it sees and goes on, asking nobody."""
+    film = lifted["2block-exact"].parent / "v" / "2block-exact"
+    p = subprocess.run([*demonet_cmd, "imitate", str(lifted["2block-exact"]), "--initial", str(film / "initial.png"),
+                        "--final", str(film / "final.png"), "--out", str(tmp_path / "out"), "--fault", fault],
+                       capture_output=True, text=True)
+    res = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert p.returncode == 0, (p.stderr[-1500:], res.get("problem"))
+    assert res["faults"] and res["success"] and res["truth_success"], res["truth"]
+    assert res["replans"] >= 1 and res["corrections"] == 0
+    if fault.startswith("knock"):
+        assert res["regrounded"] == 1
