@@ -6,8 +6,11 @@ for; then the same runs again with the corrected model (corrections asked for sh
 
 Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --corrections auto`, a process
 of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
-The simulator is deterministic and the start is the demonstration's, so ``--seeds`` only repeats a run
-(issue #16 asks for 10 seeds of varied starts: not built yet). About half a minute a run here."""
+Seeds vary the start: each seed lays the demonstration's blocks out again with its own jitter (the
+scenario's layout, `variation.seed` = the seed and `jitter` 0.15 block, given to imitate as `--scenario`),
+so the paper's absolute places still hold them. ``--learner lifted`` runs the same with the lifted
+learner (issue #17), whose grounded net re-plans a swap and re-grounds a block knocked somewhere new.
+About half a minute a run here."""
 
 from __future__ import annotations
 
@@ -37,6 +40,8 @@ def main() -> int:
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--tasks", default="2block,3block")
     p.add_argument("--kinds", default="drop,knock,undo,swap")
+    p.add_argument("--learner", default="paper", help="paper (default) or lifted")
+    p.add_argument("--jitter", type=float, default=0.15, help="block widths of start jitter per seed")
     args = p.parse_args()
     print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
           f"{'2nd pass truth':>16}{'2nd corrections':>17}")
@@ -47,16 +52,23 @@ def main() -> int:
             demo = tmp / task / "demo"
             subprocess.run([DEMONET, "demonstrate", scenario, "--out", str(demo)], check=True, capture_output=True)
             base = tmp / task / "model"
-            subprocess.run([DEMONET, "learn", str(demo / f"{scenario}.mp4"), "--out", str(base), "--quiet"], check=True,
-                           capture_output=True)
+            subprocess.run([DEMONET, "learn", str(demo / f"{scenario}.mp4"), "--out", str(base), "--quiet",
+                            "--impl-learner", args.learner], check=True, capture_output=True)
+            import yaml
+
+            shipped = yaml.safe_load((Path(__import__("demonet").__file__).parent / "scenarios" /
+                                      f"{scenario}.yaml").read_text())
             for kind in args.kinds.split(","):
                 for step in range(1, steps + 1):
                     first, second = [], []
                     for seed in range(args.seeds):
                         model = tmp / task / f"m-{kind}{step}-{seed}"
                         shutil.copytree(base, model)
+                        start = tmp / task / f"start-{seed}.yaml"
+                        start.write_text(yaml.safe_dump({**shipped, "moves": [], "name": f"start-{seed}",
+                                                         "variation": {"seed": 1000 + seed, "jitter": args.jitter}}))
                         common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
-                                  str(demo / "final.png"), "--fault", f"{kind}@{step}"]
+                                  str(demo / "final.png"), "--fault", f"{kind}@{step}", "--scenario", str(start)]
                         first.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r1-{model.name}")]))
                         second.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r2-{model.name}")]))
                     n = len(first)
