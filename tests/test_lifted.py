@@ -185,9 +185,15 @@ def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demon
                     "--renderer", "drawn", "--out", str(out)], check=True, capture_output=True)
     sc = json.loads((out / "scene.json").read_text())
     p = subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(out / "initial.png"),
-                        "--final", str(out / "final.png"), "--json"], capture_output=True, text=True)
+                        "--final", str(out / "final.png"), "--json", "--pnml", str(tmp_path / "scene.pnml")],
+                       capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
+    from demonet.pnml import read_pnml
+
+    grounded = read_pnml(tmp_path / "scene.pnml")  # the scene's net, on request, with the start marking
+    assert len(grounded.places) == 4 * 5 + 4 * 3 + 4 + 5 and sum(grounded.initial_marking.values()) == 4 + 4 + 1
+    assert grounded.run(grounded.initial_marking, doc["plan"])  # the plan fires on it
     moved = [b for b in sc["blocks"] if sc["start"][b] != sc["goal"][b]]
     assert len(doc["plan"]) == len(moved) == 2
     assert [t.split("_")[0] for t in doc["plan"]] == sc["order"][:2]

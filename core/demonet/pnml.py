@@ -22,6 +22,9 @@ class PnmlError(ValueError):
     """A PNML file that cannot be read as a P/T net."""
 
 
+LAYOUT_MAX = 150  # nodes: a bigger net is written without <graphics>
+
+
 def write_pnml(net: PetriNet, name: str = "demonet") -> str:
     ET.register_namespace("", PNML_NS)
     q = lambda tag: f"{{{PNML_NS}}}{tag}"  # noqa: E731
@@ -31,7 +34,9 @@ def write_pnml(net: PetriNet, name: str = "demonet") -> str:
     page = ET.SubElement(enet, q("page"), id="page1")
     from .draw import layout
 
-    where = layout(net)  # the positions net.svg has, so that other tools need not lay the net out
+    # the positions net.svg has, so that other tools need not lay the net out; not for a net of hundreds of
+    # nodes (a net grounded for a scene), which graphviz takes minutes to lay out and nobody draws
+    where = layout(net) if len(net.places) + len(net.transitions) <= LAYOUT_MAX else {}
 
     def graphics(el: ET.Element, node: str) -> None:
         if node in where:
@@ -46,7 +51,9 @@ def write_pnml(net: PetriNet, name: str = "demonet") -> str:
         if tokens:
             _text(ET.SubElement(ep, q("initialMarking")), q, str(tokens))
         ts = ET.SubElement(ep, q("toolspecific"), tool=TOOL, version="1")
-        ET.SubElement(ts, q("state"), location=p.location, relation=p.relation)
+        extra = {"block": p.block, "support": p.support, **({"x": f"{p.x:g}"} if p.x is not None else {})} \
+            if p.block or p.x is not None else {}  # a place of a net grounded for a scene: whose, on what, where
+        ET.SubElement(ts, q("state"), location=p.location, relation=p.relation, **extra)
     for t in net.transitions.values():
         et = ET.SubElement(page, q("transition"), id=t.id)
         _text(ET.SubElement(et, q("name")), q, f"{t.id}: {t.label or t.kind}")

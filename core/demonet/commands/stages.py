@@ -139,6 +139,14 @@ def _plan(args: argparse.Namespace) -> int:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
+    if args.pnml:
+        from ..files import atomic_write
+        from ..pnml import write_pnml
+
+        shown = net
+        if scene is not None:
+            shown.initial_marking = dict(initial)
+        atomic_write(Path(args.pnml), write_pnml(shown, name=Path(model_dir).name))
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
     budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
     try:
@@ -237,6 +245,8 @@ def register(sub: Any) -> None:
 
     s = sub.add_parser("plan", help="plan from an initial to a final marking (or picture)")
     s.add_argument("model", help="model folder, model.json or .pnml")
+    s.add_argument("--pnml", metavar="FILE", help="also write the net planned on as PNML (for a lifted model: the "
+                                                  "net grounded for the pictures' scene, with their start marking)")
     s.add_argument("--initial", help="picture of the start")
     s.add_argument("--final", help="picture of the goal")
     s.add_argument("--initial-marking", help="e.g. p1=1,p2=1")
