@@ -153,7 +153,8 @@ class SimRobot:
         self.arm = SimArm(self.world, record=self._record if record else None)
 
     def _record(self) -> None:
-        self.frames.append(np.ascontiguousarray(self.world.render()[:, :, ::-1]))
+        # the video at 320x240 whatever the camera looks with (the wide lens looks at 640x480: 4x the pixels)
+        self.frames.append(np.ascontiguousarray(self.world.render(320, 240)[:, :, ::-1]))
 
     def look(self) -> list[Seen]:
         """What the camera and the vision stage see now: every block with its world position."""
