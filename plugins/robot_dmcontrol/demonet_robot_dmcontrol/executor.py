@@ -45,6 +45,9 @@ def _vertical(lift: np.ndarray) -> tuple[float, int]:
     return max(0.3, 8 * h), max(10, int(h / 0.01))
 
 
+CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
+# tower's crossings and lifts stop there
+
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 
@@ -394,11 +397,12 @@ class SimRobot:
         lift = lift0 = lift1 = np.array([0.0, 0.0, LIFT])
         high = SAFE_Z
         if self._grounding is not None:  # a scene's tall towers: carried above every block on the way
-            high = max(SAFE_Z, max(float(b.world[2]) for b in blocks) + BLOCK / 2 + 0.06)
+            high = min(CEILING, max(SAFE_Z, max(float(b.world[2]) for b in blocks) + BLOCK / 2 + 0.04))
             lo, hi = sorted((float(start[0]), float(goal[0])))
             tops = [float(b.world[2]) + BLOCK / 2 for b in blocks
                     if b is not block and lo - BLOCK <= b.world[0] <= hi + BLOCK]
-            clear = max(tops, default=0.0) + 0.6 * BLOCK + (g0[2] - start[2]) + BLOCK / 2  # the grasp height
+            clear = max(tops, default=0.0) + 0.4 * BLOCK + (g0[2] - start[2]) + BLOCK / 2  # the grasp height
+            clear = min(clear, CEILING)
             lift0 = np.array([0.0, 0.0, max(LIFT, clear - g0[2])])
             lift1 = np.array([0.0, 0.0, max(LIFT, clear - g1[2])])
         short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
@@ -426,8 +430,9 @@ class SimRobot:
         arm.move_to(g1 + np.array([0, 0, -0.004]), 0.35, samples=12)
         arm.settle(0.2)
         arm.magnet(False)
-        arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
-        arm.home(1.0, high=max(high, float(goal[2]) + BLOCK / 2 + 0.06) if high > SAFE_Z else SAFE_Z)
+        up = 0.05 if high <= SAFE_Z else max(0.02, min(0.05, CEILING - float(arm.tip()[2])))
+        arm.move_to(arm.tip() + np.array([0, 0, up]), 0.4)
+        arm.home(1.0, high=min(CEILING, max(high, float(goal[2]) + BLOCK / 2 + 0.04)) if high > SAFE_Z else SAFE_Z)
         arm.settle(0.5)
 
     def _goal(self, dst: Any, moved: Seen, blocks: list[Seen], start: np.ndarray) -> np.ndarray:
