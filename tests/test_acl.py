@@ -133,10 +133,12 @@ def test_each_identity_may_do_exactly_what_the_table_allows(router, pki, who):
     try:
         # --- put: once the client knows the router's subscribers (its publisher on the sentinel, declared after
         # them, is matched), each key, then a ping; the router sees a put iff it passed
+        pubs = {k: client.declare_publisher(full(k)) for k in KEYS if "*" not in k}
         wait_matched(client.declare_publisher(full("test/mark")))
-        for k in KEYS:
-            if "*" not in k:
-                client.put(full(k), b"x")
+        for k, pub in pubs.items():
+            if allowed(who, "put", k):  # the declarations may reach the client after the sentinel's (a loaded
+                wait_matched(pub, what=f"the router's subscriber on {k}")  # machine): known before the put
+            pub.put(b"x")
         assert client.get(full("test/ping"), timeout=10) and pinged.wait(10)
         for k in KEYS:
             if "*" not in k:
@@ -199,11 +201,11 @@ def test_each_identity_may_do_exactly_what_the_table_allows(router, pki, who):
         assert not any(outcome.values()), outcome
 
 
-def wait_matched(entity, timeout=10.0):
+def wait_matched(entity, timeout=10.0, what="the sentinel"):
     done = threading.Event()
     listener = entity.declare_matching_listener(lambda status: status.matching and done.set())
     try:
         if not entity.matching_status.matching:
-            assert done.wait(timeout), "the sentinel never matched"
+            assert done.wait(timeout), f"{what} never matched"
     finally:
         listener.undeclare()
