@@ -85,10 +85,10 @@ class SimArm:
             self._joints_to(FRONT, seconds * 0.35)
         err = 0.0
         if high > SAFE_Z:  # up beside the table first (FRONT's x), then across above the stacks
-            err = self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), *_climb(self.tip(), high, seconds * 0.25))
+            err = self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), *climb(self.tip()[2], high, seconds * 0.25))
         err = max(err, self.move_to(np.array([0.0, 0.0, high]), seconds * 0.25))
         err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], high)]), seconds * 0.2))
-        return max(err, self.move_to(target, *_climb(np.array([0.0, 0.0, high]), target[2], seconds * 0.2)))
+        return max(err, self.move_to(target, *climb(high, target[2], seconds * 0.2)))
 
     def touching(self) -> bool:
         """Does the magnet pad touch a block?"""
@@ -124,11 +124,11 @@ class SimArm:
         """Up clear of every stack (``high``), to FRONT, then hang down out of the camera's view."""
         tip = self.tip()
         if tip[2] < high:
-            self.move_to(np.array([tip[0], tip[1], high]), *_climb(tip, high, seconds * 0.2))
+            self.move_to(np.array([tip[0], tip[1], high]), *climb(tip[2], high, seconds * 0.2))
         if high > SAFE_Z:  # across above the stacks, and down beside the table (FRONT's x)
             self.move_to(np.array([0.0, 0.0, high]), seconds * 0.3)
             self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), seconds * 0.3)
-            self.move_to(FRONT_TIP, *_climb(np.array([0.0, 0.0, high]), FRONT_TIP[2], seconds * 0.2))
+            self.move_to(FRONT_TIP, *climb(high, FRONT_TIP[2], seconds * 0.2))
             self._joints_to(HOME, seconds * 0.35)
             return
         self.move_to(READY_TIP, seconds * 0.2)
@@ -147,11 +147,12 @@ class SimArm:
         self._step(seconds)
 
 
-def _climb(tip: np.ndarray, z: float, seconds: float) -> tuple[float, int]:
-    """Seconds and waypoints of a vertical move to height ``z``: at least ``seconds``, 6 s a metre and a
-    waypoint every 1.5 cm beyond it (a long fast lift loses the block from the magnet)."""
-    h = abs(float(z) - float(tip[2]))
-    return max(seconds, 6 * h), max(10, int(h / 0.015))
+def climb(z0: float, z1: float, seconds: float, per_metre: float = 6.0, step: float = 0.015) -> tuple[float, int]:
+    """Seconds and waypoints (``move_to``'s) of a vertical move from height ``z0`` to ``z1``: at least
+    ``seconds``, ``per_metre`` s a metre and a waypoint every ``step`` m (a long fast lift loses the block
+    from the magnet)."""
+    h = abs(float(z1) - float(z0))
+    return max(seconds, per_metre * h), max(10, int(h / step))
 
 
 def grasp_point(block_centre: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ from demonet import Block, Budget, PlanStep, StepResult
 from demonet import messages as m
 from demonet.modelio import load_net
 
-from .arm import SAFE_Z, SimArm, grasp_point
+from .arm import SAFE_Z, SimArm, climb, grasp_point
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
 
@@ -39,10 +39,14 @@ def _name(colour: str) -> str:
 
 
 def _vertical(lift: np.ndarray) -> tuple[float, int]:
-    """Seconds and waypoints of a lift (or a set-down) of ``lift`` metres: 8 s a metre, a waypoint a
-    centimetre, so that a magnet holds the block (faster, coarser lifts of 15 cm lose it)."""
-    h = float(lift[2])
-    return max(0.3, 8 * h), max(10, int(h / 0.01))
+    """Seconds and waypoints of a lift (or a set-down) of ``lift`` metres with a block on the pad: 8 s a
+    metre, a waypoint a centimetre, so that the magnet holds it (faster, coarser lifts of 15 cm lose it)."""
+    return climb(0.0, float(lift[2]), 0.3, per_metre=8.0, step=0.01)
+
+
+def _positions(blocks: list[Seen]) -> list[tuple[str, float, float]]:
+    """(name, x, height) of what the camera sees, in block widths: a scene's blocks (demonet.lifted)."""
+    return [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
 
 
 CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
@@ -112,6 +116,7 @@ class SimRobot:
         self._net = None
         self._model_net = None  # the model's own net (``_net`` is a scene's, when the model is grounded)
         self._grounding: Any = None  # the scene's grounding (a lifted model), else None
+        self._goal_blocks: list[Block] = []  # the goal picture's blocks, as grounded
         self._view = ""  # the camera: "" the demonstrations', "wide" for grounded scenes
         self._vision = None
         self._motion = None
@@ -196,9 +201,9 @@ class SimRobot:
         the blocks (their world positions: the geometry the steps use)."""
         from demonet.lifted import GroundingError, scene_from_positions
 
-        items = [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
         try:
-            return self._grounding.marking_of_scene(scene_from_positions(items, "camera's view"), "camera's view")
+            return self._grounding.marking_of_scene(scene_from_positions(_positions(blocks), "camera's view"),
+                                                    "camera's view")
         except GroundingError as exc:
             self.outside = blocks
             raise OutsideNet(str(exc)) from None
@@ -244,19 +249,16 @@ class SimRobot:
         start, start_layout = self._measured(initial, camera)
         goal, goal_layout = self._measured(final, camera)
         self._grounding = learner.ground(start, goal)
+        self._goal_blocks = goal
         self._net = self._grounding.net
         return start_layout, goal_layout
 
-    def _reground(self, final: Any) -> None:
-        """The scene's net again, from the blocks where the camera sees them now and the goal picture."""
-        from demonet.lifted import ground, scene_from_positions
+    def _reground(self) -> None:
+        """The scene's net again, from the blocks where the camera sees them now and the goal picture's."""
+        from demonet.lifted import ground, scene_from_positions, scene_of
 
-        now = scene_from_positions([(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK)
-                                    for s in self.look()], "camera's view")
-        camera = World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view="wide"))
-        goal, _ = self._measured(final, camera)
-        goal_scene = scene_from_positions([(b.colour, b.position[0], b.position[1]) for b in goal], "goal picture")
-        self._grounding = ground(self._grounding.schemas, now, goal_scene)
+        now = scene_from_positions(_positions(self.look()), "camera's view")
+        self._grounding = ground(self._grounding.schemas, now, scene_of(self._goal_blocks, "goal picture"))
         self._net = self._grounding.net
 
     def _place_of(self, state: m.State | None) -> str | None:
@@ -573,7 +575,7 @@ class SimRobot:
             regrounded += 1
             self.outside = None
             try:
-                self._reground(final)
+                self._reground()
                 reply = planner.plan(self._net, self._grounding.initial, self._grounding.final,
                                      Budget(max_seconds=30))
             except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
