@@ -151,10 +151,114 @@ DEMONET = [str(Path(__import__("sys").executable).parent / "demonet")]
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    net, _, code = run_with_kill(DEMONET, tmp_path_factory.mktemp("ref"), None, 0)
+def reference_model(tmp_path_factory):
+    """The 3-block recording learned by a cell with no kill: (its net's structure, its model folder)."""
+    tmp = tmp_path_factory.mktemp("ref")
+    net, _, code = run_with_kill(DEMONET, tmp, None, 0)
     assert code == 0
-    return net
+    return net, tmp / "model"
+
+
+@pytest.fixture(scope="module")
+def reference(reference_model):
+    return reference_model[0]
+
+
+def longest_plan(model: Path) -> list[str]:
+    """The longest plan from the net's initial marking that visits no marking twice (the whole task)."""
+    from demonet.modelio import load_net
+
+    net = load_net(model)
+    best: list[str] = []
+
+    def walk(marking: dict, plan: list[str], seen: set) -> None:
+        nonlocal best
+        if len(plan) > len(best):
+            best = list(plan)
+        for t in net.enabled(marking):
+            nxt = net.fire(marking, t)
+            key = tuple(sorted(nxt.items()))
+            if key not in seen and len(plan) < 8:
+                walk(nxt, plan + [t], seen | {key})
+
+    walk(dict(net.initial_marking), [], {tuple(sorted(net.initial_marking.items()))})
+    return best
+
+
+def run_robot_kill(demonet_cmd, tmp: Path, model_src: Path, seed: int | None) -> dict:
+    """A cell of a router and the robot stage (hardware stub, restarted by `demonet launch`) with the fake
+    arm bridge; the model's whole plan sent over the bus (:func:`demonet.remote.execute`, as `demonet
+    execute` does); if ``seed``, the robot stage SIGKILLed after a random number of steps (0 to all but
+    one) and a random part of the next one. Returns the reply, the steps the bridge carried out (in
+    order), the plan and the kill point."""
+    import shutil
+    import sys
+    import threading
+
+    from demonet.remote import execute
+
+    model = tmp / "model"
+    shutil.copytree(model_src, model, ignore=shutil.ignore_patterns("executions.jsonl"))
+    plan = longest_plan(model)
+    rng = random.Random(seed)
+    after, part = (rng.randint(0, len(plan) - 1), rng.random()) if seed is not None else (None, 0.0)
+    router, name = f"tcp/127.0.0.1:{free_port()}", f"r{seed}"
+    doc = {"cell": name, "router": {"listen": [router]}, "bus": {"connect": [router]}, "model": str(model),
+           "restart": {"max": 20, "window": 60, "backoff": 0.2}, "stages": [{"stage": "robot", "impl": "hardware"}]}
+    (tmp / "cell.yaml").write_text(json.dumps(doc))
+    log = open(tmp / "launch.log", "w")
+    proc = subprocess.Popen([*demonet_cmd, "launch", str(tmp / "cell.yaml")], stdout=log, stderr=log,
+                            start_new_session=True)
+    bridge = subprocess.Popen([sys.executable, "-m", "demonet_robot_hardware.fakebridge", "--connect", router,
+                               "--cell", name, "--log", str(tmp / "bridge.jsonl"), "--pace", "0.3"],
+                              stdout=subprocess.PIPE, text=True)
+    bus = Bus(BusConfig(connect=[router]), cell=name)
+    try:
+        assert bridge.stdout.readline().startswith("fake bridge ready")
+        assert bus.wait_alive(["robot", "hw-bridge"], timeout=60), f"see {tmp / 'launch.log'}"
+        steps = bus.subscribe(bus.keys.steps)
+        got: dict = {}
+        runner = threading.Thread(target=lambda: got.update(reply=execute(bus, m.ExecuteRequest(plan=plan),
+                                                                          timeout=120)), daemon=True)
+        runner.start()
+        killed_at = None
+        if after is not None:
+            done = 0
+            while done < after:
+                item = steps.get(timeout=30)
+                assert item is not None, f"no step event; see {tmp / 'launch.log'}"
+                ev = m.decode(m.StepEvent, item[1])
+                done += bool(ev.transition and ev.ok)
+            threading.Event().wait(part * 1.2)  # the kill point: a random part of the next step (about 1 s)
+            pid = _robot_pid(model)
+            os.kill(pid, signal.SIGKILL)
+            killed_at = f"{after} steps + {part:.2f}"
+        runner.join(150)
+        assert "reply" in got, f"no reply; see {tmp / 'launch.log'}"
+        carried = [json.loads(line)["step"] for line in (tmp / "bridge.jsonl").read_text().splitlines()]
+        return {"reply": got["reply"], "carried": carried, "plan": plan, "at": killed_at}
+    finally:
+        bus.close()
+        bridge.terminate()
+        bridge.wait(10)
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        log.close()
+
+
+def _robot_pid(model: Path) -> int:
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                argv = (entry / "cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            if b"run" in argv and b"robot" in argv and str(model).encode() in argv:
+                return int(entry.name)
+    raise AssertionError("no robot process")
 
 
 @pytest.mark.slow
@@ -164,6 +268,20 @@ def test_a_stage_killed_mid_demonstration_loses_nothing(demonet_cmd, tmp_path, r
     net, at, code = run_with_kill(demonet_cmd, tmp_path, stage, seed)
     assert code == 0, f"the replay failed after the {stage} was killed at observation {at}"
     assert net == reference, f"{stage} killed at observation {at}: another net"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12])
+def test_the_robot_stage_killed_mid_plan_carries_every_step_out_once(demonet_cmd, tmp_path, reference_model, seed):
+    """The hardware stub's robot stage SIGKILLed mid-plan and restarted by the launcher: the client's request
+    (sent again under its id when the new robot stage is up) is finished from the journal; the arm bridge
+    carried every step of the plan out exactly once, in order (the one in flight when the stage died is
+    acknowledged again by its idempotency key, not done twice)."""
+    out = run_robot_kill(demonet_cmd, tmp_path, reference_model[1], seed)
+    rep = out["reply"]
+    assert rep.ok, (out["at"], rep)
+    assert out["carried"] == out["plan"], f"killed at {out['at']}: the arm did {out['carried']}, not {out['plan']}"
+    assert rep.steps_done == len(out["plan"]), rep
 
 
 @pytest.mark.slow

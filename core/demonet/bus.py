@@ -296,6 +296,14 @@ class Bus:
             self._resources.append(r)
         return r
 
+    def release(self, r: Any) -> None:
+        """Undeclare one subscriber, queryable or token this bus declared (else it lives until :meth:`close`)."""
+        with self._lock:
+            if r not in self._resources:
+                return
+            self._resources.remove(r)
+        r.undeclare()
+
     # --------------------------------------------------------------- traffic
     def publisher(self, key: str, *, frames: bool = False, marks: bool = False) -> Publisher:
         """Live frames: DROP (latest matters). Everything else: RELIABLE + BLOCK. ``marks``: the
@@ -359,10 +367,11 @@ class Bus:
     def token(self, stage: str) -> None:
         self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))
 
-    def on_liveliness(self, key: str, callback: Any) -> None:
+    def on_liveliness(self, key: str, callback: Any) -> Any:
         """Call ``callback(sample)`` from zenoh's thread for every liveliness token on ``key`` now (history)
-        and as they come (``SampleKind.PUT``) and go (``DELETE``); the same rules as :meth:`on_sample`."""
-        self._keep(self.session.liveliness().declare_subscriber(key, callback, history=True))
+        and as they come (``SampleKind.PUT``) and go (``DELETE``); the same rules as :meth:`on_sample`.
+        Returns the subscriber (for :meth:`release`)."""
+        return self._keep(self.session.liveliness().declare_subscriber(key, callback, history=True))
 
     def alive(self, timeout: float = 1.0) -> list[str]:
         """Stages alive in this cell, from liveliness tokens."""

@@ -45,11 +45,20 @@ class Executor:
     """Runs a plan on ``robot`` with ``net``; ``planner`` (a Planner object, or None: no re-planning)."""
 
     def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
-                 budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None):
+                 budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None,
+                 step_ids: str = "", journal: Callable[[str, dict[str, Any]], None] | None = None):
         """``on_event``: called with a :class:`~demonet.messages.StepEvent` for every step, re-plan and the end
-        (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on)."""
+        (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on).
+        ``step_ids``: when given, the n-th step attempt of the run goes to the robot with ``PlanStep.id``
+        ``"<step_ids>/<n>"`` (an idempotency key: a run resumed after a crash sends its in-flight step again
+        under the same id). ``journal``: called with ("start", {"initial", "goal"}) once the run knows them
+        and ("entry", entry) for every step and re-plan, before the watcher hears of it (the robot stage
+        writes them down; :meth:`run`'s ``history`` takes them back)."""
         self.robot, self.net, self.planner = robot, net, planner
         self.on_event = on_event
+        self.step_ids = step_ids
+        self.journal = journal
+        self._attempts = 0
         self.model_dir = model_dir
         self.max_replans = max_replans
         self.budget = budget or Budget(max_seconds=10)
@@ -89,31 +98,89 @@ class Executor:
         except Exception as exc:  # noqa: BLE001 - a watcher must not stop the robot
             log.error("%s: the step watcher raised %s: %s", self.name, type(exc).__name__, exc)
 
+    def _write(self, kind: str, data: dict[str, Any]) -> None:
+        if self.journal is not None:
+            self.journal(kind, data)  # a journal that cannot write stops the run: nothing unrecorded is done
+
     def _add(self, out: ExecutionResult, entry: dict[str, Any]) -> None:
         out.steps.append(entry)
+        self._write("entry", entry)
         self._event(out, entry)
 
     def step(self, tid: str) -> StepResult:
         t = self.net.transitions[tid]
-        res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), t.kind, self.model_dir))
+        sid = f"{self.step_ids}/{self._attempts}" if self.step_ids else ""
+        self._attempts += 1
+        res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), t.kind, self.model_dir,
+                                               id=sid))
         if not isinstance(res, StepResult):
             raise TypeError(f"{self.name}.execute_step() returned {type(res).__name__}, not a StepResult")
         return res
 
-    def run(self, plan: list[str], goal: dict[str, int] | None = None,
-            initial: dict[str, int] | None = None) -> ExecutionResult:
+    def run(self, plan: list[str], goal: dict[str, int] | None = None, initial: dict[str, int] | None = None,
+            history: dict[str, Any] | None = None) -> ExecutionResult:
         """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
-        what the robot sees, or the net's initial marking)."""
-        out = self._run(plan, goal, initial)
+        what the robot sees, or the net's initial marking). ``history``: what the journal holds of an earlier
+        run of the same plan that stopped part-way ({"start": ..., "entries": [...]}, see ``journal``): the
+        run goes on from there — its steps are not done again, the step in flight when it stopped is sent
+        again under its id, and it re-plans first if what is left no longer leads to the goal."""
+        out = self._run(plan, goal, initial, history or {})
         self._event(out)
         return out
 
-    def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None) -> ExecutionResult:
+    def _resume(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> tuple[list[str], dict]:
+        """Take an earlier run's record back: (what was left to do, the marking it was at)."""
+        start = history["start"]
+        out.initial_marking, out.goal = dict(start["initial"]), dict(start["goal"])
+        todo, expected = list(plan), dict(start["initial"])
+        for e in history.get("entries", []):
+            out.steps.append(e)
+            if "replan" in e:
+                if isinstance(e["replan"], list):
+                    todo, out.replans = list(e["replan"]), out.replans + 1
+            else:
+                self._attempts += 1
+                if todo:
+                    todo.pop(0)
+                if "marking_seen" in e:
+                    expected = dict(e["marking_seen"])
+        return todo, expected
+
+    def _leads(self, marking: dict[str, int], todo: list[str], goal: dict[str, int]) -> bool:
+        try:
+            return self.net.run(marking, todo) == goal
+        except Exception:  # noqa: BLE001 - not enabled on the way
+            return False
+
+    def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None,
+             history: dict[str, Any]) -> ExecutionResult:
         out = ExecutionResult(observed=self.can_see)
         unknown = [t for t in plan if t not in self.net.transitions]
         if unknown:
             out.problem = f"refused: transition(s) {', '.join(unknown)} not in the model"
             return out
+        if history.get("start"):
+            todo, expected = self._resume(out, plan, history)
+            goal = out.goal
+            try:
+                seen = self.observe()
+            except Exception as exc:  # noqa: BLE001
+                out.problem = f"on resuming: {exc}"
+                return out
+            expected = seen if seen is not None else expected
+            if not self._leads(expected, todo, goal):  # stopped between a step and its re-plan, or moved since
+                if self.planner is None:
+                    out.problem = f"on resuming at {expected}: what is left ({' '.join(todo)}) does not reach the goal"
+                    return out
+                out.replans += 1
+                try:
+                    todo = list(self.planner.plan(self.net, expected, goal, self.budget).plan)
+                except Exception as exc:  # noqa: BLE001
+                    self._add(out, {"replan": str(exc)})
+                    out.problem = f"no plan from {expected}: {exc}"
+                    return out
+                self._add(out, {"replan": list(todo), "from": expected})
+            return self._loop(out, todo, expected, goal)
         try:
             expected = self.observe()
         except Exception as exc:  # noqa: BLE001 - what the robot cannot see is a result
@@ -128,7 +195,11 @@ class Executor:
             out.problem = f"the plan does not fire from {expected}: {exc}"
             return out
         out.goal = goal
-        todo = list(plan)
+        self._write("start", {"initial": dict(expected), "goal": dict(goal)})
+        return self._loop(out, list(plan), expected, goal)
+
+    def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
+              goal: dict[str, int]) -> ExecutionResult:
         while todo:
             tid = todo.pop(0)
             try:

@@ -161,6 +161,8 @@ class PlanStep:
     kind: str = ""
     model_dir: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    id: str = ""  # an idempotency key ("" none): the same id is the same attempt, sent again after a crash;
+    # a robot that can tell (the hardware bridge) carries out an attempt it already did only once
 
 
 @dataclass

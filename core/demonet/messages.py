@@ -219,12 +219,17 @@ class PlanReply(Msg, tag="plan_reply"):
 class ExecuteRequest(Msg, tag="execute"):
     """Carry ``plan`` out. ``initial``/``goal``: the markings it starts from and should reach (default:
     what the robot sees, or the net's initial marking; where the plan leads). ``model_dir`` may only name
-    the model the robot stage was started with (anything else is refused)."""
+    the model the robot stage was started with (anything else is refused). ``id``: the client's name for
+    this request (a fresh one per plan, e.g. a UUID): the robot stage journals a request with an id, and
+    the same id sent again — after the robot stage was restarted mid-plan, or a reply was lost — goes on
+    where it stopped (no step carried out twice) or is answered again if it had finished. The same id
+    with another plan is refused."""
 
     plan: list[str]
     model_dir: str = ""
     initial: dict[str, int] = {}
     goal: dict[str, int] = {}
+    id: str = ""
 
 
 class ExecuteReply(Msg, tag="execute_reply"):
@@ -284,6 +289,7 @@ class HwTrajectory(Msg, tag="hw_trajectory"):
     times: list[float]
     positions: list[list[float]]
     magnet: list[float]
+    id: str = ""  # the step attempt's idempotency key ("" none): a bridge that has carried out this id acks it again
 
 
 class HwAck(Msg, tag="hw_ack"):

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import msgspec
 import zenoh
 
 from . import messages as m
@@ -775,8 +776,6 @@ class RobotRunner(StageRunner):
         self.notify("demonet_step_done", event=event)
 
     def handle_query(self, query: zenoh.Query) -> None:
-        from .executor import Executor
-
         if query.payload is None:
             raise m.MalformedMessage("an execute query needs an ExecuteRequest payload")
         req = m.decode(m.ExecuteRequest, query.payload.to_bytes())
@@ -787,18 +786,60 @@ class RobotRunner(StageRunner):
         if self.net is None:
             reply(query, m.ExecuteReply(ok=False, error="the robot stage has no model (start it with --model)"))
             return
+        reply(query, self.execute(req))
+
+    JOURNAL = "executions.jsonl"
+    MAX_ID = 200
+
+    def execute(self, req: m.ExecuteRequest) -> m.ExecuteReply:
+        """Run one request through the executor; one with an ``id`` is journaled (:mod:`demonet.journal`) and
+        resumed, or answered again, when the same id comes back."""
+        from .executor import Executor
+
+        history: dict[str, Any] = {}
+        journal = None
+        if req.id:
+            if len(req.id) > self.MAX_ID:
+                return m.ExecuteReply(ok=False, error=f"refused: a request id is at most {self.MAX_ID} characters")
+            journal = self._journal()
+            run = journal.get(req.id)
+            if run is not None:
+                if run["request"]["plan"] != list(req.plan):
+                    return m.ExecuteReply(ok=False, error=f"refused: request id {req.id} was used for another plan "
+                                                          f"({' '.join(run['request']['plan'])})")
+                if run["reply"] is not None:
+                    log.info("%s: request %s was answered before: the same answer again", self.alive_name, req.id)
+                    return msgspec.convert(run["reply"], m.ExecuteReply)
+                history = {"start": run["start"], "entries": list(run["entries"])}
+                log.info("%s: resuming request %s after %d step(s)", self.alive_name, req.id,
+                         sum(1 for e in history["entries"] if "transition" in e))
+            else:
+                journal.write(req.id, "request", {"plan": list(req.plan), "goal": dict(req.goal),
+                                                  "initial": dict(req.initial)})
         ex = Executor(self.obj, self.net, self.planner, model_dir=str(self.model_dir or ""),
-                      max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event)
-        res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None)
+                      max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event,
+                      step_ids=req.id, journal=(lambda kind, d: journal.write(req.id, kind, d)) if journal else None)
+        res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None,
+                     history=history if history.get("start") else None)
         lines = []
         for s in res.steps:
             if "replan" in s:
                 lines.append(f"re-plan: {s['replan'] if isinstance(s['replan'], str) else ' '.join(s['replan'])}")
             else:
                 lines.append(f"{s['transition']}: {'done' if s['ok'] else 'failed'}: {s.get('message', '')}")
-        reply(query, m.ExecuteReply(ok=res.success, error="" if res.success else (res.problem or
-                                    "the goal marking was not reached"), steps_done=res.steps_done,
-                                    final_marking=res.final_marking, replans=res.replans, steps=lines))
+        out = m.ExecuteReply(ok=res.success, error="" if res.success else (res.problem or
+                             "the goal marking was not reached"), steps_done=res.steps_done,
+                             final_marking=res.final_marking, replans=res.replans, steps=lines)
+        if journal is not None:
+            journal.write(req.id, "reply", m.to_builtins(out))
+        return out
+
+    def _journal(self) -> Any:
+        from .journal import ExecutionJournal
+
+        if getattr(self, "_journal_file", None) is None:
+            self._journal_file = ExecutionJournal(self.model_dir / self.JOURNAL)
+        return self._journal_file
 
 
 RUNNERS: dict[str, type[StageRunner]] = {

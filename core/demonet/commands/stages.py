@@ -108,6 +108,34 @@ def cmd_status(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_execute(args: argparse.Namespace) -> int:
+    """Send a plan to the cell's robot stage and wait for it to be carried out (through restarts of the
+    robot stage: :func:`demonet.remote.execute`)."""
+    from .. import messages as m
+    from ..bus import Bus
+    from ..remote import execute
+
+    plan = [t for arg in args.plan for t in arg.replace(",", " ").split()]
+    if not plan:
+        raise ValueError("give the plan's transitions, e.g. `demonet execute t1 t2 t3`")
+    req = m.ExecuteRequest(plan=plan, initial=parse_marking(args.initial_marking) if args.initial_marking else {},
+                           goal=parse_marking(args.final_marking) if args.final_marking else {}, id=args.id or "")
+    with Bus(bus_config(args), cell=args.cell) as bus:
+        if not bus.wait_connected(timeout=5.0):
+            raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
+        rep = execute(bus, req, timeout=args.timeout, stage=args.robot,
+                      on_retry=lambda n: print(f"the robot stage is back: sending the plan again ({n})",
+                                               file=sys.stderr, flush=True))
+    if args.json:
+        print(json.dumps(m.to_builtins(rep)))
+    else:
+        for line in rep.steps:
+            print(line)
+        print(f"{'done' if rep.ok else 'not done'}: {rep.steps_done} step(s), {rep.replans} re-plan(s)"
+              + (f": {rep.error}" if rep.error else ""))
+    return 0 if rep.ok else 1
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     from ..watch import watched
 
@@ -265,5 +293,16 @@ def register(sub: Any) -> None:
     s.add_argument("--out")
     s.add_argument("--marking")
 
+    s = sub.add_parser("execute", help="have the cell's robot stage carry a plan out (sent again if it restarts)")
+    s.add_argument("plan", nargs="+", help="the transitions, in order (e.g. t1 t2 t3, or t1,t2,t3)")
+    s.add_argument("--initial-marking", help="where it starts (default: what the robot sees, or the net's)")
+    s.add_argument("--final-marking", help="the goal (default: where the plan leads)")
+    s.add_argument("--id", help="the request's id (default: a fresh one); the same id again resumes or re-answers")
+    s.add_argument("--robot", default="robot", help="the robot stage's liveliness name")
+    s.add_argument("--timeout", type=float, default=600.0, help="seconds to wait for an answer, restarts included")
+    s.add_argument("--json", action="store_true")
+    add_bus_args(s)
 
-COMMANDS = {"acl": cmd_acl, "schema": cmd_schema, "plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show}
+
+COMMANDS = {"acl": cmd_acl, "schema": cmd_schema, "plugins": cmd_plugins, "run": cmd_run, "router": cmd_router, "status": cmd_status, "plan": cmd_plan, "show": cmd_show,
+            "execute": cmd_execute}

@@ -5,13 +5,22 @@
 It declares the bridge's liveliness token, answers ``demonet/<cell>/robot/hw/trajectory``
 queries with an HwAck (``done`` when every point is within NAO's joint ranges and time
 runs forward), and exits on SIGTERM. It moves nothing: it is a test peer.
+
+Like a real bridge it is idempotent: a trajectory whose ``id`` it has carried out is acknowledged
+again as it was, not carried out twice (a robot stage restarted mid-step sends its step again
+under the same id). ``--log FILE`` appends one JSON line per trajectory carried out (``id``,
+``step``), fsynced, for a test to count; ``--pace S`` takes S seconds of wall time per second of
+trajectory, as an arm would (0: at once).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import signal
 import threading
+from collections import OrderedDict
 
 import numpy as np
 
@@ -39,8 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cell", default="default")
     ap.add_argument("--fail", action="append", default=[],
                     help="report this step not done the first time it comes (a slipped grasp), e.g. --fail t2")
+    ap.add_argument("--log", help="append a JSON line per trajectory carried out")
+    ap.add_argument("--pace", type=float, default=0.0, help="wall seconds per trajectory second (0: at once)")
     args = ap.parse_args(argv)
     fail = set(args.fail)
+    done: OrderedDict[str, m.HwAck] = OrderedDict()  # ids carried out, and their answers (the last 1000)
+    log = open(args.log, "a", encoding="utf-8") if args.log else None
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *a: stop.set())
     signal.signal(signal.SIGINT, lambda *a: stop.set())
@@ -57,11 +70,27 @@ def main(argv: list[str] | None = None) -> int:
             except (m.MalformedMessage, AttributeError) as exc:
                 reply(q, m.HwAck(step="?", done=False, message=str(exc)))
                 continue
+            if traj.id and traj.id in done:
+                reply(q, done[traj.id])
+                continue
             problem = check(traj)
             if not problem and traj.step in fail:
                 fail.discard(traj.step)
                 problem = "the magnet lost the block (a scripted fault)"
-            reply(q, m.HwAck(step=traj.step, done=not problem, message=problem or "done"))
+            if not problem and args.pace > 0 and stop.wait(args.pace * traj.times[-1]):
+                break  # stopped mid-trajectory: no answer
+            ack = m.HwAck(step=traj.step, done=not problem, message=problem or "done")
+            if traj.id:
+                done[traj.id] = ack
+                while len(done) > 1000:
+                    done.popitem(last=False)
+            if log is not None and not problem:
+                log.write(json.dumps({"id": traj.id, "step": traj.step}) + "\n")
+                log.flush()
+                os.fsync(log.fileno())
+            reply(q, ack)
+    if log is not None:
+        log.close()
     return 0
 
 

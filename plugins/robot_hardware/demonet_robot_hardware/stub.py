@@ -124,7 +124,7 @@ class HardwareRobot:
         positions.append(HOME.tolist())
         magnet.append(0.0)
         return m.HwTrajectory(step=t.id, joints=[j for j, _ in nao.NAO_JOINTS], times=times, positions=positions,
-                              magnet=magnet)
+                              magnet=magnet, id=step.id)
 
     # --------------------------------------------------------------- robot
     def execute_step(self, step: PlanStep) -> StepResult:

@@ -1,5 +1,6 @@
 """The hardware stub: with a (fake) bridge it sends checked trajectories; without one it fails at once."""
 
+import json
 import subprocess
 import sys
 import time
@@ -122,6 +123,14 @@ def test_the_robot_stage_runs_a_whole_plan_on_the_hardware_stub_over_the_bus(rou
             other = bus.query(bus.keys.execute, m.ExecuteRequest(plan=["t1"], model_dir=str(paper_models["2block"])),
                               m.ExecuteReply, timeout=30)
             assert other and not other[0].ok and "only its own model" in other[0].error
+        # the same over the command line (`demonet execute`: a request with an id, sent again if the robot restarts)
+        cli = [*demonet_cmd, "execute", "t1,t2,t3", "--connect", router, "--cell", cell]
+        done = subprocess.run([*cli, "--json"], capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        assert json.loads(done.stdout)["ok"] and json.loads(done.stdout)["steps_done"] == 3
+        bad = subprocess.run([*demonet_cmd, "execute", "t1", "t99", "--connect", router, "--cell", cell],
+                             capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 1 and "not done" in bad.stdout and "t99" in bad.stdout, (bad.stdout, bad.stderr)
     finally:
         for p in (stage, bridge):
             p.terminate()

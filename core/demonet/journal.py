@@ -1,0 +1,106 @@
+"""The robot stage's journal of execute requests, ``executions.jsonl`` in its model folder.
+
+An :class:`~demonet.messages.ExecuteRequest` with an ``id`` is written down as it runs: the request,
+then the start and goal markings once the executor knows them, then each step and re-plan as it
+is done, then the reply. A robot stage killed mid-plan and started again reads it back: the same
+``id`` sent again (the client's retry) goes on where the run stopped — no step done twice, the
+step in flight sent again under its idempotency key — and a request already answered is answered
+again from here. One JSON line a record, appended and fsynced (a step takes seconds: one fsync a
+step costs nothing); a torn last line (a kill mid-write) is cut off on open; opening compacts the
+file to the runs not finished and the last ``KEEP`` finished ones once it holds twice that.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+from .files import atomic_write
+
+log = logging.getLogger("demonet.journal")
+
+KEEP = 100
+
+
+class ExecutionJournal:
+    """``path``: the journal (created on the first write); ``runs[id]``: {"request", "start", "entries",
+    "reply"} of every run it holds."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.runs: dict[str, dict[str, Any]] = {}
+        self._fh = None
+        if self.path.exists():
+            self._load()
+
+    def _load(self) -> None:
+        data = self.path.read_bytes()
+        good = 0
+        for line in data.splitlines(keepends=True):
+            if not line.endswith(b"\n"):
+                break
+            try:
+                rec = json.loads(line)
+                self._apply(str(rec["id"]), str(rec["k"]), rec["d"])
+            except (ValueError, KeyError, TypeError):
+                break
+            good += len(line)
+        if good < len(data):
+            log.warning("%s: cut off a torn or unreadable tail (%d bytes)", self.path, len(data) - good)
+            with open(self.path, "r+b") as fh:
+                fh.truncate(good)
+        finished = [k for k, r in self.runs.items() if r["reply"] is not None]
+        if len(finished) > 2 * KEEP:
+            for k in finished[:-KEEP]:
+                del self.runs[k]
+            atomic_write(self.path, "".join(self._line(k, kind, d) for k, r in self.runs.items()
+                                            for kind, d in self._records(r)))
+
+    @staticmethod
+    def _records(run: dict[str, Any]) -> list[tuple[str, Any]]:
+        out: list[tuple[str, Any]] = [("request", run["request"])]
+        if run["start"] is not None:
+            out.append(("start", run["start"]))
+        out += [("entry", e) for e in run["entries"]]
+        if run["reply"] is not None:
+            out.append(("reply", run["reply"]))
+        return out
+
+    def _apply(self, rid: str, kind: str, data: Any) -> None:
+        if kind == "request":
+            self.runs[rid] = {"request": data, "start": None, "entries": [], "reply": None}
+            return
+        run = self.runs[rid]
+        if kind == "start":
+            run["start"] = data
+        elif kind == "entry":
+            run["entries"].append(data)
+        elif kind == "reply":
+            run["reply"] = data
+        else:
+            raise ValueError(kind)
+
+    @staticmethod
+    def _line(rid: str, kind: str, data: Any) -> str:
+        return json.dumps({"id": rid, "k": kind, "d": data}, separators=(",", ":")) + "\n"
+
+    def write(self, rid: str, kind: str, data: Any) -> None:
+        """Record one thing of run ``rid`` ("request", "start", "entry", "reply"), on disk before it returns."""
+        self._apply(rid, kind, data)
+        if self._fh is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "a", encoding="utf-8")
+        self._fh.write(self._line(rid, kind, data))
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def get(self, rid: str) -> dict[str, Any] | None:
+        return self.runs.get(rid)
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
