@@ -41,9 +41,10 @@ class Cell:
                "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
                "stages": [{"stage": s, "impl": i} for s, i in
                           (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))]}
-        if source is not None:
-            doc["stages"].append({"stage": "source", "impl": "mcap",
-                                  "options": {"path": str(DATA / f"{source}.mcap")}})
+        if source is not None:  # a recording's name in tests/data, or a video file's path
+            video = str(source).endswith((".mp4", ".avi", ".mkv"))
+            doc["stages"].append({"stage": "source", "impl": "video" if video else "mcap",
+                                  "options": {"path": str(source) if video else str(DATA / f"{source}.mcap")}})
         (tmp / "cell.yaml").write_text(json.dumps(doc))
         self.log = open(tmp / "launch.log", "w")
         self.proc = subprocess.Popen([*demonet_cmd, "launch", str(tmp / "cell.yaml")], stdout=self.log,
@@ -106,22 +107,28 @@ def learned(cell: Cell, demos: dict[str, int], timeout: float = 90) -> tuple:
     raise AssertionError(f"not learned in {timeout} s: {doc.get('demonstrations')}; see {cell.tmp}")
 
 
-def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recording: str = "3block-exact"):
+def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recording: str = "3block-exact",
+                  motions: int = 3):
     """Replay ``recording`` into a fresh cell; if ``stage``, SIGKILL it after a random number of
     observations (seeded). Returns (the net's structure, the kill point, the replay's exit code).
-    The source is `demonet replay`, or for ``stage`` "source" a source stage of the launch (restarted by it).
-    The model must hold the one demonstration: a kill is never a second one."""
+    The source is `demonet replay`, or for ``stage`` "source" a source stage of the launch (restarted by it);
+    ``recording`` may also be a video file's path, played by a source stage of the launch (``video``) whatever
+    the stage killed. The model must hold the one demonstration (of ``motions`` motions): a kill is never a
+    second one."""
     at = random.Random(seed).randint(5, 250)
-    if stage == "source":
+    video = str(recording).endswith((".mp4", ".avi", ".mkv"))
+    demo = Path(recording).stem if video else recording
+    if stage == "source" or video:
         cell = Cell(demonet_cmd, tmp, source=recording)
         obs = cell.bus.subscribe(cell.bus.keys.observations)
         try:
-            pid, seen, at = cell.pid("source"), 0, min(at, 150)  # it may have begun before this: kill early
-            while seen < at and obs.get(timeout=10) is not None:
-                seen += 1
-            os.kill(pid, signal.SIGKILL)
-            net = learned(cell, {recording: 3})
-            return net, at, 0 if demonstrations(cell) == [recording] else f"demonstrations {demonstrations(cell)}"
+            if stage is not None:
+                pid, seen, at = cell.pid(stage), 0, min(at, 150)  # it may have begun before this: kill early
+                while seen < at and obs.get(timeout=10) is not None:
+                    seen += 1
+                os.kill(pid, signal.SIGKILL)
+            net = learned(cell, {demo: motions})
+            return net, at, 0 if demonstrations(cell) == [demo] else f"demonstrations {demonstrations(cell)}"
         finally:
             cell.close()
     cell = Cell(demonet_cmd, tmp)
@@ -136,7 +143,7 @@ def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recordin
                     seen += 1
             os.kill(pid, signal.SIGKILL)
         rp.communicate(timeout=180)
-        net = learned(cell, {recording: 3})
+        net = learned(cell, {recording: motions})
         names = demonstrations(cell)
         return net, at, rp.returncode if names == [recording] else f"demonstrations {names}"
     finally:
