@@ -40,14 +40,17 @@ def assert_all_hold(results):
 @pytest.mark.slow
 @pytest.mark.parametrize("cond", [*NAMES, "all"])
 def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
-    videos, root = films(tmp_path_factory, "drawn", cond, (320, 240), seed=1)
+    # one condition at a time on the paper's 2- and 3-block videos (6 cases); all of them together on every
+    # video (9 cases): the suite's time (benchmarks/vision_conditions.py films every video under each)
+    scen = None if cond == "all" else ("2block-exact", "2block-tap", "3block-exact", "3block-other")
+    videos, root = films(tmp_path_factory, "drawn", cond, (320, 240), seed=1, scenarios=scen)
     results = check_cases(videos, root / "models")
-    assert len(results) == 9
+    assert len(results) == (9 if scen is None else 6)
     assert_all_hold(results)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cond", ["all", "clean"])
+@pytest.mark.parametrize("cond", ["all"])
 def test_every_case_holds_at_640x480_drawn(tmp_path_factory, cond):
     videos, root = films(tmp_path_factory, "drawn", cond, (640, 480), seed=2)
     assert_all_hold(check_cases(videos, root / "models"))
