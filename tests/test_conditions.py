@@ -17,6 +17,7 @@ from demonet.conditions import NAMES, SKIN_TONES, SLEEVES, conditions_for
 from demonet.visioncheck import check_cases, film_set
 
 _films: dict = {}
+PAPER = ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other")  # the paper's videos
 
 
 def films(tmp_path_factory, renderer, cond, size, seed=0, scenarios=None, fps=None):
@@ -60,11 +61,12 @@ def test_every_case_holds_at_640x480_drawn(tmp_path_factory, cond):
 @pytest.mark.parametrize("size", [(320, 240), (640, 480)])
 def test_every_case_holds_under_all_conditions_in_the_simulator(tmp_path_factory, size):
     pytest.importorskip("demonet_robot_dmcontrol")
-    # at 640x480 two of them (the suite's time; benchmarks/vision_conditions.py films all at both sizes)
-    scen = None if size[0] == 320 else ("2block-exact", "3block-exact")
+    # the paper's five videos at 320x240 (7 cases), two of them at 640x480 (the suite's time: the two tasks past
+    # the paper are checked under all conditions drawn; benchmarks/vision_conditions.py films all at both sizes)
+    scen = PAPER if size[0] == 320 else ("2block-exact", "3block-exact")
     videos, root = films(tmp_path_factory, "sim", "all", size, seed=3, scenarios=scen)
     results = check_cases(videos, root / "models")
-    assert len(results) >= (9 if scen is None else 4)
+    assert len(results) == (7 if size[0] == 320 else 4)
     assert_all_hold(results)
 
 
@@ -91,7 +93,8 @@ def _truth_runs(tmp_path_factory, renderer):
     """(name, truth, vision, observations) for the 2- and 3-block videos under all conditions."""
     if renderer == "sim":
         pytest.importorskip("demonet_robot_dmcontrol")
-    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3)
+    videos, _ = films(tmp_path_factory, renderer, "all", (320, 240), seed=1 if renderer == "drawn" else 3,
+                      scenarios=None if renderer == "drawn" else PAPER)
     for name in ("2block-exact", "3block-exact"):
         truth = json.loads((videos[name] / f"{name}.truth.json").read_text())
         yield (name, truth, *_run_vision(videos[name] / f"{name}.mp4"))
