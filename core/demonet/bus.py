@@ -338,18 +338,29 @@ class Bus:
 
     def query(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0) -> list[Any]:
         """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped)."""
+        out, errors = self.query_replies(key, msg, reply_kind, timeout)
+        for text in errors:
+            log.warning("query %s: error reply %s", key, text)
+        return out
+
+    def query_replies(self, key: str, msg: m.Msg | None, reply_kind: object,
+                      timeout: float = 10.0) -> tuple[list[Any], list[str]]:
+        """Send a query: (every ok reply decoded as ``reply_kind``, the text of every error reply — a
+        malformed ok reply is one too; zenoh's own "Timeout" is not: it is no answer)."""
         payload = m.encode(msg) if msg is not None else None
-        out = []
+        out, errors = [], []
         extra = {"encoding": encoding(msg)} if msg is not None else {}
         for reply in self.session.get(key, payload=payload, timeout=timeout, **extra):
             if reply.ok is None:
-                log.warning("query %s: error reply %s", key, _err_text(reply))
+                text = _err_text(reply)
+                if text != "Timeout":
+                    errors.append(text)
                 continue
             try:
                 out.append(m.decode(reply_kind, reply.ok.payload.to_bytes()))
             except m.MalformedMessage as exc:
-                log.warning("query %s: %s", key, exc)
-        return out
+                errors.append(str(exc))
+        return out, errors
 
     def wait_connected(self, timeout: float = 3.0) -> bool:
         """Wait until the session reaches a router or a peer (only when it was told to connect)."""

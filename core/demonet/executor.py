@@ -109,7 +109,7 @@ class Executor:
 
     def step(self, tid: str) -> StepResult:
         t = self.net.transitions[tid]
-        sid = f"{self.step_ids}/{self._attempts}" if self.step_ids else ""
+        sid = f"{self.step_ids}/{self._attempts}/{tid}" if self.step_ids else ""
         self._attempts += 1
         res = self.robot.execute_step(PlanStep(tid, dict(t.inputs), dict(t.outputs), t.kind, self.model_dir,
                                                id=sid))
@@ -128,29 +128,51 @@ class Executor:
         self._event(out)
         return out
 
-    def _resume(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> tuple[list[str], dict]:
-        """Take an earlier run's record back: (what was left to do, the marking it was at)."""
+    def _resume(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> tuple[list[str], dict, str]:
+        """Take an earlier run's record back, as the loop had it: (what was left to do, the marking it was at,
+        and what came next: "step" — the step in flight, todo[0], sent again under its attempt's key;
+        "replan" — the last step's marking was not the one expected and the re-plan was not written down;
+        "end" — the run had ended, only its answer was lost)."""
         start = history["start"]
         out.initial_marking, out.goal = dict(start["initial"]), dict(start["goal"])
-        todo, expected = list(plan), dict(start["initial"])
+        todo, expected, state = list(plan), dict(start["initial"]), "step"
         for e in history.get("entries", []):
             out.steps.append(e)
             if "replan" in e:
-                if isinstance(e["replan"], list):
-                    todo, out.replans = list(e["replan"]), out.replans + 1
-            else:
-                self._attempts += 1
-                if todo:
-                    todo.pop(0)
-                if "marking_seen" in e:
-                    expected = dict(e["marking_seen"])
-        return todo, expected
+                if not isinstance(e["replan"], list):  # no plan from there: the run ended
+                    out.replans += 1
+                    out.problem = f"no plan from {e.get('from') or expected}: {e['replan']}"
+                    return todo, expected, "end"
+                todo, out.replans, state = list(e["replan"]), out.replans + 1, "step"
+                continue
+            if todo:
+                todo.pop(0)
+            if "marking_seen" not in e:  # not enabled (never sent), or sent and then not seen: the run ended
+                if "marking_expected" in e:
+                    self._attempts += 1
+                out.problem = str(e.get("message") or "the run ended here before the restart")
+                return todo, expected, "end"
+            self._attempts += 1
+            state = "replan" if e["marking_seen"] != e.get("marking_expected") else "step"
+            expected = dict(e["marking_seen"])
+        return todo, expected, state
 
-    def _leads(self, marking: dict[str, int], todo: list[str], goal: dict[str, int]) -> bool:
+    def _replan(self, out: ExecutionResult, seen: dict[str, int], goal: dict[str, int], why: str) -> list[str] | None:
+        """A new plan from ``seen`` (written down as an entry), or None with ``out.problem`` set."""
+        if self.planner is None or out.replans >= self.max_replans:
+            out.problem = why
+            return None
+        out.replans += 1
         try:
-            return self.net.run(marking, todo) == goal
-        except Exception:  # noqa: BLE001 - not enabled on the way
-            return False
+            reply = self.planner.plan(self.net, seen, goal, self.budget)
+        except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
+            self._add(out, {"replan": str(exc), "from": seen})
+            out.problem = f"no plan from {seen}: {exc}"
+            return None
+        todo = list(reply.plan)
+        self._add(out, {"replan": list(todo), "from": seen})
+        log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
+        return todo
 
     def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None,
              history: dict[str, Any]) -> ExecutionResult:
@@ -160,27 +182,7 @@ class Executor:
             out.problem = f"refused: transition(s) {', '.join(unknown)} not in the model"
             return out
         if history.get("start"):
-            todo, expected = self._resume(out, plan, history)
-            goal = out.goal
-            try:
-                seen = self.observe()
-            except Exception as exc:  # noqa: BLE001
-                out.problem = f"on resuming: {exc}"
-                return out
-            expected = seen if seen is not None else expected
-            if not self._leads(expected, todo, goal):  # stopped between a step and its re-plan, or moved since
-                if self.planner is None:
-                    out.problem = f"on resuming at {expected}: what is left ({' '.join(todo)}) does not reach the goal"
-                    return out
-                out.replans += 1
-                try:
-                    todo = list(self.planner.plan(self.net, expected, goal, self.budget).plan)
-                except Exception as exc:  # noqa: BLE001
-                    self._add(out, {"replan": str(exc)})
-                    out.problem = f"no plan from {expected}: {exc}"
-                    return out
-                self._add(out, {"replan": list(todo), "from": expected})
-            return self._loop(out, todo, expected, goal)
+            return self._resumed(out, plan, history)
         try:
             expected = self.observe()
         except Exception as exc:  # noqa: BLE001 - what the robot cannot see is a result
@@ -197,6 +199,44 @@ class Executor:
         out.goal = goal
         self._write("start", {"initial": dict(expected), "goal": dict(goal)})
         return self._loop(out, list(plan), expected, goal)
+
+    def _resumed(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> ExecutionResult:
+        todo, expected, state = self._resume(out, plan, history)
+        goal = out.goal
+        if state == "end":
+            return self._finish(out, todo, expected, goal)
+        try:
+            seen = self.observe()
+        except Exception as exc:  # noqa: BLE001 - outside the net: the result says so
+            out.problem = f"on resuming: {exc}"
+            return self._finish(out, todo, expected, goal)
+        if state == "replan":  # the last step did not give what the net expected; its re-plan was lost
+            last = out.steps[-1]
+            again = self._replan(out, seen if seen is not None else expected, goal,
+                                 f"after {last['transition']} the robot sees {last['marking_seen']}, not "
+                                 f"{last.get('marking_expected')}")
+            if again is None:
+                return self._finish(out, todo, expected, goal)
+            return self._loop(out, again, seen if seen is not None else expected, goal)
+        if seen is not None and seen != expected:  # a robot that sees: the step in flight was done, or more
+            want = None
+            if todo:
+                try:
+                    want = self.net.fire(expected, todo[0])
+                except Exception:  # noqa: BLE001
+                    want = None
+            self._attempts += 1  # that attempt's key is spent, whatever happened to it
+            if want is not None and seen == want:
+                tid = todo.pop(0)
+                self._add(out, {"transition": tid, "ok": True, "message": "carried out before the restart",
+                                "marking_seen": seen, "marking_expected": want})
+            else:
+                again = self._replan(out, seen, goal, f"on resuming the robot sees {seen}, not {expected}")
+                if again is None:
+                    return self._finish(out, todo, seen, goal)
+                todo = again
+            expected = seen
+        return self._loop(out, todo, expected, goal)
 
     def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
               goal: dict[str, int]) -> ExecutionResult:
@@ -221,21 +261,16 @@ class Executor:
             self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
                               "marking_expected": want})
             if seen != want:
-                if self.planner is None or out.replans >= self.max_replans:
-                    out.problem = (f"after {tid} the robot sees {seen}, not {want}" if res.ok or self.can_see
-                                   else f"{tid} failed: {res.message}")
+                again = self._replan(out, seen, goal, f"after {tid} the robot sees {seen}, not {want}"
+                                     if res.ok or self.can_see else f"{tid} failed: {res.message}")
+                if again is None:
                     break
-                out.replans += 1
-                try:
-                    reply = self.planner.plan(self.net, seen, goal, self.budget)
-                except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
-                    self._add(out, {"replan": str(exc)})
-                    out.problem = f"no plan from {seen}: {exc}"
-                    break
-                todo = list(reply.plan)
-                self._add(out, {"replan": list(todo), "from": seen})
-                log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
+                todo = again
             expected = seen
+        return self._finish(out, todo, expected, goal)
+
+    def _finish(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
+                goal: dict[str, int]) -> ExecutionResult:
         try:
             final = self.observe()
         except Exception as exc:  # noqa: BLE001

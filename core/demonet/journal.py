@@ -6,12 +6,14 @@ is done, then the reply. A robot stage killed mid-plan and started again reads i
 ``id`` sent again (the client's retry) goes on where the run stopped — no step done twice, the
 step in flight sent again under its idempotency key — and a request already answered is answered
 again from here. One JSON line a record, appended and fsynced (a step takes seconds: one fsync a
-step costs nothing); a torn last line (a kill mid-write) is cut off on open; opening compacts the
-file to the runs not finished and the last ``KEEP`` finished ones once it holds twice that.
+step costs nothing); a torn last line (a kill mid-write) is cut off on open, an unreadable line is
+skipped; the file is compacted (rewritten whole, atomically) to the runs not finished and the last
+``KEEP`` finished ones whenever it holds twice that. One robot stage per journal (a lock).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import logging
 import os
@@ -41,23 +43,28 @@ class ExecutionJournal:
         good = 0
         for line in data.splitlines(keepends=True):
             if not line.endswith(b"\n"):
-                break
+                break  # a torn last line: a kill mid-write
+            good += len(line)
             try:
                 rec = json.loads(line)
                 self._apply(str(rec["id"]), str(rec["k"]), rec["d"])
-            except (ValueError, KeyError, TypeError):
-                break
-            good += len(line)
+            except (ValueError, KeyError, TypeError) as exc:  # one bad line loses that record, not the rest
+                log.warning("%s: skipped an unreadable record (%s): %.80r", self.path, exc, line)
         if good < len(data):
-            log.warning("%s: cut off a torn or unreadable tail (%d bytes)", self.path, len(data) - good)
+            log.warning("%s: cut off a torn last line (%d bytes)", self.path, len(data) - good)
             with open(self.path, "r+b") as fh:
                 fh.truncate(good)
+        self._compact()
+
+    def _compact(self) -> None:
         finished = [k for k, r in self.runs.items() if r["reply"] is not None]
-        if len(finished) > 2 * KEEP:
-            for k in finished[:-KEEP]:
-                del self.runs[k]
-            atomic_write(self.path, "".join(self._line(k, kind, d) for k, r in self.runs.items()
-                                            for kind, d in self._records(r)))
+        if len(finished) <= 2 * KEEP:
+            return
+        for k in finished[:-KEEP]:
+            del self.runs[k]
+        self.close()
+        atomic_write(self.path, "".join(self._line(k, kind, d) for k, r in self.runs.items()
+                                        for kind, d in self._records(r)))
 
     @staticmethod
     def _records(run: dict[str, Any]) -> list[tuple[str, Any]]:
@@ -88,14 +95,26 @@ class ExecutionJournal:
         return json.dumps({"id": rid, "k": kind, "d": data}, separators=(",", ":")) + "\n"
 
     def write(self, rid: str, kind: str, data: Any) -> None:
-        """Record one thing of run ``rid`` ("request", "start", "entry", "reply"), on disk before it returns."""
+        """Record one thing of run ``rid`` ("request", "start", "entry", "reply"), on disk before it returns.
+        One robot stage writes a journal: a second one opening it for writing gets an error (a lock that
+        dies with its process)."""
+        if kind != "request" and rid not in self.runs:
+            raise ValueError(f"{self.path}: no request {rid!r} to add a {kind!r} to")
         self._apply(rid, kind, data)
         if self._fh is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "a", encoding="utf-8")
+            fh = open(self.path, "a", encoding="utf-8")
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                fh.close()
+                raise OSError(f"{self.path} is in use by another robot stage (one robot stage per model folder)")
+            self._fh = fh
         self._fh.write(self._line(rid, kind, data))
         self._fh.flush()
         os.fsync(self._fh.fileno())
+        if kind == "reply":
+            self._compact()
 
     def get(self, rid: str) -> dict[str, Any] | None:
         return self.runs.get(rid)

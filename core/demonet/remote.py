@@ -57,25 +57,31 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = 600.0, stag
         bus.release(sub)
 
 
+RETRY = 2.0  # s: after no answer, the longest wait for a new robot stage before asking again (twin tokens on
+# one key can merge at the router: a restarted stage's token may show no PUT of its own)
+
+
 def _execute(bus: Bus, request: m.ExecuteRequest, timeout: float, key: str, came: threading.Condition,
              state: dict, on_retry) -> m.ExecuteReply:
     deadline = time.monotonic() + timeout
     sent = 0
-    with came:
-        came.wait_for(lambda: state["alive"] > 0, timeout=timeout)
     while True:
-        left = deadline - time.monotonic()
-        with came:
+        with came:  # a robot stage alive (declared after its queryable), or wait for one until the deadline
+            came.wait_for(lambda: state["alive"] > 0, timeout=max(0.0, deadline - time.monotonic()))
+            left = deadline - time.monotonic()
             if state["alive"] == 0 or left <= 0:
                 raise RobotGone(f"no robot stage ({key}) answered request {request.id} within {timeout:g} s")
             seen = state["puts"]
         if sent and on_retry is not None:
             on_retry(sent)
         sent += 1
-        replies = bus.query(bus.keys.execute, request, m.ExecuteReply, timeout=left)
+        replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=left)
         if replies:
             return replies[0]
+        if errors:
+            raise RuntimeError(f"the robot stage could not take request {request.id}: {errors[0]}")
         log.warning("request %s got no answer (the robot stage went?): sending it again when one is back",
                     request.id)
         with came:  # a robot stage that came up after this request was sent (the one before it died)
-            came.wait_for(lambda: state["puts"] > seen, timeout=max(0.0, deadline - time.monotonic()))
+            came.wait_for(lambda: state["puts"] > seen,
+                          timeout=max(0.0, min(RETRY, deadline - time.monotonic())))

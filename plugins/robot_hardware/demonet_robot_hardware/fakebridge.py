@@ -71,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
                 reply(q, m.HwAck(step="?", done=False, message=str(exc)))
                 continue
             if traj.id and traj.id in done:
-                reply(q, done[traj.id])
+                again = done[traj.id]
+                reply(q, again if again.step == traj.step else m.HwAck(
+                    step=traj.step, done=False, message=f"id {traj.id} was {again.step}, not {traj.step}"))
                 continue
             problem = check(traj)
             if not problem and traj.step in fail:
