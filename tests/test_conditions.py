@@ -51,10 +51,12 @@ def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cond", ["all"])
-def test_every_case_holds_at_640x480_drawn(tmp_path_factory, cond):
-    videos, root = films(tmp_path_factory, "drawn", cond, (640, 480), seed=2)
-    assert_all_hold(check_cases(videos, root / "models"))
+def test_every_case_holds_at_640x480_drawn_under_all_conditions(tmp_path_factory):
+    # the paper's five videos (7 cases; the suite's time: the tasks past the paper are checked at 320x240)
+    videos, root = films(tmp_path_factory, "drawn", "all", (640, 480), seed=2, scenarios=PAPER)
+    results = check_cases(videos, root / "models")
+    assert len(results) == 7
+    assert_all_hold(results)
 
 
 @pytest.mark.slow
