@@ -409,6 +409,8 @@ class SimRobot:
             lift1 = np.array([0.0, 0.0, max(LIFT, clear - g1[2])])
         short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
         path = self._motion.generate(t.kind, g0 + lift0, g1 + lift1, samples=40 if short else 80)
+        if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
+            path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
         arm = self.arm
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
