@@ -49,6 +49,7 @@ def _positions(blocks: list[Seen]) -> list[tuple[str, float, float]]:
     return [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
 
 
+KNOCK_SPAN = 4.6  # block widths from the table's centre that a knocked block may land in (the table's top)
 CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
 # tower's crossings and lifts stop there
 
@@ -318,9 +319,14 @@ class SimRobot:
             if moved is None:
                 return
             pos = w.block_pos(moved)
-            if kind == "knock":
-                w.set_block(moved, np.array([pos[0] + 1.6 * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
-                entry["what"] = f"the {moved} block pushed off, to the table 1.6 blocks right"
+            if kind == "knock":  # onto the table beside it: 1.6 blocks right, or the nearest side that is free
+                others = [float(w.block_pos(c)[0]) / BLOCK for c in colours if c != moved]
+                x0 = float(pos[0]) / BLOCK
+                dx = next((d for d in (1.6, -1.6, 2.6, -2.6, 3.6, -3.6)
+                           if abs(x0 + d) <= KNOCK_SPAN and all(abs(x0 + d - o) >= 1.2 for o in others)), 1.6)
+                w.set_block(moved, np.array([(x0 + dx) * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
+                entry["what"] = f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks " \
+                                f"{'right' if dx > 0 else 'left'}"
             else:
                 start = self._last_start
                 w.set_block(moved, np.array([start[0], 0.0, start[2] + 0.0005]))
@@ -514,8 +520,6 @@ class SimRobot:
         marking) and ``truth_success`` (the simulator's ground truth: every block within a quarter block of
         the goal picture's layout, and level); a block left in a state no demonstration showed ends it with
         ``situation`` (and situation.json / situation.png in ``out``)."""
-        import cv2
-
         from demonet.pipeline import marking_of
 
         self._load(Path(model_dir))
@@ -554,7 +558,18 @@ class SimRobot:
         self.fault_log, self.steps_done, self.outside = [], 0, None
         self.setup_world(layout)
         self._record()
-        start = self.marking(self.look())
+        try:
+            start = self.marking(self.look())
+        except OutsideNet as exc:  # already outside the net (a correction that put one block of two back):
+            self.outside = self.look()  # a situation to correct before any step
+            expected = dict(resume["expected_marking"]) if resume is not None else \
+                self._grounding.initial if grounded is not None else \
+                marking_of(self._net, self._vision, str(initial), "initial")
+            result = {"model": str(model_dir), "planner": self.planner_name, "plan": [], "steps": [],
+                      "replans": 0, "success": False, "problem": str(exc), "final_marking_wanted": goal}
+            if grounded is None:
+                result["situation"] = self._situation(out, str(exc), expected, final)
+            return self._conclude(result, goal_layout, out)
         want_start = start if resume is not None else self._grounding.initial if grounded is not None else \
             marking_of(self._net, self._vision, str(initial), "initial")
         stages = self._stages()
@@ -594,9 +609,6 @@ class SimRobot:
             result["replans"] = int(result.get("replans", 0)) + 1
         if regrounded:
             result["regrounded"] = regrounded
-        truth, report = self.truth(goal_layout)
-        result.update({"truth_success": truth, "truth": report, "faults": self.fault_log,
-                       "faults_asked": [f"{k}@{n}" for k, n in self.faults], "corrections": 0})
         stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
         # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
         if grounded is None and not result["success"] and (self.outside is not None or stuck):
@@ -605,6 +617,15 @@ class SimRobot:
             expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
                             goal)
             result["situation"] = self._situation(out, result["problem"], expected, final)
+        return self._conclude(result, goal_layout, out)
+
+    def _conclude(self, result: dict[str, Any], goal_layout: dict[str, np.ndarray], out: Path) -> dict[str, Any]:
+        """The ground truth, the faults, the film; result.json."""
+        import cv2
+
+        truth, report = self.truth(goal_layout)
+        result.update({"truth_success": truth, "truth": report, "faults": self.fault_log,
+                       "faults_asked": [f"{k}@{n}" for k, n in self.faults], "corrections": 0})
         video = out / "imitation.mp4"
         if self.frames:
             h, w = self.frames[0].shape[:2]
