@@ -63,6 +63,15 @@ def test_from_the_tower_of_three_a_tower_of_five_from_a_random_layout(lifted, de
     assert len(res["plan"]) == moved(sc) == 4
 
 
+def test_from_the_tower_of_three_a_tower_of_six_at_the_end_of_the_table(lifted, demonet_cmd, tmp_path):
+    """Seed 117 builds the tower at the table's right end: a carry from the other end stretches the learned
+    motion's arc above the arm's reach unless the path is capped at its ceiling (it failed before 37bb2df)."""
+    sc, res = imitate(demonet_cmd, lifted["tower-of-three"], tmp_path, 6, 117, "tower:6")
+    assert res["success"] and res["truth_success"], res["truth"]
+    assert len(res["plan"]) == moved(sc) == 5
+    assert res["ik_max_error_m"] < 0.02
+
+
 def test_from_the_two_stacks_two_stacks_of_three(lifted, demonet_cmd, tmp_path):
     sc, res = imitate(demonet_cmd, lifted["4block-two-stacks"], tmp_path, 6, 13, "stacks:3,3")
     assert res["success"] and res["truth_success"], res["truth"]
