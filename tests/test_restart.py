@@ -55,19 +55,12 @@ class Cell:
     def pid(self, stage: str) -> int:
         """The process of a stage (found by its command line; launch starts it as `demonet run STAGE`), or
         of the router (``stage`` "router")."""
-        for entry in Path("/proc").iterdir():
-            if not entry.name.isdigit():
-                continue
-            try:
-                argv = (entry / "cmdline").read_bytes().split(b"\0")
-            except OSError:
-                continue
-            if stage == "router" and b"router" in argv and self.router.encode() in argv:
-                return int(entry.name)
-            if b"run" in argv and stage.encode() in argv and self.name.encode() in argv and \
-                    str(self.model).encode() in argv:
-                return int(entry.name)
-        raise AssertionError(f"no {stage} process")
+        router, name, model = self.router.encode(), self.name.encode(), str(self.model).encode()
+        if stage == "router":
+            return pid_where(lambda argv: b"router" in argv and router in argv)
+        return pid_where(lambda argv: b"run" in argv and stage.encode() in argv and name in argv and model in argv)
+
+
 
     def replay(self, name: str, check: bool = True) -> subprocess.Popen:
         return subprocess.Popen([*self.cmd, "replay", str(DATA / f"{name}.mcap"), "--frames-only", "--connect",
@@ -237,7 +230,7 @@ def run_robot_kill(demonet_cmd, tmp: Path, model_src: Path, seed: int | None) ->
                 ev = m.decode(m.StepEvent, item[1])
                 done += bool(ev.transition and ev.ok)
             threading.Event().wait(part * 1.2)  # the kill point: a random part of the next step (about 1 s)
-            pid = _robot_pid(model)
+            pid = pid_where(lambda argv: b"run" in argv and b"robot" in argv and str(model).encode() in argv)
             os.kill(pid, signal.SIGKILL)
             killed_at = f"{after} steps + {part:.2f}"
         runner.join(150)
@@ -256,16 +249,17 @@ def run_robot_kill(demonet_cmd, tmp: Path, model_src: Path, seed: int | None) ->
         log.close()
 
 
-def _robot_pid(model: Path) -> int:
+def pid_where(match) -> int:
+    """The process whose command line (argv, as bytes) ``match`` accepts."""
     for entry in Path("/proc").iterdir():
         if entry.name.isdigit():
             try:
                 argv = (entry / "cmdline").read_bytes().split(b"\0")
             except OSError:
                 continue
-            if b"run" in argv and b"robot" in argv and str(model).encode() in argv:
+            if match(argv):
                 return int(entry.name)
-    raise AssertionError("no robot process")
+    raise AssertionError("no such process")
 
 
 @pytest.mark.slow

@@ -28,6 +28,33 @@ class RobotGone(RuntimeError):
     """No robot stage answered within the time given."""
 
 
+class _Tokens:
+    """The robot stage's liveliness on one key: how many tokens are up, and how many came so far."""
+
+    def __init__(self, key: str):
+        self.key, self.alive, self.puts = key, 0, 0
+        self.changed = threading.Condition()
+
+    def __call__(self, sample: zenoh.Sample) -> None:  # from zenoh's thread
+        if str(sample.key_expr) != self.key:
+            return
+        with self.changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.puts += 1
+                self.alive += 1
+            else:
+                self.alive = max(0, self.alive - 1)
+            self.changed.notify_all()
+
+    def wait(self, until, deadline: float, longest: float = float("inf")) -> None:
+        with self.changed:
+            self.changed.wait_for(until, timeout=max(0.0, min(longest, deadline - time.monotonic())))
+
+
+RETRY = 2.0  # s: after no answer, the longest wait for a new robot stage before asking again (twin tokens on
+# one key can merge at the router: a restarted stage's token may show no PUT of its own)
+
+
 def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = 600.0, stage: str = "robot",
             on_retry=None) -> m.ExecuteReply:
     """The robot stage's reply to ``request`` (given an id if it has none), sent again each time a new
@@ -35,53 +62,27 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = 600.0, stag
     without one. ``on_retry(n)``: called before the n-th sending again."""
     if not request.id:
         request = msgspec.structs.replace(request, id=uuid.uuid4().hex)
-    came = threading.Condition()
-    state = {"puts": 0, "alive": 0}
-    key = bus.keys.alive(stage)
-
-    def on_token(sample: zenoh.Sample) -> None:
-        if str(sample.key_expr) != key:
-            return
-        with came:
-            if sample.kind == zenoh.SampleKind.PUT:
-                state["puts"] += 1
-                state["alive"] += 1
-            else:
-                state["alive"] = max(0, state["alive"] - 1)
-            came.notify_all()
-
-    sub = bus.on_liveliness(key, on_token)
-    try:
-        return _execute(bus, request, timeout, key, came, state, on_retry)
-    finally:
-        bus.release(sub)
-
-
-RETRY = 2.0  # s: after no answer, the longest wait for a new robot stage before asking again (twin tokens on
-# one key can merge at the router: a restarted stage's token may show no PUT of its own)
-
-
-def _execute(bus: Bus, request: m.ExecuteRequest, timeout: float, key: str, came: threading.Condition,
-             state: dict, on_retry) -> m.ExecuteReply:
+    tokens = _Tokens(bus.keys.alive(stage))
+    sub = bus.on_liveliness(tokens.key, tokens)
     deadline = time.monotonic() + timeout
     sent = 0
-    while True:
-        with came:  # a robot stage alive (declared after its queryable), or wait for one until the deadline
-            came.wait_for(lambda: state["alive"] > 0, timeout=max(0.0, deadline - time.monotonic()))
+    try:
+        while True:
+            tokens.wait(lambda: tokens.alive > 0, deadline)  # a robot stage up (its queryable declared before)
             left = deadline - time.monotonic()
-            if state["alive"] == 0 or left <= 0:
-                raise RobotGone(f"no robot stage ({key}) answered request {request.id} within {timeout:g} s")
-            seen = state["puts"]
-        if sent and on_retry is not None:
-            on_retry(sent)
-        sent += 1
-        replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=left)
-        if replies:
-            return replies[0]
-        if errors:
-            raise RuntimeError(f"the robot stage could not take request {request.id}: {errors[0]}")
-        log.warning("request %s got no answer (the robot stage went?): sending it again when one is back",
-                    request.id)
-        with came:  # a robot stage that came up after this request was sent (the one before it died)
-            came.wait_for(lambda: state["puts"] > seen,
-                          timeout=max(0.0, min(RETRY, deadline - time.monotonic())))
+            if tokens.alive == 0 or left <= 0:
+                raise RobotGone(f"no robot stage ({tokens.key}) answered request {request.id} within {timeout:g} s")
+            seen = tokens.puts
+            if sent and on_retry is not None:
+                on_retry(sent)
+            sent += 1
+            replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=left)
+            if replies:
+                return replies[0]
+            if errors:
+                raise RuntimeError(f"the robot stage could not take request {request.id}: {errors[0]}")
+            log.warning("request %s got no answer (the robot stage went?): sending it again when one is back",
+                        request.id)
+            tokens.wait(lambda: tokens.puts > seen, deadline, RETRY)  # one that came up after this was sent
+    finally:
+        bus.release(sub)

@@ -752,6 +752,7 @@ class RobotRunner(StageRunner):
         self.model_dir = Path(model_dir).resolve() if model_dir else None
         self.planner = planner
         self.max_replans = max_replans
+        self._journal_file: Any = None  # opened at the first request with an id
         super().__init__(bus, obj, **kw)
 
     @classmethod
@@ -820,7 +821,7 @@ class RobotRunner(StageRunner):
                       max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event,
                       step_ids=req.id, journal=(lambda kind, d: journal.write(req.id, kind, d)) if journal else None)
         res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None,
-                     history=history if history.get("start") else None)
+                     history=history)
         lines = []
         for s in res.steps:
             if "replan" in s:
@@ -837,7 +838,7 @@ class RobotRunner(StageRunner):
     def _journal(self) -> Any:
         from .journal import ExecutionJournal
 
-        if getattr(self, "_journal_file", None) is None:
+        if self._journal_file is None:
             self._journal_file = ExecutionJournal(self.model_dir / self.JOURNAL)
         return self._journal_file
 
