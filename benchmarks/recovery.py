@@ -2,7 +2,7 @@
 at each step, N seeds each, with `--corrections auto`: truth-judged success, re-plans, corrections asked
 for; then the same runs again with the corrected model (corrections asked for should be 0).
 
-    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap]
+    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap] [--jobs 2]
 
 Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --corrections auto`, a process
 of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
@@ -21,6 +21,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 DEMONET = str(Path(sys.executable).parent / "demonet")
@@ -42,6 +43,7 @@ def main() -> int:
     p.add_argument("--kinds", default="drop,knock,undo,swap")
     p.add_argument("--learner", default="paper", help="paper (default) or lifted")
     p.add_argument("--jitter", type=float, default=0.15, help="block widths of start jitter per seed")
+    p.add_argument("--jobs", type=int, default=1, help="seeds run side by side (each a process of its own)")
     args = p.parse_args()
     print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
           f"{'2nd pass truth':>16}{'2nd corrections':>17}")
@@ -58,20 +60,31 @@ def main() -> int:
 
             shipped = yaml.safe_load((Path(__import__("demonet").__file__).parent / "scenarios" /
                                       f"{scenario}.yaml").read_text())
+            for seed in range(args.seeds):
+                (tmp / task / f"start-{seed}.yaml").write_text(yaml.safe_dump(
+                    {**shipped, "moves": [], "name": f"start-{seed}",
+                     "variation": {"seed": 1000 + seed, "jitter": args.jitter}}))
+
+            def pair(kind: str, step: int, seed: int) -> tuple[dict, dict]:
+                """The first pass on a fresh copy of the model, then the second on what it became."""
+                model = tmp / task / f"m-{kind}{step}-{seed}"
+                shutil.copytree(base, model)
+                common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
+                          str(demo / "final.png"), "--fault", f"{kind}@{step}", "--scenario",
+                          str(tmp / task / f"start-{seed}.yaml"), "--corrections", "auto"]
+                return (run([*common, "--out", str(tmp / task / f"r1-{model.name}")]),
+                        run([*common, "--out", str(tmp / task / f"r2-{model.name}")]))
+
             for kind in args.kinds.split(","):
                 for step in range(1, steps + 1):
-                    first, second = [], []
-                    for seed in range(args.seeds):
-                        model = tmp / task / f"m-{kind}{step}-{seed}"
-                        shutil.copytree(base, model)
-                        start = tmp / task / f"start-{seed}.yaml"
-                        start.write_text(yaml.safe_dump({**shipped, "moves": [], "name": f"start-{seed}",
-                                                         "variation": {"seed": 1000 + seed, "jitter": args.jitter}}))
-                        common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
-                                  str(demo / "final.png"), "--fault", f"{kind}@{step}", "--scenario", str(start)]
-                        first.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r1-{model.name}")]))
-                        second.append(run([*common, "--corrections", "auto", "--out", str(tmp / task / f"r2-{model.name}")]))
+                    with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                        pairs = list(pool.map(lambda seed: pair(kind, step, seed), range(args.seeds)))
+                    first, second = [a for a, _ in pairs], [b for _, b in pairs]
                     n = len(first)
+                    for seed, (a, b) in enumerate(pairs):
+                        if not (a.get("truth_success") and b.get("truth_success")):
+                            print(f"  seed {seed}: 1st {a.get('problem') or 'truth ' + str(a.get('truth_success'))}"
+                                  f" | 2nd {b.get('problem') or 'truth ' + str(b.get('truth_success'))}", flush=True)
                     print(f"{task:<8}{kind + '@' + str(step):<9}"
                           f"{sum(bool(r.get('truth_success')) for r in first):>7}/{n}"
                           f"{sum(bool(r.get('success')) for r in first):>8}/{n}"

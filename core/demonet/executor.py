@@ -157,8 +157,30 @@ class Executor:
             expected = dict(e["marking_seen"])
         return todo, expected, state
 
-    def _replan(self, out: ExecutionResult, seen: dict[str, int], goal: dict[str, int], why: str) -> list[str] | None:
-        """A new plan from ``seen`` (written down as an entry), or None with ``out.problem`` set."""
+    def _choose(self, reply: Any, seen: dict[str, int], refused: str | None) -> list[str]:
+        """Of the planner's shortest plans, the one to carry out: one that does not begin with ``refused`` (a
+        step that just left the world as it was: the same first step would meet the same obstacle), then one
+        that never puts two blocks in one place (a marking may, a spot on the table may not hold two: a plan
+        through such a marking leans on an order the robot may refuse), then the planner's own first."""
+        plans = [list(p) for p in (getattr(reply, "shortest_plans", None) or []) if list(p)] or [list(reply.plan)]
+
+        def crowded(plan: list[str]) -> bool:
+            marking = dict(seen)
+            for tid in plan:
+                try:
+                    marking = self.net.fire(marking, tid)
+                except Exception:  # noqa: BLE001 - a plan the planner found fires; be safe anyway
+                    return True
+                if any(n > 1 for n in marking.values()):
+                    return True
+            return False
+
+        return min(plans, key=lambda p: (bool(refused) and p[:1] == [refused], crowded(p)))
+
+    def _replan(self, out: ExecutionResult, seen: dict[str, int], goal: dict[str, int], why: str,
+                refused: str | None = None) -> list[str] | None:
+        """A new plan from ``seen`` (written down as an entry), or None with ``out.problem`` set. ``refused``:
+        the step that failed leaving ``seen`` as it was before it (see :meth:`_choose`)."""
         if self.planner is None or out.replans >= self.max_replans:
             out.problem = why
             return None
@@ -169,7 +191,7 @@ class Executor:
             self._add(out, {"replan": str(exc), "from": seen})
             out.problem = f"no plan from {seen}: {exc}"
             return None
-        todo = list(reply.plan)
+        todo = self._choose(reply, seen, refused)
         self._add(out, {"replan": list(todo), "from": seen})
         log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
         return todo
@@ -262,7 +284,8 @@ class Executor:
                               "marking_expected": want})
             if seen != want:
                 again = self._replan(out, seen, goal, f"after {tid} the robot sees {seen}, not {want}"
-                                     if res.ok or self.can_see else f"{tid} failed: {res.message}")
+                                     if res.ok or self.can_see else f"{tid} failed: {res.message}",
+                                     refused=tid if not res.ok and seen == expected else None)
                 if again is None:
                     break
                 todo = again

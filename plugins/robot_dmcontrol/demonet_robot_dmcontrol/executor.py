@@ -64,6 +64,15 @@ class OutsideNet(ExecutionError):
     """The camera sees a block in a state no demonstration showed (no place of the net)."""
 
 
+class NotEnabled(ExecutionError):
+    """What the camera sees just before a step is not a marking the step fires from (the world changed
+    since the last look): the step is not begun; ``seen`` is that marking."""
+
+    def __init__(self, message: str, seen: dict[str, int]):
+        super().__init__(message)
+        self.seen = seen
+
+
 FAULTS = ("drop", "knock", "undo", "swap")
 
 
@@ -288,6 +297,8 @@ class SimRobot:
             self._fault("knock", step_no, t)
             self._fault("undo", step_no, t)
             seen = self.marking(self.look())
+        except NotEnabled as exc:  # not begun: the executor re-plans from what is seen
+            return StepResult(False, str(exc), observed_marking=exc.seen)
         except OutsideNet as exc:
             return StepResult(True, f"{t.id} carried out; then {exc}")  # the executor's look says the rest
         except ExecutionError as exc:
@@ -301,7 +312,8 @@ class SimRobot:
         exchanging two blocks; ``knock`` after it, a hand pushing the block just placed off its support (or
         aside, if it went to the table); ``undo`` after it, a person putting the moved block back where it
         came from. (``drop``: the magnet lets go mid-carry, in :meth:`_carry_out`.)"""
-        if (kind, step_no) not in self.faults or self.world is None:
+        if (kind, step_no) not in self.faults or self.world is None or \
+                any((f["kind"], f["step"]) == (kind, step_no) for f in self.fault_log):  # each happens once
             return
         w = self.world
         colours = list(w.blocks)
@@ -362,13 +374,16 @@ class SimRobot:
 
     def truth(self, goal: dict[str, np.ndarray]) -> tuple[bool, dict[str, Any]]:
         """The simulator's ground truth against a goal configuration: every block within a quarter block of
-        where the goal picture has it, and level (tilted under 10 degrees)."""
+        where the goal picture has it, and level (a face within 10 degrees of flat: the blocks are cubes, so one
+        that tumbled onto another face and was set down again is level)."""
         report = {}
         ok = True
         for colour, want in goal.items():
             have = self.world.block_pos(colour)
             q = self.world.block_quat(colour)
-            tilt = float(np.degrees(2 * np.arccos(min(1.0, np.sqrt(q[0] ** 2 + q[3] ** 2)))))
+            w, x, y, z = (float(v) for v in q)  # a cube is level on any of its faces: the axis nearest upright
+            up = max(abs(2 * (x * z - w * y)), abs(2 * (y * z + w * x)), abs(1 - 2 * (x * x + y * y)))
+            tilt = float(np.degrees(np.arccos(min(1.0, up))))
             err = float(np.linalg.norm((have - want)[[0, 2]]))
             good = err <= BLOCK / 4 and tilt < 10.0
             ok &= good
@@ -380,6 +395,13 @@ class SimRobot:
 
     def _carry_out(self, t: Any, drop: bool = False) -> None:
         blocks = self.look()
+        outside = self.outside
+        try:  # a robot looks before it reaches: a step whose blocks are no longer where it needs them waits
+            now = self.marking(blocks)
+        except OutsideNet:  # a block in no place: the step may still be carried out (the look after says)
+            now, self.outside = None, outside
+        if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
+            raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
         if t.moved is None:
             raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
                                  "tool data?)")

@@ -91,11 +91,12 @@ def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path
     assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr
 
 
-@pytest.mark.parametrize("fault", ["swap@1", "knock@2"])
+@pytest.mark.parametrize("fault", ["swap@2", "knock@2"])
 def test_a_lifted_model_recovers_where_the_papers_cannot(lifted, demonet_cmd, tmp_path, fault):
     """swap: the paper's places are colour-blind (the camera sees the goal, the truth has the colours
-    wrong); a grounded net's tokens are blocks, so the swap is a marking of its own and the robot
-    re-plans. knock: the block pushed to where no demonstration left one is a new spot of the scene, not a
+    wrong); a grounded net's tokens are blocks, so the swap is a marking of its own: the robot, looking
+    before it reaches, sees that the step no longer fires (the blocks exchanged after the first move),
+    begins nothing, and re-plans (three moves: the stack built where it belongs). knock: the block pushed to where no demonstration left one is a new spot of the scene, not a
     state never shown: the robot grounds the scene again from what it sees and goes on, asking nobody."""
     film = lifted["2block-exact"].parent / "v" / "2block-exact"
     p = subprocess.run([*demonet_cmd, "imitate", str(lifted["2block-exact"]), "--initial", str(film / "initial.png"),

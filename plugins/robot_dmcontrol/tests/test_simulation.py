@@ -178,11 +178,12 @@ def test_the_simulator_camera_publishes_frames_live_on_the_bus(demonet_cmd):
     assert len(frames) > 150  # live: latest frame wins, but on loopback nearly every frame arrives
 
 
-def imitate_2block(demonet_cmd, model, videos, out, *extra, timeout=600):
-    """`demonet imitate` of the 2-block task from its demonstration's pictures (a process of its own)."""
+def imitate_2block(demonet_cmd, model, videos, out, *extra, timeout=600, task="2block-exact"):
+    """`demonet imitate` of the 2-block task (or ``task``) from its demonstration's pictures (a process of its
+    own)."""
     import subprocess
 
-    v = videos["2block-exact"]
+    v = videos[task]
     return subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(v / "initial.png"), "--final",
                            str(v / "final.png"), "--out", str(out), *extra], capture_output=True, text=True,
                           timeout=timeout)
@@ -242,21 +243,24 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fault", ["knock@1", "drop@1"])
+@pytest.mark.parametrize("task,fault", [("2block", "knock@1"), ("2block", "drop@1"), ("3block", "knock@1")])
 def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_cmd, paper_models, paper_videos,
-                                                                       tmp_path, fault):
+                                                                       tmp_path, task, fault):
     """knock: the block just placed pushed aside; drop: the block slips from the magnet mid-carry and lands
-    where physics puts it (the vision reads the nearest location, the geometry says it is not there)."""
+    where physics puts it (the vision reads the nearest location, the geometry says it is not there). On
+    the 3-block task the knocked block lands in the spot the next step needs: the corrected net's two
+    shortest plans differ in order, and only the one that clears that spot first can be carried out."""
     import shutil
 
     model = tmp_path / "model"
-    shutil.copytree(paper_models["2block"], model)
+    shutil.copytree(paper_models[task], model)
+    scenario = f"{task}-exact"
     first = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "a", "--fault", fault, "--corrections", "auto",
-                           timeout=900)
+                           timeout=900, task=scenario)
     assert first.returncode == 0, first.stderr[-2000:]
     a = json.loads((tmp_path / "a" / "result.json").read_text())
     assert a["success"] and a["truth_success"] and a["corrections"] == 1
-    again = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "b", "--fault", fault)
+    again = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "b", "--fault", fault, task=scenario)
     assert again.returncode == 0, again.stderr[-2000:]
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert b["success"] and b["truth_success"] and b["corrections"] == 0 and b["replans"] >= 1

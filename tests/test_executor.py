@@ -1,0 +1,93 @@
+"""The core executor's re-planning choices (demonet.executor), on a robot that sees and refuses what a real
+table refuses: a block set down on a spot another block holds."""
+
+from __future__ import annotations
+
+from demonet import Budget, StepResult
+from demonet.executor import Executor
+from demonet.petri import PetriNet
+from demonet.plugins import manager
+
+
+def corrected_net() -> PetriNet:
+    """The 3-block net after a knock correction (benchmarks/recovery.py, knock@1): a block at CL can be put
+    to C (t4, the correction) and the block at L to CL (t2), then the third onto both (t3). From
+    {L, CL, R} both orders are shortest; t2 first puts two blocks in CL."""
+    net = PetriNet()
+    from demonet.petri import Place
+
+    for pid, loc, rel in [("p1", "L", "none"), ("p4", "C", "none"), ("p5", "R", "none"), ("p6", "CL", "none"),
+                          ("p7", "CL", "below"), ("p8", "C", "below"), ("p9", "CL+C", "above")]:
+        net.places[pid] = Place(pid, loc, rel)
+    net.add_transition("move", {"p1": 1}, {"p6": 1}, moved=("p1", "p6"))  # t1: L -> CL
+    net.add_transition("move", {"p6": 1, "p4": 1, "p5": 1}, {"p7": 1, "p8": 1, "p9": 1}, moved=("p5", "p9"))
+    net.add_transition("move", {"p6": 1}, {"p4": 1}, moved=("p6", "p4"))  # t3: CL -> C
+    net.initial_marking = {"p1": 1, "p6": 1, "p5": 1}
+    return net
+
+
+class Table:
+    """Sees the marking; refuses (nothing moves) a step onto a table place that already holds a block."""
+
+    def __init__(self, net: PetriNet):
+        self.net, self.marking, self.done = net, dict(net.initial_marking), []
+
+    def execute_step(self, step):
+        t = self.net.transitions[step.transition]
+        dst = t.moved[1]
+        if self.net.places[dst].relation == "none" and self.marking.get(dst, 0) >= 1:
+            return StepResult(False, f"{dst} is on the table, but a block is already there")
+        self.marking = self.net.fire(self.marking, step.transition)
+        self.done.append(step.transition)
+        return StepResult(True, "done", observed_marking=dict(self.marking))
+
+    def observe(self):
+        return dict(self.marking)
+
+
+GOAL = {"p7": 1, "p8": 1, "p9": 1}
+
+
+class FirstOnly:
+    """A planner whose chosen plan is the crowded order (as dfs-tree's first shortest was in the knock@1
+    run); its ``shortest_plans`` hold both orders."""
+
+    def plan(self, net, initial, final, budget):
+        reply = manager().create("planner", "bfs", {}).plan(net, initial, final, budget)
+        crowded = [p for p in reply.shortest_plans if p[0] == "t1"]
+        reply.plan = crowded[0] if crowded else reply.plan
+        reply.shortest_plans = crowded + [p for p in reply.shortest_plans if p not in crowded]
+        return reply
+
+
+def test_a_replan_after_a_refused_step_does_not_begin_with_it_again():
+    """The robot refused t1 and nothing changed: the re-plan takes the other shortest order (t3 first), not
+    the same refusal until the budget runs out (the knock@1 failure: four refusals of the same step)."""
+    net = corrected_net()
+    robot = Table(net)
+    res = Executor(robot, net, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t3", "t2"], GOAL)
+    assert res.success and robot.done == ["t3", "t1", "t2"], res.to_json()
+    assert res.replans == 1 and [s.get("transition") for s in res.steps if "transition" in s][0] == "t1"
+
+
+class Knocked(Table):
+    """Its first step is not carried out: a hand knocks the block at C into CL instead (the world moved on
+    its own; the step reports done and the camera's marking)."""
+
+    def execute_step(self, step):
+        if not self.done:
+            self.done.append("knocked")
+            self.marking = {"p1": 1, "p6": 1, "p5": 1}
+            return StepResult(True, "done", observed_marking=dict(self.marking))
+        return super().execute_step(step)
+
+
+def test_a_replan_prefers_the_order_that_never_puts_two_blocks_in_one_place():
+    """After the knock both orders are shortest; the executor carries out the one whose markings never hold
+    two tokens in a place (t3 first), and the robot refuses nothing."""
+    net = corrected_net()
+    net.initial_marking = {"p1": 1, "p4": 1, "p5": 1}
+    robot = Knocked(net)
+    res = Executor(robot, net, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t2"], GOAL)
+    assert res.success and robot.done == ["knocked", "t3", "t1", "t2"], res.to_json()
+    assert res.replans == 1 and all(s.get("ok") is not False for s in res.steps), res.to_json()
