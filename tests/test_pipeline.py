@@ -41,6 +41,32 @@ def plan(cmd, model, start, goal, planner, vision):
     return json.loads(res.stdout)
 
 
+def test_a_video_learned_again_is_skipped_and_another_of_the_same_name_is_a_new_demonstration(demonet_cmd,
+                                                                                              paper_videos, tmp_path):
+    """The stages take a demonstration name they have seen for the same stream sent again. The same file
+    learned again into its model is said to be learned already (and changes nothing); another file of
+    the same name (two films both called correction.mp4) is learned as a demonstration of its own."""
+    import shutil
+
+    model = tmp_path / "model"
+    first = run(demonet_cmd, "learn", str(paper_videos["2block-exact"] / "2block-exact.mp4"), "--out", str(model),
+                "--quiet")
+    assert first.returncode == 0, first.stderr
+    before = json.loads((model / "model.json").read_text())
+    again = run(demonet_cmd, "learn", str(paper_videos["2block-exact"] / "2block-exact.mp4"), "--model", str(model),
+                "--out", str(model))
+    assert again.returncode == 0 and "already learned" in again.stderr, again.stderr[-1500:]
+    assert json.loads((model / "model.json").read_text())["transitions"] == before["transitions"]
+    other = tmp_path / "elsewhere" / "2block-exact.mp4"  # another demonstration under the same file name
+    other.parent.mkdir()
+    shutil.copy(paper_videos["2block-tap"] / "2block-tap.mp4", other)
+    third = run(demonet_cmd, "learn", str(other), "--model", str(model), "--out", str(model), "--quiet")
+    assert third.returncode == 0, third.stderr[-1500:]
+    after = json.loads((model / "model.json").read_text())
+    assert len(after["transitions"]) == len(before["transitions"]) + 1  # the tap, learned
+    assert set(json.loads((model / "videos.json").read_text())) == {"2block-exact", "2block-exact-2"}
+
+
 @pytest.mark.parametrize("vision", ["som", "grid"])
 def test_learn_gives_the_papers_nets(learned, vision):
     sizes = {"2block": (5, 2), "2block+tap": (5, 3), "3block": (9, 3), "3block+other": (9, 3)}

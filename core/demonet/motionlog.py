@@ -43,6 +43,31 @@ def _frame(rec: Record) -> bytes:
     return struct.pack("<I", len(data)) + data
 
 
+def demos(path: str | Path) -> set[str]:
+    """The demonstrations a log holds messages of (read only; an unreadable log holds none known)."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError:
+        return set()
+    names: set[str] = set()
+    if data.startswith(HEADER):
+        pos = len(HEADER)
+        while pos + 4 <= len(data):
+            (n,) = struct.unpack_from("<I", data, pos)
+            try:
+                rec = _decoder.decode(data[pos + 4:pos + 4 + n])
+            except (msgspec.DecodeError, msgspec.ValidationError):
+                break
+            names.add(rec.demo or getattr(rec.message, "demo", ""))
+            pos += 4 + n
+    elif data:
+        try:
+            names = {getattr(msg, "demo", "") for msg in m.decode(m.MotionLog, data).messages}
+        except m.MalformedMessage:
+            pass
+    return names - {""}
+
+
 class MotionLogFile:
     """``path``: the log (created if missing); ``records`` what it holds, in order."""
 

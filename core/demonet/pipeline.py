@@ -10,6 +10,7 @@ has seen the video's end before it starts the next.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections import Counter
@@ -82,11 +83,17 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
                                pm.for_model("learner", out, learner))
     opts = options or {}
     sources = []
-    for v in videos:
-        src = pm.create("source", "video", {"path": str(v)})
-        sources.append(src)
+    names, learned = _demo_names(out, videos, quiet)
+    for v, name in zip(videos, names):
+        if name is not None:
+            sources.append(pm.create("source", "video", {"path": str(v), "demo": name}))
     if camera is not None:
-        sources.append(pm.create("source", "camera", camera))
+        taken = _known_demos(out)
+        prefix = str(camera.get("demo") or "camera")
+        k = 1
+        while any(d.startswith(f"{prefix if k == 1 else prefix + str(k)}-") for d in taken):
+            k += 1
+        sources.append(pm.create("source", "camera", {**camera, "demo": prefix if k == 1 else f"{prefix}{k}"}))
     common = {"model_dir": str(out)}
     vis = pm.create("vision", vision, {**common, **opts.get("vision", {})})
     mot = pm.create("motion", motion, {**common, **opts.get("motion", {})})
@@ -145,8 +152,60 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
 
     for stage, name in (("vision", vision), ("motion", motion), ("learner", learner)):
         record_stage(out, stage, pm.get(stage, name))
+    if learned:
+        from .files import atomic_write
+
+        atomic_write(out / VIDEOS, json.dumps({**_videos(out), **learned}, indent=1).encode())
     dropped = sum(r.dropped for r in runners)
     return LearnResult(out, lrn.net, [str(v) for v in videos], frames, time.perf_counter() - t0, dropped)
+
+
+VIDEOS = "videos.json"  # the model's videos: demonstration name -> the file's SHA-256 (what `learn` named it)
+
+
+def _videos(out: Path) -> dict[str, str]:
+    try:
+        doc = json.loads((out / VIDEOS).read_text())
+        return {str(k): str(v) for k, v in doc.items()} if isinstance(doc, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _known_demos(out: Path) -> set[str]:
+    """Every demonstration the model folder has messages of (the motion stage's log) or a video of."""
+    from .motionlog import demos
+
+    return demos(out / "motions.log") | set(_videos(out))
+
+
+def _demo_names(out: Path, videos: list[str | Path], quiet: bool) -> tuple[list[str | None], dict[str, str]]:
+    """A demonstration name for each video: its file name's stem, unless the model already has a
+    demonstration of that name — then the same file (by SHA-256) is already learned (None: not played
+    again), and another file is ``<stem>-2``, ``-3``, ... (two films both called correction.mp4 are two
+    demonstrations; the stages take a name they have seen as the same stream sent again). Returns the
+    names and the {name: digest} of the videos to learn."""
+    import hashlib
+
+    have, taken = _videos(out), _known_demos(out)
+    names: list[str | None] = []
+    learned: dict[str, str] = {}
+    for v in videos:
+        path = Path(v)
+        digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
+        same = next((n for n, d in have.items() if digest and d == digest), None)
+        if same is not None:
+            if not quiet:
+                print(f"demonet: {path.name} is already learned in {out} (as {same})", file=sys.stderr)
+            names.append(None)
+            continue
+        name, k = path.stem, 2
+        while name in taken:
+            name, k = f"{path.stem}-{k}", k + 1
+        taken.add(name)
+        names.append(name)
+        if digest:
+            learned[name] = digest
+    return names, learned
 
 
 class _Counted:

@@ -42,7 +42,9 @@ def correction_scenario(situation: dict[str, Any], name: str = "correction") -> 
 
     def place_of(b: dict[str, Any]) -> str | None:  # a block the vision labels but that lies far from it: none
         p = places.get(b["place"]) if b["place"] else None
-        if p is None or (p.get("x") is not None and abs(b["x_blocks"] - float(p["x"])) > NEAR):
+        if p is None or b.get("in_place") is False:  # the robot's own judgement, when it gives one
+            return None
+        if "in_place" not in b and p.get("x") is not None and abs(b["x_blocks"] - float(p["x"])) > NEAR:
             return None
         return b["place"]
 

@@ -198,12 +198,20 @@ class SimRobot:
                 raise OutsideNet(f"the {s.block.colour} block lies at {s.block.state.describe()}, which no "
                                  f"demonstration showed")
             x = self._vision.location_x(s.block.state.location)
-            if x is not None and abs(s.world[0] / BLOCK - x) > 0.85:  # the geometry the steps use disagrees
+            if not self._in_place(s):  # the geometry the steps use disagrees with the vision's label
                 self.outside = blocks
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - x):.1f} blocks from "
                                  f"{s.block.state.location}, where no demonstration left one")
             out[p] += 1
         return dict(out)
+
+    def _in_place(self, s: Seen) -> bool:
+        """The block is in the place its state names: one of the net's, and (where the vision knows the
+        location's position) within 0.85 block of it, as the camera puts it."""
+        if self._place_of(s.block.state) is None:
+            return False
+        x = self._vision.location_x(s.block.state.location)
+        return x is None or bool(abs(s.world[0] / BLOCK - x) <= 0.85)
 
     # ------------------------------------------------------ grounded scenes
     def _grounded_marking(self, blocks: list[Seen]) -> dict[str, int]:
@@ -331,11 +339,16 @@ class SimRobot:
             if moved is None:
                 return
             pos = w.block_pos(moved)
-            if kind == "knock":  # onto the table beside it: 1.6 blocks right, or the nearest side that is free
+            if kind == "knock":  # onto the table beside it, away from the nearest block beside it (not one
+                # it rests on): 1.6 blocks, else 2.6, 3.6, else the other way, the first spot that is free
                 others = [float(w.block_pos(c)[0]) / BLOCK for c in colours if c != moved]
                 x0 = float(pos[0]) / BLOCK
-                dx = next((d for d in (1.6, -1.6, 2.6, -2.6, 3.6, -3.6)
-                           if abs(x0 + d) <= KNOCK_SPAN and all(abs(x0 + d - o) >= 1.2 for o in others)), 1.6)
+                beside = [float(w.block_pos(c)[0]) / BLOCK for c in colours if c != moved and not (
+                    abs(float(w.block_pos(c)[0]) / BLOCK - x0) < 1.0 and w.block_pos(c)[2] < pos[2] - BLOCK / 2)]
+                away = 1.0 if not beside or min(beside, key=lambda o: abs(o - x0)) <= x0 else -1.0
+                dx = next((away * d for d in (1.6, 2.6, 3.6, -1.6, -2.6, -3.6)
+                           if abs(x0 + away * d) <= KNOCK_SPAN and all(abs(x0 + away * d - o) >= 1.2 for o in others)),
+                          away * 1.6)
                 w.set_block(moved, np.array([(x0 + dx) * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
                 entry["what"] = f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks " \
                                 f"{'right' if dx > 0 else 'left'}"
@@ -349,7 +362,8 @@ class SimRobot:
 
     def _situation(self, out: Path, problem: str, expected: dict[str, int], final: Any) -> dict[str, Any]:
         """What the camera sees, written for the person asked to demonstrate a way out of it: every block
-        (colour, state, place, world position, and where the simulator really has it), the marking the plan
+        (colour, state, place, world position, where the simulator really has it, and ``in_place``: whether
+        the robot takes it to be in that place, by the camera's geometry), the marking the plan
         needed there (``expected``) and the meaning of those places (location, relation, x in blocks)."""
         import cv2
 
@@ -360,7 +374,7 @@ class SimRobot:
             blocks.append({"colour": colour, "state": s.block.state.describe() if s.block.state else None,
                            "place": self._place_of(s.block.state), "world_m": [round(float(v), 4) for v in s.world],
                            "truth_m": [round(float(v), 4) for v in truth],
-                           "x_blocks": round(float(truth[0]) / BLOCK, 3)})
+                           "x_blocks": round(float(truth[0]) / BLOCK, 3), "in_place": self._in_place(s)})
         places = {}
         for pid in set(expected) | {b["place"] for b in blocks if b["place"]}:
             p = self._net.places[pid]
