@@ -10,9 +10,9 @@ from demonet.plugins import manager
 
 
 def corrected_net() -> PetriNet:
-    """The 3-block net after a knock correction (benchmarks/recovery.py, knock@1): a block at CL can be put
-    to C (t4, the correction) and the block at L to CL (t2), then the third onto both (t3). From
-    {L, CL, R} both orders are shortest; t2 first puts two blocks in CL."""
+    """The 3-block net after a knock correction (benchmarks/recovery.py, knock@1): the block at L to CL (t1),
+    a block at CL to C (t3, the correction), and the block at R onto both (t2). From {L, CL, R} both orders
+    are shortest; t1 first puts two blocks in CL."""
     net = PetriNet()
     from demonet.petri import Place
 
@@ -49,14 +49,17 @@ GOAL = {"p7": 1, "p8": 1, "p9": 1}
 
 
 class FirstOnly:
-    """A planner whose chosen plan is the crowded order (as dfs-tree's first shortest was in the knock@1
-    run); its ``shortest_plans`` hold both orders."""
+    """A planner whose chosen plan begins with ``first`` (by default t1: the crowded order, as dfs-tree's
+    first shortest was in the knock@1 run); its ``shortest_plans`` hold both orders."""
+
+    def __init__(self, first="t1"):
+        self.first = first
 
     def plan(self, net, initial, final, budget):
         reply = manager().create("planner", "bfs", {}).plan(net, initial, final, budget)
-        crowded = [p for p in reply.shortest_plans if p[0] == "t1"]
-        reply.plan = crowded[0] if crowded else reply.plan
-        reply.shortest_plans = crowded + [p for p in reply.shortest_plans if p not in crowded]
+        mine = [p for p in reply.shortest_plans if p[0] == self.first]
+        reply.plan = mine[0] if mine else reply.plan
+        reply.shortest_plans = mine + [p for p in reply.shortest_plans if p not in mine]
         return reply
 
 
@@ -91,3 +94,27 @@ def test_a_replan_prefers_the_order_that_never_puts_two_blocks_in_one_place():
     res = Executor(robot, net, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t2"], GOAL)
     assert res.success and robot.done == ["knocked", "t3", "t1", "t2"], res.to_json()
     assert res.replans == 1 and all(s.get("ok") is not False for s in res.steps), res.to_json()
+
+
+class Blocked(Table):
+    """A wide table (two blocks fit a spot) where the block at L stands in the way of t3's carry: t3 is
+    refused, nothing moving, while L holds a block."""
+
+    def execute_step(self, step):
+        if step.transition == "t3" and self.marking.get("p1"):
+            return StepResult(False, "the block at L is in the way")
+        self.marking = self.net.fire(self.marking, step.transition)
+        self.done.append(step.transition)
+        return StepResult(True, "done", observed_marking=dict(self.marking))
+
+
+def test_a_step_refused_from_a_marking_is_not_the_first_of_the_next_plan_from_it():
+    """t3 refused while the world stays as it was: the next plan begins with the other order (t1), though
+    the planner (and the two-blocks-on-a-spot preference) would begin with t3 again — until the budget
+    ran out."""
+    net = corrected_net()
+    robot = Blocked(net)
+    res = Executor(robot, net, FirstOnly("t3"), max_replans=3, budget=Budget(max_seconds=5)).run(
+        ["t3", "t1", "t2"], GOAL)
+    assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
+    assert res.replans == 1

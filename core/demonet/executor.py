@@ -157,30 +157,34 @@ class Executor:
             expected = dict(e["marking_seen"])
         return todo, expected, state
 
-    def _choose(self, reply: Any, seen: dict[str, int], refused: str | None) -> list[str]:
-        """Of the planner's shortest plans, the one to carry out: one that does not begin with ``refused`` (a
-        step that just left the world as it was: the same first step would meet the same obstacle), then one
-        that never puts two blocks in one place (a marking may, a spot on the table may not hold two: a plan
-        through such a marking leans on an order the robot may refuse), then the planner's own first."""
-        plans = [list(p) for p in (getattr(reply, "shortest_plans", None) or []) if list(p)] or [list(reply.plan)]
+    def choose(self, reply: Any, start: dict[str, int],
+               refused: set[str] | frozenset[str] = frozenset()) -> list[str]:
+        """Of the planner's plans (``reply.plan``, then ``reply.shortest_plans``), the one to carry out from
+        ``start``: one that does not begin with a step in ``refused`` (steps that just left the world as it
+        was: the same first step would meet the same obstacle), then one that never puts two blocks on one
+        table spot (a place of relation "none": a marking may hold two tokens there, the table may not —
+        such a plan leans on an order the robot may refuse), then the planner's own."""
+        plans = [list(reply.plan)] + [list(p) for p in (getattr(reply, "shortest_plans", None) or [])
+                                      if list(p) and list(p) != list(reply.plan)]
+        spots = {pid for pid, p in self.net.places.items() if getattr(p, "relation", "none") == "none"}
 
         def crowded(plan: list[str]) -> bool:
-            marking = dict(seen)
+            marking = dict(start)
             for tid in plan:
                 try:
                     marking = self.net.fire(marking, tid)
                 except Exception:  # noqa: BLE001 - a plan the planner found fires; be safe anyway
                     return True
-                if any(n > 1 for n in marking.values()):
+                if any(marking.get(pid, 0) > 1 for pid in spots):
                     return True
             return False
 
-        return min(plans, key=lambda p: (bool(refused) and p[:1] == [refused], crowded(p)))
+        return min(plans, key=lambda p: (bool(p) and p[0] in refused, crowded(p)))
 
     def _replan(self, out: ExecutionResult, seen: dict[str, int], goal: dict[str, int], why: str,
-                refused: str | None = None) -> list[str] | None:
+                refused: set[str] | frozenset[str] = frozenset()) -> list[str] | None:
         """A new plan from ``seen`` (written down as an entry), or None with ``out.problem`` set. ``refused``:
-        the step that failed leaving ``seen`` as it was before it (see :meth:`_choose`)."""
+        the steps that failed from ``seen`` leaving it as it was (see :meth:`choose`)."""
         if self.planner is None or out.replans >= self.max_replans:
             out.problem = why
             return None
@@ -191,7 +195,7 @@ class Executor:
             self._add(out, {"replan": str(exc), "from": seen})
             out.problem = f"no plan from {seen}: {exc}"
             return None
-        todo = self._choose(reply, seen, refused)
+        todo = self.choose(reply, seen, refused)
         self._add(out, {"replan": list(todo), "from": seen})
         log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
         return todo
@@ -262,6 +266,7 @@ class Executor:
 
     def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
               goal: dict[str, int]) -> ExecutionResult:
+        refused: set[str] = set()  # steps that failed from ``expected`` and left it as it was
         while todo:
             tid = todo.pop(0)
             try:
@@ -279,13 +284,17 @@ class Executor:
                     out.problem = str(exc)
                     break
             if seen is None:  # a robot that cannot see: the net's expectation if the step was done,
-                seen = want if res.ok else expected  # else nothing changed (re-planning retries it)
+                seen = want if res.ok else expected  # else nothing changed (re-planning tries another order
+                # first, when the planner has one, else the same step again)
             self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
                               "marking_expected": want})
+            if not res.ok and seen == expected:
+                refused.add(tid)
+            elif seen != expected:
+                refused = set()
             if seen != want:
                 again = self._replan(out, seen, goal, f"after {tid} the robot sees {seen}, not {want}"
-                                     if res.ok or self.can_see else f"{tid} failed: {res.message}",
-                                     refused=tid if not res.ok and seen == expected else None)
+                                     if res.ok else f"{tid} failed: {res.message}", refused=frozenset(refused))
                 if again is None:
                     break
                 todo = again

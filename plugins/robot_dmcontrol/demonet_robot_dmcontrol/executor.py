@@ -298,6 +298,7 @@ class SimRobot:
         if self.world is None:
             return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
         step_no = self.steps_done + 1
+        self._begun = False
         try:
             self._fault("swap", step_no, t)
             self._carry_out(t, drop=("drop", step_no) in self.faults)
@@ -310,7 +311,8 @@ class SimRobot:
         except OutsideNet as exc:
             return StepResult(True, f"{t.id} carried out; then {exc}")  # the executor's look says the rest
         except ExecutionError as exc:
-            self.steps_done = step_no
+            if self._begun:  # a step the arm began counts (STEP of --fault counts the steps begun)
+                self.steps_done = step_no
             return StepResult(False, str(exc))
         return StepResult(True, f"{t.id} done", observed_marking=seen)
 
@@ -404,6 +406,7 @@ class SimRobot:
             report[colour] = {"error_blocks": round(err / BLOCK, 3), "tilt_deg": round(tilt, 1), "ok": good}
         return ok, report
 
+    _begun = False  # the arm has begun the step in hand (errors before it leave the step not begun)
     _last_moved: str | None = None
     _last_start: np.ndarray | None = None
 
@@ -454,6 +457,7 @@ class SimRobot:
         if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
             path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
         arm = self.arm
+        self._begun = True
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
@@ -613,14 +617,15 @@ class SimRobot:
                                                                   else stages.default("planner")))
         reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
         stages.notify("demonet_plan_ready", "dmcontrol", reply=reply)
-        result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
-                  "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": reply.plan}
         from demonet.executor import Executor
 
         ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
                       name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
                                                                           event=event))
-        result.update(ex.run(reply.plan, goal).to_json())
+        plan = ex.choose(reply, start)  # the planner's, unless another shortest order keeps the table's spots
+        result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
+                  "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": plan}
+        result.update(ex.run(plan, goal).to_json())
         regrounded = 0
         while grounded is not None and self.outside is not None and regrounded < self.max_replans:
             # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene,
