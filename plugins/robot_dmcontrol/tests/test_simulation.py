@@ -202,6 +202,20 @@ def test_a_fault_the_net_knows_is_recovered_and_judged_by_the_camera_and_the_tru
 
 
 @pytest.mark.slow
+def test_a_swap_the_papers_colour_blind_places_cannot_see_is_caught_by_the_ground_truth(demonet_cmd, paper_models,
+                                                                                        paper_videos, tmp_path):
+    """`--fault swap@1`: the two blocks exchanged before the first step. The paper's places are states, not
+    colours (its minor generalisation), so the camera's marking is the goal's at the end; the simulator's
+    ground truth has the colours the wrong way round, and says so: the two judges disagree, and the
+    result is not a success by the truth (the lifted learner's grounded net re-plans it: test_generalize)."""
+    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "swap@1")
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert [f["kind"] for f in doc["faults"]] == ["swap"], doc["faults"]
+    assert doc["success"] and res.returncode == 0  # the camera: the goal marking
+    assert not doc["truth_success"] and not any(b["ok"] for b in doc["truth"].values()), doc["truth"]
+
+
+@pytest.mark.slow
 def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demonet_cmd, paper_models, paper_videos,
                                                                             tmp_path):
     """`--fault knock@1`: the block just placed is pushed beside the other; no demonstration shows a way on
