@@ -206,3 +206,9 @@ def test_a_live_camera_learns_as_the_file_does(tmp_path, paper_videos):
     assert (len(res.net.places), len(res.net.transitions)) == (5, 2)
     doc = json.loads((tmp_path / "split" / "model.json").read_text())
     assert [d["name"] for d in doc["demonstrations"]] == ["camera-1", "camera-2"]
+    # a second live session on the same model: its demonstrations are new ones, not camera-1 sent again
+    tap = paper_videos["2block-tap"] / "2block-tap.mp4"
+    res = learn([], tmp_path / "split", model=tmp_path / "split", quiet=True, camera={"device": str(tap), "idle": 0})
+    doc = json.loads((tmp_path / "split" / "model.json").read_text())
+    assert [d["name"] for d in doc["demonstrations"]] == ["camera-1", "camera-2", "camera2-1"]
+    assert len(res.net.transitions) == 3  # the tap, learned
