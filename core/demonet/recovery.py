@@ -31,6 +31,7 @@ def read_situation(folder: str | Path) -> dict[str, Any]:
 
 
 NEAR = 0.85  # block widths: a block farther than this from its place's location is in no place
+HALF = 0.025  # m: half a block's height (blocks on one level of a stack are within it)
 
 
 def correction_scenario(situation: dict[str, Any], name: str = "correction") -> dict[str, Any]:
@@ -74,13 +75,15 @@ def correction_scenario(situation: dict[str, Any], name: str = "correction") -> 
             under = [b for b in blocks if b is not mover and abs(b["x_blocks"] - tx) < NEAR and where[b["colour"]]]
             if not under:
                 return None
-            u = max(under, key=lambda b: b["world_m"][2])  # the top one there, as the camera has it
-            up = places[where[u["colour"]]]
-            rel = {"none": "above", "below": "both"}.get(up["relation"])
-            if rel is None or (up["location"], rel) not in by_state:
-                return None
-            after[u["colour"]] = by_state[(up["location"], rel)]
-            move["onto"] = u["colour"]
+            top = max(b["world_m"][2] for b in under)  # the top level there, as the camera has it: one block,
+            level = [b for b in under if b["world_m"][2] > top - HALF]  # or the two a bridge rests on
+            for u in level:  # each gets a block above it
+                up = places[where[u["colour"]]]
+                rel = {"none": "above", "below": "both"}.get(up["relation"])
+                if rel is None or (up["location"], rel) not in by_state:
+                    return None
+                after[u["colour"]] = by_state[(up["location"], rel)]
+            move["onto"] = level[0]["colour"] if len(level) == 1 else [u["colour"] for u in level]
         else:
             move["to_x"] = tx
         src = places.get(where[mover["colour"]] or "")
