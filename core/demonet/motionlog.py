@@ -43,29 +43,36 @@ def _frame(rec: Record) -> bytes:
     return struct.pack("<I", len(data)) + data
 
 
+def _records(data: bytes) -> tuple[list[Record], int]:
+    """The records of a log of this format (``data`` starts with :data:`HEADER`), and where its good part
+    ends (a torn or damaged tail begins there)."""
+    records, pos = [], len(HEADER)
+    while pos + 4 <= len(data):
+        (n,) = struct.unpack_from("<I", data, pos)
+        if pos + 4 + n > len(data):
+            break
+        try:
+            records.append(_decoder.decode(data[pos + 4:pos + 4 + n]))
+        except (msgspec.DecodeError, msgspec.ValidationError):
+            break
+        pos += 4 + n
+    return records, pos
+
+
 def demos(path: str | Path) -> set[str]:
     """The demonstrations a log holds messages of (read only; an unreadable log holds none known)."""
     try:
         data = Path(path).read_bytes()
     except OSError:
         return set()
-    names: set[str] = set()
     if data.startswith(HEADER):
-        pos = len(HEADER)
-        while pos + 4 <= len(data):
-            (n,) = struct.unpack_from("<I", data, pos)
-            try:
-                rec = _decoder.decode(data[pos + 4:pos + 4 + n])
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                break
-            names.add(rec.demo or getattr(rec.message, "demo", ""))
-            pos += 4 + n
-    elif data:
+        messages = [r.message for r in _records(data)[0]]
+    else:
         try:
-            names = {getattr(msg, "demo", "") for msg in m.decode(m.MotionLog, data).messages}
+            messages = m.decode(m.MotionLog, data).messages if data else []
         except m.MalformedMessage:
-            pass
-    return names - {""}
+            messages = []
+    return {getattr(msg, "demo", "") for msg in messages} - {""}
 
 
 class MotionLogFile:
@@ -79,7 +86,7 @@ class MotionLogFile:
         if self.path.exists():
             data = self.path.read_bytes()
             if data.startswith(HEADER):
-                good = self._parse(data)
+                self.records, good = _records(data)
                 if good < len(data):
                     log.warning("%s: cut off a torn last record (%d bytes)", self.path, len(data) - good)
                     with open(self.path, "r+b") as fh:
@@ -101,18 +108,6 @@ class MotionLogFile:
             self._rewrite()
         self._fh = open(self.path, "ab")
 
-    def _parse(self, data: bytes) -> int:
-        pos = len(HEADER)
-        while pos + 4 <= len(data):
-            (n,) = struct.unpack_from("<I", data, pos)
-            if pos + 4 + n > len(data):
-                break
-            try:
-                self.records.append(_decoder.decode(data[pos + 4:pos + 4 + n]))
-            except (msgspec.DecodeError, msgspec.ValidationError):
-                break
-            pos += 4 + n
-        return pos
 
     def _compact(self) -> bool:
         seen: set[tuple[str, int, str, str]] = set()

@@ -88,12 +88,12 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
         if name is not None:
             sources.append(pm.create("source", "video", {"path": str(v), "demo": name}))
     if camera is not None:
-        taken = _known_demos(out)
-        prefix = str(camera.get("demo") or "camera")
-        k = 1
-        while any(d.startswith(f"{prefix if k == 1 else prefix + str(k)}-") for d in taken):
-            k += 1
-        sources.append(pm.create("source", "camera", {**camera, "demo": prefix if k == 1 else f"{prefix}{k}"}))
+        taken = _known_demos(out)  # a camera names its demonstrations <prefix>-1, -2 ...: a prefix not used yet
+        prefix = base = str(camera.get("demo") or "camera")
+        k = 2
+        while any(d.startswith(f"{prefix}-") for d in taken):
+            prefix, k = f"{base}{k}", k + 1
+        sources.append(pm.create("source", "camera", {**camera, "demo": prefix}))
     common = {"model_dir": str(out)}
     vis = pm.create("vision", vision, {**common, **opts.get("vision", {})})
     mot = pm.create("motion", motion, {**common, **opts.get("motion", {})})
@@ -191,7 +191,10 @@ def _demo_names(out: Path, videos: list[str | Path], quiet: bool) -> tuple[list[
     learned: dict[str, str] = {}
     for v in videos:
         path = Path(v)
-        digest = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else ""
+        digest = ""
+        if path.is_file():
+            with open(path, "rb") as fh:  # streamed: a long video is not read into memory
+                digest = hashlib.file_digest(fh, "sha256").hexdigest()
         same = next((n for n, d in have.items() if digest and d == digest), None)
         if same is not None:
             if not quiet:

@@ -15,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+from .layouts import BLOCK_M
 from .scenario import LOCATIONS
 
 
@@ -31,7 +32,7 @@ def read_situation(folder: str | Path) -> dict[str, Any]:
 
 
 NEAR = 0.85  # block widths: a block farther than this from its place's location is in no place
-HALF = 0.025  # m: half a block's height (blocks on one level of a stack are within it)
+HALF = BLOCK_M / 2  # half a block's height (blocks on one level of a stack are within it)
 
 
 def correction_scenario(situation: dict[str, Any], name: str = "correction") -> dict[str, Any]:

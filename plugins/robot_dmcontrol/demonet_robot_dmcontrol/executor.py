@@ -343,14 +343,13 @@ class SimRobot:
             pos = w.block_pos(moved)
             if kind == "knock":  # onto the table beside it, away from the nearest block beside it (not one
                 # it rests on): 1.6 blocks, else 2.6, 3.6, else the other way, the first spot that is free
-                others = [float(w.block_pos(c)[0]) / BLOCK for c in colours if c != moved]
                 x0 = float(pos[0]) / BLOCK
-                beside = [float(w.block_pos(c)[0]) / BLOCK for c in colours if c != moved and not (
-                    abs(float(w.block_pos(c)[0]) / BLOCK - x0) < 1.0 and w.block_pos(c)[2] < pos[2] - BLOCK / 2)]
+                at = {c: (float(w.block_pos(c)[0]) / BLOCK, float(w.block_pos(c)[2])) for c in colours if c != moved}
+                others = [x for x, _ in at.values()]
+                beside = [x for x, z in at.values() if not (abs(x - x0) < 1.0 and z < pos[2] - BLOCK / 2)]
                 away = 1.0 if not beside or min(beside, key=lambda o: abs(o - x0)) <= x0 else -1.0
-                dx = next((away * d for d in (1.6, 2.6, 3.6, -1.6, -2.6, -3.6)
-                           if abs(x0 + away * d) <= KNOCK_SPAN and all(abs(x0 + away * d - o) >= 1.2 for o in others)),
-                          away * 1.6)
+                dx = next((d for d in (away * k for k in (1.6, 2.6, 3.6, -1.6, -2.6, -3.6))
+                           if abs(x0 + d) <= KNOCK_SPAN and all(abs(x0 + d - o) >= 1.2 for o in others)), away * 1.6)
                 w.set_block(moved, np.array([(x0 + dx) * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
                 entry["what"] = f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks " \
                                 f"{'right' if dx > 0 else 'left'}"
