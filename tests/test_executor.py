@@ -118,3 +118,18 @@ def test_a_step_refused_from_a_marking_is_not_the_first_of_the_next_plan_from_it
         ["t3", "t1", "t2"], GOAL)
     assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
     assert res.replans == 1
+
+
+def test_a_run_resumed_after_a_restart_remembers_the_step_refused_before_it():
+    """The robot stage restarted after t3 was refused (its re-plan not yet written down): the resumed run
+    takes the refusal back from the journal, so its re-plan begins with t1, not with t3 refused again."""
+    net = corrected_net()
+    robot = Blocked(net)
+    start = dict(net.initial_marking)
+    history = {"start": {"initial": start, "goal": GOAL},
+               "entries": [{"transition": "t3", "ok": False, "message": "the block at L is in the way",
+                            "marking_seen": start, "marking_expected": net.fire(start, "t3")}]}
+    res = Executor(robot, net, FirstOnly("t3"), max_replans=3, budget=Budget(max_seconds=5)).run(
+        ["t3", "t1", "t2"], GOAL, history=history)
+    assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
+    assert res.replans == 1 and sum(1 for s in res.steps if s.get("ok") is False) == 1, res.to_json()

@@ -43,8 +43,8 @@ def test_the_schemas_of_the_papers_demonstrations():
     two = learned(paper_cases.two_block_exact())
     assert list(two.schemas) == ["shift", "stack"]  # red L -> C, then blue onto red
     three = learned(paper_cases.three_block())
-    # red off green to CR, blue to CL, green across both: the bridge is no single-support move
-    assert list(three.schemas) == ["shift", "unstack"]
+    # red off green to CR, blue to CL, green across both: a bridge, from the table onto two side by side
+    assert list(three.schemas) == ["shift", "unstack", "bridge"]
     assert all(s["kinds"] and s["transitions"] for s in three.schemas.values())
     tap = learned(paper_cases.two_block_tap())
     assert list(tap.schemas) == ["shift", "stack"]  # the tap is no move
@@ -134,6 +134,45 @@ def test_two_stacks_of_three_from_the_two_stacks_demonstration():
     g = ground(lr.schemas, start, goal)
     reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=30))
     assert len(reply.plan) == 4 and g.net.run(g.initial, reply.plan) == g.final
+
+
+def bridge(x: float, top: str, left: str, right: str, **rest: float) -> dict[str, SceneBlock]:
+    out = {left: SceneBlock(left, x - 0.6, 0, ""), right: SceneBlock(right, x + 0.6, 0, ""),
+           top: SceneBlock(top, x, 1, "+".join(sorted((left, right))))}
+    out.update(table(**rest))
+    return out
+
+
+def test_a_bridge_is_read_grounded_and_planned_anywhere_and_after_a_swap():
+    """The 3-block task's last move sets a block across two: the scene reads it from positions (a block
+    nearer the midpoint of two columns' tops than either), the grounding has its place and the moves onto
+    it for any two blocks on the table side by side, and a plan builds it where the paper never did, and
+    from a start with two blocks exchanged (what a swap leaves)."""
+    lr = learned(paper_cases.three_block())
+    seen = scene_from_positions([("blue", -0.62, 0.5), ("red", 0.58, 0.5), ("green", 0.05, 1.3)])
+    assert seen["green"].on == "blue+red" and seen["green"].supports == ["blue", "red"] and seen["green"].level == 1
+    # nearer one top than the midpoint: on that one, not across
+    assert scene_from_positions([("blue", -0.6, 0.5), ("red", 0.6, 0.5), ("green", -0.4, 1.3)])["green"].on == "blue"
+    # the paper's layout (red on green at R, blue at L) and a layout it never showed, bridge elsewhere
+    for start, goal, across, moves in [
+            (tower(3.0, "green", "red", blue=-3.0), bridge(0.0, "green", "blue", "red"), "green_on_blue_red", 3),
+            (table(red=-3.5, green=-1.5, blue=3.5), bridge(1.0, "red", "blue", "green"), "red_on_blue_green", 3)]:
+        g = ground(lr.schemas, start, goal)
+        assert g.final[across] == 1 and across not in g.initial
+        reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=30))
+        assert len(reply.plan) == moves and g.net.run(g.initial, reply.plan) == g.final
+        assert "_across_" in reply.plan[-1]
+    # blue and green exchanged before the first move: green at L, blue under red at R
+    g = ground(lr.schemas, tower(3.0, "green", "red", blue=-3.0), bridge(0.0, "green", "blue", "red"))
+    swapped = g.marking_of_scene(tower(3.0, "blue", "red", green=-3.0))
+    assert swapped != g.initial
+    reply = planner("astar").plan(g.net, swapped, g.final, Budget(max_seconds=30))
+    assert [t.split("_")[0] for t in reply.plan] == ["red", "blue", "green"]
+    # a model that never set a block across two cannot read a picture of one
+    two = ground(learned(paper_cases.two_block_exact()).schemas, table(red=-0.6, blue=0.6, green=3.0),
+                 table(red=-0.6, blue=0.6, green=3.0))
+    with pytest.raises(GroundingError, match="no demonstration set a block across two"):
+        two.marking_of_scene(scene_from_positions([("red", -0.6, 0.5), ("blue", 0.6, 0.5), ("green", 0.0, 1.5)]))
 
 
 def test_markings_of_a_picture_and_what_is_in_no_place():

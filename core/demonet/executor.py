@@ -128,21 +128,23 @@ class Executor:
         self._event(out)
         return out
 
-    def _resume(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> tuple[list[str], dict, str]:
+    def _resume(self, out: ExecutionResult, plan: list[str],
+                history: dict[str, Any]) -> tuple[list[str], dict, str, set[str]]:
         """Take an earlier run's record back, as the loop had it: (what was left to do, the marking it was at,
-        and what came next: "step" — the step in flight, todo[0], sent again under its attempt's key;
+        what came next: "step" — the step in flight, todo[0], sent again under its attempt's key;
         "replan" — the last step's marking was not the one expected and the re-plan was not written down;
-        "end" — the run had ended, only its answer was lost)."""
+        "end" — the run had ended, only its answer was lost; and the steps refused from that marking)."""
         start = history["start"]
         out.initial_marking, out.goal = dict(start["initial"]), dict(start["goal"])
         todo, expected, state = list(plan), dict(start["initial"]), "step"
+        refused: set[str] = set()
         for e in history.get("entries", []):
             out.steps.append(e)
             if "replan" in e:
                 if not isinstance(e["replan"], list):  # no plan from there: the run ended
                     out.replans += 1
                     out.problem = f"no plan from {e.get('from') or expected}: {e['replan']}"
-                    return todo, expected, "end"
+                    return todo, expected, "end", refused
                 todo, out.replans, state = list(e["replan"]), out.replans + 1, "step"
                 continue
             if todo:
@@ -151,11 +153,15 @@ class Executor:
                 if "marking_expected" in e:
                     self._attempts += 1
                 out.problem = str(e.get("message") or "the run ended here before the restart")
-                return todo, expected, "end"
+                return todo, expected, "end", refused
             self._attempts += 1
             state = "replan" if e["marking_seen"] != e.get("marking_expected") else "step"
+            if not e.get("ok") and e["marking_seen"] == expected:  # as the loop keeps them
+                refused.add(str(e.get("transition")))
+            elif e["marking_seen"] != expected:
+                refused = set()
             expected = dict(e["marking_seen"])
-        return todo, expected, state
+        return todo, expected, state, refused
 
     def choose(self, reply: Any, start: dict[str, int],
                refused: set[str] | frozenset[str] = frozenset()) -> list[str]:
@@ -227,7 +233,7 @@ class Executor:
         return self._loop(out, list(plan), expected, goal)
 
     def _resumed(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> ExecutionResult:
-        todo, expected, state = self._resume(out, plan, history)
+        todo, expected, state, refused = self._resume(out, plan, history)
         goal = out.goal
         if state == "end":
             return self._finish(out, todo, expected, goal)
@@ -240,10 +246,12 @@ class Executor:
             last = out.steps[-1]
             again = self._replan(out, seen if seen is not None else expected, goal,
                                  f"after {last['transition']} the robot sees {last['marking_seen']}, not "
-                                 f"{last.get('marking_expected')}")
+                                 f"{last.get('marking_expected')}",
+                                 refused=frozenset(refused) if seen is None or seen == expected else frozenset())
             if again is None:
                 return self._finish(out, todo, expected, goal)
-            return self._loop(out, again, seen if seen is not None else expected, goal)
+            return self._loop(out, again, seen if seen is not None else expected, goal,
+                              refused if seen is None or seen == expected else set())
         if seen is not None and seen != expected:  # a robot that sees: the step in flight was done, or more
             want = None
             if todo:
@@ -261,12 +269,12 @@ class Executor:
                 if again is None:
                     return self._finish(out, todo, seen, goal)
                 todo = again
-            expected = seen
-        return self._loop(out, todo, expected, goal)
+            expected, refused = seen, set()
+        return self._loop(out, todo, expected, goal, refused)
 
     def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
-              goal: dict[str, int]) -> ExecutionResult:
-        refused: set[str] = set()  # steps that failed from ``expected`` and left it as it was
+              goal: dict[str, int], refused: set[str] | None = None) -> ExecutionResult:
+        refused = set(refused or ())  # steps that failed from ``expected`` and left it as it was
         while todo:
             tid = todo.pop(0)
             try:

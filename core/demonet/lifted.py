@@ -11,11 +11,13 @@ after. Those are four schemas::
     stack    X on the table at s, X free, Y free         ->  X on Y, s free
     unstack  X on Y, X free, spot s free                 ->  X at s, Y free
     restack  X on Y, X free, Z free                      ->  X on Z, Y free
+    bridge   X on the table at s, X free, Y and Z free on the table side by side
+                                                         ->  X across Y and Z, s free
 
 Each keeps the motion kinds that showed it (a robot carries the block with that kind's motion, from
 wherever it is to wherever it goes). They are saved in ``lifted.json`` beside the net. A move the
-schemas do not cover (a tap; a block carried with another on it; a block set across two) stays in the
-paper's net only.
+schemas do not cover (a tap; a block carried with another on it; a block taken off a bridge) stays in
+the paper's net only.
 
 **Grounding** (:meth:`LiftedLearner.ground`): a scene is the blocks of the start picture and of the goal
 picture (colour, position, what each rests on). Its table *spots* are the table positions of either
@@ -23,8 +25,11 @@ picture (within 0.85 block they are one spot). The grounded net has, for every b
 ``X at s`` (each spot), ``X on Y`` (each other block) and ``X free``, and ``s empty`` for every spot; its
 tokens are blocks. Every learned schema gives a transition for each binding of its variables; a schema
 never demonstrated gives none (from a demonstration of stacking alone, nothing is ever put on the
-table). Markings come from pictures (:meth:`Grounding.marking`): each block's one place, the free
-blocks, the empty spots — a block at no spot of the scene, or on nothing, is in no place.
+table). A bridge is grounded onto two blocks on the table at spots less than ``2 * NEAR`` apart (the
+block across them is then within ``NEAR`` of each, as a block resting on one is): ``X on Y+Z``, whose
+transitions read (take and give back) both supports' places. Markings come from pictures
+(:meth:`Grounding.marking`): each block's one place, the free blocks, the empty spots — a block at no
+spot of the scene, or on nothing, is in no place.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ FORMAT = "demonet-lifted"
 VERSION = 1
 NEAR = 0.85  # block widths: two table positions closer than this are one spot; a support is this close
 SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",
-           ("block", "block"): "restack"}
+           ("block", "block"): "restack", ("table", "across"): "bridge"}
 
 
 class GroundingError(ValueError):
@@ -55,17 +60,24 @@ class GroundingError(ValueError):
 
 
 def schema_of(net: PetriNet, t: Transition) -> str | None:
-    """The schema a transition of the paper's net shows, or None (a tap, a stack carried, a bridge)."""
+    """The schema a transition of the paper's net shows, or None (a tap, a stack carried, a block taken
+    off a bridge)."""
     if t.moved is None or t.is_self_loop:
         return None
     src, dst = net.places.get(t.moved[0]), net.places.get(t.moved[1])
     if src is None or dst is None or src.relation in ("above", "both") or dst.relation in ("above", "both"):
         return None  # something rested on the moved block: not one free block moved
     key = ("block" if src.relation == "below" else "table", "block" if dst.relation == "below" else "table")
-    # the moved block, the block it left (if any), the block it joined (if any): a block set across two
-    # has one input more than a stack
+    # the moved block, the block it left (if any), the block it joined (if any); a block set across two
+    # from the table: itself and both blocks it joined, each of which had nothing on it and now has
     arcs = {("table", "table"): 1, ("table", "block"): 2, ("block", "table"): 2, ("block", "block"): 3}[key]
-    if sum(t.inputs.values()) != arcs or sum(t.outputs.values()) != arcs:
+    ins, outs = sum(t.inputs.values()), sum(t.outputs.values())
+    if key == ("table", "block") and ins == outs == 3:
+        joined = [net.places[p] for p in t.outputs if p != dst.id and p in net.places]
+        if len(joined) == 2 and all(p.relation == "above" for p in joined) and \
+                joined[0].location != joined[1].location:
+            return SCHEMAS[("table", "across")]
+    if ins != arcs or outs != arcs:
         return None
     return SCHEMAS[key]
 
@@ -101,12 +113,16 @@ def read_lifted(model_dir: str | Path) -> dict[str, Any]:
 @dataclass(frozen=True)
 class SceneBlock:
     """A block of a picture: ``x`` (block widths), ``level`` (0 on the table), ``on`` (the block it rests
-    on, "" for the table)."""
+    on, "" for the table; for a block across two, both: ``"blue+red"``, names in order)."""
 
     name: str
     x: float
     level: int
     on: str = ""
+
+    @property
+    def supports(self) -> list[str]:
+        return self.on.split("+") if self.on else []
 
 
 def block_name(colour: str) -> str:
@@ -131,14 +147,23 @@ def scene_of(blocks: Iterable[Any], what: str = "picture") -> dict[str, SceneBlo
 
 
 def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = "picture") -> dict[str, SceneBlock]:
-    """(name, x, height) of every block (block widths) -> the scene (see :func:`scene_of`)."""
+    """(name, x, height) of every block (block widths) -> the scene (see :func:`scene_of`). A block with a
+    column's top within ``NEAR`` on either side, both at one level, that is nearer their midpoint than
+    either rests across both (a bridge)."""
     found: dict[str, SceneBlock] = {}
     tops: list[SceneBlock] = []  # the top block of each column so far
     for name, x, _ in sorted(items, key=lambda it: it[2]):
         if name in found:
             raise GroundingError(f"the {what} shows two {name} blocks; a scene's blocks are one of each colour")
         under = [t for t in tops if abs(t.x - x) < NEAR]
-        if under:
+        left = max((t for t in under if t.x < x), key=lambda t: t.x, default=None)
+        right = min((t for t in under if t.x > x), key=lambda t: t.x, default=None)
+        if left is not None and right is not None and left.level == right.level and \
+                abs(x - (left.x + right.x) / 2) < min(x - left.x, right.x - x):
+            s = SceneBlock(name, x, left.level + 1, "+".join(sorted((left.name, right.name))))
+            tops[tops.index(left)] = s
+            tops.remove(right)
+        elif under:
             top = min(under, key=lambda t: abs(t.x - x))
             s = SceneBlock(name, x, top.level + 1, top.name)
             tops[tops.index(top)] = s
@@ -149,6 +174,11 @@ def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = 
     if not found:
         raise GroundingError(f"the {what} shows no block")
     return found
+
+
+def on_place(block: str, on: str) -> str:
+    """The id of the place of ``block`` resting on ``on`` (a block, or two joined by "+")."""
+    return f"{block}_on_{on.replace('+', '_')}"
 
 
 @dataclass
@@ -181,7 +211,11 @@ class Grounding:
         used: set[str] = set()
         for s in scene.values():
             if s.on:
-                marking[f"{s.name}_on_{s.on}"] = 1
+                pid = on_place(s.name, s.on)
+                if pid not in self.net.places:
+                    raise GroundingError(f"the {what}: the {s.name} block lies across {' and '.join(s.supports)}, "
+                                         "and no demonstration set a block across two")
+                marking[pid] = 1
                 continue
             spot = self.spot_of(s.x)
             if spot is None or spot in used:
@@ -189,7 +223,7 @@ class Grounding:
                                      f"this scene (spots at {', '.join(f'{v:+.1f}' for v in self.spots.values())})")
             used.add(spot)
             marking[f"{s.name}_at_{spot}"] = 1
-        covered = {s.on for s in scene.values() if s.on}
+        covered = {b for s in scene.values() for b in s.supports}
         for b in self.blocks:
             if b not in covered:
                 marking[f"{b}_free"] = 1
@@ -211,8 +245,9 @@ def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
 
 
 def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
-           goal: dict[str, SceneBlock]) -> Grounding:
-    """The grounded net of a scene, with the markings of its two pictures."""
+           goal: dict[str, SceneBlock], also: Iterable[dict[str, SceneBlock]] = ()) -> Grounding:
+    """The grounded net of a scene, with the markings of its two pictures; ``also``: other pictures of the
+    scene whose table positions are spots too (a robot that looks again keeps the spots it started with)."""
     if sorted(start) != sorted(goal):
         raise GroundingError(f"the start picture shows {', '.join(sorted(start))}, the goal picture "
                              f"{', '.join(sorted(goal))}: the same blocks are needed in both")
@@ -220,19 +255,25 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
         raise GroundingError("the lifted model has no move it can generalize (the demonstrations showed none "
                              "of shift, stack, unstack, restack)")
     blocks = sorted(start)
-    spots = spots_of(start, goal)
+    spots = spots_of(start, goal, *also)
     net = PetriNet()
 
     def place(pid: str, location: str, relation: str, block: str, support: str = "", x: float | None = None,
               label: str = "") -> None:
         net.places[pid] = Place(pid, location, relation, block=block, support=support, x=x, label=label)
 
+    pairs = [(y, z) for i, y in enumerate(blocks) for z in blocks[i + 1:]]  # unordered, names in order
     for b in blocks:
         for s, x in spots.items():
             place(f"{b}_at_{s}", s, "none", b, x=x, label=f"{b} on the table at {s} ({x:+.1f})")
         for other in blocks:
             if other != b:
                 place(f"{b}_on_{other}", other, "below", b, support=other, label=f"{b} on {other}")
+        if "bridge" in schemas:
+            for y, z in pairs:
+                if b not in (y, z):
+                    place(on_place(b, f"{y}+{z}"), f"{y}+{z}", "below", b, support=f"{y}+{z}",
+                          label=f"{b} across {y} and {z}")
         place(f"{b}_free", b, "none", b, label=f"nothing on {b}")
     for s, x in spots.items():
         place(f"{s}_empty", s, "none", "", x=x, label=f"{s} ({x:+.1f}) empty")
@@ -242,6 +283,9 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
         inputs = {p: 1 for p in ins}
         outputs = {p: 1 for p in outs}
         net.transitions[tid] = Transition(tid, kind, inputs, outputs, label, moved)
+
+    # two table spots a block can lie across (each within NEAR of its centre), left to right
+    side_by_side = [(s1, s2) for s1 in spots for s2 in spots if 0 < spots[s2] - spots[s1] < 2 * NEAR]
 
     for b in blocks:
         free = f"{b}_free"
@@ -269,6 +313,21 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                         add("restack", f"{b}_off_{o}_onto_{o2}", [on, free, f"{o2}_free"],
                             [f"{b}_on_{o2}", free, f"{o}_free"], (on, f"{b}_on_{o2}"),
                             f"move {b} off {o} onto {o2}")
+        if "bridge" in schemas:
+            for s in spots:
+                here = f"{b}_at_{s}"
+                for y, z in pairs:
+                    if b in (y, z):
+                        continue
+                    for s1, s2 in side_by_side:
+                        if s in (s1, s2):
+                            continue
+                        for left, right in ((y, z), (z, y)):
+                            read = [f"{left}_at_{s1}", f"{right}_at_{s2}"]  # both stay where they are
+                            add("bridge", f"{b}_{s}_across_{left}_{s1}_{right}_{s2}",
+                                [here, free, f"{y}_free", f"{z}_free", *read],
+                                [on_place(b, f"{y}+{z}"), free, f"{s}_empty", *read], (here, on_place(b, f"{y}+{z}")),
+                                f"move {b} from {s} across {left} at {s1} and {right} at {s2}")
     g = Grounding(net, {}, {}, spots, blocks, dict(schemas))
     g.initial = g.marking_of_scene(start, "start picture")
     g.final = g.marking_of_scene(goal, "goal picture")

@@ -64,6 +64,10 @@ class OutsideNet(ExecutionError):
     """The camera sees a block in a state no demonstration showed (no place of the net)."""
 
 
+class Exchanged(ExecutionError):
+    """Blocks exchanged their places: the paper's marking is the same, the colours in its places are not."""
+
+
 class NotEnabled(ExecutionError):
     """What the camera sees just before a step is not a marking the step fires from (the world changed
     since the last look): the step is not begun; ``seen`` is that marking."""
@@ -128,6 +132,11 @@ class SimRobot:
         self._grounding: Any = None  # the scene's grounding (a lifted model), else None
         self._goal_blocks: list[Block] = []  # the goal picture's blocks, as grounded
         self._view = ""  # the camera: "" the demonstrations', "wide" for grounded scenes
+        self._seen: tuple[dict[str, int], dict[str, str]] | None = None  # the marking and whose block is in
+        # which place, at the last look after a step (a paper net's places do not tell blocks apart)
+        self._exchanged = ""  # why the blocks are known to be exchanged (observe() says so, until grounded)
+        self._spare_scenes: list[Any] = []  # pictures whose table positions a grounding keeps as spots
+        self._lenses: list[World] = []
         self._vision = None
         self._motion = None
 
@@ -205,6 +214,14 @@ class SimRobot:
             out[p] += 1
         return dict(out)
 
+    def _identity(self, blocks: list[Seen]) -> dict[str, str]:
+        """Which block (by colour) the camera sees in which place of the net."""
+        return {_name(s.block.colour): self._place_of(s.block.state) or "" for s in blocks}
+
+    def _remember(self, marking: dict[str, int], blocks: list[Seen]) -> None:
+        """The look after a step (or before the first): what a paper net's steps go on from."""
+        self._seen = (dict(marking), self._identity(blocks)) if self._grounding is None else None
+
     def _in_place(self, s: Seen) -> bool:
         """The block is in the place its state names: one of the net's, and (where the vision knows the
         location's position) within 0.85 block of it, as the camera puts it."""
@@ -248,11 +265,20 @@ class SimRobot:
         scene = scene_from_positions([(b.colour, b.position[0], b.position[1]) for b in found])
         base_x = {}
         for name in sorted(scene, key=lambda n: scene[n].level):  # a column stands on its bottom block's x
-            sb = scene[name]
-            base_x[name] = base_x[sb.on] if sb.on else sb.x
+            sb = scene[name]  # (a block across two, midway between theirs)
+            base_x[name] = float(np.mean([base_x[u] for u in sb.supports])) if sb.on else sb.x
         layout = {n: np.array([base_x[n] * BLOCK, 0.0, BLOCK / 2 + sb.level * BLOCK + 0.0005])
                   for n, sb in scene.items()}
         return found, layout
+
+    def _picture(self, image: Any) -> tuple[list[Block], dict[str, np.ndarray]]:
+        """:meth:`_measured` through the lens that took the picture (the scenes' wide one, or the
+        demonstrations'): the one whose geometry puts the lowest block on the table, half a block up."""
+        if not self._lenses:
+            self._lenses = [World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view=v))
+                            for v in ("wide", "")]
+        found = [self._measured(image, c) for c in self._lenses]
+        return min(found, key=lambda f: abs(min(b.position[1] for b in f[0]) - 0.5) if f[0] else 0.0)
 
     def _ground(self, initial: Any, final: Any) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None:
         """For a model whose learner grounds it (``lifted``): the scene's net from the two pictures, seen by
@@ -263,21 +289,37 @@ class SimRobot:
             self._grounding, self._view = None, ""
             return None
         self._view = "wide"
-        camera = World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view="wide"))
-        start, start_layout = self._measured(initial, camera)
-        goal, goal_layout = self._measured(final, camera)
+        start, start_layout = self._picture(initial)
+        goal, goal_layout = self._picture(final)
         self._grounding = learner.ground(start, goal)
         self._goal_blocks = goal
         self._net = self._grounding.net
         return start_layout, goal_layout
 
-    def _reground(self) -> None:
-        """The scene's net again, from the blocks where the camera sees them now and the goal picture's."""
+    def _reground(self, schemas: dict[str, Any] | None = None) -> None:
+        """The scene's net again (``schemas``: the lifted model's, as grounded before), from the blocks where
+        the camera sees them now and the goal picture's."""
         from demonet.lifted import ground, scene_from_positions, scene_of
 
         now = scene_from_positions(_positions(self.look()), "camera's view")
-        self._grounding = ground(self._grounding.schemas, now, scene_of(self._goal_blocks, "goal picture"))
+        self._grounding = ground(schemas if schemas is not None else self._grounding.schemas, now,
+                                 scene_of(self._goal_blocks, "goal picture"), also=self._spare_scenes)
         self._net = self._grounding.net
+
+    def _ground_exchanged(self, initial: Any, final: Any) -> None:
+        """Blocks exchanged under a paper net, which cannot tell them apart: the moves its transitions show
+        (:func:`demonet.lifted.schemas_of`, as the ``lifted`` learner reads them), grounded for the blocks
+        where the camera sees them now, the goal picture's and the start picture's spots."""
+        from demonet.lifted import GroundingError, schemas_of, scene_of
+
+        schemas = schemas_of(self._model_net)
+        if not schemas:
+            raise GroundingError("the net shows none of the moves a grounding needs (shift, stack, unstack, "
+                                 "restack, bridge)")
+        self._goal_blocks = self._picture(final)[0]
+        self._spare_scenes = [scene_of(self._picture(initial)[0], "start picture")]
+        self._exchanged = ""
+        self._reground(schemas)
 
     def _place_of(self, state: m.State | None) -> str | None:
         if state is None:
@@ -305,7 +347,9 @@ class SimRobot:
             self.steps_done = step_no
             self._fault("knock", step_no, t)
             self._fault("undo", step_no, t)
-            seen = self.marking(self.look())
+            blocks = self.look()
+            seen = self.marking(blocks)
+            self._remember(seen, blocks)
         except NotEnabled as exc:  # not begun: the executor re-plans from what is seen
             return StepResult(False, str(exc), observed_marking=exc.seen)
         except OutsideNet as exc:
@@ -418,6 +462,14 @@ class SimRobot:
             now, self.outside = None, outside
         if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
             raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
+        if now is not None and self._seen is not None and now == self._seen[0] and self._grounding is None:
+            was, ident = self._seen[1], self._identity(blocks)
+            moved = sorted(c for c in ident if c in was and ident[c] != was[c])
+            if moved:  # the same marking, other blocks in its places: someone exchanged them
+                self.outside = blocks
+                self._exchanged = (f"{t.id} not begun: the {' and '.join(moved)} blocks exchanged places since the "
+                                   "last look (the net's places do not tell blocks apart)")
+                raise Exchanged(self._exchanged)
         if t.moved is None:
             raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
                                  "tool data?)")
@@ -506,7 +558,13 @@ class SimRobot:
         return np.array([gx, 0.0, BLOCK / 2])
 
     def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen]) -> np.ndarray:
-        """Where a grounded place puts the block: on top of its support block, or at its table spot."""
+        """Where a grounded place puts the block: on top of its support block, across both of a bridge's
+        (midway, on the higher), or at its table spot."""
+        if "+" in dst.support:
+            under = [b for b in blocks if _name(b.block.colour) in dst.support.split("+")]
+            if len(under) != 2:
+                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {dst.support.replace('+', ' and ')}")
+            return np.array([float(np.mean([b.world[0] for b in under])), 0.0, max(b.world[2] for b in under) + BLOCK])
         if dst.support:
             under = next((b for b in blocks if _name(b.block.colour) == dst.support), None)
             if under is None:
@@ -530,6 +588,8 @@ class SimRobot:
         """The marking the camera sees now, through the vision stage (the core executor asks after each step)."""
         if self.world is None:
             raise ExecutionError("the simulator has no world set up (imitate sets it up from a picture)")
+        if self._exchanged:
+            raise OutsideNet(self._exchanged)
         return self.marking(self.look())
 
     # --------------------------------------------------------------- imitate
@@ -595,10 +655,13 @@ class SimRobot:
             goal_layout = self.layout_from_picture(read_image(final))
         self.faults = parse_faults(faults, seed, steps=max(1, len(self._net.transitions)))
         self.fault_log, self.steps_done, self.outside = [], 0, None
+        self._seen, self._exchanged, self._spare_scenes = None, "", []
         self.setup_world(layout)
         self._record()
         try:
-            start = self.marking(self.look())
+            seen_blocks = self.look()
+            start = self.marking(seen_blocks)
+            self._remember(start, seen_blocks)
         except OutsideNet as exc:  # already outside the net (a correction that put one block of two back):
             self.outside = self.look()  # a situation to correct before any step
             expected = dict(resume["expected_marking"]) if resume is not None else \
@@ -626,13 +689,20 @@ class SimRobot:
                   "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": plan}
         result.update(ex.run(plan, goal).to_json())
         regrounded = 0
-        while grounded is not None and self.outside is not None and regrounded < self.max_replans:
+        exchanged = grounded is None and bool(self._exchanged)  # under a paper net: blocks exchanged places
+        if exchanged:
+            result["exchanged"] = self._exchanged
+        while (grounded is not None or exchanged) and self.outside is not None and regrounded < self.max_replans:
             # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene,
             # not a state no demonstration showed. Ground again from what the camera sees now, and go on.
+            # Blocks exchanged under a paper net: its moves grounded for the blocks as they are, likewise.
             regrounded += 1
             self.outside = None
             try:
-                self._reground()
+                if exchanged and self._grounding is None:
+                    self._ground_exchanged(initial, final)
+                else:
+                    self._reground()
                 reply = planner.plan(self._net, self._grounding.initial, self._grounding.final,
                                      Budget(max_seconds=30))
             except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
@@ -651,7 +721,7 @@ class SimRobot:
             result["regrounded"] = regrounded
         stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
         # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
-        if grounded is None and not result["success"] and (self.outside is not None or stuck):
+        if grounded is None and not exchanged and not result["success"] and (self.outside is not None or stuck):
             if self.outside is None:
                 self.outside = self.look()
             expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),

@@ -92,9 +92,9 @@ def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path
 
 
 @pytest.mark.parametrize("fault", ["swap@1", "swap@2", "knock@2"])
-def test_a_lifted_model_recovers_where_the_papers_cannot(lifted, demonet_cmd, tmp_path, fault):
-    """swap: the paper's places are colour-blind (the camera sees the goal, the truth has the colours
-    wrong); a grounded net's tokens are blocks, so the swap is a marking of its own: the robot, looking
+def test_a_lifted_model_recovers_without_asking(lifted, demonet_cmd, tmp_path, fault):
+    """swap: a grounded net's tokens are blocks, so the swap is a marking of its own (a paper model sees it
+    by colour and grounds its moves then: test_simulation): the robot, looking
     before it reaches, sees that the step no longer fires (the blocks exchanged after the first move),
     begins nothing, and re-plans (three moves: the stack built where it belongs). knock: the block pushed to where no demonstration left one is a new spot of the scene, not a
     state never shown: the robot grounds the scene again from what it sees and goes on, asking nobody."""

@@ -202,17 +202,23 @@ def test_a_fault_the_net_knows_is_recovered_and_judged_by_the_camera_and_the_tru
 
 
 @pytest.mark.slow
-def test_a_swap_the_papers_colour_blind_places_cannot_see_is_caught_by_the_ground_truth(demonet_cmd, paper_models,
-                                                                                        paper_videos, tmp_path):
-    """`--fault swap@1`: the two blocks exchanged before the first step. The paper's places are states, not
-    colours (its minor generalisation), so the camera's marking is the goal's at the end; the simulator's
-    ground truth has the colours the wrong way round, and says so: the two judges disagree, and the
-    result is not a success by the truth (the lifted learner's grounded net re-plans it: test_generalize)."""
-    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "swap@1")
+def test_a_swap_the_papers_places_cannot_see_is_seen_by_colour_and_grounded(demonet_cmd, paper_models, paper_videos,
+                                                                           tmp_path):
+    """`--fault swap@3` on the 3-block task: blue and green exchanged before the last move (the bridge). The
+    paper's places are states, not colours, so the marking is the one the step fires from; the robot, which
+    sees colours too, notices that other blocks are in its places than at its last look, begins nothing,
+    and grounds the moves the net shows (shift, unstack, bridge) for the blocks where they are and the
+    goal picture (a spare spot from the start picture): green out of the way, blue into place, green across
+    both. No correction is asked for; both judges agree."""
+    res = imitate_2block(demonet_cmd, paper_models["3block"], paper_videos, tmp_path, "--fault", "swap@3",
+                         "--scenario", "3block-exact", task="3block-exact")
     doc = json.loads((tmp_path / "result.json").read_text())
-    assert [f["kind"] for f in doc["faults"]] == ["swap"], doc["faults"]
-    assert doc["success"] and res.returncode == 0  # the camera: the goal marking
-    assert not doc["truth_success"] and not any(b["ok"] for b in doc["truth"].values()), doc["truth"]
+    assert res.returncode == 0, (res.stderr[-2000:], doc.get("problem"))
+    assert [f["kind"] for f in doc["faults"]] == ["swap"] and "exchanged" in doc["exchanged"], doc["faults"]
+    assert doc["success"] and doc["truth_success"] and all(b["ok"] for b in doc["truth"].values()), doc["truth"]
+    assert doc["regrounded"] == 1 and doc["corrections"] == 0
+    done = [st["transition"] for st in doc["steps"] if st.get("ok")]
+    assert done[:2] == ["t1", "t2"] and len(done) == 5 and "_across_" in done[-1], done
 
 
 @pytest.mark.slow
