@@ -1,7 +1,7 @@
 """Generalization past what was shown (issue #17; docs/BENCHMARKS.md): models learned with the `lifted`
 learner from the simulator's films of three demonstrations, imitated on scenes they never showed.
 
-    .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33]
+    .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33,bridge3]
 
 Per task, ``--layouts`` seeded random layouts (`demonet demonstrate --blocks N --seed S --goal G`): the
 imitation in the simulator (`demonet imitate`, goal given as a picture) judged by the camera (`success`)
@@ -28,6 +28,7 @@ TASKS = {  # name: (demonstration, blocks, goal, colours for the paper's contras
     "tower5": ("tower-of-three", 5, "tower:5", ""),
     "tower6": ("tower-of-three", 6, "tower:6", ""),
     "stacks33": ("4block-two-stacks", 6, "stacks:3,3", ""),
+    "bridge3": ("3block-exact", 3, "bridge", ""),
 }
 
 

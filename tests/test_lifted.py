@@ -203,6 +203,18 @@ def test_scene_layouts_are_seeded_and_their_goals_are_what_they_say():
     assert all(abs(base - x) >= 1.6 for x, _ in free["start"].values())
     row = scene(4, 2, "row")
     assert all(lv == 0 for _, lv in row["goal"].values())
+    for seed in range(10):  # a bridge: the first block across the next two, away from every start
+        br = scene(3, seed, "bridge")
+        top, left, right = br["order"][:3]
+        (xl, ll), (xr, lr_), (xt, lt) = br["goal"][left], br["goal"][right], br["goal"][top]
+        assert (ll, lr_, lt) == (0, 0, 1) and xr - xl == pytest.approx(1.2) and xt == pytest.approx((xl + xr) / 2)
+        assert all(abs(x - s) >= 1.6 for x, _ in br["start"].values() for s in (xl, xr))
+        g = ground(learned(paper_cases.three_block()).schemas, scene_from_positions(
+            [(b, x, lv + 0.5) for b, (x, lv) in br["start"].items()]), scene_from_positions(
+            [(b, x, lv + 0.5) for b, (x, lv) in br["goal"].items()]))
+        assert g.final[f"{top}_on_{'_'.join(sorted((left, right)))}"] == 1
+    with pytest.raises(LayoutError, match="a bridge is 3 blocks"):
+        scene(2, 1, "bridge")
     for bad in ("tower:7", "stacks:4,3", "pyramid", "tower:x"):
         with pytest.raises(LayoutError):
             parse_goal(bad, 6)

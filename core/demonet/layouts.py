@@ -9,6 +9,8 @@ start and the goal: their pictures are ``initial.png`` and ``final.png``), with 
     tower:K@X       ... on the table at X block widths
     stacks:A,B,...  stacks of A, B, ... blocks, each on its first block's spot
     row             every block on the table, evenly spaced across it, in the seeded order
+    bridge          the first block across the next two, set side by side (``BRIDGE`` apart) around a
+                    spot no block starts on (the 3-block task's arrangement, anywhere)
 
 Blocks not named by the goal stay where they start. Positions are in metres (``positions`` of a scenario:
 block centres, blocks 5 cm).
@@ -24,6 +26,7 @@ BLOCK_M = 0.05  # a block's edge in metres (the unit of a scenario's ``positions
 COLOURS = ("red", "green", "blue", "yellow", "magenta", "cyan")  # a scene's blocks' colours, in order (or --colours)
 SPAN = 4.2  # block widths either side of the table's centre that blocks are laid out in
 GAP = 1.6  # block widths between two blocks' centres on the table, at least
+BRIDGE = 1.2  # block widths between a bridge's supports' centres (the 3-block task's CL and CR)
 
 
 class LayoutError(ValueError):
@@ -51,6 +54,10 @@ def parse_goal(spec: str, n: int) -> tuple[str, list[int], str]:
     spec = spec.strip()
     if spec == "row":
         return "row", [], ""
+    if spec == "bridge":
+        if n < 3:
+            raise LayoutError(f"goal {spec!r}: a bridge is 3 blocks, the scene has {n}")
+        return "bridge", [3], "free"
     mm = re.fullmatch(r"tower:(\d+)(?:@(free|[-+]?\d+(?:\.\d+)?))?", spec)
     if mm:
         k = int(mm.group(1))
@@ -63,7 +70,7 @@ def parse_goal(spec: str, n: int) -> tuple[str, list[int], str]:
         if min(sizes) < 1 or sum(sizes) > n:
             raise LayoutError(f"goal {spec!r}: stacks of {'+'.join(map(str, sizes))} blocks from {n} blocks")
         return "stacks", sizes, ""
-    raise LayoutError(f"goal {spec!r}: one of tower:K, tower:K@free, tower:K@X, stacks:A,B,..., row")
+    raise LayoutError(f"goal {spec!r}: one of tower:K, tower:K@free, tower:K@X, stacks:A,B,..., row, bridge")
 
 
 def _pos(x: float, level: int) -> list[float]:
@@ -80,7 +87,15 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
         raise LayoutError(f"--colours {','.join(blocks)}: {n} different colours for {n} blocks")
     kind, sizes, where = parse_goal(goal, n)
     rng = random.Random(seed)
-    xs = random_xs(n, rng)
+    base = 0.0
+    if kind == "bridge":  # room for it first: its supports GAP from every block as it starts
+        base = round(rng.uniform(-SPAN + BRIDGE / 2, SPAN - BRIDGE / 2), 3)
+        try:
+            xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2])
+        except LayoutError:
+            raise LayoutError(f"goal {goal!r}: no room on the table for a bridge beside {n} blocks") from None
+    else:
+        xs = random_xs(n, rng)
     start = {b: (x, 0) for b, x in zip(blocks, xs)}
     order = list(blocks)
     rng.shuffle(order)
@@ -102,6 +117,10 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
             for level, b in enumerate(stack):
                 final[b] = (start[stack[0]][0], level)
             i += size
+    elif kind == "bridge":
+        top, left, right = order[:3]
+        final[left], final[right], final[top] = (round(base - BRIDGE / 2, 3), 0), (round(base + BRIDGE / 2, 3), 0), \
+            (base, 1)
     else:  # row
         step = min(GAP + 0.2, 2 * SPAN / max(1, n - 1))
         for i, b in enumerate(order):

@@ -192,7 +192,7 @@ def register(sub: Any) -> None:
     s.add_argument("--blocks", type=int, default=0, help="a scene instead of a scenario: N blocks (up to 6) at "
                                                          "random table positions (--seed), and a goal picture")
     s.add_argument("--goal", default=None, help="with --blocks: tower:K, tower:K@free, tower:K@X, stacks:A,B,..., "
-                                                "row (default: a tower of all the blocks)")
+                                                "row, bridge (default: a tower of all the blocks)")
     s.add_argument("--colours", default=None, help="with --blocks: the blocks' colours, comma-separated (default: "
                                                    "red, green, blue, yellow, magenta, cyan, as many as blocks)")
     s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")

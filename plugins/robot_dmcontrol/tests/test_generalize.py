@@ -78,6 +78,22 @@ def test_from_the_two_stacks_two_stacks_of_three(lifted, demonet_cmd, tmp_path):
     assert len(res["plan"]) == moved(sc) == 4
 
 
+def test_from_the_three_block_demonstration_a_bridge_where_it_never_stood(paper_videos, demonet_cmd, tmp_path):
+    """The 3-block task's bridge, grounded (a block across two side by side) for a layout it never showed:
+    the three blocks start elsewhere, the bridge stands around a spot no block starts on; learned with the
+    lifted learner from the session's film of the 3-block demonstration (through the vision)."""
+    film = paper_videos["3block-exact"]
+    model = tmp_path / "model"
+    learn([film / "3block-exact.mp4"], model, learner="lifted", quiet=True)
+    assert [s["name"] for s in json.loads((model / "lifted.json").read_text())["schemas"]] == \
+        ["shift", "unstack", "bridge"]
+    sc, res = imitate(demonet_cmd, model, tmp_path, 3, 14, "bridge")
+    top = sc["order"][0]
+    assert sc["goal"][top][1] == 1 and sc["start"][top][1] == 0
+    assert res["success"] and res["truth_success"], (res["truth"], res.get("problem"))
+    assert len(res["plan"]) == moved(sc) == 3 and "_across_" in res["plan"][-1], res["plan"]
+
+
 def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path):
     """The contrast: the same films learned by the paper's learner; a layout never shown is refused with
     a one-line error."""
