@@ -394,14 +394,31 @@ class Bus:
         return sorted(set(names))
 
     def wait_alive(self, stages: Iterable[str], timeout: float = 10.0) -> bool:
+        """Wait until every stage of ``stages`` (``name*``: one whose name begins so) holds its liveliness
+        token in this cell: the tokens there now and as they come, from a liveliness subscriber."""
         want = set(stages)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            have = set(self.alive(timeout=0.5))
-            if all(w in have or (w.endswith("*") and any(h.startswith(w[:-1]) for h in have)) for w in want):
-                return True
-            time.sleep(0.05)
-        return False
+        prefix = self.keys.alive("")
+        have: set[str] = set()
+        changed = threading.Condition()
+
+        def on_token(sample: Any) -> None:
+            name = str(sample.key_expr)[len(prefix):]
+            with changed:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    have.add(name)
+                else:
+                    have.discard(name)
+                changed.notify_all()
+
+        def met() -> bool:
+            return all(w in have or (w.endswith("*") and any(h.startswith(w[:-1]) for h in have)) for w in want)
+
+        sub = self.on_liveliness(self.keys.alive("**"), on_token)
+        try:
+            with changed:
+                return changed.wait_for(met, timeout=timeout)
+        finally:
+            self.release(sub)
 
 
 def reply(query: zenoh.Query, msg: m.Msg) -> None:
