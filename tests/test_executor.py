@@ -133,3 +133,19 @@ def test_a_run_resumed_after_a_restart_remembers_the_step_refused_before_it():
         ["t3", "t1", "t2"], GOAL, history=history)
     assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
     assert res.replans == 1 and sum(1 for s in res.steps if s.get("ok") is False) == 1, res.to_json()
+
+
+def test_a_resumed_run_takes_a_replan_made_on_an_earlier_resume_from_what_it_saw():
+    """The journal's re-plan was made on an earlier resume, from a marking other than the one before it
+    (its ``from``); a refusal after it was from that marking, and is remembered on the next resume."""
+    net = corrected_net()
+    robot = Blocked(net)
+    seen = dict(net.initial_marking)
+    history = {"start": {"initial": {"p1": 1, "p4": 1, "p5": 1}, "goal": GOAL},
+               "entries": [{"replan": ["t3", "t1", "t2"], "from": seen},
+                           {"transition": "t3", "ok": False, "message": "the block at L is in the way",
+                            "marking_seen": seen, "marking_expected": net.fire(seen, "t3")}]}
+    res = Executor(robot, net, FirstOnly("t3"), max_replans=3, budget=Budget(max_seconds=5)).run(
+        ["t1", "t2"], GOAL, history=history)
+    assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
+    assert res.replans == 2 and sum(1 for s in res.steps if s.get("ok") is False) == 1, res.to_json()

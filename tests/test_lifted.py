@@ -153,6 +153,8 @@ def test_a_bridge_is_read_grounded_and_planned_anywhere_and_after_a_swap():
     assert seen["green"].on == "blue+red" and seen["green"].supports == ["blue", "red"] and seen["green"].level == 1
     # nearer one top than the midpoint: on that one, not across
     assert scene_from_positions([("blue", -0.6, 0.5), ("red", 0.6, 0.5), ("green", -0.4, 1.3)])["green"].on == "blue"
+    # a block leaning off its support, another block of that level a little more than a width away: no bridge
+    assert scene_from_positions([("blue", -0.6, 0.5), ("red", 0.53, 0.5), ("green", -0.3, 1.3)])["green"].on == "blue"
     # the paper's layout (red on green at R, blue at L) and a layout it never showed, bridge elsewhere
     for start, goal, across, moves in [
             (tower(3.0, "green", "red", blue=-3.0), bridge(0.0, "green", "blue", "red"), "green_on_blue_red", 3),
@@ -162,6 +164,12 @@ def test_a_bridge_is_read_grounded_and_planned_anywhere_and_after_a_swap():
         reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=30))
         assert len(reply.plan) == moves and g.net.run(g.initial, reply.plan) == g.final
         assert "_across_" in reply.plan[-1]
+    # bridge moves only onto the goal's supports at their goal spots (none leads anywhere else)
+    assert sum("_across_" in t for t in g.net.transitions) == len(g.spots) - 2
+    six = ground(lr.schemas, table(red=-4.0, green=-2.4, blue=-0.8, yellow=0.8, magenta=2.4, cyan=4.0),
+                 tower(0.8, "yellow", "red", "green", "blue", "magenta", "cyan"))
+    assert not any("_across_" in t for t in six.net.transitions)
+    assert not any("+" in p.support for p in six.net.places.values())
     # blue and green exchanged before the first move: green at L, blue under red at R
     g = ground(lr.schemas, tower(3.0, "green", "red", blue=-3.0), bridge(0.0, "green", "blue", "red"))
     swapped = g.marking_of_scene(tower(3.0, "blue", "red", green=-3.0))
@@ -208,13 +216,14 @@ def test_scene_layouts_are_seeded_and_their_goals_are_what_they_say():
         top, left, right = br["order"][:3]
         (xl, ll), (xr, lr_), (xt, lt) = br["goal"][left], br["goal"][right], br["goal"][top]
         assert (ll, lr_, lt) == (0, 0, 1) and xr - xl == pytest.approx(1.2) and xt == pytest.approx((xl + xr) / 2)
-        assert all(abs(x - s) >= 1.6 for x, _ in br["start"].values() for s in (xl, xr))
+        assert all(abs(x - s) >= 1.2 for x, _ in br["start"].values() for s in (xl, xr))
         g = ground(learned(paper_cases.three_block()).schemas, scene_from_positions(
             [(b, x, lv + 0.5) for b, (x, lv) in br["start"].items()]), scene_from_positions(
             [(b, x, lv + 0.5) for b, (x, lv) in br["goal"].items()]))
         assert g.final[f"{top}_on_{'_'.join(sorted((left, right)))}"] == 1
-    with pytest.raises(LayoutError, match="a bridge is 3 blocks"):
-        scene(2, 1, "bridge")
+    for n in (2, 5):
+        with pytest.raises(LayoutError, match="a bridge is 3 blocks"):
+            scene(n, 1, "bridge")
     for bad in ("tower:7", "stacks:4,3", "pyramid", "tower:x"):
         with pytest.raises(LayoutError):
             parse_goal(bad, 6)

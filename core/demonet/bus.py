@@ -398,16 +398,16 @@ class Bus:
         token in this cell: the tokens there now and as they come, from a liveliness subscriber."""
         want = set(stages)
         prefix = self.keys.alive("")
-        have: set[str] = set()
+        holders: collections.Counter[str] = collections.Counter()  # a stage restarted holds its name twice
+        have = holders.keys()  # until the old session's token goes
         changed = threading.Condition()
 
         def on_token(sample: Any) -> None:
             name = str(sample.key_expr)[len(prefix):]
             with changed:
-                if sample.kind == zenoh.SampleKind.PUT:
-                    have.add(name)
-                else:
-                    have.discard(name)
+                holders[name] += 1 if sample.kind == zenoh.SampleKind.PUT else -1
+                if holders[name] <= 0:
+                    del holders[name]
                 changed.notify_all()
 
         def met() -> bool:

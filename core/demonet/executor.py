@@ -146,6 +146,8 @@ class Executor:
                     out.problem = f"no plan from {e.get('from') or expected}: {e['replan']}"
                     return todo, expected, "end", refused
                 todo, out.replans, state = list(e["replan"]), out.replans + 1, "step"
+                if e.get("from") and e["from"] != expected:  # planned from what was seen on resuming
+                    expected, refused = dict(e["from"]), set()
                 continue
             if todo:
                 todo.pop(0)

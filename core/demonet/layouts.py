@@ -10,7 +10,7 @@ start and the goal: their pictures are ``initial.png`` and ``final.png``), with 
     stacks:A,B,...  stacks of A, B, ... blocks, each on its first block's spot
     row             every block on the table, evenly spaced across it, in the seeded order
     bridge          the first block across the next two, set side by side (``BRIDGE`` apart) around a
-                    spot no block starts on (the 3-block task's arrangement, anywhere)
+                    spot no block starts on (the 3-block task's arrangement, anywhere; 3 or 4 blocks)
 
 Blocks not named by the goal stay where they start. Positions are in metres (``positions`` of a scenario:
 block centres, blocks 5 cm).
@@ -33,15 +33,15 @@ class LayoutError(ValueError):
     pass
 
 
-def random_xs(n: int, rng: random.Random, avoid: list[float] | None = None) -> list[float]:
-    """``n`` table positions (block widths) at least ``GAP`` apart, and from those in ``avoid``."""
+def random_xs(n: int, rng: random.Random, avoid: list[float] | None = None, clear: float = GAP) -> list[float]:
+    """``n`` table positions (block widths) at least ``GAP`` apart, and ``clear`` from those in ``avoid``."""
     avoid = list(avoid or [])
     for _ in range(10_000):
         xs: list[float] = []
         for _ in range(n):
             for _ in range(200):
                 x = rng.uniform(-SPAN, SPAN)
-                if all(abs(x - o) >= GAP for o in xs + avoid):
+                if all(abs(x - o) >= GAP for o in xs) and all(abs(x - o) >= clear for o in avoid):
                     xs.append(round(x, 3))
                     break
         if len(xs) == n:
@@ -55,8 +55,8 @@ def parse_goal(spec: str, n: int) -> tuple[str, list[int], str]:
     if spec == "row":
         return "row", [], ""
     if spec == "bridge":
-        if n < 3:
-            raise LayoutError(f"goal {spec!r}: a bridge is 3 blocks, the scene has {n}")
+        if not 3 <= n <= 4:  # its supports keep 3.6 blocks of the table to themselves
+            raise LayoutError(f"goal {spec!r}: a bridge is 3 blocks, beside at most one more; the scene has {n}")
         return "bridge", [3], "free"
     mm = re.fullmatch(r"tower:(\d+)(?:@(free|[-+]?\d+(?:\.\d+)?))?", spec)
     if mm:
@@ -88,10 +88,13 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
     kind, sizes, where = parse_goal(goal, n)
     rng = random.Random(seed)
     base = 0.0
-    if kind == "bridge":  # room for it first: its supports GAP from every block as it starts
-        base = round(rng.uniform(-SPAN + BRIDGE / 2, SPAN - BRIDGE / 2), 3)
+    if kind == "bridge":  # room for it first: its supports BRIDGE from every block as it starts (a spot of
+        # their own, and not touching a block that stays), in the table's middle half: farther out the arm
+        # turns what it carries about the vertical (its hand's heading is not controlled), and two supports
+        # a fifth of a block apart, turned, touch
+        base = round(rng.uniform(-SPAN / 2, SPAN / 2), 3)
         try:
-            xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2])
+            xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2], clear=BRIDGE)
         except LayoutError:
             raise LayoutError(f"goal {goal!r}: no room on the table for a bridge beside {n} blocks") from None
     else:

@@ -25,9 +25,10 @@ picture (within 0.85 block they are one spot). The grounded net has, for every b
 ``X at s`` (each spot), ``X on Y`` (each other block) and ``X free``, and ``s empty`` for every spot; its
 tokens are blocks. Every learned schema gives a transition for each binding of its variables; a schema
 never demonstrated gives none (from a demonstration of stacking alone, nothing is ever put on the
-table). A bridge is grounded onto two blocks on the table at spots less than ``2 * NEAR`` apart (the
-block across them is then within ``NEAR`` of each, as a block resting on one is): ``X on Y+Z``, whose
-transitions read (take and give back) both supports' places. Markings come from pictures
+table). A block across two (a bridge: the block within ``NEAR`` of each, as a block resting on one is)
+has the place ``X on Y+Z`` for each bridge the pictures show; its moves, from any spot onto the goal's
+two supports on the table at their goal spots, read (take and give back) both supports' places (no move
+takes a block off a bridge: one built anywhere else leads nowhere). Markings come from pictures
 (:meth:`Grounding.marking`): each block's one place, the free blocks, the empty spots — a block at no
 spot of the scene, or on nothing, is in no place.
 """
@@ -51,6 +52,8 @@ FILE = "lifted.json"
 FORMAT = "demonet-lifted"
 VERSION = 1
 NEAR = 0.85  # block widths: two table positions closer than this are one spot; a support is this close
+BRIDGE_OFF = 0.4  # block widths: a block across two is this far from each support at least (a block on one
+# leans less: a tower seen from above drifts 0.25 a level)
 SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",
            ("block", "block"): "restack", ("table", "across"): "bridge"}
 
@@ -149,7 +152,7 @@ def scene_of(blocks: Iterable[Any], what: str = "picture") -> dict[str, SceneBlo
 def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = "picture") -> dict[str, SceneBlock]:
     """(name, x, height) of every block (block widths) -> the scene (see :func:`scene_of`). A block with a
     column's top within ``NEAR`` on either side, both at one level, that is nearer their midpoint than
-    either rests across both (a bridge)."""
+    either, and ``BRIDGE_OFF`` from each, rests across both (a bridge)."""
     found: dict[str, SceneBlock] = {}
     tops: list[SceneBlock] = []  # the top block of each column so far
     for name, x, _ in sorted(items, key=lambda it: it[2]):
@@ -159,7 +162,7 @@ def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = 
         left = max((t for t in under if t.x < x), key=lambda t: t.x, default=None)
         right = min((t for t in under if t.x > x), key=lambda t: t.x, default=None)
         if left is not None and right is not None and left.level == right.level and \
-                abs(x - (left.x + right.x) / 2) < min(x - left.x, right.x - x):
+                min(x - left.x, right.x - x) >= BRIDGE_OFF and abs(x - (left.x + right.x) / 2) < min(x - left.x, right.x - x):
             s = SceneBlock(name, x, left.level + 1, "+".join(sorted((left.name, right.name))))
             tops[tops.index(left)] = s
             tops.remove(right)
@@ -194,8 +197,7 @@ class Grounding:
     schemas: dict[str, dict[str, Any]] = field(default_factory=dict)  # the lifted model's, as grounded
 
     def spot_of(self, x: float) -> str | None:
-        best = min(self.spots, key=lambda s: abs(self.spots[s] - x))
-        return best if abs(self.spots[best] - x) < NEAR else None
+        return spot_near(self.spots, x)
 
     def marking(self, blocks: Iterable[Any], what: str = "picture") -> dict[str, int]:
         """The marking of a picture's blocks (a :class:`GroundingError` names a block in no place)."""
@@ -214,7 +216,8 @@ class Grounding:
                 pid = on_place(s.name, s.on)
                 if pid not in self.net.places:
                     raise GroundingError(f"the {what}: the {s.name} block lies across {' and '.join(s.supports)}, "
-                                         "and no demonstration set a block across two")
+                                         + ("as neither the start nor the goal picture has it" if "bridge" in
+                                            self.schemas else "and no demonstration set a block across two"))
                 marking[pid] = 1
                 continue
             spot = self.spot_of(s.x)
@@ -231,6 +234,12 @@ class Grounding:
             if spot not in used:
                 marking[f"{spot}_empty"] = 1
         return marking
+
+
+def spot_near(spots: dict[str, float], x: float) -> str | None:
+    """The spot within ``NEAR`` of ``x`` (the nearest), or None."""
+    best = min(spots, key=lambda s: abs(spots[s] - x), default=None)
+    return best if best is not None and abs(spots[best] - x) < NEAR else None
 
 
 def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
@@ -262,18 +271,20 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
               label: str = "") -> None:
         net.places[pid] = Place(pid, location, relation, block=block, support=support, x=x, label=label)
 
-    pairs = [(y, z) for i, y in enumerate(blocks) for z in blocks[i + 1:]]  # unordered, names in order
+    # a block across two only as a picture has one (no move takes a block off a bridge: one elsewhere leads
+    # nowhere): the goal's bridges are built, with their supports at the goal's spots; the others' places
+    # hold what a picture shows
+    bridges = {(s.name, s.on) for scene in (start, goal, *also) for s in scene.values() if len(s.supports) == 2} \
+        if "bridge" in schemas else set()
     for b in blocks:
         for s, x in spots.items():
             place(f"{b}_at_{s}", s, "none", b, x=x, label=f"{b} on the table at {s} ({x:+.1f})")
         for other in blocks:
             if other != b:
                 place(f"{b}_on_{other}", other, "below", b, support=other, label=f"{b} on {other}")
-        if "bridge" in schemas:
-            for y, z in pairs:
-                if b not in (y, z):
-                    place(on_place(b, f"{y}+{z}"), f"{y}+{z}", "below", b, support=f"{y}+{z}",
-                          label=f"{b} across {y} and {z}")
+        for x, on in sorted(bridges):
+            if x == b:
+                place(on_place(b, on), on, "below", b, support=on, label=f"{b} across {on.replace('+', ' and ')}")
         place(f"{b}_free", b, "none", b, label=f"nothing on {b}")
     for s, x in spots.items():
         place(f"{s}_empty", s, "none", "", x=x, label=f"{s} ({x:+.1f}) empty")
@@ -284,8 +295,6 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
         outputs = {p: 1 for p in outs}
         net.transitions[tid] = Transition(tid, kind, inputs, outputs, label, moved)
 
-    # two table spots a block can lie across (each within NEAR of its centre), left to right
-    side_by_side = [(s1, s2) for s1 in spots for s2 in spots if 0 < spots[s2] - spots[s1] < 2 * NEAR]
 
     for b in blocks:
         free = f"{b}_free"
@@ -313,21 +322,19 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                         add("restack", f"{b}_off_{o}_onto_{o2}", [on, free, f"{o2}_free"],
                             [f"{b}_on_{o2}", free, f"{o}_free"], (on, f"{b}_on_{o2}"),
                             f"move {b} off {o} onto {o2}")
-        if "bridge" in schemas:
+        goal_bridge = goal[b].supports if b in goal and len(goal[b].supports) == 2 else []
+        if "bridge" in schemas and goal_bridge and all(not goal[u].on for u in goal_bridge):
+            y, z = goal_bridge
+            at = {u: spot_near(spots, goal[u].x) for u in (y, z)}
             for s in spots:
+                if s in at.values():
+                    continue
                 here = f"{b}_at_{s}"
-                for y, z in pairs:
-                    if b in (y, z):
-                        continue
-                    for s1, s2 in side_by_side:
-                        if s in (s1, s2):
-                            continue
-                        for left, right in ((y, z), (z, y)):
-                            read = [f"{left}_at_{s1}", f"{right}_at_{s2}"]  # both stay where they are
-                            add("bridge", f"{b}_{s}_across_{left}_{s1}_{right}_{s2}",
-                                [here, free, f"{y}_free", f"{z}_free", *read],
-                                [on_place(b, f"{y}+{z}"), free, f"{s}_empty", *read], (here, on_place(b, f"{y}+{z}")),
-                                f"move {b} from {s} across {left} at {s1} and {right} at {s2}")
+                read = [f"{y}_at_{at[y]}", f"{z}_at_{at[z]}"]  # both stay where they are
+                add("bridge", f"{b}_{s}_across_{y}_{at[y]}_{z}_{at[z]}",
+                    [here, free, f"{y}_free", f"{z}_free", *read],
+                    [on_place(b, f"{y}+{z}"), free, f"{s}_empty", *read], (here, on_place(b, f"{y}+{z}")),
+                    f"move {b} from {s} across {y} at {at[y]} and {z} at {at[z]}")
     g = Grounding(net, {}, {}, spots, blocks, dict(schemas))
     g.initial = g.marking_of_scene(start, "start picture")
     g.final = g.marking_of_scene(goal, "goal picture")

@@ -590,7 +590,10 @@ class SimRobot:
             raise ExecutionError("the simulator has no world set up (imitate sets it up from a picture)")
         if self._exchanged:
             raise OutsideNet(self._exchanged)
-        return self.marking(self.look())
+        blocks = self.look()
+        seen = self.marking(blocks)
+        self._remember(seen, blocks)
+        return seen
 
     # --------------------------------------------------------------- imitate
     def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
@@ -625,6 +628,7 @@ class SimRobot:
         self._net = self._model_net
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        self._grounding = None  # a model's own net unless it grounds (a swap's grounding is not kept)
         grounded = self._ground(initial, final) if resume is None else None
         if grounded is not None:  # a lifted model: the scene's net; the layouts through the wide camera
             layout, goal_layout = grounded
@@ -701,6 +705,8 @@ class SimRobot:
             try:
                 if exchanged and self._grounding is None:
                     self._ground_exchanged(initial, final)
+                    if not self.planner_name:  # a scene's net: the scenes' planner, not the paper's dfs-tree
+                        planner = stages.create("planner", stages.scene_planner())
                 else:
                     self._reground()
                 reply = planner.plan(self._net, self._grounding.initial, self._grounding.final,
