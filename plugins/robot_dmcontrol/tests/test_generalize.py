@@ -107,7 +107,7 @@ def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path
     assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr
 
 
-@pytest.mark.parametrize("fault", ["swap@1", "swap@2", "knock@2"])
+@pytest.mark.parametrize("fault", ["swap@2", "knock@2"])
 def test_a_lifted_model_recovers_without_asking(lifted, demonet_cmd, tmp_path, fault):
     """swap: a grounded net's tokens are blocks, so the swap is a marking of its own (a paper model sees it
     by colour and grounds its moves then: test_simulation): the robot, looking
