@@ -36,6 +36,16 @@ class Arm:
         return StepResult(True, "done")
 
 
+class SlipsOnce(Arm):
+    """The first step attempt slips: reported failed, nothing moved."""
+
+    def execute_step(self, step):
+        if self.calls == 0:
+            self.calls += 1
+            return StepResult(False, "slipped")
+        return super().execute_step(step)
+
+
 def net3():
     lr = PaperLearner()
     lr.learn(pc.three_block())
@@ -90,7 +100,8 @@ def test_a_run_killed_mid_step_goes_on_from_the_journal_and_does_no_step_twice(t
 
 def test_resuming_between_a_step_and_its_replan_plans_again(tmp_path):
     """What is left of the plan no longer leads to the goal from where the journal says the run was: the
-    resumed run re-plans first instead of firing a step that is not enabled."""
+    resumed run re-plans first instead of firing a step that is not enabled — and, as the run would have
+    without the restart, begins the new plan with another step than the one just refused from there."""
     net = net3()
     plan = plan3(net)
     start = {"initial": dict(net.initial_marking), "goal": final3(net)}
@@ -102,7 +113,14 @@ def test_resuming_between_a_step_and_its_replan_plans_again(tmp_path):
     j.write("r2", "request", {"plan": plan, "goal": {}, "initial": {}})
     res = run(net, arm, j, "r2", plan, history={"start": start, "entries": entries})
     assert res.success and res.replans == 1
-    assert list(arm.moved.values()) == plan and list(arm.moved)[0] == f"r2/1/{plan[0]}"
+    moved = list(arm.moved.values())
+    assert sorted(moved) == sorted(plan) and moved[0] != plan[0], moved
+    assert list(arm.moved)[0] == f"r2/1/{moved[0]}"  # the refused attempt's key is spent
+    live = SlipsOnce()  # the same slip without a restart: the same order
+    lj = ExecutionJournal(tmp_path / "live.jsonl")
+    lj.write("r3", "request", {"plan": plan, "goal": {}, "initial": {}})
+    again = run(net, live, lj, "r3", plan)
+    assert again.success and list(live.moved.values()) == moved
 
 
 def test_a_torn_last_line_is_cut_off_a_bad_line_skipped_and_old_runs_are_compacted(tmp_path):
