@@ -162,7 +162,7 @@ def scene_from_positions(items: Iterable[tuple[str, float, float]], what: str = 
         left = max((t for t in under if t.x < x), key=lambda t: t.x, default=None)
         right = min((t for t in under if t.x > x), key=lambda t: t.x, default=None)
         if left is not None and right is not None and left.level == right.level and \
-                min(x - left.x, right.x - x) >= BRIDGE_OFF and abs(x - (left.x + right.x) / 2) < min(x - left.x, right.x - x):
+                BRIDGE_OFF <= min(x - left.x, right.x - x) > abs(x - (left.x + right.x) / 2):
             s = SceneBlock(name, x, left.level + 1, "+".join(sorted((left.name, right.name))))
             tops[tops.index(left)] = s
             tops.remove(right)
@@ -262,8 +262,9 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                              f"{', '.join(sorted(goal))}: the same blocks are needed in both")
     if not schemas:
         raise GroundingError("the lifted model has no move it can generalize (the demonstrations showed none "
-                             "of shift, stack, unstack, restack)")
+                             "of shift, stack, unstack, restack, bridge)")
     blocks = sorted(start)
+    also = list(also)  # read twice: for spots and for bridges
     spots = spots_of(start, goal, *also)
     net = PetriNet()
 

@@ -218,9 +218,13 @@ class SimRobot:
         """Which block (by colour) the camera sees in which place of the net."""
         return {_name(s.block.colour): self._place_of(s.block.state) or "" for s in blocks}
 
-    def _remember(self, marking: dict[str, int], blocks: list[Seen]) -> None:
-        """The look after a step (or before the first): what a paper net's steps go on from."""
+    def _seen_now(self) -> dict[str, int]:
+        """The marking the camera sees now, remembered with whose block is in which place: what a paper net's
+        next step goes on from (see the exchange check in :meth:`_carry_out`)."""
+        blocks = self.look()
+        marking = self.marking(blocks)
         self._seen = (dict(marking), self._identity(blocks)) if self._grounding is None else None
+        return marking
 
     def _in_place(self, s: Seen) -> bool:
         """The block is in the place its state names: one of the net's, and (where the vision knows the
@@ -347,9 +351,7 @@ class SimRobot:
             self.steps_done = step_no
             self._fault("knock", step_no, t)
             self._fault("undo", step_no, t)
-            blocks = self.look()
-            seen = self.marking(blocks)
-            self._remember(seen, blocks)
+            seen = self._seen_now()
         except NotEnabled as exc:  # not begun: the executor re-plans from what is seen
             return StepResult(False, str(exc), observed_marking=exc.seen)
         except OutsideNet as exc:
@@ -590,10 +592,7 @@ class SimRobot:
             raise ExecutionError("the simulator has no world set up (imitate sets it up from a picture)")
         if self._exchanged:
             raise OutsideNet(self._exchanged)
-        blocks = self.look()
-        seen = self.marking(blocks)
-        self._remember(seen, blocks)
-        return seen
+        return self._seen_now()
 
     # --------------------------------------------------------------- imitate
     def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
@@ -663,9 +662,7 @@ class SimRobot:
         self.setup_world(layout)
         self._record()
         try:
-            seen_blocks = self.look()
-            start = self.marking(seen_blocks)
-            self._remember(start, seen_blocks)
+            start = self._seen_now()
         except OutsideNet as exc:  # already outside the net (a correction that put one block of two back):
             self.outside = self.look()  # a situation to correct before any step
             expected = dict(resume["expected_marking"]) if resume is not None else \
