@@ -273,3 +273,123 @@ def test_a_restarted_motion_stage_numbers_on_from_its_log_and_skips_what_it_alre
         again.file.close()
     events = [x for x in again.log if isinstance(x, m.MotionEvent)]
     assert [(e.demo, e.index) for e in events] == [("d", 0), ("d", 1)]
+
+
+# ------------------------------------------------------------- one writer per model folder, a folder commits as one
+@pytest.fixture(scope="module")
+def drawn_videos(tmp_path_factory):
+    """Two short demonstrations from the OpenCV renderer (no simulator): 2block-exact and 2block-tap."""
+    root = tmp_path_factory.mktemp("drawn")
+    out = {}
+    for name in ("2block-exact", "2block-tap"):
+        res = run([str(Path(sys.executable).parent / "demonet")], "demonstrate", name, "--renderer", "drawn",
+                  "--size", "320x240", "--out", str(root / name))
+        assert res.returncode == 0, res.stderr
+        out[name] = root / name / f"{name}.mp4"
+    return out
+
+
+def _folder(path):
+    return {f.name: f.read_bytes() for f in sorted(Path(path).iterdir()) if f.is_file()}
+
+
+def test_a_second_writer_of_a_model_folder_is_refused_naming_the_holder(demonet_cmd, tmp_path, drawn_videos):
+    model = tmp_path / "M"
+    assert run(demonet_cmd, "learn", str(drawn_videos["2block-exact"]), "--out", str(model), "--quiet").returncode == 0
+    before = _folder(model)
+    holder = subprocess.Popen([sys.executable, "-c", "import sys; from demonet.modelio import ModelLock; "
+                               f"lk = ModelLock({str(model)!r}, ('learner',), 'demonet run learner'); "
+                               "print('held', flush=True); sys.stdin.read()"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        res = run(demonet_cmd, "learn", str(drawn_videos["2block-tap"]), "--model", str(model), "--out", str(model),
+                  "--quiet")
+        one_line_error(res, "being written by", f"pid {holder.pid}", "demonet run learner")
+        # a second learner stage of the folder too
+        res = run(demonet_cmd, "run", "learner", "--model", str(model), "--connect", "tcp/127.0.0.1:1")
+        one_line_error(res, "being written by", f"pid {holder.pid}")
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    assert _folder(model) == before  # the refused writer changed nothing
+    # the holder gone (the kernel drops its lock however it ends), the next writer goes ahead
+    res = run(demonet_cmd, "learn", str(drawn_videos["2block-tap"]), "--model", str(model), "--out", str(model),
+              "--quiet")
+    assert res.returncode == 0, res.stderr
+    doc = json.loads((model / "model.json").read_text())
+    assert {d["name"] for d in doc["demonstrations"]} == {"2block-exact", "2block-tap"}
+    assert set(json.loads((model / "videos.json").read_text())) == {"2block-exact", "2block-tap"}
+
+
+def test_a_failed_learn_adds_nothing_and_a_full_disk_is_one_line(tmp_path, drawn_videos, monkeypatch, capsys):
+    from demonet import cli
+    from demonet.pipeline import learn
+
+    model = tmp_path / "M"
+    learn([drawn_videos["2block-exact"]], model, quiet=True)
+    before = _folder(model)
+
+    def refuse(res):
+        assert (Path(res.model_dir) / "model.json").exists()  # the new revision was written, beside the folder
+        raise ValueError("refused by the check")
+
+    with pytest.raises(ValueError, match="refused by the check"):
+        learn([drawn_videos["2block-tap"]], model, model=model, quiet=True, check=refuse)
+    assert _folder(model) == before
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["M"]  # no copy left
+    # a full disk while the learner saves: one line, no traceback, at once (not a 60 s wait), nothing added
+    import errno
+
+    from demonet import model as modelmod
+
+    def full(path, data):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+
+    monkeypatch.setattr(modelmod, "atomic_write", full)
+    capsys.readouterr()
+    code = cli.main(["learn", str(drawn_videos["2block-tap"]), "--model", str(model), "--out", str(model), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "No space left on device" in err and "Traceback" not in err, err
+    assert _folder(model) == before
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["M"]
+
+
+KILL_AT = """
+import os, signal, sys
+from pathlib import Path
+from demonet import modelio
+where = sys.argv[2]
+if where == "between":  # a filesystem without renameat2: the two renames of the fallback, killed between them
+    modelio._exchange = lambda a, b: False
+    real = os.rename
+    def rename(a, b):
+        real(a, b)
+        if str(b).endswith(".old"):
+            os.kill(os.getpid(), signal.SIGKILL)
+    os.rename = rename
+with modelio.ModelTransaction(sys.argv[1], "test") as work:
+    (work / "model.json").write_text("half a new revision")
+    (work / "videos.json").write_text("{}")
+    if where == "before":
+        os.kill(os.getpid(), signal.SIGKILL)
+"""
+
+
+@pytest.mark.parametrize("where", ["before", "between"])
+def test_a_writer_killed_at_its_commit_leaves_the_previous_revision_whole(tmp_path, where):
+    from demonet.model import Model
+    from demonet.modelio import ModelTransaction
+
+    model = tmp_path / "M"
+    PaperLearner(model).learn(pc.two_block_exact())
+    before = _folder(model)
+    res = subprocess.run([sys.executable, "-c", KILL_AT, str(model), where], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == -signal.SIGKILL, res.stderr
+    # the next writer puts the folder back in order (holding the lock): the previous revision, whole
+    with ModelTransaction(model, "next") as work:
+        assert _folder(work) == before
+    assert _folder(model) == before
+    assert Model.load(model).net.transitions
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["M"]

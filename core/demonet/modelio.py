@@ -122,3 +122,188 @@ def learned_with(model_dir: str | Path, stage: str) -> str | None:
         return name if isinstance(name, str) and name else None
     except (OSError, ValueError, AttributeError):
         return None
+
+
+# ---------------------------------------------------------------- one writer per folder, a folder commits as one
+class ModelBusy(ModelError):
+    """Another process is writing the model folder (the message names it)."""
+
+
+PARTS = ("learner", "motion", "vision")  # the writers of a folder's parts (model.json + videos.json, motion, vision)
+
+
+def _lock_path(folder: Path, part: str) -> Path:
+    # beside the folder, not in it: a folder switched to its next revision keeps the same lock
+    return folder.parent / f".{folder.name}.{part}.lock"
+
+
+class ModelLock:
+    """An exclusive, non-blocking lock on parts of a model folder (``flock`` of a file beside the folder, which
+    names its holder: pid, host, what, since). The kernel drops it when the holder dies, however it dies."""
+
+    def __init__(self, folder: str | Path, parts: tuple[str, ...] = PARTS, holder: str = ""):
+        import fcntl
+        import os
+        import socket
+        import time as _t
+
+        self.folder = Path(folder).absolute()
+        self.files: list[Any] = []
+        self.folder.parent.mkdir(parents=True, exist_ok=True)
+        me = f"pid {os.getpid()} on {socket.gethostname()} ({holder or 'demonet'}) since {_t.strftime('%H:%M:%S')}"
+        try:
+            for part in parts:
+                fh = open(_lock_path(self.folder, part), "a+")
+                try:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                except BlockingIOError:
+                    fh.seek(0)
+                    who = fh.read(300).strip() or "another process"
+                    fh.close()
+                    raise ModelBusy(f"model folder {self.folder} is being written by {who} ({part}): "
+                                    f"one writer at a time; try again when it has finished") from None
+                fh.seek(0)
+                fh.truncate()
+                fh.write(me + "\n")
+                fh.flush()
+                self.files.append(fh)
+        except BaseException:
+            self.release()
+            raise
+
+    def release(self) -> None:
+        for fh in self.files:
+            try:
+                fh.close()  # closing drops the flock
+            except OSError:
+                pass
+        self.files = []
+
+    def __enter__(self) -> "ModelLock":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.release()
+
+
+def _fsync_tree(root: Path) -> None:
+    import os
+
+    for dirpath, _dirs, files in os.walk(root):
+        for f in files:
+            fd = os.open(os.path.join(dirpath, f), os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+        fd = os.open(dirpath, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    import ctypes
+    import ctypes.util
+    import os
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (22, 38, 95):  # EINVAL, ENOSYS, EOPNOTSUPP: this filesystem cannot
+        return False
+    raise OSError(err, f"cannot switch {b} to its new revision: {os.strerror(err)}")
+
+
+def _recover(folder: Path) -> None:
+    """Finish or undo what a writer killed mid-commit left beside the folder (holding the folder's lock)."""
+    import shutil
+
+    old = folder.parent / f".{folder.name}.old"
+    if old.is_dir():
+        if not folder.exists():
+            old.rename(folder)  # killed between the two renames of the fallback: the previous revision back
+        else:
+            shutil.rmtree(old, ignore_errors=True)
+    for stale in folder.parent.glob(f".{folder.name}.rev-*"):
+        shutil.rmtree(stale, ignore_errors=True)  # a revision never switched to: a writer killed before its commit
+
+
+class ModelTransaction:
+    """Write a model folder's next revision as one: ``with ModelTransaction(M, "demonet learn") as work:``
+    holds the folder's lock (every part), gives a copy of the folder (``work``, beside it) to write in, and on
+    a normal exit makes it the folder in one step (the two directories exchanged; ``commit=False`` or an
+    exception: the copy is thrown away). A kill or a full disk at any byte leaves the previous revision whole;
+    a writer killed mid-way leaves a copy that the next writer removes."""
+
+    def __init__(self, folder: str | Path, holder: str = "", seed: str | Path | None = None):
+        self.folder = Path(folder).absolute()
+        self.holder = holder
+        self.seed = Path(seed).absolute() if seed is not None else None
+        self.lock: ModelLock | None = None
+        self.work: Path | None = None
+
+    def __enter__(self) -> Path:
+        import os
+        import shutil
+
+        self.lock = ModelLock(self.folder, PARTS, self.holder)
+        try:
+            _recover(self.folder)
+            self.work = self.folder.parent / f".{self.folder.name}.rev-{os.getpid()}"
+            shutil.rmtree(self.work, ignore_errors=True)
+            if self.folder.is_dir():
+                shutil.copytree(self.folder, self.work, symlinks=True)
+            else:
+                self.work.mkdir()
+            if self.seed is not None and self.seed != self.folder:
+                for f in self.seed.iterdir():  # adding to another folder's model: its files over ours
+                    if f.is_file():
+                        shutil.copy2(f, self.work / f.name)
+        except BaseException:
+            self._discard()
+            raise
+        return self.work
+
+    def _discard(self) -> None:
+        import shutil
+
+        if self.work is not None:
+            shutil.rmtree(self.work, ignore_errors=True)
+        if self.lock is not None:
+            self.lock.release()
+
+    def commit(self) -> None:
+        import os
+
+        assert self.work is not None
+        _fsync_tree(self.work)
+        if not self.folder.exists():
+            os.rename(self.work, self.folder)
+        elif _exchange(self.work, self.folder):
+            pass  # the folder is the new revision; self.work the old one
+        else:
+            old = self.folder.parent / f".{self.folder.name}.old"
+            os.rename(self.folder, old)
+            os.rename(self.work, self.folder)
+            os.rename(old, self.work)
+        fd = os.open(self.folder.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> None:
+        try:
+            if kind is None:
+                self.commit()
+        finally:
+            self._discard()

@@ -57,26 +57,41 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
           learner: str | None = None, model: str | Path | None = None, cell: str = "embedded",
           quiet: bool = False, options: dict[str, dict[str, Any]] | None = None,
           record: str | Path | None = None, camera: dict[str, Any] | None = None,
-          on_source: Callable[[Any], None] | None = None, connect: list[str] | None = None) -> LearnResult:
+          on_source: Callable[[Any], None] | None = None, connect: list[str] | None = None,
+          check: Callable[[LearnResult], None] | None = None) -> LearnResult:
     """Learn (or add to) a model folder from videos, or from a live camera (``camera``: the camera
     source's options; every demonstration it ends is learned as it ends); returns the net.
-    ``on_source(src)`` is called with each source before it plays (to end a camera's demonstration)."""
-    from .modelio import ModelError
-    from .sources import SourceError
+    ``on_source(src)`` is called with each source before it plays (to end a camera's demonstration).
+
+    The folder is written as one (:class:`demonet.modelio.ModelTransaction`): one writer at a time (another
+    is refused, named), the learning done in a copy that becomes the folder only when all went well
+    (``check(result)``, given the copy's result, may still refuse it by raising): a failure, a kill or a full
+    disk leaves the folder as it was."""
+    from .modelio import ModelError, ModelTransaction
 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} is a file; the model goes in a folder")
+    seed = None
     if model is not None and Path(model).resolve() != out.resolve():
-        import shutil
-
         if not (Path(model) / "model.json").exists():
             raise ModelError(f"{model} is not a model folder: it has no model.json")
-        out.mkdir(parents=True, exist_ok=True)
-        for f in Path(model).iterdir():
-            if f.is_file():
-                shutil.copy2(f, out / f.name)
-    out.mkdir(parents=True, exist_ok=True)
+        seed = model
+    with ModelTransaction(out, "demonet learn", seed=seed) as work:
+        res = _learn_in(work, videos, vision=vision, motion=motion, learner=learner, cell=cell, quiet=quiet,
+                        options=options, record=record, camera=camera, on_source=on_source, connect=connect)
+        if check is not None:
+            check(res)
+    res.model_dir = out
+    return res
+
+
+def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion: str | None,
+              learner: str | None, cell: str, quiet: bool, options: dict[str, dict[str, Any]] | None,
+              record: str | Path | None, camera: dict[str, Any] | None,
+              on_source: Callable[[Any], None] | None, connect: list[str] | None) -> LearnResult:
+    from .sources import SourceError
+
     pm = manager()
     # adding to a model: with what learned it, unless told otherwise
     vision, motion, learner = (pm.for_model("vision", out, vision), pm.for_model("motion", out, motion),
@@ -134,6 +149,8 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
                 frames += runner.sent
                 for demo in getattr(src, "demos", None) or [src.demo]:
                     if not runners[2].wait_demo_end(demo, timeout=60):
+                        if runners[2].errors:
+                            raise RuntimeError(f"learner: {runners[2].last_problem}")
                         raise RuntimeError(f"the learner did not see the end of {name} ({demo}) within 60 s "
                                            f"(vision: {runners[0].last_problem or 'ok'}, motion: "
                                            f"{runners[1].last_problem or 'ok'})")

@@ -118,9 +118,16 @@ class StageRunner(threading.Thread):
         except Exception as exc:
             self.errors += 1
             self.last_problem = f"{type(exc).__name__}: {exc}"
-            log.exception("%s: error handling a message", self.alive_name)
+            if isinstance(exc, OSError):  # a full disk, a folder gone: the operator's to fix, one line
+                log.error("%s: %s", self.alive_name, self.last_problem)
+            else:
+                log.exception("%s: error handling a message", self.alive_name)
             if not isinstance(item, tuple):
                 reply_error(item, self.last_problem)
+            self.failed()
+
+    def failed(self) -> None:
+        """Called after an item raised (``errors`` counted, ``last_problem`` set)."""
 
     def stop(self) -> None:
         self.stop_event.set()
@@ -607,9 +614,16 @@ class LearnerRunner(StageRunner):
     def handle_query(self, query: zenoh.Query) -> None:
         reply(query, self.obj.net.to_message())
 
+    def failed(self) -> None:
+        with self.ended_cv:  # whoever waits for a demonstration's end hears of it at once (a full disk)
+            self.ended_cv.notify_all()
+
     def wait_demo_end(self, demo: str, timeout: float) -> bool:
+        """True once the learner has seen ``demo`` end; False after ``timeout``, or as soon as an item raised."""
+        errors = self.errors
         with self.ended_cv:
-            return self.ended_cv.wait_for(lambda: demo in self.ended, timeout)
+            return self.ended_cv.wait_for(lambda: demo in self.ended or self.errors > errors, timeout) \
+                and demo in self.ended
 
 
 # -------------------------------------------------------------------- planner

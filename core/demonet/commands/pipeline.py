@@ -41,13 +41,15 @@ def _learn(args: argparse.Namespace) -> int:
         on_source = on_live
     elif not args.videos:
         raise ValueError("give one or more videos, or --camera DEVICE")
+    def check(res: Any) -> None:  # in the new revision, before it becomes the folder: nothing learned, nothing kept
+        if not res.net.places or not (Path(res.model_dir) / "model.json").exists():
+            raise ValueError(f"no model was written to {args.out}: in {res.frames} frames the vision saw no block "
+                             f"go from one resting state to another")
+        write_pictures(res.net, Path(res.model_dir))
+
     res = learn(args.videos, args.out, vision=args.impl_vision, motion=args.impl_motion, learner=args.impl_learner,
                 model=args.model, quiet=args.quiet, record=args.record, camera=camera, on_source=on_source,
-                cell=args.cell, connect=args.connect)
-    if not res.net.places or not (Path(args.out) / "model.json").exists():
-        raise ValueError(f"no model was written to {args.out}: in {res.frames} frames the vision saw no block "
-                         f"go from one resting state to another")
-    write_pictures(res.net, Path(args.out))
+                cell=args.cell, connect=args.connect, check=check)
     print(f"learned from {len(res.videos)} video(s), {res.frames} frames in {res.seconds:.2f} s -> {args.out}")
     print(res.net.summary())
     return 0
@@ -78,9 +80,10 @@ def _demonstrate(args: argparse.Namespace) -> int:
 
 
 def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str, Any]:
-    from ..conditions import conditions_for
+    from ..conditions import conditions_for, with_look
 
-    cond = conditions_for(args.conditions or [], seed=args.seed)
+    cond = with_look(conditions_for(args.conditions or [], seed=args.seed), getattr(args, "look", None),
+                     getattr(args, "demonstrator", None))
     if args.fps:
         from dataclasses import replace
 
@@ -196,6 +199,10 @@ def register(sub: Any) -> None:
     s.add_argument("--colours", default=None, help="with --blocks: the blocks' colours, comma-separated (default: "
                                                    "red, green, blue, yellow, magenta, cyan, as many as blocks)")
     s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")
+    s.add_argument("--look", default=None, help="how the blocks look: plain (default), muted, wood, printed")
+    s.add_argument("--demonstrator", default=None,
+                   help="who demonstrates: hand (default), glove[:COLOUR] (red, blue, yellow, black, white), "
+                        "arm[:COLOUR] (a robot arm: white, grey, black)")
     s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
                    help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet.drawn), not the simulator")
 

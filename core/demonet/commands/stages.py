@@ -41,6 +41,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     options = parse_options(args.option)
     if args.model:
         options.setdefault("model_dir", args.model)
+    lock = None
+    if args.stage in ("vision", "motion", "learner") and args.model:
+        from ..modelio import ModelLock
+
+        # one writer of each part of a folder: a second stage of it (or a `learn` into it) is refused, named
+        lock = ModelLock(args.model, (args.stage,), f"demonet run {args.stage}")
     obj = pm.create(args.stage, impl, options)
     if args.stage in ("vision", "motion", "learner") and args.model:
         from ..modelio import record_stage
@@ -62,6 +68,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         runner.stop()
         runner.join(timeout=1.5)
         error = getattr(runner, "error", "")
+    if lock is not None:
+        lock.release()
     if error:
         print(f"demonet: error: {error}", file=sys.stderr)
         return 1
