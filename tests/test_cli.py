@@ -140,6 +140,7 @@ def test_demonet_schema_prints_a_keys_json_schema(demonet_cmd):
     res = subprocess.run([*demonet_cmd, "schema", "plan"], capture_output=True, text=True, timeout=60)
     assert res.returncode == 0, res.stderr
     doc = json.loads(res.stdout)
-    assert "PlanRequest" in json.dumps(doc["request"]) and "PlanReply" in json.dumps(doc["reply"])
+    parts = doc["definitions"]  # a query key's schema: its request and reply
+    assert "PlanRequest" in json.dumps(parts["request"]) and "PlanReply" in json.dumps(parts["reply"])
     res = subprocess.run([*demonet_cmd, "schema", "no/such/key"], capture_output=True, text=True, timeout=60)
     assert res.returncode != 0 and "no such key" in res.stderr and "Traceback" not in res.stderr

@@ -120,9 +120,22 @@ def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
     from demonet.record import type_of
 
     original = [(t, m.decode(type_of(t), d)) for t, _, d in read_messages(DATA / "2block-exact.mcap")]
-    again = [(t, m.decode(type_of(t), d)) for t, _, d in read_messages(out)]
-    assert again == original  # every message, in order, field for field (frames were already JPEG), though the
-    # new recording stores them as JSON and the old one as MessagePack
+    again = [(t, m.decode(type_of(t), d), lt) for t, lt, d in read_messages(out)]
+    by_key = {}
+    for t, msg in original:
+        by_key.setdefault(t, []).append(msg)
+    for t in by_key:  # every message of every key, in order, field for field (frames were already JPEG), though
+        # the new recording stores them as JSON and the old one as MessagePack
+        assert [msg for k, msg, _ in again if k == t] == by_key[t], t
+    assert len(again) == len(original)
+    # replayed as fast as possible, yet logged on the camera's time: the frames span what the film does
+    frames = [(msg.stamp, lt) for k, msg, lt in again if k == "frames/front" and not msg.eos]
+    filmed, logged = frames[-1][0] - frames[0][0], (frames[-1][1] - frames[0][1]) / 1e9
+    assert filmed > 5 and abs(logged - filmed) < 1e-6
+    assert all(abs((lt - frames[0][1]) / 1e9 - (st - frames[0][0])) < 1e-6 for st, lt in frames)
+    # and a stage's output is logged no earlier than the frame it comes from
+    frame_time = {msg.seq: lt for k, msg, lt in again if k == "frames/front"}
+    assert all(lt == frame_time[msg.seq] for k, msg, lt in again if k == "observations" and not msg.eos)
     from mcap.reader import make_reader
 
     with open(out, "rb") as fh:
@@ -132,6 +145,15 @@ def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
     assert {c.topic for c in summary.channels.values()} >= {f"demonet/rr/{k}" for k in
                                                             ("frames/front", "observations", "motions", "net")}
     assert summary.statistics.message_count > len(original)  # and the channels Foxglove's panels show
+    from mcap_protobuf.decoder import DecoderFactory
+
+    decoders, stamps = DecoderFactory(), []
+    with open(out, "rb") as fh:
+        for schema, channel, message in make_reader(fh).iter_messages(topics=["demonet/rr/frames/front/image"]):
+            img = decoders.decoder_for("protobuf", schema)(message.data)
+            stamps.append((img.timestamp.seconds * 10**9 + img.timestamp.nanos, message.log_time))
+    assert len(stamps) == len(frames) and all(h == lt for h, lt in stamps)  # header stamp = the camera's time
+    assert stamps[0][0] > 1_600_000_000 * 10**9  # a date of today, not 1970
 
 
 def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):

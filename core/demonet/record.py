@@ -40,6 +40,7 @@ import msgspec
 
 from . import messages as m
 from .bus import Bus
+from .wire import from_channel, json_schema, to_channel
 
 log = logging.getLogger("demonet.record")
 
@@ -52,7 +53,7 @@ KEY_TYPES: list[tuple[str, Any, str]] = [
 DERIVED = ("/image", "/annotations", "net/picture")  # what Foxglove shows; not bus messages
 # a sample that is no demonet message (a key demonet does not know, or a malformed payload), kept as it came
 RAW_SCHEMA = ("demonet.Raw", "jsonschema", json.dumps({
-    "type": "object", "properties": {"base64": {"type": "string", "contentEncoding": "base64"}},
+    "$schema": "http://json-schema.org/draft-07/schema#", "title": "demonet.Raw", "type": "object", "properties": {"base64": {"type": "string", "contentEncoding": "base64"}},
     "required": ["base64"]}).encode())
 
 
@@ -78,6 +79,47 @@ def _entry(topic: str) -> tuple[str, Any, str] | None:
     return None
 
 
+class CameraClock:
+    """Log times on the camera's timeline, so that a recording plays at 1x as it was filmed.
+
+    A frame's (or its observations') ``stamp`` is the camera's time: a video's own (seconds from its first
+    frame), a live camera's capture time (seconds from when it opened), or, above ``EPOCH``, a wall-clock
+    time already (a third party's camera). A stream's relative stamps are placed after what was logged
+    before: ``base + stamp``, ``base`` fixed at its first frame (when it arrives, or the end of the previous
+    stream if that lies later: a video learned 4x faster than filmed still spans its own length, and the
+    next video follows it). An end-of-stream mark (which carries no picture) is logged at its stream's
+    latest time. A message without a stamp of its own (motions, the net, plans, steps) is logged at the
+    camera time of the latest frame plus the time since it arrived: after the frame it came from."""
+
+    EPOCH = 1e9  # seconds: a stamp above this (2001-09-09) is a wall-clock time
+
+    def __init__(self) -> None:
+        self._base: dict[tuple[str, str], float] = {}  # (camera, stream) -> the wall time of stamp 0
+        self._latest: dict[tuple[str, str], int] = {}  # (camera, stream) -> its latest log time (ns)
+        self._lead = 0  # ns: the latest frame's log time minus its arrival
+        self._last = 0  # ns: the latest log time given
+
+    def log_time(self, msg: Any, arrival: int) -> int:
+        """The log time (ns) of ``msg``, a bus message (None: not one) that arrived at ``arrival`` (ns)."""
+        if isinstance(msg, (m.Frame, m.Observations)):
+            key = (msg.camera, msg.stream or msg.demo)
+            if msg.eos:
+                t = self._latest.get(key, max(self._last, arrival + self._lead))
+            elif msg.stamp >= self.EPOCH:
+                t = int(msg.stamp * 1e9)
+            else:
+                if key not in self._base:
+                    self._base[key] = max(arrival, self._last) / 1e9 - msg.stamp
+                t = int(round((self._base[key] + msg.stamp) * 1e9))
+            self._latest[key] = max(t, self._latest.get(key, 0))
+            if isinstance(msg, m.Frame):
+                self._lead = t - arrival
+        else:
+            t = max(arrival + self._lead, self._last)
+        self._last = max(self._last, t)
+        return t
+
+
 class CellTap:
     """Subscribes to a cell (or ``keys`` below it) and hands every sample, converted to what Foxglove reads
     (see the module's docstring), to :meth:`emit` — on its own thread, in arrival order: zenoh's callback only
@@ -88,6 +130,7 @@ class CellTap:
         self._cell = bus.keys.prefix
         self.quality = jpeg_quality
         self.view = FoxgloveView() if foxglove else None
+        self.clock = CameraClock()
         self.count = 0
         self._lock = threading.Lock()
         self._closed = False
@@ -121,30 +164,43 @@ class CellTap:
                 log.warning("%s: could not convert a sample on %s: %s", type(self).__name__, item[1], exc)
 
     def _process(self, item: tuple[int, str, bytes]) -> None:
-        for topic, encoding, schema, data in self.convert(item[1], item[2]):
-            self.emit(topic, encoding, schema, data, item[0])
+        msg = self.decode(item[1], item[2])
+        log_time = self.clock.log_time(msg, item[0])
+        for topic, encoding, schema, data in self.convert(item[1], item[2], msg, log_time):
+            self.emit(topic, encoding, schema, data, log_time)
             self.count += 1
 
-    def convert(self, topic: str, payload: bytes) -> list[tuple[str, str, tuple[str, str, bytes], bytes]]:
-        """A bus sample -> (topic, message encoding, schema, data): the message as JSON (or, when it is no
-        demonet message or JSON cannot hold it, as it came, base64, on ``<key>/raw``), then what Foxglove's
-        panels show of it."""
+    @staticmethod
+    def decode(topic: str, payload: bytes) -> Any:
+        """The bus message of a sample (None: no demonet message, or a malformed one)."""
+        kind = type_of(topic)
+        if kind is None:
+            return None
+        try:
+            return m.decode(kind, payload)
+        except m.MalformedMessage:
+            return None
+
+    def convert(self, topic: str, payload: bytes, msg: Any = None, log_time: int | None = None
+                ) -> list[tuple[str, str, tuple[str, str, bytes], bytes]]:
+        """A bus sample (``msg``: decoded already; ``log_time``: its camera time, ns) -> (topic, message
+        encoding, schema, data): the message as JSON (or, when it is no demonet message or JSON cannot hold
+        it, as it came, base64, on ``<key>/raw``), then what Foxglove's panels show of it."""
         import base64
 
         kind = type_of(topic)
-        msg = None
-        if kind is not None:
-            try:
-                msg = m.decode(kind, payload)
-            except m.MalformedMessage:
-                msg = None
+        if msg is None:
+            msg = self.decode(topic, payload)
+        if log_time is None:
+            log_time = time.time_ns()
         if isinstance(msg, m.Frame):
             msg = jpeg(msg, self.quality)
-        data = msgspec.json.encode(msg) if msg is not None else b""
+        data = to_channel(msg, kind) if msg is not None else b""
         if msg is not None:
             try:  # JSON has no NaN or infinity (msgspec writes null): such a message is kept as it came
-                msgspec.json.decode(data, type=kind)
-            except msgspec.MsgspecError:
+                if from_channel(data, kind) != msg:
+                    msg = None
+            except (msgspec.MsgspecError, TypeError, ValueError):
                 msg = None
         if msg is None:
             return [(topic + "/raw", "json", RAW_SCHEMA,
@@ -153,7 +209,7 @@ class CellTap:
         out = [(topic, "json", _json_schema(entry[1], entry[2]), data)]
         if self.view is not None:
             try:  # what Foxglove's panels show is derived after the message itself is safely converted
-                out += [(t, "protobuf", sch, d) for t, sch, d in self.view.derive(topic, msg, self._cell)]
+                out += [(t, "protobuf", sch, d) for t, sch, d in self.view.derive(topic, msg, self._cell, log_time)]
             except Exception as exc:
                 log.warning("no Foxglove view of a sample on %s: %s", topic, exc)
         return out
@@ -180,8 +236,10 @@ _schemas: dict[Any, tuple[str, str, bytes]] = {}
 
 
 def _json_schema(kind: Any, name: str) -> tuple[str, str, bytes]:
+    """A JSON channel's schema: the channel dialect of :mod:`demonet.wire` (what Foxglove and Lichtblick read)."""
     if kind not in _schemas:
-        _schemas[kind] = (f"demonet.{name}", "jsonschema", json.dumps(msgspec.json.schema(kind)).encode())
+        _schemas[kind] = (f"demonet.{name}", "jsonschema",
+                          json.dumps(json_schema(kind, "channel", title=f"demonet.{name}")).encode())
     return _schemas[kind]
 
 
@@ -233,42 +291,46 @@ def jpeg(frame: m.Frame, quality: int = 80) -> m.Frame:
     return frame
 
 
-class FoxgloveView:
-    """Bus messages -> what Foxglove's panels show: (topic, (schema name, encoding, schema data), protobuf bytes).
+# the blocks' colour names (as the vision names them) -> RGB 0..1 for their annotations; another name gets a
+# colour of its own from its hash
+BLOCK_COLOURS = {
+    "red": (0.9, 0.1, 0.1), "green": (0.1, 0.75, 0.2), "blue": (0.15, 0.35, 0.95), "yellow": (0.95, 0.85, 0.1),
+    "orange": (1.0, 0.55, 0.0), "purple": (0.6, 0.2, 0.8), "magenta": (0.9, 0.2, 0.7), "pink": (1.0, 0.5, 0.7),
+    "cyan": (0.1, 0.8, 0.85), "white": (0.95, 0.95, 0.95), "black": (0.15, 0.15, 0.15), "grey": (0.55, 0.55, 0.55),
+    "gray": (0.55, 0.55, 0.55), "brown": (0.55, 0.35, 0.15),
+}
 
-    Frames become ``foxglove.CompressedImage``; observations ``foxglove.ImageAnnotations`` (a box per tracked
-    block, labelled with its colour and state); a net, or the marking the blocks are in changing, a PNG of the
-    net with that marking (``net/picture``); a robot's step, the net with the marking it sees. The messages and
-    their schemas are foxglove-sdk's."""
+
+def block_rgb(name: str) -> tuple[float, float, float]:
+    """A block's colour for drawing it: its colour name's (the first word of a name such as ``red-2``), else
+    a hue from the name's hash (the same name, the same colour, in every run)."""
+    import colorsys
+    import zlib
+
+    word = name.lower().replace("_", "-").split("-")[0].strip()
+    if word in BLOCK_COLOURS:
+        return BLOCK_COLOURS[word]
+    return colorsys.hsv_to_rgb((zlib.crc32(name.encode()) % 360) / 360.0, 0.8, 0.9)
+
+
+def block_label(o: m.TrackedObject) -> str:
+    """The text beside a tracked block: its colour name and its state (or that it moves)."""
+    return o.colour + (f" {o.state.describe()}" if o.state is not None else " (moving)" if o.moving else "")
+
+
+class NetWatch:
+    """The net and its marking as a cell's messages make them: the latest net; the marking the tracked blocks
+    are in (when every block is in a state the net has), or the marking a robot sees after a step.
+    :meth:`update` says when either changed."""
 
     def __init__(self) -> None:
         self.net: Any = None
         self.marking: dict[str, int] | None = None
-        self._drawn: tuple[int, tuple] | None = None
+        self._shown: tuple[int, tuple] | None = None
 
-    @staticmethod
-    def _stamp(t: float) -> Any:
-        from foxglove import messages as fm
-
-        sec = int(t)
-        return fm.Timestamp(sec=max(0, sec), nsec=max(0, int(round((t - sec) * 1e9))) % 1_000_000_000)
-
-    @staticmethod
-    def _schema(cls: Any) -> tuple[str, str, bytes]:
-        s = cls.get_schema()
-        return s.name, s.encoding, bytes(s.data)
-
-    def derive(self, topic: str, msg: Any, cell_prefix: str) -> list[tuple[str, tuple[str, str, bytes], bytes]]:
-        from foxglove import messages as fm
-
-        out = []
-        if isinstance(msg, m.Frame) and not msg.eos and msg.encoding in ("jpeg", "png"):
-            img = fm.CompressedImage(timestamp=self._stamp(msg.stamp), frame_id=msg.camera, data=msg.data,
-                                     format=msg.encoding)
-            out.append((f"{topic}/image", self._schema(fm.CompressedImage), img.encode()))
-        elif isinstance(msg, m.Observations) and not msg.eos:
-            out.append((f"{cell_prefix}/frames/{msg.camera}/annotations", self._schema(fm.ImageAnnotations),
-                        self._annotations(msg).encode()))
+    def update(self, msg: Any) -> bool:
+        """Takes a bus message; True when the net or its marking is other than at the last True."""
+        if isinstance(msg, m.Observations) and not msg.eos:
             marking = self._marking(msg)
             if marking is not None:
                 self.marking = marking
@@ -278,31 +340,19 @@ class FoxgloveView:
             from .petri import PetriNet
 
             self.net = PetriNet.from_message(msg)
-        picture = self._picture(cell_prefix)
-        if picture is not None:
-            out.append(picture)
-        return out
+        if self.net is None:
+            return False
+        key = (self.net.revision, tuple(sorted(self.current.items())))
+        if key == self._shown:
+            return False
+        self._shown = key
+        return True
 
-    def _annotations(self, obs: m.Observations) -> Any:
-        from foxglove import messages as fm
-
-        stamp = self._stamp(obs.stamp)
-        points, texts = [], []
-        for o in obs.objects:
-            x, y, w, h = o.bbox
-            colour = fm.Color(r=1.0, g=0.55, b=0.0, a=1.0) if o.moving else fm.Color(r=0.1, g=0.9, b=0.2, a=1.0)
-            points.append(fm.PointsAnnotation(
-                timestamp=stamp, type=fm.PointsAnnotationType.LineLoop, outline_color=colour, thickness=2.0,
-                points=[fm.Point2(x=x, y=y), fm.Point2(x=x + w, y=y), fm.Point2(x=x + w, y=y + h),
-                        fm.Point2(x=x, y=y + h)]))
-            label = o.colour + (f" {o.state.describe()}" if o.state is not None else " (moving)" if o.moving else "")
-            texts.append(fm.TextAnnotation(timestamp=stamp, position=fm.Point2(x=x, y=max(0.0, y - 4)), text=label,
-                                           font_size=12.0, text_color=colour,
-                                           background_color=fm.Color(r=0, g=0, b=0, a=0.6)))
-        return fm.ImageAnnotations(points=points, texts=texts)
+    @property
+    def current(self) -> dict[str, int]:
+        return self.marking if self.marking is not None else self.net.initial_marking
 
     def _marking(self, obs: m.Observations) -> dict[str, int] | None:
-        """The net's marking the tracked blocks are in, when every block is in a state the net has."""
         if self.net is None or not obs.objects or any(o.state is None for o in obs.objects):
             return None
         marking: dict[str, int] = {}
@@ -313,25 +363,78 @@ class FoxgloveView:
             marking[place.id] = marking.get(place.id, 0) + 1
         return marking
 
-    def _picture(self, cell_prefix: str) -> tuple[str, tuple[str, str, bytes], bytes] | None:
-        """The net drawn with the current marking, when either changed since the last picture."""
-        from foxglove import messages as fm
-
-        if self.net is None:
-            return None
-        marking = self.marking if self.marking is not None else self.net.initial_marking
-        key = (self.net.revision, tuple(sorted(marking.items())))
-        if key == self._drawn:
-            return None
-        self._drawn = key
+    def png(self) -> bytes | None:
+        """The net drawn with the current marking (None without Graphviz)."""
         try:
             from .draw import net_graph
 
-            png = net_graph(self.net, marking).pipe(format="png")
+            return net_graph(self.net, self.current).pipe(format="png")
         except Exception:  # no Graphviz: no picture (the net's own channel still has it all)
             return None
-        img = fm.CompressedImage(timestamp=self._stamp(time.time()), frame_id="net", data=png, format="png")
-        return f"{cell_prefix}/net/picture", self._schema(fm.CompressedImage), img.encode()
+
+
+class FoxgloveView:
+    """Bus messages -> what Foxglove's panels show: (topic, (schema name, encoding, schema data), protobuf bytes).
+
+    Frames become ``foxglove.CompressedImage``; observations ``foxglove.ImageAnnotations`` (a box per tracked
+    block in the block's own colour, filled faintly, thicker while it moves, and a text with its colour name
+    and state); a net, or the marking the blocks are in changing, a PNG of the net with that marking
+    (``net/picture``); a robot's step, the net with the marking it sees. Every header stamp is the message's
+    log time, the camera's time (:class:`CameraClock`). The messages and their schemas are foxglove-sdk's."""
+
+    def __init__(self) -> None:
+        self.watch = NetWatch()
+
+    @staticmethod
+    def _stamp(t_ns: int) -> Any:
+        from foxglove import messages as fm
+
+        t_ns = max(0, int(t_ns))
+        return fm.Timestamp(sec=t_ns // 1_000_000_000, nsec=t_ns % 1_000_000_000)
+
+    @staticmethod
+    def _schema(cls: Any) -> tuple[str, str, bytes]:
+        s = cls.get_schema()
+        return s.name, s.encoding, bytes(s.data)
+
+    def derive(self, topic: str, msg: Any, cell_prefix: str, log_time: int | None = None
+               ) -> list[tuple[str, tuple[str, str, bytes], bytes]]:
+        from foxglove import messages as fm
+
+        log_time = time.time_ns() if log_time is None else log_time
+        out = []
+        if isinstance(msg, m.Frame) and not msg.eos and msg.encoding in ("jpeg", "png"):
+            img = fm.CompressedImage(timestamp=self._stamp(log_time), frame_id=msg.camera, data=msg.data,
+                                     format=msg.encoding)
+            out.append((f"{topic}/image", self._schema(fm.CompressedImage), img.encode()))
+        elif isinstance(msg, m.Observations) and not msg.eos:
+            out.append((f"{cell_prefix}/frames/{msg.camera}/annotations", self._schema(fm.ImageAnnotations),
+                        self._annotations(msg, log_time).encode()))
+        if self.watch.update(msg):
+            png = self.watch.png()
+            if png is not None:
+                img = fm.CompressedImage(timestamp=self._stamp(log_time), frame_id="net", data=png, format="png")
+                out.append((f"{cell_prefix}/net/picture", self._schema(fm.CompressedImage), img.encode()))
+        return out
+
+    def _annotations(self, obs: m.Observations, log_time: int) -> Any:
+        from foxglove import messages as fm
+
+        stamp = self._stamp(log_time)
+        points, texts = [], []
+        for o in obs.objects:
+            x, y, w, h = o.bbox
+            r, g, b = block_rgb(o.colour)
+            colour = fm.Color(r=r, g=g, b=b, a=1.0)
+            points.append(fm.PointsAnnotation(
+                timestamp=stamp, type=fm.PointsAnnotationType.LineLoop, outline_color=colour,
+                fill_color=fm.Color(r=r, g=g, b=b, a=0.15), thickness=4.0 if o.moving else 2.0,
+                points=[fm.Point2(x=x, y=y), fm.Point2(x=x + w, y=y), fm.Point2(x=x + w, y=y + h),
+                        fm.Point2(x=x, y=y + h)]))
+            texts.append(fm.TextAnnotation(timestamp=stamp, position=fm.Point2(x=x, y=max(0.0, y - 4)),
+                                           text=block_label(o), font_size=12.0, text_color=colour,
+                                           background_color=fm.Color(r=0, g=0, b=0, a=0.6)))
+        return fm.ImageAnnotations(points=points, texts=texts)
 
 
 def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[str, int, bytes]]:
@@ -361,7 +464,7 @@ def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[s
                     kind = type_of(topic)
                     try:
                         if kind is not None and not channel.topic.endswith("/raw"):
-                            data = m.encode(msgspec.json.decode(data, type=kind))
+                            data = m.encode(from_channel(data, kind))
                         else:
                             data = base64.b64decode(json.loads(data)["base64"])
                     except (msgspec.MsgspecError, ValueError, KeyError, TypeError) as exc:
@@ -393,27 +496,53 @@ class McapSource:
                 continue
 
 
+MAX_GAP = 1.0  # s: the longest pause replay plays between two recorded messages
+
+
 def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, keys: str | None = None) -> int:
-    """Publish a recording's messages into ``bus``'s cell; returns how many."""
+    """Publish a recording's messages into ``bus``'s cell; returns how many. A gap of more than ``MAX_GAP``
+    seconds between two messages is played as ``MAX_GAP`` (a warning); a topic that is no exact key (a
+    wildcard, an empty level, too long: :func:`demonet.bus.check_key`) is a ValueError before anything of it
+    is sent. Each recorded stream of frames goes out as a new stream (a fresh id): a replay is a demonstration
+    of its own, whoever played the recording before."""
+    import uuid
+
+    from .bus import check_key
+
+    streams: dict[str, str] = {}  # a recorded stream id -> this replay's
     pubs: dict[str, Any] = {}
-    first: int | None = None
+    last: int | None = None
+    clock = 0.0  # s of the recording played so far, gaps clamped
     t0 = time.monotonic()
     n = 0
     for topic, log_time, data in read_messages(path, keys):
-        if first is None:
-            first = log_time
+        gap = 0.0 if last is None else max(0.0, (log_time - last) / 1e9)
+        last = log_time
+        if gap > MAX_GAP:
+            log.warning("%s: a gap of %.3g s before a message on %s, played as %g s", path, gap, topic, MAX_GAP)
+            gap = MAX_GAP
+        clock += gap
         if not fast:
-            due = t0 + (log_time - first) / 1e9 / max(rate, 1e-6)
+            due = t0 + clock / max(rate, 1e-6)
             delay = due - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
         pub = pubs.get(topic)
         if pub is None:
-            pub = pubs[topic] = bus.publisher(f"{bus.keys.prefix}/{topic}")
+            key = f"{bus.keys.prefix}/{topic}"
+            try:
+                check_key(key, what="recorded topic")
+            except ValueError as exc:
+                raise ValueError(f"{path}: {exc}") from None
+            pub = pubs[topic] = bus.publisher(key)
         kind, encoding = type_of(topic), None
         if kind is not None:  # the encoding it travelled with (recordings do not keep it: it follows from the type)
             try:
-                encoding = m.encoding_of(m.decode(kind, data))
+                msg = m.decode(kind, data)
+                encoding = m.encoding_of(msg)
+                if isinstance(msg, m.Frame) and msg.stream:  # a replay is a new stream: the vision's, not the recording's
+                    msg.stream = streams.setdefault(msg.stream, uuid.uuid4().hex[:16])
+                    data = m.encode(msg)
             except m.MalformedMessage:
                 pass
         pub.put_bytes(data, encoding)

@@ -29,7 +29,7 @@ from .record import CellTap
 
 log = logging.getLogger("demonet.view")
 
-ALIVE_SCHEMA = {"type": "object", "title": "demonet.Alive",
+ALIVE_SCHEMA = {"$schema": "http://json-schema.org/draft-07/schema#", "type": "object", "title": "demonet.Alive",
                 "properties": {"alive": {"type": "array", "items": {"type": "string"}},
                                "stamp": {"type": "number"}},
                 "required": ["alive", "stamp"]}

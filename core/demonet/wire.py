@@ -1,7 +1,23 @@
 """The wire format, from the message types themselves: the reference docs/wire.md and the JSON Schemas
 shipped in the package (``demonet/schemas/<key>.json``) are generated from here (``python -m
 demonet.wire``; a test fails when either is out of date), and ``demonet schema [KEY]`` prints a key's
-JSON Schema. A client in any language that speaks zenoh and MessagePack needs nothing else."""
+JSON Schema. A client in any language that speaks zenoh and MessagePack needs nothing else.
+
+Two JSON Schema dialects come from the same types, both draft-07 with ``$schema`` declared, every
+object inline (no ``$ref``) and strict-mode valid for ajv:
+
+* **wire** (:func:`json_schema` ``dialect="wire"``, the shipped files): the MessagePack map exactly as it
+  travels: ``nil`` where a field may be absent (``anyOf`` with ``null``), an array-like struct as a
+  fixed-length array, a tagged union as ``oneOf``, binary as MessagePack bin (``contentEncoding``
+  ``binary``, no JSON type: a generic decoder gives bytes);
+* **channel** (``dialect="channel"``, what recordings and ``demonet view`` give each JSON channel): the
+  dialect Foxglove's and Lichtblick's JSON-Schema readers take, a flat object at the top, one JSON type
+  per field, no ``$ref``, ``anyOf``/``oneOf``, ``null`` or tuple keywords: a field that is nil is left
+  out, an array-like struct is an object, a list of lists is a list of ``{"values": [...]}``, a tagged
+  union is one object with the fields of every member, binary is base64 text (``contentEncoding``
+  ``base64``). :func:`to_channel` and :func:`from_channel` convert a message to and from that JSON,
+  losslessly.
+"""
 
 from __future__ import annotations
 
@@ -42,8 +58,209 @@ def name_of(kind: Any) -> str:
     return "MotionMsg" if kind is m.MotionMsg else kind.__name__
 
 
+DRAFT = "http://json-schema.org/draft-07/schema#"
+WRAP = "values"  # the channel dialect's name for the inner list of a list of lists
+
+
+def _doc(cls: Any) -> str:
+    doc = (cls.__doc__ or "").strip().split("\n\n")[0]
+    return "" if doc.startswith(("A base class", "Structs")) else " ".join(doc.split())
+
+
+def _members(t: Any) -> list[Any]:
+    """The struct types of a union of structs (a tagged union such as MotionMsg), else []."""
+    if isinstance(t, msgspec.inspect.UnionType):
+        structs = [x for x in t.types if isinstance(x, msgspec.inspect.StructType)]
+        if len(structs) > 1 and len(structs) == len(t.types):
+            return structs
+    return []
+
+
+def _nullable(t: Any) -> Any | None:
+    """``X`` of ``X | None`` (None if ``t`` is no such union)."""
+    if isinstance(t, msgspec.inspect.UnionType):
+        rest = [x for x in t.types if not isinstance(x, msgspec.inspect.NoneType)]
+        if len(rest) == 1 and len(rest) < len(t.types):
+            return rest[0]
+    return None
+
+
+def _default(f: Any) -> Any:
+    return f.default if f.default is not msgspec.NODEFAULT else f.default_factory()
+
+
+def _fields(info: Any, dialect: str) -> dict[str, Any]:
+    props, required = {}, []
+    for f in info.fields:
+        sub = _schema_of(f.type, dialect)
+        if info.tag_field is not None and f.encode_name == info.tag_field:
+            pass
+        elif not f.required and not isinstance(_default(f), bytes) and _default(f) is not None:
+            sub = {**sub, "default": _default(f)}
+        props[f.encode_name] = sub
+        if f.required:
+            required.append(f.encode_name)
+    if info.tag_field is not None:
+        props = {info.tag_field: {"type": "string", "enum": [info.tag]}, **props}
+        required.insert(0, info.tag_field)
+    return {"properties": props, "required": required}
+
+
+def _struct(info: Any, dialect: str) -> dict[str, Any]:
+    out: dict[str, Any] = {"title": info.cls.__name__}
+    if _doc(info.cls):
+        out["description"] = _doc(info.cls)
+    fields = _fields(info, dialect)
+    if dialect == "wire" and info.array_like:
+        items = [fields["properties"][f.encode_name] for f in info.fields]
+        return {**out, "type": "array", "items": items, "minItems": len(items), "maxItems": len(items),
+                "additionalItems": False}
+    return {**out, "type": "object", "properties": fields["properties"], "required": fields["required"],
+            "additionalProperties": False}
+
+
+def _merged(members: list[Any], dialect: str) -> dict[str, Any]:
+    """One object with the fields of every member of a tagged union (the channel dialect has no oneOf)."""
+    props: dict[str, Any] = {}
+    required: set[str] | None = None
+    for info in members:
+        fields = _fields(info, dialect)
+        for name, sub in fields["properties"].items():
+            if name == info.tag_field:
+                tags = props.get(name, {"type": "string", "enum": []})["enum"] + [info.tag]
+                props[name] = {"type": "string", "enum": tags}
+            elif name in props and props[name] != sub:
+                raise TypeError(f"{name} differs between the members of a union: no flat schema")
+            else:
+                props[name] = sub
+        required = set(fields["required"]) if required is None else required & set(fields["required"])
+    names = " or ".join(info.cls.__name__ for info in members)
+    return {"title": names, "description": f"{names}, told apart by `{members[0].tag_field}`",
+            "type": "object", "properties": props, "required": [n for n in props if n in (required or set())],
+            "additionalProperties": False}
+
+
+def _schema_of(t: Any, dialect: str) -> dict[str, Any]:
+    I = msgspec.inspect
+    if isinstance(t, I.StructType):
+        return _struct(t, dialect)
+    members = _members(t)
+    if members:
+        if dialect == "wire":
+            return {"oneOf": [_struct(x, dialect) for x in members]}
+        return _merged(members, dialect)
+    inner = _nullable(t)
+    if inner is not None:  # the channel dialect leaves a nil field out
+        return {"anyOf": [_schema_of(inner, dialect), {"type": "null"}]} if dialect == "wire" else \
+            _schema_of(inner, dialect)
+    if isinstance(t, I.ListType):
+        item = _schema_of(t.item_type, dialect)
+        if dialect == "channel" and item.get("type") == "array":
+            item = {"type": "object", "properties": {WRAP: item}, "required": [WRAP], "additionalProperties": False}
+        return {"type": "array", "items": item}
+    if isinstance(t, I.TupleType):
+        items = [_schema_of(x, dialect) for x in t.item_types]
+        n = len(items)
+        if all(x == items[0] for x in items):
+            return {"type": "array", "items": items[0], "minItems": n, "maxItems": n}
+        if dialect == "channel":
+            raise TypeError("a tuple of mixed types has no flat schema")
+        return {"type": "array", "items": items, "minItems": n, "maxItems": n, "additionalItems": False}
+    if isinstance(t, I.DictType):
+        return {"type": "object", "properties": {}, "additionalProperties": _schema_of(t.value_type, dialect)}
+    if isinstance(t, I.LiteralType):
+        return {"type": "string", "enum": list(t.values)}
+    if isinstance(t, I.BytesType):
+        if dialect == "wire":
+            return {"contentEncoding": "binary", "description": "MessagePack bin (raw bytes)"}
+        return {"type": "string", "contentEncoding": "base64"}
+    simple = {"StrType": "string", "IntType": "integer", "FloatType": "number", "BoolType": "boolean"}
+    if type(t).__name__ in simple:
+        return {"type": simple[type(t).__name__]}
+    raise TypeError(f"no JSON Schema for {t}")
+
+
+def json_schema(kind: Any, dialect: str = "wire", title: str | None = None) -> dict[str, Any]:
+    """The draft-07 JSON Schema of a message type (see the module's docstring for the two dialects)."""
+    if dialect not in ("wire", "channel"):
+        raise ValueError(f"no dialect {dialect!r} (wire, channel)")
+    out = _schema_of(msgspec.inspect.type_info(kind), dialect)
+    if title is not None:
+        out["title"] = title
+    return {"$schema": DRAFT, **out}
+
+
+def _to_doc(value: Any, t: Any) -> Any:
+    """msgspec's builtins of a value of type ``t`` -> the channel dialect's JSON value."""
+    I = msgspec.inspect
+    if value is None:
+        return None
+    members = _members(t)
+    if members:
+        tag = value.get(members[0].tag_field)
+        t = next((x for x in members if x.tag == tag), members[0])
+    inner = _nullable(t)
+    if inner is not None:
+        return _to_doc(value, inner)
+    if isinstance(t, I.StructType):
+        if t.array_like:
+            value = {f.encode_name: v for f, v in zip(t.fields, value)}
+        by_name = {f.encode_name: f.type for f in t.fields}
+        return {k: _to_doc(v, by_name[k]) if k in by_name else v for k, v in value.items() if v is not None}
+    if isinstance(t, I.ListType):
+        items = [_to_doc(v, t.item_type) for v in value]
+        if isinstance(t.item_type, (I.ListType, I.TupleType)):
+            return [{WRAP: v} for v in items]
+        return items
+    if isinstance(t, I.DictType):
+        return {k: _to_doc(v, t.value_type) for k, v in value.items()}
+    return value
+
+
+def _from_doc(value: Any, t: Any) -> Any:
+    """The inverse of :func:`_to_doc`; takes the wire's own shapes too (recordings made before the channel
+    dialect kept array-like structs as arrays and lists of lists as such)."""
+    I = msgspec.inspect
+    if value is None:
+        return None
+    members = _members(t)
+    if members and isinstance(value, dict):
+        tag = value.get(members[0].tag_field)
+        t = next((x for x in members if x.tag == tag), members[0])
+    inner = _nullable(t)
+    if inner is not None:
+        return _from_doc(value, inner)
+    if isinstance(t, I.StructType) and isinstance(value, dict):
+        by_name = {f.encode_name: f.type for f in t.fields}
+        value = {k: _from_doc(v, by_name[k]) if k in by_name else v for k, v in value.items()}
+        if t.array_like:
+            names = [f.encode_name for f in t.fields]
+            out = [value[n] for n in names if n in value]
+            return out
+        return value
+    if isinstance(t, I.ListType) and isinstance(value, list):
+        if isinstance(t.item_type, (I.ListType, I.TupleType)):
+            value = [v[WRAP] if isinstance(v, dict) and WRAP in v else v for v in value]
+        return [_from_doc(v, t.item_type) for v in value]
+    if isinstance(t, I.DictType) and isinstance(value, dict):
+        return {k: _from_doc(v, t.value_type) for k, v in value.items()}
+    return value
+
+
+def to_channel(msg: Any, kind: Any) -> bytes:
+    """A message as its JSON channel carries it (the channel dialect; binary as base64)."""
+    return msgspec.json.encode(_to_doc(msgspec.to_builtins(msg), msgspec.inspect.type_info(kind)))
+
+
+def from_channel(data: bytes, kind: Any) -> Any:
+    """A JSON channel's message back as the message (``kind``: its type); raises msgspec's errors."""
+    return msgspec.convert(_from_doc(msgspec.json.decode(data), msgspec.inspect.type_info(kind)), kind)
+
+
 def schema(key: str) -> dict[str, Any]:
-    """The JSON Schema of what travels on ``key`` (below the cell; ``frames/front`` matches ``frames/<camera>``)."""
+    """The wire JSON Schema of what travels on ``key`` (below the cell; ``frames/front`` matches
+    ``frames/<camera>``). A query key whose request and reply differ: one schema whose ``definitions`` are
+    ``request`` and ``reply``."""
     for k, _use, req, rep, _qos in KEYS:
         pattern = k.split("<")[0]
         if key == k or (("<" in k) and key.startswith(pattern)) or key == k.split("/<")[0]:
@@ -51,8 +268,14 @@ def schema(key: str) -> dict[str, Any]:
             if not kinds:
                 raise ValueError(f"nothing but a liveliness token travels on {k}")
             if len(kinds) == 2 and kinds[0] is not kinds[1]:
-                return {"request": msgspec.json.schema(kinds[0]), "reply": msgspec.json.schema(kinds[1])}
-            return msgspec.json.schema(kinds[0])
+                parts = {}
+                for part, kind in zip(("request", "reply"), kinds):
+                    sub = json_schema(kind)
+                    del sub["$schema"]
+                    parts[part] = sub
+                return {"$schema": DRAFT, "title": k, "description": f"the query on {k}: definitions/request "
+                        "is what is sent, definitions/reply what comes back", "definitions": parts}
+            return json_schema(kinds[0], title=name_of(kinds[0]) if kinds[0] is m.MotionMsg else None)
     raise ValueError(f"no such key {key!r}; keys: {', '.join(k for k, *_ in KEYS)}")
 
 
@@ -113,10 +336,23 @@ def markdown() -> str:
            f"`{m.encoding_of(m.MotionEvent)}`, ...): the",
            "message's type and schema version, readable before decoding. Error replies are `text/plain`. There",
            "are no attachments.", "",
-           "**Schemas.** Each key's JSON Schema (the MessagePack map decoded, binary fields as bytes) ships in",
-           "the package as `demonet/schemas/<key>.json` (`/` and `<camera>` as `_`: `frames_camera.json`,",
-           "`robot_execute.json`; a query key's file has `request` and `reply`), and `demonet schema KEY`",
-           "prints it.", "",
+           "**Schemas.** Each key's JSON Schema ships in the package as `demonet/schemas/<key>.json` (`/` and",
+           "`<camera>` as `_`: `frames_camera.json`, `robot_execute.json`; a query key's file has its request and",
+           "reply as `definitions/request` and `definitions/reply`), and `demonet schema KEY` prints it. They are",
+           "draft-07 (`$schema` declared), every object inline (no `$ref`), and compile in ajv's strict mode. They",
+           "describe the MessagePack map as it travels: a field that may be nil is `anyOf` it and `null`; an",
+           "*(array)* struct is a fixed-length array; `MotionMsg` is `oneOf` its two messages; a binary field",
+           "(`Frame.data`) is `{\"contentEncoding\": \"binary\"}` with no JSON type, since MessagePack bin has",
+           "none (a generic decoder gives bytes, which the schema accepts as they are).", "",
+           "**Recordings and the live view** (`demonet record`, `demonet view`) carry each message as JSON in",
+           "another dialect of the same types, the one Foxglove's and Lichtblick's JSON-Schema readers take (the",
+           "channel's schema, `demonet.<Type>`): a flat object at the top, one JSON type per field, no `$ref`,",
+           "`anyOf`/`oneOf`, `null` or tuple keywords. There a nil field is left out, an *(array)* struct is an",
+           "object of its fields (`{\"place\": \"p1\", \"weight\": 1}`), a list of lists is a list of",
+           "`{\"values\": [...]}` (`PlanReply.shortest_plans`, `HwTrajectory.positions`), `MotionMsg` is one",
+           "object with the fields of both messages, and binary is base64 text (`contentEncoding` `base64`).",
+           "`demonet.wire.to_channel` and `from_channel` convert, losslessly; replay reads this JSON, the JSON",
+           "of recordings made before it (the wire's shapes), and the MessagePack of the first recordings.", "",
            "## Keys", "", "| key | use | payload | reply | QoS / who |", "|---|---|---|---|---|"]
     for k, use, req, rep, qos in KEYS:
         out.append(f"| `{k}` | {use} | {f'`{name_of(req)}`' if req is not None else '—'} | "

@@ -9,7 +9,6 @@ stage's end-of-demonstration boundary: a slow client may still be behind), then 
 encodings, and every problem found (a sample that does not decode, does not match its key's schema, or
 whose encoding does not name its message)."""
 
-import base64
 import json
 import sys
 import threading
@@ -20,15 +19,21 @@ import msgpack
 import zenoh
 
 
-def jsonable(value):
-    """MessagePack's decoded value as the JSON the schemas describe: binary as base64 text."""
-    if isinstance(value, bytes):
-        return base64.b64encode(value).decode()
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [jsonable(v) for v in value]
-    return value
+def tags_of(schema, name):
+    """The ``type`` tags the schema gives the message called ``name`` (its ``title``), wherever it is."""
+    if isinstance(schema, dict):
+        if schema.get("title") == name and "type" in schema.get("properties", {}):
+            return schema["properties"]["type"].get("enum", [])
+        for value in schema.values():
+            found = tags_of(value, name)
+            if found:
+                return found
+    elif isinstance(schema, list):
+        for value in schema:
+            found = tags_of(value, name)
+            if found:
+                return found
+    return []
 
 
 def schema_file(below_cell: str) -> str:
@@ -69,14 +74,15 @@ def main() -> int:
             problems.append(f"{key}: no schema file {schema_file(key)}")
         elif doc is not None:
             try:
-                jsonschema.validate(jsonable(doc), schema)
+                # the decoded MessagePack as it is: binary is bytes, which the schemas leave untyped
+                jsonschema.Draft7Validator(schema).validate(doc)
             except jsonschema.ValidationError as exc:
                 problems.append(f"{key}: does not match its schema: {exc.message}")
         if doc is not None and isinstance(doc, dict):
             # the encoding names the message type (its "type" tag, CamelCase) and the schema version
             want = "application/msgpack;demonet."
             name, _, version = encoding[len(want):].partition("/")
-            tags = (schema or {}).get("$defs", {}).get(name, {}).get("properties", {}).get("type", {}).get("enum", [])
+            tags = tags_of(schema or {}, name)
             if not encoding.startswith(want) or version != str(doc.get("schema")) or doc.get("type") not in tags:
                 problems.append(f"{key}: encoding {encoding!r} does not name the message {doc.get('type')!r} "
                                 f"and its version")
