@@ -132,6 +132,8 @@ class CellTap:
         self.view = FoxgloveView() if foxglove else None
         self.clock = CameraClock()
         self.count = 0
+        self.received = 0  # samples that have arrived (converted or not)
+        self._arrived = threading.Condition()
         self._lock = threading.Lock()
         self._closed = False
         self._last = time.monotonic()
@@ -152,6 +154,14 @@ class CellTap:
         conversion, and drawing the net, happen on the tap's thread, in arrival order)."""
         self._last = time.monotonic()
         self._queue.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes()))
+        with self._arrived:
+            self.received += 1
+            self._arrived.notify_all()
+
+    def wait_received(self, n: int, timeout: float) -> bool:
+        """Wait until ``n`` samples have arrived (True), or ``timeout`` seconds have passed (False)."""
+        with self._arrived:
+            return self._arrived.wait_for(lambda: self.received >= n, timeout)
 
     def _loop(self) -> None:
         while True:
@@ -451,6 +461,9 @@ def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[s
     with open(path, "rb") as fh:
         try:
             reader = make_reader(fh)
+            if reader.get_header().profile == "ros2":
+                raise ValueError(f"{path}: a ROS 2 recording (record --profile ros2), for ROS 2 tools such as "
+                                 "ros2 bag play; demonet replay reads demonet's own (the default profile)")
             for _schema, channel, message in reader.iter_messages(log_time_order=True):
                 topic = _below_cell(channel.topic)
                 if topic.endswith("/raw"):

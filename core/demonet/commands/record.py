@@ -17,7 +17,12 @@ from .common import add_bus_args, bus_config, wait_for_signal
 def _record(args: argparse.Namespace) -> int:
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:
-        rec = Recorder(bus, args.out, args.keys)
+        if args.profile == "ros2":
+            from ..ros2 import Ros2Recorder
+
+            rec = Ros2Recorder(bus, args.out, args.keys)
+        else:
+            rec = Recorder(bus, args.out, args.keys)
         print(f"demonet: recording demonet/{args.cell}/{args.keys} to {args.out}", file=sys.stderr, flush=True)
         deadline = time.monotonic() + args.duration if args.duration else None
         wait_for_signal(stop, (lambda: time.monotonic() > deadline) if deadline else None)
@@ -69,6 +74,9 @@ def register(sub: Any) -> None:
     s.add_argument("--out", required=True)
     s.add_argument("--keys", default="**", help="key expression below demonet/<cell>/ (default: everything)")
     s.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (default: on a signal)")
+    s.add_argument("--profile", choices=("demonet", "ros2"), default="demonet",
+                   help="demonet: JSON and Foxglove's protobuf, replayable (default); ros2: CDR messages with "
+                        "their .msg definitions, /demonet/<cell>/... topics, for ROS 2 tools")
     add_bus_args(s)
     s = sub.add_parser("view", help="serve a running cell live to Foxglove (its WebSocket protocol)")
     s.add_argument("--host", default="127.0.0.1", help="address to serve on (0.0.0.0: every interface)")

@@ -1,0 +1,5 @@
+# foxglove_msgs/msg/Color
+float64 r
+float64 g
+float64 b
+float64 a

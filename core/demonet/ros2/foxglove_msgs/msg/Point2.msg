@@ -1,0 +1,3 @@
+# foxglove_msgs/msg/Point2
+float64 x
+float64 y

@@ -1,0 +1,2 @@
+# std_msgs/msg/String (ROS 2)
+string data
