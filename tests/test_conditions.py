@@ -143,24 +143,27 @@ def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory,
             assert truth["frames"][min(i, len(truth["frames"]) - 1)]["carried"] is None
 
 
-def test_no_skin_tone_or_sleeve_is_ever_a_block():
-    """Every skin tone and sleeve, lit from dark to bright, under warm and cool casts, JPEG-compressed:
-    nothing is segmented."""
+def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
+    """Every skin tone, sleeve, glove (a red one included) and robot arm, reaching in from the frame's
+    border, lit from dark to bright, under warm and cool casts, JPEG-compressed: whatever is segmented of
+    it is the demonstrator's, never a block; the same colour lying apart on the table is a block."""
+    from demonet.conditions import ARMS, GLOVES
     from demonet.vision.segment import segment
 
     rng = np.random.default_rng(0)
-    for name, rgb in {**SKIN_TONES, **SLEEVES}.items():
+    for name, rgb in {**SKIN_TONES, **SLEEVES, **{f"glove-{k}": v for k, v in GLOVES.items()},
+                      **{f"arm-{k}": v for k, v in ARMS.items()}}.items():
         for light in (0.55, 0.8, 1.0, 1.15):
             for cast in ((1.1, 1.0, 0.9), (0.9, 1.0, 1.1), (1, 1, 1)):
                 img = np.full((240, 320, 3), (120, 124, 128), np.float32)  # a grey table
                 colour = np.array(rgb[::-1]) * 255 * light
                 yy, xx = np.mgrid[0:240, 0:320]
                 shade = 0.75 + 0.25 * np.sin(xx / 30.0)[..., None]  # a rounded, unevenly lit hand
-                hand = (xx - 160) ** 2 / 50 ** 2 + (yy - 100) ** 2 / 80 ** 2 < 1
+                hand = ((xx - 160) ** 2 / 50 ** 2 + (yy - 100) ** 2 / 80 ** 2 < 1) | ((abs(xx - 170) < 22) & (yy < 60))
                 img[hand] = (colour * shade)[hand]
                 img = np.clip(img * np.array(cast[::-1]) + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
                 img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 75])[1], cv2.IMREAD_COLOR)
-                assert segment(img) == [], (name, light, cast)
+                assert all(b.mover > 0.5 for b in segment(img)), (name, light, cast)
 
 
 def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_path):

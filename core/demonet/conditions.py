@@ -35,6 +35,68 @@ SLEEVES: dict[str, tuple[float, float, float]] = {
     "olive": (0.42, 0.42, 0.33), "white": (0.88, 0.88, 0.86), "black": (0.12, 0.12, 0.13),
 }
 
+# How blocks look (``demonstrate --look``): ``plain`` saturated flat paint; ``muted`` paint of low
+# saturation (down to ~0.3) with a pinkish red next to skin in hue; ``wood`` the muted paint on wood
+# grain; ``printed`` saturated paint with a letter printed on each face and a gloss highlight.
+LOOKS = ("plain", "muted", "wood", "printed")
+# Who demonstrates (``demonstrate --demonstrator``): a bare ``hand`` (of the skin tone), a ``glove``
+# (of any colour, a red one included) or a robot ``arm`` (white, grey or black, with a gripper).
+DEMONSTRATORS = ("hand", "glove", "arm")
+GLOVES: dict[str, tuple[float, float, float]] = {
+    "red": (0.78, 0.14, 0.12), "blue": (0.15, 0.30, 0.75), "yellow": (0.90, 0.78, 0.20),
+    "black": (0.10, 0.10, 0.11), "white": (0.90, 0.90, 0.88),
+}
+ARMS: dict[str, tuple[float, float, float]] = {
+    "white": (0.88, 0.88, 0.86), "grey": (0.55, 0.56, 0.58), "black": (0.13, 0.13, 0.14),
+}
+# muted paint: (hue in degrees, saturation, value) per colour name
+MUTED_HSV: dict[str, tuple[float, float, float]] = {
+    "red": (354.0, 0.62, 0.72), "green": (115.0, 0.36, 0.58), "blue": (215.0, 0.40, 0.62),
+    "yellow": (48.0, 0.42, 0.78), "orange": (24.0, 0.50, 0.80), "magenta": (315.0, 0.35, 0.62),
+    "cyan": (185.0, 0.35, 0.62), "purple": (270.0, 0.32, 0.55),
+}
+
+
+def block_rgb(name: str, plain: tuple[float, float, float], look: str) -> tuple[float, float, float]:
+    """The paint of a block of colour ``name`` under a look (RGB 0..1): ``plain`` for plain and printed,
+    the muted paint for muted and wood."""
+    if look in ("muted", "wood") and name in MUTED_HSV:
+        import colorsys
+
+        h, s, v = MUTED_HSV[name]
+        return colorsys.hsv_to_rgb(h / 360.0, s, v)
+    return plain
+
+
+def texture_tile(look: str, seed: int, size: int = 64) -> np.ndarray | None:
+    """A face's texture as a multiplicative shade (size x size, float32, ~0.55..1.25), None for a flat
+    face: wood grain (rings bent by noise, fine streaks), or a printed letter (dark ink) with a gloss."""
+    import cv2
+
+    rng = np.random.default_rng([seed, 31])
+    yy, xx = np.mgrid[0:size, 0:size].astype(np.float32) / size
+    if look == "wood":
+        warp = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), size / 10)
+        warp *= 0.6 / (warp.std() + 1e-6)
+        angle = rng.uniform(-0.3, 0.3)
+        u = xx * np.cos(angle) + yy * np.sin(angle)
+        rings = np.sin(2 * np.pi * (u * rng.uniform(5, 9) + warp))
+        streak = cv2.GaussianBlur(rng.normal(0, 1, (size, size)).astype(np.float32), (0, 0), 0.7)
+        streak *= 0.04 / (streak.std() + 1e-6)
+        return (0.92 + 0.12 * rings + streak).astype(np.float32)
+    if look == "printed":
+        ink = np.zeros((size, size), np.uint8)
+        letter = "ABCDEFGHKMNPRSTUXZ"[int(rng.integers(18))]
+        scale = size / 40
+        (tw, th), _ = cv2.getTextSize(letter, cv2.FONT_HERSHEY_DUPLEX, scale, 1)
+        cv2.putText(ink, letter, ((size - tw) // 2, (size + th) // 2), cv2.FONT_HERSHEY_DUPLEX, scale, 255,
+                    max(2, size // 16), cv2.LINE_AA)
+        tile = 1.0 - 0.55 * ink.astype(np.float32) / 255
+        gx, gy = rng.uniform(0.25, 0.75, 2)
+        tile += 0.3 * np.exp(-((xx - gx) ** 2 + (yy - gy) ** 2) / 0.01)  # a gloss highlight
+        return tile
+    return None
+
 
 @dataclass
 class Conditions:
@@ -54,6 +116,9 @@ class Conditions:
     noise: float = 0.0  # sensor noise (grey levels, sigma)
     jpeg: int = 0  # JPEG quality of every frame (0: none)
     fps: int | None = None  # None: the scenario's frame rate
+    look: str = "plain"  # how the blocks look (LOOKS)
+    demonstrator: str = "hand"  # who demonstrates (DEMONSTRATORS)
+    wear: str | None = None  # the glove's (GLOVES) or the arm's (ARMS) colour; None: drawn from the seed
     seed: int = 0
     names: tuple[str, ...] = field(default_factory=tuple)
 
@@ -62,7 +127,31 @@ class Conditions:
         return not self.names
 
     def label(self) -> str:
-        return "+".join(self.names) if self.names else "clean"
+        extra = [x for x, plain in ((self.look, "plain"), (self.demonstrator, "hand")) if x != plain]
+        return "+".join(list(self.names) + extra) if self.names or extra else "clean"
+
+    def wear_rgb(self) -> tuple[float, float, float] | None:
+        """The glove's or the robot arm's colour (None for a bare hand)."""
+        table = GLOVES if self.demonstrator == "glove" else ARMS if self.demonstrator == "arm" else None
+        if table is None:
+            return None
+        name = self.wear or list(table)[int(np.random.default_rng([self.seed, 17]).integers(len(table)))]
+        if name not in table:
+            raise ValueError(f"unknown {self.demonstrator} colour {name!r}; one of {', '.join(table)}")
+        return table[name]
+
+
+def with_look(c: "Conditions", look: str | None = None, demonstrator: str | None = None) -> "Conditions":
+    """``c`` with a look and a demonstrator (``glove:red``, ``arm:black``: with its colour), checked."""
+    look = look or c.look
+    who, _, wear = (demonstrator or c.demonstrator).partition(":")
+    if look not in LOOKS:
+        raise ValueError(f"unknown look {look!r}; looks: {', '.join(LOOKS)}")
+    if who not in DEMONSTRATORS:
+        raise ValueError(f"unknown demonstrator {who!r}; demonstrators: {', '.join(DEMONSTRATORS)}")
+    out = replace(c, look=look, demonstrator=who, wear=wear or c.wear)
+    out.wear_rgb()  # an unknown colour is an error now, not when filming
+    return out
 
 
 def conditions_for(names: Iterable[str] | str, seed: int = 0) -> Conditions:

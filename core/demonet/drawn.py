@@ -27,7 +27,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from .conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions
+from .conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb, texture_tile
 from .scenario import LOCATIONS, Move, Scenario, reach
 
 # block colours (RGB 0..1): saturated, not pure
@@ -88,10 +88,19 @@ class Scene:
         self.w, self.h = width, height
         self.blocks: dict[str, np.ndarray] = {}  # bottom-centre positions
         self.yaw: dict[str, float] = {}
-        self.rgb = {b: np.clip(np.array(COLOURS.get(b, (0.5, 0.5, 0.5))) + self.rng.normal(0, 0.03, 3), 0, 1)
-                    for b in sc.blocks}
+        # the paint varies a little from film to film (as the light on it does); muted paint less, since the
+        # same variation moves a muted colour's hue three times as far, and a block is the same block
+        vary = 0.03 if c.look in ("plain", "printed") else 0.01
+        self.rgb = {b: np.clip(np.array(block_rgb(b, COLOURS.get(b, (0.5, 0.5, 0.5)), c.look))
+                               + self.rng.normal(0, vary, 3), 0, 1) for b in sc.blocks}
+        # a textured look: a tile per face of every block (wood grain, or a printed letter and a gloss)
+        self.tiles = {b: [texture_tile(c.look, int(self.rng.integers(1 << 30))) for _ in FACES] for b in sc.blocks}
         self.skin = np.array(SKIN_TONES[c.skin] if c.skin else (0.86, 0.68, 0.56))
         self.sleeve = np.array(SLEEVES[c.sleeve]) if c.sleeve else None
+        wear = c.wear_rgb()
+        if c.demonstrator == "glove":  # the glove covers the hand and the wrist
+            self.skin = np.array(wear)
+        self.robot = np.array(wear) if c.demonstrator == "arm" else None
         self.hand = np.array([0.0, -1.0, 9.0])  # the palm's reference point: above a held block's centre
         self.held: str | None = None
         self.background = self._background()
@@ -142,22 +151,48 @@ class Scene:
 
     # ------------------------------------------------------------------ drawing
     def _draw_box(self, img: np.ndarray, bottom: np.ndarray, size, yaw: float, rgb: np.ndarray,
-                  shade: bool = True, shadow: np.ndarray | None = None) -> None:
+                  shade: bool = True, tiles: list | None = None) -> None:
         import cv2
 
         pts = box_points(bottom, size, yaw)
         px = self.cam.project(pts)
         c, s = np.cos(yaw), np.sin(yaw)
         rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        for idx, n in FACES:
+        for f, (idx, n) in enumerate(FACES):
             n = rot @ np.array(n, float)
             fc = pts[list(idx)].mean(axis=0)
             if np.dot(n, self.cam.pos - fc) <= 0:
                 continue
             k = 0.5 + 0.5 * max(0.0, float(np.dot(n, LIGHT))) if shade else 1.0
             colour = to_bgr(rgb) * k
+            tile = tiles[f] if tiles else None
+            if tile is not None:
+                self._textured_face(img, px[list(idx)], colour, tile)
+                continue
             poly = np.round(px[list(idx)] * 16).astype(np.int32)
             cv2.fillConvexPoly(img, poly, colour.tolist(), cv2.LINE_AA, shift=4)
+
+    @staticmethod
+    def _textured_face(img: np.ndarray, quad: np.ndarray, colour: np.ndarray, tile: np.ndarray) -> None:
+        """A face painted ``colour`` and shaded by its texture tile, mapped onto the face in perspective."""
+        import cv2
+
+        h, w = img.shape[:2]
+        x0, y0 = np.floor(quad.min(axis=0)).astype(int)
+        x1, y1 = np.ceil(quad.max(axis=0)).astype(int) + 1
+        x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
+        if x1 - x0 < 2 or y1 - y0 < 2:
+            return
+        n = tile.shape[0] - 1
+        src = np.float32([[0, 0], [n, 0], [n, n], [0, n]])
+        dst = (quad - [x0, y0]).astype(np.float32)
+        shade = cv2.warpPerspective(tile, cv2.getPerspectiveTransform(src, dst), (x1 - x0, y1 - y0),
+                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros((y1 - y0, x1 - x0), np.float32)
+        cv2.fillConvexPoly(mask, np.round(dst * 16).astype(np.int32), 1.0, cv2.LINE_AA, shift=4)
+        sub = img[y0:y1, x0:x1]
+        paint = np.clip(shade[:, :, None] * colour[None, None, :], 0, 255)
+        sub[:] = sub * (1 - mask[:, :, None]) + paint * mask[:, :, None]
 
     def _shadow_mask(self) -> np.ndarray:
         """Soft shadows on the table: every block's and the hand's, cast along the key light."""
@@ -193,12 +228,22 @@ class Scene:
             u0, u1 = self.cam.project(np.stack([q0, q1]))
             r = 0.55 + 0.2 * s0
             rad = self.cam.f * r / np.linalg.norm(q0 - self.cam.pos)
-            colour = self.skin if (self.sleeve is None or s0 < 0.35) else self.sleeve
+            if self.robot is not None:  # a robot's link: thicker, one colour, a darker joint halfway
+                colour = self.robot * (0.7 if 0.45 <= s0 < 0.55 else 1.0)
+                rad *= 1.25
+            else:
+                colour = self.skin if (self.sleeve is None or s0 < 0.35) else self.sleeve
             cv2.line(img, tuple(np.round(u0 * 16).astype(int)), tuple(np.round(u1 * 16).astype(int)),
                      (to_bgr(colour) * 0.85).tolist(), max(2, int(rad * 2)) , cv2.LINE_AA, shift=4)
 
     def _draw_palm(self, img: np.ndarray) -> None:
         p = self.hand
+        if self.robot is not None:  # a gripper: a wrist above what it holds, two fingers at its sides
+            dark = np.clip(self.robot * 0.55 + 0.05, 0, 1)
+            self._draw_box(img, p + np.array([0.0, 0.0, 0.05]), (0.8, 0.8, 0.5), 0.0, self.robot)
+            for side in (-0.62, 0.62):
+                self._draw_box(img, p + np.array([side, 0.0, -0.55]), (0.16, 0.5, 0.62), 0.0, dark)
+            return
         # the palm in front of the upper part of what it holds (toward the camera), and the fingers
         self._draw_box(img, p + np.array([0.0, -0.75, -0.15]), (1.15, 0.3, 0.8), 0.0, self.skin)
         self._draw_box(img, p + np.array([0.0, -0.7, -0.35]), (1.0, 0.25, 0.22), 0.0, self.skin * 0.95)
@@ -214,7 +259,7 @@ class Scene:
             self._draw_forearm(img)
         order = sorted(self.blocks, key=lambda b: -np.linalg.norm(self.blocks[b] + [0, 0, 0.5] - self.cam.pos))
         for b in order:
-            self._draw_box(img, self.blocks[b], (1, 1, 1), self.yaw.get(b, 0.0), self.rgb[b])
+            self._draw_box(img, self.blocks[b], (1, 1, 1), self.yaw.get(b, 0.0), self.rgb[b], tiles=self.tiles[b])
         if self.hand[2] < 12:
             if self.c.shadows:  # the hand's shadow falls on what lies below and behind it
                 m = np.zeros((self.h, self.w), np.float32)

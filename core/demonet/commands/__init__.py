@@ -4,6 +4,6 @@ explicitly: no command registers itself by being imported somewhere else."""
 
 from __future__ import annotations
 
-from . import launch, pipeline, record, scaffold, stages
+from . import launch, look, pipeline, record, scaffold, stages
 
-GROUPS = (stages, pipeline, record, launch, scaffold)
+GROUPS = (stages, pipeline, look, record, launch, scaffold)

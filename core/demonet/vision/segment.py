@@ -1,47 +1,90 @@
-"""Segmenting saturated, primary-coloured blocks from a frame (the paper's "simple vision techniques").
+"""Segmenting blocks from a frame by what they are in the scene, not by fixed colour thresholds.
 
-First the frame's colour is made constant: a webcam's white balance and exposure drift,
-so every frame is white-balanced on its own background (grey-world on the median of
-each channel; the blocks are a small part of the picture) and brightness thresholds are
-relative to the background's median. Pixels of high saturation and enough brightness
-are then the blocks (the table, the background, clutter and sleeves are of low
-saturation). Skin is not: every skin tone, light to dark and reddish, has a red-orange
-hue and a saturation of at most ~0.6, so in the red-orange hues a pixel must be more
-saturated than any skin to count. The hue
-histogram of those pixels is split into its modes; each pixel joins the nearest
-mode, and the connected regions of each mode are the blobs. One colour = one
-block, so the regions of one mode are one block (a hand across its middle splits
-it in two; the pieces are merged when they lie within a block of each other).
+First the frame's colour is made constant: a webcam's white balance and exposure drift, so every
+frame is white-balanced on its own background (grey world on the median of each channel; the
+blocks are a small part of the picture). Then the *scene's background* is modelled from the frame
+itself: a median in Lab over a window far wider than a block (the table, the wall, their edge and
+their tint, a wooden table's orange included). A block is a compact region whose chroma stands out
+from the background around it (Lab a/b distance; muted paint of saturation ~0.3 still does, grey
+clutter, shadows and grain do not); the threshold follows the frame's own chroma noise.
+
+*The demonstrator is whatever reaches in from outside*: the regions that differ from the background
+(in chroma or in lightness: a white, grey or black robot arm too) and touch the frame's border,
+and, in a video (:class:`Segmenter`), a region that moves on from where the demonstrator was in the
+frame before. Whatever its colour (skin of any tone, a red glove), a region of it is flagged
+(``Blob.mover``) and never becomes a block; a block the demonstrator holds is flagged too, and is
+still tracked by its colour.
+
+The hue histogram of the block pixels is split into modes; each pixel joins the nearest mode
+within 8 hue steps (where two blocks meet, compression mixes their colours into neither); the
+connected regions of one mode are one block (a hand across its middle splits it in two; the pieces
+are merged when they lie within a block of each other), apart from a region of the demonstrator's.
 Large frames are segmented at 240-480 pixels wide and the results scaled back.
 """
 
 from __future__ import annotations
 
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 
-SAT_MIN = 120
-VAL_MIN = 0.3  # of the background's median brightness
-SKIN_HUES = (22, 168)  # OpenCV hues below the first or above the second are where skin lies
-SKIN_SAT_MAX = 172  # no skin tone is more saturated than this (0.67), white-balanced
+VAL_MIN = 0.3  # of the background's median brightness: darker pixels carry no reliable colour
+CHROMA_MIN = 11.0  # Lab chroma distance from the background (units of a, b) that a block's colour stands out by
+LIGHT_MIN = 22.0  # Lab lightness distance (0..255 scale) that makes a grey thing (a robot arm) stand out
+TINY = 64  # width of the image the background is modelled on; its median window is ~0.4 of that
 
 
 @dataclass
 class Blob:
-    hue: float  # OpenCV hue, 0..180
-    lab: tuple[float, float]  # mean chroma (a, b) in Lab, -1..1
-    bbox: tuple[float, float, float, float]  # x, y, w, h in pixels
+    """A coloured region: a block, or a part of the demonstrator (``mover`` > 0.5).
+
+    ``hue``: OpenCV hue, 0..180 (degrees / 2), white-balanced; ``lab``: mean chroma (a, b) in Lab
+    scaled to about -1..1 (a/128, b/128); ``bbox`` x, y, w, h and ``centroid`` in pixels of the
+    frame; ``area`` in pixels; ``base_width``/``base_centre``: the width and middle of the region's
+    lowest rows (a block's front face's bottom edge, no side face); ``mover``: the fraction of its
+    pixels in the demonstrator's region."""
+
+    hue: float
+    lab: tuple[float, float]
+    bbox: tuple[float, float, float, float]
     area: float
     centroid: tuple[float, float]
-    base_width: float = 0.0  # width of the blob's lowest rows: the front face's bottom edge, no side face
-    base_centre: float = 0.0  # the middle of that edge: a block's horizontal centre without the side face's bias
+    base_width: float = 0.0
+    base_centre: float = 0.0
+    mover: float = 0.0
 
     @property
     def bottom(self) -> float:
         return self.bbox[1] + self.bbox[3]
+
+
+@dataclass
+class Rejected:
+    """A region that is not a block, and why (for ``demonet look``)."""
+
+    bbox: tuple[float, float, float, float]
+    reason: str  # "demonstrator", "too small", "too grey"
+    hue: float | None = None
+
+
+@dataclass
+class Scene:
+    """What one frame's segmentation saw besides the blobs: the demonstrator's region (pixels of the
+    segmented image, ``scale`` times smaller than the frame) and the regions rejected."""
+
+    mover: np.ndarray | None = None
+    scale: int = 1
+    rejected: list[Rejected] = field(default_factory=list)
+
+    def mover_boxes(self) -> list[tuple[float, float, float, float]]:
+        if self.mover is None or not self.mover.any():
+            return []
+        n, _, stats, _ = cv2.connectedComponentsWithStats(self.mover, connectivity=8)
+        k = self.scale
+        return [tuple(float(v) * k for v in stats[j][:4]) for j in range(1, n)
+                if stats[j, cv2.CC_STAT_AREA] >= 0.001 * self.mover.size]
 
 
 def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
@@ -49,34 +92,125 @@ def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
     background's median brightness."""
     sample = bgr[::6, ::6].reshape(-1, 3)
     med = np.median(sample, axis=0).astype(np.float64) + 1.0
-    gains = np.clip(med.mean() / med, 0.6, 1.7)
-    if np.all(np.abs(gains - 1.0) < 0.02):
-        return bgr, float(med.max())
+    gains = np.clip(med.mean() / med, 0.6, 1.7)  # always applied: a muted colour's hue moves with 2 % of gain
     lut = np.clip(np.arange(256)[:, None] * gains[None, :], 0, 255).astype(np.uint8).reshape(256, 1, 3)
     return cv2.LUT(bgr, lut), float(med.mean())  # one pass: a per-channel table
 
 
+def _background(lab: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scene without its small things: a median of the Lab image over a window ~2.5 blocks and more
+    wide (blocks, even a stack of three, are less than half of any window), on a tiny copy; and how much
+    the background itself changes around each pixel (in chroma, in lightness), where its edges (the
+    table's far edge against the wall) lie, which the tiny copy cannot place to the pixel."""
+    sh, sw = lab.shape[:2]
+    th = max(8, int(round(sh * TINY / sw)))
+    tiny = cv2.medianBlur(cv2.resize(lab, (TINY, th), interpolation=cv2.INTER_AREA), int(TINY * 0.4) | 1)
+    rng = cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)).astype(np.float32)
+    edge_c = cv2.resize(cv2.magnitude(rng[:, :, 1], rng[:, :, 2]), (sw, sh), interpolation=cv2.INTER_LINEAR)
+    edge_l = cv2.resize(rng[:, :, 0], (sw, sh), interpolation=cv2.INTER_LINEAR)
+    return cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR), edge_c, edge_l, tiny
+
+
+class Segmenter:
+    """Segmentation of a video's frames, one after another: the demonstrator's region carries over from
+    frame to frame (a part of it that no longer touches the border, but moves on from where it was,
+    is still the demonstrator), and ``shift`` registers each frame on the first one's background."""
+
+    def __init__(self, min_area_frac: float = 0.0006):
+        self.min_area_frac = min_area_frac
+        self.prev_mover: np.ndarray | None = None
+        self.prev_grey: np.ndarray | None = None
+        self.ref_grey: np.ndarray | None = None
+        self.shift: tuple[float, float] | None = None  # pixels of the frame, from the first frame; None: unsure
+        self.scene = Scene()
+
+    def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
+        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.prev_grey, debug)
+        self.prev_mover, self.prev_grey = self.scene.mover, grey
+        self._register(grey, self.scene.scale)
+        return blobs
+
+    def _register(self, grey: np.ndarray, scale: int) -> None:
+        """The camera's shift since the first frame, measured on the whole background (phase correlation:
+        the still scene outweighs the demonstrator), in the frame's pixels; None when the match is weak."""
+        g = np.float32(grey)
+        if self.ref_grey is None or self.ref_grey.shape != g.shape:
+            self.ref_grey = g
+            self.window = cv2.createHanningWindow(g.shape[::-1], cv2.CV_32F)
+            self.shift = (0.0, 0.0)
+            return
+        mover = self.scene.mover
+        if mover is not None and mover.any():  # the background only: where the demonstrator is, the first frame
+            g = np.where(mover > 0, self.ref_grey, g)
+        (dx, dy), response = cv2.phaseCorrelate(self.ref_grey, g, self.window)
+        self.shift = (float(dx) * scale, float(dy) * scale) if response > 0.2 else None
+
+
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
+    """The blobs of one still picture (the demonstrator: what touches the border)."""
+    return _segment(bgr, min_area_frac)[0]
+
+
+def segment_scene(bgr: np.ndarray, min_area_frac: float = 0.0006) -> tuple[list[Blob], Scene]:
+    """The blobs of one still picture and what else it showed (the demonstrator, the rejected regions)."""
+    blobs, scene, _ = _segment(bgr, min_area_frac, debug=True)
+    return blobs, scene
+
+
+def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
+             prev_grey: np.ndarray | None = None, debug: bool = False
+             ) -> tuple[list[Blob], Scene, np.ndarray]:
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
     small, background = white_balance(small)
-    hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
+    grey = lab[:, :, 0]
+    bg, edge_c, edge_l, tiny = _background(lab)
+    diff = cv2.subtract(lab.astype(np.int16), bg.astype(np.int16), dtype=cv2.CV_32F)
+    chroma = cv2.magnitude(diff[:, :, 1], diff[:, :, 2])
+    light = np.abs(diff[:, :, 0])
+    # the frame's own noise sets the floor: most pixels are background
+    c_min = max(CHROMA_MIN, 4.0 * float(np.median(chroma[::4, ::4])))
+    l_min = max(LIGHT_MIN, 4.0 * float(np.median(light[::4, ::4])))
     vmin = max(20, int(VAL_MIN * background))
-    mask = cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255))
-    # red-orange hues: only what is more saturated than skin
-    skin = cv2.inRange(hsv, (0, 0, 0), (SKIN_HUES[0], SKIN_SAT_MAX, 255))
-    skin |= cv2.inRange(hsv, (SKIN_HUES[1], 0, 0), (180, SKIN_SAT_MAX, 255))
-    mask &= ~skin
+    hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
+    bright = hsv[:, :, 2] >= vmin
+    colourful = (chroma > c_min + edge_c) & bright
+    mask = colourful.astype(np.uint8) * 255
     sh, sw = mask.shape
+    scene = Scene(scale=scale)
+    # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moves on
+    # from where it was in the frame before
+    kernel = np.ones((3, 3), np.uint8)
+    fg = cv2.morphologyEx(((colourful | (light > l_min + edge_l)).astype(np.uint8) * 255), cv2.MORPH_OPEN, kernel)
+    # bridged across the few pixels where it crosses an edge of the background (the wrist over the table's
+    # far edge), or where its colour meets the table's own (skin over a wooden table)
+    fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
+    n, cc, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    movers = np.zeros(n, bool)
+    if n > 1:
+        x0, y0, ww, hh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
+        movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= sw) | (y0 + hh >= sh)
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_grey is not None:
+            moving = cv2.absdiff(grey, prev_grey) > 12
+            was = cv2.dilate(prev_mover, kernel, iterations=2) > 0
+            on_was = np.bincount(cc[was].ravel(), minlength=n)
+            stirring = np.bincount(cc[moving].ravel(), minlength=n)
+            movers |= (on_was > 0) & (stirring >= np.maximum(4, 0.05 * stats[:, cv2.CC_STAT_AREA]))
+        movers[0] = False
+    mover = (movers[cc].astype(np.uint8) * 255) if movers.any() else np.zeros_like(fg)
+    scene.mover = mover
     min_area = min_area_frac * sh * sw
     hue = hsv[:, :, 0]
     hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
+    if debug:
+        scene.rejected += _rejected(fg, cc, stats, movers, colourful, min_area, scale)
     if hist.sum() < min_area:
-        return []
+        return [], scene, grey
     modes = _hue_modes_hist(hist, weights_min=max(4.0, min_area / 6))
     if not modes:
-        return []
+        return [], scene, grey
     # every hue value -> the index of its mode (+1), 0 when no mode is within 8 (the pixels where two
     # blocks meet, their colours mixed by compression, belong to neither)
     lut = np.zeros(256, np.uint8)
@@ -85,9 +219,8 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     near = dist.argmin(axis=1)
     lut[:180] = np.where(dist[np.arange(180), near] <= 8, near + 1, 0)
     labels = cv2.LUT(hue, lut)
-    labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where saturated
+    labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where colourful
     blobs: list[Blob] = []
-    kernel = np.ones((3, 3), np.uint8)
     for i, mode in enumerate(modes):
         m = cv2.compare(labels, i + 1, cv2.CMP_EQ)
         rx, ry, rw, rh = cv2.boundingRect(m)  # work on the mode's own region only
@@ -95,55 +228,113 @@ def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
             continue
         rx0, ry0 = max(0, rx - 1), max(0, ry - 1)
         m = cv2.morphologyEx(m[ry0:ry + rh + 1, rx0:rx + rw + 1], cv2.MORPH_OPEN, kernel)
-        n, cc, stats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
-        if n <= 1:
+        nm, mcc, mstats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
+        if nm <= 1:
             continue
-        stats[:, 0] += rx0
-        stats[:, 1] += ry0
+        mstats[:, 0] += rx0
+        mstats[:, 1] += ry0
         cents = cents + np.array([rx0, ry0])
-        parts = [j for j in range(1, n) if stats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
-        if not parts:
-            continue
-        parts.sort(key=lambda j: -stats[j, cv2.CC_STAT_AREA])
-        main = parts[0]
-        x0, y0, bw, bh, area = (int(v) for v in stats[main][:5])
-        if area < min_area:
-            continue
-        x1, y1 = x0 + bw, y0 + bh
-        keep = [main]
-        size = max(bw, bh)
-        for j in parts[1:]:  # pieces of the same block split by an occluder
-            px, py, pw, ph, pa = (int(v) for v in stats[j][:5])
-            if px < x1 + size * 0.5 and px + pw > x0 - size * 0.5 and py < y1 + size * 0.5 and py + ph > y0 - size * 0.5:
-                keep.append(j)
-                x0, y0, x1, y1 = min(x0, px), min(y0, py), max(x1, px + pw), max(y1, py + ph)
-        areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
-        total = float(areas.sum())
-        cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
-        sub = (slice(y0, y1), slice(x0, x1))
-        loc = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
-        piece = m[loc] if len(keep) == 1 else cv2.compare(cc[loc].astype(np.int32), main, cv2.CMP_EQ)
-        mean = cv2.mean(small[sub], mask=piece)[:3]
-        lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
-        # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
-        # two, the very last left out), each row's ends taken by the median, so that one row of noise
-        # at the mask's edge does not move it
-        hh = piece.shape[0]
-        rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1] > 0
-        filled = rows.any(axis=1)
-        if filled.any():
-            rows = rows[filled]
-            firsts = rows.argmax(axis=1).tolist()
-            lasts = (rows.shape[1] - 1 - rows[:, ::-1].argmax(axis=1)).tolist()
-            lo, hi = float(statistics.median(firsts)), float(statistics.median(lasts))
-            base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
-        else:
-            base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
-        blobs.append(Blob(hue=mode, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
-                          bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
-                          area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
-                          base_width=base, base_centre=mid))
-    return _merge_faces(blobs, gap=2 * scale)
+        sub_mover = mover[ry0:ry0 + m.shape[0], rx0:rx0 + m.shape[1]] > 0
+        in_mover = np.bincount(mcc[sub_mover].ravel(), minlength=nm) / np.maximum(mstats[:, cv2.CC_STAT_AREA], 1)
+        parts = [j for j in range(1, nm) if mstats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
+        # the block's own region first (apart from the demonstrator's); a region of the demonstrator's
+        # of this colour is a blob of its own (a held block, or a glove of the block's colour)
+        still = [j for j in parts if in_mover[j] <= 0.5]
+        moved = [j for j in parts if in_mover[j] > 0.5]
+        for group in (still, moved):
+            blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue)
+            if blob is not None and not _like_background(blob, tiny, sw * scale, c_min):
+                blobs.append(blob)
+    return _merge_faces(blobs, gap=2 * scale), scene, grey
+
+
+def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray, m: np.ndarray, rx0: int,
+          ry0: int, min_area: float, small: np.ndarray, scale: int, mode: float, in_mover: np.ndarray,
+          hues: np.ndarray) -> Blob | None:
+    """One block's blob from the connected regions of its colour: the largest, and the pieces within half
+    a block of it (the same block split by an occluder)."""
+    if not parts:
+        return None
+    parts = sorted(parts, key=lambda j: -stats[j, cv2.CC_STAT_AREA])
+    main = parts[0]
+    x0, y0, bw, bh, area = (int(v) for v in stats[main][:5])
+    if area < min_area:
+        return None
+    x1, y1 = x0 + bw, y0 + bh
+    keep = [main]
+    size = max(bw, bh)
+    for j in parts[1:]:
+        px, py, pw, ph, pa = (int(v) for v in stats[j][:5])
+        if px < x1 + size * 0.5 and px + pw > x0 - size * 0.5 and py < y1 + size * 0.5 and py + ph > y0 - size * 0.5:
+            keep.append(j)
+            x0, y0, x1, y1 = min(x0, px), min(y0, py), max(x1, px + pw), max(y1, py + ph)
+    areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
+    total = float(areas.sum())
+    cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
+    sub = (slice(y0, y1), slice(x0, x1))
+    loc = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
+    piece = cv2.compare(cc[loc], main, cv2.CMP_EQ)  # the main region only: its colour and its bottom edge
+    inner = cv2.erode(piece, np.ones((3, 3), np.uint8))  # the colour of its inside: edges blend with the table
+    mean = cv2.mean(small[sub], mask=inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece)[:3]
+    lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
+    # the median hue of its inside, not the histogram's mode: a muted colour's hues spread wide, and
+    # the mode wanders within the spread from picture to picture; the median holds against the band
+    # where it meets another block (their colours blended)
+    hs = hues[sub][(inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece) > 0]
+    hue = (mode + float(np.median((hs.astype(np.float32) - mode + 90) % 180 - 90))) % 180 if len(hs) else mode
+    # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
+    # two, the very last left out), each row's ends taken by the median, so that one row of noise
+    # at the mask's edge does not move it
+    hh = piece.shape[0]
+    rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1] > 0
+    filled = rows.any(axis=1)
+    if filled.any():
+        rows = rows[filled]
+        firsts = rows.argmax(axis=1).tolist()
+        lasts = (rows.shape[1] - 1 - rows[:, ::-1].argmax(axis=1)).tolist()
+        lo, hi = float(statistics.median(firsts)), float(statistics.median(lasts))
+        base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
+    else:
+        base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
+    mover = float((in_mover[keep] * areas).sum() / total)
+    return Blob(hue=hue, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
+                bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
+                area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
+                base_width=base, base_centre=mid, mover=mover)
+
+
+def _like_background(blob: Blob, tiny: np.ndarray, width: float, c_min: float) -> bool:
+    """Is the blob's colour one of the background's around it? Where the table's far edge meets the wall
+    the tiny model cannot place the edge to the pixel, and a strip of wall read against the table's colour
+    stands out; a block's colour differs from every surface near it."""
+    k = tiny.shape[1] / width
+    x, y, w, h = blob.bbox
+    x0, y0 = max(0, int(x * k) - 2), max(0, int(y * k) - 2)
+    x1, y1 = int((x + w) * k) + 3, int((y + h) * k) + 3
+    near = tiny[y0:y1, x0:x1, 1:].reshape(-1, 2).astype(np.float32) - 128
+    if not len(near):
+        return False
+    d = np.hypot(near[:, 0] - blob.lab[0] * 128, near[:, 1] - blob.lab[1] * 128).min()
+    return bool(d < c_min)
+
+
+def _rejected(fg: np.ndarray, cc: np.ndarray, stats: np.ndarray, movers: np.ndarray, colourful: np.ndarray,
+              min_area: float, scale: int) -> list[Rejected]:
+    """The regions that stand out from the background and are no block, with why."""
+    out = []
+    n = len(stats)
+    col = np.bincount(cc[colourful].ravel(), minlength=n)
+    for j in range(1, n):
+        box = tuple(float(v) * scale for v in stats[j][:4])
+        area = stats[j, cv2.CC_STAT_AREA]
+        if movers[j]:
+            out.append(Rejected(box, "demonstrator"))
+        elif area < min_area:
+            if area >= min_area * 0.25:
+                out.append(Rejected(box, "too small"))
+        elif col[j] < 0.25 * area:
+            out.append(Rejected(box, "too grey"))
+    return out
 
 
 def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob]:
@@ -158,7 +349,7 @@ def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob
         for i in range(len(out)):
             for j in range(i + 1, len(out)):
                 a, b = out[i], out[j]
-                if abs(((a.hue - b.hue + 90) % 180) - 90) > hues:
+                if abs(((a.hue - b.hue + 90) % 180) - 90) > hues or (a.mover > 0.5) != (b.mover > 0.5):
                     continue
                 ax, ay, aw, ah = a.bbox
                 bx, by, bw, bh = b.bbox
@@ -174,7 +365,8 @@ def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob
                 out[i] = Blob(hue=hue, lab=tuple((np.array(a.lab) * a.area + np.array(b.lab) * b.area) / area),
                               bbox=(x0, y0, x1 - x0, y1 - y0), area=area,
                               centroid=tuple((np.array(a.centroid) * a.area + np.array(b.centroid) * b.area) / area),
-                              base_width=low.base_width, base_centre=low.base_centre)
+                              base_width=low.base_width, base_centre=low.base_centre,
+                              mover=(a.mover * a.area + b.mover * b.area) / area)
                 del out[j]
                 merged = True
                 break

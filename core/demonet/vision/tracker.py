@@ -44,7 +44,7 @@ import numpy as np
 
 from demonet import messages as m
 
-from .segment import Blob, segment
+from .segment import Blob, Segmenter, segment
 
 
 class Labeller(Protocol):
@@ -146,6 +146,8 @@ class Tracker:
         self.drift = np.zeros(2)  # its slow part
         self.stamps: deque = deque(maxlen=16)
         self.dt = 1.0 / 30
+        self.segmenter = Segmenter()  # the demonstrator's region and the background's shift, frame to frame
+        self.shift0: np.ndarray | None = None  # the background's shift less the blocks' offset, when they agreed
 
     # ---------------------------------------------------------------- time
     def _clock(self, stamp: float) -> None:
@@ -205,16 +207,24 @@ class Tracker:
         self.width = img.shape[1]
         if self.block_px is None and self.block_scale:
             self.block_px = self.block_scale * self.width
-        blobs = sorted(segment(img), key=lambda b: -b.area)
+        blobs = sorted(self.segmenter(img), key=lambda b: -b.area)
         matched: list[tuple[Track, Blob]] = []
         rest: list[Blob] = []
+        mine: dict[str, list[Blob]] = {}
         for blob in blobs:
             label = self.labeller.match(blob) if self.tracks else None
-            tr = self.tracks.get(label) if label is not None else None
-            if tr is not None and all(tr is not t for t, _ in matched):
-                matched.append((tr, blob))
+            if label is not None and label in self.tracks:
+                mine.setdefault(label, []).append(blob)
             else:
                 rest.append(blob)
+        for label, options in mine.items():
+            # a colour may show twice (the block, and a glove of its colour): the block is the region
+            # nearest where it was
+            tr = self.tracks[label]
+            here = np.array([tr.px[0], tr.bbox[1] + tr.bbox[3]])
+            best = min(options, key=lambda b: float(np.hypot(self._centre_x(b) - here[0], b.bottom - here[1])))
+            matched.append((tr, best))
+            rest.extend(b for b in options if b is not best)
         if self.block_px and self.table_v is not None:
             self._stabilise(matched)
         seen = set()
@@ -240,7 +250,8 @@ class Tracker:
             raw = np.array([self._centre_x(blob), blob.bottom])
             occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
             disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving else 0.6 if occluded else 1.0))
-        if not disp:
+        if sum(w for _, w in disp) < 1.5:  # fewer than two blocks at rest to agree: the background says
+            self._background_offset()
             return
         limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
         tol = 0.05 * bp
@@ -260,9 +271,27 @@ class Tracker:
             best = (np.array([e for e, _ in near]) * ws[:, None]).sum(axis=0) / ws.sum()
         self.offset = np.asarray(best, float)
         self.drift = 0.9 * self.drift + 0.1 * self.offset
+        if self.segmenter.shift is not None:  # how the background's registration relates to the blocks'
+            s0 = np.array(self.segmenter.shift) - self.offset
+            self.shift0 = s0 if self.shift0 is None else 0.9 * self.shift0 + 0.1 * s0
+
+    def _background_offset(self) -> None:
+        """The camera's offset from the background's registration (the frame against the first), for when
+        too few blocks rest to agree on it (one block of a scene, or none, or all in hand)."""
+        shift = self.segmenter.shift
+        if shift is None:
+            return
+        if self.shift0 is None:
+            self.shift0 = np.array(shift) - self.offset
+        offset = np.array(shift) - self.shift0
+        if np.linalg.norm(offset - self.drift) > max(0.02 * self.width, 0.3 * (self.block_px or 0.0)):
+            return  # no camera is shaken that far in a frame: a poor match (a scene with little texture)
+        self.offset = offset
+        self.drift = 0.9 * self.drift + 0.1 * self.offset
 
     def _candidates(self, blobs: list[Blob]) -> None:
         """Coloured regions that are not (yet) objects: each becomes one once it rests like a block."""
+        blobs = [b for b in blobs if b.mover <= 0.5]  # the demonstrator, whatever its colour, is never a block
         if not self.tracks and len(blobs) >= 2:
             self._bootstrap_offset(blobs)
         for blob in blobs:
@@ -441,7 +470,8 @@ class Tracker:
                     t.rest_area = (max(t.rest_area * 0.9, t.area) if covered else max(t.rest_area, t.area)) \
                         if t.rest_area else t.area
                     t.rest_height = t.bbox[3]
-                    if self.learn and t.blob is not None and self.labeller.match(t.blob) == t.colour:
+                    if (self.learn and t.blob is not None and t.blob.mover <= 0.5
+                            and self.labeller.match(t.blob) == t.colour):
                         self.labeller.colour(t.blob, True)  # the colour map learns from blocks at rest only
             self._label_states()
             for t in tracks:
