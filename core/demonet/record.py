@@ -3,11 +3,19 @@
 A recording has one MCAP channel per zenoh key, its topic the full key
 (``demonet/<cell>/frames/front``, ``demonet/<cell>/motions``, ...). Each message is the bus
 message as JSON (``message_encoding`` ``json``; bytes such as a frame's image as base64), its
-channel's schema the message type's JSON Schema (``jsonschema``, from msgspec) named
-``demonet.<Type>``: any MCAP tool, Foxglove included, decodes every field. The bus itself stays
-MessagePack; the conversion is made here, at record time, and undone at replay, so a replayed
-message is the one that travelled, field for field (raw frames are stored as JPEG; a message JSON
-cannot hold, with a NaN in it, say, is kept as it came, base64, on ``<key>/raw``).
+channel's schema the message type's JSON Schema (``jsonschema``) named ``demonet.<Type>``, in the
+dialect Foxglove's and Lichtblick's readers take (:mod:`demonet.wire`'s ``channel`` dialect: a flat
+object, one type per field; :func:`demonet.wire.to_channel`): any MCAP tool, Foxglove included,
+decodes every field. The bus itself stays MessagePack; the conversion is made here, at record time,
+and undone at replay, so a replayed message is the one that travelled, field for field (raw frames
+are stored as JPEG; a message JSON cannot hold, with a NaN in it, say, is kept as it came, base64,
+on ``<key>/raw``).
+
+Log times, and the header stamps of the images and annotations, are the camera's time
+(:class:`CameraClock`): a video's own timestamps, a live camera's capture time, so that a recording
+plays at 1x as it was filmed however fast the cell worked; what a stage makes of a frame is logged
+at that frame's time, a message without a stamp of its own just after the frame before it.
+``demonet record --profile ros2`` writes ROS 2 messages instead (:mod:`demonet.ros2`).
 
 Beside them, what Foxglove's panels show, as protobuf with Foxglove's own schemas (from
 foxglove-sdk): each camera's frames as ``foxglove.CompressedImage`` on ``<frames key>/image``;
@@ -20,7 +28,7 @@ Recordings made before this format (one channel per key below the cell, MessageP
 as in tests/data) are read and replayed as well. Chunks are zstd compressed; the header says
 profile ``demonet`` and library ``demonet <version>``.
 
-Replay publishes the messages again in their recorded order, at the recorded pace
+Replay publishes the messages again in their log times' order (the camera's), at the recorded pace
 times ``rate`` or as fast as possible. ``frames_only`` plays just the frames, through
 the same credit-based source runner as a video file, so that a vision stage in
 another process sees every frame however fast the replay runs.

@@ -8,6 +8,7 @@ closed after the test), and the paper's cases as ready-made symbolic inputs.
 from __future__ import annotations
 
 import socket
+from pathlib import Path
 from typing import Iterator
 
 import pytest
@@ -102,11 +103,28 @@ STAGE_IO = {"vision": ("frames/", "observations"), "motion": ("observations", "m
             "learner": ("motions", "net")}
 
 
+RECORDINGS = Path(__file__).resolve().parent / "recordings"  # shipped with demonet: the paper's 2- and 3-block films
+
+
+def shipped_recording(name: str) -> Path:
+    """A recording shipped with demonet, by name (``2block-exact``, ``3block-exact``: the paper's demonstrations
+    as the vision stage's frames, observations, motions and nets), wherever demonet is installed."""
+    path = RECORDINGS / f"{name}.mcap"
+    if not path.is_file():
+        shipped = ", ".join(sorted(p.stem for p in RECORDINGS.glob("*.mcap")))
+        raise ValueError(f"no shipped recording {name!r}; there are: {shipped}")
+    return path
+
+
 def run_stage_on_recording(stage: str, impl: str, recording: "str | object", options: dict | None = None,
                            timeout: float = 120.0) -> dict[str, list]:
     """Run one stage implementation (embedded, on its own zenoh session) on the input messages of an
-    MCAP recording; return what it published, decoded: ``{"observations": [...]}`` for a vision, and so on."""
+    MCAP recording (a path, or the name of one shipped with demonet: :func:`shipped_recording`); return what it
+    published, decoded: ``{"observations": [...]}`` for a vision, and so on."""
     import time
+
+    if not str(recording).endswith(".mcap") and not Path(str(recording)).exists():
+        recording = shipped_recording(str(recording))
 
     from . import messages as m
     from .bus import Bus, BusConfig
