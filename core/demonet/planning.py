@@ -9,12 +9,14 @@ depth-first traversal meets); ``shortest_plans`` are sorted the same way.
 
 from __future__ import annotations
 
+import heapq
+import math
 import time
 from typing import Iterable, Mapping, Sequence
 
 from . import messages as m
 from .interfaces import Budget
-from .petri import BudgetExceeded, CompiledNet, PetriNet, PlanningError, Unbounded, Unreachable
+from .petri import BudgetExceeded, CompiledNet, PetriNet, PlanningError, Unbounded, Unreachable  # noqa: F401
 
 Vec = tuple[int, ...]
 
@@ -42,7 +44,10 @@ class Clock:
         return time.perf_counter() - self.t0
 
 
-def prepare(net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int]) -> tuple[CompiledNet, Vec, Vec]:
+def prepare(net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+            goal: str = "exact") -> tuple[CompiledNet, Vec, Vec]:
+    """The compiled net and the two markings as vectors; ``goal`` (:data:`GOALS`) is checked."""
+    check_goal(goal)
     if not net.places:
         raise PlanningError("the net is empty: learn a demonstration first")
     cn = net.compiled()
@@ -71,9 +76,12 @@ def ancestors(vec: Vec, came: Mapping[Vec, tuple[Vec, int] | None]) -> Iterable[
         cur = link[0] if link else None
 
 
-def unreachable(planner: str, explored: int) -> Unreachable:
-    return Unreachable(f"{planner}: the final marking is not reachable from the initial marking in this net "
-                       f"({explored} markings explored)")
+def unreachable(planner: str, explored: int, goal: str = "exact") -> Unreachable:
+    what = "the final marking is not" if goal == "exact" else "no marking covering the final marking is"
+    hint = "" if goal != "exact" else "; the goal is exact: every place it does not name must be empty " \
+        "(--goal at-least asks only for the places it names)"
+    return Unreachable(f"{planner}: {what} reachable from the initial marking in this net "
+                       f"({explored} markings explored{hint})")
 
 
 def make_reply(planner: str, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
@@ -124,3 +132,263 @@ def linearizations(cn: CompiledNet, plan: Sequence[int], limit: int) -> tuple[li
     rec([], set())
     truncated = len(out) > limit
     return out[:limit], truncated
+
+
+# ---------------------------------------------------------------------------------------- goals
+GOALS = ("exact", "at-least")
+"""What a final marking asks: ``exact`` (the default) — every place holds exactly the tokens it names, every
+place it does not name is empty; ``at-least`` — every place it names holds at least those tokens, the other
+places are free (a partial goal)."""
+
+
+def check_goal(goal: str) -> str:
+    if goal not in GOALS:
+        raise PlanningError(f"unknown goal {goal!r}: give one of {', '.join(GOALS)}")
+    return goal
+
+
+def reached(vec: Vec, goal: Vec, mode: str = "exact") -> bool:
+    """Whether the marking ``vec`` satisfies the final marking ``goal`` under ``mode`` (:data:`GOALS`)."""
+    if mode == "exact":
+        return vec == goal
+    return all(x >= y for x, y in zip(vec, goal))
+
+
+def goal_test(goal: Vec, mode: str = "exact"):
+    """``reached`` as a one-argument test (exact: one comparison of tuples)."""
+    check_goal(mode)
+    if mode == "exact":
+        return goal.__eq__
+    need = [(i, c) for i, c in enumerate(goal) if c]
+    return lambda vec: all(vec[i] >= c for i, c in need)
+
+
+def describe_goal(mode: str) -> str:
+    return "the final marking" if mode == "exact" else "a marking covering the final marking (--goal at-least)"
+
+
+# ------------------------------------------------------------------ safe nets: markings as bit sets
+class NotSafe(Exception):
+    """A firing would put a second token in a place: the bit-set search does not apply (use the general one)."""
+
+
+def _bits(v: int):
+    while v:
+        low = v & -v
+        yield low.bit_length() - 1
+        v ^= low
+
+
+class SafeTask:
+    """A net whose markings hold at most one token per place (a grounded net, whose tokens are blocks),
+    searched with each marking one Python int (bit i: place i marked): duplicate detection is an int's
+    hash, firing three bit operations, no per-state tuples or dicts.
+
+    Its heuristic reads the net's structure. *Token groups* are sets of places that always hold exactly one
+    token together (checked on the net: one token in the start marking, every transition takes as many from
+    the set as it puts back): the places of one block's position (joined by the transitions' ``moved``
+    pairs), and the places that share one location (a spot: empty or which block is there; a block: free or
+    which block is on it). When every transition moves at most one position group's token, the moves of
+    different groups are disjoint action landmarks, and
+
+        h = sum over position groups that must move: 1, or 2 if the group is at its goal place now
+
+    is admissible. A group must move when it is not at its goal place, when a goal place is held by it, or
+    when it holds a place of a group that another group's every move out of its place needs (the block on
+    top of a block that must move): found to a fixed point. Without such groups ``heuristic`` is None."""
+
+    def __init__(self, cn: CompiledNet, start: Vec, goal: Vec, mode: str = "exact"):
+        if any(c > 1 for c in start) or any(c > 1 for c in goal) or \
+                any(w != 1 for arcs in cn.pre + cn.post for _, w in arcs):
+            raise NotSafe("weights or counts above 1")
+        self.cn = cn
+        self.mode = mode
+        T = len(cn.transition_ids)
+        P = len(cn.place_ids)
+        self.pre = [sum(1 << i for i, _ in cn.pre[k]) for k in range(T)]
+        post = [sum(1 << i for i, _ in cn.post[k]) for k in range(T)]
+        self.take = [self.pre[k] & ~post[k] for k in range(T)]
+        self.give = [post[k] & ~self.pre[k] for k in range(T)]
+        self.start = sum(1 << i for i, c in enumerate(start) if c)
+        self.goal = sum(1 << i for i, c in enumerate(goal) if c)
+        self._groups(cn, P, T)
+        # successors: each transition listed under one place it takes (its moved block's place, if any)
+        index = {p: i for i, p in enumerate(cn.place_ids)}
+        self.triggers: list[list[int]] = [[] for _ in range(P)]
+        self.always: list[int] = []
+        for k, tid in enumerate(cn.transition_ids):
+            t = cn.net.transitions[tid]
+            src = index.get(t.moved[0]) if t.moved else None
+            if src is None or not (self.take[k] >> src) & 1:
+                src = next(_bits(self.pre[k]), None)
+            (self.triggers[src] if src is not None else self.always).append(k)
+        for lst in self.triggers:
+            lst.sort()
+
+    def _groups(self, cn: CompiledNet, P: int, T: int) -> None:
+        net = cn.net
+        index = {p: i for i, p in enumerate(cn.place_ids)}
+        take, give = self.take, self.give
+        touching: list[list[int]] = [[] for _ in range(P)]  # the transitions that change a place
+        for k in range(T):
+            for i in _bits(take[k] | give[k]):
+                touching[i].append(k)
+
+        def one_token(mask: int) -> bool:
+            if (self.start & mask).bit_count() != 1:
+                return False
+            ks = {k for i in _bits(mask) for k in touching[i]}
+            return all((take[k] & mask).bit_count() == (give[k] & mask).bit_count() for k in ks)
+
+        # position groups: places joined by what the transitions move
+        parent = list(range(P))
+
+        def find(i: int) -> int:
+            while parent[i] != i:
+                parent[i] = parent[parent[i]]
+                i = parent[i]
+            return i
+
+        for t in net.transitions.values():
+            if t.moved and t.moved[0] in index and t.moved[1] in index:
+                a, b = find(index[t.moved[0]]), find(index[t.moved[1]])
+                if a != b:
+                    parent[a] = b
+        comps: dict[int, int] = {}
+        for i in range(P):
+            comps[find(i)] = comps.get(find(i), 0) | (1 << i)
+        positions = [g for g in comps.values() if g & (g - 1) and one_token(g)]
+        # mutex groups: the position groups, and places sharing a location
+        by_loc: dict[str, int] = {}
+        for p, pl in net.places.items():
+            for loc in pl.location.split("+"):
+                by_loc[loc] = by_loc.get(loc, 0) | (1 << index[p])
+        mutex = positions + [g for g in by_loc.values() if g & (g - 1) and g not in positions and one_token(g)]
+        self.groups = mutex  # every set of places found to hold exactly one token in every reachable marking
+        group_of = {i: n for n, g in enumerate(positions) for i in _bits(g)}
+        # each transition moves one position group's token at most
+        if not positions or any(len({group_of[i] for i in _bits(take[k] | give[k]) if i in group_of}) > 1
+                                for k in range(T)):
+            self.heuristic = None
+            return
+        self.positions = positions
+        self.owner = [-1] * P  # place -> the position group it is in
+        for n, g in enumerate(positions):
+            for i in _bits(g):
+                self.owner[i] = n
+        self.mutex_of: list[list[int]] = [[] for _ in range(P)]
+        for g in mutex:
+            for i in _bits(g):
+                self.mutex_of[i].append(g)
+        # what every move out of a place needs (beside the place itself); -1: nothing moves it out
+        need = [-1] * P
+        for k in range(T):
+            for i in _bits(take[k]):
+                need[i] = self.pre[k] if need[i] == -1 else need[i] & self.pre[k]
+        self.need = [(n & ~(1 << i)) if n != -1 else -1 for i, n in enumerate(need)]
+        # each group's goal place (-1: free, an at-least goal that names none of it)
+        self.goal_place = [(self.goal & g).bit_length() - 1 for g in positions]
+        self.heuristic = self._h
+        if self.mode == "exact" and min(self.goal_place) < 0:
+            self.heuristic = lambda m: math.inf  # an exact goal with no token in a group: unreachable
+
+    def _h(self, m: int) -> float:
+        gp, owner, need, mutex_of = self.goal_place, self.owner, self.need, self.mutex_of
+        cur = [(m & g).bit_length() - 1 for g in self.positions]
+        count = [0] * len(cur)
+        todo = [n for n, c in enumerate(cur) if c != gp[n] and gp[n] >= 0]  # off their goal place
+        for n in todo:
+            count[n] = 1
+        if self.mode != "exact":  # a goal place held by another token: that token moves (exact: it is off
+            lacking = self.goal & ~m  # its goal place already)
+            for q in _bits(lacking):
+                for g in mutex_of[q]:
+                    w = owner[(m & g).bit_length() - 1]
+                    if w >= 0 and not count[w]:
+                        count[w] = 2 if cur[w] == gp[w] else 1
+                        todo.append(w)
+        for n in todo:  # a token that must move needs what every move out of its place needs
+            nd = need[cur[n]]
+            if nd < 0:
+                return math.inf  # it must move and nothing moves it
+            nd &= ~m
+            while nd:
+                low = nd & -nd
+                nd ^= low
+                for g in mutex_of[low.bit_length() - 1]:
+                    w = owner[(m & g).bit_length() - 1]  # the token holding that place's group
+                    if w >= 0 and w != n and not count[w]:
+                        count[w] = 2 if cur[w] == gp[w] else 1
+                        todo.append(w)
+        return sum(count)
+
+    def is_goal(self, m: int) -> bool:
+        return m == self.goal if self.mode == "exact" else m & self.goal == self.goal
+
+    def successors(self, m: int):
+        pre, take, give = self.pre, self.take, self.give
+        ks = [k for i in _bits(m) for k in self.triggers[i] if m & pre[k] == pre[k]]
+        ks += [k for k in self.always if m & pre[k] == pre[k]]
+        for k in ks:
+            if m & give[k]:
+                raise NotSafe("a second token in a place")
+            yield k, (m & ~take[k]) | give[k]
+
+    def vector(self, m: int) -> Vec:
+        return tuple((m >> i) & 1 for i in range(len(self.cn.place_ids)))
+
+
+def safe_astar(task: SafeTask, clock: Clock, costs: Sequence[float] | None = None) -> list[int] | None:
+    """A* over the bit-set markings of ``task`` with its admissible heuristic: a cheapest plan (fewest
+    firings, or least total of ``costs``), as transition indices, or None when the goal is unreachable.
+    Raises :class:`NotSafe` when a firing would put two tokens in a place."""
+    h = task.heuristic
+    if h is None:
+        raise NotSafe("no token groups for the heuristic")
+    if costs is None:
+        scale = 1.0
+    else:  # each counted move costs at least the cheapest transition that moves a group
+        moving = [c for k, c in enumerate(costs) if any(task.owner[i] >= 0
+                                                         for i in _bits(task.take[k] | task.give[k]))]
+        scale = min(moving, default=0.0)
+    start = task.start
+    h0 = h(start)
+    if h0 == math.inf:
+        return None
+    g: dict[int, float] = {start: 0}
+    came: dict[int, tuple[int, int]] = {}
+    heap = [(h0 * scale, 0, 0, start)]
+    counter = 1
+    closed: set[int] = set()
+    goal = None
+    while heap:
+        _, _, _, m = heapq.heappop(heap)
+        if m in closed:
+            continue
+        if task.is_goal(m):
+            goal = m
+            break
+        closed.add(m)
+        clock.tick()
+        gm = g[m]
+        for k, nxt in task.successors(m):
+            if nxt in closed:
+                continue
+            gn = gm + (1 if costs is None else costs[k])
+            if gn < g.get(nxt, math.inf):
+                hn = h(nxt)
+                if hn == math.inf:
+                    continue
+                g[nxt] = gn
+                came[nxt] = (m, k)
+                heapq.heappush(heap, (gn + hn * scale, -gn, counter, nxt))
+                counter += 1
+    if goal is None:
+        return None
+    seq: list[int] = []
+    cur = goal
+    while cur != start:
+        cur, k = came[cur]
+        seq.append(k)
+    seq.reverse()
+    return seq

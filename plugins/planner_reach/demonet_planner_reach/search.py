@@ -22,8 +22,8 @@ from typing import Mapping
 from demonet import messages as m
 from demonet.interfaces import Budget
 from demonet.petri import CompiledNet, PetriNet
-from demonet.planning import (Clock, Vec, ancestors, check_unbounded, linearizations, make_reply, prepare,
-                              unreachable)
+from demonet.planning import (Clock, NotSafe, SafeTask, Vec, ancestors, check_unbounded, goal_test,
+                              linearizations, make_reply, prepare, safe_astar, unreachable)
 
 
 def _names(cn: CompiledNet, plans: list[list[int]]) -> list[list[str]]:
@@ -34,8 +34,10 @@ class DfsTreePlanner:
     name = "dfs-tree"
 
     def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
-             budget: Budget) -> m.PlanReply:
-        cn, start, goal = prepare(net, initial, final)
+             budget: Budget, goal: str = "exact") -> m.PlanReply:
+        mode = goal
+        cn, start, goal_vec = prepare(net, initial, final, mode)
+        is_goal = goal_test(goal_vec, mode)
         clock = Clock(budget, self.name)
         # 1. the reachability tree: node -> marking, parent, and children (transition, node)
         marks: list[Vec] = [start]
@@ -59,15 +61,15 @@ class DfsTreePlanner:
                     first[nxt] = j
                     frontier.append(j)
                 children[i].append((k, j))  # a repeated node links back to the first
-        if goal not in first:
-            raise unreachable(self.name, clock.states)
+        if not any(is_goal(v) for v in marks):
+            raise unreachable(self.name, clock.states, mode)
         # 2. depth-first traversal of the whole tree (links followed), every path to the goal stored
         paths: list[list[int]] = []
         on_path = {0}
         trail: list[int] = []
         stack = [iter(children[0])]
         node_stack = [0]
-        if start == goal:
+        if is_goal(start):
             paths.append([])
         while stack:
             step = next(stack[-1], None)
@@ -81,7 +83,7 @@ class DfsTreePlanner:
             if j in on_path:
                 continue
             clock.tick()
-            if marks[j] == goal:
+            if is_goal(marks[j]):
                 paths.append(trail + [k])
                 continue
             trail.append(k)
@@ -98,15 +100,17 @@ class BfsPlanner:
     name = "bfs"
 
     def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
-             budget: Budget) -> m.PlanReply:
-        cn, start, goal = prepare(net, initial, final)
+             budget: Budget, goal: str = "exact") -> m.PlanReply:
+        mode = goal
+        cn, start, goal_vec = prepare(net, initial, final, mode)
+        is_goal = goal_test(goal_vec, mode)
         clock = Clock(budget, self.name)
         dist = {start: 0}
         came: dict[Vec, tuple[Vec, int] | None] = {start: None}
         preds: dict[Vec, list[tuple[int, Vec]]] = {start: []}
         level = [start]
         clock.tick()
-        found = start == goal
+        found = [start] if is_goal(start) else []
         while level and not found:
             nxt_level = []
             for vec in level:
@@ -121,22 +125,25 @@ class BfsPlanner:
                         came[nxt] = (vec, k)
                         preds[nxt] = [(k, vec)]
                         nxt_level.append(nxt)
-                        found |= nxt == goal
+                        if is_goal(nxt):
+                            found.append(nxt)
                     elif seen == d + 1:
                         preds[nxt].append((k, vec))
             level = nxt_level
-        if goal not in dist:
-            raise unreachable(self.name, clock.states)
-        plans, truncated = shortest_from_preds(preds, start, goal, budget.max_plans)
+        if not found:
+            raise unreachable(self.name, clock.states, mode)
+        plans, truncated = shortest_from_preds(preds, start, found, budget.max_plans)
         return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
 
 
-def shortest_from_preds(preds: dict[Vec, list[tuple[int, Vec]]], start: Vec, goal: Vec,
+def shortest_from_preds(preds: dict[Vec, list[tuple[int, Vec]]], start: Vec, goals: list[Vec],
                         limit: int) -> tuple[list[list[int]], bool]:
-    """Every shortest plan (lexicographic, up to ``limit``) from the BFS predecessor lists."""
+    """Every shortest plan (lexicographic, up to ``limit``) from the BFS predecessor lists, to any of
+    ``goals`` (the markings of the first level that satisfy the goal)."""
     succ: dict[Vec, list[tuple[int, Vec]]] = {}
-    on = {goal}
-    todo = [goal]
+    ends = set(goals)
+    on = set(goals)
+    todo = list(goals)
     while todo:
         v = todo.pop()
         for k, u in preds.get(v, []):
@@ -152,7 +159,7 @@ def shortest_from_preds(preds: dict[Vec, list[tuple[int, Vec]]], start: Vec, goa
     def rec(v: Vec) -> None:
         if len(out) > limit:
             return
-        if v == goal:
+        if v in ends:
             out.append(list(trail))
             return
         for k, w in succ.get(v, []):
@@ -168,9 +175,26 @@ class AStarPlanner:
     name = "astar"
 
     def plan(self, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
-             budget: Budget) -> m.PlanReply:
-        cn, start, goal = prepare(net, initial, final)
+             budget: Budget, goal: str = "exact") -> m.PlanReply:
+        mode = goal
+        cn, start, goal_vec = prepare(net, initial, final, mode)
         clock = Clock(budget, self.name)
+        try:  # a net of one token a place at most, with token groups: the bit-set search (planning.SafeTask)
+            task = SafeTask(cn, start, goal_vec, mode)
+            if task.heuristic is not None:
+                seq = safe_astar(task, clock)
+                if seq is None:
+                    raise unreachable(self.name, clock.states, mode)
+                plans, truncated = linearizations(cn, seq, budget.max_plans)
+                return make_reply(self.name, net, initial, final, _names(cn, plans), truncated, clock)
+        except NotSafe:
+            clock = Clock(budget, self.name)
+        return self._general(cn, net, initial, final, start, goal_vec, mode, budget, clock)
+
+    def _general(self, cn: CompiledNet, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+                 start: Vec, goal: Vec, mode: str, budget: Budget, clock: Clock) -> m.PlanReply:
+        is_goal = goal_test(goal, mode)
+        exact = mode == "exact"
         P = len(cn.place_ids)
         T = len(cn.transition_ids)
         producers: list[list[int]] = [[] for _ in range(P)]
@@ -197,7 +221,7 @@ class AStarPlanner:
                     if not up[i]:
                         return math.inf
                     best = max(best, -(-d // up[i]))
-                elif d < 0:
+                elif d < 0 and exact:
                     if not down[i]:
                         return math.inf
                     best = max(best, -(-(-d) // down[i]))
@@ -205,7 +229,8 @@ class AStarPlanner:
 
         def stubborn(vec: Vec) -> list[int]:
             """Enabled transitions of a strong stubborn set at ``vec`` (vec is not the goal)."""
-            i = next(i for i in range(P) if vec[i] != goal[i])
+            # a place off its goal (at-least: one that lacks tokens): a goal path changes it
+            i = next(i for i in range(P) if (vec[i] != goal[i] if exact else vec[i] < goal[i]))
             work = list(producers[i] if vec[i] < goal[i] else consumers[i])
             inset = set(work)
             enabled = []
@@ -229,7 +254,7 @@ class AStarPlanner:
         came: dict[Vec, tuple[Vec, int] | None] = {start: None}
         h0 = h(start)
         if h0 == math.inf:
-            raise unreachable(self.name, 1)
+            raise unreachable(self.name, 1, mode)
         heap = [(h0, 0, 0, start)]
         counter = 1
         closed: set[Vec] = set()
@@ -237,7 +262,8 @@ class AStarPlanner:
             f, neg_g, _, vec = heapq.heappop(heap)
             if vec in closed:
                 continue
-            if vec == goal:
+            if is_goal(vec):
+                goal = vec
                 break
             closed.add(vec)
             clock.tick()
@@ -257,8 +283,9 @@ class AStarPlanner:
                     heapq.heappush(heap, (gv + 1 + hn, -(gv + 1), counter, nxt))
                     counter += 1
         else:
-            if goal != start:
-                raise unreachable(self.name, clock.states)
+            if not is_goal(start):
+                raise unreachable(self.name, clock.states, mode)
+            goal = start
         seq: list[int] = []
         cur = goal
         while came[cur] is not None:
