@@ -463,7 +463,8 @@ class Tracker:
                     t.rest_pos = now
                 elif t.visible and not t.occluded and np.linalg.norm(now - t.rest_anchor) < 0.03:
                     t.rest_pos = now
-                if not t.occluded and t.visible:
+                if not t.occluded and t.visible and (t.blob is None or t.blob.mover <= 0.5):
+                    # (never while the demonstrator touches it: a hand of its colour would swell it)
                     # its full area shrinks only when a block stands on it (its top face hidden for good);
                     # a hand resting on it must not make the covered area its new normal
                     covered = t.state is not None and t.state.relation in ("above", "both")

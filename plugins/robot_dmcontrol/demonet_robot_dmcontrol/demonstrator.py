@@ -23,7 +23,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .parts import BLOCK, COLOURS
-from demonet.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions
+from demonet.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb
 from demonet.scenario import LOCATIONS, Move, Scenario, reach
 from .world import World, WorldOptions
 
@@ -70,10 +70,12 @@ class Demonstrator:
         self.cond = c = conditions or Conditions()
         self.rng = np.random.default_rng(scenario.seed)
         rgb = {}
-        if scenario.colours:
+        if scenario.colours or c.look != "plain":
             for b in scenario.blocks:
-                base = np.array(COLOURS[b])
-                rgb[b] = tuple(np.clip(base + self.rng.normal(0, scenario.colours, 3), 0, 1))
+                base = np.array(block_rgb(b, COLOURS[b], c.look))
+                vary = scenario.colours * (1.0 if c.look in ("plain", "printed") else 0.33)
+                rgb[b] = tuple(np.clip(base + self.rng.normal(0, vary, 3), 0, 1)) if vary else tuple(base)
+        wear = c.wear_rgb()  # a glove covers the hand; a robot arm's links are its colour, hand and forearm
         light = 0.7 * (1 + scenario.light * self.rng.normal())
         self.width = width or scenario.width
         self.height = height or scenario.height
@@ -81,8 +83,9 @@ class Demonstrator:
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
                             camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=False,
                             colours=rgb, shadows=c.shadows, raise_camera=c.elevation, clutter=c.clutter,
-                            skin=SKIN_TONES[c.skin] if c.skin else None,
-                            sleeve=SLEEVES[c.sleeve] if c.sleeve else None, view=scenario.view)
+                            skin=wear or (SKIN_TONES[c.skin] if c.skin else None),
+                            sleeve=wear if c.demonstrator == "arm" else SLEEVES[c.sleeve] if c.sleeve else None,
+                            view=scenario.view, grain=0.35 if c.look in ("wood", "printed") else 0.0)
         self.world = World(opts)
         self.fps = int(c.fps or scenario.fps)
         self.dt = 1.0 / self.fps

@@ -86,12 +86,20 @@ class TableArena(composer.Arena):
 class Block(composer.Entity):
     """An equal-sized block of one colour (a free body when attached)."""
 
-    def _build(self, name: str, colour: str, rgb: tuple[float, float, float] | None = None) -> None:
+    def _build(self, name: str, colour: str, rgb: tuple[float, float, float] | None = None,
+               grain: float = 0.0) -> None:
         self._mjcf_root = mjcf.RootElement(model=name)
         self.colour = colour
         r, g, b = rgb or COLOURS[colour]
         self.body = self._mjcf_root.worldbody.add("body", name="block")
-        self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1),
+        extra = {}
+        if grain:  # a textured face: MuJoCo's procedural speckle of the paint and a darker shade of it
+            tex = self._mjcf_root.asset.add("texture", name="grain", type="cube", builtin="flat", mark="random",
+                                            random=grain, width=64, height=64, rgb1=(r, g, b),
+                                            markrgb=(r * 0.72, g * 0.72, b * 0.72))
+            extra["material"] = self._mjcf_root.asset.add("material", name="paint", texture=tex)
+            r = g = b = 1.0  # the texture carries the colour
+        self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1), **extra,
                                   mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=3,  # no torsional friction: the pad may turn above it
                                   contype=1, conaffinity=3)
 

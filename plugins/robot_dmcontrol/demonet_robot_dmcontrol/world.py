@@ -32,6 +32,7 @@ class WorldOptions:
     clutter: bool = False
     skin: tuple[float, float, float] | None = None
     sleeve: tuple[float, float, float] | None = None
+    grain: float = 0.0  # the blocks' faces speckled with a darker shade of their paint (0: flat paint)
 
 
 class World:
@@ -50,7 +51,7 @@ class World:
         self.blocks: dict[str, Block] = {}
         self._frames = {}
         for i, colour in enumerate(o.blocks):
-            block = Block(name=colour, colour=colour, rgb=o.colours.get(colour))
+            block = Block(name=colour, colour=colour, rgb=o.colours.get(colour), grain=o.grain)
             frame = self.arena.add_free_entity(block)
             frame.pos = (0.0, 0.0, -0.5 - i * 0.1)  # parked under the table until placed
             self.blocks[colour] = block
