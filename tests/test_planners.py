@@ -1,5 +1,7 @@
 """The planners on the paper's cases, their errors, and their agreement on random nets."""
 
+from pathlib import Path
+
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -142,3 +144,130 @@ def test_bfs_and_astar_agree_on_random_small_nets(case):
     except (Unbounded, BudgetExceeded):  # it builds the whole tree, so it can meet what bfs did not reach
         return
     assert d.plan == b.plan and d.shortest_plans == b.shortest_plans
+
+
+# --------------------------------------------------------------------- grounded scenes: the bit-set A*
+SCHEMAS = {k: {"name": k, "kinds": ["carry"], "transitions": []} for k in ("shift", "stack", "unstack", "restack")}
+
+
+def grounded(start, goal):
+    """A grounded scene's task: ``start``/``goal`` are columns (x, [bottom .. top]) of named blocks."""
+    from demonet.lifted import ground, scene_from_positions
+
+    def scene(cols):
+        return scene_from_positions([(b, x, lvl) for x, col in cols for lvl, b in enumerate(col)])
+
+    g = ground(SCHEMAS, scene(start), scene(goal))
+    return g.net, g.initial, g.final
+
+
+@st.composite
+def block_scenes(draw):
+    names = [f"b{i}" for i in range(draw(st.integers(2, 4)))]
+
+    def layout():
+        order = draw(st.permutations(names))
+        cuts = sorted(draw(st.sets(st.integers(1, len(names) - 1), max_size=len(names) - 1)))
+        cols = [list(order[a:b]) for a, b in zip([0] + cuts, cuts + [len(names)])]
+        xs = draw(st.lists(st.sampled_from([0.0, 2.0, 4.0, 6.0, 8.0]), min_size=len(cols), max_size=len(cols),
+                           unique=True))
+        return list(zip(xs, cols))
+
+    return layout(), layout()
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(block_scenes())
+def test_astar_on_grounded_scenes_plans_as_short_as_bfs(case):
+    from demonet.planning import SafeTask, prepare
+
+    net, initial, final = grounded(*case)
+    cn, start, goal = prepare(net, initial, final)
+    assert SafeTask(cn, start, goal).heuristic is not None  # the bit-set search with its heuristic serves it
+    budget = Budget(max_states=200_000, max_seconds=60)
+    try:
+        b = planner("bfs").plan(net, initial, final, budget)
+    except Unreachable:  # the scene's spots are too few (a tower moved to the only other spot)
+        with pytest.raises(Unreachable):
+            planner("astar").plan(net, initial, final, budget)
+        return
+    a = planner("astar").plan(net, initial, final, budget)
+    assert len(a.plan) == len(b.plan)
+    assert net.run(initial, a.plan) == final
+    assert all(p in b.shortest_plans for p in a.shortest_plans) or b.shortest_plans_truncated
+    # a partial goal: only the top block's place; every planner as short as bfs
+    top = next(p for p in sorted(final) if "_on_" in p or "_at_" in p)
+    partial = {top: 1}
+    b = planner("bfs").plan(net, initial, partial, budget, goal="at-least")
+    a = planner("astar").plan(net, initial, partial, budget, goal="at-least")
+    assert len(a.plan) == len(b.plan) and net.run(initial, a.plan).get(top) == 1
+
+
+def test_a_tower_of_ten_plans_shortest_with_few_markings():
+    names = [f"b{i}" for i in range(10)]
+    net, initial, final = grounded([(2.0 * i, [b]) for i, b in enumerate(names)], [(0.0, names[::-1])])
+    r = planner("astar").plan(net, initial, final, Budget(max_states=5_000))
+    # every spot is taken and b0 stands where b9 goes, but belongs on top: it leaves s1 onto a block (no spot
+    # is empty), that block must move later, so b0 leaves it again, and ends on b1: 3 moves; the others 1 each
+    assert len(r.plan) == 12 and net.run(initial, r.plan) == final
+    assert r.states_explored < 1_000  # of the millions of markings of ten blocks
+
+
+# --------------------------------------------------------------------------- goals: exact or at-least
+GOAL_PLANNERS = PLANNERS + ["cost"]
+
+
+def test_a_goal_is_exact_unless_at_least_is_asked():
+    net = net_of(pc.two_block_exact())
+    start = pc.TWO_BLOCK["initial"]
+    partial = {p: c for p, c in list(pc.TWO_BLOCK["final"].items())[:1]}  # one of the goal's two places
+    for name in GOAL_PLANNERS:
+        try:
+            impl = planner(name)
+        except Exception:  # the cost example is installed with `make test`; elsewhere it may not be
+            continue
+        with pytest.raises(Unreachable, match="exact"):
+            impl.plan(net, start, partial, Budget())  # the other block's place must be empty: it is not
+        r = impl.plan(net, start, partial, Budget(), goal="at-least")
+        reached = net.run(start, r.plan)
+        assert all(reached.get(p, 0) >= c for p, c in partial.items()), name
+        assert len(r.plan) == len(planner("bfs").plan(net, start, partial, Budget(), goal="at-least").plan)
+        with pytest.raises(PlanningError, match="unknown goal"):
+            impl.plan(net, start, partial, Budget(), goal="most")
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_at_least_goal_already_met_is_the_empty_plan(name):
+    net = net_of(pc.two_block_exact())
+    start = pc.TWO_BLOCK["initial"]
+    one = dict(list(start.items())[:1])
+    assert planner(name).plan(net, start, one, Budget(), goal="at-least").plan == []
+
+
+# --------------------------------------------------------------------------------- PDDL
+def test_the_pddl_of_a_grounded_task_is_solved_by_pyperplan_to_the_same_length(tmp_path):
+    pytest.importorskip("pyperplan")
+    import subprocess
+    import sys
+
+    from demonet.pddl import read_plan, write_pddl
+
+    net, initial, final = grounded([(0.0, ["red", "green"]), (2.0, ["blue"])], [(4.0, ["green", "blue", "red"])])
+    domain, problem = write_pddl(net, initial, final, tmp_path)
+    assert ":negative-preconditions" not in domain.read_text()  # every place is in a token group
+    ours = planner("astar").plan(net, initial, final, Budget())
+    run = subprocess.run([sys.executable, "-m", "pyperplan", "-s", "astar", "-H", "hmax", str(domain), str(problem)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-500:]
+    names = dict(line.split("\t") for line in (tmp_path / "actions.tsv").read_text().splitlines())
+    theirs = read_plan(Path(str(problem) + ".soln").read_text(), names)
+    assert len(theirs) == len(ours.plan) == len(planner("bfs").plan(net, initial, final, Budget()).plan)
+    assert net.run(initial, theirs) == final  # their plan is a firing sequence of our net
+
+
+def test_pddl_refuses_a_net_with_more_than_a_token_a_place(tmp_path):
+    from demonet.pddl import write_pddl
+
+    net = net_of(pc.three_block("exact"))
+    with pytest.raises(PlanningError, match="PDDL"):
+        write_pddl(net, {"p1": 2}, pc.THREE_BLOCK["final"], tmp_path)

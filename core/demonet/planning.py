@@ -359,23 +359,19 @@ def safe_astar(task: SafeTask, clock: Clock, costs: Sequence[float] | None = Non
     came: dict[int, tuple[int, int]] = {}
     heap = [(h0 * scale, 0, 0, start)]
     counter = 1
-    closed: set[int] = set()
     goal = None
     while heap:
-        _, _, _, m = heapq.heappop(heap)
-        if m in closed:
-            continue
+        _, neg_g, _, m = heapq.heappop(heap)
+        gm = g[m]
+        if -neg_g > gm:
+            continue  # a stale entry: a cheaper way here was found since
         if task.is_goal(m):
             goal = m
             break
-        closed.add(m)
         clock.tick()
-        gm = g[m]
         for k, nxt in task.successors(m):
-            if nxt in closed:
-                continue
             gn = gm + (1 if costs is None else costs[k])
-            if gn < g.get(nxt, math.inf):
+            if gn < g.get(nxt, math.inf):  # a cheaper way reopens a marking (never, with a consistent h)
                 hn = h(nxt)
                 if hn == math.inf:
                     continue
