@@ -230,6 +230,8 @@ def test_scene_layouts_are_seeded_and_their_goals_are_what_they_say():
 
 
 def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demonet_cmd):
+    from demonet.pnml import read_pnml
+
     """`demonet demonstrate --blocks` with the OpenCV renderer (not the simulator): a start and a goal picture;
     `demonet plan` reads from the model that its learner grounds, and plans on the scene's net."""
     model = tmp_path / "model"
@@ -245,10 +247,14 @@ def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demon
                     "--renderer", "drawn", "--out", str(out)], check=True, capture_output=True)
     sc = json.loads((out / "scene.json").read_text())
     p = subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(out / "initial.png"),
-                        "--final", str(out / "final.png"), "--json", "--pnml", str(tmp_path / "scene.pnml")],
-                       capture_output=True, text=True)
+                        "--final", str(out / "final.png"), "--json", "--pnml", str(tmp_path / "scene.pnml"),
+                        "--pddl", str(tmp_path / "pddl")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)
+    # the same task as PDDL: every transition an action, the start and goal pictures' markings
+    domain, problem = ((tmp_path / "pddl" / f).read_text() for f in ("domain.pddl", "problem.pddl"))
+    assert domain.count("(:action ") == len(read_pnml(tmp_path / "scene.pnml").transitions)
+    assert "(:goal (and " in problem and (tmp_path / "pddl" / "actions.tsv").is_file()
     from demonet.pnml import read_pnml
 
     grounded = read_pnml(tmp_path / "scene.pnml")  # the scene's net, on request, with the start marking

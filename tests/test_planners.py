@@ -271,3 +271,27 @@ def test_pddl_refuses_a_net_with_more_than_a_token_a_place(tmp_path):
     net = net_of(pc.three_block("exact"))
     with pytest.raises(PlanningError, match="PDDL"):
         write_pddl(net, {"p1": 2}, pc.THREE_BLOCK["final"], tmp_path)
+
+
+def test_plan_command_takes_a_partial_goal_and_says_a_goal_is_exact(tmp_path, demonet_cmd):
+    import json
+    import subprocess
+
+    lr = PaperLearner(tmp_path / "model")
+    lr.learn(pc.three_block("exact"))
+    start = ",".join(f"{p}={c}" for p, c in pc.THREE_BLOCK["initial"].items())
+    place, count = next(iter(pc.THREE_BLOCK["final"].items()))
+
+    def plan(*extra):
+        return subprocess.run([*demonet_cmd, "plan", str(tmp_path / "model"), "--initial-marking", start,
+                               "--final-marking", f"{place}={count}", "--planner", "astar", *extra],
+                              capture_output=True, text=True, timeout=120)
+
+    exact = plan()
+    assert exact.returncode != 0 and "exact" in exact.stderr and "Traceback" not in exact.stderr
+    partial = plan("--goal", "at-least", "--json")
+    assert partial.returncode == 0, partial.stderr
+    doc = json.loads(partial.stdout)
+    assert lr.net.run(pc.THREE_BLOCK["initial"], doc["plan"]).get(place, 0) >= count
+    want = planner("bfs").plan(lr.net, pc.THREE_BLOCK["initial"], {place: count}, Budget(), goal="at-least")
+    assert len(doc["plan"]) == len(want.plan)

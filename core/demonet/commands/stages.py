@@ -183,10 +183,21 @@ def _plan(args: argparse.Namespace) -> int:
         if scene is not None:
             shown.initial_marking = dict(initial)
         atomic_write(Path(args.pnml), write_pnml(shown, name=Path(model_dir).name))
+    if args.pddl:  # the task as PDDL, for classical planners (a grounded scene's net: demonet.pddl)
+        from ..pddl import write_pddl
+
+        for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
+            print(f"demonet: wrote {path}", file=sys.stderr)
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
     budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
     try:
-        reply = planner.plan(net, initial, final, budget)
+        if args.goal != "exact":
+            import inspect
+
+            if "goal" not in inspect.signature(planner.wrapped.plan).parameters:
+                raise ValueError(f"the {args.planner} planner plans exact goals only (it takes no goal)")
+        # a partial goal travels as a keyword, so that a planner that knows only exact goals still serves those
+        reply = planner.plan(net, initial, final, budget, **({"goal": args.goal} if args.goal != "exact" else {}))
         manager().notify("demonet_plan_ready", "plan", reply=reply)
     except PlanningError as exc:
         if args.json:
@@ -287,6 +298,12 @@ def register(sub: Any) -> None:
     s.add_argument("--final", help="picture of the goal")
     s.add_argument("--initial-marking", help="e.g. p1=1,p2=1")
     s.add_argument("--final-marking", help="e.g. p4=1,p5=1")
+    s.add_argument("--goal", choices=["exact", "at-least"], default="exact",
+                   help="exact (default): the final marking is the whole marking, every place it does not name "
+                        "empty; at-least: the places it names hold at least those tokens, the others are free")
+    s.add_argument("--pddl", metavar="DIR", help="also write the task as PDDL (DIR/domain.pddl, problem.pddl; "
+                                                 "actions.tsv maps actions to transitions) for a classical planner: "
+                                                 "a net of at most one token a place, e.g. a grounded scene's")
     s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
