@@ -68,8 +68,11 @@ class Transition:
         return self.inputs == self.outputs
 
 
+_NUMBERED = re.compile(r"^[a-z]*(\d+)$")
+
+
 def _num(pid: str) -> tuple[int, str]:
-    mm = re.match(r"^[a-z]*(\d+)$", pid)
+    mm = _NUMBERED.match(pid)
     return (int(mm.group(1)), pid) if mm else (1 << 30, pid)
 
 
@@ -225,16 +228,19 @@ class CompiledNet:
         self.pre: list[tuple[tuple[int, int], ...]] = []
         self.post: list[tuple[tuple[int, int], ...]] = []
         self.delta: list[tuple[tuple[int, int], ...]] = []
+        transitions = net.transitions
         for tid in self.transition_ids:
-            t = net.transitions[tid]
-            self.pre.append(tuple((idx[p], w) for p, w in t.inputs.items()))
-            self.post.append(tuple((idx[p], w) for p, w in t.outputs.items()))
+            t = transitions[tid]
+            pre = tuple((idx[p], w) for p, w in t.inputs.items())
+            post = tuple((idx[p], w) for p, w in t.outputs.items())
+            self.pre.append(pre)
+            self.post.append(post)
             d: dict[int, int] = {}
-            for p, w in t.inputs.items():
-                d[idx[p]] = d.get(idx[p], 0) - w
-            for p, w in t.outputs.items():
-                d[idx[p]] = d.get(idx[p], 0) + w
-            self.delta.append(tuple((i, c) for i, c in sorted(d.items()) if c))
+            for i, w in pre:
+                d[i] = d.get(i, 0) - w
+            for i, w in post:
+                d[i] = d.get(i, 0) + w
+            self.delta.append(tuple(sorted((i, c) for i, c in d.items() if c)))
 
     def enabled(self, vec: tuple[int, ...]) -> list[int]:
         return [k for k, pre in enumerate(self.pre) if all(vec[i] >= w for i, w in pre)]

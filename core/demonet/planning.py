@@ -205,10 +205,17 @@ class SafeTask:
         self.mode = mode
         T = len(cn.transition_ids)
         P = len(cn.place_ids)
-        self.pre = [sum(1 << i for i, _ in cn.pre[k]) for k in range(T)]
-        post = [sum(1 << i for i, _ in cn.post[k]) for k in range(T)]
-        self.take = [self.pre[k] & ~post[k] for k in range(T)]
-        self.give = [post[k] & ~self.pre[k] for k in range(T)]
+        bit = [1 << i for i in range(P)]
+        self.pre, self.take, self.give = [], [], []
+        for k in range(T):
+            pre = post = 0
+            for i, _ in cn.pre[k]:
+                pre |= bit[i]
+            for i, _ in cn.post[k]:
+                post |= bit[i]
+            self.pre.append(pre)
+            self.take.append(pre & ~post)
+            self.give.append(post & ~pre)
         self.start = sum(1 << i for i, c in enumerate(start) if c)
         self.goal = sum(1 << i for i, c in enumerate(goal) if c)
         self._groups(cn, P, T)
@@ -230,8 +237,8 @@ class SafeTask:
         index = {p: i for i, p in enumerate(cn.place_ids)}
         take, give = self.take, self.give
         touching: list[list[int]] = [[] for _ in range(P)]  # the transitions that change a place
-        for k in range(T):
-            for i in _bits(take[k] | give[k]):
+        for k, d in enumerate(cn.delta):
+            for i, _ in d:
                 touching[i].append(k)
 
         def one_token(mask: int) -> bool:
@@ -267,8 +274,7 @@ class SafeTask:
         self.groups = mutex  # every set of places found to hold exactly one token in every reachable marking
         group_of = {i: n for n, g in enumerate(positions) for i in _bits(g)}
         # each transition moves one position group's token at most
-        if not positions or any(len({group_of[i] for i in _bits(take[k] | give[k]) if i in group_of}) > 1
-                                for k in range(T)):
+        if not positions or any(len({group_of[i] for i, _ in d if i in group_of}) > 1 for d in cn.delta):
             self.heuristic = None
             return
         self.positions = positions
@@ -282,9 +288,10 @@ class SafeTask:
                 self.mutex_of[i].append(g)
         # what every move out of a place needs (beside the place itself); -1: nothing moves it out
         need = [-1] * P
-        for k in range(T):
-            for i in _bits(take[k]):
-                need[i] = self.pre[k] if need[i] == -1 else need[i] & self.pre[k]
+        for k, d in enumerate(cn.delta):
+            for i, c in d:
+                if c < 0:
+                    need[i] = self.pre[k] if need[i] == -1 else need[i] & self.pre[k]
         self.need = [(n & ~(1 << i)) if n != -1 else -1 for i, n in enumerate(need)]
         # each group's goal place (-1: free, an at-least goal that names none of it)
         self.goal_place = [(self.goal & g).bit_length() - 1 for g in positions]
