@@ -123,7 +123,10 @@ class Learner(Protocol):
 
 @runtime_checkable
 class Planner(Protocol):
-    """A net and two markings in, the shortest firing sequences out."""
+    """A net and two markings in, the shortest firing sequences out. The final marking is exact (every place
+    it does not name empty); a planner that also plans partial goals takes a keyword ``goal`` ("exact", or
+    "at-least": the places named hold at least those tokens, the others are free — ``demonet.planning.GOALS``),
+    which the core passes only when a partial goal is asked for."""
 
     def plan(
         self, net: Any, initial: dict[str, int], final: dict[str, int], budget: "Budget"

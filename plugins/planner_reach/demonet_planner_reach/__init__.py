@@ -17,5 +17,6 @@ def demonet_planner_implementations() -> list[Implementation]:
         Implementation("bfs", lambda options: BfsPlanner(),
                        "breadth-first over the reachability graph: every shortest plan"),
         Implementation("astar", lambda options: AStarPlanner(),
-                       "A* with a marking-equation bound and stubborn-set reduction: scales to concurrent nets"),
+                       "A*: grounded scenes over bit-set markings with a token-group landmark bound; other nets with "
+                       "a marking-equation bound and stubborn sets"),
     ]

@@ -5,11 +5,16 @@
   depth-first traversal of the entire tree that stores every path to the final
   marking; the first shortest is chosen. It holds every path: n! on n concurrent moves.
 * ``bfs`` — breadth-first over the reachability *graph*: exact, every shortest plan.
-* ``astar`` — A* with an admissible per-place heuristic (from the marking equation:
-  a place ``d`` tokens away from its goal needs at least ``d / max change`` firings),
-  and strong stubborn sets (a partial-order reduction that keeps an optimal plan):
-  only one interleaving of concurrent moves is searched. Its ``shortest_plans`` are
+* ``astar`` — on a net of one token a place at most with token groups (a grounded scene's:
+  :class:`demonet.planning.SafeTask`), A* over bit-set markings with the token-group landmark
+  heuristic (:func:`demonet.planning.safe_astar`); on any other net, A* with an admissible per-place
+  heuristic (from the marking equation: a place ``d`` tokens away from its goal needs at least
+  ``d / max change`` firings), and strong stubborn sets (a partial-order reduction that keeps an
+  optimal plan): only one interleaving of concurrent moves is searched. Its ``shortest_plans`` are
   the reorderings of the plan it found that swap independent moves.
+
+Each takes ``goal="exact"`` (the final marking is the whole marking) or ``"at-least"`` (the places
+it names hold at least those tokens, the others are free; :data:`demonet.planning.GOALS`).
 """
 
 from __future__ import annotations
@@ -182,6 +187,7 @@ class AStarPlanner:
         try:  # a net of one token a place at most, with token groups: the bit-set search (planning.SafeTask)
             task = SafeTask(cn, start, goal_vec, mode)
             if task.heuristic is not None:
+                clock = Clock(budget, self.name)  # the search's time: the net's token groups are found
                 seq = safe_astar(task, clock)
                 if seq is None:
                     raise unreachable(self.name, clock.states, mode)
