@@ -24,7 +24,8 @@ TLS = ROOT / "deploy" / "tls"
 CELL = "acl"
 IDENTITIES = [*acl.ROLES, "intruder"]  # the intruder's certificate is from the cell's CA, its name in no rule
 KEYS = ["frames/front", "observations", "observations/log", "motions", "motions/log", "net", "plan", "plans", "robot/execute",
-        "robot/steps", "robot/hw/trajectory", "launch/learning", "launch/*", "**", "robot/**", "alive/robot", "alive/vision", "alive/learner"]
+        "robot/steps", "robot/hw/trajectory", "launch/learning", "launch/*", "**", "robot/**", "alive/robot", "alive/vision", "alive/learner",
+        "lease/robot/1-x", "lease/learner/1-x", "lease/**"]
 OPS = ["put", "subscribe", "queryable", "query", "token", "liveliness"]
 # what the test's own sentinels need, for every identity (only in the test's router config)
 SENTINELS = {"publish": ["test/mark"], "subscribe": ["test/mark"], "answer": ["test/mark"], "ask": ["test/ping"], "token": ["test/mark"]}

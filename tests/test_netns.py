@@ -160,7 +160,9 @@ print(json.dumps(out))
 
 
 @pytest.fixture
-def cell3(tmp_path):
+def cell3(tmp_path, monkeypatch):
+    # the hosts here talk plain TCP across the namespaces on purpose (the TLS test below aside): said so
+    monkeypatch.setenv("DEMONET_INSECURE", "1")
     c = Cell(tmp_path)
     yield c
     c.close()
@@ -293,7 +295,8 @@ def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
     from test_security import COMMAND, ROBOT, TLS
 
     certs = tmp_path / "certs"
-    res = sh("bash", str(TLS / "make-certs.sh"), str(certs), "router", "learning", "robot", "intruder", check=False)
+    res = sh("bash", str(TLS / "make-certs.sh"), str(certs), "--router-name", cell3.ip["learning-r"], "--router-name",
+             cell3.ip["learning-p"], "router", "learning", "robot", "intruder", check=False)  # the names hosts dial
     if res.returncode != 0:
         pytest.skip(f"openssl could not make the development certificates: {res.stderr.strip()}")
     port = PORT + 1

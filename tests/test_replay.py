@@ -7,6 +7,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import msgspec
 import pytest
 
 from demonet import messages as m
@@ -126,7 +127,12 @@ def test_record_and_replay_round_trip(demonet_cmd, tmp_path):
         by_key.setdefault(t, []).append(msg)
     for t in by_key:  # every message of every key, in order, field for field (frames were already JPEG), though
         # the new recording stores them as JSON and the old one as MessagePack
-        assert [msg for k, msg, _ in again if k == t] == by_key[t], t
+        replayed = [msg for k, msg, _ in again if k == t]
+        if t.startswith("frames/") or t == "observations":  # a replay is a stream of its own (one fresh id, the
+            # frames' and the observations' that answer them), the rest field for field
+            assert len({f.stream for f in replayed}) == 1 and replayed[0].stream not in {f.stream for f in by_key[t]}
+            replayed = [msgspec.structs.replace(f, stream=by_key[t][0].stream) for f in replayed]
+        assert replayed == by_key[t], t
     assert len(again) == len(original)
     # replayed as fast as possible, yet logged on the camera's time: the frames span what the film does
     frames = [(msg.stamp, lt) for k, msg, lt in again if k == "frames/front" and not msg.eos]

@@ -393,3 +393,145 @@ def test_a_writer_killed_at_its_commit_leaves_the_previous_revision_whole(tmp_pa
     assert _folder(model) == before
     assert Model.load(model).net.transitions
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["M"]
+
+
+# ------------------------------------------------------------------ every input bounded before it is decoded or planned
+def _tiff_bomb(path, side=30000):
+    """An 11 kB TIFF whose header declares side x side pixels (8-bit grey, one strip)."""
+    import struct
+
+    entries = [(256, 4, side), (257, 4, side), (258, 3, 8), (259, 3, 1), (262, 3, 1), (273, 4, 8 + 2 + 12 * 9 + 4),
+               (277, 3, 1), (278, 4, side), (279, 4, side * side)]
+    ifd = struct.pack("<H", len(entries)) + b"".join(
+        struct.pack("<HHII", t, ty, 1, v) if ty == 4 else struct.pack("<HHIHH", t, ty, 1, v, 0) for t, ty, v in entries)
+    path.write_bytes(b"II*\0" + struct.pack("<I", 8) + ifd + b"\0\0\0\0" + b"\0" * 10000)
+    return path
+
+
+def test_the_pixel_cap_holds_for_every_format_opencv_reads(demonet_cmd, tmp_path, model):
+    from demonet.sources import SourceError, read_image
+
+    bomb = _tiff_bomb(tmp_path / "bomb.tif")
+    with pytest.raises(SourceError, match="megapixels"):
+        read_image(bomb)
+    res = run(demonet_cmd, "plan", str(model), "--initial", str(bomb), "--final", str(bomb))
+    one_line_error(res, "megapixels")
+
+
+def test_the_local_plan_command_has_the_planner_stages_caps(demonet_cmd, model):
+    from demonet.interfaces import Budget
+    from demonet.stage import CAP_PLANS, CAP_SECONDS, CAP_STATES, capped
+
+    res = run(demonet_cmd, "plan", str(model), "--initial-marking", "p1=1000000000,p2=1", "--final-marking", "p4=1")
+    one_line_error(res, "refused", "1000 tokens")
+    got = capped(Budget(max_states=10 ** 12, max_seconds=1e9, max_plans=10 ** 9), Budget(CAP_STATES, CAP_SECONDS,
+                                                                                         CAP_PLANS))
+    assert (got.max_states, got.max_seconds, got.max_plans) == (CAP_STATES, CAP_SECONDS, CAP_PLANS)
+
+
+@pytest.mark.parametrize("edit, why", [
+    (lambda d: d["transitions"][0]["inputs"].update({"p1": "Infinity"}), "Infinity"),
+    (lambda d: d.update(revision="NaN"), "NaN"),
+    (lambda d: d.update(revision="1e308"), "1e308"),
+    (lambda d: d["transitions"][0]["outputs"].update({d["places"][0]["id"]: "100000"}), "a weight of 100000"),
+    (lambda d: d["transitions"][0].update(id="../../etc"), "a ../ id"),
+    (lambda d: d["transitions"][0].update(id="t1\nt2"), "a newline"),
+    (lambda d: d["places"][0].update(id="p\u202e1"), "a right-to-left override"),
+    (lambda d: d.update(places=[{"id": "x" * 5000, "location": "L", "relation": "none"}]), "a 5000-character id"),
+])
+def test_numbers_and_ids_in_a_model_file_are_bounded(demonet_cmd, tmp_path, model, edit, why):
+    doc = json.loads((model / "model.json").read_text())
+    edit(doc)
+    text = json.dumps(doc)
+    for word in ("Infinity", "NaN", "1e308", "100000"):  # as a number, not a string
+        text = text.replace(f'"{word}"', word)
+    (model / "model.json").write_text(text)
+    res = run(demonet_cmd, "plan", str(model), "--initial-marking", "p1=1,p2=1", "--final-marking", "p4=1,p5=1")
+    one_line_error(res, "model.json")
+    line = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")][0]
+    assert line.isascii() and line.isprintable() and len(line) < 400, line  # shown safely, and short
+
+
+def test_a_journal_line_too_deep_or_too_long_is_skipped_like_any_bad_line(tmp_path):
+    from demonet.journal import MAX_LINE, ExecutionJournal
+
+    path = tmp_path / "executions.jsonl"
+    j = ExecutionJournal(path)
+    j.write("a", "request", {"plan": ["t1"], "goal": {}, "initial": {}})
+    j.close()
+    with open(path, "a") as fh:
+        fh.write('{"id": "b", "k": "request", "d": ' + "[" * 100_000 + "]" * 100_000 + "}\n")
+        fh.write('{"id": "c", "k": "request", "d": "' + "x" * (MAX_LINE + 10) + '"}\n')
+    j = ExecutionJournal(tmp_path / "executions.jsonl")
+    j.write("d", "request", {"plan": ["t2"], "goal": {}, "initial": {}})  # and it takes requests with ids again
+    assert set(j.runs) == {"a", "d"}
+    j.close()
+
+
+def test_overlong_and_odd_cell_camera_and_key_names_are_one_line_errors(demonet_cmd, demonet_endpoint):
+    from demonet.bus import Bus, BusConfig, check_key
+
+    res = run(demonet_cmd, "status", "--cell", "c" * 70_000, "--connect", demonet_endpoint, "--timeout", "0.2")
+    one_line_error(res, "cell name", "70000 characters")
+    for cell in ("a/b", "**", "caf\u00e9", "", "x\ny"):
+        res = run(demonet_cmd, "status", "--cell", cell, "--connect", demonet_endpoint, "--timeout", "0.2")
+        one_line_error(res, "cell name")
+    for bad in ("demonet/c/frames//front", "demonet/c/frames/*", "demonet/c/**", "/demonet/c", "demonet/c/" + "k" * 10 ** 6,
+                "demonet/c/a b", "demonet/c/x?y"):
+        with pytest.raises(ValueError):
+            check_key(bad)
+    with Bus(BusConfig(mode="peer", local=True), cell="c") as bus:
+        with pytest.raises(ValueError, match="characters"):
+            bus.publisher("demonet/c/" + "k" * 10 ** 6)
+        with pytest.raises(ValueError, match="camera name"):
+            bus.keys.frames("x" * 70_000)
+
+
+def test_running_out_of_file_descriptors_is_a_one_line_error(demonet_cmd, demonet_endpoint):
+    res = subprocess.run(["bash", "-c", f"ulimit -n 40; exec {demonet_cmd[0]} status --connect {demonet_endpoint} "
+                                        "--timeout 0.2"], capture_output=True, text=True, timeout=120)
+    one_line_error(res, "file descriptors", "ulimit -n")
+
+
+def test_execute_waits_30_s_by_default_and_names_what_is_missing(demonet_cmd, demonet_endpoint):
+    from demonet.remote import TIMEOUT
+
+    assert TIMEOUT == 30.0
+    with Bus(BusConfig(mode="peer", listen=[demonet_endpoint]), cell="lonely") as bus:
+        res = run(demonet_cmd, "execute", "t1", "--cell", "lonely", "--connect", demonet_endpoint, "--timeout", "1")
+        one_line_error(res, "no robot stage is alive", "lonely/alive/robot")
+        bus.token("robot")  # a token with nothing behind it
+        res = run(demonet_cmd, "execute", "t1", "--cell", "lonely", "--connect", demonet_endpoint, "--timeout", "3")
+        one_line_error(res, "token is up", "nothing answered", "robot/execute")
+        for plan in ("../x", "t1\u202e", "t" * 500):
+            res = run(demonet_cmd, "execute", plan, "--cell", "lonely", "--connect", demonet_endpoint, "--timeout", "1")
+            one_line_error(res, "not an id")
+
+
+def _mcap(path, messages):
+    from mcap.writer import Writer
+
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        channels = {}
+        for topic, t, data in messages:
+            if topic not in channels:
+                channels[topic] = w.register_channel(topic=topic, message_encoding="msgpack", schema_id=0)
+            w.add_message(channels[topic], log_time=t, data=data, publish_time=t)
+        w.finish()
+    return path
+
+
+def test_replay_clamps_time_gaps_and_refuses_topics_that_are_no_exact_key(demonet_cmd, tmp_path, caplog):
+    from demonet.record import MAX_GAP, replay
+
+    obs = m.encode(m.Observations(camera="front", seq=0, stamp=0.0, demo="d", objects=[]))
+    gap = _mcap(tmp_path / "gap.mcap", [("demonet/c/observations", 0, obs), ("demonet/c/observations", 10 ** 17, obs)])
+    with Bus(BusConfig(mode="peer", local=True), cell="c") as bus:
+        assert replay(bus, gap) == 2  # played at its rate: a 3-year gap played as MAX_GAP (the test would hang else)
+    assert MAX_GAP == 1.0 and any("played as 1 s" in r.getMessage() for r in caplog.records)
+    for bad in ("demonet/c/frames//front", "demonet/c/frames/*", "demonet/c/frames/**", "demonet/c/frames/$*"):
+        f = _mcap(tmp_path / "bad.mcap", [(bad, 0, obs)])
+        res = run(demonet_cmd, "replay", str(f), "--as-fast-as-possible")
+        one_line_error(res, "recorded topic")

@@ -5,6 +5,13 @@ The public surface of the core; everything else is in single-purpose modules.
 
 from __future__ import annotations
 
+import os as _os
+
+# OpenCV's decoders (every format it reads: TIFF, WebP, BMP, ...) refuse a picture past this many pixels, from its
+# header, before allocating it; read when cv2 loads, so set before anything imports it (= sources.MAX_PIXELS)
+_os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", "40000000")
+_os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # its warnings (a bogus TIFF tag) are no line of ours
+
 from .interfaces import Block, Budget, Implementation, PlanStep, StepResult
 from .petri import PetriNet, PlanningError
 from .plugins import PluginManager, hookimpl

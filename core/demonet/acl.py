@@ -39,20 +39,22 @@ ROLES: dict[str, dict[str, list[str]]] = {
         "subscribe": ["observations", "motions"],
         "answer": ["motions/log", "net", "plan", "launch/learning"],
         "ask": ["observations/log", "motions/log", "net", "robot/execute"],  # catching up; the planner's net;
-        "token": ["alive/motion", "alive/learner", "alive/planner", "alive/launch-learning"],
-        "watch": ["alive/**"],
+        "token": ["alive/motion", "alive/learner", "alive/planner", "alive/launch-learning",
+                  "lease/learner/*"],  # the cell's one learner: the planner takes a net from it only
+        "watch": ["alive/**", "lease/**"],
     },
     "robot": {  # the robot stage, and the hardware bridge beside it
         "publish": ["robot/steps"],
         "answer": ["robot/execute", "robot/hw/trajectory", "launch/robot"],
         "ask": ["robot/hw/trajectory", "plan", "net"],
-        "token": ["alive/robot", "alive/hw-bridge", "alive/launch-robot"],
-        "watch": ["alive/**"],
+        "token": ["alive/robot", "alive/hw-bridge", "alive/launch-robot",
+                  "lease/robot/*"],  # the cell's one robot: a client takes an execution reply from it only
+        "watch": ["alive/**", "lease/**"],
     },
     "viewer": {  # `demonet view`, `record`, `status`: reads everything, sends nothing
         "subscribe": ["**"],
         "ask": ["launch/*"],  # each host's launch: what runs, what was given up on
-        "watch": ["alive/**"],
+        "watch": ["alive/**", "lease/**"],
     },
 }
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import os
 import queue
 import threading
 import time
@@ -48,8 +49,40 @@ class BusConfig:
     # maps each sender's pool and keeps it mapped after the sender exits: the vision grew 17 MB with every
     # `demonet replay` (benchmarks/soak.py: 1047 MB after 50 demonstrations, 84 MB without; as fast)
     shared_memory: bool = False
+    # plain TCP/UDP (no TLS) to or from anywhere but this host: refused unless asked for (``--insecure``, or
+    # DEMONET_INSECURE=1 in the environment); a stage that uses it says so in `demonet status`
+    insecure: bool = field(default_factory=lambda: os.environ.get("DEMONET_INSECURE", "") not in ("", "0"))
+
+    def plain_off_host(self, conf: zenoh.Config | None = None) -> list[str]:
+        """The endpoints of this config that are plain (no TLS) and reach beyond this host."""
+        import json as _json_mod
+
+        eps = list(self.connect) + list(self.listen)
+        if conf is not None:
+            try:
+                mode = _json_mod.loads(conf.get_json("mode")) or "peer"
+            except Exception:
+                mode = self.mode or "peer"
+            for key in ("connect/endpoints", "listen/endpoints"):
+                try:
+                    got = _json_mod.loads(conf.get_json(key))
+                except Exception:  # absent
+                    got = []
+                if isinstance(got, dict):  # zenoh's default: a list per mode ({router: [...], peer: [...]})
+                    got = got.get(mode) or []
+                eps += [e for e in got if isinstance(e, str)] if isinstance(got, list) else []
+        return sorted({e for e in eps if _plain(e) and not _loopback(e)})
 
     def to_zenoh(self) -> zenoh.Config:
+        conf = self._to_zenoh()
+        off = self.plain_off_host(conf)
+        if off and not self.insecure:
+            raise ValueError(f"plain (unencrypted, unauthenticated) endpoint {off[0]} reaches beyond this host: use "
+                             f"TLS (deploy/tls/host-tls.json5), or pass --insecure to accept it (shown in `demonet "
+                             f"status`)")
+        return conf
+
+    def _to_zenoh(self) -> zenoh.Config:
         if self.config_file:
             path = Path(self.config_file)
             if not path.is_file():
@@ -69,7 +102,31 @@ class BusConfig:
             conf.insert_json5("listen/endpoints", _json_list(self.listen))
         elif self.local:  # a peer otherwise listens on every interface, on a random port
             conf.insert_json5("listen/endpoints", "[]")
+        elif not self.config_file and (self.mode or "peer") == "peer" and not self.insecure:
+            conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')  # plain TCP: on this host only
         return conf
+
+
+PLAIN = ("tcp", "udp", "ws")  # zenoh link protocols without TLS (tls/ and quic/ have it; unixsock is this host's)
+
+
+def _plain(endpoint: str) -> bool:
+    return endpoint.split("/", 1)[0].lower() in PLAIN
+
+
+def _loopback(endpoint: str) -> bool:
+    """Whether an endpoint's address is this host's loopback (127.0.0.0/8, ::1, localhost)."""
+    import ipaddress
+
+    addr = endpoint.split("/", 1)[-1].split("#", 1)[0].split("?", 1)[0]
+    host = addr.rsplit(":", 1)[0] if addr.count(":") == 1 or addr.startswith("[") else addr
+    host = host.strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def _json(s: str) -> str:
@@ -84,24 +141,59 @@ def _json_list(items: Iterable[str]) -> str:
     return json.dumps(list(items))
 
 
+NAME_MAX = 64  # a cell, camera, host or stage name: at most this many characters of NAME_CHARS
+NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
+KEY_MAX = 1024  # a whole key expression
+
+
+def _shown(text: str, limit: int = 40) -> str:
+    """A name quoted for an error line: printable ASCII only, cut to ``limit`` characters."""
+    text = str(text)
+    cut = text[:limit].encode("ascii", "backslashreplace").decode()
+    return repr(cut) + (f" (... {len(text)} characters)" if len(text) > limit else "")
+
+
+def check_name(name: str, what: str = "name") -> str:
+    """A cell, camera, host or stage name: 1 to NAME_MAX characters of letters, digits, ``_ . -``."""
+    if not isinstance(name, str) or not name or len(name) > NAME_MAX or not set(name) <= NAME_CHARS \
+            or name in (".", ".."):
+        raise ValueError(f"{what} {_shown(name)} must be 1 to {NAME_MAX} characters of letters, digits, _ . -")
+    return name
+
+
+def check_key(key: str, *, wildcards: bool = False, what: str = "key") -> str:
+    """A key expression a put may go to (``wildcards=False``: no ``*``, ``$*``, ``?``, ``#``) or one a subscriber
+    or a query names: no empty level, no leading or trailing ``/``, at most KEY_MAX characters, printable."""
+    if not isinstance(key, str) or not key or len(key) > KEY_MAX:
+        raise ValueError(f"{what} {_shown(key)} must be 1 to {KEY_MAX} characters")
+    if any(not c.isprintable() or c.isspace() for c in key) or any(c in key for c in "?#"):
+        raise ValueError(f"{what} {_shown(key)} has a character a key may not have")
+    levels = key.split("/")
+    if any(not lv for lv in levels):
+        raise ValueError(f"{what} {_shown(key)} has an empty level (a leading, trailing or double /)")
+    if not wildcards and ("*" in key or "$" in key):
+        raise ValueError(f"{what} {_shown(key)} has a wildcard; a message goes to one exact key")
+    return key
+
+
 class Keys:
-    """The key-space of one cell (docs/architecture.md): ``demonet/<cell>/...``."""
+    """The key-space of one cell (docs/architecture.md): ``demonet/<cell>/...``; every name in it (cell,
+    camera, host, stage) is :func:`check_name`'s."""
 
     def __init__(self, cell: str = "default"):
-        if not cell or any(c in cell for c in "/*$?#"):
-            raise ValueError(f"cell name {cell!r} must be a non-empty key chunk without / * $ ? #")
+        check_name(cell, "cell name")
         self.cell = cell
         self.prefix = f"demonet/{cell}"
 
     def frames(self, camera: str = "*") -> str:
-        return f"{self.prefix}/frames/{camera}"
+        return f"{self.prefix}/frames/{camera if camera == '*' else check_name(camera, 'camera name')}"
 
     @property
     def observations(self) -> str:
         return f"{self.prefix}/observations"
 
     def launch(self, host: str = "*") -> str:
-        return f"{self.prefix}/launch/{host}"
+        return f"{self.prefix}/launch/{host if host == '*' else check_name(host, 'host name')}"
 
     @property
     def observation_log(self) -> str:
@@ -139,11 +231,39 @@ class Keys:
         return f"{self.prefix}/robot/hw/{what}"
 
     def alive(self, stage: str = "**") -> str:
-        return f"{self.prefix}/alive/{stage}"
+        return f"{self.prefix}/alive/{stage if stage in ('**', '') else check_name(stage, 'stage name')}"
+
+    def lease(self, role: str, holder: str = "*") -> str:
+        """The key of a role's lease (:meth:`Bus.lease`): ``.../lease/<role>/<since>-<zid>``."""
+        return f"{self.prefix}/lease/{check_name(role, 'role')}/{holder if holder == '*' else check_name(holder)}"
 
     @property
     def all(self) -> str:
         return f"{self.prefix}/**"
+
+
+class LeaseHeld(RuntimeError):
+    """The cell's lease of a role is another session's (one robot, one learner per cell)."""
+
+
+FDS_NEEDED = 48  # descriptors a session needs free (its runtime's threads, sockets and pipes), with room
+
+
+def _check_descriptors() -> None:
+    """Refuse, in one line, to open a session that would run out of file descriptors (zenoh panics then)."""
+    import os
+    import resource
+
+    soft, _hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft == resource.RLIM_INFINITY:
+        return
+    try:
+        used = len(os.listdir("/proc/self/fd"))
+    except OSError:
+        return
+    if soft - used < FDS_NEEDED:
+        raise OSError(f"too few file descriptors to open a zenoh session: {used} of the limit {soft} in use, "
+                      f"{FDS_NEEDED} more needed (raise it: ulimit -n 1024)")
 
 
 INBOX_LIMIT = 10_000
@@ -226,9 +346,15 @@ class Publisher:
 
     def __init__(self, pub: zenoh.Publisher):
         self._pub = pub
+        self._id = pub.id  # every sample says which session (and publisher) sent it: sample.source_info
+        self._sn = 0
+
+    def _source(self) -> Any:
+        self._sn += 1
+        return zenoh.SourceInfo(self._id, self._sn)
 
     def put(self, msg: m.Msg) -> None:
-        self._pub.put(m.encode(msg), encoding=encoding(msg))
+        self._pub.put(m.encode(msg), encoding=encoding(msg), source_info=self._source())
 
     def wait_matched(self, timeout: float) -> bool:
         """Wait until some subscriber matches this publisher (a sample put before this session knows of
@@ -245,9 +371,9 @@ class Publisher:
     def put_bytes(self, payload: bytes, encoding: str | None = None) -> None:
         """An already encoded message (a replay); ``encoding``: the one it was recorded with, if known."""
         if encoding:
-            self._pub.put(payload, encoding=zenoh.Encoding(encoding))
+            self._pub.put(payload, encoding=zenoh.Encoding(encoding), source_info=self._source())
         else:
-            self._pub.put(payload)
+            self._pub.put(payload, source_info=self._source())
 
 
 class Bus:
@@ -260,13 +386,23 @@ class Bus:
             _log_started = True
         self.config = config or BusConfig()
         self.keys = Keys(cell)
+        _check_descriptors()
+        conf = self.config.to_zenoh()
+        self.insecure_endpoints = self.config.plain_off_host(conf)  # accepted with --insecure: `status` shows them
         try:
-            self.session = zenoh.open(self.config.to_zenoh())
+            self.session = zenoh.open(conf)
         except zenoh.ZError as exc:
             raise ConnectionError(f"cannot open a zenoh session ({self.config}): {exc}") from None
+        except BaseException as exc:  # zenoh's Rust panics (pyo3's PanicException is no Exception): one line
+            if type(exc).__name__ != "PanicException":
+                raise
+            raise ConnectionError(f"cannot open a zenoh session ({self.config}): zenoh failed: "
+                                  f"{str(exc).splitlines()[0] if str(exc) else 'panic'}") from None
         self._resources: list[Any] = []
         self._lock = threading.Lock()
         self._closed = False
+        self.refused_replies = 0
+        self.refused_from: set[str] = set()
 
     # -------------------------------------------------------------- lifecycle
     def __enter__(self) -> "Bus":
@@ -311,46 +447,61 @@ class Bus:
         dropped and never overtake the frames before them."""
         congestion = zenoh.CongestionControl.DROP if frames and not marks else zenoh.CongestionControl.BLOCK
         priority = zenoh.Priority.DATA if frames or marks else zenoh.Priority.DATA_HIGH
+        check_key(key)
         pub = self.session.declare_publisher(key, congestion_control=congestion,
                                              reliability=zenoh.Reliability.RELIABLE, priority=priority)
         return Publisher(self._keep(pub))
 
-    def subscribe(self, key: str, inbox: Inbox | None = None) -> Inbox:
-        """Queue every sample on ``key`` as ``(key, bytes)`` into an inbox."""
+    def subscribe(self, key: str, inbox: Inbox | None = None, *, with_source: bool = False) -> Inbox:
+        """Queue every sample on ``key`` as ``(key, bytes)`` into an inbox (``with_source``: ``(key, bytes,
+        source)``, the zenoh id of the session that sent it, "" when the sample does not say)."""
         inbox = Inbox() if inbox is None else inbox
 
         def on_sample(sample: zenoh.Sample) -> None:
-            inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
+            if with_source:
+                inbox.put((str(sample.key_expr), sample.payload.to_bytes(), source_of(sample)))
+            else:
+                inbox.put((str(sample.key_expr), sample.payload.to_bytes()))
 
-        self._keep(self.session.declare_subscriber(key, on_sample))
+        self._keep(self.session.declare_subscriber(check_key(key, wildcards=True), on_sample))
         return inbox
 
     def on_sample(self, key: str, callback: Any) -> None:
         """Call ``callback(sample)`` from zenoh's thread for every sample on ``key``. It must not block
         or call zenoh (count, stamp, enqueue, notify); use :meth:`subscribe` for anything more."""
-        self._keep(self.session.declare_subscriber(key, callback))
+        self._keep(self.session.declare_subscriber(check_key(key, wildcards=True), callback))
 
     def queryable(self, key: str, inbox: Inbox | None = None) -> Inbox:
         """Queue every query on ``key``; the stage thread answers it with :func:`reply`."""
         inbox = Inbox() if inbox is None else inbox
-        self._keep(self.session.declare_queryable(key, inbox.put))
+        self._keep(self.session.declare_queryable(check_key(key, wildcards=True), inbox.put))
         return inbox
 
-    def query(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0) -> list[Any]:
-        """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped)."""
-        out, errors = self.query_replies(key, msg, reply_kind, timeout)
+    def query(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0,
+              accept: Callable[[str], bool] | None = None) -> list[Any]:
+        """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped; ``accept``:
+        as :meth:`query_replies`)."""
+        out, errors = self.query_replies(key, msg, reply_kind, timeout, accept)
         for text in errors:
             log.warning("query %s: error reply %s", key, text)
         return out
 
-    def query_replies(self, key: str, msg: m.Msg | None, reply_kind: object,
-                      timeout: float = 10.0) -> tuple[list[Any], list[str]]:
+    def query_replies(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0,
+                      accept: Callable[[str], bool] | None = None) -> tuple[list[Any], list[str]]:
         """Send a query: (every ok reply decoded as ``reply_kind``, the text of every error reply — a
-        malformed ok reply is one too; zenoh's own "Timeout" is not: it is no answer)."""
+        malformed ok reply is one too; zenoh's own "Timeout" is not: it is no answer). ``accept(zid)``: only
+        replies from sessions it accepts count; the others are dropped, counted in ``refused_replies`` and
+        their repliers kept in ``refused_from``."""
         payload = m.encode(msg) if msg is not None else None
         out, errors = [], []
         extra = {"encoding": encoding(msg)} if msg is not None else {}
-        for reply in self.session.get(key, payload=payload, timeout=timeout, **extra):
+        for reply in self.session.get(check_key(key, wildcards=True), payload=payload, timeout=timeout, **extra):
+            if accept is not None and not accept(replier_of(reply)):
+                self.refused_replies += 1
+                self.refused_from.add(replier_of(reply))
+                log.warning("refused a reply on %s from session %s: not the one that may answer", key,
+                            replier_of(reply)[:12] or "(unnamed)")
+                continue
             if reply.ok is None:
                 text = _err_text(reply)
                 if text != "Timeout":
@@ -375,8 +526,77 @@ class Bus:
         return False
 
     # ------------------------------------------------------------ liveliness
+    def insecure_token(self, name: str) -> None:
+        """Say on the cell that ``name`` runs over plain TCP beyond its host (``--insecure``): ``insecure/<name>``."""
+        if self.insecure_endpoints:
+            self._keep(self.session.liveliness().declare_token(
+                f"{self.keys.prefix}/insecure/{check_name(name, 'stage name')}"))
+
+    def insecure(self, timeout: float = 1.0) -> list[str]:
+        """The stages of this cell that said they run over plain TCP beyond their host."""
+        out = []
+        for rep in self.session.liveliness().get(f"{self.keys.prefix}/insecure/*", timeout=timeout):
+            if rep.ok is not None:
+                out.append(str(rep.ok.key_expr).rsplit("/", 1)[-1])
+        return sorted(set(out))
+
     def token(self, stage: str) -> None:
         self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))
+
+    @property
+    def zid(self) -> str:
+        """This session's zenoh id (what :func:`source_of` and :func:`replier_of` give for what it sends)."""
+        return str(self.session.info.zid())
+
+    def lease_holders(self, role: str, timeout: float = 1.0) -> list[tuple[int, str]]:
+        """Who holds ``role``'s lease in this cell: (since, zid) of each token, the first the holder."""
+        out = []
+        for rep in self.session.liveliness().get(self.keys.lease(role), timeout=timeout):
+            if rep.ok is None:
+                continue
+            since, _, zid = str(rep.ok.key_expr).rsplit("/", 1)[-1].partition("-")
+            if since.isdigit() and zid:
+                out.append((int(since), zid))
+        return sorted(set(out))
+
+    def lease_holder(self, role: str, timeout: float = 1.0) -> str:
+        """The zid of the session that holds ``role``'s lease ("" when none does)."""
+        holders = self.lease_holders(role, timeout)
+        return holders[0][1] if holders else ""
+
+    def lease(self, role: str, wait: float = 3.0) -> None:
+        """Hold the cell's lease of ``role``: one session per cell (a liveliness token ``lease/<role>/<since>-<zid>``,
+        which goes with the session). Of two holders the earlier keeps it; a later one waits up to ``wait`` s for
+        the earlier to go (a restarted stage whose predecessor's token the router has not dropped yet) and then
+        raises :class:`LeaseHeld`, naming the holder."""
+        since = time.time_ns()
+        mine = (since, self.zid)
+        token = self.session.liveliness().declare_token(self.keys.lease(role, f"{since}-{self.zid}"))
+        gone = threading.Condition()
+
+        def on_change(sample: zenoh.Sample) -> None:
+            with gone:
+                gone.notify_all()
+
+        sub = self.session.liveliness().declare_subscriber(self.keys.lease(role), on_change)
+        try:
+            deadline = time.monotonic() + wait
+            while True:
+                earlier = [h for h in self.lease_holders(role) if h < mine]
+                if not earlier:
+                    break
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    token.undeclare()
+                    held = time.strftime("%H:%M:%S", time.localtime(earlier[0][0] / 1e9))
+                    raise LeaseHeld(f"cell {self.keys.cell} has a {role} already: session {earlier[0][1][:12]} holds "
+                                    f"{self.keys.lease(role)} since {held} (one {role} per cell; stop that one "
+                                    f"first, or use another --cell)")
+                with gone:
+                    gone.wait(timeout=min(left, 0.5))
+        finally:
+            sub.undeclare()
+        self._keep(token)
 
     def on_liveliness(self, key: str, callback: Any) -> Any:
         """Call ``callback(sample)`` from zenoh's thread for every liveliness token on ``key`` now (history)
@@ -419,6 +639,18 @@ class Bus:
                 return changed.wait_for(met, timeout=timeout)
         finally:
             self.release(sub)
+
+
+def source_of(sample: Any) -> str:
+    """The zenoh id of the session that sent a sample ("" when it does not say)."""
+    info = getattr(sample, "source_info", None)
+    return str(info.source_id.zid) if info is not None and info.source_id is not None else ""
+
+
+def replier_of(rep: Any) -> str:
+    """The zenoh id of the session that sent a reply ("" when unknown)."""
+    rid = getattr(rep, "replier_id", None)
+    return str(rid.zid) if rid is not None else ""
 
 
 def reply(query: zenoh.Query, msg: m.Msg) -> None:

@@ -7,7 +7,8 @@ is done, then the reply. A robot stage killed mid-plan and started again reads i
 step in flight sent again under its idempotency key — and a request already answered is answered
 again from here. One JSON line a record, appended and fsynced (a step takes seconds: one fsync a
 step costs nothing); a torn last line (a kill mid-write) is cut off on open, an unreadable line is
-skipped; the file is compacted (rewritten whole, atomically) to the runs not finished and the last
+skipped (so is one longer than ``MAX_LINE`` or nested deeper than ``MAX_DEPTH``); the file is
+compacted (rewritten whole, atomically) to the runs not finished and the last
 ``KEEP`` finished ones whenever it holds twice that. One robot stage per journal (a lock).
 """
 
@@ -25,6 +26,30 @@ from .files import atomic_write
 log = logging.getLogger("demonet.journal")
 
 KEEP = 100
+MAX_LINE = 1 << 20  # a record longer than this (bytes) is skipped like any unreadable one
+MAX_DEPTH = 16  # so is one nested deeper than this (the journal's records are 4 deep)
+
+
+def _too_deep(line: bytes, limit: int = MAX_DEPTH) -> bool:
+    """Whether JSON text nests more than ``limit`` deep (brackets outside strings), without parsing it."""
+    depth, in_str, esc = 0, False, False
+    for c in line:
+        if in_str:
+            if esc:
+                esc = False
+            elif c == 0x5C:  # backslash
+                esc = True
+            elif c == 0x22:
+                in_str = False
+        elif c == 0x22:
+            in_str = True
+        elif c in (0x5B, 0x7B):
+            depth += 1
+            if depth > limit:
+                return True
+        elif c in (0x5D, 0x7D):
+            depth -= 1
+    return False
 
 
 class ExecutionJournal:
@@ -46,9 +71,13 @@ class ExecutionJournal:
                 break  # a torn last line: a kill mid-write
             good += len(line)
             try:
+                if len(line) > MAX_LINE:
+                    raise ValueError(f"a record of {len(line)} bytes, more than {MAX_LINE}")
+                if _too_deep(line):
+                    raise ValueError(f"a record nested deeper than {MAX_DEPTH}")
                 rec = json.loads(line)
                 self._apply(str(rec["id"]), str(rec["k"]), rec["d"])
-            except (ValueError, KeyError, TypeError) as exc:  # one bad line loses that record, not the rest
+            except (ValueError, KeyError, TypeError, RecursionError) as exc:  # one bad line loses that record only
                 log.warning("%s: skipped an unreadable record (%s): %.80r", self.path, exc, line)
         if good < len(data):
             log.warning("%s: cut off a torn last line (%d bytes)", self.path, len(data) - good)

@@ -85,6 +85,8 @@ def commands(doc: dict[str, Any], exe: list[str], cell: str | None = None,
         bus_args += ["--config", str((base / bus["config"]).resolve())]
     if bus.get("mode"):
         bus_args += ["--mode", bus["mode"]]
+    if bus.get("insecure"):  # plain TCP off this host, said so: every stage's `demonet status` line shows it
+        bus_args += ["--insecure"]
     procs = []
     if doc.get("router"):
         r = doc["router"]
@@ -93,6 +95,8 @@ def commands(doc: dict[str, Any], exe: list[str], cell: str | None = None,
             argv += ["--listen", ep]
         if r.get("config"):
             argv += ["--config", str((base / r["config"]).resolve())]
+        if r.get("insecure"):
+            argv += ["--insecure"]
         procs.append(Proc("router", argv))
     model = doc.get("model")
     for st in doc.get("stages", []):

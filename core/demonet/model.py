@@ -58,8 +58,8 @@ class Model:
             return cls(net=net, demonstrations={str(d["name"]): d for d in doc.get("demonstrations", [])},
                        conflicts=list(doc.get("conflicts", [])),
                        applied={(str(a), int(b)) for a, b in doc.get("applied", [])}, folder=folder)
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ModelError(f"{folder / FILE}: not a demonet model ({type(exc).__name__}: {exc})") from None
+        except (KeyError, TypeError, ValueError, OverflowError) as exc:
+            raise ModelError(f"{folder / FILE}: not a demonet model ({type(exc).__name__}: {str(exc)[:200]})") from None
 
     @classmethod
     def open(cls, folder: str | Path | None) -> "Model":
@@ -87,6 +87,10 @@ class Model:
         seen: dict[str, list[float]] = {}
         for demo in self.demonstrations.values():
             for mo in demo.get("motions", []):
-                if mo.get("duration"):
-                    seen.setdefault(mo["transition"], []).append(float(mo["duration"]))
+                try:
+                    d = float(mo.get("duration") or 0)
+                except (TypeError, ValueError):
+                    continue
+                if 0 < d < 3600:  # a motion's seconds: finite and bounded (an Infinity in model.json is not one)
+                    seen.setdefault(mo["transition"], []).append(d)
         return {t: statistics.median(v) for t, v in seen.items()}

@@ -24,6 +24,37 @@ class ModelError(ValueError):
     """A model folder or file that cannot be read; the message says which and why."""
 
 
+# what a model file and a request may name and count (docs/architecture.md, "Limits that are the server's")
+ID_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.:+-")
+ID_MAX = 128  # a place's, a transition's id: 1 to ID_MAX characters of ID_CHARS (letters, digits, _ . : + -)
+MAX_WEIGHT = 1000  # an arc's weight, a place's tokens in a model's initial marking
+MAX_REVISION = 2 ** 53
+
+
+def bad_id(value: Any) -> bool:
+    return not isinstance(value, str) or not value or len(value) > ID_MAX or not set(value) <= ID_CHARS
+
+
+def check_id(value: Any, what: str = "id") -> str:
+    """``value`` if it is a valid id, else a ValueError that shows it safely (no newline, no direction override)."""
+    if bad_id(value):
+        shown = str(value)[:40].encode("ascii", "backslashreplace").decode()
+        raise ValueError(f"{what} {shown!r}{' (cut)' if len(str(value)) > 40 else ''} is not an id: 1 to {ID_MAX} "
+                         f"characters of letters, digits, _ . : + -")
+    return value
+
+
+def _count(value: Any, where: str, what: str, low: int, high: int) -> int:
+    """An integer count from a model file: an int (or an integral float) within [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ModelError(f"{where}: {what} is {str(value)[:20]!r}, not a number")
+    if isinstance(value, float) and (value != value or value in (float("inf"), float("-inf")) or value != int(value)):
+        raise ModelError(f"{where}: {what} is {value!r}, not a finite whole number")
+    if not low <= value <= high:
+        raise ModelError(f"{where}: {what} is {value:.6g}, outside {low}..{high}")
+    return int(value)
+
+
 def net_to_json(net: PetriNet) -> dict[str, Any]:
     return {
         "places": [{"id": p.id, "location": p.location, "relation": p.relation, "meaning": p.meaning}
@@ -38,24 +69,38 @@ def net_to_json(net: PetriNet) -> dict[str, Any]:
 
 def net_from_json(doc: dict[str, Any], where: str = "model.json") -> PetriNet:
     net = PetriNet()
+
+    def ident(value: Any, what: str) -> str:
+        if bad_id(value):
+            try:
+                check_id(value, what)
+            except ValueError as exc:
+                raise ModelError(f"{where}: {exc}") from None
+        return value
+
     try:
         for p in doc["places"]:
+            pid = ident(p["id"], "place id")
             if p["relation"] not in ("none", "above", "below", "both"):
-                raise ModelError(f"{where}: place {p['id']} has unknown relation {p['relation']!r}")
-            net.places[str(p["id"])] = Place(str(p["id"]), str(p["location"]), str(p["relation"]))
+                raise ModelError(f"{where}: place {pid} has unknown relation {str(p['relation'])[:20]!r}")
+            net.places[pid] = Place(pid, str(p["location"]), str(p["relation"]))
         for t in doc["transitions"]:
-            net.transitions[str(t["id"])] = Transition(
-                str(t["id"]), str(t["kind"]),
-                {str(k): int(v) for k, v in t["inputs"].items()},
-                {str(k): int(v) for k, v in t["outputs"].items()}, str(t.get("label", "")),
+            tid = ident(t["id"], "transition id")
+            net.transitions[tid] = Transition(
+                tid, str(t["kind"]),
+                {ident(k, "place id"): _count(v, where, f"{tid}'s weight", 1, MAX_WEIGHT)
+                 for k, v in t["inputs"].items()},
+                {ident(k, "place id"): _count(v, where, f"{tid}'s weight", 1, MAX_WEIGHT)
+                 for k, v in t["outputs"].items()}, str(t.get("label", "")),
                 tuple(t["moved"]) if t.get("moved") else None)
-        net.initial_marking = {str(k): int(v) for k, v in doc.get("initial_marking", {}).items()}
-        net.revision = int(doc.get("revision", 0))
+        net.initial_marking = {ident(k, "place id"): _count(v, where, f"the initial marking of {k}", 0, MAX_WEIGHT)
+                               for k, v in doc.get("initial_marking", {}).items()}
+        net.revision = _count(doc.get("revision", 0), where, "the revision", 0, MAX_REVISION)
         net.check()
     except ModelError:
         raise
-    except (KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise ModelError(f"{where}: not a demonet net ({type(exc).__name__}: {exc})") from None
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError, RecursionError) as exc:
+        raise ModelError(f"{where}: not a demonet net ({type(exc).__name__}: {str(exc)[:200]})") from None
     return net
 
 
@@ -66,8 +111,8 @@ def read_model_json(model_dir: Path) -> dict[str, Any]:
         raise ModelError(f"{model_dir} is not a model folder: it has no model.json (run `demonet learn` first)")
     try:
         doc = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ModelError(f"{path}: not valid JSON ({exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ModelError(f"{path}: not valid JSON ({str(exc)[:200]})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ModelError(f"{path}: not a demonet model (format field missing or wrong)")
     if doc.get("version") != VERSION:

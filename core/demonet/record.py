@@ -531,6 +531,7 @@ def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, ke
     from .bus import check_key
 
     streams: dict[str, str] = {}  # a recorded stream id -> this replay's
+    last_seq: dict[str, int] = {}
     pubs: dict[str, Any] = {}
     last: int | None = None
     clock = 0.0  # s of the recording played so far, gaps clamped
@@ -561,8 +562,15 @@ def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, ke
             try:
                 msg = m.decode(kind, data)
                 encoding = m.encoding_of(msg)
-                if isinstance(msg, m.Frame) and msg.stream:  # a replay is a new stream: the vision's, not the recording's
-                    msg.stream = streams.setdefault(msg.stream, uuid.uuid4().hex[:16])
+                if isinstance(msg, m.Frame):  # a replay is a new stream (of an id-less recording's too)
+                    key = msg.stream or f"{msg.camera}/{msg.demo}"
+                    if not msg.stream and msg.seq <= last_seq.get(key, -1):
+                        streams.pop(key, None)  # an id-less stream played again from its start: another one
+                    last_seq[key] = msg.seq
+                    msg.stream = streams.setdefault(key, uuid.uuid4().hex[:16])
+                    data = m.encode(msg)
+                elif isinstance(msg, m.Observations) and (msg.stream or f"{msg.camera}/{msg.demo}") in streams:
+                    msg.stream = streams[msg.stream or f"{msg.camera}/{msg.demo}"]  # the frames' stream it answers
                     data = m.encode(msg)
             except m.MalformedMessage:
                 pass

@@ -55,11 +55,17 @@ RETRY = 2.0  # s: after no answer, the longest wait for a new robot stage before
 # one key can merge at the router: a restarted stage's token may show no PUT of its own)
 
 
-def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = 600.0, stage: str = "robot",
-            on_retry=None) -> m.ExecuteReply:
+TIMEOUT = 30.0  # s without a robot stage taking the request (a run in progress is not counted: ``run_timeout``)
+RUN_TIMEOUT = 3600.0  # s: the longest one sending may be worked on
+
+
+def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = TIMEOUT, stage: str = "robot",
+            on_retry=None, run_timeout: float = RUN_TIMEOUT) -> m.ExecuteReply:
     """The robot stage's reply to ``request`` (given an id if it has none), sent again each time a new
-    robot stage comes up before it was answered; raises :class:`RobotGone` after ``timeout`` seconds
-    without one. ``on_retry(n)``: called before the n-th sending again."""
+    robot stage comes up before it was answered; raises :class:`RobotGone`, naming what is missing (no robot
+    token; a token but nothing answering), after ``timeout`` seconds in which no robot stage worked on it
+    (a sending that was worked on — in flight longer than ``RETRY`` — starts the count again).
+    ``on_retry(n)``: called before the n-th sending again."""
     if not request.id:
         request = msgspec.structs.replace(request, id=uuid.uuid4().hex)
     tokens = _Tokens(bus.keys.alive(stage))
@@ -70,13 +76,33 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = 600.0, stag
         while True:
             tokens.wait(lambda: tokens.alive > 0, deadline)  # a robot stage up (its queryable declared before)
             left = deadline - time.monotonic()
-            if tokens.alive == 0 or left <= 0:
-                raise RobotGone(f"no robot stage ({tokens.key}) answered request {request.id} within {timeout:g} s")
+            if tokens.alive == 0:
+                raise RobotGone(f"no robot stage is alive in cell {bus.keys.cell} (no liveliness token {tokens.key} "
+                                f"within {timeout:g} s): start one (`demonet run robot --model M`), or check --cell "
+                                f"and --connect; request {request.id} not sent" if not sent else
+                                f"the robot stage went and none came back within {timeout:g} s (no token "
+                                f"{tokens.key}); request {request.id} not answered")
+            if left <= 0:
+                raise RobotGone(f"a robot stage's token is up ({tokens.key}) but nothing answered "
+                                f"{bus.keys.execute} (sent {sent} time(s) in {timeout:g} s): the token's holder "
+                                f"has no queryable, or the ACL keeps this host from asking; request {request.id} "
+                                f"not answered")
             seen = tokens.puts
             if sent and on_retry is not None:
                 on_retry(sent)
             sent += 1
-            replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=left)
+            robot = bus.lease_holder("robot")  # the one robot of the cell: only its answer is taken
+            refused = bus.refused_replies
+            began = time.monotonic()
+            replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=run_timeout,
+                                                accept=lambda zid: bool(robot) and zid == robot)
+            if not replies and not errors and bus.refused_replies > refused:
+                raise RuntimeError(f"refused the answer to request {request.id} from session(s) "
+                                   f"{', '.join(sorted(z[:12] for z in bus.refused_from))}: "
+                                   + (f"the cell's robot is session {robot[:12]}" if robot else
+                                      f"no robot holds the cell's lease ({bus.keys.lease('robot')})"))
+            if time.monotonic() - began > RETRY:  # a robot stage worked on it (then went): the count starts again
+                deadline = max(deadline, time.monotonic() + timeout)
             if replies:
                 return replies[0]
             if errors:

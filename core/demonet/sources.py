@@ -80,6 +80,7 @@ def read_video(path: str | Path) -> tuple[list[np.ndarray], float]:
 
 
 MAX_PIXELS = 40_000_000  # a picture larger than this (40 MP, e.g. 7700x5200) is refused before decoding
+# (PNG and JPEG from their headers here; every format by OpenCV's own cap, set to this in demonet/__init__.py)
 
 
 def image_size(path: Path) -> tuple[int, int] | None:
@@ -115,7 +116,13 @@ def read_image(path: str | Path) -> np.ndarray:
     if size is not None and size[0] * size[1] > MAX_PIXELS:
         raise SourceError(f"{path}: a {size[0]}x{size[1]} picture is larger than the {MAX_PIXELS // 1_000_000} "
                           "megapixels demonet reads")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    try:  # every other format OpenCV reads: its decoders refuse past OPENCV_IO_MAX_IMAGE_PIXELS (demonet/__init__)
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    except cv2.error as exc:
+        if "CV_IO_MAX_IMAGE_PIXELS" in str(exc):
+            raise SourceError(f"{path}: the picture is larger than the {MAX_PIXELS // 1_000_000} megapixels "
+                              "demonet reads") from None
+        raise SourceError(f"{path}: not an image OpenCV can read") from None
     if img is None:
         raise SourceError(f"{path}: not an image OpenCV can read")
     return img
@@ -138,11 +145,15 @@ class VideoSource:
         ok = cap.isOpened()
         self.fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
         self.count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH) or 0), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT) or 0)
         cap.release()
         if not self.path.is_file():
             raise SourceError(f"{self.path}: no such video file")
         if not ok:
             raise SourceError(f"{self.path}: OpenCV cannot open this video (corrupt, or not a video)")
+        if w * h > MAX_PIXELS:
+            raise SourceError(f"{self.path}: a {w}x{h} video is larger than the {MAX_PIXELS // 1_000_000} "
+                              "megapixels demonet reads")
 
     def frames(self) -> Iterator[Frame]:
         import cv2

@@ -52,6 +52,7 @@ class StageRunner(threading.Thread):
         all set by then, whatever order its ``__init__`` sets them in."""
         self.setup()
         if self._token:
+            self.bus.insecure_token(self.alive_name)
             self.bus.token(self.alive_name)
         super().start()
 
@@ -358,7 +359,7 @@ class VisionRunner(StageRunner):
 
         # the ring never drops an end-of-demonstration mark (a frame without pixels: a small payload)
         self.inbox = Inbox(ring=self.RING, precious=lambda item: len(item[1]) < 1024)
-        self.bus.subscribe(self.bus.keys.frames("*"), self.inbox)
+        self.bus.subscribe(self.bus.keys.frames("*"), self.inbox, with_source=True)
         self.bus.queryable(self.bus.keys.observation_log, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.observations)
         self.kept: collections.deque = collections.deque(maxlen=self.KEEP)
@@ -367,19 +368,34 @@ class VisionRunner(StageRunner):
         self.ended: collections.OrderedDict[str, str] = collections.OrderedDict()  # stream id -> its name
         self._ack_name = ""
         self.foreign = 0
+        self.stolen = 0  # frames of a playing stream from another session than the one that started it: refused
 
     def handle_query(self, query: zenoh.Query) -> None:
         reply(query, m.ObservationsLog(observations=list(self.kept)))
 
-    def _stream(self, frame: m.Frame) -> str | None:
+    def _stream(self, frame: m.Frame, source: str = "") -> str | None:
         """The demonstration name the vision sees this frame under; "" for a frame of the stream playing
-        already answered (sent again: acknowledged, not processed again); None: drop it."""
+        already answered (sent again: acknowledged, not processed again); None: drop it.
+
+        A stream is its source's: bound to the zenoh session that sent its first frame (``source``, from the
+        sample's source info). Frames of a playing stream from any other session are refused and counted
+        (``stolen``) — unless the owner has sent nothing for ``ABANDON`` s (a source restarted under
+        ``demonet launch`` sends its stream again, from a new session)."""
         sid = frame.stream or f"{frame.demo}"  # a stream without an id (an old recording): by name and seq
         now = time.monotonic()
         if frame.stream and sid in self.ended:  # a stream that ended, sent again (its source was restarted)
             self._ack_name = self.ended[sid]
             return ""
         cur = self.playing.get(frame.camera)
+        if cur is not None and cur["id"] == sid and source != cur.get("owner", source):
+            if not cur["ended"] and now - cur["last"] < self.ABANDON:
+                self.stolen += 1
+                if self.stolen == 1 or self.stolen % 100 == 0:
+                    log.warning("vision: refused %d frame(s) of stream %r on camera %s from session %s: the stream "
+                                "is session %s's", self.stolen, sid, frame.camera, source[:8] or "(unnamed)",
+                                cur["owner"][:8] or "(unnamed)")
+                return None
+            cur["owner"] = source  # its owner went quiet: a restarted source takes its stream on
         if cur is not None and cur["id"] == sid and not frame.stream and cur["ended"] and frame.seq <= cur["seq"]:
             cur = None  # an id-less stream played again from its start: a new playing
         elif cur is not None and cur["id"] == sid:
@@ -399,7 +415,8 @@ class VisionRunner(StageRunner):
         n = self.names.get(frame.demo, 0) + 1
         self.names[frame.demo] = n
         name = frame.demo if n == 1 else f"{frame.demo}#{n}"
-        self.playing[frame.camera] = {"id": sid, "name": name, "seq": frame.seq, "last": now, "ended": frame.eos}
+        self.playing[frame.camera] = {"id": sid, "name": name, "seq": frame.seq, "last": now, "ended": frame.eos,
+                                      "owner": source}
         self._ended(frame, name)
         return name
 
@@ -409,9 +426,9 @@ class VisionRunner(StageRunner):
             while len(self.ended) > self.KEEP:
                 self.ended.popitem(last=False)
 
-    def handle(self, key: str, payload: bytes) -> None:
+    def handle(self, key: str, payload: bytes, source: str = "") -> None:
         frame = m.decode(m.Frame, payload)
-        name = self._stream(frame)
+        name = self._stream(frame, source)
         if name is None:
             return
         if name == "":  # acknowledged again, so that a source sending it again is not held up
@@ -554,6 +571,8 @@ class LearnerRunner(StageRunner):
         return {"model_dir": model} if model else {}
 
     def setup(self) -> None:
+        if self._token:  # a stage of the cell (not a thread of `learn`): one learner per cell, whose net planners take
+            self.bus.lease("learner")
         self.bus.subscribe(self.bus.keys.motions, self.inbox)
         self.bus.queryable(self.bus.keys.net, self.inbox)
         self.pub = self.bus.publisher(self.bus.keys.net)
@@ -627,6 +646,27 @@ class LearnerRunner(StageRunner):
 
 
 # -------------------------------------------------------------------- planner
+CAP_STATES, CAP_SECONDS, CAP_PLANS, MAX_TOKENS = 2_000_000, 30.0, 64, 1000  # a planner's limits, stage or command
+
+
+def capped(asked: Any, caps: Any) -> Any:
+    """The budget a request gets: what it asks, within the host's ``caps`` (a :class:`~demonet.Budget` each)."""
+    from .interfaces import Budget
+
+    return Budget(max_states=max(1, min(asked.max_states, caps.max_states)),
+                  max_seconds=max(0.0, min(asked.max_seconds, caps.max_seconds)),
+                  max_plans=max(1, min(asked.max_plans, caps.max_plans)))
+
+
+def marking_problem(name: str, marking: dict[str, int], max_tokens: int = MAX_TOKENS) -> str:
+    """Why a marking is refused before planning ("" when it is not): a place with more than ``max_tokens``."""
+    bad = {p: n for p, n in marking.items() if not 0 <= n <= max_tokens}
+    if not bad:
+        return ""
+    shown = dict(list(bad.items())[:3])
+    return f"refused: the {name} marking has {shown}; this host plans with 0 to {max_tokens} tokens a place"
+
+
 class PlannerRunner(StageRunner):
     """Answers plan queries with the learner's latest net, asked for at each query (the learner answers
     on the net key; a net merely published there by anyone is not taken). Without an answer it plans
@@ -647,7 +687,7 @@ class PlannerRunner(StageRunner):
 
         self.net = net
         self.planner_name = planner_name
-        self.caps = caps or Budget(max_states=2_000_000, max_seconds=30.0, max_plans=64)
+        self.caps = caps or Budget(max_states=CAP_STATES, max_seconds=CAP_SECONDS, max_plans=CAP_PLANS)
         self.max_tokens = max_tokens
         self.max_pending = max_pending
         self._pool = ThreadPoolExecutor(max_workers=max(1, workers), thread_name_prefix="demonet-plan")
@@ -662,9 +702,11 @@ class PlannerRunner(StageRunner):
         from .interfaces import Budget
         from .model import Model
 
-        caps = Budget(max_states=int(options.get("cap_states", 2_000_000)),
-                      max_seconds=float(options.get("cap_seconds", 30.0)), max_plans=int(options.get("cap_plans", 64)))
-        out: dict[str, Any] = {"planner_name": impl, "caps": caps, "max_tokens": int(options.get("max_tokens", 1000)),
+        caps = Budget(max_states=int(options.get("cap_states", CAP_STATES)),
+                      max_seconds=float(options.get("cap_seconds", CAP_SECONDS)),
+                      max_plans=int(options.get("cap_plans", CAP_PLANS)))
+        out: dict[str, Any] = {"planner_name": impl, "caps": caps,
+                               "max_tokens": int(options.get("max_tokens", MAX_TOKENS)),
                                "workers": int(options.get("workers", 2)),
                                "max_pending": int(options.get("max_pending", 16))}
         if model and Model.exists(model):
@@ -685,12 +727,10 @@ class PlannerRunner(StageRunner):
             raise m.MalformedMessage("a plan query needs a PlanRequest payload")
         req = m.decode(m.PlanRequest, query.payload.to_bytes())
         for name, marking in (("initial", req.initial_marking), ("final", req.final_marking)):
-            bad = {p: n for p, n in marking.items() if not 0 <= n <= self.max_tokens}
-            if bad:
+            problem = marking_problem(name, marking, self.max_tokens)
+            if problem:
                 reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
-                                         final_marking=req.final_marking,
-                                         error=f"refused: the {name} marking has {bad}; this host plans with 0 to "
-                                               f"{self.max_tokens} tokens a place"))
+                                         final_marking=req.final_marking, error=problem))
                 return
         with self._count_lock:
             busy = self._pending >= self.max_pending
@@ -731,9 +771,8 @@ class PlannerRunner(StageRunner):
             return m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
                                final_marking=req.final_marking,
                                error=f"this planner host runs {self.planner_name!r}, not {req.planner!r}")
-        budget = Budget(max_states=max(1, min(req.max_states, self.caps.max_states)),
-                        max_seconds=max(0.0, min(req.max_seconds, self.caps.max_seconds)),
-                        max_plans=max(1, min(req.max_plans, self.caps.max_plans)))
+        budget = capped(Budget(max_states=req.max_states, max_seconds=req.max_seconds, max_plans=req.max_plans),
+                        self.caps)
         try:
             return self.obj.plan(net, req.initial_marking, req.final_marking, budget)
         except PlanningError as exc:
@@ -743,7 +782,11 @@ class PlannerRunner(StageRunner):
     def _fetch_net(self) -> None:
         from .petri import PetriNet
 
-        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=0.5)
+        learner = self.bus.lease_holder("learner", timeout=0.5)
+        if not learner:
+            return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
+        # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
+        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=0.5, accept=lambda zid: zid == learner)
         for msg in sorted(nets, key=lambda n: -n.revision):
             try:
                 self.net = PetriNet.from_message(msg)
@@ -783,6 +826,7 @@ class RobotRunner(StageRunner):
         return out
 
     def setup(self) -> None:
+        self.bus.lease("robot")  # one robot per cell: a second robot stage refuses to start (LeaseHeld)
         self.bus.queryable(self.bus.keys.execute, self.inbox)
         self.steps = self.bus.publisher(self.bus.keys.steps)
 
@@ -794,6 +838,16 @@ class RobotRunner(StageRunner):
         if query.payload is None:
             raise m.MalformedMessage("an execute query needs an ExecuteRequest payload")
         req = m.decode(m.ExecuteRequest, query.payload.to_bytes())
+        from .modelio import bad_id, check_id
+
+        for what, value in [("request id", req.id)] * bool(req.id) + [("transition", t) for t in req.plan] + \
+                [("place", p) for p in [*req.initial, *req.goal]]:
+            if bad_id(value):
+                try:
+                    check_id(value, what)
+                except ValueError as exc:
+                    reply(query, m.ExecuteReply(ok=False, error=f"refused: {exc}"))
+                    return
         if req.model_dir and (self.model_dir is None or Path(req.model_dir).resolve() != self.model_dir):
             reply(query, m.ExecuteReply(ok=False, error=f"refused: this robot executes only its own model "
                                                         f"({self.model_dir or 'none'}), not {req.model_dir}"))

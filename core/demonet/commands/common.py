@@ -40,7 +40,26 @@ def parse_marking(text: str) -> dict[str, int]:
     return marking
 
 
+class _Insecure(argparse.Action):
+    """``--insecure``: plain TCP beyond this host accepted (:attr:`demonet.bus.BusConfig.insecure`); also for the
+    sessions a command opens itself (learn, plan, imitate --connect), through the environment."""
+
+    def __init__(self, option_strings: list[str], dest: str, **kw: Any):
+        super().__init__(option_strings, dest, nargs=0, default=False, **kw)
+
+    def __call__(self, parser: Any, namespace: Any, values: Any, option_string: Any = None) -> None:
+        import os
+
+        os.environ["DEMONET_INSECURE"] = "1"
+        setattr(namespace, self.dest, True)
+
+
+INSECURE_HELP = ("accept plain TCP (no TLS: no encryption, no identity, no ACL) to or from beyond this host; "
+                 "shown in `demonet status`")
+
+
 def add_bus_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--insecure", action=_Insecure, help=INSECURE_HELP)
     p.add_argument("--cell", default="default", help="the cell (robot workspace) name: keys demonet/<cell>/...")
     p.add_argument("--config", help="a zenoh JSON5 config file (see deploy/)")
     p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to, e.g. tcp/10.0.0.1:7447")
@@ -52,6 +71,7 @@ def add_bus_args(p: argparse.ArgumentParser) -> None:
 def add_watch_args(p: argparse.ArgumentParser, cell: str = "embedded") -> None:
     """``--cell``/``--connect`` of a command that runs in its own process (learn, plan, imitate): with
     ``--connect`` it joins the cell there, so that `demonet record`, `view` or `status` can watch it."""
+    p.add_argument("--insecure", action=_Insecure, help=INSECURE_HELP)
     p.add_argument("--cell", default=cell, help="the cell name of its keys (demonet/<cell>/...)")
     p.add_argument("--connect", action="append", default=[],
                    help="join the zenoh router (or peer) at this endpoint, so that `demonet record`, `view` or "
@@ -65,7 +85,8 @@ def bus_config(args: argparse.Namespace):
     connect = list(args.connect)
     if not connect and not args.config and not args.listen and args.mode != "router":
         connect = [DEFAULT_ROUTER]
-    return BusConfig(mode=args.mode, connect=connect, listen=list(args.listen), config_file=args.config)
+    return BusConfig(mode=args.mode, connect=connect, listen=list(args.listen), config_file=args.config,
+                     insecure=bool(getattr(args, "insecure", False)) or BusConfig().insecure)
 
 
 def wait_for_signal(stop: threading.Event, also: Callable[[], bool] | None = None) -> None:

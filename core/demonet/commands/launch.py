@@ -44,7 +44,8 @@ def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, 
     bus_doc = doc.get("bus") or {}
     base = Path(doc.get("_dir", "."))
     config = BusConfig(mode=bus_doc.get("mode"), connect=list(args.connect or bus_doc.get("connect") or []),
-                       config_file=str((base / bus_doc["config"]).resolve()) if bus_doc.get("config") else None)
+                       config_file=str((base / bus_doc["config"]).resolve()) if bus_doc.get("config") else None,
+                       insecure=bool(bus_doc.get("insecure")) or BusConfig().insecure)
     try:
         with Bus(config, cell=args.cell or doc.get("cell", "default")) as bus:
             inbox = bus.queryable(bus.keys.launch(host))

@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import EXIT_UNREACHABLE, add_bus_args, add_watch_args, bus_config, parse_marking, parse_options, wait_for_signal
+from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config, parse_marking,
+                     parse_options, wait_for_signal)
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     from ..plugins import manager
@@ -81,7 +82,8 @@ def cmd_router(args: argparse.Namespace) -> int:
 
     listen = args.listen or ([] if args.config else [DEFAULT_ROUTER])
     stop = threading.Event()
-    with Bus(BusConfig(mode="router", listen=listen, connect=args.connect, config_file=args.config)):
+    with Bus(BusConfig(mode="router", listen=listen, connect=args.connect, config_file=args.config,
+                       insecure=args.insecure or BusConfig().insecure)):
         print(f"demonet: zenoh router listening on {', '.join(listen) or 'the config endpoints'}",
               file=sys.stderr, flush=True)
         wait_for_signal(stop)
@@ -100,11 +102,14 @@ def cmd_status(args: argparse.Namespace) -> int:
         from .. import messages as m
 
         launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
+        insecure = bus.insecure(timeout=args.timeout / 2)
+        mine = list(bus.insecure_endpoints)
     given = [(ls.host, st) for ls in launches for st in ls.given_up]
     if args.json:
         print(json.dumps({"cell": args.cell, "alive": alive,
                           "launches": [m.to_builtins(ls) for ls in launches],
-                          "given_up": [{"host": h, "stage": st.name, "message": st.message} for h, st in given]}))
+                          "given_up": [{"host": h, "stage": st.name, "message": st.message} for h, st in given],
+                          "insecure": insecure, "this_session_insecure": mine}))
     else:
         print(f"cell {args.cell}: " + (", ".join(alive) if alive else "no stage alive"))
         for ls in launches:
@@ -113,6 +118,10 @@ def cmd_status(args: argparse.Namespace) -> int:
                                                          for st in ls.stages))
         for h, st in given:
             print(f"  given up on {h}: {st.name}: {st.message}")
+        if insecure:
+            print(f"  INSECURE (plain TCP beyond their host, --insecure): {', '.join(insecure)}")
+        if mine:
+            print(f"  INSECURE: this status session itself, over {', '.join(mine)} (--insecure)")
     return 0
 
 
@@ -123,9 +132,13 @@ def cmd_execute(args: argparse.Namespace) -> int:
     from ..bus import Bus
     from ..remote import execute
 
-    plan = [t for arg in args.plan for t in arg.replace(",", " ").split()]
+    from ..modelio import check_id
+
+    plan = [check_id(t, "transition") for arg in args.plan for t in arg.replace(",", " ").split()]
     if not plan:
         raise ValueError("give the plan's transitions, e.g. `demonet execute t1 t2 t3`")
+    if args.id:
+        check_id(args.id, "request id")
     req = m.ExecuteRequest(plan=plan, initial=parse_marking(args.initial_marking) if args.initial_marking else {},
                            goal=parse_marking(args.final_marking) if args.final_marking else {}, id=args.id or "")
     with Bus(bus_config(args), cell=args.cell) as bus:
@@ -189,7 +202,14 @@ def _plan(args: argparse.Namespace) -> int:
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
             print(f"demonet: wrote {path}", file=sys.stderr)
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
-    budget = Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans)
+    from ..stage import CAP_PLANS, CAP_SECONDS, CAP_STATES, MAX_TOKENS, capped, marking_problem
+
+    for name, marking in (("initial", initial), ("final", final)):  # the planner stage's limits, here too
+        problem = marking_problem(name, marking, MAX_TOKENS)
+        if problem:
+            raise ValueError(problem)
+    budget = capped(Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans),
+                    Budget(max_states=CAP_STATES, max_seconds=CAP_SECONDS, max_plans=CAP_PLANS))
     try:
         if args.goal != "exact":
             import inspect
@@ -284,6 +304,7 @@ def register(sub: Any) -> None:
     s.add_argument("--listen", action="append", default=[])
     s.add_argument("--connect", action="append", default=[])
     s.add_argument("--config")
+    s.add_argument("--insecure", action=_Insecure, help=INSECURE_HELP)
 
     s = sub.add_parser("status", help="which stages of a cell are alive")
     s.add_argument("--timeout", type=float, default=1.0)
@@ -308,9 +329,9 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--json", action="store_true")
-    s.add_argument("--max-plans", type=int, default=16)
-    s.add_argument("--max-states", type=int, default=1_000_000)
-    s.add_argument("--max-seconds", type=float, default=60.0)
+    s.add_argument("--max-plans", type=int, default=16, help="at most 64 (the planner stage's cap)")
+    s.add_argument("--max-states", type=int, default=1_000_000, help="at most 2,000,000 (the planner stage's cap)")
+    s.add_argument("--max-seconds", type=float, default=30.0, help="at most 30 (the planner stage's cap)")
     add_watch_args(s)
 
     s = sub.add_parser("show", help="draw the net and its reachability graph (SVG, PNG)")
@@ -324,7 +345,8 @@ def register(sub: Any) -> None:
     s.add_argument("--final-marking", help="the goal (default: where the plan leads)")
     s.add_argument("--id", help="the request's id (default: a fresh one); the same id again resumes or re-answers")
     s.add_argument("--robot", default="robot", help="the robot stage's liveliness name")
-    s.add_argument("--timeout", type=float, default=600.0, help="seconds to wait for an answer, restarts included")
+    s.add_argument("--timeout", type=float, default=30.0,
+                   help="seconds without a robot stage taking the plan (default 30; a run in progress is not counted)")
     s.add_argument("--json", action="store_true")
     add_bus_args(s)
 
