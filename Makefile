@@ -5,7 +5,7 @@ PYPROJ  := pyproject.toml $(wildcard plugins/*/pyproject.toml) $(wildcard exampl
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test bench setup clean
+.PHONY: demo test test-viewer bench setup clean
 
 $(STAMP): $(PYPROJ) scripts/bootstrap.sh
 	@scripts/bootstrap.sh
@@ -17,6 +17,11 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q
+
+# the real-viewer test (opt-in): Foxglove Studio's web app in headless Chromium; installs Chromium and its npm
+# packages on first use (tests/viewer/setup.sh)
+test-viewer: $(STAMP)
+	DEMONET_VIEWER=1 $(VENV)/bin/python -m pytest -q -m viewer tests/test_viewer.py
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m pip install -q -e ".[test,bench]"
