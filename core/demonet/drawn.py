@@ -345,6 +345,8 @@ class Drawer:
         return float(self.rng.uniform(0.65, 1.6)) if self.c.hesitate else 1.0
 
     def perform(self, mv: Move, record: Callable[[], None]) -> None:
+        if mv.tap:
+            return self._tap(mv, record)
         s, c = self.scene, self.c
         b = mv.block
         grasp = s.blocks[b] + np.array([0.0, 0.0, 1.0])
@@ -377,6 +379,28 @@ class Drawer:
         s.held = None
         s.blocks[b] = end - np.array([0.0, 0.0, 1.0])
         self._move(self._path(end, end + np.array([0.0, 0.4, 1.2]), 0.25), record)
+        self._move(self._path(s.hand.copy(), np.array([end[0] * 0.5, 1.0, 14.0]), 0.5 * self._speed()), record)
+
+
+    def _tap(self, mv: Move, record: Callable[[], None]) -> None:
+        """A tap as a person gives it: the hand comes down beside the block (not over it), pushes it 0.15
+        block along the table without lifting it, and withdraws; the block stays in view all along (the
+        simulator's demonstrator taps from above, holding it)."""
+        s = self.scene
+        b = mv.block
+        side = s.blocks[b] + np.array([-1.15, 0.0, 0.95])  # the palm's right edge just left of the block
+        above = side + np.array([0.0, 0.3, 1.8])
+        self._move(self._path(s.hand.copy(), above, 0.6 * self._speed()), record)
+        self._move(self._path(above, side, 0.3 * self._speed()), record)
+        start = s.blocks[b].copy()
+        for p in self._path(side, side + np.array([0.15, 0.0, 0.0]), 0.4):
+            s.hand = p + self.rng.normal(0, 0.003, 3)
+            s.blocks[b] = start + np.array([max(0.0, s.hand[0] - side[0]), 0.0, 0.0])
+            record()
+            self.t += self.dt
+        s.blocks[b] = start + np.array([0.15, 0.0, 0.0])
+        end = s.hand.copy()
+        self._move(self._path(end, end + np.array([-0.3, 0.4, 1.2]), 0.25), record)
         self._move(self._path(s.hand.copy(), np.array([end[0] * 0.5, 1.0, 14.0]), 0.5 * self._speed()), record)
 
 

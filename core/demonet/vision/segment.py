@@ -33,6 +33,7 @@ import numpy as np
 VAL_MIN = 0.3  # of the background's median brightness: darker pixels carry no reliable colour
 CHROMA_MIN = 11.0  # Lab chroma distance from the background (units of a, b) that a block's colour stands out by
 LIGHT_MIN = 22.0  # Lab lightness distance (0..255 scale) that makes a grey thing (a robot arm) stand out
+MOVER_MEMORY = 60  # frames a part of the demonstrator stays it apart from the border (2 s at 30 fps)
 TINY = 64  # width of the image the background is modelled on; its median window is ~0.4 of that
 
 
@@ -75,6 +76,7 @@ class Scene:
     segmented image, ``scale`` times smaller than the frame) and the regions rejected."""
 
     mover: np.ndarray | None = None
+    age: np.ndarray | None = None  # frames since each pixel of the demonstrator's was last at the border or moving
     scale: int = 1
     rejected: list[Rejected] = field(default_factory=list)
 
@@ -125,7 +127,8 @@ class Segmenter:
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
-        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.prev_grey, debug)
+        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.prev_grey, debug,
+                                           self.scene.age)
         self.prev_mover, self.prev_grey = self.scene.mover, grey
         self._register(grey, self.scene.scale)
         return blobs
@@ -158,7 +161,7 @@ def segment_scene(bgr: np.ndarray, min_area_frac: float = 0.0006) -> tuple[list[
 
 
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
-             prev_grey: np.ndarray | None = None, debug: bool = False
+             prev_grey: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
              ) -> tuple[list[Blob], Scene, np.ndarray]:
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
@@ -183,7 +186,10 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moves on
     # from where it was in the frame before
     kernel = np.ones((3, 3), np.uint8)
-    fg = cv2.morphologyEx(((colourful | (light > l_min + edge_l)).astype(np.uint8) * 255), cv2.MORPH_OPEN, kernel)
+    # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
+    # an arm, a wrist, a block are not), so a strip never joins a block to something at the border
+    fg = cv2.morphologyEx(((colourful | (light > l_min + edge_l)).astype(np.uint8) * 255), cv2.MORPH_OPEN,
+                          np.ones((5, 5), np.uint8))
     # bridged across the few pixels where it crosses an edge of the background (the wrist over the table's
     # far edge), or where its colour meets the table's own (skin over a wooden table)
     fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
@@ -192,15 +198,23 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     if n > 1:
         x0, y0, ww, hh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
         movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= sw) | (y0 + hh >= sh)
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_grey is not None:
-            moving = cv2.absdiff(grey, prev_grey) > 12
-            was = cv2.dilate(prev_mover, kernel, iterations=2) > 0
-            on_was = np.bincount(cc[was].ravel(), minlength=n)
-            stirring = np.bincount(cc[moving].ravel(), minlength=n)
-            movers |= (on_was > 0) & (stirring >= np.maximum(4, 0.05 * stats[:, cv2.CC_STAT_AREA]))
         movers[0] = False
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_grey is not None:
+            # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
+            # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
+            # the frames since it last touched the border
+            was = cv2.dilate(prev_mover, kernel, iterations=2) > 0
+            ages = np.full(n, 255, np.int32)
+            np.minimum.at(ages, cc[was].ravel(), prev_age[was].ravel().astype(np.int32))
+            carried = ages < MOVER_MEMORY
+            carried[0] = False
+            ages = np.where(movers, 0, np.minimum(ages + 1, 255))
+            movers |= carried
+        else:
+            ages = np.zeros(n, np.int32)
     mover = (movers[cc].astype(np.uint8) * 255) if movers.any() else np.zeros_like(fg)
     scene.mover = mover
+    scene.age = np.where(mover > 0, ages[cc], 255).astype(np.uint8) if movers.any() else np.full_like(fg, 255)
     min_area = min_area_frac * sh * sw
     hue = hsv[:, :, 0]
     hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
@@ -227,7 +241,14 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         if rw * rh == 0:
             continue
         rx0, ry0 = max(0, rx - 1), max(0, ry - 1)
-        m = cv2.morphologyEx(m[ry0:ry + rh + 1, rx0:rx + rw + 1], cv2.MORPH_OPEN, kernel)
+        m = m[ry0:ry + rh + 1, rx0:rx + rw + 1]
+        # the colour's own pixels: at least half as far from the background as its typical pixel, so that an
+        # edge blended with the table (a saturated block's) does not come and go with a pixel of shake
+        cs = chroma[ry0:ry + rh + 1, rx0:rx + rw + 1]
+        own = cs[m > 0]
+        if len(own):
+            m = cv2.bitwise_and(m, ((cs >= 0.5 * float(np.median(own))).astype(np.uint8) * 255))
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
         nm, mcc, mstats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
         if nm <= 1:
             continue
@@ -315,7 +336,7 @@ def _like_background(blob: Blob, tiny: np.ndarray, width: float, c_min: float) -
     if not len(near):
         return False
     d = np.hypot(near[:, 0] - blob.lab[0] * 128, near[:, 1] - blob.lab[1] * 128).min()
-    return bool(d < c_min)
+    return bool(d < 0.6 * c_min)  # the strip is the other surface to a few units; a block stands apart
 
 
 def _rejected(fg: np.ndarray, cc: np.ndarray, stats: np.ndarray, movers: np.ndarray, colourful: np.ndarray,

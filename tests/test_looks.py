@@ -1,0 +1,112 @@
+"""Blocks as they really look (issue #26): muted and textured paint, a red next to skin in hue, any
+demonstrator (a glove of the block's colour, a robot arm), the tap given from beside the block, a picture
+with a block where no demonstration put one, and ``demonet look``. Every paper case is learned from the
+films alone (the renderers' ground truth never feeds the learner) and planned from their pictures.
+
+The material is made two ways that share nothing: the OpenCV renderer (demonet.drawn: textures mapped
+in perspective, a glove, a robot arm with a gripper) and the simulator (MuJoCo's own texture, the
+muted palette, a glove-coloured hand).
+"""
+
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from demonet.conditions import conditions_for, with_look
+from demonet.visioncheck import check_cases, film_set
+
+
+def _check(tmp_path, renderer, look, who, conds="", size=(320, 240), vision=None):
+    c = with_look(conditions_for(conds, seed=1), look, who)
+    results = check_cases(film_set(renderer, c, size, tmp_path / "films"), tmp_path / "models", vision)
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert results and not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("look,who", [("wood", "glove:red"), ("muted", "arm:white"), ("printed", "arm:black")])
+def test_every_case_holds_for_real_looking_blocks_and_any_demonstrator(tmp_path, look, who):
+    """Wood grain on muted paint with a red glove (the red block's own colour) carrying the blocks; muted
+    paint (a pinkish red next to skin, a green of saturation ~0.3) carried by a white robot arm; printed
+    letters and a gloss, a black arm: all nine paper cases and tasks, with the som vision."""
+    _check(tmp_path, "drawn", look, who)
+
+
+def test_muted_blocks_under_every_webcam_condition_with_the_grid_vision(tmp_path):
+    """Muted paint under light drift, shake, shadows, a raised camera, skin, clutter and human timing
+    together, read by the second vision (fixed hue bins and cells)."""
+    _check(tmp_path, "drawn", "muted", "hand", "all", vision="grid")
+
+
+def test_the_demonstrator_is_never_a_block_and_the_same_colour_apart_is(tmp_path):
+    """A red glove reaching in from the top, and a red block resting apart: one block, and the glove is
+    the demonstrator's region."""
+    from demonet.vision.segment import segment_scene
+
+    img = np.full((240, 320, 3), (118, 122, 126), np.uint8)
+    img[150:, :] = (112, 130, 150)  # a wooden table's tint
+    cv2.rectangle(img, (150, 0), (190, 120), (30, 40, 200), -1)  # the glove, BGR red
+    cv2.rectangle(img, (60, 120), (92, 152), (40, 45, 190), -1)  # a red block on the table
+    blobs, scene = segment_scene(img)
+    blocks = [b for b in blobs if b.mover <= 0.5]
+    assert len(blocks) == 1 and 55 <= blocks[0].bbox[0] <= 65
+    assert scene.mover_boxes(), "the glove is the demonstrator's"
+
+
+def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path):
+    """A picture of the 2-block task with the blue block three block widths past where any demonstration
+    put a block: plan refuses it in one line naming the block and where it stands (som snapped it to the
+    nearest location before); the same picture with the block where it was plans."""
+    from demonet.conditions import Conditions
+    from demonet.drawn import Drawer, film
+    from demonet.pipeline import learn
+    from demonet.scenario import load_scenario
+
+    sc = load_scenario("2block-exact")
+    paths = film(sc, tmp_path / "f", Conditions(), 320, 240)
+    learn([paths["video"]], tmp_path / "m", quiet=True)
+    d = Drawer(sc, Conditions(), 320, 240)
+    d.place_initial()
+    d.scene.hand[2] = 14.0  # out of view
+    d.scene.blocks["blue"][0] += 3.0
+    far = tmp_path / "far.png"
+    cv2.imwrite(str(far), np.clip(d.scene.render(), 0, 255).astype(np.uint8))
+    run = subprocess.run([sys.executable, "-m", "demonet.cli", "plan", str(tmp_path / "m"), "--initial", str(far),
+                          "--final", str(paths["final"])], capture_output=True, text=True)
+    assert run.returncode != 0
+    err = run.stderr.strip().splitlines()
+    assert len(err) == 1 and "blue block stands at" in err[0] and "from every location" in err[0], run.stderr
+    ok = subprocess.run([sys.executable, "-m", "demonet.cli", "plan", str(tmp_path / "m"), "--initial",
+                         str(paths["initial"]), "--final", str(paths["final"])], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_demonet_look_shows_blocks_the_demonstrator_and_what_was_rejected(tmp_path):
+    from demonet.drawn import film
+    from demonet.scenario import load_scenario
+
+    c = with_look(conditions_for("clutter", seed=2), "wood", "glove:red")
+    paths = film(load_scenario("3block-exact"), tmp_path / "f", c, 320, 240)
+    run = subprocess.run([sys.executable, "-m", "demonet.cli", "look", str(paths["initial"]), "--out",
+                          str(tmp_path / "o")], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines()[0].startswith("3 blocks: ")
+    assert set(run.stdout.splitlines()[0].split(";")[0].split(": ")[1].split(", ")) == {"red", "green", "blue"}
+    assert (tmp_path / "o" / "initial-look.png").exists()
+    run = subprocess.run([sys.executable, "-m", "demonet.cli", "look", str(paths["video"]), "--frames", "0,60",
+                          "--out", str(tmp_path / "v")], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.splitlines()
+    assert lines[0].startswith("frame 0: 3 blocks") and "demonstrator: 1 region" in lines[1], lines
+    assert len(list((tmp_path / "v").glob("*.png"))) == 2
+    bad = subprocess.run([sys.executable, "-m", "demonet.cli", "look", str(tmp_path / "none.png")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 1 and len(bad.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_every_case_holds_in_the_simulator_with_textured_blocks_and_a_glove(tmp_path):
+    """The simulator's own rendering: MuJoCo's speckle texture on the blocks and a red glove."""
+    _check(tmp_path, "sim", "printed", "glove:red")
