@@ -6,16 +6,10 @@ JSON ``serverInfo``/``advertise``, ``subscribe``/``unsubscribe``, binary message
 import asyncio
 import base64
 import json
-import re
-import signal
 import struct
-import subprocess
 from pathlib import Path
 
 import pytest
-
-from demonet.bus import Bus, BusConfig
-from demonet.testing import free_port
 
 DATA = Path(__file__).parent / "data"
 
@@ -71,22 +65,9 @@ async def watch(url, want, timeout=90.0, subprotocol="foxglove.sdk.v1"):
 
 @pytest.mark.slow
 def test_view_serves_a_playing_recording_with_camera_annotations_and_stages(demonet_cmd, tmp_path):
-    router, cell = f"tcp/127.0.0.1:{free_port()}", f"v{free_port()}"
-    procs = []
+    from cellprocs import cell_with_view
 
-    def spawn(*args):
-        p = subprocess.Popen([*demonet_cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(p)
-        return p
-
-    try:
-        r = spawn("router", "--listen", router)
-        assert "listening" in r.stderr.readline()
-        spawn("run", "vision", "--connect", router, "--cell", cell)
-        view = spawn("view", "--port", "0", "--connect", router, "--cell", cell)
-        url = re.search(r"ws://[\d.]+:\d+", view.stderr.readline()).group(0)
-        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
-            assert bus.wait_alive(["vision"], timeout=30), bus.alive()
+    with cell_with_view(demonet_cmd) as (router, cell, url, spawn):
         spawn("replay", str(DATA / "3block-exact.mcap"), "--frames-only", "--connect", router, "--cell", cell)
         prefix = f"demonet/{cell}"
         image, notes, alive = f"{prefix}/frames/front/image", f"{prefix}/frames/front/annotations", f"{prefix}/alive"
@@ -101,15 +82,6 @@ def test_view_serves_a_playing_recording_with_camera_annotations_and_stages(demo
 
         (got, channels), (got_v1, _) = asyncio.run(both())
         assert enough(got_v1)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
     topics = {c["topic"]: c for c in channels.values()}
     assert topics[image]["schemaName"] == "foxglove.CompressedImage"
     assert topics[notes]["schemaName"] == "foxglove.ImageAnnotations"

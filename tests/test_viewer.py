@@ -10,15 +10,12 @@ test-viewer``, or ``DEMONET_VIEWER=1 pytest -m viewer``."""
 import base64
 import json
 import os
-import re
-import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from demonet.testing import free_port
 
 HERE = Path(__file__).resolve().parent / "viewer"
 DATA = Path(__file__).resolve().parent / "data"
@@ -102,23 +99,9 @@ def test_studio_opens_a_recording_of_the_three_block_demonstration(studio, demon
 
 
 def test_studio_opens_a_live_view_through_the_older_subprotocol(studio, demonet_cmd):
-    router, cell = f"tcp/127.0.0.1:{free_port()}", f"s{free_port()}"
-    procs = []
+    from cellprocs import cell_with_view
 
-    def spawn(*args):
-        p = subprocess.Popen([*demonet_cmd, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        procs.append(p)
-        return p
-
-    try:
-        assert "listening" in spawn("router", "--listen", router).stderr.readline()
-        spawn("run", "vision", "--connect", router, "--cell", cell)
-        view = spawn("view", "--port", "0", "--connect", router, "--cell", cell)
-        url = re.search(r"ws://[\d.]+:\d+", view.stderr.readline()).group(0)
-        from demonet.bus import Bus, BusConfig
-
-        with Bus(BusConfig(connect=[router]), cell=cell) as bus:
-            assert bus.wait_alive(["vision"], timeout=30), bus.alive()
+    with cell_with_view(demonet_cmd, "s") as (router, cell, url, spawn):
         prefix = f"demonet/{cell}"
         topics = sorted(f"{prefix}/{k}" for k in ("observations", "motions", "net", "net/picture", "plans",
                                                    "robot/steps", "alive", "frames/front", "frames/front/image",
@@ -129,14 +112,5 @@ def test_studio_opens_a_live_view_through_the_older_subprotocol(studio, demonet_
 
         listed, done = look(studio, f"ds=foxglove-websocket&ds.url={url}", topics, f"{prefix}/frames/front/image",
                             when_listed=play)
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:
-                p.kill()
     assert listed["topics"] == topics and listed["problems"] == 0, listed
     assert done["errors"] == [] and picture_is_drawn(done["image"])
