@@ -1,7 +1,8 @@
 """The real viewer: Foxglove Studio's open-source web app (npm @foxglove/studio-base 1.48.0, its prebuilt bundle,
 on a small page served on loopback) in Debian's headless Chromium driven by playwright-core, opening a
-recording of the 3-block demonstration and a live `demonet view`, as a person would: every topic listed, no
-problem on the Problems tab, the camera's picture drawn in the Image panel. Studio 1.48 speaks subprotocol
+recording of the 3-block demonstration, its ROS 2 recording (``record --profile ros2``) and a live `demonet
+view`, as a person would: every topic listed, no problem on the Problems tab, the camera's picture drawn in
+the Image panel. Studio 1.48 speaks subprotocol
 ``foxglove.websocket.v1``, so the live view is reached through demonet's relay.
 
 Opt-in (it installs Chromium and ~40 MB of npm packages on first use, tests/viewer/setup.sh): ``make
@@ -95,6 +96,27 @@ def test_studio_opens_a_recording_of_the_three_block_demonstration(studio, demon
               if t == "frames/front"][:-1]  # the end-of-stream mark aside
     h, mnt, s = listed["duration"].split(":")
     assert abs(int(h) * 3600 + int(mnt) * 60 + float(s) - (frames[-1] - frames[0])) < 0.2  # plays as filmed
+    assert done["errors"] == [] and picture_is_drawn(done["image"])
+
+
+def test_studio_opens_a_ros2_recording_as_ros_topics(studio, demonet_bus):
+    from mcap.reader import make_reader
+
+    from demonet.record import replay
+    from demonet.ros2 import Ros2Recorder
+
+    base, root, _modules = studio
+    out = root / "three-block-ros2.mcap"
+    rec = Ros2Recorder(demonet_bus, out)
+    played = replay(demonet_bus, DATA / "3block-exact.mcap", fast=True)
+    assert rec.wait_received(played, timeout=30)
+    rec.close()
+    with open(out, "rb") as fh:
+        topics = sorted(c.topic for c in make_reader(fh).get_summary().channels.values())
+    assert f"/{demonet_bus.keys.prefix}/net/marking" in topics
+    listed, done = look(studio, f"ds=remote-file&ds.url={base}/{out.name}", topics,
+                        f"/{demonet_bus.keys.prefix}/frames/front/image")
+    assert listed["topics"] == topics and listed["problems"] == 0, listed
     assert done["errors"] == [] and picture_is_drawn(done["image"])
 
 

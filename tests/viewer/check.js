@@ -56,15 +56,15 @@ const { chromium } = require("playwright-core");
     if (below.length) {
       const c = below.sort((a, b) => a.y - b.y)[0];
       const clip = { x: c.x, y: c.y, width: Math.min(c.width, 400), height: Math.min(c.height, 300) };
-      // a picture is drawn once a message has arrived: take the region until it is no longer the blank one
-      // it first was (a PNG of one colour is small), within the timeout
-      const first = await page.screenshot({ clip });
-      let shot = first;
+      // a picture is drawn once a message has arrived: take the region until it holds more than a blank
+      // fill (whose PNG is a few hundred bytes; a camera picture's, tens of kilobytes), within the timeout
+      let shot = await page.screenshot({ clip });
       const deadline = Date.now() + timeout;
-      while (shot.length < 2 * first.length && shot.length < 20000 && Date.now() < deadline) {
+      while (shot.length < 8000 && Date.now() < deadline) {
         shot = await page.screenshot({ clip });
       }
       out.image = shot.toString("base64");
+      out.image_bytes = shot.length;
     }
     out.stage = "done";
   } catch (e) {
