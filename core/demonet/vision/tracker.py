@@ -35,6 +35,7 @@ displaced most, and every object's state before and after goes with the segment.
 
 from __future__ import annotations
 
+import logging
 import statistics
 from collections import deque
 from dataclasses import dataclass, field
@@ -45,6 +46,8 @@ import numpy as np
 from demonet import messages as m
 
 from .segment import Blob, Segmenter, segment
+
+log = logging.getLogger("demonet.vision")
 
 
 class Labeller(Protocol):
@@ -238,7 +241,24 @@ class Tracker:
                 tr.occluded = True
                 if tr.moving:
                     tr.still = 0  # a block hidden at rest is taken to stay where it was; one in motion is not
-        return self._segment_motion(stamp)
+        out = self._segment_motion(stamp)
+        if out[1] is not None:
+            self._warn_unseen(rest)
+        return out
+
+    def _warn_unseen(self, rest: list[Blob]) -> None:
+        """When the first states go out: the compact coloured regions of that frame that are no object
+        (a block the vision did not take), named, so that a user sees why a net comes out short."""
+        from .segment import hue_name
+
+        unseen = [b for b in rest if b.mover <= 0.5 and self._block_like(b)]
+        if unseen:
+            names = ", ".join(f"a {hue_name(b.hue)} region at pixel ({b.base_centre:.0f}, {b.bottom:.0f})"
+                              for b in unseen)
+            log.warning("%s: the first rest shows %d block(s) but %d compact coloured region(s): %s never "
+                        "became a block (not at rest on the table or a block, or a colour already taken); "
+                        "`demonet look` shows what the vision sees", self.demo or "the video", len(self.tracks),
+                        len(self.tracks) + len(unseen), names)
 
     def _stabilise(self, matched: list[tuple[Track, Blob]]) -> None:
         """The camera's offset this frame: the displacement most resting blocks share."""
@@ -249,7 +269,9 @@ class Tracker:
                 continue
             raw = np.array([self._centre_x(blob), blob.bottom])
             occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
-            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving else 0.6 if occluded else 1.0))
+            # a block the demonstrator touches (or is beside: their regions meet) may be being pushed
+            touched = blob.mover > 0.5
+            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving or touched else 0.6 if occluded else 1.0))
         if sum(w for _, w in disp) < 1.5:  # fewer than two blocks at rest to agree: the background says
             self._background_offset()
             return
