@@ -74,50 +74,46 @@ def picture_is_drawn(png_b64):
     return img is not None and float(img.std()) > 15 and len(np.unique(img.reshape(-1, 3), axis=0)) > 200
 
 
-def test_studio_opens_a_recording_of_the_three_block_demonstration(studio, demonet_bus):
+def open_recording(studio, bus, recorder, name, image_topic):
+    """The 3-block demonstration played into ``bus``'s cell, recorded by ``recorder(bus, path)`` into the
+    served folder and opened in Studio: (the file's topics, what Studio listed, what it drew)."""
     from mcap.reader import make_reader
 
-    from demonet import messages as m
-    from demonet.record import Recorder, read_messages, replay
+    from demonet.record import replay
 
     base, root, _modules = studio
-    out = root / "three-block.mcap"
-    rec = Recorder(demonet_bus, out)
-    played = replay(demonet_bus, DATA / "3block-exact.mcap", fast=True)
+    out = root / name
+    rec = recorder(bus, out)
+    played = replay(bus, DATA / "3block-exact.mcap", fast=True)
     assert rec.wait_received(played, timeout=30)
     rec.close()
     with open(out, "rb") as fh:
         topics = sorted(c.topic for c in make_reader(fh).get_summary().channels.values())
-    assert len(topics) == 7, topics
-    listed, done = look(studio, f"ds=remote-file&ds.url={base}/{out.name}", topics,
-                        f"{demonet_bus.keys.prefix}/frames/front/image")
+    listed, done = look(studio, f"ds=remote-file&ds.url={base}/{name}", topics, image_topic)
     assert listed["topics"] == topics and listed["problems"] == 0, listed
+    assert done["errors"] == [] and picture_is_drawn(done["image"])
+    return topics, listed, done
+
+
+def test_studio_opens_a_recording_of_the_three_block_demonstration(studio, demonet_bus):
+    from demonet import messages as m
+    from demonet.record import Recorder, read_messages
+
+    topics, listed, _done = open_recording(studio, demonet_bus, Recorder, "three-block.mcap",
+                                           f"{demonet_bus.keys.prefix}/frames/front/image")
+    assert len(topics) == 7, topics  # 7 of 7 listed, 0 problems, the camera drawn (open_recording)
     frames = [m.decode(m.Frame, d).stamp for t, _, d in read_messages(DATA / "3block-exact.mcap")
               if t == "frames/front"][:-1]  # the end-of-stream mark aside
     h, mnt, s = listed["duration"].split(":")
     assert abs(int(h) * 3600 + int(mnt) * 60 + float(s) - (frames[-1] - frames[0])) < 0.2  # plays as filmed
-    assert done["errors"] == [] and picture_is_drawn(done["image"])
 
 
 def test_studio_opens_a_ros2_recording_as_ros_topics(studio, demonet_bus):
-    from mcap.reader import make_reader
-
-    from demonet.record import replay
     from demonet.ros2 import Ros2Recorder
 
-    base, root, _modules = studio
-    out = root / "three-block-ros2.mcap"
-    rec = Ros2Recorder(demonet_bus, out)
-    played = replay(demonet_bus, DATA / "3block-exact.mcap", fast=True)
-    assert rec.wait_received(played, timeout=30)
-    rec.close()
-    with open(out, "rb") as fh:
-        topics = sorted(c.topic for c in make_reader(fh).get_summary().channels.values())
-    assert f"/{demonet_bus.keys.prefix}/net/marking" in topics
-    listed, done = look(studio, f"ds=remote-file&ds.url={base}/{out.name}", topics,
-                        f"/{demonet_bus.keys.prefix}/frames/front/image")
-    assert listed["topics"] == topics and listed["problems"] == 0, listed
-    assert done["errors"] == [] and picture_is_drawn(done["image"])
+    topics, _listed, _done = open_recording(studio, demonet_bus, Ros2Recorder, "three-block-ros2.mcap",
+                                            f"/{demonet_bus.keys.prefix}/frames/front/image")
+    assert f"/{demonet_bus.keys.prefix}/net/marking" in topics and f"/{demonet_bus.keys.prefix}/net" in topics
 
 
 def test_studio_opens_a_live_view_through_the_older_subprotocol(studio, demonet_cmd):
