@@ -322,7 +322,8 @@ def test_a_second_writer_of_a_model_folder_is_refused_naming_the_holder(demonet_
     assert set(json.loads((model / "videos.json").read_text())) == {"2block-exact", "2block-tap"}
 
 
-def test_a_failed_learn_adds_nothing_and_a_full_disk_is_one_line(tmp_path, drawn_videos, monkeypatch, capsys):
+def test_a_failed_learn_adds_nothing_and_a_full_disk_is_one_line(tmp_path, drawn_videos, monkeypatch, capsys,
+                                                                   caplog):
     from demonet import cli
     from demonet.pipeline import learn
 
@@ -351,6 +352,8 @@ def test_a_failed_learn_adds_nothing_and_a_full_disk_is_one_line(tmp_path, drawn
     code = cli.main(["learn", str(drawn_videos["2block-tap"]), "--model", str(model), "--out", str(model), "--quiet"])
     err = capsys.readouterr().err
     assert code == 1 and "No space left on device" in err and "Traceback" not in err, err
+    logged = [r for r in caplog.records if r.levelno >= 40 or r.exc_info]  # the stages' threads said nothing more
+    assert not logged, [r.getMessage() for r in logged]
     assert _folder(model) == before
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["M"]
 

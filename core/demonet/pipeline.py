@@ -127,6 +127,7 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
                    MotionRunner(bus, mot, model_dir=str(out), token=watched, name="learn-motion"),
                    LearnerRunner(bus, lrn, model_dir=str(out), token=watched, name="learn-learner", hooks=pm.pm.hook)]
         for r in runners:
+            r.quiet_os_errors = True  # a full disk is learn's one error line, not a line of each stage too
             r.start()
         try:
             for src in sources:

@@ -30,6 +30,7 @@ class StageRunner(threading.Thread):
 
     stage = "stage"
     poll = 0.05
+    quiet_os_errors = False
 
     def __init__(self, bus: Bus, obj: Any, *, name: str | None = None, token: bool = True, hooks: Any = None):
         """``obj``: the stage object (as :meth:`demonet.plugins.PluginManager.create` builds it); ``hooks``: the
@@ -119,8 +120,11 @@ class StageRunner(threading.Thread):
         except Exception as exc:
             self.errors += 1
             self.last_problem = f"{type(exc).__name__}: {exc}"
-            if isinstance(exc, OSError):  # a full disk, a folder gone: the operator's to fix, one line
-                log.error("%s: %s", self.alive_name, self.last_problem)
+            if isinstance(exc, OSError) or isinstance(exc.__cause__, OSError):  # a full disk, a folder gone (also
+                # through a plugin's guard): the operator's to fix, one line (none for a thread of a command that
+                # reports it itself: ``quiet_os_errors``)
+                if not self.quiet_os_errors:
+                    log.error("%s: %s", self.alive_name, self.last_problem)
             else:
                 log.exception("%s: error handling a message", self.alive_name)
             if not isinstance(item, tuple):
