@@ -220,3 +220,29 @@ def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_
     back = list(read_messages(rec))
     assert [t for t, _, _ in back].count("frames/front") == frames
     assert all(not t.endswith(("/image", "/annotations", "/picture")) for t, _, _ in back)
+
+
+def test_the_camera_clock_logs_each_film_over_its_own_length_one_after_the_other():
+    """Two 3 s films whose frames arrive 10x faster than filmed: each spans 3 s of log time, the second after
+    the first; a stage's output is logged at its frame's time, a message without a stamp after the latest
+    frame, an end-of-stream mark at its stream's last time; a wall-clock stamp is kept as it is."""
+    from demonet.record import CameraClock
+
+    clock, s = CameraClock(), 10**9
+    t0 = 1_800_000_000 * s
+
+    def frame(stream, seq, eos=False):
+        return m.Frame(camera="front", seq=seq, stamp=seq / 30, width=0, height=0, encoding="jpeg", data=b"",
+                       stream=stream, eos=eos)
+
+    first = [clock.log_time(frame("a", i), t0 + i * s // 300) for i in range(91)]
+    assert first[0] == t0 and abs(first[-1] - first[0] - 3 * s) < 1000  # 3 s filmed, 0.3 s arrived
+    obs = m.Observations(camera="front", seq=45, stamp=45 / 30, objects=[], stream="a")
+    assert clock.log_time(obs, t0 + s) == first[45]  # logged at its frame's time, though it came later
+    motion = m.DemoBoundary(demo="a", edge="end")
+    assert clock.log_time(motion, t0 + 91 * s // 300) >= first[-1]  # after the frame before it
+    assert clock.log_time(frame("a", 91, eos=True), t0 + 92 * s // 300) == first[-1]
+    second = [clock.log_time(frame("b", i), t0 + (100 + i) * s // 300) for i in range(91)]
+    assert second[0] >= first[-1] and abs(second[-1] - second[0] - 3 * s) < 1000  # after the first film
+    stamped = m.Frame(camera="top", seq=0, stamp=1_900_000_000.5, width=0, height=0, encoding="jpeg", data=b"")
+    assert clock.log_time(stamped, t0) == 1_900_000_000_500_000_000
