@@ -17,8 +17,10 @@ as rosbag2 writes them), topics ``/demonet/<cell>/...``:
   channel dialect).
 
 Header stamps and log times are the camera's (:class:`demonet.record.CameraClock`). The definitions are the
-``.msg`` files beside this module (``ros2/<package>/msg/``); ``demonet_msgs``' are demonet's own, to build
-as a ROS 2 interface package for ``ros2 bag play`` to publish them; ``foxglove_msgs``' are the definitions its
+``.msg`` files beside this module (``ros2/<package>/msg/``); ``demonet_msgs``' are demonet's own, an
+interface package (``ros2/demonet_msgs``, with its package.xml and CMakeLists.txt) to build in a ROS 2
+workspace for ``ros2 bag play`` to publish them (Foxglove needs nothing: it reads the definitions in the
+file); the others are the standard ROS 2 types' definitions, and ``foxglove_msgs``' are those its
 ROS 2 packages shipped before the ``uuid``/``lineage``/``metadata`` fields. A ROS 2 name has no ``-`` and no
 token that starts with a digit: such characters of a key become ``_`` (``cell-2`` -> ``cell_2``).
 ``demonet replay`` does not read these files (the frames' own headers are not in them).
