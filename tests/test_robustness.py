@@ -538,3 +538,18 @@ def test_replay_clamps_time_gaps_and_refuses_topics_that_are_no_exact_key(demone
         f = _mcap(tmp_path / "bad.mcap", [(bad, 0, obs)])
         res = run(demonet_cmd, "replay", str(f), "--as-fast-as-possible")
         one_line_error(res, "recorded topic")
+
+
+def test_ids_and_weights_of_a_pnml_file_are_bounded_like_a_model_files(demonet_cmd, tmp_path):
+    head = ('<?xml version="1.0"?><pnml xmlns="http://www.pnml.org/version-2009/grammar/pnml"><net id="n" '
+            'type="http://www.pnml.org/version-2009/grammar/ptnet"><page id="pg">')
+    for place, weight, words in (("a&#10;FAKE", 1, ["place id", "\\n"]), ("a&#8238;b", 1, ["place id", "\\u202e"]),
+                                 ("a", 10 ** 8, ["arc weight", "100000000"])):
+        f = tmp_path / "bad.pnml"
+        f.write_text(f'{head}<place id="{place}"/><place id="b"/><transition id="go"/><arc id="x" source="{place}" '
+                     f'target="go"/><arc id="y" source="go" target="b"><inscription><text>{weight}</text>'
+                     '</inscription></arc></page></net></pnml>')
+        res = run(demonet_cmd, "plan", str(f), "--initial-marking", "b=1", "--final-marking", "b=1")
+        one_line_error(res, *words)
+        line = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")][0]
+        assert line.isascii() and line.isprintable(), line

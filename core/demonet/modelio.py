@@ -131,7 +131,19 @@ def load_net(path: str | Path) -> PetriNet:
         return net_from_json(read_model_json(path), str(path))
     from .pnml import read_pnml
 
-    return read_pnml(path)
+    net = read_pnml(path)
+    for what, ids in (("place id", net.places), ("transition id", net.transitions)):
+        for i in ids:  # the ids of a PNML file as those of a model file: of ID_CHARS, shown safely
+            if bad_id(i):
+                try:
+                    check_id(i, what)
+                except ValueError as exc:
+                    raise ModelError(f"{path}: {exc}") from None
+    for t in net.transitions.values():
+        for w in [*t.inputs.values(), *t.outputs.values()]:
+            if not 1 <= w <= MAX_WEIGHT:
+                raise ModelError(f"{path}: transition {t.id} has an arc weight of {w}, outside 1..{MAX_WEIGHT}")
+    return net
 
 
 STAGES_FILE = "stages.json"
