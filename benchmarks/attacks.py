@@ -523,6 +523,17 @@ def inputs(tmp: Path, runs: int):
         return refused(cli("plan", str(f), "--initial-marking", "p1=1", "--final-marking", "p1=1", timeout=60))
     yield "PNML with nested entities", pnml_entities
 
+    def pnml_ids():
+        from test_robustness import test_ids_and_weights_of_a_pnml_file_are_bounded_like_a_model_files as check
+
+        (tmp / "pnml").mkdir(parents=True, exist_ok=True)
+        try:
+            check(DEMONET, tmp / "pnml")  # a newline id, a right-to-left override, a weight of 10^8
+        except AssertionError as exc:
+            return "wrong", f"a PNML id or weight taken or shown raw: {str(exc)[:120]}"
+        return "clean", "refused, shown escaped"
+    yield "PNML with odd ids and weights", pnml_ids
+
     def journal_lines():
         from test_robustness import test_a_journal_line_too_deep_or_too_long_is_skipped_like_any_bad_line as check
 
