@@ -3,9 +3,9 @@
 First the frame's colour is made constant: a webcam's white balance and exposure drift, so every
 frame is white-balanced on its own background (grey world on the median of each channel; the
 blocks are a small part of the picture). Then the *scene's background* is modelled from the frame
-itself: a median in Lab over a window far wider than a block (the table, the wall, their edge and
+itself: a median (in YCrCb: luma and two chroma channels) over a window far wider than a block (the table, the wall, their edge and
 their tint, a wooden table's orange included). A block is a compact region whose chroma stands out
-from the background around it (Lab a/b distance; muted paint of saturation ~0.3 still does, grey
+from the background around it (Cr/Cb distance; muted paint of saturation ~0.3 still does, grey
 clutter, shadows and grain do not); the threshold follows the frame's own chroma noise.
 
 *The demonstrator is whatever reaches in from outside*: the regions that differ from the background
@@ -31,8 +31,8 @@ import cv2
 import numpy as np
 
 VAL_MIN = 0.3  # of the background's median brightness: darker pixels carry no reliable colour
-CHROMA_MIN = 11.0  # Lab chroma distance from the background (units of a, b) that a block's colour stands out by
-LIGHT_MIN = 22.0  # Lab lightness distance (0..255 scale) that makes a grey thing (a robot arm) stand out
+CHROMA_MIN = 11.0  # chroma distance from the background (Cr, Cb units of 0..255) a block's colour stands out by
+LIGHT_MIN = 22.0  # luma distance (0..255) that makes a grey thing (a robot arm) stand out
 MOVER_MEMORY = 60  # frames a part of the demonstrator stays it apart from the border (2 s at 30 fps)
 TINY = 64  # width of the image the background is modelled on; its median window is ~0.4 of that
 
@@ -55,6 +55,7 @@ class Blob:
     base_width: float = 0.0
     base_centre: float = 0.0
     mover: float = 0.0
+    crcb: tuple[float, float] = (128.0, 128.0)  # its inside's mean chroma in YCrCb (the segmentation's space)
 
     @property
     def bottom(self) -> float:
@@ -76,6 +77,7 @@ class Scene:
     segmented image, ``scale`` times smaller than the frame) and the regions rejected."""
 
     mover: np.ndarray | None = None
+    mover_half: np.ndarray | None = None  # the same at half the resolution, where it is found
     age: np.ndarray | None = None  # frames since each pixel of the demonstrator's was last at the border or moving
     scale: int = 1
     rejected: list[Rejected] = field(default_factory=list)
@@ -92,25 +94,26 @@ class Scene:
 def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
     """The frame white-balanced on its background (grey world on per-channel medians), and the
     background's median brightness."""
-    sample = bgr[::6, ::6].reshape(-1, 3)
-    med = np.median(sample, axis=0).astype(np.float64) + 1.0
+    sample = bgr[::8, ::8].reshape(-1, 3)
+    med = np.partition(sample, len(sample) // 2, axis=0)[len(sample) // 2].astype(np.float64) + 1.0
     gains = np.clip(med.mean() / med, 0.6, 1.7)  # always applied: a muted colour's hue moves with 2 % of gain
     lut = np.clip(np.arange(256)[:, None] * gains[None, :], 0, 255).astype(np.uint8).reshape(256, 1, 3)
     return cv2.LUT(bgr, lut), float(med.mean())  # one pass: a per-channel table
 
 
-def _background(lab: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The scene without its small things: a median of the Lab image over a window ~2.5 blocks and more
-    wide (blocks, even a stack of three, are less than half of any window), on a tiny copy; and how much
-    the background itself changes around each pixel (in chroma, in lightness), where its edges (the
-    table's far edge against the wall) lie, which the tiny copy cannot place to the pixel."""
-    sh, sw = lab.shape[:2]
+def _background(ycc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scene without its small things: a median of the frame (luma and chroma, YCrCb) over a window
+    ~2.5 blocks and more wide (blocks, even a stack of three, are less than half of any window), on a tiny
+    copy; how much the background itself changes around each pixel (its chroma, its lightness: two
+    channels), where its edges (the table's far edge against the wall) lie, which the tiny copy cannot
+    place to the pixel; and the tiny background itself."""
+    sh, sw = ycc.shape[:2]
     th = max(8, int(round(sh * TINY / sw)))
-    tiny = cv2.medianBlur(cv2.resize(lab, (TINY, th), interpolation=cv2.INTER_AREA), int(TINY * 0.4) | 1)
+    tiny = cv2.medianBlur(cv2.resize(ycc, (TINY, th), interpolation=cv2.INTER_AREA), int(TINY * 0.4) | 1)
     rng = cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)).astype(np.float32)
-    edge_c = cv2.resize(cv2.magnitude(rng[:, :, 1], rng[:, :, 2]), (sw, sh), interpolation=cv2.INTER_LINEAR)
-    edge_l = cv2.resize(rng[:, :, 0], (sw, sh), interpolation=cv2.INTER_LINEAR)
-    return cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR), edge_c, edge_l, tiny
+    edges = cv2.merge([cv2.magnitude(rng[:, :, 1], rng[:, :, 2]), rng[:, :, 0]])
+    return (cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR),
+            cv2.resize(edges, (sw, sh), interpolation=cv2.INTER_LINEAR), tiny)
 
 
 class Segmenter:
@@ -123,30 +126,43 @@ class Segmenter:
         self.prev_mover: np.ndarray | None = None
         self.prev_grey: np.ndarray | None = None
         self.ref_grey: np.ndarray | None = None
-        self.shift: tuple[float, float] | None = None  # pixels of the frame, from the first frame; None: unsure
+        self._grey: np.ndarray | None = None
+        self._scale = 1
+        self._shift: tuple[float, float] | None | bool = None
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.prev_grey, debug,
                                            self.scene.age)
-        self.prev_mover, self.prev_grey = self.scene.mover, grey
-        self._register(grey, self.scene.scale)
+        self.prev_mover, self.prev_grey = self.scene.mover_half, grey
+        self._grey, self._scale, self._shift = grey, self.scene.scale, False
+        if self.ref_grey is None:
+            self.ref_grey = self._small(grey, self.scene.mover)
+            self.window = cv2.createHanningWindow(self.ref_grey.shape[::-1], cv2.CV_32F)
         return blobs
 
-    def _register(self, grey: np.ndarray, scale: int) -> None:
+    @staticmethod
+    def _small(grey: np.ndarray, mover: np.ndarray | None) -> np.ndarray:
+        g = np.float32(cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2), interpolation=cv2.INTER_AREA))
+        if mover is not None and mover.any():  # where the demonstrator is: no background to register on
+            m = cv2.resize(mover, g.shape[::-1], interpolation=cv2.INTER_NEAREST) > 0
+            g[m] = float(np.median(g[~m])) if (~m).any() else 0.0
+        return g
+
+    @property
+    def shift(self) -> tuple[float, float] | None:
         """The camera's shift since the first frame, measured on the whole background (phase correlation:
-        the still scene outweighs the demonstrator), in the frame's pixels; None when the match is weak."""
-        g = np.float32(grey)
-        if self.ref_grey is None or self.ref_grey.shape != g.shape:
-            self.ref_grey = g
-            self.window = cv2.createHanningWindow(g.shape[::-1], cv2.CV_32F)
-            self.shift = (0.0, 0.0)
-            return
-        mover = self.scene.mover
-        if mover is not None and mover.any():  # the background only: where the demonstrator is, the first frame
-            g = np.where(mover > 0, self.ref_grey, g)
-        (dx, dy), response = cv2.phaseCorrelate(self.ref_grey, g, self.window)
-        self.shift = (float(dx) * scale, float(dy) * scale) if response > 0.2 else None
+        the still scene outweighs the demonstrator, whose region is masked out), in the frame's pixels;
+        None when the match is weak. Measured only when asked (the tracker asks when too few blocks rest)."""
+        if self._shift is False:
+            g = self._small(self._grey, self.scene.mover)
+            if g.shape != self.ref_grey.shape:
+                self._shift = None
+            else:
+                (dx, dy), response = cv2.phaseCorrelate(self.ref_grey, g, self.window)
+                k = 2 * self._scale
+                self._shift = (float(dx) * k, float(dy) * k) if response > 0.2 else None
+        return self._shift
 
 
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
@@ -167,59 +183,72 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
     small, background = white_balance(small)
-    lab = cv2.cvtColor(small, cv2.COLOR_BGR2LAB)
-    grey = lab[:, :, 0]
-    bg, edge_c, edge_l, tiny = _background(lab)
-    diff = cv2.subtract(lab.astype(np.int16), bg.astype(np.int16), dtype=cv2.CV_32F)
-    chroma = cv2.magnitude(diff[:, :, 1], diff[:, :, 2])
-    light = np.abs(diff[:, :, 0])
+    ycc = cv2.cvtColor(small, cv2.COLOR_BGR2YCrCb)  # luma and two chroma channels (a linear map: cheap)
+    grey = ycc[:, :, 0]
+    bg, edges, tiny = _background(ycc)
+    edge_c, edge_l = cv2.split(edges)
+    dl, dr, db = cv2.split(cv2.absdiff(ycc, bg))  # how far each pixel is from the background, per channel
+    chroma = cv2.magnitude(np.float32(dr), np.float32(db))
+    light = np.float32(dl)
     # the frame's own noise sets the floor: most pixels are background
-    c_min = max(CHROMA_MIN, 4.0 * float(np.median(chroma[::4, ::4])))
-    l_min = max(LIGHT_MIN, 4.0 * float(np.median(light[::4, ::4])))
+    c_min = max(CHROMA_MIN, 4.0 * _median(chroma[::8, ::8]))
+    l_min = max(LIGHT_MIN, 4.0 * _median(light[::8, ::8]))
     vmin = max(20, int(VAL_MIN * background))
     hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
-    bright = hsv[:, :, 2] >= vmin
-    colourful = (chroma > c_min + edge_c) & bright
-    mask = colourful.astype(np.uint8) * 255
+    colourful = cv2.bitwise_and(cv2.compare(cv2.subtract(chroma, edge_c), c_min, cv2.CMP_GT),
+                                cv2.compare(hsv[:, :, 2], vmin, cv2.CMP_GE))
+    mask = colourful
     sh, sw = mask.shape
     scene = Scene(scale=scale)
-    # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moves on
-    # from where it was in the frame before
+    # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moved on
+    # from there; found at half the resolution (an arm is large)
+    stand = cv2.bitwise_or(colourful, cv2.compare(cv2.subtract(light, edge_l), l_min, cv2.CMP_GT))
+    half = cv2.resize(stand, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
+    half = cv2.compare(half, 127, cv2.CMP_GT)
     kernel = np.ones((3, 3), np.uint8)
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
-    # an arm, a wrist, a block are not), so a strip never joins a block to something at the border
-    fg = cv2.morphologyEx(((colourful | (light > l_min + edge_l)).astype(np.uint8) * 255), cv2.MORPH_OPEN,
-                          np.ones((5, 5), np.uint8))
+    # an arm, a wrist, a block are not), so a strip never joins a block to something at the border; then
     # bridged across the few pixels where it crosses an edge of the background (the wrist over the table's
     # far edge), or where its colour meets the table's own (skin over a wooden table)
-    fg = cv2.morphologyEx(fg, cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
+    fg = cv2.morphologyEx(cv2.morphologyEx(half, cv2.MORPH_OPEN, kernel), cv2.MORPH_CLOSE, np.ones((5, 5), np.uint8))
     n, cc, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
+    hh_, hw_ = fg.shape
     movers = np.zeros(n, bool)
+    ages = np.zeros(n, np.int32)
     if n > 1:
         x0, y0, ww, hh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
-        movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= sw) | (y0 + hh >= sh)
+        movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= hw_) | (y0 + hh >= hh_)
         movers[0] = False
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_grey is not None:
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None:
             # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
             # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
             # the frames since it last touched the border
-            was = cv2.dilate(prev_mover, kernel, iterations=2) > 0
+            was = cv2.dilate(prev_mover, kernel) > 0
             ages = np.full(n, 255, np.int32)
-            np.minimum.at(ages, cc[was].ravel(), prev_age[was].ravel().astype(np.int32))
+            np.minimum.at(ages, cc[was], prev_age[was].astype(np.int32))
             carried = ages < MOVER_MEMORY
             carried[0] = False
             ages = np.where(movers, 0, np.minimum(ages + 1, 255))
             movers |= carried
-        else:
-            ages = np.zeros(n, np.int32)
-    mover = (movers[cc].astype(np.uint8) * 255) if movers.any() else np.zeros_like(fg)
+    if movers.any():  # a few regions: one comparison each is cheaper than indexing by the label image
+        mover_half = np.zeros_like(fg)
+        age = np.full_like(fg, 255)
+        for j in np.flatnonzero(movers):
+            one = cv2.compare(cc, int(j), cv2.CMP_EQ)
+            mover_half |= one
+            age[one > 0] = min(int(ages[j]), 255)
+        scene.mover_half, scene.age = mover_half, age
+        mover = cv2.resize(mover_half, (sw, sh), interpolation=cv2.INTER_NEAREST)
+    else:
+        scene.mover_half = np.zeros_like(fg)
+        mover = np.zeros_like(mask)
     scene.mover = mover
-    scene.age = np.where(mover > 0, ages[cc], 255).astype(np.uint8) if movers.any() else np.full_like(fg, 255)
     min_area = min_area_frac * sh * sw
-    hue = hsv[:, :, 0]
+    hue, sat = hsv[:, :, 0], hsv[:, :, 1]
     hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
     if debug:
-        scene.rejected += _rejected(fg, cc, stats, movers, colourful, min_area, scale)
+        colour_half = cv2.compare(cv2.resize(colourful, (hw_, hh_), interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
+        scene.rejected += _rejected(fg, cc, stats, movers, colour_half > 0, min_area / 4, scale * 2)
     if hist.sum() < min_area:
         return [], scene, grey
     modes = _hue_modes_hist(hist, weights_min=max(4.0, min_area / 6))
@@ -242,12 +271,15 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
             continue
         rx0, ry0 = max(0, rx - 1), max(0, ry - 1)
         m = m[ry0:ry + rh + 1, rx0:rx + rw + 1]
-        # the colour's own pixels: at least half as far from the background as its typical pixel, so that an
-        # edge blended with the table (a saturated block's) does not come and go with a pixel of shake
-        cs = chroma[ry0:ry + rh + 1, rx0:rx + rw + 1]
-        own = cs[m > 0]
+        # the colour's own pixels: at least half as saturated as its typical pixel. Saturation varies at
+        # the frame's full resolution (a video's chroma is stored at half of it: a mask by chroma alone
+        # has edges in 2-pixel steps), so an edge blended with the table does not come and go with shake
+        ss = sat[ry0:ry + rh + 1, rx0:rx + rw + 1]
+        own = ss[m > 0]
         if len(own):
-            m = cv2.bitwise_and(m, ((cs >= 0.5 * float(np.median(own))).astype(np.uint8) * 255))
+            own = own[::max(1, len(own) // 256)]
+            typical = float(np.partition(own, len(own) // 2)[len(own) // 2])
+            m = cv2.bitwise_and(m, cv2.compare(ss, 0.5 * typical, cv2.CMP_GE))
         m = cv2.morphologyEx(m, cv2.MORPH_OPEN, kernel)
         nm, mcc, mstats, cents = cv2.connectedComponentsWithStats(m, connectivity=8)
         if nm <= 1:
@@ -297,12 +329,14 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
     piece = cv2.compare(cc[loc], main, cv2.CMP_EQ)  # the main region only: its colour and its bottom edge
     inner = cv2.erode(piece, np.ones((3, 3), np.uint8))  # the colour of its inside: edges blend with the table
     mean = cv2.mean(small[sub], mask=inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece)[:3]
-    lab = cv2.cvtColor(np.uint8([[mean]]), cv2.COLOR_BGR2LAB)[0, 0].astype(float)
+    px = np.uint8([[mean]])
+    lab = cv2.cvtColor(px, cv2.COLOR_BGR2LAB)[0, 0].astype(float)
+    crcb = tuple(float(v) for v in cv2.cvtColor(px, cv2.COLOR_BGR2YCrCb)[0, 0, 1:])
     # the median hue of its inside, not the histogram's mode: a muted colour's hues spread wide, and
     # the mode wanders within the spread from picture to picture; the median holds against the band
     # where it meets another block (their colours blended)
     hs = hues[sub][(inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece) > 0]
-    hue = (mode + float(np.median((hs.astype(np.float32) - mode + 90) % 180 - 90))) % 180 if len(hs) else mode
+    hue = (mode + _median_offset(hs, mode)) % 180 if len(hs) else mode
     # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
     # two, the very last left out), each row's ends taken by the median, so that one row of noise
     # at the mask's edge does not move it
@@ -321,7 +355,19 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
     return Blob(hue=hue, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
                 bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                 area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
-                base_width=base, base_centre=mid, mover=mover)
+                base_width=base, base_centre=mid, mover=mover, crcb=crcb)
+
+
+def _median(a: np.ndarray) -> float:
+    a = a.ravel()
+    return float(np.partition(a, len(a) // 2)[len(a) // 2]) if len(a) else 0.0
+
+
+def _median_offset(hues: np.ndarray, mode: float) -> float:
+    """The median of the hues' offsets from ``mode`` (-90..90, on the hue circle), by a histogram."""
+    off = (hues.astype(np.int16) - int(round(mode)) + 90) % 180  # 0..179, the mode at 90
+    counts = np.cumsum(np.bincount(off.ravel(), minlength=180))
+    return float(np.searchsorted(counts, counts[-1] / 2.0)) - 90.0 + (mode - round(mode))
 
 
 def _like_background(blob: Blob, tiny: np.ndarray, width: float, c_min: float) -> bool:
@@ -332,10 +378,10 @@ def _like_background(blob: Blob, tiny: np.ndarray, width: float, c_min: float) -
     x, y, w, h = blob.bbox
     x0, y0 = max(0, int(x * k) - 2), max(0, int(y * k) - 2)
     x1, y1 = int((x + w) * k) + 3, int((y + h) * k) + 3
-    near = tiny[y0:y1, x0:x1, 1:].reshape(-1, 2).astype(np.float32) - 128
+    near = tiny[y0:y1, x0:x1, 1:].reshape(-1, 2).astype(np.float32)
     if not len(near):
         return False
-    d = np.hypot(near[:, 0] - blob.lab[0] * 128, near[:, 1] - blob.lab[1] * 128).min()
+    d = np.hypot(near[:, 0] - blob.crcb[0], near[:, 1] - blob.crcb[1]).min()
     return bool(d < 0.6 * c_min)  # the strip is the other surface to a few units; a block stands apart
 
 
@@ -387,7 +433,7 @@ def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob
                               bbox=(x0, y0, x1 - x0, y1 - y0), area=area,
                               centroid=tuple((np.array(a.centroid) * a.area + np.array(b.centroid) * b.area) / area),
                               base_width=low.base_width, base_centre=low.base_centre,
-                              mover=(a.mover * a.area + b.mover * b.area) / area)
+                              mover=(a.mover * a.area + b.mover * b.area) / area, crcb=low.crcb)
                 del out[j]
                 merged = True
                 break

@@ -271,10 +271,14 @@ class Tracker:
             occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
             # a block the demonstrator touches (or is beside: their regions meet) may be being pushed
             touched = blob.mover > 0.5
-            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving or touched else 0.6 if occluded else 1.0))
-        if sum(w for _, w in disp) < 1.5:  # fewer than two blocks at rest to agree: the background says
+            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving or touched else 0.6 if occluded else 1.0,
+                         tr.moving))
+        still = [(d, w) for d, w, moving in disp if not moving]
+        if not still:  # every block in motion (the only block lifted): never camera motion; the background says
             self._background_offset()
             return
+        # the blocks that rest agree on the offset; with fewer than two of them, moving ones have no say
+        disp = [(d, w) for d, w, _ in disp] if sum(w for _, w in still) >= 1.5 else still
         limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
         tol = 0.05 * bp
         best, key = None, None
@@ -293,8 +297,8 @@ class Tracker:
             best = (np.array([e for e, _ in near]) * ws[:, None]).sum(axis=0) / ws.sum()
         self.offset = np.asarray(best, float)
         self.drift = 0.9 * self.drift + 0.1 * self.offset
-        if self.segmenter.shift is not None:  # how the background's registration relates to the blocks'
-            s0 = np.array(self.segmenter.shift) - self.offset
+        if self.frames % 10 == 0 and self.segmenter.shift is not None:  # how the background's registration
+            s0 = np.array(self.segmenter.shift) - self.offset  # relates to the blocks' (now and then: it costs)
             self.shift0 = s0 if self.shift0 is None else 0.9 * self.shift0 + 0.1 * s0
 
     def _background_offset(self) -> None:

@@ -94,10 +94,10 @@ class Block(composer.Entity):
         self.body = self._mjcf_root.worldbody.add("body", name="block")
         extra = {}
         if grain:  # a textured face: MuJoCo's procedural speckle of the paint and a darker shade of it
-            tex = self._mjcf_root.asset.add("texture", name="grain", type="cube", builtin="flat", mark="random",
+            tex = self._mjcf_root.asset.add("texture", name="grain", type="2d", builtin="flat", mark="random",
                                             random=grain, width=64, height=64, rgb1=(r, g, b),
                                             markrgb=(r * 0.72, g * 0.72, b * 0.72))
-            extra["material"] = self._mjcf_root.asset.add("material", name="paint", texture=tex)
+            extra["material"] = self._mjcf_root.asset.add("material", name="paint", texture=tex, texrepeat=(1, 1))
             r = g = b = 1.0  # the texture carries the colour
         self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1), **extra,
                                   mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=3,  # no torsional friction: the pad may turn above it
