@@ -300,3 +300,33 @@ def test_a_stream_is_its_publishers_and_a_replay_is_a_new_stream():
 
     recorded = {m.decode(m.Frame, d).stream for _t, _lt, d in read_messages(DATA / "2block-exact.mcap", "frames/")}
     assert len(ids[0]) == len(ids[1]) == 1 and ids[0] != ids[1] and not (ids[0] | ids[1]) & recorded
+
+
+def test_the_planner_takes_the_net_of_the_cells_one_learner_only(demonet_cmd, tmp_path):
+    from demonet import messages as m
+    from demonet import paper_cases as pc
+    from demonet.bus import Bus, BusConfig
+
+    model = small_model(tmp_path / "model")
+    with LoopbackRouter(demonet_cmd) as (router, procs):
+        procs.append(subprocess.Popen([sys.executable, "-c", FORGER, router, "one"], stdout=subprocess.PIPE, text=True))
+        assert procs[-1].stdout.readline().strip() == "ready"  # answers `net` with an empty net of revision 10^6
+        for stage, extra in (("learner", ["--impl", "paper", "--model", str(model)]), ("planner", ["--impl", "bfs"])):
+            procs.append(subprocess.Popen([*demonet_cmd, "run", stage, *extra, "--connect", router, "--mode", "client",
+                                           "--cell", "one"], stderr=subprocess.PIPE, text=True))
+        with Bus(BusConfig(connect=[router], mode="client"), cell="one") as bus:
+            assert bus.wait_alive(["learner", "planner"], timeout=60)
+            req = m.PlanRequest(initial_marking=pc.TWO_BLOCK["initial"], final_marking=pc.TWO_BLOCK["final"])
+            for _ in range(60):  # the learner answers `net` once it has caught up (it waits up to 5 s for a motion
+                got = bus.query(bus.keys.plan, req, m.PlanReply, timeout=30)  # stage); until then the planner has none
+                assert got and (got[0].ok or "no net yet" in got[0].error), got  # and never takes the forger's
+                if got[0].ok:
+                    break
+            assert [r.plan for r in got] == [["t1", "t2"]], got  # the learner's net
+            holder = bus.lease_holder("learner")
+        second = small_model(tmp_path / "second")
+        res = subprocess.run([*demonet_cmd, "run", "learner", "--model", str(second), "--connect", router, "--mode",
+                              "client", "--cell", "one"], capture_output=True, text=True, timeout=60)
+        lines = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")]
+        assert res.returncode == 1 and len(lines) == 1 and "has a learner already" in lines[0], res.stderr
+        assert holder[:12] in lines[0] and "Traceback" not in res.stderr
