@@ -110,7 +110,9 @@ def _background(ycc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     sh, sw = ycc.shape[:2]
     th = max(8, int(round(sh * TINY / sw)))
     tiny = cv2.medianBlur(cv2.resize(ycc, (TINY, th), interpolation=cv2.INTER_AREA), int(TINY * 0.4) | 1)
-    rng = cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)).astype(np.float32)
+    # the step across each edge, spread two tiny pixels either side (the median places an edge only so well)
+    rng = cv2.dilate(cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)),
+                     np.ones((5, 5), np.uint8)).astype(np.float32)
     edges = cv2.merge([cv2.magnitude(rng[:, :, 1], rng[:, :, 2]), rng[:, :, 0]])
     return (cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR),
             cv2.resize(edges, (sw, sh), interpolation=cv2.INTER_LINEAR), tiny)
@@ -294,7 +296,10 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # of this colour is a blob of its own (a held block, or a glove of the block's colour)
         still = [j for j in parts if in_mover[j] <= 0.5]
         moved = [j for j in parts if in_mover[j] > 0.5]
-        for group in (still, moved):
+        # the demonstrator's regions of this colour each on its own (never a piece of a block across the
+        # frame: a hand of a red block's hue, and the red block it let go of a moment ago); the largest few
+        moved = sorted(moved, key=lambda j: -mstats[j, cv2.CC_STAT_AREA])[:3]
+        for group in [still] + [[j] for j in moved]:
             blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue)
             if blob is not None and not _like_background(blob, tiny, sw * scale, c_min):
                 blobs.append(blob)

@@ -225,7 +225,17 @@ class Tracker:
             # nearest where it was
             tr = self.tracks[label]
             here = np.array([tr.px[0], tr.bbox[1] + tr.bbox[3]])
-            best = min(options, key=lambda b: float(np.hypot(self._centre_x(b) - here[0], b.bottom - here[1])))
+
+            def far(b: Blob) -> float:
+                return float(np.hypot(self._centre_x(b) - here[0], b.bottom - here[1]))
+
+            best = min(options, key=far)
+            # a block at rest does not leap into the demonstrator's hand: a region of the demonstrator's
+            # far from where it rests (a hand of its colour) is not it; it is hidden this frame
+            if (not tr.moving and best.mover > 0.5 and self.block_px and tr.rest_pos is not None
+                    and far(best) > 0.5 * self.block_px):
+                rest.extend(options)
+                continue
             matched.append((tr, best))
             rest.extend(b for b in options if b is not best)
         if self.block_px and self.table_v is not None:
