@@ -553,3 +553,11 @@ def test_ids_and_weights_of_a_pnml_file_are_bounded_like_a_model_files(demonet_c
         one_line_error(res, *words)
         line = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")][0]
         assert line.isascii() and line.isprintable(), line
+
+
+def test_odd_place_names_in_a_marking_are_one_line_errors_shown_escaped(demonet_cmd, model):
+    for name in ("p1\nFAKE", "p1\u202e", "../p1", "p" * 300):
+        res = run(demonet_cmd, "plan", str(model), "--initial-marking", f"{name}=1", "--final-marking", "p4=1")
+        one_line_error(res, "is not an id")
+        line = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")][0]
+        assert line.isascii() and line.isprintable() and len(line) < 300, line

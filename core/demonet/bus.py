@@ -149,8 +149,7 @@ KEY_MAX = 1024  # a whole key expression
 def _shown(text: str, limit: int = 40) -> str:
     """A name quoted for an error line: printable ASCII only, cut to ``limit`` characters."""
     text = str(text)
-    cut = text[:limit].encode("ascii", "backslashreplace").decode()
-    return repr(cut) + (f" (... {len(text)} characters)" if len(text) > limit else "")
+    return ascii(text[:limit]) + (f" (... {len(text)} characters)" if len(text) > limit else "")
 
 
 def check_name(name: str, what: str = "name") -> str:

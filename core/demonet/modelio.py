@@ -38,8 +38,8 @@ def bad_id(value: Any) -> bool:
 def check_id(value: Any, what: str = "id") -> str:
     """``value`` if it is a valid id, else a ValueError that shows it safely (no newline, no direction override)."""
     if bad_id(value):
-        shown = str(value)[:40].encode("ascii", "backslashreplace").decode()
-        raise ValueError(f"{what} {shown!r}{' (cut)' if len(str(value)) > 40 else ''} is not an id: 1 to {ID_MAX} "
+        shown = ascii(str(value)[:40])  # escaped: no newline, no direction override, ASCII only
+        raise ValueError(f"{what} {shown}{' (cut)' if len(str(value)) > 40 else ''} is not an id: 1 to {ID_MAX} "
                          f"characters of letters, digits, _ . : + -")
     return value
 

@@ -34,6 +34,9 @@ def parse_marking(text: str) -> dict[str, int]:
             n = int(count) if count else 1
         except ValueError:
             raise ValueError(f"marking {text!r}: {part!r} is not PLACE=COUNT") from None
+        from ..modelio import check_id
+
+        check_id(name.strip(), "place")  # a place's id: of the documented characters, shown escaped if not
         if n < 0:
             raise ValueError(f"marking {text!r}: negative count for {name}")
         marking[name.strip()] = marking.get(name.strip(), 0) + n
