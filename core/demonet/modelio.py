@@ -204,7 +204,7 @@ class ModelLock:
         import socket
         import time as _t
 
-        self.folder = Path(folder).absolute()
+        self.folder = Path(folder).resolve()  # a symlinked folder: its target (and its lock)
         self.files: list[Any] = []
         self.folder.parent.mkdir(parents=True, exist_ok=True)
         me = f"pid {os.getpid()} on {socket.gethostname()} ({holder or 'demonet'}) since {_t.strftime('%H:%M:%S')}"
@@ -302,9 +302,9 @@ class ModelTransaction:
     a writer killed mid-way leaves a copy that the next writer removes."""
 
     def __init__(self, folder: str | Path, holder: str = "", seed: str | Path | None = None):
-        self.folder = Path(folder).absolute()
+        self.folder = Path(folder).resolve()  # a symlink stays one: its target gets the new revision
         self.holder = holder
-        self.seed = Path(seed).absolute() if seed is not None else None
+        self.seed = Path(seed).resolve() if seed is not None else None
         self.lock: ModelLock | None = None
         self.work: Path | None = None
 
