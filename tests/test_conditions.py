@@ -145,10 +145,10 @@ def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory,
 
 def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
     """Every skin tone, sleeve, glove (a red one included) and robot arm, reaching in from the frame's
-    border, lit from dark to bright, under warm and cool casts, JPEG-compressed: whatever is segmented of
+    border into a video that began with the empty table, lit from dark to bright, under warm and cool casts, JPEG-compressed: whatever is segmented of
     it is the demonstrator's, never a block; the same colour lying apart on the table is a block."""
     from demonet.conditions import ARMS, GLOVES
-    from demonet.vision.segment import segment
+    from demonet.vision.segment import Segmenter
 
     rng = np.random.default_rng(0)
     for name, rgb in {**SKIN_TONES, **SLEEVES, **{f"glove-{k}": v for k, v in GLOVES.items()},
@@ -156,6 +156,7 @@ def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
         for light in (0.55, 0.8, 1.0, 1.15):
             for cast in ((1.1, 1.0, 0.9), (0.9, 1.0, 1.1), (1, 1, 1)):
                 img = np.full((240, 320, 3), (120, 124, 128), np.float32)  # a grey table
+                empty = np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
                 colour = np.array(rgb[::-1]) * 255 * light
                 yy, xx = np.mgrid[0:240, 0:320]
                 shade = 0.75 + 0.25 * np.sin(xx / 30.0)[..., None]  # a rounded, unevenly lit hand
@@ -163,7 +164,9 @@ def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
                 img[hand] = (colour * shade)[hand]
                 img = np.clip(img * np.array(cast[::-1]) + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
                 img = cv2.imdecode(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 75])[1], cv2.IMREAD_COLOR)
-                assert all(b.mover > 0.5 for b in segment(img)), (name, light, cast)
+                seg = Segmenter()
+                seg(empty)  # the video begins with the table, and the demonstrator reaches in
+                assert all(b.mover > 0.5 for b in seg(img)), (name, light, cast)
 
 
 def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_path):

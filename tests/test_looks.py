@@ -43,16 +43,20 @@ def test_muted_blocks_under_every_webcam_condition_with_the_grid_vision(tmp_path
 def test_the_demonstrator_is_never_a_block_and_the_same_colour_apart_is(tmp_path):
     """A red glove reaching in from the top, and a red block resting apart: one block, and the glove is
     the demonstrator's region."""
-    from demonet.vision.segment import segment_scene
+    from demonet.vision.segment import Segmenter
 
     img = np.full((240, 320, 3), (118, 122, 126), np.uint8)
     img[150:, :] = (112, 130, 150)  # a wooden table's tint
-    cv2.rectangle(img, (150, 0), (190, 120), (30, 40, 200), -1)  # the glove, BGR red
     cv2.rectangle(img, (60, 120), (92, 152), (40, 45, 190), -1)  # a red block on the table
-    blobs, scene = segment_scene(img)
+    cv2.rectangle(img, (250, 110), (300, 150), (120, 126, 134), -1)  # grey clutter at the border, still
+    seg = Segmenter()
+    seg(img.copy())  # the first frame: no demonstrator yet
+    cv2.rectangle(img, (150, 0), (190, 120), (30, 40, 200), -1)  # the glove reaches in, BGR red
+    blobs = seg(img)
     blocks = [b for b in blobs if b.mover <= 0.5]
     assert len(blocks) == 1 and 55 <= blocks[0].bbox[0] <= 65
-    assert scene.mover_boxes(), "the glove is the demonstrator's"
+    boxes = seg.scene.mover_boxes()
+    assert len(boxes) == 1 and 140 <= boxes[0][0] <= 160, boxes  # the glove's, not the clutter's
 
 
 def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path):

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+SAT_MIN = 66  # 0.26: paint as muted as ~0.3 is colour; grey clutter (a mug, cardboard: <= 0.24) is not
 VAL_MIN = 0.3  # of the background's median brightness: darker pixels carry no reliable colour
 CHROMA_MIN = 11.0  # chroma distance from the background (Cr, Cb units of 0..255) a block's colour stands out by
 LIGHT_MIN = 22.0  # luma distance (0..255) that makes a grey thing (a robot arm) stand out
@@ -78,6 +79,7 @@ class Scene:
 
     mover: np.ndarray | None = None
     mover_half: np.ndarray | None = None  # the same at half the resolution, where it is found
+    ycc: np.ndarray | None = None  # the frame as segmented (YCrCb)
     age: np.ndarray | None = None  # frames since each pixel of the demonstrator's was last at the border or moving
     scale: int = 1
     rejected: list[Rejected] = field(default_factory=list)
@@ -126,7 +128,7 @@ class Segmenter:
     def __init__(self, min_area_frac: float = 0.0006):
         self.min_area_frac = min_area_frac
         self.prev_mover: np.ndarray | None = None
-        self.prev_grey: np.ndarray | None = None
+        self.first_grey: np.ndarray | None = None  # the video's first frame (YCrCb): what has come in since
         self.ref_grey: np.ndarray | None = None
         self._grey: np.ndarray | None = None
         self._scale = 1
@@ -134,9 +136,12 @@ class Segmenter:
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
-        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.prev_grey, debug,
-                                           self.scene.age)
-        self.prev_mover, self.prev_grey = self.scene.mover_half, grey
+        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover,
+                                           ycc0 if (ycc0 := self.first_grey) is not None else _ycc(bgr),
+                                           debug, self.scene.age)
+        self.prev_mover = self.scene.mover_half
+        if self.first_grey is None:
+            self.first_grey = self.scene.ycc
         self._grey, self._scale, self._shift = grey, self.scene.scale, False
         if self.ref_grey is None:
             self.ref_grey = self._small(grey, self.scene.mover)
@@ -167,6 +172,14 @@ class Segmenter:
         return self._shift
 
 
+def _ycc(bgr: np.ndarray) -> np.ndarray:
+    """The YCrCb image the segmentation works on, of a frame (for the first frame, compared with itself)."""
+    h, w = bgr.shape[:2]
+    scale = 1 if w <= 400 else 2 if w <= 960 else 4
+    small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
+    return cv2.cvtColor(white_balance(small)[0], cv2.COLOR_BGR2YCrCb)
+
+
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     """The blobs of one still picture (the demonstrator: what touches the border)."""
     return _segment(bgr, min_area_frac)[0]
@@ -179,14 +192,18 @@ def segment_scene(bgr: np.ndarray, min_area_frac: float = 0.0006) -> tuple[list[
 
 
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
-             prev_grey: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
+             first_grey: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
              ) -> tuple[list[Blob], Scene, np.ndarray]:
+    """One frame's blobs. ``first_grey``: the video's first frame in YCrCb (None for a still picture,
+    which has no demonstrator: only what has changed since the first frame and touches the border is);
+    ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age."""
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
     small, background = white_balance(small)
     ycc = cv2.cvtColor(small, cv2.COLOR_BGR2YCrCb)  # luma and two chroma channels (a linear map: cheap)
     grey = ycc[:, :, 0]
+    scene_ycc = ycc
     bg, edges, tiny = _background(ycc)
     edge_c, edge_l = cv2.split(edges)
     dl, dr, db = cv2.split(cv2.absdiff(ycc, bg))  # how far each pixel is from the background, per channel
@@ -198,15 +215,27 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     vmin = max(20, int(VAL_MIN * background))
     hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
     colourful = cv2.bitwise_and(cv2.compare(cv2.subtract(chroma, edge_c), c_min, cv2.CMP_GT),
-                                cv2.compare(hsv[:, :, 2], vmin, cv2.CMP_GE))
+                                cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255)))
     mask = colourful
     sh, sw = mask.shape
-    scene = Scene(scale=scale)
+    scene = Scene(scale=scale, ycc=scene_ycc)
     # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moved on
     # from there; found at half the resolution (an arm is large)
     stand = cv2.bitwise_or(colourful, cv2.compare(cv2.subtract(light, edge_l), l_min, cv2.CMP_GT))
     half = cv2.resize(stand, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
     half = cv2.compare(half, 127, cv2.CMP_GT)
+    since = None
+    if first_grey is not None and first_grey.shape == ycc.shape:
+        # and in a video, what differs from its first frame (the empty scene: a hand as large as half the
+        # picture is its own background in a median, not in the first frame), in luma (exposure taken out)
+        # or in chroma
+        y1 = cv2.resize(ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
+        y0 = cv2.resize(first_grey, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
+        m0, m1 = _median(y0[::4, ::4, 0]) + 1.0, _median(y1[::4, ::4, 0]) + 1.0
+        since = cv2.absdiff(cv2.convertScaleAbs(y1[:, :, 0], alpha=m0 / m1), y0[:, :, 0])
+        dc = cv2.absdiff(y1, y0).astype(np.float32)
+        half = cv2.bitwise_or(half, cv2.compare(since, max(25.0, 0.12 * m0), cv2.CMP_GT))
+        half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(dc[:, :, 1], dc[:, :, 2]), c_min, cv2.CMP_GT))
     kernel = np.ones((3, 3), np.uint8)
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
     # an arm, a wrist, a block are not), so a strip never joins a block to something at the border; then
@@ -221,7 +250,12 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         x0, y0, ww, hh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
         movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= hw_) | (y0 + hh >= hh_)
         movers[0] = False
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None:
+        if since is None:
+            movers[:] = False  # a still: nothing has come in
+        elif movers.any():  # what reaches in has come in: a still thing at the border (clutter) has not
+            changed = np.bincount(cc[since > 18], minlength=n)
+            movers &= changed >= 0.25 * stats[:, cv2.CC_STAT_AREA]
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first_grey is not None:
             # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
             # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
             # the frames since it last touched the border
