@@ -455,7 +455,8 @@ def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob
         for i in range(len(out)):
             for j in range(i + 1, len(out)):
                 a, b = out[i], out[j]
-                if abs(((a.hue - b.hue + 90) % 180) - 90) > hues or (a.mover > 0.5) != (b.mover > 0.5):
+                # never the demonstrator's: a hand of a red block's hue is not the block's other face
+                if abs(((a.hue - b.hue + 90) % 180) - 90) > hues or a.mover > 0.5 or b.mover > 0.5:
                     continue
                 ax, ay, aw, ah = a.bbox
                 bx, by, bw, bh = b.bbox
