@@ -90,11 +90,13 @@ class Scene:
         self.yaw: dict[str, float] = {}
         # the paint varies a little from film to film (as the light on it does); muted paint less, since the
         # same variation moves a muted colour's hue three times as far, and a block is the same block
-        vary = 0.03 if c.look in ("plain", "printed") else 0.01
+        vary = 1.0 if c.look in ("plain", "printed") else 0.33
         self.rgb = {b: np.clip(np.array(block_rgb(b, COLOURS.get(b, (0.5, 0.5, 0.5)), c.look))
-                               + self.rng.normal(0, vary, 3), 0, 1) for b in sc.blocks}
+                               + self.rng.normal(0, 0.03, 3) * vary, 0, 1) for b in sc.blocks}
         # a textured look: a tile per face of every block (wood grain, or a printed letter and a gloss)
-        self.tiles = {b: [texture_tile(c.look, int(self.rng.integers(1 << 30))) for _ in FACES] for b in sc.blocks}
+        # (from a generator of their own: a plain film draws exactly what it drew before looks existed)
+        tex = np.random.default_rng([sc.seed, c.seed, 23])
+        self.tiles = {b: [texture_tile(c.look, int(tex.integers(1 << 30))) for _ in FACES] for b in sc.blocks}
         self.skin = np.array(SKIN_TONES[c.skin] if c.skin else (0.86, 0.68, 0.56))
         self.sleeve = np.array(SLEEVES[c.sleeve]) if c.sleeve else None
         wear = c.wear_rgb()

@@ -22,6 +22,8 @@ def _look(args: argparse.Namespace) -> int:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() in VIDEO:
+        if args.model:
+            raise ValueError("--model reads pictures; a video is looked at as the vision segments it")
         frames = [int(v) for v in args.frames.split(",") if v.strip()] if args.frames else None
         looks = look_video(path, frames)
     else:
@@ -48,7 +50,8 @@ def register(sub: Any) -> None:
     s.add_argument("input", help="a picture or a video")
     s.add_argument("--out", help="write an overlay per picture or chosen frame into this folder")
     s.add_argument("--frames", help="a video's frames to look at, comma-separated (default: six spread over it)")
-    s.add_argument("--model", help="a model folder: name the blocks and read their states as it would (pictures)")
+    s.add_argument("--model", help="a picture's blocks named and in their states as the model's vision reads "
+                                   "them (or why it refuses the picture); not for videos")
 
 
 COMMANDS = {"look": _look}

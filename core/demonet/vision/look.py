@@ -1,10 +1,10 @@
 """What the vision sees, as a picture: every block found (its colour, and its state where a vision reads
 one), the demonstrator's region, and every region rejected with why (``demonet look``).
 
-``look_image(img)`` segments one picture; ``look_video(path, frames)`` carries the segmentation through a
-video (the demonstrator's region from frame to frame) and, with a vision stage given, its tracked blocks
-and their states. Each returns :class:`Look`: what was found, ``summary()`` as one line, and ``draw()`` an
-overlay (BGR) on the frame.
+``look_image(img, vision)`` segments one picture (and names its blocks and their states as ``vision``
+reads them, or says why it refuses the picture); ``look_video(path, frames)`` carries the segmentation
+through a video (the demonstrator's region from frame to frame). Each returns :class:`Look`: what was
+found, ``summary()`` as one line, and ``draw()`` an overlay (BGR) on the frame.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ class Look:
     demonstrator: list[tuple[float, float, float, float]] = field(default_factory=list)
     rejected: list[Rejected] = field(default_factory=list)
     frame: int | None = None
+    error: str = ""  # what the model's vision says of the picture, where it refuses it
 
     def summary(self) -> str:
         names = ", ".join(b.name for b in self.blocks) or "none"
@@ -46,6 +47,7 @@ class Look:
                f"demonstrator: {n} region{'s' if n != 1 else ''}")
         if why:
             out += "; rejected: " + ", ".join(f"{k} {v}" for k, v in sorted(why.items()))
+        out += f"; the model's vision: {self.error}" if self.error else ""
         return (f"frame {self.frame}: " if self.frame is not None else "") + out
 
     def draw(self) -> np.ndarray:
@@ -107,7 +109,8 @@ def look_image(img: np.ndarray, vision: Any = None) -> Look:
     if vision is not None:
         try:
             seen = vision.blocks_in_image(img)
-        except ValueError:
+        except ValueError as exc:  # what plan would say of this picture: shown, not swallowed
+            look.error = str(exc)
             seen = []
         for f in look.blocks:  # the vision's names and states for the blocks it found there
             cx, cy = f.bbox[0] + f.bbox[2] / 2, f.bbox[1] + f.bbox[3] / 2
@@ -126,6 +129,8 @@ def look_video(path: str | Path, frames: list[int] | None = None, count: int = 6
     video, _ = read_video(path)
     if not video:
         raise ValueError(f"{path}: no frames")
+    if frames and max(frames) >= len(video):
+        raise ValueError(f"{path} has {len(video)} frames (0-{len(video) - 1}); no frame {max(frames)}")
     want = set(frames) if frames else set(np.linspace(0, len(video) - 1, min(count, len(video))).round().astype(int))
     seg = Segmenter()
     out = []

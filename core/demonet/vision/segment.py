@@ -19,7 +19,8 @@ The hue histogram of the block pixels is split into modes; each pixel joins the 
 within 8 hue steps (where two blocks meet, compression mixes their colours into neither); the
 connected regions of one mode are one block (a hand across its middle splits it in two; the pieces
 are merged when they lie within a block of each other), apart from a region of the demonstrator's.
-Large frames are segmented at 240-480 pixels wide and the results scaled back.
+Frames wider than 400 pixels are segmented at half or a quarter of their size (200-480 pixels wide)
+and the results scaled back.
 """
 
 from __future__ import annotations
@@ -108,16 +109,20 @@ def _background(ycc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     ~2.5 blocks and more wide (blocks, even a stack of three, are less than half of any window), on a tiny
     copy; how much the background itself changes around each pixel (its chroma, its lightness: two
     channels), where its edges (the table's far edge against the wall) lie, which the tiny copy cannot
-    place to the pixel; and the tiny background itself."""
+    place to the pixel, spread two tiny pixels either side, at half resolution (what the demonstrator's
+    region is found on); and the tiny background itself."""
     sh, sw = ycc.shape[:2]
     th = max(8, int(round(sh * TINY / sw)))
     tiny = cv2.medianBlur(cv2.resize(ycc, (TINY, th), interpolation=cv2.INTER_AREA), int(TINY * 0.4) | 1)
-    # the step across each edge, spread two tiny pixels either side (the median places an edge only so well)
-    rng = cv2.dilate(cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)),
-                     np.ones((5, 5), np.uint8)).astype(np.float32)
-    edges = cv2.merge([cv2.magnitude(rng[:, :, 1], rng[:, :, 2]), rng[:, :, 0]])
-    return (cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR),
-            cv2.resize(edges, (sw, sh), interpolation=cv2.INTER_LINEAR), tiny)
+    rng = cv2.morphologyEx(tiny, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8))
+
+    def steps(r: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        r = r.astype(np.float32)
+        return cv2.resize(cv2.merge([cv2.magnitude(r[:, :, 1], r[:, :, 2]), r[:, :, 0]]), size,
+                          interpolation=cv2.INTER_LINEAR)
+
+    wide = steps(cv2.dilate(rng, np.ones((5, 5), np.uint8)), (sw // 2, sh // 2))
+    return cv2.resize(tiny, (sw, sh), interpolation=cv2.INTER_LINEAR), wide, tiny
 
 
 class Segmenter:
@@ -139,9 +144,12 @@ class Segmenter:
         blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover,
                                            ycc0 if (ycc0 := self.first_grey) is not None else _ycc(bgr),
                                            debug, self.scene.age)
+        if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
+            return blobs
         self.prev_mover = self.scene.mover_half
-        if self.first_grey is None:
-            self.first_grey = self.scene.ycc
+        if self.first_grey is None or self.first_grey.shape != self.scene.ycc.shape:
+            self.first_grey = self.scene.ycc  # the first frame (or the first at a new size)
+            self.ref_grey = None
         self._grey, self._scale, self._shift = grey, self.scene.scale, False
         if self.ref_grey is None:
             self.ref_grey = self._small(grey, self.scene.mover)
@@ -172,8 +180,18 @@ class Segmenter:
         return self._shift
 
 
+def _three_channels(img: np.ndarray) -> np.ndarray:
+    """A BGR frame of any OpenCV layout (grey, BGRA) as three channels."""
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+    if img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
+    return img
+
+
 def _ycc(bgr: np.ndarray) -> np.ndarray:
     """The YCrCb image the segmentation works on, of a frame (for the first frame, compared with itself)."""
+    bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
@@ -197,15 +215,17 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     """One frame's blobs. ``first_grey``: the video's first frame in YCrCb (None for a still picture,
     which has no demonstrator: only what has changed since the first frame and touches the border is);
     ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age."""
+    bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
+    if h // scale < 16 or w // scale < 16:
+        return [], Scene(scale=scale), np.zeros((max(1, h // scale), max(1, w // scale)), np.uint8)
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
     small, background = white_balance(small)
     ycc = cv2.cvtColor(small, cv2.COLOR_BGR2YCrCb)  # luma and two chroma channels (a linear map: cheap)
     grey = ycc[:, :, 0]
     scene_ycc = ycc
-    bg, edges, tiny = _background(ycc)
-    edge_c, edge_l = cv2.split(edges)
+    bg, wide, tiny = _background(ycc)
     dl, dr, db = cv2.split(cv2.absdiff(ycc, bg))  # how far each pixel is from the background, per channel
     chroma = cv2.magnitude(np.float32(dr), np.float32(db))
     light = np.float32(dl)
@@ -214,28 +234,42 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     l_min = max(LIGHT_MIN, 4.0 * _median(light[::8, ::8]))
     vmin = max(20, int(VAL_MIN * background))
     hsv = cv2.cvtColor(small, cv2.COLOR_BGR2HSV)
-    colourful = cv2.bitwise_and(cv2.compare(cv2.subtract(chroma, edge_c), c_min, cv2.CMP_GT),
+    # (where the small model misplaces the table's far edge, a strip of wall read against the table stands
+    # out too: it is not saturated, so neither the floor nor a block's own saturation lets it in)
+    colourful = cv2.bitwise_and(cv2.compare(chroma, c_min, cv2.CMP_GT),
                                 cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255)))
     mask = colourful
     sh, sw = mask.shape
     scene = Scene(scale=scale, ycc=scene_ycc)
     # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moved on
     # from there; found at half the resolution (an arm is large)
-    stand = cv2.bitwise_or(colourful, cv2.compare(cv2.subtract(light, edge_l), l_min, cv2.CMP_GT))
-    half = cv2.resize(stand, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-    half = cv2.compare(half, 127, cv2.CMP_GT)
+    # (against the background's edges spread wide: a strip the model misplaces along the table's far edge
+    # must never join a block to something at the border)
+    hs_ = (sw // 2, sh // 2)
+    wide_c, wide_l = cv2.split(wide)
+    half = cv2.bitwise_and(cv2.compare(cv2.resize(colourful, hs_, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT),
+                           cv2.compare(cv2.resize(chroma, hs_, interpolation=cv2.INTER_AREA), wide_c + c_min,
+                                       cv2.CMP_GT))
+    half = cv2.bitwise_or(half, cv2.compare(cv2.resize(light, hs_, interpolation=cv2.INTER_AREA), wide_l + l_min,
+                                            cv2.CMP_GT))
     since = None
     if first_grey is not None and first_grey.shape == ycc.shape:
         # and in a video, what differs from its first frame (the empty scene: a hand as large as half the
         # picture is its own background in a median, not in the first frame), in luma (exposure taken out)
         # or in chroma
+        # (the exposure's change: the median of the pixels' own ratios, which a large arm cannot swing as it
+        # swings the median of the frame; a pixel differs only from all of the first frame within 3 pixels
+        # of it, so a camera shaken or drifted a little turns no edge into a change)
         y1 = cv2.resize(ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
         y0 = cv2.resize(first_grey, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-        m0, m1 = _median(y0[::4, ::4, 0]) + 1.0, _median(y1[::4, ::4, 0]) + 1.0
-        since = cv2.absdiff(cv2.convertScaleAbs(y1[:, :, 0], alpha=m0 / m1), y0[:, :, 0])
-        dc = cv2.absdiff(y1, y0).astype(np.float32)
-        half = cv2.bitwise_or(half, cv2.compare(since, max(25.0, 0.12 * m0), cv2.CMP_GT))
-        half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(dc[:, :, 1], dc[:, :, 2]), c_min, cv2.CMP_GT))
+        ratio = _median((y0[::4, ::4, 0].astype(np.float32) + 1.0) / (y1[::4, ::4, 0].astype(np.float32) + 1.0))
+        y1 = cv2.merge([cv2.convertScaleAbs(y1[:, :, 0], alpha=ratio), y1[:, :, 1], y1[:, :, 2]])
+        k7 = np.ones((7, 7), np.uint8)
+        lo, hi = cv2.erode(y0, k7), cv2.dilate(y0, k7)
+        out = cv2.max(cv2.subtract(y1, hi), cv2.subtract(lo, y1)).astype(np.float32)  # 0 within the range
+        since = out[:, :, 0]
+        half = cv2.bitwise_or(half, cv2.compare(since, max(25.0, 0.12 * _median(y0[::4, ::4, 0])), cv2.CMP_GT))
+        half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(out[:, :, 1], out[:, :, 2]), c_min, cv2.CMP_GT))
     kernel = np.ones((3, 3), np.uint8)
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
     # an arm, a wrist, a block are not), so a strip never joins a block to something at the border; then
@@ -330,10 +364,10 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # of this colour is a blob of its own (a held block, or a glove of the block's colour)
         still = [j for j in parts if in_mover[j] <= 0.5]
         moved = [j for j in parts if in_mover[j] > 0.5]
-        # the demonstrator's regions of this colour each on its own (never a piece of a block across the
-        # frame: a hand of a red block's hue, and the red block it let go of a moment ago); the largest few
-        moved = sorted(moved, key=lambda j: -mstats[j, cv2.CC_STAT_AREA])[:3]
-        for group in [still] + [[j] for j in moved]:
+        # the demonstrator's regions of this colour: pieces that touch are one (a held block's faces), apart
+        # ones are not (never a piece of a block across the frame: a hand of a red block's hue, and the red
+        # block it let go of a moment ago); the largest few
+        for group in [still] + _touching(moved, mstats, gap=4)[:3]:
             blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue)
             if blob is not None and not _like_background(blob, tiny, sw * scale, c_min):
                 blobs.append(blob)
@@ -395,6 +429,21 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
                 bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                 area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
                 base_width=base, base_centre=mid, mover=mover, crcb=crcb)
+
+
+def _touching(parts: list[int], stats: np.ndarray, gap: int) -> list[list[int]]:
+    """The regions grouped by their boxes touching (within ``gap`` pixels), largest group first."""
+    groups: list[tuple[list[int], list[int]]] = []  # (members, box x0 y0 x1 y1)
+    for j in sorted(parts, key=lambda j: -stats[j, cv2.CC_STAT_AREA]):
+        x, y, w, h = (int(v) for v in stats[j][:4])
+        for members, box in groups:
+            if x <= box[2] + gap and x + w >= box[0] - gap and y <= box[3] + gap and y + h >= box[1] - gap:
+                members.append(j)
+                box[:] = [min(box[0], x), min(box[1], y), max(box[2], x + w), max(box[3], y + h)]
+                break
+        else:
+            groups.append(([j], [x, y, x + w, y + h]))
+    return [members for members, _ in groups]
 
 
 def _median(a: np.ndarray) -> float:
@@ -465,6 +514,8 @@ def _merge_faces(blobs: list[Blob], gap: float, hues: float = 10.0) -> list[Blob
                 low = a if a.bottom >= b.bottom else b
                 x0, y0 = min(ax, bx), min(ay, by)
                 x1, y1 = max(ax + aw, bx + bw), max(ay + ah, by + bh)
+                if y1 - y0 > 1.5 * (x1 - x0):
+                    continue  # two blocks of close colours, one on the other (a red under an orange), not two faces
                 area = a.area + b.area
                 ang = np.deg2rad(np.array([a.hue, b.hue]) * 2)
                 wts = np.array([a.area, b.area])

@@ -309,7 +309,8 @@ class Tracker:
         self.drift = 0.9 * self.drift + 0.1 * self.offset
         if self.frames % 10 == 0 and self.segmenter.shift is not None:  # how the background's registration
             s0 = np.array(self.segmenter.shift) - self.offset  # relates to the blocks' (now and then: it costs)
-            self.shift0 = s0 if self.shift0 is None else 0.9 * self.shift0 + 0.1 * s0
+            if self.shift0 is None or np.linalg.norm(s0 - self.shift0) < limit:  # a wild match teaches nothing
+                self.shift0 = s0 if self.shift0 is None else 0.9 * self.shift0 + 0.1 * s0
 
     def _background_offset(self) -> None:
         """The camera's offset from the background's registration (the frame against the first), for when
@@ -497,7 +498,8 @@ class Tracker:
                 # never while a hand is on it (it may be being pushed), never creeping from where it settled
                 if t.rest_anchor is None:
                     t.rest_pos = now
-                elif t.visible and not t.occluded and np.linalg.norm(now - t.rest_anchor) < 0.03:
+                elif (t.visible and not t.occluded and (t.blob is None or t.blob.mover <= 0.5)
+                      and np.linalg.norm(now - t.rest_anchor) < 0.03):
                     t.rest_pos = now
                 if not t.occluded and t.visible and (t.blob is None or t.blob.mover <= 0.5):
                     # (never while the demonstrator touches it: a hand of its colour would swell it)
