@@ -242,12 +242,13 @@ def test_the_third_party_cost_planner_plans_with_durations_learned_from_video(de
 
 def two_block_cell(bus, pm, model_dir=None):
     """A learner and a planner runner (with the plugins' hooks) in ``bus``'s cell, fed the paper's 2-block
-    demonstration until the learner has its end."""
+    demonstration until the learner has its end. The learner holds the cell's learner lease (a planner takes
+    its net only from the lease holder)."""
     from demonet import paper_cases as pc
     from demonet.stage import LearnerRunner, PlannerRunner
 
     opts = {"model_dir": str(model_dir)} if model_dir else {}
-    lr = LearnerRunner(bus, pm.create("learner", "paper", opts), model_dir=opts.get("model_dir"), token=False,
+    lr = LearnerRunner(bus, pm.create("learner", "paper", opts), model_dir=opts.get("model_dir"), token=True,
                        hooks=pm.pm.hook)
     pl = PlannerRunner(bus, pm.create("planner", "bfs"), token=False, hooks=pm.pm.hook)
     lr.start(), pl.start()
