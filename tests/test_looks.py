@@ -60,7 +60,7 @@ def test_the_demonstrator_is_never_a_block_and_the_same_colour_apart_is(tmp_path
 
 
 def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path):
-    """A picture of the 2-block task with the blue block three block widths past where any demonstration
+    """A picture of the 2-block task with the blue block two block widths past where any demonstration
     put a block: plan refuses it in one line naming the block and where it stands (som snapped it to the
     nearest location before); the same picture with the block where it was plans."""
     from demonet.conditions import Conditions
@@ -74,7 +74,7 @@ def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path)
     d = Drawer(sc, Conditions(), 320, 240)
     d.place_initial()
     d.scene.hand[2] = 14.0  # out of view
-    d.scene.blocks["blue"][0] += 3.0
+    d.scene.blocks["blue"][0] += 2.0  # still in view
     far = tmp_path / "far.png"
     cv2.imwrite(str(far), np.clip(d.scene.render(), 0, 255).astype(np.uint8))
     run = subprocess.run([sys.executable, "-m", "demonet.cli", "plan", str(tmp_path / "m"), "--initial", str(far),

@@ -25,7 +25,6 @@ and the results scaled back.
 
 from __future__ import annotations
 
-import statistics
 from dataclasses import dataclass, field
 
 import cv2
@@ -346,6 +345,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # has edges in 2-pixel steps), so an edge blended with the table does not come and go with shake
         ss = sat[ry0:ry + rh + 1, rx0:rx + rw + 1]
         own = ss[m > 0]
+        typical = 255.0
         if len(own):
             own = own[::max(1, len(own) // 256)]
             typical = float(np.partition(own, len(own) // 2)[len(own) // 2])
@@ -368,7 +368,8 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # ones are not (never a piece of a block across the frame: a hand of a red block's hue, and the red
         # block it let go of a moment ago); the largest few
         for group in [still] + _touching(moved, mstats, gap=4)[:3]:
-            blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue)
+            blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue, sat,
+                         typical)
             if blob is not None and not _like_background(blob, tiny, sw * scale, c_min):
                 blobs.append(blob)
     return _merge_faces(blobs, gap=2 * scale), scene, grey
@@ -376,7 +377,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
 
 def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray, m: np.ndarray, rx0: int,
           ry0: int, min_area: float, small: np.ndarray, scale: int, mode: float, in_mover: np.ndarray,
-          hues: np.ndarray) -> Blob | None:
+          hues: np.ndarray, sat: np.ndarray, typical: float) -> Blob | None:
     """One block's blob from the connected regions of its colour: the largest, and the pieces within half
     a block of it (the same block split by an occluder)."""
     if not parts:
@@ -414,13 +415,22 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
     # two, the very last left out), each row's ends taken by the median, so that one row of noise
     # at the mask's edge does not move it
     hh = piece.shape[0]
-    rows = piece[max(0, hh - 1 - max(2, hh // 7)):hh - 1] > 0
+    r0 = max(0, hh - 1 - max(2, hh // 7))
+    rows = piece[r0:hh - 1] > 0
     filled = rows.any(axis=1)
     if filled.any():
+        ys = np.flatnonzero(filled) + r0 + y0  # the rows, in the segmented image
         rows = rows[filled]
-        firsts = rows.argmax(axis=1).tolist()
-        lasts = (rows.shape[1] - 1 - rows[:, ::-1].argmax(axis=1)).tolist()
-        lo, hi = float(statistics.median(firsts)), float(statistics.median(lasts))
+        firsts = rows.argmax(axis=1) + x0
+        lasts = rows.shape[1] - 1 - rows[:, ::-1].argmax(axis=1) + x0
+        # to a fraction of a pixel: the pixel just outside each end, as far as its saturation lies between
+        # the table's beyond it and the block's own, is that much block (a tap of 0.15 block is 4-5 pixels
+        # at 320 wide; whole pixels would blur it by one)
+        sw_ = sat.shape[1]
+        fl = _coverage(sat, ys, firsts - 1, np.clip(firsts - 3, 0, sw_ - 1), typical)
+        fr = _coverage(sat, ys, lasts + 1, np.clip(lasts + 3, 0, sw_ - 1), typical)
+        lo = float(np.median(firsts - fl)) - x0
+        hi = float(np.median(lasts + fr)) - x0
         base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
     else:
         base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
@@ -429,6 +439,17 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
                 bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                 area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
                 base_width=base, base_centre=mid, mover=mover, crcb=crcb)
+
+
+def _coverage(sat: np.ndarray, ys: np.ndarray, xs: np.ndarray, beyond: np.ndarray, typical: float) -> np.ndarray:
+    """How much of each pixel (ys, xs) is block: its saturation between the background's (at ``beyond``)
+    and the block's typical one, 0..1 (0 outside the image)."""
+    inside = (xs >= 0) & (xs < sat.shape[1])
+    xs = np.clip(xs, 0, sat.shape[1] - 1)
+    edge = sat[ys, xs].astype(np.float32)
+    bg = sat[ys, beyond].astype(np.float32)
+    span = np.maximum(typical - bg, 1.0)
+    return np.where(inside, np.clip((edge - bg) / span, 0.0, 1.0), 0.0)
 
 
 def _touching(parts: list[int], stats: np.ndarray, gap: int) -> list[list[int]]:
