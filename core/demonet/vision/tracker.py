@@ -291,6 +291,14 @@ class Tracker:
         disp = [(d, w) for d, w, _ in disp] if sum(w for _, w in still) >= 1.5 else still
         limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
         tol = 0.05 * bp
+        if len(disp) >= 2 and self.shift0 is not None:
+            # the blocks disagree (one is being pushed, by a hand not touching it in the picture): the
+            # background has a say, one vote, as a block at rest would (its registration against the first frame)
+            apart = any(np.linalg.norm(e - d) >= tol for e, _ in disp for d, _ in disp)
+            if apart and self.segmenter.shift is not None:
+                bgo = np.array(self.segmenter.shift) - self.shift0
+                if np.linalg.norm(bgo - self.drift) <= limit:
+                    disp = disp + [(bgo, 1.0)]
         best, key = None, None
         for d, _ in disp + [(self.offset, 0.0)]:
             if np.linalg.norm(d - self.drift) > limit:
