@@ -117,6 +117,12 @@ def _median_rows(a: np.ndarray) -> np.ndarray:
     return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
+def _overlaps(a: tuple, b: tuple, margin: float) -> bool:
+    """Do boxes (x, y, w, h) overlap, ``b`` grown by ``margin`` on every side?"""
+    return (a[0] < b[0] + b[2] + margin and b[0] - margin < a[0] + a[2]
+            and a[1] < b[1] + b[3] + margin and b[1] - margin < a[1] + a[3])
+
+
 def _hue_dist(a: float, b: float) -> float:
     return abs(((a - b + 90) % 180) - 90)
 
@@ -231,9 +237,12 @@ class Tracker:
 
             best = min(options, key=far)
             # a block at rest does not leap into the demonstrator's hand: a region of the demonstrator's
-            # far from where it rests (a hand of its colour) is not it; it is hidden this frame
+            # far from where it was seen a moment ago and not over it (a hand of its colour elsewhere) is not
+            # it, and the block is hidden this frame. A hand that has just lifted it overlaps where it was;
+            # a block hidden for more than a few frames may have been carried off
             if (not tr.moving and best.mover > 0.5 and self.block_px and tr.rest_pos is not None
-                    and far(best) > 0.5 * self.block_px):
+                    and far(best) > 0.5 * self.block_px and self.frames - tr.last_seen <= 3
+                    and not _overlaps(best.bbox, tr.bbox, 0.5 * self.block_px)):
                 rest.extend(options)
                 continue
             matched.append((tr, best))
@@ -537,10 +546,12 @@ class Tracker:
                 initial = [m.ObjectChange(t.colour, t.state, t.state) for t in sorted(tracks, key=lambda t: t.id)]
         # objects are reported once numbered (with the first states), so an object's id never changes;
         # a block is reported in a state only while nothing moves and it shows as released (no hand on
-        # it: a hand grasping it covers part of it before the block itself stirs)
+        # it: a hand grasping it covers part of it before the block itself stirs, and a hand of its own
+        # colour swells it instead: so not while it is in the demonstrator's region either)
         objects = [m.TrackedObject(id=t.id, colour=t.colour, centroid=(float(t.px[0]), float(t.px[1])),
                                    bbox=tuple(float(v) for v in t.bbox), moving=t.moving,
-                                   state=None if t.moving or self.in_motion or not self._released(t) else t.state)
+                                   state=None if t.moving or self.in_motion or not self._released(t)
+                                   or (t.blob is not None and t.blob.mover > 0.5 and t.visible) else t.state)
                    for t in sorted(tracks, key=lambda t: t.id)] if self.initial_sent else []
         return objects, initial, seg
 
