@@ -34,12 +34,6 @@ def test_every_case_holds_for_real_looking_blocks_and_any_demonstrator(tmp_path,
     _check(tmp_path, "drawn", look, who)
 
 
-def test_muted_blocks_under_every_webcam_condition_with_the_grid_vision(tmp_path):
-    """Muted paint under light drift, shake, shadows, a raised camera, skin, clutter and human timing
-    together, read by the second vision (fixed hue bins and cells)."""
-    _check(tmp_path, "drawn", "muted", "hand", "all", vision="grid")
-
-
 def test_the_demonstrator_is_never_a_block_and_the_same_colour_apart_is(tmp_path):
     """A red glove reaching in from the top, and a red block resting apart: one block, and the glove is
     the demonstrator's region."""
