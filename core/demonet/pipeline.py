@@ -284,11 +284,26 @@ def grounding_for(model_dir: str | Path, initial: Any, final: Any, vision: str |
     return learner.ground(*blocks)
 
 
+FAR = 0.75  # block widths: past a location's spread (a person puts a block down within ~0.4 of where it was)
+
+
 def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
     try:
-        states = [(b.colour, b.state) for b in vis.blocks_in_image(image)]
+        blocks = vis.blocks_in_image(image)
     except ValueError as exc:
         raise ValueError(f"the {what} picture {image}: {exc}") from None
+    for b in blocks:
+        # a block on the table (or bridging two) is read at the learned location nearest it; one farther than
+        # a location's spread from it is at none of them: an error naming it, not a silent wrong state
+        if b.state is None or b.state.relation not in ("none", "above") or b.position is None:
+            continue
+        lx = vis.location_x(b.state.location)
+        if lx is not None and abs(b.position[0] - lx) > FAR:
+            raise ValueError(f"the {what} picture {image}: the {b.colour} block stands at x={b.position[0]:+.2f} "
+                             f"block widths (pixel {b.pixel[0]:.0f},{b.pixel[1]:.0f}), {abs(b.position[0] - lx):.1f} "
+                             f"blocks from every location the model learned (the nearest is at {lx:+.2f}): the "
+                             "demonstrations never showed a block there")
+    states = [(b.colour, b.state) for b in blocks]
     marking: Counter[str] = Counter()
     for colour, state in states:
         if state is None:

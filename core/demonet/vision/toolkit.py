@@ -13,7 +13,6 @@ from ..sources import array_from_frame, read_image
 from .tracker import Labeller, Tracker, UnknownColour, tracks_of_image  # noqa: F401 (UnknownColour: re-exported)
 
 FILE = "vision.json"
-FAR = 0.75  # block widths: past a location's spread (a person puts a block down within ~0.4 of where it was)
 
 
 class TrackingVision:
@@ -59,26 +58,9 @@ class TrackingVision:
         img = read_image(image) if isinstance(image, (str, Path)) else image
         tracks = tracks_of_image(self.labeller, img, None if self.measure else self.block_scale,
                                  strict=self.strict_colours, register=not self.measure)
-        if not self.measure:
-            self._near_locations(tracks)
         return [Block(colour=t.colour, pixel=(float(t.px[0]), float(t.px[1])),
                       base_pixel=(float(t.px[0]), float(t.bbox[1] + t.bbox[3])),
                       position=(float(t.rest_pos[0]), float(t.rest_pos[1])), state=t.state) for t in tracks]
-
-    def _near_locations(self, tracks: list) -> None:
-        """A block on the table (or bridging two) is read at the learned location nearest it; one farther
-        than a location's spread from every learned location is in none of them: an error naming it, not
-        the nearest location (a silent wrong state)."""
-        for t in tracks:
-            if t.state is None or t.state.relation not in ("none", "above"):
-                continue  # a block standing on one block takes its support's location
-            x = float(t.rest_pos[0])
-            lx = self.labeller.location_x(t.state.location)
-            if lx is not None and abs(x - lx) > FAR:
-                near = min(((abs(x - p), p) for p in self.labeller.location_prototypes()), default=(abs(x - lx), lx))
-                raise ValueError(f"the {t.colour} block stands at x={x:+.2f} block widths (pixel "
-                                 f"{t.px[0]:.0f},{t.px[1]:.0f}), {near[0]:.1f} blocks from every location the model "
-                                 f"learned (the nearest is at {near[1]:+.2f}): no demonstration showed a block there")
 
     def states_in_image(self, image: Any) -> list[tuple[str, m.State]]:
         """(colour, state) of every block of a picture (a shorthand of ``blocks_in_image``)."""
