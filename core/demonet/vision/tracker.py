@@ -686,10 +686,11 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     blobs = [b for b in segment(img) if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2]
     if not blobs:
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
-    tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in blobs]))
-    # a block, not a coloured thing of another size or shape (a bluish mug under a cool cast)
-    bp = tr.block_px
+    # a block, not a coloured thing of another size or shape (a bluish mug under a cool cast): sized against
+    # the picture's own blocks (a picture from another lens than the model's has blocks of another size)
+    bp = float(np.median([b.base_width for b in blobs]))
     blobs = [b for b in blobs if 0.5 * bp < b.bbox[2] < 2.0 * bp and b.area > 0.3 * bp * bp] or blobs
+    tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in blobs]))
     tr.table_v = max(b.bottom for b in blobs)
     height = max(b.bbox[3] for b in blobs)  # a block's full height (one that nothing hides)
     for blob in sorted(blobs, key=lambda b: (b.centroid[0], b.centroid[1])):
