@@ -683,13 +683,19 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     bumped since), not for a picture taken by another camera, whose blocks lie anywhere."""
     tr = Tracker(labeller, learn=False, block_scale=block_scale)
     tr.width = img.shape[1]
-    blobs = [b for b in segment(img) if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2]
+    blobs = segment(img)
     if not blobs:
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
-    # a block, not a coloured thing of another size or shape (a bluish mug under a cool cast): sized against
-    # the picture's own blocks (a picture from another lens than the model's has blocks of another size)
-    bp = float(np.median([b.base_width for b in blobs]))
-    blobs = [b for b in blobs if 0.5 * bp < b.bbox[2] < 2.0 * bp and b.area > 0.3 * bp * bp] or blobs
+    # a region of a colour the model never saw that is not of a block's shape and size (a bluish mug under a
+    # cool cast) is no block; one of a known colour is kept whatever shows of it (a stacked block's strip)
+    shaped = [b for b in blobs if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2] or blobs
+    bp = float(np.median([b.base_width for b in shaped]))
+    if strict:  # (only where an unknown colour is an error: elsewhere every region is read as before)
+        blobs = [b for b in blobs if labeller.match(b) is not None or (
+            0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2 and 0.5 * bp < b.bbox[2] < 2.0 * bp
+            and b.area > 0.3 * bp * bp)]
+    if not blobs:
+        raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
     tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in blobs]))
     tr.table_v = max(b.bottom for b in blobs)
     height = max(b.bbox[3] for b in blobs)  # a block's full height (one that nothing hides)
