@@ -132,7 +132,7 @@ class Segmenter:
     def __init__(self, min_area_frac: float = 0.0006):
         self.min_area_frac = min_area_frac
         self.prev_mover: np.ndarray | None = None
-        self.first_grey: np.ndarray | None = None  # the video's first frame (YCrCb): what has come in since
+        self.first_ycc: np.ndarray | None = None  # the video's first frame (YCrCb): what has come in since
         self.ref_grey: np.ndarray | None = None
         self._grey: np.ndarray | None = None
         self._scale = 1
@@ -140,14 +140,14 @@ class Segmenter:
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
-        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover,
-                                           ycc0 if (ycc0 := self.first_grey) is not None else _ycc(bgr),
-                                           debug, self.scene.age)
+        # (the first frame has no reference: nothing has come in yet, as compared with itself)
+        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.first_ycc, debug,
+                                           self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
         self.prev_mover = self.scene.mover_half
-        if self.first_grey is None or self.first_grey.shape != self.scene.ycc.shape:
-            self.first_grey = self.scene.ycc  # the first frame (or the first at a new size)
+        if self.first_ycc is None or self.first_ycc.shape != self.scene.ycc.shape:
+            self.first_ycc = self.scene.ycc  # the first frame (or the first at a new size)
             self.ref_grey = None
         self._grey, self._scale, self._shift = grey, self.scene.scale, False
         if self.ref_grey is None:
@@ -188,15 +188,6 @@ def _three_channels(img: np.ndarray) -> np.ndarray:
     return img
 
 
-def _ycc(bgr: np.ndarray) -> np.ndarray:
-    """The YCrCb image the segmentation works on, of a frame (for the first frame, compared with itself)."""
-    bgr = _three_channels(bgr)
-    h, w = bgr.shape[:2]
-    scale = 1 if w <= 400 else 2 if w <= 960 else 4
-    small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
-    return cv2.cvtColor(white_balance(small)[0], cv2.COLOR_BGR2YCrCb)
-
-
 def segment(bgr: np.ndarray, min_area_frac: float = 0.0006) -> list[Blob]:
     """The blobs of one still picture (the demonstrator: what touches the border)."""
     return _segment(bgr, min_area_frac)[0]
@@ -209,9 +200,9 @@ def segment_scene(bgr: np.ndarray, min_area_frac: float = 0.0006) -> tuple[list[
 
 
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
-             first_grey: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
+             first_ycc: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
              ) -> tuple[list[Blob], Scene, np.ndarray]:
-    """One frame's blobs. ``first_grey``: the video's first frame in YCrCb (None for a still picture,
+    """One frame's blobs. ``first_ycc``: the video's first frame in YCrCb (None for a still picture,
     which has no demonstrator: only what has changed since the first frame and touches the border is);
     ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age."""
     bgr = _three_channels(bgr)
@@ -223,7 +214,6 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     small, background = white_balance(small)
     ycc = cv2.cvtColor(small, cv2.COLOR_BGR2YCrCb)  # luma and two chroma channels (a linear map: cheap)
     grey = ycc[:, :, 0]
-    scene_ycc = ycc
     bg, wide, tiny = _background(ycc)
     dl, dr, db = cv2.split(cv2.absdiff(ycc, bg))  # how far each pixel is from the background, per channel
     chroma = cv2.magnitude(np.float32(dr), np.float32(db))
@@ -239,7 +229,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
                                 cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255)))
     mask = colourful
     sh, sw = mask.shape
-    scene = Scene(scale=scale, ycc=scene_ycc)
+    scene = Scene(scale=scale, ycc=ycc)
     # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moved on
     # from there; found at half the resolution (an arm is large)
     # (against the background's edges spread wide: a strip the model misplaces along the table's far edge
@@ -252,7 +242,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     half = cv2.bitwise_or(half, cv2.compare(cv2.resize(light, hs_, interpolation=cv2.INTER_AREA), wide_l + l_min,
                                             cv2.CMP_GT))
     since = None
-    if first_grey is not None and first_grey.shape == ycc.shape:
+    if first_ycc is not None and first_ycc.shape == ycc.shape:
         # and in a video, what differs from its first frame (the empty scene: a hand as large as half the
         # picture is its own background in a median, not in the first frame), in luma (exposure taken out)
         # or in chroma
@@ -260,7 +250,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # swings the median of the frame; a pixel differs only from all of the first frame within 3 pixels
         # of it, so a camera shaken or drifted a little turns no edge into a change)
         y1 = cv2.resize(ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-        y0 = cv2.resize(first_grey, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
+        y0 = cv2.resize(first_ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
         ratio = _median((y0[::4, ::4, 0].astype(np.float32) + 1.0) / (y1[::4, ::4, 0].astype(np.float32) + 1.0))
         y1 = cv2.merge([cv2.convertScaleAbs(y1[:, :, 0], alpha=ratio), y1[:, :, 1], y1[:, :, 2]])
         k7 = np.ones((7, 7), np.uint8)
@@ -288,7 +278,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         elif movers.any():  # what reaches in has come in: a still thing at the border (clutter) has not
             changed = np.bincount(cc[since > 18], minlength=n)
             movers &= changed >= 0.25 * stats[:, cv2.CC_STAT_AREA]
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first_grey is not None:
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first_ycc is not None:
             # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
             # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
             # the frames since it last touched the border
