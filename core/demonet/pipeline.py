@@ -297,7 +297,8 @@ def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
         # a location's spread from it is at none of them: an error naming it, not a silent wrong state
         if b.state is None or b.state.relation not in ("none", "above") or b.position is None:
             continue
-        lx = vis.location_x(b.state.location)
+        where = getattr(vis, "location_x", None)  # (a vision written before the protocol had it: no check)
+        lx = where(b.state.location) if callable(where) else None
         if lx is not None and abs(b.position[0] - lx) > FAR:
             raise ValueError(f"the {what} picture {image}: the {b.colour} block stands at x={b.position[0]:+.2f} "
                              f"block widths (pixel {b.pixel[0]:.0f},{b.pixel[1]:.0f}), {abs(b.position[0] - lx):.1f} "

@@ -690,24 +690,32 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     # cool cast) is no block; one of a known colour is kept whatever shows of it (a stacked block's strip)
     shaped = [b for b in blobs if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2] or blobs
     bp = float(np.median([b.base_width for b in shaped]))
+
+    def blocklike(b: Blob) -> tuple[bool, float]:
+        return (0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2 and 0.5 * bp < b.bbox[2] < 2.0 * bp
+                and b.area > 0.3 * bp * bp, b.area)
+
     if strict:  # (only where an unknown colour is an error: elsewhere every region is read as before)
-        blobs = [b for b in blobs if labeller.match(b) is not None or (
-            0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2 and 0.5 * bp < b.bbox[2] < 2.0 * bp
-            and b.area > 0.3 * bp * bp)]
+        blobs = [b for b in blobs if labeller.match(b) is not None or blocklike(b)[0]]
     if not blobs:
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
-    tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in blobs]))
-    tr.table_v = max(b.bottom for b in blobs)
-    height = max(b.bbox[3] for b in blobs)  # a block's full height (one that nothing hides)
-    for blob in sorted(blobs, key=lambda b: (b.centroid[0], b.centroid[1])):
+    # one block per colour: of a colour's regions, the one of a block's shape and size (then the largest) is
+    # the block, whatever lies left of it (a bluish mug beside the blue block)
+    best: dict[str, Blob] = {}
+    for blob in blobs:
         if strict and labeller.match(blob) is None:  # before duplicates are dropped: an unknown colour never hides
             from .segment import hue_name
 
             raise UnknownColour(f"a {hue_name(blob.hue)} block (hue {blob.hue:.0f}) whose colour the model has "
                                 "never seen")
         colour = labeller.colour(blob, False)
-        if colour in tr.tracks:
-            continue
+        if colour not in best or blocklike(blob) > blocklike(best[colour]):
+            best[colour] = blob
+    chosen = list(best.values())
+    tr.block_px = block_scale * tr.width if block_scale else float(np.median([b.base_width for b in chosen]))
+    tr.table_v = max(b.bottom for b in chosen)
+    height = max(b.bbox[3] for b in chosen)  # a block's full height (one that nothing hides)
+    for colour, blob in sorted(best.items(), key=lambda cb: (cb[1].centroid[0], cb[1].centroid[1])):
         t = Track(id=len(tr.tracks) + 1, colour=colour)
         x, y, w, h = blob.bbox
         cx = tr._centre_x(blob)
