@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
+import atexit
+import queue
+import threading
+import weakref
+from concurrent.futures import Future
 from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 from dm_control import mjcf
@@ -13,6 +19,51 @@ from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 
 
 WIDE_FOVY = 50.0  # degrees: the "wide" view's lens (the demonstrations' is 34)
+
+
+class _RenderThread:
+    """The one thread of a process that renders and frees every world's OpenGL context. dm_control's EGL
+    context stays current on whichever thread last rendered with it (a zenoh callback's, a stage's), and
+    can be neither used nor freed from another: freed at interpreter exit from the main thread, it
+    printed EGL_BAD_ACCESS tracebacks after a green test run."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="demonet-render", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            fn, fut = self._jobs.get()
+            try:
+                fut.set_result(fn())
+            except BaseException as exc:  # handed to the caller
+                fut.set_exception(exc)
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        if threading.current_thread() is self._thread:
+            return fn()
+        fut: Future = Future()
+        self._jobs.put((fn, fut))
+        return fut.result()
+
+
+_render_thread: _RenderThread | None = None
+_render_lock = threading.Lock()
+
+
+def _renderer() -> _RenderThread:
+    global _render_thread
+    with _render_lock:
+        if _render_thread is None:
+            _render_thread = _RenderThread()
+        return _render_thread
+
+
+def _close_at_exit(ref: "weakref.ref[World]") -> None:
+    world = ref()
+    if world is not None:
+        world.close()
 
 
 @dataclass
@@ -69,6 +120,23 @@ class World:
             self.arm_joints.qpos[:] = HOME
             self.arm_actuators.ctrl[:] = HOME
         self.physics.forward()
+        self._at_exit: Callable[[], None] | None = None
+
+    def close(self) -> None:
+        """Free the physics and its rendering context (on the render thread); the world is unusable after.
+        Done at interpreter exit for a world still open, before dm_control's own clean-up."""
+        physics, self.physics = getattr(self, "physics", None), None
+        if self._at_exit is not None:
+            atexit.unregister(self._at_exit)
+            self._at_exit = None
+        if physics is not None:
+            _renderer().call(physics.free)
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # (at interpreter exit the render thread may be gone; nothing left to free then)
+            pass
 
     # ---------------------------------------------------------------- blocks
     def set_block(self, colour: str, pos: np.ndarray) -> None:
@@ -97,7 +165,14 @@ class World:
     # ---------------------------------------------------------------- camera
     def render(self, width: int | None = None, height: int | None = None) -> np.ndarray:
         """An RGB image from the fixed front camera."""
-        return self.physics.render(height or self.options.height, width or self.options.width, camera_id="front")
+        h, w = height or self.options.height, width or self.options.width
+        if self._at_exit is None:  # registered after dm_control's (its context is made at the first render):
+            # run before it at exit (atexit runs last-registered first)
+            self._at_exit = lambda ref=weakref.ref(self): _close_at_exit(ref)
+            rgb = _renderer().call(lambda: self.physics.render(h, w, camera_id="front"))
+            atexit.register(self._at_exit)
+            return rgb
+        return _renderer().call(lambda: self.physics.render(h, w, camera_id="front"))
 
     def project(self, point: np.ndarray, width: int | None = None, height: int | None = None) -> np.ndarray:
         """Pixel (u, v) of a world point in the front camera image."""
