@@ -1,7 +1,8 @@
 """The cell's access control: default deny, and per certificate identity exactly the traffic its stages need.
 
-:data:`ROLES` is the one table: for each host identity (the common name of its certificate from the cell's CA),
-what it does on which key below ``demonet/<cell>/``. :func:`access_control` turns it into the zenoh router's
+:data:`ROLES`, derived from the key-space's one declaration (:mod:`demonet.contract.keyspace`), says for each
+host identity (the common name of its certificate from the cell's CA) what it does on which key below
+``demonet/<cell>/``. :func:`access_control` turns it into the zenoh router's
 ``access_control`` section (``default_permission: deny``; rules on exact keys, so a declaration with a
 wildcard that widens — ``demonet/<cell>/**`` — matches no allow rule and is denied; zenoh does not count a
 superset as a match); ``demonet acl --cell C`` prints it, deploy/tls/router-tls.json5 carries it for the cell
@@ -25,38 +26,12 @@ import json
 import sys
 from typing import Any
 
-# identity -> role -> keys below demonet/<cell>/ ("frames/<camera>" for every camera named)
-ROLES: dict[str, dict[str, list[str]]] = {
-    "perception": {  # the camera source (or `demonet replay`) and the vision
-        "publish": ["frames/<camera>", "observations"],
-        "subscribe": ["frames/<camera>", "observations"],  # the vision reads frames; a source its credit
-        "answer": ["observations/log", "launch/perception"],  # what the vision reported, for a motion stage
-        "token": ["alive/vision", "alive/source", "alive/launch-perception"],
-        "watch": ["alive/**"],  # a source sends a stream again to a vision that came back
-    },
-    "learning": {  # the motion stage, the learner and the planner (and the router)
-        "publish": ["motions", "net", "plans"],
-        "subscribe": ["observations", "motions"],
-        "answer": ["motions/log", "net", "plan", "launch/learning"],
-        "ask": ["observations/log", "motions/log", "net", "robot/execute"],  # catching up; the planner's net;
-        "token": ["alive/motion", "alive/learner", "alive/planner", "alive/launch-learning",
-                  "lease/learner/*"],  # the cell's one learner: the planner takes a net from it only
-        "watch": ["alive/**", "lease/**"],
-    },
-    "robot": {  # the robot stage, and the hardware bridge beside it
-        "publish": ["robot/steps"],
-        "answer": ["robot/execute", "robot/hw/trajectory", "launch/robot"],
-        "ask": ["robot/hw/trajectory", "plan", "net"],
-        "token": ["alive/robot", "alive/hw-bridge", "alive/launch-robot",
-                  "lease/robot/*"],  # the cell's one robot: a client takes an execution reply from it only
-        "watch": ["alive/**", "lease/**"],
-    },
-    "viewer": {  # `demonet view`, `record`, `status`: reads everything, sends nothing
-        "subscribe": ["**"],
-        "ask": ["launch/*"],  # each host's launch: what runs, what was given up on
-        "watch": ["alive/**", "lease/**"],
-    },
-}
+from .contract.keyspace import KEYSPACE
+
+# identity -> role -> keys below demonet/<cell>/ ("frames/<camera>" for every camera named), derived from the
+# key-space's declaration (demonet.contract.keyspace: each key says who publishes, subscribes, answers, asks,
+# holds or watches it; each identity which liveliness names its processes hold and which leases they take)
+ROLES: dict[str, dict[str, list[str]]] = KEYSPACE.roles()
 
 MESSAGES: dict[str, list[tuple[str, str]]] = {  # role -> (flow, message)
     "publish": [("ingress", "put"), ("egress", "declare_subscriber")],
@@ -75,12 +50,13 @@ def keys(cell: str, key: str, cameras: list[str]) -> list[str]:
 
 
 def access_control(cell: str = "default", cameras: list[str] | None = None,
-                   extra: dict[str, dict[str, list[str]]] | None = None) -> dict[str, Any]:
+                   extra: dict[str, dict[str, list[str]]] | None = None,
+                   roles: dict[str, dict[str, list[str]]] | None = None) -> dict[str, Any]:
     """The router's ``access_control`` section for ``cell`` (``extra``: more identity -> role -> keys, e.g. a
-    test's own)."""
+    test's own; ``roles``: another key-space's table instead of :data:`ROLES`)."""
     cameras = cameras or ["front"]
     table: dict[str, dict[str, list[str]]] = {}
-    for source in (ROLES, extra or {}):
+    for source in (ROLES if roles is None else roles, extra or {}):
         for who, roles in source.items():
             for role, ks in roles.items():
                 table.setdefault(who, {}).setdefault(role, []).extend(ks)
@@ -126,16 +102,18 @@ def router_config_text(cell: str = "default", cameras: list[str] | None = None) 
     return HEADER + json.dumps(router_config(cell, cameras), indent=1) + "\n"
 
 
-def markdown_table() -> str:
-    """The table docs/deploy.md shows: identity x key x allowed operations."""
+def markdown_table(roles: dict[str, dict[str, list[str]]] | None = None) -> str:
+    """The table docs/deploy.md shows: identity x key x allowed operations (``roles``: as for
+    :func:`access_control`)."""
+    table = ROLES if roles is None else roles
     every = []
-    for roles in ROLES.values():
-        for ks in roles.values():
+    for mine in table.values():
+        for ks in mine.values():
             every += [k for k in ks if k not in every]
-    out = ["| key below `demonet/<cell>/` | " + " | ".join(f"`{w}`" for w in ROLES) + " |",
-           "|---|" + "---|" * len(ROLES)]
+    out = ["| key below `demonet/<cell>/` | " + " | ".join(f"`{w}`" for w in table) + " |",
+           "|---|" + "---|" * len(table)]
     for k in every:
-        cells = [", ".join(role for role, ks in ROLES[w].items() if k in ks) or "—" for w in ROLES]
+        cells = [", ".join(role for role, ks in table[w].items() if k in ks) or "—" for w in table]
         out.append(f"| `{k}` | " + " | ".join(cells) + " |")
     return "\n".join(out)
 

@@ -16,6 +16,7 @@ Rules this module enforces (measured with zenoh 1.10.2, see docs/architecture.md
 from __future__ import annotations
 
 import collections
+import functools
 import logging
 import os
 import queue
@@ -28,6 +29,8 @@ from typing import Any, Callable, Iterable
 import zenoh
 
 from . import messages as m
+from .contract.keyspace import (KEYSPACE, NAME_CHARS, NAME_MAX, Key, KeySpace, _shown, check_name,  # noqa: F401
+                                parse_alive)
 
 log = logging.getLogger("demonet.bus")
 
@@ -141,23 +144,7 @@ def _json_list(items: Iterable[str]) -> str:
     return json.dumps(list(items))
 
 
-NAME_MAX = 64  # a cell, camera, host or stage name: at most this many characters of NAME_CHARS
-NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
 KEY_MAX = 1024  # a whole key expression
-
-
-def _shown(text: str, limit: int = 40) -> str:
-    """A name quoted for an error line: printable ASCII only, cut to ``limit`` characters."""
-    text = str(text)
-    return ascii(text[:limit]) + (f" (... {len(text)} characters)" if len(text) > limit else "")
-
-
-def check_name(name: str, what: str = "name") -> str:
-    """A cell, camera, host or stage name: 1 to NAME_MAX characters of letters, digits, ``_ . -``."""
-    if not isinstance(name, str) or not name or len(name) > NAME_MAX or not set(name) <= NAME_CHARS \
-            or name in (".", ".."):
-        raise ValueError(f"{what} {_shown(name)} must be 1 to {NAME_MAX} characters of letters, digits, _ . -")
-    return name
 
 
 def check_key(key: str, *, wildcards: bool = False, what: str = "key") -> str:
@@ -176,65 +163,44 @@ def check_key(key: str, *, wildcards: bool = False, what: str = "key") -> str:
 
 
 class Keys:
-    """The key-space of one cell (docs/architecture.md): ``demonet/<cell>/...``; every name in it (cell,
-    camera, host, stage) is :func:`check_name`'s."""
+    """The key-space of one cell, ``demonet/<cell>/...``, from its one declaration
+    (:data:`demonet.contract.keyspace.KEYSPACE`, or ``space``): each declared key is an attribute named as the
+    key is, a string for a key without parameters (``keys.observations``, ``keys.net``), a function of them for
+    one with (``keys.frames("front")``, ``keys.launch("robot")``, ``keys.alive("vision")``, ``keys.lease("robot")``;
+    a parameter not given is the wildcard that reads every instance: ``keys.frames()`` is ``.../frames/*``).
+    Every name in a key (cell, camera, host, stage) is :func:`check_name`'s."""
 
-    def __init__(self, cell: str = "default"):
+    def __init__(self, cell: str = "default", space: KeySpace = KEYSPACE):
         check_name(cell, "cell name")
         self.cell = cell
         self.prefix = f"demonet/{cell}"
+        self.space = space
+        for key in space.keys:
+            if key.params:
+                setattr(self, key.name, functools.partial(self._key, key))
+            else:
+                setattr(self, key.name, f"{self.prefix}/{key.pattern}")
 
-    def frames(self, camera: str = "*") -> str:
-        return f"{self.prefix}/frames/{camera if camera == '*' else check_name(camera, 'camera name')}"
-
-    @property
-    def observations(self) -> str:
-        return f"{self.prefix}/observations"
-
-    def launch(self, host: str = "*") -> str:
-        return f"{self.prefix}/launch/{host if host == '*' else check_name(host, 'host name')}"
-
-    @property
-    def observation_log(self) -> str:
-        return f"{self.prefix}/observations/log"
-
-    @property
-    def motions(self) -> str:
-        return f"{self.prefix}/motions"
-
-    @property
-    def motion_log(self) -> str:
-        return f"{self.prefix}/motions/log"
-
-    @property
-    def net(self) -> str:
-        return f"{self.prefix}/net"
-
-    @property
-    def plan(self) -> str:
-        return f"{self.prefix}/plan"
-
-    @property
-    def execute(self) -> str:
-        return f"{self.prefix}/robot/execute"
-
-    @property
-    def plans(self) -> str:
-        return f"{self.prefix}/plans"
-
-    @property
-    def steps(self) -> str:
-        return f"{self.prefix}/robot/steps"
+    def _key(self, key: Key, *args: str, **values: str) -> str:
+        return f"{self.prefix}/{key.below(*args, **values)}"
 
     def hw(self, what: str = "**") -> str:
-        return f"{self.prefix}/robot/hw/{what}"
+        """A key of the hardware bridge's, ``robot/hw/<what>`` (``hw("trajectory")`` is ``keys.hw_trajectory``)."""
+        return f"{self.prefix}/robot/hw/{what if what == '**' else check_name(what)}"
 
-    def alive(self, stage: str = "**") -> str:
-        return f"{self.prefix}/alive/{stage if stage in ('**', '') else check_name(stage, 'stage name')}"
+    def find(self, key_expr: str) -> tuple[Key, dict[str, str]] | None:
+        """The declared key a full key of this cell is an instance of, and its parameters (None: no such key)."""
+        head = self.prefix + "/"
+        return self.space.find(key_expr[len(head):]) if key_expr.startswith(head) else None
 
-    def lease(self, role: str, holder: str = "*") -> str:
-        """The key of a role's lease (:meth:`Bus.lease`): ``.../lease/<role>/<since>-<zid>``."""
-        return f"{self.prefix}/lease/{check_name(role, 'role')}/{holder if holder == '*' else check_name(holder)}"
+    def param(self, key_expr: str, key: str, param: str) -> str:
+        """Parameter ``param`` of a full key that is an instance of the declared key ``key`` ("" if it is not)."""
+        got = self.find(key_expr)
+        return got[1].get(param, "") if got is not None and got[0].name == key else ""
+
+    def alive_name(self, key_expr: str) -> str:
+        """The liveliness name of a token on this cell's ``alive/<stage>`` ("" for any other key)."""
+        return self.param(key_expr, "alive", "stage")
 
     @property
     def all(self) -> str:
@@ -378,13 +344,14 @@ class Publisher:
 class Bus:
     """One zenoh session bound to a cell. Use as a context manager."""
 
-    def __init__(self, config: BusConfig | None = None, cell: str = "default"):
+    def __init__(self, config: BusConfig | None = None, cell: str = "default", space: KeySpace = KEYSPACE):
+        """``space``: the key-space its :attr:`keys` come from (the declared one; a test's own with one key more)."""
         global _log_started
         if not _log_started:
             zenoh.init_log_from_env_or("error")
             _log_started = True
         self.config = config or BusConfig()
-        self.keys = Keys(cell)
+        self.keys = Keys(cell, space)
         _check_descriptors()
         conf = self.config.to_zenoh()
         self.insecure_endpoints = self.config.plain_off_host(conf)  # accepted with --insecure: `status` shows them
@@ -528,16 +495,15 @@ class Bus:
     def insecure_token(self, name: str) -> None:
         """Say on the cell that ``name`` runs over plain TCP beyond its host (``--insecure``): ``insecure/<name>``."""
         if self.insecure_endpoints:
-            self._keep(self.session.liveliness().declare_token(
-                f"{self.keys.prefix}/insecure/{check_name(name, 'stage name')}"))
+            self._keep(self.session.liveliness().declare_token(self.keys.insecure(name)))
 
     def insecure(self, timeout: float = 1.0) -> list[str]:
         """The stages of this cell that said they run over plain TCP beyond their host."""
         out = []
-        for rep in self.session.liveliness().get(f"{self.keys.prefix}/insecure/*", timeout=timeout):
+        for rep in self.session.liveliness().get(self.keys.insecure("*"), timeout=timeout):
             if rep.ok is not None:
-                out.append(str(rep.ok.key_expr).rsplit("/", 1)[-1])
-        return sorted(set(out))
+                out.append(self.keys.param(str(rep.ok.key_expr), "insecure", "stage"))
+        return sorted(set(out) - {""})
 
     def token(self, stage: str) -> None:
         self._keep(self.session.liveliness().declare_token(self.keys.alive(stage)))
@@ -553,7 +519,7 @@ class Bus:
         for rep in self.session.liveliness().get(self.keys.lease(role), timeout=timeout):
             if rep.ok is None:
                 continue
-            since, _, zid = str(rep.ok.key_expr).rsplit("/", 1)[-1].partition("-")
+            since, _, zid = self.keys.param(str(rep.ok.key_expr), "lease", "holder").partition("-")
             if since.isdigit() and zid:
                 out.append((int(since), zid))
         return sorted(set(out))
@@ -605,24 +571,24 @@ class Bus:
 
     def alive(self, timeout: float = 1.0) -> list[str]:
         """Stages alive in this cell, from liveliness tokens."""
-        prefix = self.keys.alive("")
         names = []
-        for reply in self.session.liveliness().get(self.keys.alive("**"), timeout=timeout):
+        for reply in self.session.liveliness().get(self.keys.alive(), timeout=timeout):
             if reply.ok is not None:
-                names.append(str(reply.ok.key_expr)[len(prefix):])
-        return sorted(set(names))
+                names.append(self.keys.alive_name(str(reply.ok.key_expr)))
+        return sorted(set(names) - {""})
 
     def wait_alive(self, stages: Iterable[str], timeout: float = 10.0) -> bool:
         """Wait until every stage of ``stages`` (``name*``: one whose name begins so) holds its liveliness
         token in this cell: the tokens there now and as they come, from a liveliness subscriber."""
         want = set(stages)
-        prefix = self.keys.alive("")
         holders: collections.Counter[str] = collections.Counter()  # a stage restarted holds its name twice
         have = holders.keys()  # until the old session's token goes
         changed = threading.Condition()
 
         def on_token(sample: Any) -> None:
-            name = str(sample.key_expr)[len(prefix):]
+            name = self.keys.alive_name(str(sample.key_expr))
+            if not name:
+                return
             with changed:
                 holders[name] += 1 if sample.kind == zenoh.SampleKind.PUT else -1
                 if holders[name] <= 0:
@@ -632,7 +598,7 @@ class Bus:
         def met() -> bool:
             return all(w in have or (w.endswith("*") and any(h.startswith(w[:-1]) for h in have)) for w in want)
 
-        sub = self.on_liveliness(self.keys.alive("**"), on_token)
+        sub = self.on_liveliness(self.keys.alive(), on_token)
         try:
             with changed:
                 return changed.wait_for(met, timeout=timeout)

@@ -48,16 +48,18 @@ import msgspec
 
 from . import messages as m
 from .bus import Bus
-from .wire import from_channel, json_schema, to_channel
+from .contract.keyspace import KEYSPACE, KeySpace
+from .wire import from_channel, json_schema, name_of, to_channel
 
 log = logging.getLogger("demonet.record")
 
-# the message type carried on each key (below demonet/<cell>/), and its schema's name
-KEY_TYPES: list[tuple[str, Any, str]] = [
-    ("frames/", m.Frame, "Frame"), ("observations", m.Observations, "Observations"),
-    ("motions", m.MotionMsg, "MotionMsg"), ("net", m.NetMsg, "NetMsg"), ("plans", m.PlanReply, "PlanReply"),
-    ("robot/steps", m.StepEvent, "StepEvent"), ("robot/hw/", m.HwTrajectory, "HwTrajectory"),
-]
+# the message type carried on each recorded key (below demonet/<cell>/: its pattern), and its schema's name:
+# from the key-space's declaration (demonet.contract.keyspace, ``recorded``)
+def key_types(space: KeySpace = KEYSPACE) -> list[tuple[str, Any, str]]:
+    return [(k.pattern, k.payload, name_of(k.payload)) for k in space.recorded]
+
+
+KEY_TYPES = key_types()
 DERIVED = ("/image", "/annotations", "net/picture")  # what Foxglove shows; not bus messages
 # a sample that is no demonet message (a key demonet does not know, or a malformed payload), kept as it came
 RAW_SCHEMA = ("demonet.Raw", "jsonschema", json.dumps({
@@ -72,19 +74,21 @@ def _below_cell(topic: str) -> str:
     return "/".join(parts[2:]) if len(parts) > 2 and parts[0] == "demonet" else topic
 
 
-def type_of(topic: str) -> Any:
-    entry = _entry(topic)
+def type_of(topic: str, space: KeySpace = KEYSPACE) -> Any:
+    """The message type recorded on ``topic`` (a full key, or one below the cell; None: no recorded key)."""
+    entry = _entry(topic, space)
     return entry[1] if entry else None
 
 
-def _entry(topic: str) -> tuple[str, Any, str] | None:
+def _entry(topic: str, space: KeySpace = KEYSPACE) -> tuple[str, Any, str] | None:
     topic = _below_cell(topic)
     if topic.endswith(DERIVED):
         return None
-    for prefix, kind, name in KEY_TYPES:
-        if topic == prefix or (prefix.endswith("/") and topic.startswith(prefix)):
-            return prefix, kind, name
-    return None
+    found = space.find(topic)
+    if found is None or not found[0].recorded:
+        return None
+    key = found[0]
+    return key.pattern, key.payload, name_of(key.payload)
 
 
 class CameraClock:
@@ -136,6 +140,7 @@ class CellTap:
 
     def __init__(self, bus: Bus, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
         self._cell = bus.keys.prefix
+        self._space = bus.keys.space  # the key-space that says what each key carries
         self.quality = jpeg_quality
         self.view = FoxgloveView() if foxglove else None
         self.clock = CameraClock()
@@ -188,10 +193,9 @@ class CellTap:
             self.emit(topic, encoding, schema, data, log_time)
             self.count += 1
 
-    @staticmethod
-    def decode(topic: str, payload: bytes) -> Any:
+    def decode(self, topic: str, payload: bytes) -> Any:
         """The bus message of a sample (None: no demonet message, or a malformed one)."""
-        kind = type_of(topic)
+        kind = type_of(topic, self._space)
         if kind is None:
             return None
         try:
@@ -206,7 +210,7 @@ class CellTap:
         it, as it came, base64, on ``<key>/raw``), then what Foxglove's panels show of it."""
         import base64
 
-        kind = type_of(topic)
+        kind = type_of(topic, self._space)
         if msg is None:
             msg = self.decode(topic, payload)
         if log_time is None:
@@ -223,7 +227,7 @@ class CellTap:
         if msg is None:
             return [(topic + "/raw", "json", RAW_SCHEMA,
                      json.dumps({"base64": base64.b64encode(payload).decode()}).encode())]
-        entry = _entry(topic)
+        entry = _entry(topic, self._space)
         out = [(topic, "json", _json_schema(entry[1], entry[2]), data)]
         if self.view is not None:
             try:  # what Foxglove's panels show is derived after the message itself is safely converted
@@ -455,9 +459,11 @@ class FoxgloveView:
         return fm.ImageAnnotations(points=points, texts=texts)
 
 
-def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[str, int, bytes]]:
+def read_messages(path: str | Path, keys: str | None = None, space: KeySpace = KEYSPACE
+                  ) -> Iterator[tuple[str, int, bytes]]:
     """(topic below the cell, log time in ns, the bus payload: MessagePack) in recorded order, from a recording
-    of either format (Foxglove's derived channels skipped); ``keys``: a topic prefix such as ``frames/``."""
+    of either format (Foxglove's derived channels skipped); ``keys``: a topic prefix such as ``frames/``;
+    ``space``: the key-space that says what each key carries."""
     import base64
 
     from mcap.reader import make_reader
@@ -482,7 +488,7 @@ def read_messages(path: str | Path, keys: str | None = None) -> Iterator[tuple[s
                     continue
                 data = message.data
                 if channel.message_encoding == "json":
-                    kind = type_of(topic)
+                    kind = type_of(topic, space)
                     try:
                         if kind is not None and not channel.topic.endswith("/raw"):
                             data = m.encode(from_channel(data, kind))

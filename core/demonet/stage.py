@@ -21,6 +21,7 @@ import zenoh
 
 from . import messages as m
 from .bus import Bus, Inbox, reply, reply_error
+from .contract.keyspace import parse_alive
 
 log = logging.getLogger("demonet.stage")
 
@@ -68,18 +69,18 @@ class StageRunner(threading.Thread):
 
         notify(self.hooks, hook, self.alive_name, **kwargs)
 
-    def wait_stage(self, prefix: str, timeout: float) -> bool:
-        """Wait (on its liveliness token, which a stage declares after its queryables) for a stage whose
-        name starts with ``prefix``: a query sent before this session has heard of one finds no one and
-        returns at once."""
+    def wait_stage(self, stage: str, timeout: float) -> bool:
+        """Wait (on its liveliness token, which a stage declares after its queryables) for a runner of
+        ``stage`` in the cell (a token ``<stage>`` or ``<stage>-<instance>``: :func:`parse_alive`): a query
+        sent before this session has heard of one finds no one and returns at once."""
         seen = threading.Event()
-        alive = self.bus.keys.alive("")
 
         def on_token(sample: zenoh.Sample) -> None:
-            if str(sample.key_expr)[len(alive):].startswith(prefix) and sample.kind == zenoh.SampleKind.PUT:
+            if sample.kind == zenoh.SampleKind.PUT and \
+                    parse_alive(self.bus.keys.alive_name(str(sample.key_expr))).is_stage(stage):
                 seen.set()
 
-        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+        self.bus.on_liveliness(self.bus.keys.alive(), on_token)
         return seen.wait(timeout)
 
     # subclasses ------------------------------------------------------------
@@ -210,8 +211,8 @@ class SourceRunner(StageRunner):
             self.bus.on_sample(self.bus.keys.observations, on_obs)
 
         def on_token(sample: zenoh.Sample) -> None:  # the vision's comings and goings matter to every source
-            name = str(sample.key_expr)[len(self.bus.keys.alive("")):]
-            if not name.startswith("vision"):
+            name = self.bus.keys.alive_name(str(sample.key_expr))
+            if not parse_alive(name).is_stage("vision"):
                 return
             if sample.kind == zenoh.SampleKind.DELETE:
                 self._visions.discard(name)
@@ -224,7 +225,7 @@ class SourceRunner(StageRunner):
                 self._vision_back.set()
                 with self._acked_cv:
                     self._acked_cv.notify_all()
-        self.bus.on_liveliness(self.bus.keys.alive("**"), on_token)
+        self.bus.on_liveliness(self.bus.keys.alive(), on_token)
 
     def _new_stream(self) -> None:
         """A fresh id; under ``demonet launch``, a file's n-th stream has the id it had before the source

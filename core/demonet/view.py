@@ -31,6 +31,7 @@ import time
 from typing import Any
 
 from .bus import Bus
+from .contract.keyspace import KEYSPACE
 from .record import CellTap
 
 log = logging.getLogger("demonet.view")
@@ -44,7 +45,9 @@ ALIVE_SCHEMA = {"$schema": "http://json-schema.org/draft-07/schema#", "type": "o
 LATCHED = ("alive", "net", "net/picture", "plans")  # below the cell
 # the channels every cell has, made before any viewer can connect (below the cell; frames/<camera>/...: the
 # ``cameras`` given, the rest as they appear, each camera's three at once)
-FIXED = ("observations", "motions", "net", "net/picture", "plans", "robot/steps")
+# (every recorded key without a parameter: demonet.contract.keyspace; and the net's picture after the net)
+FIXED = tuple(x for k in KEYSPACE.recorded if not k.params
+              for x in ((k.pattern, "net/picture") if k.pattern == "net" else (k.pattern,)))
 
 
 class _Listener:
@@ -97,8 +100,8 @@ class LiveView(CellTap):
         self._alive: set[str] = set()
         self._alive_lock = threading.Lock()
         super().__init__(bus, keys, jpeg_quality, foxglove=True)
-        self._alive_prefix = bus.keys.alive("")
-        bus.on_liveliness(bus.keys.alive("**"), self._on_token)
+        self._keys = bus.keys
+        bus.on_liveliness(bus.keys.alive(), self._on_token)
 
     @property
     def url(self) -> str:
@@ -150,7 +153,9 @@ class LiveView(CellTap):
         """zenoh's liveliness callback: a stage came or went; the list goes out through the tap's thread."""
         import zenoh
 
-        name = str(sample.key_expr)[len(self._alive_prefix):]
+        name = self._keys.alive_name(str(sample.key_expr))
+        if not name:
+            return
         with self._alive_lock:
             if sample.kind == zenoh.SampleKind.DELETE:
                 self._alive.discard(name)

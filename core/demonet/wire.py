@@ -29,29 +29,15 @@ from typing import Any
 import msgspec
 
 from . import messages as m
+from .contract.keyspace import COMMANDS as COMMANDS_OF, KEYSPACE, STAGES as STAGES_OF, KeySpace
 
-# key below demonet/<cell>/, how it is used, what travels (request type, reply type for queries), QoS
-KEYS: list[tuple[str, str, Any, Any, str]] = [
-    ("frames/<camera>", "put", m.Frame, None,
-     "RELIABLE; live cameras DROP under congestion (their end-of-demonstration marks BLOCK); files and recordings "
-     "BLOCK, with credit from observations"),
-    ("observations", "put", m.Observations, None, "RELIABLE + BLOCK"),
-    ("observations/log", "query", None, m.ObservationsLog, "the vision stage answers with its recent starts, "
-     "motions and ends of demonstrations"),
-    ("motions", "put", m.MotionMsg, None, "RELIABLE + BLOCK"),
-    ("motions/log", "query", None, m.MotionLog, "the motion stage answers with every motion message it sent"),
-    ("net", "put and query", m.NetMsg, m.NetMsg, "put after every change; a query (no payload) gets the latest"),
-    ("plan", "query", m.PlanRequest, m.PlanReply, "the planner host answers"),
-    ("robot/execute", "query", m.ExecuteRequest, m.ExecuteReply, "the robot stage answers (the core executor)"),
-    ("plans", "put", m.PlanReply, None, "RELIABLE + BLOCK; the planner host (or `demonet plan --cell`) puts every "
-     "plan it answers with, for watchers"),
-    ("robot/steps", "put", m.StepEvent, None, "RELIABLE + BLOCK; the robot stage (or `demonet imitate --cell`) puts "
-     "each step, re-plan and end of a run, for watchers"),
-    ("robot/hw/trajectory", "query", m.HwTrajectory, m.HwAck, "the hardware bridge answers the hardware stub"),
-    ("launch/<host>", "query", None, m.LaunchStatus, "`demonet launch` answers with its stages' states, given-up "
-     "ones included (`demonet status` asks)"),
-    ("alive/<stage>", "liveliness token", None, None, "one per running stage; gone when it stops or dies"),
-]
+# key below demonet/<cell>/, how it is used, what travels (request type, reply type for queries), QoS: from the
+# key-space's one declaration (demonet.contract.keyspace)
+def keys_of(space: KeySpace = KEYSPACE) -> list[tuple[str, str, Any, Any, str]]:
+    return [(k.pattern, k.use, k.payload, k.reply, k.note) for k in space.keys]
+
+
+KEYS = keys_of()
 
 
 def name_of(kind: Any) -> str:
@@ -257,11 +243,12 @@ def from_channel(data: bytes, kind: Any) -> Any:
     return msgspec.convert(_from_doc(msgspec.json.decode(data), msgspec.inspect.type_info(kind)), kind)
 
 
-def schema(key: str) -> dict[str, Any]:
+def schema(key: str, space: KeySpace = KEYSPACE) -> dict[str, Any]:
     """The wire JSON Schema of what travels on ``key`` (below the cell; ``frames/front`` matches
     ``frames/<camera>``). A query key whose request and reply differ: one schema whose ``definitions`` are
     ``request`` and ``reply``."""
-    for k, _use, req, rep, _qos in KEYS:
+    keys = keys_of(space)
+    for k, _use, req, rep, _qos in keys:
         pattern = k.split("<")[0]
         if key == k or (("<" in k) and key.startswith(pattern)) or key == k.split("/<")[0]:
             kinds = [t for t in (req, rep) if t is not None]
@@ -276,7 +263,7 @@ def schema(key: str) -> dict[str, Any]:
                 return {"$schema": DRAFT, "title": k, "description": f"the query on {k}: definitions/request "
                         "is what is sent, definitions/reply what comes back", "definitions": parts}
             return json_schema(kinds[0], title=name_of(kinds[0]) if kinds[0] is m.MotionMsg else None)
-    raise ValueError(f"no such key {key!r}; keys: {', '.join(k for k, *_ in KEYS)}")
+    raise ValueError(f"no such key {key!r}; keys: {', '.join(k for k, *_ in keys)}")
 
 
 def _type(t: Any) -> str:
@@ -297,7 +284,7 @@ def _type(t: Any) -> str:
                                                                                              type(t).__name__)
 
 
-def _structs() -> list[type]:
+def _structs(space: KeySpace = KEYSPACE) -> list[type]:
     seen: list[type] = []
 
     def visit(t: Any) -> None:
@@ -312,16 +299,17 @@ def _structs() -> list[type]:
         for x in getattr(t, "types", ()) + getattr(t, "item_types", ()):
             visit(x)
 
-    for _k, _u, req, rep, _q in KEYS:
+    for _k, _u, req, rep, _q in keys_of(space):
         for kind in (req, rep):
             if kind is not None:
                 visit(msgspec.inspect.type_info(kind))
     return seen
 
 
-def markdown() -> str:
+def markdown(space: KeySpace = KEYSPACE) -> str:
     out = ["# The wire format", "",
-           "Generated from `demonet.messages` by `python -m demonet.wire` (a test fails when this file is out of",
+           "Generated from the key-space's declaration (`demonet.contract.keyspace`) and the message types",
+           "(`demonet.messages`) by `python -m demonet.wire` (a test fails when this file is out of",
            "date). Every key is below `demonet/<cell>/`. Payloads are MessagePack maps (msgspec structs);",
            f"this is schema version **{m.SCHEMA}**.", "",
            "**Rules.** Every top-level message has a `type` field (the tag below) and a `schema` field (the",
@@ -353,12 +341,24 @@ def markdown() -> str:
            "object with the fields of both messages, and binary is base64 text (`contentEncoding` `base64`).",
            "`demonet.wire.to_channel` and `from_channel` convert, losslessly; replay reads this JSON, the JSON",
            "of recordings made before it (the wire's shapes), and the MessagePack of the first recordings.", "",
-           "## Keys", "", "| key | use | payload | reply | QoS / who |", "|---|---|---|---|---|"]
-    for k, use, req, rep, qos in KEYS:
-        out.append(f"| `{k}` | {use} | {f'`{name_of(req)}`' if req is not None else '—'} | "
-                   f"{f'`{name_of(rep)}`' if rep is not None else '—'} | {qos} |")
-    out += ["", "`MotionMsg` is `MotionEvent` or `DemoBoundary`, told apart by `type`.", "", "## Messages", ""]
-    for cls in _structs():
+           "## Keys", "",
+           "*Hosts* are the certificate identities of the router's default-deny access control (docs/deploy.md):",
+           "what each may do on the key (`publish`, `subscribe`, `answer` a query, `ask` one, hold a liveliness",
+           "`token`, `watch` tokens); anything else is denied.", "",
+           "| key | use | payload | reply | QoS / who | hosts |", "|---|---|---|---|---|---|"]
+    for key in space.keys:
+        req, rep = key.payload, key.reply
+        out.append(f"| `{key.pattern}` | {key.use} | {f'`{name_of(req)}`' if req is not None else '—'} | "
+                   f"{f'`{name_of(rep)}`' if rep is not None else '—'} | {key.note} | {space.who(key)} |")
+    out += ["", "`MotionMsg` is `MotionEvent` or `DemoBoundary`, told apart by `type`. A recording keeps what is",
+            "put on " + ", ".join(f"`{k.pattern}`" for k in space.recorded) + ".", "",
+            "**Liveliness names.** The name on `alive/<stage>` says what holds the token, in the first of these",
+            "forms it has (`<stage>`: " + ", ".join(f"`{s}`" for s in STAGES_OF) + "; `<command>`: "
+            + ", ".join(f"`{c}`" for c in COMMANDS_OF) + "; any other part a name):", "",
+            "| name | kind | what holds it |", "|---|---|---|"]
+    out += [f"| `{f.form}` | {f.kind} | {f.note} |" for f in space.alive_forms]
+    out += ["", "## Messages", ""]
+    for cls in _structs(space):
         info = msgspec.inspect.type_info(cls)
         tag = f" — `type`: `{json.dumps(info.tag)[1:-1]}`" if info.tag is not None else ""
         out += [f"### `{cls.__name__}`{tag}" + (" (array)" if info.array_like else ""), ""]
@@ -374,14 +374,15 @@ def markdown() -> str:
     return "\n".join(out)
 
 
-def schema_files() -> dict[str, str]:
+def schema_files(space: KeySpace = KEYSPACE) -> dict[str, str]:
     """The shipped schema files: file name -> text (see the module's docstring)."""
     out = {}
-    for k, _use, req, rep, _qos in KEYS:
+    for k, _use, req, rep, _qos in keys_of(space):
         if req is None and rep is None:
             continue
         name = k.replace("<", "").replace(">", "").replace("/", "_") + ".json"
-        out[name] = json.dumps(schema(k.split("/<")[0] if "<" in k else k), indent=1, sort_keys=True) + "\n"
+        out[name] = json.dumps(schema(k.split("/<")[0] if "<" in k else k, space), indent=1,
+                               sort_keys=True) + "\n"
     return out
 
 

@@ -40,6 +40,7 @@ def _launch(args: argparse.Namespace) -> int:
 def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, host: str) -> None:
     """Answer ``launch/<host>`` with the launcher's stages (for `demonet status`), on the stages' bus."""
     from ..bus import Bus, BusConfig, reply
+    from ..contract.keyspace import alive_name
 
     bus_doc = doc.get("bus") or {}
     base = Path(doc.get("_dir", "."))
@@ -49,7 +50,7 @@ def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, 
     try:
         with Bus(config, cell=args.cell or doc.get("cell", "default")) as bus:
             inbox = bus.queryable(bus.keys.launch(host))
-            bus.token(f"launch-{host}")  # once its status can be asked for
+            bus.token(alive_name("launch", host=host))  # once its status can be asked for
             while not launcher.stop.is_set():
                 q = inbox.get(timeout=0.1)
                 if q is not None:
