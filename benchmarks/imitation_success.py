@@ -49,7 +49,10 @@ def main() -> int:
                 robot = pm.create("robot", "dmcontrol", {"model_dir": str(models[c.model].model_dir)})
                 goal = tmp / "demos" / c.pictures[2] / f"{c.pictures[3]}.png"
                 try:
-                    res = robot.imitate(models[c.model].model_dir, paths[c.pictures[1]], goal, start_dir / "imit")
+                    from demonet.usecases.imitate import imitate
+
+                    res = imitate(robot, models[c.model].model_dir, paths[c.pictures[1]], goal, start_dir / "imit",
+                                  name="dmcontrol")
                     ok += bool(res["success"])
                     truth += bool(res.get("truth_success"))
                 except Exception as exc:  # an error is a failed run

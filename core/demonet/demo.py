@@ -16,8 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from .interfaces import Budget
-from .pipeline import learn, markings_from_images
+from .pipeline import learn
 from .plugins import COMPARED_PLANNERS, manager
+from .usecases.imitate import imitate
+from .usecases.pictures import task_from_pictures
 
 
 @dataclass
@@ -97,8 +99,9 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
         net = nets[c.model]
         mdir = out / "models" / c.model
         pic = lambda s, p: str(out / "demonstrations" / s / f"{p}.png")  # noqa: E731
-        initial, final = markings_from_images(mdir, pic(c.pictures[0], c.pictures[1]),
-                                              pic(c.pictures[2], c.pictures[3]), net=net)
+        task = task_from_pictures(mdir, pic(c.pictures[0], c.pictures[1]), pic(c.pictures[2], c.pictures[3]),
+                                  net=net, stages=pm)
+        initial, final = task.initial, task.final
         answers = {}
         for pl in planners:
             try:
@@ -129,7 +132,8 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
             goal_pic = out / "demonstrations" / c.pictures[2] / f"{c.pictures[3]}.png"
             robot = pm.simulator({"model_dir": str(out / "models" / c.model)})
             try:
-                res = robot.imitate(out / "models" / c.model, start_pic, goal_pic, d)
+                res = imitate(robot, out / "models" / c.model, start_pic, goal_pic, d, stages=pm,
+                              name=pm.simulator_name())
                 row["imitation"] = "success" if res["success"] else f"failed (saw {vector(nets[c.model], res['final_marking_seen'])})"
                 if res.get("replans"):
                     row["imitation"] += f", {res['replans']} re-plan(s)"
@@ -164,7 +168,8 @@ def generalized(out: Path, pm: Any, sim: Any) -> dict[str, Any]:
     pics = film_scene(sc, out / "scenes" / "tower-of-5", lambda scenario, folder: sim.demonstrate(scenario, folder))
     robot = pm.simulator({"model_dir": str(model)})
     try:
-        res = robot.imitate(model, pics["initial"], pics["final"], out / "imitations" / "tower-of-5")
+        res = imitate(robot, model, pics["initial"], pics["final"], out / "imitations" / "tower-of-5", stages=pm,
+                      name=pm.simulator_name())
     except Exception as exc:  # noqa: BLE001 - a failure is a result to show
         res = {"plan": [], "success": False, "truth_success": False, "problem": str(exc)}
     row = {"case": "tower of 5 from a random layout (lifted, from tower-of-three)", "plan": " ".join(res["plan"]),

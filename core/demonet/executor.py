@@ -15,7 +15,7 @@ import logging
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from .interfaces import Budget, PlanStep, StepResult
+from .interfaces import Budget, OutsideNet, PlanStep, StepResult
 
 log = logging.getLogger("demonet.executor")
 
@@ -30,6 +30,7 @@ class ExecutionResult:
     success: bool = False
     problem: str = ""
     observed: bool = True  # False: the robot cannot see; markings after a step are what the net expects
+    outside: OutsideNet | None = None  # the run ended on a look that was no marking of the net (robot.observe)
 
     @property
     def steps_done(self) -> int:
@@ -63,13 +64,22 @@ class Executor:
         self.max_replans = max_replans
         self.budget = budget or Budget(max_seconds=10)
         self.name = name
-        self.can_see = callable(getattr(robot, "observe", None))
+        self.can_see = callable(getattr(robot, "observe", None))  # every Robot has it (None: cannot look); a
+        # bare object without one, handed in directly, is blind
 
-    def observe(self) -> dict[str, int] | None:
-        """The marking the robot sees now (None when it cannot see)."""
+    def observe(self, out: ExecutionResult | None = None) -> dict[str, int] | None:
+        """The marking the robot sees now (None when it cannot see); a look that is no marking of the net
+        (:class:`OutsideNet`) is kept in ``out.outside`` and raised."""
         if not self.can_see:
             return None
-        seen = self.robot.observe()
+        try:
+            seen = self.robot.observe()
+        except OutsideNet as exc:
+            if out is not None:
+                out.outside = exc
+            raise
+        if seen is None and out is not None:  # it cannot look (now): the net's expectation stands in
+            out.observed = False
         if seen is not None and not isinstance(seen, dict):
             raise TypeError(f"{self.name}.observe() returned {type(seen).__name__}, not a marking (dict)")
         return seen
@@ -218,7 +228,7 @@ class Executor:
         if history.get("start"):
             return self._resumed(out, plan, history)
         try:
-            expected = self.observe()
+            expected = self.observe(out)
         except Exception as exc:  # noqa: BLE001 - what the robot cannot see is a result
             out.problem = f"before the first step: {exc}"
             return out
@@ -240,7 +250,7 @@ class Executor:
         if state == "end":
             return self._finish(out, todo, expected, goal)
         try:
-            seen = self.observe()
+            seen = self.observe(out)
         except Exception as exc:  # noqa: BLE001 - outside the net: the result says so
             out.problem = f"on resuming: {exc}"
             return self._finish(out, todo, expected, goal)
@@ -288,7 +298,7 @@ class Executor:
             seen = res.observed_marking
             if seen is None:
                 try:
-                    seen = self.observe()
+                    seen = self.observe(out)
                 except Exception as exc:  # noqa: BLE001 - a state outside the net
                     self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_expected": want})
                     out.problem = str(exc)
@@ -314,7 +324,7 @@ class Executor:
     def _finish(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
                 goal: dict[str, int]) -> ExecutionResult:
         try:
-            final = self.observe()
+            final = self.observe(out)
         except Exception as exc:  # noqa: BLE001
             final, out.problem = {}, out.problem or str(exc)
         out.final_marking = final if final is not None else expected

@@ -6,7 +6,7 @@ something of the wrong type, becomes a :class:`PluginError` that names the
 implementation, its distribution and version ("vision 'x' (demonet-x 0.1) raised
 ZeroDivisionError in process: ..."), so a broken plugin fails fast and is easy to find. What a
 protocol says a method may raise passes unchanged: a planner's :class:`~demonet.PlanningError`
-(no plan), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
+(no plan), a robot's :class:`~demonet.interfaces.OutsideNet` (what it sees is no marking of its net), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
 as a :class:`PluginInputError` (a ``ValueError`` too) with the implementation named. A call slower
 than ``SLOW`` seconds is named in a warning (planning and robot steps excepted: they may take long).
 Every other attribute reads and writes through to the object itself.
@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 from . import messages as m
-from .interfaces import Implementation, StepResult
+from .interfaces import Implementation, OutsideNet, StepResult
 from .petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")
@@ -62,6 +62,11 @@ class Guarded:
         """The stage object itself."""
         return self._obj
 
+    @property
+    def provides(self) -> tuple[type, ...]:
+        """The capabilities its implementation declares (:func:`demonet.interfaces.capability`)."""
+        return tuple(self._impl.provides)
+
     def _who(self) -> str:
         i = self._impl
         return f"{i.stage} {i.name!r} ({i.distribution} {i.version})"
@@ -77,7 +82,7 @@ class Guarded:
             t0 = time.perf_counter()
             try:
                 out = value(*args, **kwargs)
-            except PlanningError:
+            except (PlanningError, OutsideNet):  # no plan; a robot that sees no marking of its net
                 raise
             except ValueError as exc:
                 raise PluginInputError(f"{self._who()}: {exc}") from exc

@@ -31,7 +31,9 @@ class Implementation:
     """One named implementation of a stage, as a plugin offers it.
 
     ``factory`` is called with a dict of options (from the CLI or a launch file)
-    and returns the stage object. ``summary`` is one line for ``demonet plugins``.
+    and returns the stage object. ``summary`` is one line for ``demonet plugins``. ``provides``: the typed
+    capabilities the object has beyond its stage's protocol (a robot's :class:`World`, :class:`Looks`,
+    :class:`Scenes`, :class:`Films`), declared here and checked when the object is built.
     """
 
     name: str
@@ -42,6 +44,7 @@ class Implementation:
     plugin: str = ""
     distribution: str = ""
     version: str = ""
+    provides: tuple[type, ...] = ()  # the object's capabilities beyond its stage's protocol (a robot's World, ...)
 
 
 @runtime_checkable
@@ -135,14 +138,114 @@ class Planner(Protocol):
 
 @runtime_checkable
 class Robot(Protocol):
-    """Carries out one plan step at a time and says what happened. The loop over a plan (look, compare
-    the marking, re-plan) is the core's (:mod:`demonet.executor`); a robot only does steps.
+    """Carries out one plan step at a time and says what happened, and says what it sees. The loop over a plan
+    (look, compare the marking, re-plan) is the core's (:mod:`demonet.executor`), and so is imitation from
+    pictures (:mod:`demonet.usecases.imitate`); a robot only does steps and looks.
 
-    Optional: ``observe() -> dict[str, int]``, the marking it sees now (a robot without one is blind:
-    the executor takes an acknowledged step as done and a failed one as not done); ``attach_bus(bus)``,
-    to talk to hardware over the robot stage's own zenoh session."""
+    ``observe()`` is the marking it sees now, or None when it cannot look (a blind robot: the executor takes an
+    acknowledged step as done and a failed one as not done); it raises :class:`OutsideNet` when what it sees
+    is no marking of the net. What else a robot can do it declares, as typed capabilities
+    (``Implementation(..., provides=(World, Looks, ...))``, below), never found by looking for a method.
+    Optional, as before: ``attach_bus(bus)``, to talk to hardware over the robot stage's own zenoh session."""
 
     def execute_step(self, step: "PlanStep") -> "StepResult": ...
+
+    def observe(self) -> dict[str, int] | None: ...
+
+
+class OutsideNet(RuntimeError):
+    """What a robot sees is no marking of its net: a block in a state no demonstration showed, or held, or
+    (``exchanged``) blocks that exchanged places since its last look, which a net whose places count blocks
+    cannot tell apart. Raised by ``Robot.observe``; passed through the guard unchanged."""
+
+    def __init__(self, message: str, exchanged: bool = False):
+        super().__init__(message)
+        self.exchanged = exchanged
+
+
+# ------------------------------------------------------------------ a robot's capabilities
+# Declared by the robot's Implementation (``provides``) and checked when it is built; found with
+# :func:`capability`. A capability is a protocol of its own: the core calls only what it declares.
+
+
+@runtime_checkable
+class World(Protocol):
+    """A simulated world the robot works in (the simulator): it films a scenario's demonstration, sets the
+    blocks up as a start picture (or a scenario, or a situation) has them, makes things go wrong on purpose
+    (faults) and tells the ground truth."""
+
+    def demonstrate(self, scenario: str, out: str | Path, size: str | None = None,
+                    conditions: Any = None) -> dict[str, Path]:
+        """Film ``scenario`` (a name or a YAML file) to ``out``: video, pictures, ground truth."""
+        ...
+
+    def set_up(self, initial: Any, final: Any, *, scenario: str | None = None, resume: Any = None,
+               scene: bool = False) -> None:
+        """Put the blocks where the start picture has them (or ``scenario``'s start, or where a
+        :class:`~demonet.usecases.situation.Situation` had them, ``resume``), and keep the goal picture's
+        layout for :meth:`truth`. ``scene``: the model is grounded for the scene (a wide lens)."""
+        ...
+
+    def inject(self, faults: list[str], seed: int | None = None, steps: int = 3) -> list[str]:
+        """Faults, ``KIND@STEP`` items (or ``random`` with ``seed``, at one of ``steps``), the world will make
+        happen in the next imitation; returns them as ``KIND@STEP`` (a random one drawn), a ``ValueError``
+        naming the kinds for anything else."""
+        ...
+
+    def faults_done(self) -> list[dict[str, Any]]:
+        """What the faults did so far (kind, step, transition, what)."""
+        ...
+
+    def truth(self) -> tuple[bool, dict[str, Any]]:
+        """Whether every block is where the goal picture has it (and level), with a report per block."""
+        ...
+
+    def truth_position(self, colour: str) -> tuple[float, float, float] | None:
+        """Where a block really is (metres), None if the world has no such block."""
+        ...
+
+
+@runtime_checkable
+class Looks(Protocol):
+    """A robot with a camera that measures what it sees: every block with its position (block widths, the
+    table frame), for grounding a scene again from what it sees and for the situation it reports."""
+
+    def look(self) -> list[Block]: ...
+
+    def measure(self, image: Any) -> list[Block]:
+        """A still picture's blocks, measured as this robot's camera would (its lens)."""
+        ...
+
+
+@runtime_checkable
+class Scenes(Protocol):
+    """A robot that carries out the steps of a net given to it (a lifted model grounded for one scene,
+    :class:`demonet.lifted.Grounding`), not only of the model it was built with."""
+
+    def use_net(self, net: Any, grounding: Any = None) -> None: ...
+
+
+@runtime_checkable
+class Films(Protocol):
+    """A robot whose camera films what it does."""
+
+    def film(self, out: Path) -> dict[str, Any]:
+        """Write the film of the work so far to ``out`` (imitation.mp4, imitation-final.png); returns fields
+        for the result (``video``, ...)."""
+        ...
+
+    def snapshot(self, path: Path) -> None:
+        """A picture of what the camera sees now."""
+        ...
+
+
+CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films}
+
+
+def capability(obj: Any, cap: type) -> Any:
+    """``obj`` if its implementation declares ``cap`` (``Implementation.provides``; the object was checked
+    against it when it was built), else None."""
+    return obj if cap in tuple(getattr(obj, "provides", ()) or ()) else None
 
 
 @dataclass

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -21,6 +20,8 @@ from typing import Any, Callable
 from .bus import Bus, BusConfig
 from .plugins import manager
 from .stage import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
+# planning from pictures is the use case's (demonet.usecases.pictures); these names stay for their readers
+from .usecases.pictures import FAR, grounding_for, marking_of, markings_from_images, model_vision  # noqa: F401
 
 
 @dataclass
@@ -242,76 +243,3 @@ class _Counted:
                 self.bar(i + 1)
             yield frame
 
-
-def model_vision(model_dir: str | Path, vision: str | None = None) -> str:
-    """The vision to read a model's pictures with: ``vision`` if given, else the one that learned the
-    model (its stages.json), else the default."""
-    return manager().for_model("vision", model_dir, vision)
-
-
-def markings_from_images(model_dir: Path, initial: str | None, final: str | None, vision: str | None = None,
-                         strict_colours: bool = True, net: Any = None) -> tuple[dict[str, int], dict[str, int]]:
-    """The markings of two pictures, through the vision stage with the model's maps (the vision that
-    learned the model unless ``vision`` is given; its net, loaded from ``model_dir`` unless given)."""
-    from .modelio import load_net
-
-    if not initial or not final:
-        raise ValueError("give both --initial and --final pictures")
-    net = net if net is not None else load_net(model_dir)
-    vis = manager().create("vision", model_vision(model_dir, vision),
-                           {"model_dir": str(model_dir), "learn": False, "strict_colours": strict_colours})
-    return (marking_of(net, vis, initial, "initial"), marking_of(net, vis, final, "final"))
-
-
-def grounding_for(model_dir: str | Path, initial: Any, final: Any, vision: str | None = None) -> Any:
-    """For a model whose learner grounds its model for a scene (it has ``ground``, as ``lifted`` does): the
-    net of the scene of two pictures (a path or a BGR array each), with their markings; None for a model
-    whose net serves as it is (the paper's)."""
-    pm = manager()
-    learner = pm.create("learner", pm.for_model("learner", model_dir), {"model_dir": str(model_dir)})
-    if not callable(getattr(learner, "ground", None)):
-        return None
-    if initial is None or final is None:
-        raise ValueError("a lifted model is grounded for a scene: give --initial and --final pictures")
-    vis = manager().create("vision", model_vision(model_dir, vision),
-                           {"model_dir": str(model_dir), "learn": False, "strict_colours": False, "measure": True})
-    blocks = []
-    for image, what in ((initial, "initial"), (final, "final")):
-        try:
-            blocks.append(vis.blocks_in_image(image))
-        except ValueError as exc:
-            raise ValueError(f"the {what} picture {image if isinstance(image, (str, Path)) else ''}: {exc}") from None
-    return learner.ground(*blocks)
-
-
-FAR = 0.75  # block widths: past a location's spread (a person puts a block down within ~0.4 of where it was)
-
-
-def marking_of(net: Any, vis: Any, image: Any, what: str) -> dict[str, int]:
-    try:
-        blocks = vis.blocks_in_image(image)
-    except ValueError as exc:
-        raise ValueError(f"the {what} picture {image}: {exc}") from None
-    for b in blocks:
-        # a block on the table (or bridging two) is read at the learned location nearest it; one farther than
-        # a location's spread from it is at none of them: an error naming it, not a silent wrong state
-        if b.state is None or b.state.relation not in ("none", "above") or b.position is None:
-            continue
-        where = getattr(vis, "location_x", None)  # (a vision written before the protocol had it: no check)
-        lx = where(b.state.location) if callable(where) else None
-        if lx is not None and abs(b.position[0] - lx) > FAR:
-            raise ValueError(f"the {what} picture {image}: the {b.colour} block stands at x={b.position[0]:+.2f} "
-                             f"block widths (pixel {b.pixel[0]:.0f},{b.pixel[1]:.0f}), {abs(b.position[0] - lx):.1f} "
-                             f"blocks from every location the model learned (the nearest is at {lx:+.2f}): the "
-                             "demonstrations never showed a block there")
-    states = [(b.colour, b.state) for b in blocks]
-    marking: Counter[str] = Counter()
-    for colour, state in states:
-        if state is None:
-            raise ValueError(f"the {what} picture shows the {colour} block in no state (held, or not at rest)")
-        place = net.find_place(state)
-        if place is None:
-            raise ValueError(f"the {what} picture shows the {colour} block in a state the net has no place for "
-                             f"({state.describe()}); the demonstrations never showed it")
-        marking[place.id] += 1
-    return dict(marking)

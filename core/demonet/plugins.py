@@ -16,7 +16,7 @@ import pluggy
 
 from . import hookspecs
 from .guard import Guarded, PluginError
-from .interfaces import PROTOCOLS, STAGES, Implementation
+from .interfaces import CAPABILITIES, PROTOCOLS, STAGES, Implementation
 
 log = logging.getLogger("demonet.plugins")
 
@@ -152,23 +152,48 @@ class PluginManager:
             raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} failed to start: "
                               f"{type(exc).__name__}: {exc}") from exc
         proto = PROTOCOLS[stage]
+        if stage == "robot" and not hasattr(obj, "observe"):  # a robot written before observe() was in the
+            obj = _Blind(obj)  # protocol is one that cannot look, as it always was
         if not isinstance(obj, proto):
             missing = [a for a in _protocol_members(proto) if not hasattr(obj, a)]
             raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} returned "
                               f"{type(obj).__name__}, which is not a {proto.__name__} (missing: {', '.join(missing)})")
+        for cap in impl.provides:  # declared capabilities: each a protocol the object must follow
+            if cap not in CAPABILITIES.values():
+                raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} declares "
+                                  f"{getattr(cap, '__name__', cap)!r}, which is no capability (capabilities: "
+                                  f"{', '.join(CAPABILITIES)})")
+            if not isinstance(obj, cap):
+                missing = [a for a in _protocol_members(cap) if not hasattr(obj, a)]
+                raise PluginError(f"{stage} implementation {name!r} of {impl.distribution} {impl.version} declares "
+                                  f"{cap.__name__} but its {type(obj).__name__} lacks {', '.join(missing)}")
         return Guarded(obj, impl)
 
+    def with_capability(self, stage: str, cap: type) -> list[str]:
+        """The implementations of ``stage`` that declare capability ``cap`` (the default first)."""
+        return sorted((n for n, i in self.table()[stage].items() if cap in i.provides),
+                      key=lambda n: (n != DEFAULTS.get(stage), n))
+
+    def simulator_name(self) -> str:
+        """The robot a command uses when none is asked for: the first simulated world (the default robot if
+        it is one), else the default robot."""
+        from .interfaces import World
+
+        names = self.with_capability("robot", World)
+        return names[0] if names else self.default("robot")
+
     def simulator(self, options: dict[str, Any] | None = None) -> Any:
-        """A robot that can also film demonstrations (its object has ``demonstrate``): the default robot if
-        it can, else the first installed one that can."""
-        names = self.names("robot")
-        for name in sorted(names, key=lambda n: n != DEFAULTS.get("robot")):
-            obj = self.create("robot", name, options)
-            if callable(getattr(obj, "demonstrate", None)):
-                return obj
-        raise UnknownImplementation("no installed robot can film a demonstration (a simulator: a robot "
-                                    "implementation whose object has demonstrate()); installed robots: "
-                                    f"{', '.join(names) or 'none'}")
+        """A robot that is a simulated world (it declares :class:`demonet.interfaces.World`: it films
+        demonstrations, sets scenes up, makes faults happen, tells the truth): the default robot if it is
+        one, else the first installed one."""
+        from .interfaces import World
+
+        names = self.with_capability("robot", World)
+        if not names:
+            raise UnknownImplementation("no installed robot is a simulated world (a robot implementation that "
+                                        "declares provides=(demonet.interfaces.World, ...)); installed robots: "
+                                        f"{', '.join(self.names('robot')) or 'none'}")
+        return self.create("robot", names[0], options)
 
     def for_model(self, stage: str, model_dir: Any, name: str | None = None) -> str:
         """The implementation to read a model's ``stage`` part with: ``name`` if given, else the one that
@@ -230,6 +255,22 @@ def notify(hooks: Any, hook: str, who: str, **kwargs: Any) -> None:
         if took > 1.0:
             log.warning("%s: plugin %r took %.1f s in %s (a hook should take well under a second)",
                         who, impl.plugin_name, took, hook)
+
+
+class _Blind:
+    """A robot object without ``observe`` (written before it was in the protocol): it cannot look."""
+
+    def __init__(self, obj: Any):
+        object.__setattr__(self, "_obj", obj)
+
+    def observe(self) -> None:
+        return None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._obj, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self._obj, name, value)
 
 
 def _protocol_members(proto: type) -> list[str]:

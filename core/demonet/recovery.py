@@ -10,43 +10,34 @@ transition — the paper's steps, no special case), and ``imitate --resume`` goe
 
 from __future__ import annotations
 
-import json
 from collections import Counter
-from pathlib import Path
 from typing import Any
 
 from .layouts import BLOCK_M
 from .scenario import LOCATIONS
+from .usecases.situation import Situation, from_json, read_situation  # noqa: F401 - read_situation: its readers
 
-
-def read_situation(folder: str | Path) -> dict[str, Any]:
-    path = Path(folder) / "situation.json"
-    if not path.is_file():
-        raise ValueError(f"{folder}: no situation.json (imitate writes one when it stops for a correction)")
-    try:
-        doc = json.loads(path.read_text())
-        doc["blocks"], doc["expected_marking"], doc["places"]  # noqa: B018 - the fields a correction needs
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: not a situation ({type(exc).__name__}: {exc})") from None
-    return doc
 
 
 NEAR = 0.85  # block widths: a block farther than this from its place's location is in no place
 HALF = BLOCK_M / 2  # half a block's height (blocks on one level of a stack are within it)
 
 
-def correction_scenario(situation: dict[str, Any], name: str = "correction") -> dict[str, Any]:
-    """The scenario (a YAML-able mapping) of the correction a person would make in ``situation``: one block
-    moved so that the blocks are in exactly the places the plan needed there (the expected marking)."""
-    blocks = situation["blocks"]
-    expected: dict[str, int] = {k: int(v) for k, v in situation["expected_marking"].items()}
-    places = situation["places"]
+def correction_scenario(situation: Situation | dict[str, Any], name: str = "correction") -> dict[str, Any]:
+    """The scenario (a YAML-able mapping) of the correction a person would make in ``situation`` (a
+    :class:`~demonet.usecases.situation.Situation`, or its JSON as read): one block moved so that the blocks
+    are in exactly the places the plan needed there (the expected marking)."""
+    sit = situation if isinstance(situation, Situation) else from_json(situation)
+    blocks = [{"colour": b.colour, "place": b.place, "world_m": list(b.world_m), "truth_m": list(b.truth_m),
+               "x_blocks": b.x_blocks, "in_place": b.in_place} for b in sit.blocks]
+    expected: dict[str, int] = dict(sit.expected_marking)
+    places = {pid: {"location": p.location, "relation": p.relation, "x": p.x} for pid, p in sit.places.items()}
 
     def place_of(b: dict[str, Any]) -> str | None:  # a block the vision labels but that lies far from it: none
         p = places.get(b["place"]) if b["place"] else None
-        if p is None or b.get("in_place") is False:  # the robot's own judgement, when it gives one
+        if p is None or b["in_place"] is False:  # the robot's own judgement, when it gives one
             return None
-        if "in_place" not in b and p.get("x") is not None and abs(b["x_blocks"] - float(p["x"])) > NEAR:
+        if b["in_place"] is None and p.get("x") is not None and abs(b["x_blocks"] - float(p["x"])) > NEAR:
             return None
         return b["place"]
 
@@ -118,5 +109,5 @@ def correction_scenario(situation: dict[str, Any], name: str = "correction") -> 
     return {"name": name, "blocks": {b["colour"]: min(LOCATIONS, key=lambda k: abs(LOCATIONS[k] - b["x_blocks"]))
                                      for b in blocks},
             "positions": {b["colour"]: b["truth_m"] for b in blocks}, "moves": [move],
-            "comment": f"{situation['problem']}; put the {mover['colour']} block back in {target} "
+            "comment": f"{sit.problem}; put the {mover['colour']} block back in {target} "
                        f"({places[target]['location']}, {places[target]['relation']}; near {nearest})"}

@@ -1,8 +1,9 @@
 """CLI commands of the whole pipeline: learn, demonstrate, imitate, demo.
 
-``demonstrate`` and ``imitate`` need a simulator plugin; they find it through the
-plugin manager (a robot implementation whose object offers ``demonstrate`` /
-``imitate``), never by importing it.
+``demonstrate`` needs a simulator plugin: a robot implementation that declares the
+:class:`demonet.interfaces.World` capability, found through the plugin manager, never
+imported. ``imitate`` runs the core's use case (:mod:`demonet.usecases.imitate`) with any
+robot (``--robot``; the simulator by default).
 """
 
 from __future__ import annotations
@@ -123,21 +124,35 @@ def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
 
 
 def _imitate(args: argparse.Namespace) -> int:
-    from ..recovery import read_situation
+    """Plan from the two pictures and have the robot (``--robot``; the simulator unless told) carry the plan out:
+    the core's use case (demonet.usecases.imitate), the same for every robot."""
+    from ..plugins import manager
+    from ..usecases.imitate import imitate
+    from ..usecases.situation import from_json, read_situation
     from ..watch import watched
+    from .common import parse_options
 
-    def run(resume: dict[str, Any] | None, faults: list[str]) -> dict[str, Any]:
-        sim = simulator({"model_dir": args.model, "planner": args.planner, "vision": args.impl_vision})
-        extra: dict[str, Any] = {"faults": faults, "seed": args.seed} if faults else {}
-        if resume is not None:
-            extra["resume"] = resume
-        return sim.imitate(args.model, args.initial or args.final, args.final, args.out, scenario=args.scenario,
-                           **extra)
+    pm = manager()
+    name = args.robot or pm.simulator_name()
+
+    def run(bus: Any, resume: Any, faults: list[str]) -> dict[str, Any]:
+        robot = pm.create("robot", name, {"model_dir": args.model, "planner": args.planner,
+                                          "vision": args.impl_vision, **parse_options(args.option)})
+        if bus is not None and callable(getattr(robot, "attach_bus", None)):
+            robot.attach_bus(bus)  # a robot that talks to hardware: over this command's session on the cell
+        try:
+            return imitate(robot, args.model, args.initial or args.final, args.final, args.out, planner=args.planner,
+                           vision=args.impl_vision, scenario=args.scenario, faults=faults, seed=args.seed,
+                           resume=resume, name=name, stages=pm)
+        finally:
+            close = getattr(robot, "close", None)  # a robot that opened a session of its own closes it
+            if callable(close):
+                close()
 
     if not args.initial and not args.resume:
         raise ValueError("give --initial IMAGE (or --resume DIR)")
-    with watched(args.connect, args.cell, "imitate"):
-        result = run(read_situation(args.resume) if args.resume else None, args.fault)
+    with watched(args.connect, args.cell, "imitate") as bus:
+        result = run(bus, read_situation(args.resume) if args.resume else None, args.fault)
         faults, replans, corrections = list(result.get("faults", [])), int(result.get("replans", 0)), 0
         while result.get("situation") and args.corrections == "auto" and corrections < 3:
             # a person shows the way out (here the simulated demonstrator, filmed), it is learned like any
@@ -147,14 +162,16 @@ def _imitate(args: argparse.Namespace) -> int:
             corrections += 1
             film = _film_correction(Path(args.out), Path(args.out) / f"correction-{corrections}")
             learn([film["video"]], args.model, model=args.model, quiet=True)
-            result = run(result["situation"], [])
+            result = run(bus, from_json(result["situation"]), [])
             faults += result.get("faults", [])
             replans += int(result.get("replans", 0))
         result.update({"faults": faults, "replans": replans, "corrections": corrections})
         (Path(args.out) / "result.json").write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
     if result.get("situation"):
-        print(f"demonet: {result['situation']['problem']} (see {Path(args.out) / 'situation.png'})", file=sys.stderr)
+        shown = Path(args.out) / "situation.png"
+        shown = shown if shown.exists() else Path(args.out) / "situation.json"
+        print(f"demonet: {result['situation']['problem']} (see {shown})", file=sys.stderr)
         return EXIT_OUTSIDE_NET
     return 0 if result.get("success") else 1
 
@@ -206,8 +223,13 @@ def register(sub: Any) -> None:
     s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
                    help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet.drawn), not the simulator")
 
-    s = sub.add_parser("imitate", help="plan from two pictures and carry the plan out in the simulator")
+    s = sub.add_parser("imitate", help="plan from two pictures and have a robot carry the plan out (the simulator "
+                                       "unless --robot says)")
     s.add_argument("model")
+    s.add_argument("--robot", default=None, help="the robot implementation (default: the simulator, dmcontrol); "
+                                                 "hardware: the arm behind a bridge on the cell (--connect, --cell)")
+    s.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="an option of the robot (repeatable), e.g. looks=CAMERA|VIDEO|PICTURE for the hardware robot")
     s.add_argument("--initial", help="picture of the start (not with --resume)")
     s.add_argument("--final", required=True)
     s.add_argument("--out", required=True)

@@ -6,14 +6,15 @@ in the moved block's input state; work out the goal from the output state's mean
 the transition's exemplar motion from here to there; approach, magnet on, follow,
 magnet off, home; look again (``observe``). The loop over a plan (compare the marking seen with
 the one expected, plan again from what is seen) is the core's executor (demonet.executor), the
-same for every robot.
+same for every robot, and so is imitation from pictures (demonet.usecases.imitate): this robot provides
+its capabilities to it — a simulated World (demonstrate, set up, faults, the ground truth), Looks (what
+its camera measures), Scenes (a scene's grounded net) and Films.
 Everything the executor knows of the world comes through the camera and the vision
 stage, never from the simulator's state.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 from collections import Counter
 from dataclasses import dataclass
@@ -22,11 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from demonet import Block, Budget, PlanStep, StepResult
+from demonet import Block, PlanStep, StepResult
 from demonet import messages as m
+from demonet.interfaces import OutsideNet as SeesNoMarking
 from demonet.modelio import load_net
 
 from .arm import SAFE_Z, SimArm, climb, grasp_point
+from .faults import Fault, parse_faults
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
 
@@ -49,7 +52,6 @@ def _positions(blocks: list[Seen]) -> list[tuple[str, float, float]]:
     return [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
 
 
-KNOCK_SPAN = 4.6  # block widths from the table's centre that a knocked block may land in (the table's top)
 CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
 # tower's crossings and lifts stop there
 
@@ -60,7 +62,7 @@ class ExecutionError(RuntimeError):
     pass
 
 
-class OutsideNet(ExecutionError):
+class OutsideNet(ExecutionError, SeesNoMarking):
     """The camera sees a block in a state no demonstration showed (no place of the net)."""
 
 
@@ -75,28 +77,6 @@ class NotEnabled(ExecutionError):
     def __init__(self, message: str, seen: dict[str, int]):
         super().__init__(message)
         self.seen = seen
-
-
-FAULTS = ("drop", "knock", "undo", "swap")
-
-
-def parse_faults(items: list[str] | None, seed: int | None = None, steps: int = 3) -> list[tuple[str, int]]:
-    """``["drop@2", "undo@1"]`` -> [("drop", 2), ("undo", 1)]; ``random`` draws one kind at one step (of
-    ``steps``) with ``seed``. A clear ValueError for anything else."""
-    out = []
-    for item in items or []:
-        if item == "random":
-            import random
-
-            rng = random.Random(seed)
-            out.append((rng.choice(FAULTS), rng.randint(1, max(1, steps))))
-            continue
-        kind, _, step = item.partition("@")
-        if kind not in FAULTS or not step.isdigit() or int(step) < 1:
-            raise ValueError(f"--fault {item!r}: KIND@STEP with KIND one of {', '.join(FAULTS)} and STEP 1, 2, ... "
-                             f"(or 'random' with --seed)")
-        out.append((kind, int(step)))
-    return out
 
 
 @dataclass
@@ -123,19 +103,18 @@ class SimRobot:
         self.world: World | None = None
         self.arm: SimArm | None = None
         self.frames: list[np.ndarray] = []
-        self.faults: list[tuple[str, int]] = []  # (kind, step): what the simulated world does to the plan
+        self.faults: list[Fault] = []  # what the simulated world does to the plan (demonet_robot_dmcontrol.faults)
         self.fault_log: list[dict[str, Any]] = []
         self.steps_done = 0
-        self.outside: list[Seen] | None = None  # what the camera saw when a block was in no place of the net
         self._net = None
         self._model_net = None  # the model's own net (``_net`` is a scene's, when the model is grounded)
         self._grounding: Any = None  # the scene's grounding (a lifted model), else None
-        self._goal_blocks: list[Block] = []  # the goal picture's blocks, as grounded
+        self._goal_layout: dict[str, np.ndarray] = {}  # where the goal picture has the blocks (the truth's goal)
+        self._measured_cache: dict[str, tuple[list[Block], dict[str, np.ndarray]]] = {}
         self._view = ""  # the camera: "" the demonstrations', "wide" for grounded scenes
         self._seen: tuple[dict[str, int], dict[str, str]] | None = None  # the marking and whose block is in
         # which place, at the last look after a step (a paper net's places do not tell blocks apart)
         self._exchanged = ""  # why the blocks are known to be exchanged (observe() says so, until grounded)
-        self._spare_scenes: list[Any] = []  # pictures whose table positions a grounding keeps as spots
         self._lenses: list[World] = []
         self._vision = None
         self._motion = None
@@ -183,7 +162,7 @@ class SimRobot:
         # the video at 320x240 whatever the camera looks with (the wide lens looks at 640x480: 4x the pixels)
         self.frames.append(np.ascontiguousarray(self.world.render(320, 240)[:, :, ::-1]))
 
-    def look(self) -> list[Seen]:
+    def _look(self) -> list[Seen]:
         """What the camera and the vision stage see now: every block with its world position."""
         img = np.ascontiguousarray(self.world.render()[:, :, ::-1])
         seen = []
@@ -201,14 +180,12 @@ class SimRobot:
         for s in blocks:
             p = self._place_of(s.block.state)
             if p is None:
-                self.outside = blocks
                 if s.block.state is None:
                     raise OutsideNet(f"the {s.block.colour} block is held, or not at rest")
                 raise OutsideNet(f"the {s.block.colour} block lies at {s.block.state.describe()}, which no "
                                  f"demonstration showed")
             x = self._vision.location_x(s.block.state.location)
             if not self._in_place(s):  # the geometry the steps use disagrees with the vision's label
-                self.outside = blocks
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - x):.1f} blocks from "
                                  f"{s.block.state.location}, where no demonstration left one")
             out[p] += 1
@@ -221,7 +198,7 @@ class SimRobot:
     def _seen_now(self) -> dict[str, int]:
         """The marking the camera sees now, remembered with whose block is in which place: what a paper net's
         next step goes on from (see the exchange check in :meth:`_carry_out`)."""
-        blocks = self.look()
+        blocks = self._look()
         marking = self.marking(blocks)
         self._seen = (dict(marking), self._identity(blocks)) if self._grounding is None else None
         return marking
@@ -244,7 +221,6 @@ class SimRobot:
             return self._grounding.marking_of_scene(scene_from_positions(_positions(blocks), "camera's view"),
                                                     "camera's view")
         except GroundingError as exc:
-            self.outside = blocks
             raise OutsideNet(str(exc)) from None
 
     def _measured(self, image: Any, camera: World) -> tuple[list[Block], dict[str, np.ndarray]]:
@@ -278,52 +254,45 @@ class SimRobot:
     def _picture(self, image: Any) -> tuple[list[Block], dict[str, np.ndarray]]:
         """:meth:`_measured` through the lens that took the picture (the scenes' wide one, or the
         demonstrations'): the one whose geometry puts the lowest block on the table, half a block up."""
+        key = str(image) if isinstance(image, (str, Path)) else None  # a picture file is measured once
+        if key is not None and key in self._measured_cache:
+            return self._measured_cache[key]
         if not self._lenses:
             self._lenses = [World(WorldOptions(blocks=[], with_arm=False, with_hand=False, view=v))
                             for v in ("wide", "")]
         found = [self._measured(image, c) for c in self._lenses]
-        return min(found, key=lambda f: abs(min(b.position[1] for b in f[0]) - 0.5) if f[0] else 0.0)
+        best = min(found, key=lambda f: abs(min(b.position[1] for b in f[0]) - 0.5) if f[0] else 0.0)
+        if key is not None:
+            self._measured_cache[key] = best
+        return best
 
-    def _ground(self, initial: Any, final: Any) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]] | None:
-        """For a model whose learner grounds it (``lifted``): the scene's net from the two pictures, seen by
-        the wide camera; returns the start and goal layouts, or None for a model whose net serves as it is."""
-        stages = self._stages()
-        learner = stages.create("learner", stages.for_model("learner", self.model_dir), {"model_dir": str(self.model_dir)})
-        if not callable(getattr(learner, "ground", None)):
-            self._grounding, self._view = None, ""
-            return None
-        self._view = "wide"
-        start, start_layout = self._picture(initial)
-        goal, goal_layout = self._picture(final)
-        self._grounding = learner.ground(start, goal)
-        self._goal_blocks = goal
-        self._net = self._grounding.net
-        return start_layout, goal_layout
+    # ----------------------------------------------- capabilities: Looks, Scenes
+    def measure(self, image: Any) -> list[Block]:
+        """Looks: a picture's blocks measured through the lens that took it (:meth:`_picture`), positions in
+        block widths on the table frame, named as the simulator's blocks."""
+        self._ready()
+        return list(self._picture(image)[0])
 
-    def _reground(self, schemas: dict[str, Any] | None = None) -> None:
-        """The scene's net again (``schemas``: the lifted model's, as grounded before), from the blocks where
-        the camera sees them now and the goal picture's."""
-        from demonet.lifted import ground, scene_from_positions, scene_of
+    def look(self) -> list[Block]:
+        """Looks: what the camera sees now, every block at the position the camera puts it (block widths)."""
+        import dataclasses
 
-        now = scene_from_positions(_positions(self.look()), "camera's view")
-        self._grounding = ground(schemas if schemas is not None else self._grounding.schemas, now,
-                                 scene_of(self._goal_blocks, "goal picture"), also=self._spare_scenes)
-        self._net = self._grounding.net
+        return [dataclasses.replace(s.block, colour=_name(s.block.colour),
+                                    position=(float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK))
+                for s in self._look()]
 
-    def _ground_exchanged(self, initial: Any, final: Any) -> None:
-        """Blocks exchanged under a paper net, which cannot tell them apart: the moves its transitions show
-        (:func:`demonet.lifted.schemas_of`, as the ``lifted`` learner reads them), grounded for the blocks
-        where the camera sees them now, the goal picture's and the start picture's spots."""
-        from demonet.lifted import GroundingError, schemas_of, scene_of
+    def use_net(self, net: Any, grounding: Any = None) -> None:
+        """Scenes: carry out the steps of ``net`` from now on — the model's own, or a scene's grounded net
+        (``grounding``, a :class:`demonet.lifted.Grounding`: its places say whose block is where)."""
+        self._ready()
+        self._grounding = grounding
+        self._net = net if net is not None else self._model_net
+        self._seen, self._exchanged = None, ""  # a scene's tokens are blocks: nothing exchanged to tell
 
-        schemas = schemas_of(self._model_net)
-        if not schemas:
-            raise GroundingError("the net shows none of the moves a grounding needs (shift, stack, unstack, "
-                                 "restack, bridge)")
-        self._goal_blocks = self._picture(final)[0]
-        self._spare_scenes = [scene_of(self._picture(initial)[0], "start picture")]
-        self._exchanged = ""
-        self._reground(schemas)
+    def _ready(self) -> None:
+        if self.model_dir is None:
+            raise ExecutionError("the simulator robot has no model (build it with the option model_dir)")
+        self._load(self.model_dir)
 
     def _place_of(self, state: m.State | None) -> str | None:
         if state is None:
@@ -345,12 +314,12 @@ class SimRobot:
             return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
         step_no = self.steps_done + 1
         self._begun = False
+        due = [f for f in self.faults if f.step == step_no and not f.happened]  # each happens once
         try:
-            self._fault("swap", step_no, t)
-            self._carry_out(t, drop=("drop", step_no) in self.faults)
+            self._faults(due, "before", t)
+            self._carry_out(t, mid_carry=[f for f in due if f.mid_carry])
             self.steps_done = step_no
-            self._fault("knock", step_no, t)
-            self._fault("undo", step_no, t)
+            self._faults(due, "after", t)
             seen = self._seen_now()
         except NotEnabled as exc:  # not begun: the executor re-plans from what is seen
             return StepResult(False, str(exc), observed_marking=exc.seen)
@@ -363,80 +332,113 @@ class SimRobot:
         return StepResult(True, f"{t.id} done", observed_marking=seen)
 
     # ---------------------------------------------------------------- faults
-    def _fault(self, kind: str, step_no: int, t: Any) -> None:
-        """The simulated world going wrong at this step (``--fault KIND@STEP``): ``swap`` before it, a person
-        exchanging two blocks; ``knock`` after it, a hand pushing the block just placed off its support (or
-        aside, if it went to the table); ``undo`` after it, a person putting the moved block back where it
-        came from. (``drop``: the magnet lets go mid-carry, in :meth:`_carry_out`.)"""
-        if (kind, step_no) not in self.faults or self.world is None or \
-                any((f["kind"], f["step"]) == (kind, step_no) for f in self.fault_log):  # each happens once
+    def _faults(self, due: list[Fault], when: str, t: Any) -> None:
+        """The simulated world going wrong at this step (``--fault KIND@STEP``, :mod:`.faults`): each fault
+        due ``before`` or ``after`` the step acts; what it did is logged, and the world settles."""
+        if self.world is None:
             return
-        w = self.world
-        colours = list(w.blocks)
-        entry: dict[str, Any] = {"kind": kind, "step": step_no, "transition": t.id}
-        if kind == "swap":
-            if len(colours) < 2:
-                return
-            a, b = colours[0], colours[1]
-            pa, pb = w.block_pos(a), w.block_pos(b)
-            w.set_block(a, np.array([pb[0], pb[1], pb[2] + 0.0005]))
-            w.set_block(b, np.array([pa[0], pa[1], pa[2] + 0.0005]))
-            entry["what"] = f"the {a} and {b} blocks exchanged"
-        else:
-            moved = self._last_moved
-            if moved is None:
-                return
-            pos = w.block_pos(moved)
-            if kind == "knock":  # onto the table beside it, away from the nearest block beside it (not one
-                # it rests on): 1.6 blocks, else 2.6, 3.6, else the other way, the first spot that is free
-                x0 = float(pos[0]) / BLOCK
-                at = {c: (float(w.block_pos(c)[0]) / BLOCK, float(w.block_pos(c)[2])) for c in colours if c != moved}
-                others = [x for x, _ in at.values()]
-                beside = [x for x, z in at.values() if not (abs(x - x0) < 1.0 and z < pos[2] - BLOCK / 2)]
-                away = 1.0 if not beside or min(beside, key=lambda o: abs(o - x0)) <= x0 else -1.0
-                dx = next((d for d in (away * k for k in (1.6, 2.6, 3.6, -1.6, -2.6, -3.6))
-                           if abs(x0 + d) <= KNOCK_SPAN and all(abs(x0 + d - o) >= 1.2 for o in others)), away * 1.6)
-                w.set_block(moved, np.array([(x0 + dx) * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
-                entry["what"] = f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks " \
-                                f"{'right' if dx > 0 else 'left'}"
-            else:
-                start = self._last_start
-                w.set_block(moved, np.array([start[0], 0.0, start[2] + 0.0005]))
-                entry["what"] = f"the {moved} block put back where it came from"
-        w.physics.forward()
-        self.arm.settle(0.8)
-        self.fault_log.append(entry)
+        for f in due:
+            if f.happened:
+                continue
+            what = getattr(f, when)(self, t)
+            if what is None:
+                continue
+            self._fault_done(f, t, what)
+            self.world.physics.forward()
+            self.arm.settle(0.8)
 
-    def _situation(self, out: Path, problem: str, expected: dict[str, int], final: Any) -> dict[str, Any]:
-        """What the camera sees, written for the person asked to demonstrate a way out of it: every block
-        (colour, state, place, world position, where the simulator really has it, and ``in_place``: whether
-        the robot takes it to be in that place, by the camera's geometry), the marking the plan
-        needed there (``expected``) and the meaning of those places (location, relation, x in blocks)."""
+    def _fault_done(self, f: Fault, t: Any, what: str) -> None:
+        f.happened = True
+        self.fault_log.append({"kind": f.kind, "step": f.step, "transition": t.id, "what": what})
+
+    @property
+    def last_moved(self) -> str | None:
+        """The block the last step moved (for a fault after it)."""
+        return self._last_moved
+
+    @property
+    def last_start(self) -> np.ndarray | None:
+        """Where the block the last step moved came from (metres)."""
+        return self._last_start
+
+    # ----------------------------------------------------- capability: World
+    def inject(self, faults: list[str], seed: int | None = None, steps: int = 3) -> list[str]:
+        """World: the faults to make happen in the next imitation (``KIND@STEP``, or ``random`` with ``seed``);
+        returns them as asked (a random one drawn)."""
+        self.faults = parse_faults(faults, seed, steps=steps)
+        self.fault_log, self.steps_done = [], 0
+        return [str(f) for f in self.faults]
+
+    def faults_done(self) -> list[dict[str, Any]]:
+        return list(self.fault_log)
+
+    def set_up(self, initial: Any, final: Any, *, scenario: str | None = None, resume: Any = None,
+               scene: bool = False) -> None:
+        """World: the blocks where the start picture has them — as measured through its lens for a scene
+        (``scene``: a lifted model's, seen by the wide camera), else as the vision reads it — or at a
+        scenario's start, or where a situation (``resume``) had them in truth; the goal picture's layout is
+        kept for :meth:`truth`."""
+        self._ready()
+        self._view = "wide" if scene else ""
+        if scene:
+            layout = self._picture(initial)[1]
+            goal_layout = self._picture(final)[1]
+            if scenario:
+                from demonet.scenario import load_scenario
+
+                sc = load_scenario(scenario)
+                layout = {b: np.array(p) + np.array([0.0, 0.0, 0.0005]) for b, p in sc.positions.items()} or layout
+        else:
+            from demonet.sources import read_image
+
+            if resume is not None:  # go on from a situation: the blocks where the simulator had them
+                layout = {b.colour: np.array(b.truth_m) + np.array([0.0, 0.0, 0.0005]) for b in resume.blocks}
+            elif scenario:
+                from .demonstrator import Demonstrator
+                from demonet.scenario import load_scenario
+
+                demo = Demonstrator(load_scenario(scenario))
+                demo.place_initial()
+                layout = demo.world.block_positions()
+            else:
+                layout = self.layout_from_picture(read_image(initial))
+            goal_layout = self.layout_from_picture(read_image(final))
+        self._goal_layout = goal_layout
+        self._seen, self._exchanged = None, ""
+        self.setup_world(layout)
+        self._record()
+
+    def truth_position(self, colour: str) -> tuple[float, float, float] | None:
+        if self.world is None or colour not in self.world.blocks:
+            return None
+        return tuple(float(v) for v in self.world.block_pos(colour))
+
+    # ----------------------------------------------------- capability: Films
+    def film(self, out: Path) -> dict[str, Any]:
+        """Films: the imitation's video (imitation.mp4, at 320x240) and its last frame."""
         import cv2
 
-        blocks = []
-        for s in self.outside or []:
-            colour = "".join(c for c in s.block.colour if c.isalpha())
-            truth = self.world.block_pos(colour) if colour in self.world.blocks else s.world
-            blocks.append({"colour": colour, "state": s.block.state.describe() if s.block.state else None,
-                           "place": self._place_of(s.block.state), "world_m": [round(float(v), 4) for v in s.world],
-                           "truth_m": [round(float(v), 4) for v in truth],
-                           "x_blocks": round(float(truth[0]) / BLOCK, 3), "in_place": self._in_place(s)})
-        places = {}
-        for pid in set(expected) | {b["place"] for b in blocks if b["place"]}:
-            p = self._net.places[pid]
-            places[pid] = {"location": p.location, "relation": p.relation,
-                           "x": self._vision.location_x(p.location)}
-        doc = {"problem": problem, "blocks": blocks, "model": str(self.model_dir), "expected_marking": expected,
-               "places": places, "final": str(final)}
-        (out / "situation.json").write_text(json.dumps(doc, indent=1))
-        cv2.imwrite(str(out / "situation.png"), np.ascontiguousarray(self.world.render()[:, :, ::-1]))
-        return doc
+        video = Path(out) / "imitation.mp4"
+        if self.frames:
+            h, w = self.frames[0].shape[:2]
+            writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (w, h))
+            for f in self.frames:
+                writer.write(f)
+            writer.release()
+            cv2.imwrite(str(Path(out) / "imitation-final.png"), self.frames[-1])
+        return {"video": str(video), "ik_max_error_m": round(self.arm.max_error, 5) if self.arm else 0.0}
 
-    def truth(self, goal: dict[str, np.ndarray]) -> tuple[bool, dict[str, Any]]:
-        """The simulator's ground truth against a goal configuration: every block within a quarter block of
-        where the goal picture has it, and level (a face within 10 degrees of flat: the blocks are cubes, so one
-        that tumbled onto another face and was set down again is level)."""
+    def snapshot(self, path: Path) -> None:
+        import cv2
+
+        cv2.imwrite(str(path), np.ascontiguousarray(self.world.render()[:, :, ::-1]))
+
+    def truth(self, goal: dict[str, np.ndarray] | None = None) -> tuple[bool, dict[str, Any]]:
+        """World: the simulator's ground truth against a goal configuration (the goal picture's layout unless
+        ``goal``): every block within a quarter block of where the goal picture has it, and level (a face
+        within 10 degrees of flat: the blocks are cubes, so one that tumbled onto another face and was set
+        down again is level)."""
+        goal = self._goal_layout if goal is None else goal
         report = {}
         ok = True
         for colour, want in goal.items():
@@ -455,20 +457,18 @@ class SimRobot:
     _last_moved: str | None = None
     _last_start: np.ndarray | None = None
 
-    def _carry_out(self, t: Any, drop: bool = False) -> None:
-        blocks = self.look()
-        outside = self.outside
+    def _carry_out(self, t: Any, mid_carry: list[Fault] | None = None) -> None:
+        blocks = self._look()
         try:  # a robot looks before it reaches: a step whose blocks are no longer where it needs them waits
             now = self.marking(blocks)
         except OutsideNet:  # a block in no place: the step may still be carried out (the look after says)
-            now, self.outside = None, outside
+            now = None
         if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
             raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
         if now is not None and self._seen is not None and now == self._seen[0] and self._grounding is None:
             was, ident = self._seen[1], self._identity(blocks)
             moved = sorted(c for c in ident if c in was and ident[c] != was[c])
             if moved:  # the same marking, other blocks in its places: someone exchanged them
-                self.outside = blocks
                 self._exchanged = (f"{t.id} not begun: the {' and '.join(moved)} blocks exchanged places since the "
                                    "last look (the net's places do not tell blocks apart)")
                 raise Exchanged(self._exchanged)
@@ -516,17 +516,22 @@ class SimRobot:
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
         arm.move_to(g0 + lift0, *_vertical(lift0))
-        if drop:  # the block slips from the magnet half way, and lands where physics puts it
-            half = len(path) // 2
+        if mid_carry:  # a fault half way through the carry (the magnet lets go: the block lands where physics
+            half = len(path) // 2  # puts it, and the arm carries nothing on)
             arm.follow(path[:half], 0.9)
-            arm.magnet(False)
-            self.fault_log.append({"kind": "drop", "step": self.steps_done + 1, "transition": t.id,
-                                   "what": f"the {colour} block slipped from the magnet mid-carry"})
+            acted = False
+            for f in mid_carry:
+                what = f.during(self, t, colour)
+                if what is not None:
+                    self._fault_done(f, t, what)
+                    acted = True
             arm.follow(path[half:], 0.9)
-            arm.settle(0.8)
-            arm.home(1.0)
-            return
-        arm.follow(path, 1.8)
+            if acted:
+                arm.settle(0.8)
+                arm.home(1.0)
+                return
+        else:
+            arm.follow(path, 1.8)
         if lift1[2] > lift[2]:  # set down from above
             arm.move_to(g1 + lift, *_vertical(lift1))
         # press the block onto its support so that it stands flat before the magnet lets go
@@ -591,10 +596,10 @@ class SimRobot:
         if self.world is None:
             raise ExecutionError("the simulator has no world set up (imitate sets it up from a picture)")
         if self._exchanged:
-            raise OutsideNet(self._exchanged)
+            raise OutsideNet(self._exchanged, exchanged=True)
         return self._seen_now()
 
-    # --------------------------------------------------------------- imitate
+    # ------------------------------------------------------------- pictures
     def layout_from_picture(self, image: Any) -> dict[str, np.ndarray]:
         """A start layout that matches a picture: the blocks' colours, positions and stacking, as seen."""
         blocks = sorted(self._vision.blocks_in_image(image), key=lambda b: b.position[1] if b.position else 0.0)
@@ -612,142 +617,3 @@ class SimRobot:
             z = (max(p[2] for p in below) + BLOCK) if (level and below) else BLOCK / 2
             layout[colour] = np.array([x, 0.0, z + 0.0005])
         return layout
-
-    def imitate(self, model_dir: str | Path, initial: str | Path, final: str | Path, out: str | Path,
-                scenario: str | None = None, faults: list[str] | None = None,
-                seed: int | None = None, resume: dict[str, Any] | None = None) -> dict[str, Any]:
-        """Plan from the pictures and carry the plan out; ``faults``: ``KIND@STEP`` items (or ``random`` with
-        ``seed``) the simulated world does to it. The result has ``success`` (the camera sees the goal
-        marking) and ``truth_success`` (the simulator's ground truth: every block within a quarter block of
-        the goal picture's layout, and level); a block left in a state no demonstration showed ends it with
-        ``situation`` (and situation.json / situation.png in ``out``)."""
-        from demonet.pipeline import marking_of
-
-        self._load(Path(model_dir))
-        self._net = self._model_net
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        self._grounding = None  # a model's own net unless it grounds (a swap's grounding is not kept)
-        grounded = self._ground(initial, final) if resume is None else None
-        if grounded is not None:  # a lifted model: the scene's net; the layouts through the wide camera
-            layout, goal_layout = grounded
-            if scenario:
-                from demonet.scenario import load_scenario
-
-                sc = load_scenario(scenario)
-                layout = {b: np.array(p) + np.array([0.0, 0.0, 0.0005]) for b, p in sc.positions.items()} or layout
-        elif resume is not None:  # go on from a situation: the blocks where the simulator had them
-            layout = {b["colour"]: np.array(b["truth_m"]) + np.array([0.0, 0.0, 0.0005]) for b in resume["blocks"]}
-        elif scenario:
-            from .demonstrator import Demonstrator
-            from demonet.scenario import load_scenario
-
-            demo = Demonstrator(load_scenario(scenario))
-            demo.place_initial()
-            layout = demo.world.block_positions()
-        else:
-            from demonet.sources import read_image
-
-            layout = self.layout_from_picture(read_image(initial))
-        if grounded is not None:
-            goal = self._grounding.final
-        else:
-            goal = marking_of(self._net, self._vision, str(final), "final")
-            from demonet.sources import read_image
-
-            goal_layout = self.layout_from_picture(read_image(final))
-        self.faults = parse_faults(faults, seed, steps=max(1, len(self._net.transitions)))
-        self.fault_log, self.steps_done, self.outside = [], 0, None
-        self._seen, self._exchanged, self._spare_scenes = None, "", []
-        self.setup_world(layout)
-        self._record()
-        try:
-            start = self._seen_now()
-        except OutsideNet as exc:  # already outside the net (a correction that put one block of two back):
-            self.outside = self.look()  # a situation to correct before any step
-            expected = dict(resume["expected_marking"]) if resume is not None else \
-                self._grounding.initial if grounded is not None else \
-                marking_of(self._net, self._vision, str(initial), "initial")
-            result = {"model": str(model_dir), "planner": self.planner_name, "plan": [], "steps": [],
-                      "replans": 0, "success": False, "problem": str(exc), "final_marking_wanted": goal}
-            if grounded is None:
-                result["situation"] = self._situation(out, str(exc), expected, final)
-            return self._conclude(result, goal_layout, out)
-        want_start = start if resume is not None else self._grounding.initial if grounded is not None else \
-            marking_of(self._net, self._vision, str(initial), "initial")
-        stages = self._stages()
-        planner = stages.create("planner", self.planner_name or (stages.scene_planner() if grounded is not None
-                                                                  else stages.default("planner")))
-        reply = planner.plan(self._net, start, goal, Budget(max_seconds=30))
-        stages.notify("demonet_plan_ready", "dmcontrol", reply=reply)
-        from demonet.executor import Executor
-
-        ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
-                      name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
-                                                                          event=event))
-        plan = ex.choose(reply, start)  # the planner's, unless another shortest order keeps the table's spots
-        result = {"model": str(model_dir), "planner": self.planner_name, "initial_marking_seen": start,
-                  "initial_marking_of_picture": want_start, "final_marking_wanted": goal, "plan": plan}
-        result.update(ex.run(plan, goal).to_json())
-        regrounded = 0
-        exchanged = grounded is None and bool(self._exchanged)  # under a paper net: blocks exchanged places
-        if exchanged:
-            result["exchanged"] = self._exchanged
-        while (grounded is not None or exchanged) and self.outside is not None and regrounded < self.max_replans:
-            # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene,
-            # not a state no demonstration showed. Ground again from what the camera sees now, and go on.
-            # Blocks exchanged under a paper net: its moves grounded for the blocks as they are, likewise.
-            regrounded += 1
-            self.outside = None
-            try:
-                if exchanged and self._grounding is None:
-                    self._ground_exchanged(initial, final)
-                    if not self.planner_name:  # a scene's net: the scenes' planner, not the paper's dfs-tree
-                        planner = stages.create("planner", stages.scene_planner())
-                else:
-                    self._reground()
-                reply = planner.plan(self._net, self._grounding.initial, self._grounding.final,
-                                     Budget(max_seconds=30))
-            except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
-                result["problem"] = f"grounded again from the camera's view: {exc}"
-                break
-            goal = self._grounding.final
-            ex = Executor(self, self._net, planner, model_dir=str(self.model_dir), max_replans=self.max_replans,
-                          name="dmcontrol", on_event=lambda event: stages.notify("demonet_step_done", "dmcontrol",
-                                                                              event=event))
-            again = ex.run(reply.plan, goal).to_json()
-            result["steps"] = result["steps"] + [{"regrounded": list(self._grounding.spots.values()),
-                                                  "plan": reply.plan}] + again["steps"]
-            result.update({k: v for k, v in again.items() if k != "steps"})
-            result["replans"] = int(result.get("replans", 0)) + 1
-        if regrounded:
-            result["regrounded"] = regrounded
-        stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
-        # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
-        if grounded is None and not exchanged and not result["success"] and (self.outside is not None or stuck):
-            if self.outside is None:
-                self.outside = self.look()
-            expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
-                            goal)
-            result["situation"] = self._situation(out, result["problem"], expected, final)
-        return self._conclude(result, goal_layout, out)
-
-    def _conclude(self, result: dict[str, Any], goal_layout: dict[str, np.ndarray], out: Path) -> dict[str, Any]:
-        """The ground truth, the faults, the film; result.json."""
-        import cv2
-
-        truth, report = self.truth(goal_layout)
-        result.update({"truth_success": truth, "truth": report, "faults": self.fault_log,
-                       "faults_asked": [f"{k}@{n}" for k, n in self.faults], "corrections": 0})
-        video = out / "imitation.mp4"
-        if self.frames:
-            h, w = self.frames[0].shape[:2]
-            writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, (w, h))
-            for f in self.frames:
-                writer.write(f)
-            writer.release()
-            cv2.imwrite(str(out / "imitation-final.png"), self.frames[-1])
-        result["video"] = str(video)
-        result["ik_max_error_m"] = round(self.arm.max_error, 5)
-        (out / "result.json").write_text(json.dumps(result, indent=1))
-        return result

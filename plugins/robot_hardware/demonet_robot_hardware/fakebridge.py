@@ -10,7 +10,9 @@ Like a real bridge it is idempotent: a trajectory whose ``id`` it has carried ou
 again as it was, not carried out twice (a robot stage restarted mid-step sends its step again
 under the same id). ``--log FILE`` appends one JSON line per trajectory carried out (``id``,
 ``step``), fsynced, for a test to count; ``--pace S`` takes S seconds of wall time per second of
-trajectory, as an arm would (0: at once).
+trajectory, as an arm would (0: at once). ``--picture FILE --shows STEP=IMAGE``: a camera over the
+table, for a robot that looks (its ``looks=FILE``): once STEP is carried out, and before it is
+acknowledged, IMAGE is what FILE shows (copied in atomically).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import threading
 from collections import OrderedDict
@@ -50,7 +53,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="report this step not done the first time it comes (a slipped grasp), e.g. --fail t2")
     ap.add_argument("--log", help="append a JSON line per trajectory carried out")
     ap.add_argument("--pace", type=float, default=0.0, help="wall seconds per trajectory second (0: at once)")
+    ap.add_argument("--picture", help="the picture file a camera over the table writes (with --shows)")
+    ap.add_argument("--shows", action="append", default=[], metavar="STEP=IMAGE",
+                    help="once STEP is carried out, --picture shows IMAGE (repeatable)")
     args = ap.parse_args(argv)
+    shows = dict(item.split("=", 1) for item in args.shows)
+    if shows and not args.picture:
+        ap.error("--shows needs --picture")
     fail = set(args.fail)
     done: OrderedDict[str, m.HwAck] = OrderedDict()  # ids carried out, and their answers (the last 1000)
     log = open(args.log, "a", encoding="utf-8") if args.log else None
@@ -90,6 +99,10 @@ def main(argv: list[str] | None = None) -> int:
                 log.write(json.dumps({"id": traj.id, "step": traj.step}) + "\n")
                 log.flush()
                 os.fsync(log.fileno())
+            if not problem and traj.step in shows:  # the camera sees the step done before it is acknowledged
+                tmp = f"{args.picture}.tmp{os.path.splitext(args.picture)[1]}"
+                shutil.copyfile(shows[traj.step], tmp)
+                os.replace(tmp, args.picture)
             reply(q, ack)
     if log is not None:
         log.close()

@@ -1,0 +1,7 @@
+"""The core's use cases: robot-agnostic flows over the stages and the plugins' protocols.
+
+:mod:`.pictures` decides, once, how two pictures become a planning task (a lifted model grounded for the
+scene, or the markings of the model's own net; which planner); :mod:`.imitate` plans from pictures and has
+any robot carry the plan out through the core's executor; :mod:`.situation` is the typed ``situation.json``
+an imitation stops with when no demonstration shows a way on.
+"""

@@ -1,0 +1,201 @@
+"""Imitate from pictures, with any robot: plan from the start and goal pictures, carry the plan out through
+the core's executor, look again, and stop with a situation when no demonstration shows a way on.
+
+The flow is the same for every robot; what a robot can do beyond steps and looks it declares
+(:mod:`demonet.interfaces`): a simulated :class:`~demonet.interfaces.World` sets the blocks up as the start
+picture has them, makes faults happen and tells the ground truth; a robot that :class:`~demonet.interfaces.Looks`
+measures what it sees (so that a lifted model's scene, or blocks exchanged under a paper net, are grounded
+again from its view); a robot for :class:`~demonet.interfaces.Scenes` carries out a scene's grounded net; one
+that :class:`~demonet.interfaces.Films` leaves a film. A robot with none of them (the hardware stub) imitates a
+model's own net, seeing through its looks or blind.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from ..interfaces import Block, Budget, Films, Looks, OutsideNet, Scenes, World, capability
+from .pictures import task_from_pictures
+from .situation import Situation, SituationBlock, SituationPlace, to_json, write_situation
+
+NEAR = 0.85  # block widths: a block within this of its location's x is in its place (the robot's geometry)
+BLOCK_M = 0.05  # a block's edge in metres: a situation's positions (what the simulated demonstrator takes)
+PLAN_SECONDS = 30.0
+
+
+def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: str | Path, *,
+            planner: str | None = None, vision: str | None = None, scenario: str | None = None,
+            faults: list[str] | None = None, seed: int | None = None, resume: Situation | None = None,
+            max_replans: int = 3, name: str = "robot", stages: Any = None) -> dict[str, Any]:
+    """Plan from the pictures ``initial`` and ``final`` and have ``robot`` (a guarded robot object) carry the plan
+    out; ``out``: the folder of result.json (and situation.json, the film). ``scenario``, ``faults``
+    (``KIND@STEP``, or ``random`` with ``seed``) and ``resume`` (a situation to go on from) need a robot that is a
+    simulated world. The result has ``success`` (the robot sees the goal marking; a blind robot: every step
+    acknowledged), and, from a world, ``truth_success``; a block left in a state no demonstration showed ends it
+    with ``situation`` (situation.json in ``out``)."""
+    from ..executor import Executor
+    from ..plugins import manager
+
+    pm = stages or manager()
+    model_dir, out = Path(model_dir), Path(out)
+    world, looks = capability(robot, World), capability(robot, Looks)
+    scenes, films = capability(robot, Scenes), capability(robot, Films)
+    for asked, what in ((scenario, "--scenario"), (faults, "--fault"), (resume, "--resume")):
+        if asked and world is None:
+            raise ValueError(f"{what} needs a robot that is a simulated world; robot {name!r} is none")
+    out.mkdir(parents=True, exist_ok=True)
+    task = task_from_pictures(model_dir, initial, final, planner=planner, vision=vision,
+                              measure=looks.measure if looks is not None else None, ground=resume is None,
+                              stages=pm)
+    if task.grounded and scenes is None:
+        raise ValueError(f"the model is grounded for each scene (a lifted model), and robot {name!r} carries out "
+                         "only its model's own net (it declares no Scenes capability)")
+    if scenes is not None:
+        scenes.use_net(task.net, task.grounding)
+    asked: list[str] = []
+    if world is not None:
+        asked = world.inject(list(faults or []), seed, max(1, len(task.net.transitions)))
+        world.set_up(initial, final, scenario=scenario, resume=resume, scene=task.grounded)
+    vis = pm.create("vision", pm.for_model("vision", model_dir, vision), {"model_dir": str(model_dir), "learn": False})
+    base = {"model": str(model_dir), "planner": planner}
+
+    def situation(problem: str, expected: dict[str, int], net: Any) -> dict[str, Any]:
+        sit = situation_of(looks.look() if looks is not None else [], net, vis, world, problem, expected,
+                           model_dir, final)
+        write_situation(out, sit)
+        if films is not None:
+            films.snapshot(out / "situation.png")
+        return to_json(sit)
+
+    try:
+        start = robot.observe()
+    except OutsideNet as exc:  # already outside the net (a correction that put one block of two back):
+        result = {**base, "plan": [], "steps": [], "replans": 0, "success": False, "problem": str(exc),
+                  "final_marking_wanted": task.final}  # a situation to correct before any step
+        if not task.grounded:
+            result["situation"] = situation(str(exc), dict(resume.expected_marking) if resume is not None
+                                            else task.initial, task.net)
+        return _conclude(result, out, world, films, asked)
+    if start is None:  # a robot that cannot look starts where the start picture says
+        start = dict(task.initial)
+    want_start = start if resume is not None else task.initial
+    plan_with = pm.create("planner", task.planner)
+    reply = plan_with.plan(task.net, start, task.final, Budget(max_seconds=PLAN_SECONDS))
+    pm.notify("demonet_plan_ready", name, reply=reply)
+
+    def executor(net: Any, planner_obj: Any) -> Executor:
+        return Executor(robot, net, planner_obj, model_dir=str(model_dir), max_replans=max_replans, name=name,
+                        on_event=lambda event: pm.notify("demonet_step_done", name, event=event))
+
+    ex = executor(task.net, plan_with)
+    plan = ex.choose(reply, start)  # the planner's, unless another shortest order keeps the table's spots
+    result = {**base, "initial_marking_seen": start, "initial_marking_of_picture": want_start,
+              "final_marking_wanted": task.final, "plan": plan}
+    run = ex.run(plan, task.final, initial=start)
+    result.update(run.to_json())
+    goal, grounding, outside = task.final, task.grounding, run.outside
+    exchanged = not task.grounded and outside is not None and outside.exchanged  # blocks exchanged places
+    if exchanged:  # under a paper net, which cannot tell them apart
+        result["exchanged"] = str(outside)
+    regrounded, goal_blocks, spare = 0, list(task.goal_blocks), []
+    while (grounding is not None or exchanged) and outside is not None and regrounded < max_replans:
+        # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene, not a
+        # state no demonstration showed. Ground again from what the robot sees now, and go on. Blocks exchanged
+        # under a paper net: the moves its transitions show grounded for the blocks as they are, likewise.
+        regrounded += 1
+        try:
+            grounding, plan_with = _ground_again(robot, looks, scenes, task, grounding, initial, final, goal_blocks,
+                                                 spare, plan_with, planner, pm)
+            reply = plan_with.plan(grounding.net, grounding.initial, grounding.final, Budget(max_seconds=PLAN_SECONDS))
+        except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
+            result["problem"] = f"grounded again from the camera's view: {exc}"
+            break
+        goal = grounding.final
+        again = executor(grounding.net, plan_with).run(reply.plan, goal)
+        outside = again.outside
+        doc = again.to_json()
+        result["steps"] = result["steps"] + [{"regrounded": list(grounding.spots.values()), "plan": reply.plan}] + \
+            doc["steps"]
+        result.update({k: v for k, v in doc.items() if k != "steps"})
+        result["replans"] = int(result.get("replans", 0)) + 1
+    if regrounded:
+        result["regrounded"] = regrounded
+    stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
+    # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
+    if not task.grounded and not exchanged and not result["success"] and (outside is not None or stuck):
+        expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
+                        goal)
+        result["situation"] = situation(result["problem"], expected, task.net)
+    return _conclude(result, out, world, films, asked)
+
+
+def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any, initial: Any, final: Any,
+                  goal_blocks: list[Block], spare: list[Any], plan_with: Any, planner: str | None,
+                  pm: Any) -> tuple[Any, Any]:
+    """The scene's net again, from the blocks where the robot sees them now and the goal picture's (for blocks
+    exchanged under a paper net: the moves the net shows, :func:`demonet.lifted.schemas_of`, with the start
+    picture's spots kept); the robot is given it. Returns it and the planner to plan on it with."""
+    from ..lifted import GroundingError, ground, schemas_of, scene_of
+
+    if looks is None or scenes is None:
+        raise GroundingError("the robot measures nothing it sees or carries out no scene's net (it declares no "
+                             "Looks or no Scenes capability)")
+    if grounding is None:  # blocks exchanged under a paper net
+        schemas = schemas_of(task.model_net)
+        if not schemas:
+            raise GroundingError("the net shows none of the moves a grounding needs (shift, stack, unstack, "
+                                 "restack, bridge)")
+        goal_blocks[:] = looks.measure(final)
+        spare[:] = [scene_of(looks.measure(initial), "start picture")]
+        if not planner:  # a scene's net: the scenes' planner, not the paper's dfs-tree
+            plan_with = pm.create("planner", pm.scene_planner())
+    else:
+        schemas = grounding.schemas
+    now = scene_of(looks.look(), "camera's view")
+    g = ground(schemas, now, scene_of(goal_blocks, "goal picture"), also=spare)
+    scenes.use_net(g.net, g)
+    return g, plan_with
+
+
+def situation_of(blocks: list[Block], net: Any, vision: Any, world: Any, problem: str, expected: dict[str, int],
+                 model_dir: Any, final: Any) -> Situation:
+    """What the robot sees, written for the person asked to demonstrate a way out of it: every block (colour,
+    state, place, position as seen, where the world really has it, and ``in_place``: whether the robot takes
+    it to be in that place, by its own geometry), the marking the plan needed there (``expected``) and the
+    meaning of those places (location, relation, x in blocks)."""
+    from ..lifted import block_name
+
+    out = []
+    for b in blocks:
+        colour = block_name(b.colour)
+        place = net.find_place(b.state) if b.state is not None else None
+        x, h = (float(b.position[0]), float(b.position[1])) if b.position is not None else (0.0, 0.0)
+        seen = [round(x * BLOCK_M, 4), 0.0, round(h * BLOCK_M, 4)]
+        truth = world.truth_position(colour) if world is not None else None
+        truth_m = [round(float(v), 4) for v in truth] if truth is not None else seen
+        lx = vision.location_x(b.state.location) if place is not None else None
+        out.append(SituationBlock(colour=colour, state=b.state.describe() if b.state is not None else None,
+                                  place=place.id if place is not None else None, world_m=seen, truth_m=truth_m,
+                                  x_blocks=round(truth_m[0] / BLOCK_M, 3),
+                                  in_place=place is not None and (lx is None or abs(x - lx) <= NEAR)))
+    places = {}
+    for pid in sorted(set(expected) | {b.place for b in out if b.place}):
+        p = net.places[pid]
+        places[pid] = SituationPlace(location=p.location, relation=p.relation, x=vision.location_x(p.location))
+    return Situation(problem=problem, blocks=out, expected_marking=dict(expected), places=places,
+                     model=str(model_dir), final=str(final))
+
+
+def _conclude(result: dict[str, Any], out: Path, world: Any, films: Any, asked: list[str]) -> dict[str, Any]:
+    """The ground truth and the faults (a world's), the film (a filming robot's); result.json."""
+    if world is not None:
+        truth, report = world.truth()
+        result.update({"truth_success": truth, "truth": report, "faults": world.faults_done(),
+                       "faults_asked": list(asked)})
+    result["corrections"] = 0
+    if films is not None:
+        result.update(films.film(out))
+    (out / "result.json").write_text(json.dumps(result, indent=1))
+    return result
