@@ -18,25 +18,18 @@ import logging
 import time
 from typing import Any
 
-from . import messages as m
-from .interfaces import Implementation, OutsideNet, StepResult
+from .contract.stages import patient, returns
+from .interfaces import STAGE_SPECS, Implementation, OutsideNet
 from .petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")
 
 SLOW = 1.0
 
-# stage -> method -> the type its result must have (None: anything)
-RETURNS: dict[str, dict[str, Any]] = {
-    "source": {"frames": None},
-    "vision": {"process": m.Observations, "blocks_in_image": list, "location_x": (float, int, type(None)),
-               "save": None, "load": None},
-    "motion": {"identify": m.MotionEvent, "generate": None, "save": None, "load": None},
-    "learner": {"begin": bool, "observe": bool},
-    "planner": {"plan": m.PlanReply},
-    "robot": {"execute_step": StepResult, "observe": (dict, type(None))},  # None: cannot see now
-}
-PATIENT = {("planner", "plan"), ("robot", "execute_step"), ("robot", "observe"), ("source", "frames")}
+# stage -> method -> the type its result must have (None: anything); (stage, method) that may take long: from
+# each stage's one declaration (demonet.interfaces.STAGE_SPECS)
+RETURNS: dict[str, dict[str, Any]] = returns(STAGE_SPECS)
+PATIENT: set[tuple[str, str]] = patient(STAGE_SPECS)
 
 
 class PluginError(RuntimeError):

@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Protocol, runtime_checkable
 
+from .contract.stages import Method, StageSpec
+
 from .messages import (
     DemoBoundary,
     Frame,
@@ -22,9 +24,6 @@ from .messages import (
     PlanReply,
     State,
 )
-
-STAGES = ("source", "vision", "motion", "learner", "planner", "robot")
-
 
 @dataclass(frozen=True)
 class Implementation:
@@ -279,11 +278,22 @@ class StepResult:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-PROTOCOLS: dict[str, type] = {
-    "source": Source,
-    "vision": Vision,
-    "motion": Motion,
-    "learner": Learner,
-    "planner": Planner,
-    "robot": Robot,
-}
+# One declaration per stage (demonet.contract.stages): its protocol, its hook (demonet_<stage>_implementations),
+# its runner, and the methods the core checks on every call (what each returns; which may take long). The stages'
+# names and order, PROTOCOLS, demonet.guard's RETURNS and PATIENT and demonet.stage's RUNNERS come from it.
+STAGE_SPECS: tuple[StageSpec, ...] = (
+    StageSpec("source", Source, "demonet.stage:SourceRunner", (Method("frames", patient=True),)),
+    StageSpec("vision", Vision, "demonet.stage:VisionRunner", (
+        Method("process", Observations), Method("blocks_in_image", list),
+        Method("location_x", (float, int, type(None))), Method("save"), Method("load"))),
+    StageSpec("motion", Motion, "demonet.stage:MotionRunner", (
+        Method("identify", MotionEvent), Method("generate"), Method("save"), Method("load"))),
+    StageSpec("learner", Learner, "demonet.stage:LearnerRunner", (Method("begin", bool), Method("observe", bool))),
+    StageSpec("planner", Planner, "demonet.stage:PlannerRunner", (Method("plan", PlanReply, patient=True),)),
+    StageSpec("robot", Robot, "demonet.stage:RobotRunner", (
+        Method("execute_step", StepResult, patient=True),
+        Method("observe", (dict, type(None)), patient=True))),  # None: it cannot see now
+)
+SPECS: dict[str, StageSpec] = {s.name: s for s in STAGE_SPECS}
+STAGES: tuple[str, ...] = tuple(SPECS)
+PROTOCOLS: dict[str, type] = {s.name: s.protocol for s in STAGE_SPECS}

@@ -35,8 +35,10 @@ from typing import Any
 
 import yaml
 
+from .interfaces import STAGES
 
-STAGE_NAMES = ("source", "vision", "motion", "learner", "planner", "robot")
+
+STAGE_NAMES = STAGES  # from the stages' declarations (demonet.interfaces.STAGE_SPECS)
 RUN_ENV = "DEMONET_LAUNCH_RUN"  # "<launch id>/<stage name>", in the environment of every stage a launch starts
 
 

@@ -22,6 +22,7 @@ import zenoh
 from . import messages as m
 from .bus import Bus, Inbox, reply, reply_error
 from .contract.keyspace import parse_alive
+from .interfaces import STAGE_SPECS
 
 log = logging.getLogger("demonet.stage")
 
@@ -916,11 +917,5 @@ class RobotRunner(StageRunner):
         return self._journal_file
 
 
-RUNNERS: dict[str, type[StageRunner]] = {
-    "source": SourceRunner,
-    "vision": VisionRunner,
-    "motion": MotionRunner,
-    "learner": LearnerRunner,
-    "planner": PlannerRunner,
-    "robot": RobotRunner,
-}
+# each stage's runner, as its declaration names it (demonet.interfaces.STAGE_SPECS)
+RUNNERS: dict[str, type[StageRunner]] = {s.name: s.load_runner() for s in STAGE_SPECS}

@@ -17,7 +17,8 @@ Liveliness names are structured: a token on ``alive/<name>`` names what holds it
 :data:`ALIVE_FORMS` (a stage, a stage of ``demonet learn``, a launch, the hardware bridge, a command), made
 by :func:`alive_name` and read back by :func:`parse_alive`; nothing matches them by string prefixes.
 
-This module imports only the message types: it is part of the contract every plugin sees.
+This module imports only the message types and the stages' names: it is part of the contract every plugin
+sees.
 """
 
 from __future__ import annotations
@@ -28,8 +29,7 @@ from dataclasses import dataclass, field
 from typing import Any, Iterable
 
 from .. import messages as m
-
-STAGES = ("source", "vision", "motion", "learner", "planner", "robot")
+from ..interfaces import STAGES  # the stages, from their declarations (interfaces.STAGE_SPECS)
 ROLES = ("publish", "subscribe", "answer", "ask", "token", "watch")  # what an identity may do on a key
 USES = ("put", "query", "put and query", "liveliness token")
 

@@ -1,0 +1,56 @@
+"""What a stage declaration says: one :class:`StageSpec` per stage, in ``demonet.interfaces.STAGE_SPECS``.
+
+A stage is declared once: its name, the protocol its objects follow, the hook its implementations come from
+(``demonet_<stage>_implementations`` in :mod:`demonet.hookspecs`), the runner that binds it to the bus
+(named, ``module:Class``, since the runner is the runtime's and the contract does not import it), and its
+methods the core checks: what each must return and whether it may take long. Derived from it:
+``interfaces.STAGES`` and ``PROTOCOLS``, ``guard.RETURNS`` and ``PATIENT``, ``stage.RUNNERS``; a test checks
+that every declared hook is a hook specification.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Method:
+    """A method of a stage's protocol the core checks on every call (:mod:`demonet.guard`): ``returns``, the
+    type (or tuple of types) its result must be (None: anything); ``patient``: it may take long (planning, a
+    robot's step, a source's frames), so a slow call is not warned about."""
+
+    name: str
+    returns: Any = None
+    patient: bool = False
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One stage: see the module's docstring."""
+
+    name: str
+    protocol: type
+    runner: str  # "module:Class", the stage's runner (demonet.stage)
+    methods: tuple[Method, ...] = ()
+
+    @property
+    def hook(self) -> str:
+        """The hook a plugin implements to offer implementations of this stage."""
+        return f"demonet_{self.name}_implementations"
+
+    def load_runner(self) -> type:
+        """The runner class (imported when asked for)."""
+        module, _, cls = self.runner.partition(":")
+        return getattr(importlib.import_module(module), cls)
+
+
+def returns(specs: tuple[StageSpec, ...]) -> dict[str, dict[str, Any]]:
+    """stage -> method -> the type its result must have (None: anything)."""
+    return {s.name: {mt.name: mt.returns for mt in s.methods} for s in specs}
+
+
+def patient(specs: tuple[StageSpec, ...]) -> set[tuple[str, str]]:
+    """(stage, method) of every method that may take long."""
+    return {(s.name, mt.name) for s in specs for mt in s.methods if mt.patient}
