@@ -154,3 +154,17 @@ def test_a_bus_reads_liveliness_names_through_the_declaration(demonet_bus):
     finally:
         for t in tokens:
             t.undeclare()
+
+
+def test_a_thread_of_learn_catches_up_from_no_one_while_a_stage_of_the_cell_does(demonet_bus):
+    """Catching up (a motion stage from the vision's log, a learner from the motion's) is for a stage of the
+    cell that may have been restarted, read from its structured name: not for ``learn-motion``, a thread of
+    ``demonet learn --connect`` that would otherwise take another vision's demonstrations into its model."""
+    from demonet.stage import MotionRunner
+
+    def runner(name, token=True):
+        return MotionRunner(demonet_bus, object(), name=name, token=token)
+
+    assert runner("motion").on_its_own and runner("motion-2").on_its_own and runner("mine").on_its_own
+    assert not runner("learn-motion").on_its_own
+    assert not runner("motion", token=False).on_its_own

@@ -16,7 +16,7 @@ import pluggy
 
 from . import hookspecs
 from .guard import Guarded, PluginError
-from .interfaces import CAPABILITIES, PROTOCOLS, STAGES, Implementation
+from .interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
 
 log = logging.getLogger("demonet.plugins")
 
@@ -98,7 +98,8 @@ class PluginManager:
             return self._table
         table: dict[str, dict[str, Implementation]] = {s: {} for s in STAGES}
         for stage in STAGES:
-            caller = getattr(self.pm.hook, f"demonet_{stage}_implementations")
+            hook = SPECS[stage].hook  # demonet_<stage>_implementations, as the stage's declaration names it
+            caller = getattr(self.pm.hook, hook)
             for impl in caller.get_hookimpls():
                 info = self.plugins.get(impl.plugin_name)
                 dist = info.distribution if info else "?"
@@ -107,11 +108,11 @@ class PluginManager:
                     result = impl.function()
                 except Exception as exc:
                     self._problem(f"plugin {impl.plugin_name!r} ({dist}) raised in "
-                                  f"demonet_{stage}_implementations: {type(exc).__name__}: {exc}")
+                                  f"{hook}: {type(exc).__name__}: {exc}")
                     continue
                 if not isinstance(result, (list, tuple)) or not all(isinstance(r, Implementation) for r in result):
                     self._problem(f"plugin {impl.plugin_name!r} ({dist}) returned {type(result).__name__} from "
-                                  f"demonet_{stage}_implementations; expected a list of demonet.Implementation")
+                                  f"{hook}; expected a list of demonet.Implementation")
                     continue
                 for r in result:
                     if r.name in table[stage]:

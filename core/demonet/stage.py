@@ -70,6 +70,13 @@ class StageRunner(threading.Thread):
 
         notify(self.hooks, hook, self.alive_name, **kwargs)
 
+    @property
+    def on_its_own(self) -> bool:
+        """A stage of the cell in its own right, which may have been restarted and missed what came before it:
+        it holds a token, and is no thread of ``demonet learn`` (``learn-<stage>``, whose stages start
+        together in one process and have nothing to catch up on, least of all from another vision's log)."""
+        return self._token and parse_alive(self.alive_name).kind != "learn"
+
     def wait_stage(self, stage: str, timeout: float) -> bool:
         """Wait (on its liveliness token, which a stage declares after its queryables) for a runner of
         ``stage`` in the cell (a token ``<stage>`` or ``<stage>-<instance>``: :func:`parse_alive`): a query
@@ -506,7 +513,7 @@ class MotionRunner(StageRunner):
         """First what the vision reported while this stage was not there (a stage of its own, restarted,
         may have missed some; in order, before anything that arrives now), then the loop."""
         try:
-            if self._token and self.wait_stage("vision", timeout=5.0):
+            if self.on_its_own and self.wait_stage("vision", timeout=5.0):
                 for _ in range(3):
                     if self.stop_event.is_set() or self.catch_up(timeout=1.0):
                         break
@@ -587,7 +594,7 @@ class LearnerRunner(StageRunner):
     def run(self) -> None:
         """A stage of its own, at start: what was sent while it was not there (once the motion stage's
         token says its log can be asked for), then the loop."""
-        if self._token and self.wait_stage("motion", timeout=5.0):
+        if self.on_its_own and self.wait_stage("motion", timeout=5.0):
             for _ in range(3):
                 if self.stop_event.is_set() or self.catch_up(timeout=1.0):
                     break
