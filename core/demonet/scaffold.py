@@ -12,7 +12,7 @@ import keyword
 import re
 from pathlib import Path
 
-from .interfaces import STAGES
+from .interfaces import PROTOCOLS, STAGES
 
 PYPROJECT = '''[build-system]
 requires = ["setuptools>=64"]
@@ -294,8 +294,7 @@ USAGE = {
     "vision": "demonet learn VIDEO --out MODEL --impl-vision {name}",
 }
 
-PROTO = {"source": "Source", "vision": "Vision", "motion": "Motion", "learner": "Learner", "planner": "Planner",
-         "robot": "Robot"}
+PROTO = {stage: proto.__name__ for stage, proto in PROTOCOLS.items()}  # the protocol each stage's object follows
 
 
 def new_plugin(stage: str, name: str, where: Path) -> Path:
