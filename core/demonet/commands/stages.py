@@ -172,22 +172,18 @@ def _plan(args: argparse.Namespace) -> int:
 
     net = load_net(args.model)
     model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
-    from ..pipeline import grounding_for
+    scene = None
+    if args.initial or args.final:  # from pictures: the use case decides the net, the markings and the planner
+        from ..usecases.pictures import task_from_pictures
 
-    scene = grounding_for(model_dir, args.initial, args.final, args.impl_vision) if args.initial or args.final \
-        else None
-    args.planner = args.planner or (manager().scene_planner() if scene is not None else manager().default("planner"))
-    if scene is not None:  # a lifted model: the net of this scene
-        net, initial, final = scene.net, scene.initial, scene.final
-    elif args.initial or args.final:
-        from ..pipeline import markings_from_images
-
-        initial, final = markings_from_images(Path(args.model), args.initial, args.final, args.impl_vision,
-                                              net=net)
+        task = task_from_pictures(model_dir, args.initial, args.final, planner=args.planner, vision=args.impl_vision,
+                                  net=net)
+        net, initial, final, args.planner, scene = task.net, task.initial, task.final, task.planner, task.grounding
     else:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
+        args.planner = args.planner or manager().default("planner")
     if args.pnml:
         from ..files import atomic_write
         from ..pnml import write_pnml
