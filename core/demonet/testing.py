@@ -129,13 +129,13 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
     from . import messages as m
     from .bus import Bus, BusConfig
     from .plugins import manager
-    from .record import McapSource, read_messages
+    from .record import McapSource, read_messages, type_of
     from .stage import RUNNERS, SourceRunner
 
     if stage not in STAGE_IO:
         raise ValueError(f"run_stage runs {', '.join(STAGE_IO)} on recordings, not {stage!r}")
     src_topic, out_topic = STAGE_IO[stage]
-    kinds = {"observations": m.Observations, "motions": m.MotionMsg, "net": m.NetMsg}
+    out_kind = type_of(out_topic)  # what travels on it, from the key-space's declaration
     with Bus(BusConfig(), cell=f"run{free_port()}") as bus:
         pm = manager()
         obj = pm.create(stage, impl, dict(options or {}))
@@ -163,7 +163,7 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
             runner.join(2)
         got = []
         while (item := out.get(timeout=0.05)) is not None:
-            got.append(m.decode(kinds[out_topic], item[1]))
+            got.append(m.decode(out_kind, item[1]))
     return {out_topic: got, "dropped": runner.dropped, "errors": runner.errors}
 
 
