@@ -29,8 +29,7 @@ from typing import Any, Callable, Iterable
 import zenoh
 
 from . import messages as m
-from .contract.keyspace import (KEYSPACE, NAME_CHARS, NAME_MAX, Key, KeySpace, _shown, check_name,  # noqa: F401
-                                parse_alive)
+from .contract.keyspace import KEYSPACE, Key, KeySpace, _shown, check_name  # a name's rules: the contract's
 
 log = logging.getLogger("demonet.bus")
 

@@ -24,9 +24,10 @@ sees.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import re
 from dataclasses import dataclass, field
-from typing import Any, Iterable
+from typing import Any
 
 from .. import messages as m
 from ..interfaces import STAGES  # the stages, from their declarations (interfaces.STAGE_SPECS)
@@ -123,11 +124,6 @@ class Key:
     def params(self) -> list[str]:
         return _PLACEHOLDER.findall(self.pattern)
 
-    @property
-    def kinds(self) -> list[Any]:
-        """The message types that travel on it (request first)."""
-        return [t for t in (self.payload, self.reply) if t is not None]
-
     def below(self, *args: str, **values: str) -> str:
         """The key below the cell with its parameters filled (positionally or by name; a missing one gets its
         default). A name is :func:`check_name`'s; ``*`` and ``**`` are wildcards; ``""`` gives the key up to
@@ -154,7 +150,7 @@ class Key:
 
     def match(self, below: str) -> dict[str, str] | None:
         """The parameters of ``below`` (a key below the cell) if it is an instance of this key, else None."""
-        got = _regex(self.pattern).fullmatch(below)
+        got = _regex(self.pattern, "[^/]+").fullmatch(below)
         return None if got is None else got.groupdict()
 
     def acl_keys(self, role: str, identity: "Identity") -> list[str]:
@@ -181,16 +177,15 @@ class Key:
         return out
 
 
-def _regex(pattern: str) -> re.Pattern[str]:
-    got = _regexes.get(pattern)
-    if got is None:
-        parts = _PLACEHOLDER.split(pattern)  # literal, name, literal, name, ...
-        got = _regexes[pattern] = re.compile("".join(
-            re.escape(p) if i % 2 == 0 else f"(?P<{p}>[^/]+)" for i, p in enumerate(parts)))
-    return got
-
-
-_regexes: dict[str, re.Pattern[str]] = {}
+@functools.lru_cache(maxsize=None)
+def _regex(pattern: str, part: str, choices: tuple[tuple[str, tuple[str, ...]], ...] = ()) -> re.Pattern[str]:
+    """``pattern`` as a regular expression: each ``<name>`` a named group of ``part``, or of one of its
+    ``choices`` (``(("stage", STAGES),)``)."""
+    among = dict(choices)
+    parts = _PLACEHOLDER.split(pattern)  # literal, name, literal, name, ...
+    return re.compile("".join(
+        re.escape(p) if i % 2 == 0 else f"(?P<{p}>{'|'.join(map(re.escape, among[p])) if p in among else part})"
+        for i, p in enumerate(parts)))
 
 
 # ------------------------------------------------------------------------------- identities
@@ -227,7 +222,7 @@ ALIVE_FORMS: tuple[AliveForm, ...] = (
     AliveForm("bridge", "hw-bridge", "the hardware arm's bridge (it answers `robot/hw/trajectory`)"),
     AliveForm("command", "<command>", "`demonet plan` or `imitate` joined to the cell (`--connect`)"),
 )
-_CHOICES = {"stage": STAGES, "command": COMMANDS}
+_CHOICES = (("stage", STAGES), ("command", COMMANDS))
 
 
 @dataclass(frozen=True)
@@ -247,19 +242,11 @@ class AliveName:
         return self.kind == "stage" and self.stage == stage
 
 
-def _form_regex(form: str) -> re.Pattern[str]:
-    parts = _PLACEHOLDER.split(form)
-    return re.compile("".join(
-        re.escape(p) if i % 2 == 0 else
-        f"(?P<{p}>{'|'.join(map(re.escape, _CHOICES[p])) if p in _CHOICES else '[A-Za-z0-9_.-]+'})"
-        for i, p in enumerate(parts)))
-
-
 def parse_alive(name: str) -> AliveName:
     """What a liveliness name says (``vision`` -> a stage vision; ``learn-motion``; ``launch-robot`` -> the
     launch of host robot; ``hw-bridge``; ``plan``): the first of :data:`ALIVE_FORMS` it has."""
     for form in ALIVE_FORMS:
-        got = _form_regex(form.form).fullmatch(name)
+        got = _regex(form.form, "[A-Za-z0-9_.-]+", _CHOICES).fullmatch(name)
         if got is not None:
             return AliveName(name, form.kind, **got.groupdict())
     return AliveName(name, "other")
@@ -332,9 +319,6 @@ class KeySpace:
     @property
     def recorded(self) -> list[Key]:
         return [k for k in self.keys if k.recorded]
-
-    def identity(self, name: str) -> Identity:
-        return next(i for i in self.identities if i.name == name)
 
     def roles(self) -> dict[str, dict[str, list[str]]]:
         """identity -> role -> keys below the cell (``<camera>`` kept): the router's access control table."""
