@@ -213,6 +213,10 @@ class {cls}:
     def execute_step(self, step: PlanStep) -> StepResult:
         self.log.append(step.transition)
         return StepResult(False, f"{name}: no arm connected; {{step.transition}} not carried out")
+
+    def observe(self) -> dict[str, int] | None:
+        """The marking it sees now; None: it cannot look (a camera over the table would say)."""
+        return None
 ''',
 }
 
@@ -253,7 +257,8 @@ TESTS = {
 ''',
     "robot": '''    from demonet import PlanStep
 
-    assert not create({{}}).execute_step(PlanStep("t1", {{}}, {{}})).ok
+    robot = create({{}})
+    assert not robot.execute_step(PlanStep("t1", {{}}, {{}})).ok and robot.observe() is None
 ''',
 }
 

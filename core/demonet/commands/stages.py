@@ -17,10 +17,13 @@ def cmd_plugins(args: argparse.Namespace) -> int:
     from ..plugins import manager
 
     pm = manager()
-    rows = [(impl.stage, impl.name, f"{impl.distribution} {impl.version}", impl.summary)
-            for stage, impls in pm.table().items() for impl in impls.values()]
+    impls = [impl for stage, by_name in pm.table().items() for impl in by_name.values()]
+    caps = [[c.__name__ for c in impl.provides] for impl in impls]  # a robot's declared capabilities
+    rows = [(impl.stage, impl.name, f"{impl.distribution} {impl.version}",
+             impl.summary + (f" (provides {', '.join(c)})" if c else "")) for impl, c in zip(impls, caps)]
     if args.json:
-        print(json.dumps([dict(zip(("stage", "name", "distribution", "summary"), r)) for r in rows], indent=1))
+        print(json.dumps([{**dict(zip(("stage", "name", "distribution"), r)), "summary": impl.summary, "provides": c}
+                          for r, impl, c in zip(rows, impls, caps)], indent=1))
     else:
         w = [max([len(r[i]) for r in rows] + [5]) for i in range(3)]
         print(f"{'stage':<{w[0]}}  {'name':<{w[1]}}  {'distribution':<{w[2]}}  summary")

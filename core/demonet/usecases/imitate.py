@@ -58,10 +58,11 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     if world is not None:
         asked = world.inject(list(faults or []), seed, max(1, len(task.net.transitions)))
         world.set_up(initial, final, scenario=scenario, resume=resume, scene=task.grounded)
-    vis = pm.create("vision", pm.for_model("vision", model_dir, vision), {"model_dir": str(model_dir), "learn": False})
     base = {"model": str(model_dir), "planner": planner}
 
     def situation(problem: str, expected: dict[str, int], net: Any) -> dict[str, Any]:
+        vis = pm.create("vision", pm.for_model("vision", model_dir, vision), {"model_dir": str(model_dir),
+                                                                              "learn": False})
         sit = situation_of(looks.look() if looks is not None else [], net, vis, world, problem, expected,
                            model_dir, final)
         write_situation(out, sit)
