@@ -577,8 +577,8 @@ class Bus:
         return sorted(set(names) - {""})
 
     def wait_alive(self, stages: Iterable[str], timeout: float = 10.0) -> bool:
-        """Wait until every stage of ``stages`` (``name*``: one whose name begins so) holds its liveliness
-        token in this cell: the tokens there now and as they come, from a liveliness subscriber."""
+        """Wait until every one of ``stages`` (liveliness names: :func:`demonet.contract.keyspace.alive_name`)
+        holds its token in this cell: the tokens there now and as they come, from a liveliness subscriber."""
         want = set(stages)
         holders: collections.Counter[str] = collections.Counter()  # a stage restarted holds its name twice
         have = holders.keys()  # until the old session's token goes
@@ -595,7 +595,7 @@ class Bus:
                 changed.notify_all()
 
         def met() -> bool:
-            return all(w in have or (w.endswith("*") and any(h.startswith(w[:-1]) for h in have)) for w in want)
+            return all(w in have for w in want)
 
         sub = self.on_liveliness(self.keys.alive(), on_token)
         try:
