@@ -203,3 +203,27 @@ def test_a_robot_declaring_a_capability_it_lacks_is_named_when_built():
 def test_a_robot_without_observe_is_one_that_cannot_look():
     robot = manager_with(Implementation("old", OldArm)).create("robot", "old")
     assert robot.observe() is None and robot.execute_step(None).ok
+
+
+def test_situation_json_is_written_and_read_by_one_schema(tmp_path):
+    """situation.json: the typed Situation, written and read by demonet.usecases.situation; the recovery reads
+    it typed; a file that is not one is a one-line error naming it."""
+    from demonet.recovery import correction_scenario
+    from demonet.usecases.situation import (Situation, SituationBlock, SituationPlace, read_situation,
+                                            write_situation)
+
+    sit = Situation(problem="the red block lies 1.6 blocks from C, where no demonstration left one",
+                    blocks=[SituationBlock("red", "C", "p3", [-0.0777, 0.0, 0.0255], [-0.0777, 0.0, 0.025], -1.554,
+                                           False),
+                            SituationBlock("blue", "R", "p2", [0.1439, 0.0, 0.0255], [0.1439, 0.0, 0.025], 2.878,
+                                           True)],
+                    expected_marking={"p2": 1, "p3": 1},
+                    places={"p2": SituationPlace("R", "none", 2.88), "p3": SituationPlace("C", "none", 0.54)},
+                    model="m", final="final.png")
+    write_situation(tmp_path, sit)
+    assert read_situation(tmp_path) == sit
+    assert json.loads((tmp_path / "situation.json").read_text())["blocks"][0]["in_place"] is False
+    assert correction_scenario(read_situation(tmp_path))["moves"] == [{"move": "red", "to_x": 0.54}]
+    (tmp_path / "situation.json").write_text(json.dumps({"problem": "x", "blocks": [{"colour": "red"}]}))
+    with pytest.raises(ValueError, match="not a situation"):
+        read_situation(tmp_path)

@@ -42,8 +42,8 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     model_dir, out = Path(model_dir), Path(out)
     world, looks = capability(robot, World), capability(robot, Looks)
     scenes, films = capability(robot, Scenes), capability(robot, Films)
-    for asked, what in ((scenario, "--scenario"), (faults, "--fault"), (resume, "--resume")):
-        if asked and world is None:
+    for given, what in ((scenario, "--scenario"), (faults, "--fault"), (resume, "--resume")):
+        if given and world is None:
             raise ValueError(f"{what} needs a robot that is a simulated world; robot {name!r} is none")
     out.mkdir(parents=True, exist_ok=True)
     task = task_from_pictures(model_dir, initial, final, planner=planner, vision=vision,
