@@ -92,12 +92,18 @@ def bus_config(args: argparse.Namespace):
                      insecure=bool(getattr(args, "insecure", False)) or BusConfig().insecure)
 
 
-def wait_for_signal(stop: threading.Event, also: Callable[[], bool] | None = None) -> None:
+def catch_signals(stop: threading.Event) -> None:
+    """SIGTERM and SIGINT set ``stop`` from now on (before a stage says it is alive: a signal sent the moment
+    its token shows is a clean stop, not a kill)."""
     def handler(signum: int, frame: Any) -> None:
         stop.set()
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+def wait_for_signal(stop: threading.Event, also: Callable[[], bool] | None = None) -> None:
+    catch_signals(stop)
     while not stop.is_set():
         if also is not None and also():
             break

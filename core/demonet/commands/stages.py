@@ -10,8 +10,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config, parse_marking,
-                     parse_options, wait_for_signal)
+from ..interfaces import STAGES
+from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config, catch_signals,
+                     parse_marking, parse_options, wait_for_signal)
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     from ..plugins import manager
@@ -65,6 +66,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if callable(getattr(obj, "attach_bus", None)):
             obj.attach_bus(bus)  # a robot that talks to hardware over the cell uses the stage's session
         runner = RUNNERS[args.stage](bus, obj, **kwargs)
+        catch_signals(stop)  # before its token: a stop asked for as soon as it shows is a clean one
         runner.start()
         print(f"demonet: {args.stage} stage '{impl}' running in cell {args.cell}", file=sys.stderr, flush=True)
         finished = getattr(runner, "finished", None)
@@ -292,7 +294,7 @@ def register(sub: Any) -> None:
     s.add_argument("--check", action="store_true", help="exit 1 when a plugin failed to load or clashes")
 
     s = sub.add_parser("run", help="run one stage as a process")
-    s.add_argument("stage", choices=["source", "vision", "motion", "learner", "planner", "robot"])
+    s.add_argument("stage", choices=list(STAGES))
     s.add_argument("--impl", help="implementation name (see `demonet plugins`)")
     s.add_argument("--name", help="liveliness name (default: the stage)")
     s.add_argument("--model", help="model folder (learner persists to it; planner/robot read it)")
