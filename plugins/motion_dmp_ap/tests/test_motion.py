@@ -143,6 +143,32 @@ def test_affinity_propagation_that_does_not_converge_falls_back_to_the_nearest_k
     assert kinds[0] == kinds[2] != kinds[1]
 
 
+def test_a_library_of_thirty_motions_gets_its_pinned_kinds():
+    """Thirty motions of six moves, from clear members to motions between kinds, with tracking noise and
+    human timing: half join a kind at once, half are placed by affinity propagation over the library. Its
+    kinds and exemplars are pinned, so that a change to the smoothing, the features or AP that moves a kind
+    shows here (the numpy AP and Savitzky-Golay here, and scikit-learn's and SciPy's, give these)."""
+    rng = np.random.default_rng(11)
+    moves = [([-2.0, 0.0], [0.0, 0.0], 1.0), ([2.0, 0.0], [0.0, 1.0], 1.0), ([2.0, 1.0], [0.6, 0.0], 0.8),
+             ([0.0, 0.0], [-2.0, 0.0], 1.0), ([0.0, 0.0], [0.15, 0.0], 0.05), ([-1.0, 0.0], [1.0, 0.0], 0.4)]
+    motion = DmpApMotion({})
+    for i in range(30):
+        s0, g, h = moves[int(rng.integers(len(moves)))]
+        scatter = rng.uniform(0.02, 0.4)
+        y = arc(np.add(s0, rng.normal(0, scatter, 2)), np.add(g, rng.normal(0, scatter, 2)), h + rng.normal(0, scatter),
+                int(rng.integers(25, 120)))
+        y += rng.normal(0, 0.01, y.shape)
+        t = np.linspace(0, float(rng.uniform(0.6, 2.5)), len(y))
+        motion.identify(m.MotionSegment(object="b", changes=[], trajectory=[
+            m.TrajectoryPoint(float(a), float(b), float(c)) for a, (b, c) in zip(t, y)]), "d", i)
+    assert [x.kind for x in motion.lib.motions] == [
+        "m1", "m2", "m3", "m1", "m1", "m4", "m5", "m6", "m1", "m3", "m7", "m4", "m8", "m2", "m1", "m7", "m3",
+        "m6", "m3", "m1", "m1", "m1", "m2", "m1", "m1", "m7", "m1", "m6", "m4", "m9"]
+    assert motion.lib.exemplars == {"m1": 20, "m2": 13, "m3": 16, "m4": 28, "m5": 6, "m6": 7, "m7": 10, "m8": 12,
+                                    "m9": 29}
+    assert (motion.lib.fallbacks, motion.lib.fast_joins) == (0, 15)
+
+
 def test_library_saves_and_loads_and_generates_the_exemplar(tmp_path):
     motion = DmpApMotion({})
     identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
