@@ -5,7 +5,7 @@ PYPROJ  := pyproject.toml $(wildcard plugins/*/pyproject.toml) $(wildcard exampl
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test test-viewer bench setup clean
+.PHONY: demo test test-all test-viewer bench setup clean
 
 $(STAMP): $(PYPROJ) scripts/bootstrap.sh
 	@scripts/bootstrap.sh
@@ -15,7 +15,12 @@ setup: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/demonet demo
 
+# the suite (every capability, each at least once); test-all adds the slow tier: the same checks again on more
+# conditions, looks, frame sizes and kills (tests marked slow)
 test: $(STAMP)
+	$(VENV)/bin/python -m pytest -q -m "not slow"
+
+test-all: $(STAMP)
 	$(VENV)/bin/python -m pytest -q
 
 # the real-viewer test (opt-in): Foxglove Studio's web app in headless Chromium; installs Chromium and its npm

@@ -94,7 +94,6 @@ def test_python_dash_m_demonet_lists_every_command():
         assert len(COMMANDS) >= 14 and not missing, (argv, missing)
 
 
-@pytest.mark.slow
 def test_learn_with_connect_can_be_watched_from_another_session(demonet_cmd, demonet_bus, demonet_endpoint,
                                                                 paper_videos):
     """`learn --connect EP --cell C` joins the cell there: another session sees its observations and nets."""

@@ -38,8 +38,8 @@ def assert_all_hold(results):
     assert not bad, "\n".join(bad)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("cond", [*NAMES, "all"])
+# all the conditions together in the suite; each alone in the slow tier (make test-all)
+@pytest.mark.parametrize("cond", [*(pytest.param(n, marks=pytest.mark.slow) for n in NAMES), "all"])
 def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
     # one condition at a time on the paper's 2- and 3-block videos (6 cases); all of them together on every
     # video (9 cases): the suite's time (benchmarks/vision_conditions.py films every video under each)
@@ -110,7 +110,6 @@ def _run_vision(video):
     return vis, [vis.process(fr) for fr in VideoSource({"path": str(video)}).frames()]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("renderer", ["drawn", "sim"])
 def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, renderer):
     for name, truth, _, obs in _truth_runs(tmp_path_factory, renderer):
@@ -119,7 +118,6 @@ def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, rend
         assert not held, held[:5]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("renderer", ["drawn", "sim"])
 def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory, renderer):
     """Resting blocks within a tenth of a block of the truth (shake included); one segment per move, each
@@ -188,7 +186,6 @@ def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_
         assert {"red", "green", "blue", "yellow"} <= set(names)
 
 
-@pytest.mark.slow
 def test_a_live_camera_learns_as_the_file_does(tmp_path, paper_videos):
     """A video file opened through the live camera path at its real frame rate learns the 2-block net;
     a still pause of 4 s ends a demonstration, so one video becomes two demonstrations."""

@@ -26,7 +26,9 @@ def _check(tmp_path, renderer, look, who, conds="", size=(320, 240), vision=None
     assert results and not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("look,who", [("wood", "glove:red"), ("muted", "arm:white"), ("printed", "arm:black")])
+@pytest.mark.parametrize("look,who", [("wood", "glove:red"),  # the others in the slow tier (make test-all)
+                                      pytest.param("muted", "arm:white", marks=pytest.mark.slow),
+                                      pytest.param("printed", "arm:black", marks=pytest.mark.slow)])
 def test_every_case_holds_for_real_looking_blocks_and_any_demonstrator(tmp_path, look, who):
     """Wood grain on muted paint with a red glove (the red block's own colour) carrying the blocks; muted
     paint (a pinkish red next to skin, a green of saturation ~0.3) carried by a white robot arm; printed

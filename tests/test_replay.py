@@ -170,7 +170,6 @@ def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):
     assert res.returncode != 0 and "not a readable MCAP" in res.stderr and "Traceback" not in res.stderr
 
 
-@pytest.mark.slow
 def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_path, paper_videos):
     """`learn --record` on the 3-block demonstration: no msgpack channel; every message of every channel decodes
     with what Foxglove reads (JSON against its channel's JSON Schema; protobuf from the schema's descriptors

@@ -262,8 +262,9 @@ def pid_where(match) -> int:
     raise AssertionError("no such process")
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("stage,seed", [("vision", 1), ("vision", 2), ("motion", 3), ("motion", 4),
+# one kill per kind of stage in the suite; a second of the vision and the motion in the slow tier (make test-all)
+@pytest.mark.parametrize("stage,seed", [("vision", 1), pytest.param("vision", 2, marks=pytest.mark.slow),
+                                        ("motion", 3), pytest.param("motion", 4, marks=pytest.mark.slow),
                                         ("learner", 5), ("planner", 6), ("source", 7)])
 def test_a_stage_killed_mid_demonstration_loses_nothing(demonet_cmd, tmp_path, reference, stage, seed):
     net, at, code = run_with_kill(demonet_cmd, tmp_path, stage, seed)
@@ -271,8 +272,7 @@ def test_a_stage_killed_mid_demonstration_loses_nothing(demonet_cmd, tmp_path, r
     assert net == reference, f"{stage} killed at observation {at}: another net"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 12])
+@pytest.mark.parametrize("seed", [11, pytest.param(12, marks=pytest.mark.slow)])
 def test_the_robot_stage_killed_mid_plan_carries_every_step_out_once(demonet_cmd, tmp_path, reference_model, seed):
     """The hardware stub's robot stage SIGKILLed mid-plan and restarted by the launcher: the client's request
     (sent again under its id when the new robot stage is up) is finished from the journal; the arm bridge
@@ -285,7 +285,6 @@ def test_the_robot_stage_killed_mid_plan_carries_every_step_out_once(demonet_cmd
     assert rep.steps_done == len(out["plan"]), rep
 
 
-@pytest.mark.slow
 def test_the_same_recording_replayed_twice_is_two_demonstrations_and_no_phantom_transition(demonet_cmd, tmp_path,
                                                                                           reference):
     cell = Cell(demonet_cmd, tmp_path)
@@ -298,7 +297,6 @@ def test_the_same_recording_replayed_twice_is_two_demonstrations_and_no_phantom_
     assert net == reference
 
 
-@pytest.mark.slow
 def test_forged_frames_and_observations_change_nothing(demonet_cmd, tmp_path, reference):
     """Mid-demonstration: a frame of another stream under another demonstration name, and observations
     crediting frames never sent; the demonstration is learned as without them, and the source was not

@@ -63,7 +63,6 @@ async def watch(url, want, timeout=90.0, subprotocol="foxglove.sdk.v1"):
     return got, channels
 
 
-@pytest.mark.slow
 def test_view_serves_a_playing_recording_with_camera_annotations_and_stages(demonet_cmd, tmp_path):
     from cellprocs import cell_with_view
 

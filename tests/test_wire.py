@@ -29,7 +29,6 @@ def test_every_message_names_its_type_and_version_in_its_zenoh_encoding(demonet_
     assert got == ["application/msgpack;demonet.DemoBoundary/1"] == [m.encoding_of(m.DemoBoundary)]
 
 
-@pytest.mark.slow
 def test_a_learn_decodes_with_only_zenoh_msgpack_and_the_shipped_schemas(demonet_cmd, paper_videos, tmp_path):
     """Every sample of every key during `demonet learn --connect`, decoded by a client importing nothing
     from demonet, matches its key's shipped schema and carries an encoding naming its message."""
@@ -177,7 +176,6 @@ def npm_tool(package, tmp_path_factory):
     return cache / "node_modules"
 
 
-@pytest.mark.slow
 def test_every_schema_compiles_in_ajvs_strict_mode(tmp_path_factory):
     """The shipped wire schemas and every channel's schema, compiled by ajv 8 with every strict option an error
     (unknown keywords, union types, tuples without bounds, ...)."""

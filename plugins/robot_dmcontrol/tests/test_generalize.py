@@ -57,6 +57,7 @@ def test_from_the_two_block_demonstration_a_stack_anywhere_free(lifted, demonet_
     assert len(res["plan"]) == moved(sc) == 2  # the base to the free spot, the other on it
 
 
+@pytest.mark.slow  # (the tower of six, below, is in the suite)
 def test_from_the_tower_of_three_a_tower_of_five_from_a_random_layout(lifted, demonet_cmd, tmp_path):
     sc, res = imitate(demonet_cmd, lifted["tower-of-three"], tmp_path, 5, 12, "tower:5")
     assert res["success"] and res["truth_success"], res["truth"]
