@@ -124,6 +124,31 @@ def test_faults_and_scenarios_need_a_simulated_world(demonet_cmd, paper_models, 
     assert carried(log) == []  # nothing was moved
 
 
+def test_the_hardware_robot_looks_through_a_source_or_says_it_cannot(paper_models, paper_videos, tmp_path):
+    """Its looks come through a source stage object, read by the model's vision: a picture (the ``image``
+    source, read again at each look), a video played as a live camera (the ``camera`` source); without looks
+    it cannot look (None), and a look that shows a state the net has no place for is OutsideNet."""
+    from demonet.interfaces import OutsideNet
+    from demonet.plugins import manager
+
+    pm, model, video = manager(), str(paper_models["2block"]), paper_videos["2block-exact"]
+    picture = tmp_path / "camera.png"
+    shutil.copyfile(video / "initial.png", picture)
+    robot = pm.create("robot", "hardware", {"model_dir": model, "looks": str(picture)})
+    assert robot.observe() == {"p1": 1, "p2": 1}
+    shutil.copyfile(video / "final.png", picture)
+    assert robot.observe() == {"p4": 1, "p5": 1}  # the picture as it is now
+    filmed = pm.create("robot", "hardware", {"model_dir": model, "looks": str(video / "2block-exact.mp4")})
+    try:
+        assert filmed.observe() == {"p1": 1, "p2": 1}  # the film's first frame: the blocks at the start
+    finally:
+        filmed.close()
+    assert pm.create("robot", "hardware", {"model_dir": model}).observe() is None
+    shutil.copyfile(paper_videos["3block-exact"] / "initial.png", picture)  # a third block: no place for it
+    with pytest.raises(OutsideNet, match="green"):
+        robot.observe()
+
+
 # ------------------------------------------------------------------ capabilities, declared
 
 

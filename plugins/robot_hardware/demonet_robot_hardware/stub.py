@@ -33,7 +33,8 @@ class HardwareRobot:
     """Options: ``model_dir``, ``cell`` (default), ``connect`` (endpoint list), ``timeout`` (s, 30),
     ``motion`` and ``vision`` (default: the ones that learned the model, from its stages.json), ``bus`` (an
     open demonet Bus to use instead of opening one), ``looks`` (what it sees with: a camera device index, a
-    stream URL, a video, or a picture file read at each look; default none: it cannot look)."""
+    stream URL, a video, or a picture file read at each look; default none: it cannot look), ``looks_source``
+    (the source implementation it looks through: default ``image`` for a picture, ``camera`` otherwise)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
@@ -47,7 +48,9 @@ class HardwareRobot:
         self.vision_name = o.get("vision")
         self._bus = o.get("bus")
         self.looks = str(o["looks"]) if o.get("looks") not in (None, "") else None
-        self._capture: Any = None
+        self.looks_source = o.get("looks_source")
+        self._capture: Any = None  # the source it looks with (a live one stays open)
+        self._frames: Any = None
         self._own_bus = None
         self._net = None
         self._motion = None
@@ -88,9 +91,9 @@ class HardwareRobot:
         if self._own_bus is not None:
             self._own_bus.close()
             self._own_bus = self._bus = None
-        if self._capture is not None:
-            self._capture.release()
-            self._capture = None
+        if self._frames is not None:  # a live source's reader stops when its frames are closed
+            self._frames.close()
+            self._capture = self._frames = None
 
     # ---------------------------------------------------------------- looks
     PICTURES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
@@ -108,29 +111,32 @@ class HardwareRobot:
         from demonet.interfaces import OutsideNet
         from demonet.usecases.pictures import marking_of
 
+        frame = self._frame()
         try:
-            return marking_of(self._net, self._vision, self._frame(), "camera's")
-        except ValueError as exc:
+            return marking_of(self._net, self._vision, frame, "camera's")
+        except ValueError as exc:  # a block in no state, or in one the net has no place for
             raise OutsideNet(str(exc)) from None
 
     def _frame(self) -> Any:
-        """What the looks show now: a picture file as it is now (a path), else the capture's newest frame."""
-        if Path(self.looks).suffix.lower() in self.PICTURES:
-            if not Path(self.looks).is_file():
-                raise ValueError(f"the hardware robot's looks {self.looks}: no such picture")
-            return self.looks
-        import cv2
+        """What the looks show now, from a source stage object (:class:`demonet.interfaces.Source`): a picture
+        file read afresh by the ``image`` source, else the newest frame of the ``camera`` source (a device, a
+        URL, a video played live); ``looks_source`` names another source implementation to look with."""
+        from demonet.sources import array_from_frame
 
-        if self._capture is None:
-            dev = int(self.looks) if self.looks.isdigit() else self.looks
-            self._capture = cv2.VideoCapture(dev)
-            if not self._capture.isOpened():
-                self._capture = None
-                raise ValueError(f"the hardware robot's looks {self.looks}: OpenCV cannot open it")
-        ok, img = self._capture.read()
-        if not ok:
-            raise ValueError(f"the hardware robot's looks {self.looks}: no frame (the capture ended)")
-        return img
+        picture = Path(self.looks).suffix.lower() in self.PICTURES
+        name = self.looks_source or ("image" if picture else "camera")
+        if picture:
+            frames = iter(self.stages.create("source", name, {"path": self.looks}).frames())
+        else:
+            if self._capture is None:
+                self._capture = self.stages.create("source", name, {"device": self.looks, "idle": 0})
+                self._frames = iter(self._capture.frames())
+            frames = self._frames
+        try:
+            frame = next(f for f in frames if not f.eos)
+        except StopIteration:
+            raise ValueError(f"the hardware robot's looks {self.looks}: no frame (the source ended)") from None
+        return array_from_frame(frame)
 
     # ------------------------------------------------------------- geometry
     def _where(self, place_id: str, extra: Any) -> np.ndarray:
