@@ -92,7 +92,9 @@ def demonet_robot_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation` whose factories return a
-    :class:`~demonet.interfaces.Robot`: ``execute_step(PlanStep) -> StepResult``.
+    :class:`~demonet.interfaces.Robot`: ``execute_step(PlanStep) -> StepResult`` and ``observe()`` (the
+    marking it sees, None: it cannot look); what else it can do it declares in ``Implementation.provides``
+    (the capabilities ``World``, ``Looks``, ``Scenes``, ``Films`` of :mod:`demonet.interfaces`).
     """
 
 
