@@ -3,6 +3,7 @@ host other than the planner's cannot command the robot."""
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -152,6 +153,13 @@ def test_plain_tcp_beyond_this_host_needs_insecure_and_status_shows_it(demonet_c
                                   "--connect", f"tcp/127.0.0.1:{port}", "--listen", f"tcp/0.0.0.0:{free_port()}",
                                   "--insecure"], stderr=subprocess.PIPE, text=True)
         assert "running" in stage.stderr.readline()
+        # the stage's token reaches the router after the stage says it runs: wait on it (replies), then ask status
+        from demonet.bus import Bus, BusConfig
+
+        with Bus(BusConfig(mode="client", connect=[f"tcp/127.0.0.1:{port}"]), cell="ins") as bus:
+            deadline = time.monotonic() + 30
+            while "planner" not in bus.insecure(timeout=1.0) and time.monotonic() < deadline:
+                pass
         res = subprocess.run([*demonet_cmd, "status", "--connect", f"tcp/127.0.0.1:{port}", "--cell", "ins"],
                              capture_output=True, text=True, timeout=60)
         assert res.returncode == 0, res.stderr
