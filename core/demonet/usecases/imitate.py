@@ -175,11 +175,12 @@ def situation_of(blocks: list[Block], net: Any, vision: Any, world: Any, problem
         x, h = (float(b.position[0]), float(b.position[1])) if b.position is not None else (0.0, 0.0)
         seen = [round(x * BLOCK_M, 4), 0.0, round(h * BLOCK_M, 4)]
         truth = world.truth_position(colour) if world is not None else None
-        truth_m = [round(float(v), 4) for v in truth] if truth is not None else seen
+        truth = [float(v) for v in truth] if truth is not None else [x * BLOCK_M, 0.0, h * BLOCK_M]
+        truth_m = [round(v, 4) for v in truth]
         lx = vision.location_x(b.state.location) if place is not None else None
         out.append(SituationBlock(colour=colour, state=b.state.describe() if b.state is not None else None,
                                   place=place.id if place is not None else None, world_m=seen, truth_m=truth_m,
-                                  x_blocks=round(truth_m[0] / BLOCK_M, 3),
+                                  x_blocks=round(truth[0] / BLOCK_M, 3),
                                   in_place=place is not None and (lx is None or abs(x - lx) <= NEAR)))
     places = {}
     for pid in sorted(set(expected) | {b.place for b in out if b.place}):
