@@ -17,8 +17,10 @@ demo: $(STAMP)
 
 # the suite (every capability, each at least once); test-all adds the slow tier: the same checks again on more
 # conditions, looks, frame sizes and kills (tests marked slow)
+# in two processes (pytest-xdist, a test file to a process), then the tests that install plugins, alone
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -m "not slow"
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow and not serial"
+	$(VENV)/bin/python -m pytest -q -m "serial and not slow"
 
 test-all: $(STAMP)
 	$(VENV)/bin/python -m pytest -q

@@ -37,6 +37,7 @@ def new_plugins(tmp_path_factory):
     subprocess.run([*PIP, "uninstall", "-q", "-y", *[f"demonet-tpl-{st}" for st in stages]], capture_output=True)
 
 
+@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 def test_new_plugins_appear_in_demonet_plugins_and_their_own_tests_pass(demonet_cmd, new_plugins):
     out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, timeout=60).stdout
     for stage, d in new_plugins.items():
@@ -46,6 +47,7 @@ def test_new_plugins_appear_in_demonet_plugins_and_their_own_tests_pass(demonet_
         assert res.returncode == 0, res.stdout[-2000:]
 
 
+@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 @pytest.mark.parametrize("stage", ["vision", "motion", "learner", "robot"])
 def test_a_new_stage_runs_as_a_process_selected_by_name(demonet_cmd, new_plugins, stage, tmp_path):
     ep = f"tcp/127.0.0.1:{free_port()}"
@@ -59,6 +61,7 @@ def test_a_new_stage_runs_as_a_process_selected_by_name(demonet_cmd, new_plugins
         assert proc.wait(5) == 0
 
 
+@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, new_plugins, tmp_path):
     from demonet import paper_cases as pc
     from demonet.learner import PaperLearner
@@ -86,6 +89,7 @@ def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, ne
         vis.wait(5)
 
 
+@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 def test_a_new_vision_learns_the_2_block_net_and_plans_from_pictures_with_its_own_model(demonet_cmd, new_plugins,
                                                                                       tmp_path):
     """The template's vision supplies only labellers (the core's toolkit does the rest): `learn` with it gives

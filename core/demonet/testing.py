@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import socket
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import pytest
 
@@ -72,30 +72,55 @@ def _simulator():
         pytest.skip(str(exc))
 
 
+def made_once(tmp_path_factory: pytest.TempPathFactory, name: str, make: "Callable[[Path], None]") -> Path:
+    """A folder ``make(folder)`` fills once for the whole test run (read it, do not change it). Under
+    pytest-xdist (``-n``) the first worker to need it makes it, under a lock in the run's shared temporary
+    folder, and the other workers wait and read the same one; without xdist it is made in this session's."""
+    import fcntl
+    import os
+    import shutil
+
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        root = tmp_path_factory.mktemp(name)
+        make(root)
+        return root
+    root = tmp_path_factory.getbasetemp().parent / name
+    with open(f"{root}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if not (root / ".made").exists():
+            shutil.rmtree(root, ignore_errors=True)
+            root.mkdir()
+            make(root)
+            (root / ".made").touch()
+    return root
+
+
 @pytest.fixture(scope="session")
 def paper_videos(tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
-    """The paper's demonstrations filmed once per session by the simulator:
+    """The paper's demonstrations filmed once per test run by the simulator:
     name -> folder with ``<name>.mp4``, ``initial/intermediate/final.png`` and ``<name>.truth.json``."""
     sim = _simulator()
-    root = tmp_path_factory.mktemp("paper-videos")
-    out = {}
-    for name in PAPER_SCENARIOS:
-        sim.demonstrate(name, root / name)
-        out[name] = root / name
-    return out
+
+    def film(root: Path) -> None:
+        for name in PAPER_SCENARIOS:
+            sim.demonstrate(name, root / name)
+
+    root = made_once(tmp_path_factory, "paper-videos", film)
+    return {name: root / name for name in PAPER_SCENARIOS}
 
 
 @pytest.fixture(scope="session")
 def paper_models(paper_videos: dict, tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
-    """Models learned (vision ``som``) from the filmed demonstrations: 2block, 2block+tap, 3block, 3block+other."""
+    """Models learned (vision ``som``) from the filmed demonstrations, once per test run: 2block, 2block+tap,
+    3block, 3block+other."""
     from .pipeline import learn
 
-    root = tmp_path_factory.mktemp("paper-models")
-    out = {}
-    for name, demos in PAPER_MODELS.items():
-        learn([paper_videos[d] / f"{d}.mp4" for d in demos], root / name, quiet=True)
-        out[name] = root / name
-    return out
+    def learn_all(root: Path) -> None:
+        for name, demos in PAPER_MODELS.items():
+            learn([paper_videos[d] / f"{d}.mp4" for d in demos], root / name, quiet=True)
+
+    root = made_once(tmp_path_factory, "paper-models", learn_all)
+    return {name: root / name for name in PAPER_MODELS}
 
 
 # what each stage reads from a recording and what it publishes
