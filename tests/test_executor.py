@@ -5,15 +5,16 @@ from __future__ import annotations
 
 from demonet import Budget, StepResult
 from demonet.executor import Executor
+from demonet.journal import Replan, Request, Run, Start, Step
 from demonet.petri import PetriNet
 from demonet.plugins import manager
 
 
-def corrected_net() -> PetriNet:
+def corrected_net(cls: type[PetriNet] = PetriNet) -> PetriNet:
     """The 3-block net after a knock correction (benchmarks/recovery.py, knock@1): the block at L to CL (t1),
     a block at CL to C (t3, the correction), and the block at R onto both (t2). From {L, CL, R} both orders
     are shortest; t1 first puts two blocks in CL."""
-    net = PetriNet()
+    net = cls()
     from demonet.petri import Place
 
     for pid, loc, rel in [("p1", "L", "none"), ("p4", "C", "none"), ("p5", "R", "none"), ("p6", "CL", "none"),
@@ -70,7 +71,7 @@ def test_a_replan_after_a_refused_step_does_not_begin_with_it_again():
     robot = Table(net)
     res = Executor(robot, net, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t3", "t2"], GOAL)
     assert res.success and robot.done == ["t3", "t1", "t2"], res.to_json()
-    assert res.replans == 1 and [s.get("transition") for s in res.steps if "transition" in s][0] == "t1"
+    assert res.replans == 1 and [s.transition for s in res.steps if isinstance(s, Step)][0] == "t1"
 
 
 class Knocked(Table):
@@ -93,7 +94,29 @@ def test_a_replan_prefers_the_order_that_never_puts_two_blocks_in_one_place():
     robot = Knocked(net)
     res = Executor(robot, net, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t2"], GOAL)
     assert res.success and robot.done == ["knocked", "t3", "t1", "t2"], res.to_json()
-    assert res.replans == 1 and all(s.get("ok") is not False for s in res.steps), res.to_json()
+    assert res.replans == 1 and all(s.ok for s in res.steps if isinstance(s, Step)), res.to_json()
+
+
+class Roomy(PetriNet):
+    """A net of a world with room for any number of blocks on a spot: no marking is crowded."""
+
+    def crowded(self, marking):
+        return False
+
+
+def test_which_marking_is_crowded_is_the_domains_to_say_not_the_loops():
+    """The table-spot rule is the net's (:meth:`PetriNet.crowded`: two blocks on a place of relation "none"),
+    and the executor asks it: told that nothing is crowded, it takes the planner's own order after the knock
+    (t1 first), which this table refuses, and gets there one refusal later."""
+    net = corrected_net()
+    assert net.crowded({"p6": 2}) and not net.crowded({"p6": 1, "p1": 1}) and not net.crowded({"p7": 2})
+    assert net.places["p6"].table_spot and not net.places["p9"].table_spot
+    roomy = corrected_net(Roomy)
+    roomy.initial_marking = {"p1": 1, "p4": 1, "p5": 1}
+    robot = Knocked(roomy)
+    res = Executor(robot, roomy, FirstOnly(), max_replans=3, budget=Budget(max_seconds=5)).run(["t1", "t2"], GOAL)
+    assert res.success and robot.done == ["knocked", "t3", "t1", "t2"], res.to_json()
+    assert [s.transition for s in res.steps if isinstance(s, Step) and not s.ok] == ["t1"], res.to_json()
 
 
 class Blocked(Table):
@@ -126,13 +149,13 @@ def test_a_run_resumed_after_a_restart_remembers_the_step_refused_before_it():
     net = corrected_net()
     robot = Blocked(net)
     start = dict(net.initial_marking)
-    history = {"start": {"initial": start, "goal": GOAL},
-               "entries": [{"transition": "t3", "ok": False, "message": "the block at L is in the way",
-                            "marking_seen": start, "marking_expected": net.fire(start, "t3")}]}
+    history = Run(Request(["t3", "t1", "t2"]), Start(initial=start, goal=GOAL),
+                  [Step("t3", False, "the block at L is in the way", marking_seen=start,
+                        marking_expected=net.fire(start, "t3"))])
     res = Executor(robot, net, FirstOnly("t3"), max_replans=3, budget=Budget(max_seconds=5)).run(
         ["t3", "t1", "t2"], GOAL, history=history)
     assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
-    assert res.replans == 1 and sum(1 for s in res.steps if s.get("ok") is False) == 1, res.to_json()
+    assert res.replans == 1 and sum(1 for s in res.steps if isinstance(s, Step) and not s.ok) == 1, res.to_json()
 
 
 def test_a_resumed_run_takes_a_replan_made_on_an_earlier_resume_from_what_it_saw():
@@ -141,11 +164,11 @@ def test_a_resumed_run_takes_a_replan_made_on_an_earlier_resume_from_what_it_saw
     net = corrected_net()
     robot = Blocked(net)
     seen = dict(net.initial_marking)
-    history = {"start": {"initial": {"p1": 1, "p4": 1, "p5": 1}, "goal": GOAL},
-               "entries": [{"replan": ["t3", "t1", "t2"], "from": seen},
-                           {"transition": "t3", "ok": False, "message": "the block at L is in the way",
-                            "marking_seen": seen, "marking_expected": net.fire(seen, "t3")}]}
+    history = Run(Request(["t1", "t2"]), Start(initial={"p1": 1, "p4": 1, "p5": 1}, goal=GOAL),
+                  [Replan(["t3", "t1", "t2"], seen),
+                   Step("t3", False, "the block at L is in the way", marking_seen=seen,
+                        marking_expected=net.fire(seen, "t3"))])
     res = Executor(robot, net, FirstOnly("t3"), max_replans=3, budget=Budget(max_seconds=5)).run(
         ["t1", "t2"], GOAL, history=history)
     assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
-    assert res.replans == 2 and sum(1 for s in res.steps if s.get("ok") is False) == 1, res.to_json()
+    assert res.replans == 2 and sum(1 for s in res.steps if isinstance(s, Step) and not s.ok) == 1, res.to_json()

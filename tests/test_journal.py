@@ -8,7 +8,8 @@ import pytest
 from demonet import StepResult
 from demonet import paper_cases as pc
 from demonet.executor import Executor
-from demonet.journal import KEEP, ExecutionJournal
+from demonet import messages as m
+from demonet.journal import KEEP, ExecutionJournal, Replan, ReplanFailed, Request, Run, Start, Step
 from demonet.learner import PaperLearner
 from demonet.plugins import manager
 
@@ -71,7 +72,7 @@ def budget():
 
 def run(net, arm, journal, rid, plan, history=None):
     ex = Executor(arm, net, manager().create("planner", "bfs", {}), step_ids=rid,
-                  journal=lambda kind, d: journal.write(rid, kind, d))
+                  journal=lambda record: journal.write(rid, record))
     return ex.run(plan, history=history)
 
 
@@ -82,15 +83,15 @@ def test_a_run_killed_mid_step_goes_on_from_the_journal_and_does_no_step_twice(t
     assert len(plan) == 3
     arm = Arm(die_at=die_at)
     j = ExecutionJournal(tmp_path / "executions.jsonl")
-    j.write("r1", "request", {"plan": plan, "goal": {}, "initial": {}})
+    j.write("r1", Request(plan))
     with pytest.raises(Killed):
         run(net, arm, j, "r1", plan)
     j.close()
     again = ExecutionJournal(tmp_path / "executions.jsonl")  # the restarted process reads it back
     rec = again.get("r1")
-    assert rec["start"]["goal"] == final3(net)
-    assert sum(1 for e in rec["entries"] if "transition" in e) == die_at
-    res = run(net, arm, again, "r1", plan, history={"start": rec["start"], "entries": rec["entries"]})
+    assert rec.start.goal == final3(net)
+    assert sum(1 for e in rec.entries if isinstance(e, Step)) == die_at
+    res = run(net, arm, again, "r1", plan, history=rec)
     assert res.success and res.final_marking == final3(net)
     assert list(arm.moved.values()) == plan  # every step carried out once, in order
     assert list(arm.moved) == [f"r1/{i}/{t}" for i, t in enumerate(plan)]
@@ -104,21 +105,21 @@ def test_resuming_between_a_step_and_its_replan_plans_again(tmp_path):
     without the restart, begins the new plan with another step than the one just refused from there."""
     net = net3()
     plan = plan3(net)
-    start = {"initial": dict(net.initial_marking), "goal": final3(net)}
+    start = Start(initial=dict(net.initial_marking), goal=final3(net))
     # a first step that the robot saw fail (nothing changed): the executor had not re-planned yet
-    entries = [{"transition": plan[0], "ok": False, "message": "slipped", "marking_seen": dict(net.initial_marking),
-                "marking_expected": net.fire(net.initial_marking, plan[0])}]
+    entries = [Step(plan[0], False, "slipped", marking_seen=dict(net.initial_marking),
+                    marking_expected=net.fire(net.initial_marking, plan[0]))]
     arm = Arm()
     j = ExecutionJournal(tmp_path / "j.jsonl")
-    j.write("r2", "request", {"plan": plan, "goal": {}, "initial": {}})
-    res = run(net, arm, j, "r2", plan, history={"start": start, "entries": entries})
+    j.write("r2", Request(plan))
+    res = run(net, arm, j, "r2", plan, history=Run(Request(plan), start, entries))
     assert res.success and res.replans == 1
     moved = list(arm.moved.values())
     assert sorted(moved) == sorted(plan) and moved[0] != plan[0], moved
     assert list(arm.moved)[0] == f"r2/1/{moved[0]}"  # the refused attempt's key is spent
     live = SlipsOnce()  # the same slip without a restart: the same order
     lj = ExecutionJournal(tmp_path / "live.jsonl")
-    lj.write("r3", "request", {"plan": plan, "goal": {}, "initial": {}})
+    lj.write("r3", Request(plan))
     again = run(net, live, lj, "r3", plan)
     assert again.success and list(live.moved.values()) == moved
 
@@ -127,30 +128,32 @@ def test_a_torn_last_line_is_cut_off_a_bad_line_skipped_and_old_runs_are_compact
     path = tmp_path / "executions.jsonl"
     j = ExecutionJournal(path)
     for i in range(2 * KEEP + 5):  # compacted as it goes: at the (2 KEEP + 1)-th answer, to the last KEEP
-        j.write(f"id{i}", "request", {"plan": ["t1"], "goal": {}, "initial": {}})
-        j.write(f"id{i}", "reply", {"ok": True})
-    j.write("open", "request", {"plan": ["t1"], "goal": {}, "initial": {}})
+        j.write(f"id{i}", Request(["t1"]))
+        j.write(f"id{i}", m.ExecuteReply(ok=True))
+    j.write("open", Request(["t1"]))
     j.close()
     with open(path, "a") as fh:
         fh.write("not json at all\n")  # a bad line: skipped, the records after it kept
-        fh.write('{"id": "open", "k": "entry", "d": {"transition": "t1", "ok": true}}\n')
-        fh.write('{"id": "open", "k": "entry", "d": {"transi')  # killed mid-write
+        fh.write('{"id": "open", "k": "entry", "d": {"entry": "step", "transition": "t1", "ok": true}}\n')
+        fh.write('{"id": "open", "k": "entry", "d": {"entry": "step", "transi')  # killed mid-write
     again = ExecutionJournal(path)
-    assert again.get("open")["entries"] == [{"transition": "t1", "ok": True}]
-    assert again.get("id0") is None and again.get(f"id{2 * KEEP + 4}")["reply"] == {"ok": True}
+    assert again.get("open").entries == [Step("t1", True)]
+    assert again.get("id0") is None and again.get(f"id{2 * KEEP + 4}").reply == m.ExecuteReply(ok=True)
     assert len(again.runs) == KEEP + 5
-    assert path.read_text().endswith('"ok":true}}\n') or path.read_text().endswith('"ok": true}}\n')
+    assert path.read_text().endswith('"ok": true}}\n')  # the torn line cut off, the one before it whole
     with pytest.raises(ValueError, match="no request"):
-        again.write("never-asked", "entry", {})
+        again.write("never-asked", Step("t1", True))
+    with pytest.raises(TypeError, match="a journal record is"):
+        again.write("open", {"transition": "t1", "ok": True})  # an untyped entry is refused, not written
 
 
 def test_one_robot_stage_per_journal(tmp_path):
     a, b = ExecutionJournal(tmp_path / "j.jsonl"), ExecutionJournal(tmp_path / "j.jsonl")
-    a.write("r", "request", {"plan": [], "goal": {}, "initial": {}})
+    a.write("r", Request([]))
     with pytest.raises(OSError, match="in use by another robot stage"):
-        b.write("s", "request", {"plan": [], "goal": {}, "initial": {}})
+        b.write("s", Request([]))
     a.close()
-    b.write("s", "request", {"plan": [], "goal": {}, "initial": {}})  # the first one gone (a kill frees it too)
+    b.write("s", Request([]))  # the first one gone (a kill frees it too)
     b.close()
 
 
@@ -177,14 +180,14 @@ def test_a_robot_that_sees_resumes_with_the_step_it_had_carried_out_counted_not_
     plan = plan3(net)
     arm = Eyes(net, die_at=1)
     j = ExecutionJournal(tmp_path / "e.jsonl")
-    j.write("r3", "request", {"plan": plan, "goal": {}, "initial": {}})
+    j.write("r3", Request(plan))
     with pytest.raises(Killed):
         run(net, arm, j, "r3", plan)
     rec = j.get("r3")
-    res = run(net, arm, j, "r3", plan, history={"start": rec["start"], "entries": rec["entries"]})
+    res = run(net, arm, j, "r3", plan, history=rec)
     assert res.success and res.replans == 0 and res.steps_done == 3
     assert list(arm.moved.values()) == plan and arm.calls == 3  # step 2 was not sent again
-    assert [s.get("message") for s in res.steps][1] == "carried out before the restart"
+    assert [s.message for s in res.steps][1] == "carried out before the restart"
     assert list(arm.moved)[2].startswith("r3/2/")
 
 
@@ -193,10 +196,10 @@ def test_a_resume_keeps_to_the_replan_budget(tmp_path):
     first would have, without planning again."""
     net = net3()
     plan = plan3(net)
-    start = {"initial": dict(net.initial_marking), "goal": final3(net)}
-    wrong = {"transition": plan[0], "ok": False, "message": "slipped", "marking_seen": dict(net.initial_marking),
-             "marking_expected": net.fire(net.initial_marking, plan[0])}
-    history = {"start": start, "entries": [wrong, {"replan": plan, "from": dict(net.initial_marking)}, wrong]}
+    start = Start(initial=dict(net.initial_marking), goal=final3(net))
+    wrong = Step(plan[0], False, "slipped", marking_seen=dict(net.initial_marking),
+                 marking_expected=net.fire(net.initial_marking, plan[0]))
+    history = Run(Request(plan), start, [wrong, Replan(plan, dict(net.initial_marking)), wrong])
     arm = Arm()
     ex = Executor(arm, net, manager().create("planner", "bfs", {}), step_ids="r4", max_replans=1)
     res = ex.run(plan, history=history)
@@ -258,3 +261,92 @@ def test_the_client_gets_the_robot_stages_error_at_once_and_a_clear_error_when_n
             runner.stop()
             runner.join(5)
 
+
+
+# journals written before the entries were typed: an entry a plain object, "replan" a plan or an error string
+OLD_JOURNAL = """\
+{"id":"done","k":"request","d":{"plan":["t1","t2"],"goal":{},"initial":{}}}
+{"id":"done","k":"start","d":{"initial":{"p1":1},"goal":{"p3":1}}}
+{"id":"done","k":"entry","d":{"transition":"t1","ok":false,"message":"slipped","marking_seen":{"p1":1},\
+"marking_expected":{"p2":1}}}
+{"id":"done","k":"entry","d":{"replan":["t1","t2"],"from":{"p1":1}}}
+{"id":"done","k":"entry","d":{"transition":"t1","ok":true,"message":"done","marking_seen":{"p2":1},\
+"marking_expected":{"p2":1}}}
+{"id":"done","k":"entry","d":{"transition":"t2","ok":true,"message":"done","marking_seen":{"p3":1},\
+"marking_expected":{"p3":1}}}
+{"id":"done","k":"reply","d":{"type":"execute_reply","schema":1,"ok":true,"error":"","steps_done":2,\
+"final_marking":{"p3":1},"replans":1,"steps":["t1: failed: slipped","re-plan: t1 t2","t1: done: done",\
+"t2: done: done"]}}
+{"id":"stuck","k":"request","d":{"plan":["t1","t2"],"goal":{},"initial":{}}}
+{"id":"stuck","k":"start","d":{"initial":{"p1":1},"goal":{"p3":1}}}
+{"id":"stuck","k":"entry","d":{"transition":"t1","ok":false,"message":"slipped","marking_seen":{"p1":1},\
+"marking_expected":{"p2":1}}}
+{"id":"stuck","k":"entry","d":{"replan":"unreachable: no plan","from":{"p1":1}}}
+{"id":"blocked","k":"request","d":{"plan":["t2"],"goal":{"p3":1},"initial":{}}}
+{"id":"blocked","k":"start","d":{"initial":{"p1":1},"goal":{"p3":1}}}
+{"id":"blocked","k":"entry","d":{"transition":"t2","ok":false,"message":"not enabled in {'p1': 1}: no"}}
+{"id":"open","k":"request","d":{"plan":["t1","t2"],"goal":{},"initial":{}}}
+{"id":"open","k":"start","d":{"initial":{"p1":1},"goal":{"p3":1}}}
+{"id":"open","k":"entry","d":{"transition":"t1","ok":true,"message":"done","marking_seen":{"p2":1},\
+"marking_expected":{"p2":1}}}
+"""
+
+
+def line_net():
+    """p1 -t1-> p2 -t2-> p3: one block carried along two spots."""
+    from demonet.petri import PetriNet, Place
+
+    net = PetriNet()
+    for pid in ("p1", "p2", "p3"):
+        net.places[pid] = Place(pid, pid.upper())
+    net.add_transition("move", {"p1": 1}, {"p2": 1})
+    net.add_transition("move", {"p2": 1}, {"p3": 1})
+    net.initial_marking = {"p1": 1}
+    return net
+
+
+def test_a_journal_written_before_the_entries_were_typed_still_loads_and_resumes(tmp_path):
+    path = tmp_path / "executions.jsonl"
+    path.write_text(OLD_JOURNAL)
+    j = ExecutionJournal(path)
+    done, stuck, blocked, open_ = j.get("done"), j.get("stuck"), j.get("blocked"), j.get("open")
+    assert done.request == Request(["t1", "t2"]) and done.start == Start({"p1": 1}, {"p3": 1})
+    assert done.entries == [Step("t1", False, "slipped", {"p1": 1}, {"p2": 1}), Replan(["t1", "t2"], {"p1": 1}),
+                            Step("t1", True, "done", {"p2": 1}, {"p2": 1}), Step("t2", True, "done", {"p3": 1}, {"p3": 1})]
+    assert done.reply == m.ExecuteReply(ok=True, steps_done=2, final_marking={"p3": 1}, replans=1,
+                                        steps=["t1: failed: slipped", "re-plan: t1 t2", "t1: done: done",
+                                               "t2: done: done"])
+    assert stuck.entries[1] == ReplanFailed("unreachable: no plan", {"p1": 1}) and stuck.reply is None
+    assert blocked.entries == [Step("t2", False, "not enabled in {'p1': 1}: no")]
+    assert blocked.entries[0].marking_seen is None and blocked.entries[0].marking_expected is None
+    # what the executor makes of them is what it made of them before: the run that had no plan ends there, and
+    # so does the one whose step was not enabled ...
+    arm = Arm()
+    ex = Executor(arm, line_net(), manager().create("planner", "bfs", {}), step_ids="stuck")
+    ended = ex.run(["t1", "t2"], history=stuck)
+    assert not ended.success and arm.calls == 0 and ended.replans == 1
+    assert ended.problem == "no plan from {'p1': 1}: unreachable: no plan"
+    ended = Executor(arm, line_net(), None, step_ids="blocked").run(["t2"], history=blocked)
+    assert not ended.success and arm.calls == 0 and ended.problem == "not enabled in {'p1': 1}: no"
+    # ... and the run killed after its first step goes on with the second, in the old journal's file
+    res = run(line_net(), arm, j, "open", ["t1", "t2"], history=open_)
+    assert res.success and list(arm.moved) == ["open/1/t2"] and res.steps_done == 2
+    assert res.to_json()["steps"][0] == {"transition": "t1", "ok": True, "message": "done", "marking_seen": {"p2": 1},
+                                         "marking_expected": {"p2": 1}}  # result.json's steps as before
+    j.close()
+    again = ExecutionJournal(path)  # old lines and new ones, read back together
+    assert again.get("open").entries[-1] == Step("t2", True, "done", {"p3": 1}, {"p3": 1})
+    assert again.get("done") == done
+
+
+def test_the_robot_stage_answers_an_old_journals_request_from_it(tmp_path, demonet_bus):
+    from demonet.stage import RobotRunner
+
+    (tmp_path / "executions.jsonl").write_text(OLD_JOURNAL)
+    arm = Arm()
+    runner = RobotRunner(demonet_bus, arm, net=line_net(), model_dir=str(tmp_path), token=False,
+                         planner=manager().create("planner", "bfs", {}))
+    runner.setup()
+    rep = runner.execute(m.ExecuteRequest(plan=["t1", "t2"], id="done"))
+    assert rep.ok and rep.steps == ["t1: failed: slipped", "re-plan: t1 t2", "t1: done: done", "t2: done: done"]
+    assert arm.calls == 0

@@ -15,14 +15,16 @@ import logging
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from . import messages as m
 from .interfaces import Budget, OutsideNet, PlanStep, StepResult
+from .journal import Entry, Record, Replan, ReplanFailed, Run, Start, Step
 
 log = logging.getLogger("demonet.executor")
 
 
 @dataclass
 class ExecutionResult:
-    steps: list[dict[str, Any]] = field(default_factory=list)
+    steps: list[Entry] = field(default_factory=list)  # each step and re-plan (demonet.journal's entries)
     replans: int = 0
     initial_marking: dict[str, int] = field(default_factory=dict)
     final_marking: dict[str, int] = field(default_factory=dict)
@@ -34,10 +36,10 @@ class ExecutionResult:
 
     @property
     def steps_done(self) -> int:
-        return sum(1 for s in self.steps if s.get("ok"))
+        return sum(1 for s in self.steps if isinstance(s, Step) and s.ok)
 
     def to_json(self) -> dict[str, Any]:
-        return {"steps": self.steps, "replans": self.replans, "initial_marking": self.initial_marking,
+        return {"steps": [s.as_dict() for s in self.steps], "replans": self.replans, "initial_marking": self.initial_marking,
                 "final_marking_seen": self.final_marking, "goal": self.goal, "success": self.success,
                 "problem": self.problem, "observed": self.observed}
 
@@ -47,14 +49,15 @@ class Executor:
 
     def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
                  budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None,
-                 step_ids: str = "", journal: Callable[[str, dict[str, Any]], None] | None = None):
+                 step_ids: str = "", journal: Callable[[Record], None] | None = None):
         """``on_event``: called with a :class:`~demonet.messages.StepEvent` for every step, re-plan and the end
         (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on).
         ``step_ids``: when given, the n-th step attempt of the run goes to the robot with ``PlanStep.id``
         ``"<step_ids>/<n>"`` (an idempotency key: a run resumed after a crash sends its in-flight step again
-        under the same id). ``journal``: called with ("start", {"initial", "goal"}) once the run knows them
-        and ("entry", entry) for every step and re-plan, before the watcher hears of it (the robot stage
-        writes them down; :meth:`run`'s ``history`` takes them back)."""
+        under the same id). ``journal``: called with the run's :class:`~demonet.journal.Start` once the run
+        knows it and with each entry (:class:`~demonet.journal.Step`, :class:`~demonet.journal.Replan`,
+        :class:`~demonet.journal.ReplanFailed`) before the watcher hears of it (the robot stage writes them
+        down; :meth:`run`'s ``history`` takes them back)."""
         self.robot, self.net, self.planner = robot, net, planner
         self.on_event = on_event
         self.step_ids = step_ids
@@ -84,22 +87,19 @@ class Executor:
             raise TypeError(f"{self.name}.observe() returned {type(seen).__name__}, not a marking (dict)")
         return seen
 
-    def _event(self, out: ExecutionResult, entry: dict[str, Any] | None = None, **done: Any) -> None:
+    def _event(self, out: ExecutionResult, entry: Entry | None = None, **done: Any) -> None:
         if self.on_event is None:
             return
-        from . import messages as m
-
-        if entry is not None:
-            if "replan" in entry:
-                ev = m.StepEvent(robot=self.name, index=len(out.steps), ok=not isinstance(entry["replan"], str),
-                                 replan=entry["replan"] if isinstance(entry["replan"], list) else [],
-                                 message=entry["replan"] if isinstance(entry["replan"], str) else "",
-                                 marking_seen=dict(entry.get("from") or {}))
-            else:
-                ev = m.StepEvent(robot=self.name, index=len(out.steps), transition=entry["transition"],
-                                 ok=bool(entry["ok"]), message=str(entry.get("message") or ""),
-                                 marking_seen=dict(entry.get("marking_seen") or {}),
-                                 marking_expected=dict(entry.get("marking_expected") or {}))
+        if isinstance(entry, Replan):
+            ev = m.StepEvent(robot=self.name, index=len(out.steps), ok=True, replan=list(entry.plan),
+                             marking_seen=dict(entry.seen))
+        elif isinstance(entry, ReplanFailed):
+            ev = m.StepEvent(robot=self.name, index=len(out.steps), ok=False, message=entry.error,
+                             marking_seen=dict(entry.seen))
+        elif isinstance(entry, Step):
+            ev = m.StepEvent(robot=self.name, index=len(out.steps), transition=entry.transition, ok=entry.ok,
+                             message=entry.message, marking_seen=dict(entry.marking_seen or {}),
+                             marking_expected=dict(entry.marking_expected or {}))
         else:
             ev = m.StepEvent(robot=self.name, index=len(out.steps), done=True, ok=out.success, message=out.problem,
                              marking_seen=dict(out.final_marking), marking_expected=dict(out.goal))
@@ -108,13 +108,13 @@ class Executor:
         except Exception as exc:  # noqa: BLE001 - a watcher must not stop the robot
             log.error("%s: the step watcher raised %s: %s", self.name, type(exc).__name__, exc)
 
-    def _write(self, kind: str, data: dict[str, Any]) -> None:
+    def _write(self, record: Record) -> None:
         if self.journal is not None:
-            self.journal(kind, data)  # a journal that cannot write stops the run: nothing unrecorded is done
+            self.journal(record)  # a journal that cannot write stops the run: nothing unrecorded is done
 
-    def _add(self, out: ExecutionResult, entry: dict[str, Any]) -> None:
+    def _add(self, out: ExecutionResult, entry: Entry) -> None:
         out.steps.append(entry)
-        self._write("entry", entry)
+        self._write(entry)
         self._event(out, entry)
 
     def step(self, tid: str) -> StepResult:
@@ -128,51 +128,51 @@ class Executor:
         return res
 
     def run(self, plan: list[str], goal: dict[str, int] | None = None, initial: dict[str, int] | None = None,
-            history: dict[str, Any] | None = None) -> ExecutionResult:
+            history: Run | None = None) -> ExecutionResult:
         """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
         what the robot sees, or the net's initial marking). ``history``: what the journal holds of an earlier
-        run of the same plan that stopped part-way ({"start": ..., "entries": [...]}, see ``journal``): the
+        run of the same plan that stopped part-way (its :class:`~demonet.journal.Run`: start and entries), the
         run goes on from there — its steps are not done again, the step in flight when it stopped is sent
         again under its id, and it re-plans first if what is left no longer leads to the goal."""
-        out = self._run(plan, goal, initial, history or {})
+        out = self._run(plan, goal, initial, history)
         self._event(out)
         return out
 
-    def _resume(self, out: ExecutionResult, plan: list[str],
-                history: dict[str, Any]) -> tuple[list[str], dict, str, set[str]]:
+    def _resume(self, out: ExecutionResult, plan: list[str], history: Run) -> tuple[list[str], dict, str, set[str]]:
         """Take an earlier run's record back, as the loop had it: (what was left to do, the marking it was at,
         what came next: "step" — the step in flight, todo[0], sent again under its attempt's key;
         "replan" — the last step's marking was not the one expected and the re-plan was not written down;
         "end" — the run had ended, only its answer was lost; and the steps refused from that marking)."""
-        start = history["start"]
-        out.initial_marking, out.goal = dict(start["initial"]), dict(start["goal"])
-        todo, expected, state = list(plan), dict(start["initial"]), "step"
+        start = history.start
+        assert start is not None
+        out.initial_marking, out.goal = dict(start.initial), dict(start.goal)
+        todo, expected, state = list(plan), dict(start.initial), "step"
         refused: set[str] = set()
-        for e in history.get("entries", []):
+        for e in history.entries:
             out.steps.append(e)
-            if "replan" in e:
-                if not isinstance(e["replan"], list):  # no plan from there: the run ended
-                    out.replans += 1
-                    out.problem = f"no plan from {e.get('from') or expected}: {e['replan']}"
-                    return todo, expected, "end", refused
-                todo, out.replans, state = list(e["replan"]), out.replans + 1, "step"
-                if e.get("from") and e["from"] != expected:  # planned from what was seen on resuming
-                    expected, refused = dict(e["from"]), set()
+            if isinstance(e, ReplanFailed):  # no plan from there: the run ended
+                out.replans += 1
+                out.problem = f"no plan from {e.seen or expected}: {e.error}"
+                return todo, expected, "end", refused
+            if isinstance(e, Replan):
+                todo, out.replans, state = list(e.plan), out.replans + 1, "step"
+                if e.seen and e.seen != expected:  # planned from what was seen on resuming
+                    expected, refused = dict(e.seen), set()
                 continue
             if todo:
                 todo.pop(0)
-            if "marking_seen" not in e:  # not enabled (never sent), or sent and then not seen: the run ended
-                if "marking_expected" in e:
+            if e.marking_seen is None:  # not enabled (never sent), or sent and then not seen: the run ended
+                if e.marking_expected is not None:
                     self._attempts += 1
-                out.problem = str(e.get("message") or "the run ended here before the restart")
+                out.problem = e.message or "the run ended here before the restart"
                 return todo, expected, "end", refused
             self._attempts += 1
-            state = "replan" if e["marking_seen"] != e.get("marking_expected") else "step"
-            if not e.get("ok") and e["marking_seen"] == expected:  # as the loop keeps them
-                refused.add(str(e.get("transition")))
-            elif e["marking_seen"] != expected:
+            state = "replan" if e.marking_seen != e.marking_expected else "step"
+            if not e.ok and e.marking_seen == expected:  # as the loop keeps them
+                refused.add(e.transition)
+            elif e.marking_seen != expected:
                 refused = set()
-            expected = dict(e["marking_seen"])
+            expected = dict(e.marking_seen)
         return todo, expected, state, refused
 
     def choose(self, reply: Any, start: dict[str, int],
@@ -180,11 +180,11 @@ class Executor:
         """Of the planner's plans (``reply.plan``, then ``reply.shortest_plans``), the one to carry out from
         ``start``: one that does not begin with a step in ``refused`` (steps that just left the world as it
         was: the same first step would meet the same obstacle), then one that never puts two blocks on one
-        table spot (a place of relation "none": a marking may hold two tokens there, the table may not —
-        such a plan leans on an order the robot may refuse), then the planner's own."""
+        table spot (the net's domain says which marking is so crowded, :meth:`demonet.petri.PetriNet.crowded`: a
+        marking may hold two tokens there, the table may not — such a plan leans on an order the robot may
+        refuse), then the planner's own."""
         plans = [list(reply.plan)] + [list(p) for p in (getattr(reply, "shortest_plans", None) or [])
                                       if list(p) and list(p) != list(reply.plan)]
-        spots = {pid for pid, p in self.net.places.items() if getattr(p, "relation", "none") == "none"}
 
         def crowded(plan: list[str]) -> bool:
             marking = dict(start)
@@ -193,7 +193,7 @@ class Executor:
                     marking = self.net.fire(marking, tid)
                 except Exception:  # noqa: BLE001 - a plan the planner found fires; be safe anyway
                     return True
-                if any(marking.get(pid, 0) > 1 for pid in spots):
+                if self.net.crowded(marking):
                     return True
             return False
 
@@ -210,22 +210,22 @@ class Executor:
         try:
             reply = self.planner.plan(self.net, seen, goal, self.budget)
         except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
-            self._add(out, {"replan": str(exc), "from": seen})
+            self._add(out, ReplanFailed(str(exc), dict(seen)))
             out.problem = f"no plan from {seen}: {exc}"
             return None
         todo = self.choose(reply, seen, refused)
-        self._add(out, {"replan": list(todo), "from": seen})
+        self._add(out, Replan(list(todo), dict(seen)))
         log.info("%s: re-planned from %s: %s", self.name, seen, " ".join(todo) or "(nothing to do)")
         return todo
 
     def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None,
-             history: dict[str, Any]) -> ExecutionResult:
+             history: Run | None) -> ExecutionResult:
         out = ExecutionResult(observed=self.can_see)
         unknown = [t for t in plan if t not in self.net.transitions]
         if unknown:
             out.problem = f"refused: transition(s) {', '.join(unknown)} not in the model"
             return out
-        if history.get("start"):
+        if history is not None and history.start is not None:
             return self._resumed(out, plan, history)
         try:
             expected = self.observe(out)
@@ -241,10 +241,10 @@ class Executor:
             out.problem = f"the plan does not fire from {expected}: {exc}"
             return out
         out.goal = goal
-        self._write("start", {"initial": dict(expected), "goal": dict(goal)})
+        self._write(Start(initial=dict(expected), goal=dict(goal)))
         return self._loop(out, list(plan), expected, goal)
 
-    def _resumed(self, out: ExecutionResult, plan: list[str], history: dict[str, Any]) -> ExecutionResult:
+    def _resumed(self, out: ExecutionResult, plan: list[str], history: Run) -> ExecutionResult:
         todo, expected, state, refused = self._resume(out, plan, history)
         goal = out.goal
         if state == "end":
@@ -256,9 +256,10 @@ class Executor:
             return self._finish(out, todo, expected, goal)
         if state == "replan":  # the last step did not give what the net expected; its re-plan was lost
             last = out.steps[-1]
+            assert isinstance(last, Step)
             again = self._replan(out, seen if seen is not None else expected, goal,
-                                 f"after {last['transition']} the robot sees {last['marking_seen']}, not "
-                                 f"{last.get('marking_expected')}",
+                                 f"after {last.transition} the robot sees {last.marking_seen}, not "
+                                 f"{last.marking_expected}",
                                  refused=frozenset(refused) if seen is None or seen == expected else frozenset())
             if again is None:
                 return self._finish(out, todo, expected, goal)
@@ -274,8 +275,8 @@ class Executor:
             self._attempts += 1  # that attempt's key is spent, whatever happened to it
             if want is not None and seen == want:
                 tid = todo.pop(0)
-                self._add(out, {"transition": tid, "ok": True, "message": "carried out before the restart",
-                                "marking_seen": seen, "marking_expected": want})
+                self._add(out, Step(tid, True, "carried out before the restart", marking_seen=seen,
+                                    marking_expected=want))
             else:
                 again = self._replan(out, seen, goal, f"on resuming the robot sees {seen}, not {expected}")
                 if again is None:
@@ -292,7 +293,7 @@ class Executor:
             try:
                 want = self.net.fire(expected, tid)
             except Exception as exc:  # noqa: BLE001
-                self._add(out, {"transition": tid, "ok": False, "message": f"not enabled in {expected}: {exc}"})
+                self._add(out, Step(tid, False, f"not enabled in {expected}: {exc}"))
                 break
             res = self.step(tid)
             seen = res.observed_marking
@@ -300,14 +301,14 @@ class Executor:
                 try:
                     seen = self.observe(out)
                 except Exception as exc:  # noqa: BLE001 - a state outside the net
-                    self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_expected": want})
+                    self._add(out, Step(tid, bool(res.ok), str(res.message or ""), marking_expected=want))
                     out.problem = str(exc)
                     break
             if seen is None:  # a robot that cannot see: the net's expectation if the step was done,
                 seen = want if res.ok else expected  # else nothing changed (re-planning tries another order
                 # first, when the planner has one, else the same step again)
-            self._add(out, {"transition": tid, "ok": res.ok, "message": res.message, "marking_seen": seen,
-                              "marking_expected": want})
+            self._add(out, Step(tid, bool(res.ok), str(res.message or ""), marking_seen=seen,
+                                marking_expected=want))
             if not res.ok and seen == expected:
                 refused.add(tid)
             elif seen != expected:

@@ -279,20 +279,28 @@ class StepResult:
 
 
 # One declaration per stage (demonet.contract.stages): its protocol, its hook (demonet_<stage>_implementations),
-# its runner, and the methods the core checks on every call (what each returns; which may take long). The stages'
-# names and order, PROTOCOLS, demonet.guard's RETURNS and PATIENT and demonet.stage's RUNNERS come from it.
+# its runner, the methods the core checks on every call (what each returns; which may take long), and the keys of
+# the key-space (demonet.contract.keyspace) its runner is wired to. The stages' names and order, PROTOCOLS,
+# demonet.guard's RETURNS and PATIENT and demonet.runtime.runners' RUNNERS come from it.
+_RUNNERS = "demonet.runtime.runners"
 STAGE_SPECS: tuple[StageSpec, ...] = (
-    StageSpec("source", Source, "demonet.stage:SourceRunner", (Method("frames", patient=True),)),
-    StageSpec("vision", Vision, "demonet.stage:VisionRunner", (
+    StageSpec("source", Source, f"{_RUNNERS}.source:SourceRunner", (Method("frames", patient=True),),
+              subscribes=("observations",), publishes=("frames",)),  # the vision's observations: credit
+    StageSpec("vision", Vision, f"{_RUNNERS}.vision:VisionRunner", (
         Method("process", Observations), Method("blocks_in_image", list),
-        Method("location_x", (float, int, type(None))), Method("save"), Method("load"))),
-    StageSpec("motion", Motion, "demonet.stage:MotionRunner", (
-        Method("identify", MotionEvent), Method("generate"), Method("save"), Method("load"))),
-    StageSpec("learner", Learner, "demonet.stage:LearnerRunner", (Method("begin", bool), Method("observe", bool))),
-    StageSpec("planner", Planner, "demonet.stage:PlannerRunner", (Method("plan", PlanReply, patient=True),)),
-    StageSpec("robot", Robot, "demonet.stage:RobotRunner", (
+        Method("location_x", (float, int, type(None))), Method("save"), Method("load")),
+        subscribes=("frames",), answers=("observation_log",), publishes=("observations",)),
+    StageSpec("motion", Motion, f"{_RUNNERS}.motion:MotionRunner", (
+        Method("identify", MotionEvent), Method("generate"), Method("save"), Method("load")),
+        subscribes=("observations",), answers=("motion_log",), publishes=("motions",)),
+    StageSpec("learner", Learner, f"{_RUNNERS}.learner:LearnerRunner", (Method("begin", bool), Method("observe", bool)),
+              subscribes=("motions",), answers=("net",), publishes=("net",), lease="learner"),
+    StageSpec("planner", Planner, f"{_RUNNERS}.planner:PlannerRunner", (Method("plan", PlanReply, patient=True),),
+              answers=("plan",), publishes=("plans",)),
+    StageSpec("robot", Robot, f"{_RUNNERS}.robot:RobotRunner", (
         Method("execute_step", StepResult, patient=True),
-        Method("observe", (dict, type(None)), patient=True))),  # None: it cannot see now
+        Method("observe", (dict, type(None)), patient=True)),  # None: it cannot see now
+        answers=("execute",), publishes=("steps",), lease="robot"),
 )
 SPECS: dict[str, StageSpec] = {s.name: s for s in STAGE_SPECS}
 STAGES: tuple[str, ...] = tuple(SPECS)

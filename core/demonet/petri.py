@@ -53,6 +53,12 @@ class Place:
     def meaning(self) -> str:
         return self.label or self.state.describe()
 
+    @property
+    def table_spot(self) -> bool:
+        """A block alone on a spot of the table: nothing on it, nothing under it (relation ``none``). A marking
+        may count two tokens there; the table has room for one block a spot."""
+        return self.relation == "none"
+
 
 @dataclass
 class Transition:
@@ -144,6 +150,11 @@ class PetriNet:
         for p, w in t.outputs.items():
             out[p] = out.get(p, 0) + w
         return {p: c for p, c in out.items() if c}
+
+    def crowded(self, marking: Mapping[str, int]) -> bool:
+        """Whether ``marking`` asks more of the world than it has room for: two blocks or more on one table
+        spot (:attr:`Place.table_spot`), which the net's arithmetic allows and a table does not."""
+        return any(n > 1 and pid in self.places and self.places[pid].table_spot for pid, n in marking.items())
 
     def run(self, marking: Mapping[str, int], plan: Iterable[str]) -> dict[str, int]:
         cur = dict(marking)

@@ -39,7 +39,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from ..bus import Bus
     from ..plugins import manager
-    from ..stage import RUNNERS
+    from ..runtime.runners import RUNNERS
 
     pm = manager()
     impl = args.impl or pm.default(args.stage)
@@ -203,14 +203,14 @@ def _plan(args: argparse.Namespace) -> int:
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
             print(f"demonet: wrote {path}", file=sys.stderr)
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
-    from ..stage import CAP_PLANS, CAP_SECONDS, CAP_STATES, MAX_TOKENS, capped, marking_problem
+    from ..runtime.runners.planner import LIMITS, capped, marking_problem
 
     for name, marking in (("initial", initial), ("final", final)):  # the planner stage's limits, here too
-        problem = marking_problem(name, marking, MAX_TOKENS)
+        problem = marking_problem(name, marking, LIMITS.max_tokens)
         if problem:
             raise ValueError(problem)
     budget = capped(Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans),
-                    Budget(max_states=CAP_STATES, max_seconds=CAP_SECONDS, max_plans=CAP_PLANS))
+                    LIMITS.caps)
     try:
         if args.goal != "exact":
             import inspect
@@ -330,9 +330,11 @@ def register(sub: Any) -> None:
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--json", action="store_true")
-    s.add_argument("--max-plans", type=int, default=16, help="at most 64 (the planner stage's cap)")
-    s.add_argument("--max-states", type=int, default=1_000_000, help="at most 2,000,000 (the planner stage's cap)")
-    s.add_argument("--max-seconds", type=float, default=30.0, help="at most 30 (the planner stage's cap)")
+    s.add_argument("--max-plans", type=int, default=16, help="capped as the planner stage caps a request (cap_plans)")
+    s.add_argument("--max-states", type=int, default=1_000_000, help="capped as the planner stage caps a request "
+                                                                        "(cap_states)")
+    s.add_argument("--max-seconds", type=float, default=30.0, help="capped as the planner stage caps a request "
+                                                                     "(cap_seconds)")
     add_watch_args(s)
 
     s = sub.add_parser("show", help="draw the net and its reachability graph (SVG, PNG)")

@@ -2,8 +2,10 @@
 
 A stage is declared once: its name, the protocol its objects follow, the hook its implementations come from
 (``demonet_<stage>_implementations`` in :mod:`demonet.hookspecs`), the runner that binds it to the bus
-(named, ``module:Class``, since the runner is the runtime's and the contract does not import it), and its
-methods the core checks: what each must return and whether it may take long. Derived from it:
+(named, ``module:Class``, since the runner is the runtime's and the contract does not import it), the keys
+of :data:`demonet.contract.keyspace.KEYSPACE` the runner is wired to (subscribed to, answered, published on)
+and the cell's lease it holds, and its methods the core checks: what each must return and whether it may
+take long. Derived from it:
 ``interfaces.STAGES`` and ``PROTOCOLS``, ``guard.RETURNS`` and ``PATIENT``, ``stage.RUNNERS``; a test checks
 that every declared hook is a hook specification.
 """
@@ -32,8 +34,12 @@ class StageSpec:
 
     name: str
     protocol: type
-    runner: str  # "module:Class", the stage's runner (demonet.stage)
+    runner: str  # "module:Class", the stage's runner (demonet.runtime.runners)
     methods: tuple[Method, ...] = ()
+    subscribes: tuple[str, ...] = ()  # the keys (their names in the key-space) the runner reads
+    answers: tuple[str, ...] = ()  # the keys it answers queries on
+    publishes: tuple[str, ...] = ()  # the keys it puts on
+    lease: str = ""  # the cell's lease it holds ("": none): one of the stage per cell
 
     @property
     def hook(self) -> str:
