@@ -170,3 +170,16 @@ def test_the_vision_ring_keeps_an_end_of_stream_frame_by_its_mark_not_its_size()
         ring.put(item)
     kept = [ring.get(timeout=0) for _ in range(len(ring))]
     assert kept == [mark, big_mark]  # two marks in a ring of two: every plain frame dropped, small or not
+
+
+def test_a_launch_file_with_a_bad_option_is_refused_in_one_line_when_it_is_read(tmp_path):
+    from demonet.launch import LaunchError, load_launch
+
+    good = tmp_path / "good.yaml"
+    good.write_text("stages:\n  - {stage: planner, impl: bfs, options: {cap_seconds: 5, workers: 3}}\n")
+    assert load_launch(good)["stages"][0]["options"] == {"cap_seconds": 5, "workers": 3}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("stages:\n  - {stage: planner, impl: bfs, name: planner-2, options: {workers: many}}\n")
+    with pytest.raises(LaunchError) as err:
+        load_launch(bad)
+    assert str(err.value) == f"{bad}: stage 1 (planner-2): option workers='many': expected an integer, got str"

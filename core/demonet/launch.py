@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from .interfaces import STAGES
+from .interfaces import SPECS, STAGES
 
 
 STAGE_NAMES = STAGES  # from the stages' declarations (demonet.interfaces.STAGE_SPECS)
@@ -69,6 +69,13 @@ def load_launch(path: str | Path) -> dict[str, Any]:
     for i, st in enumerate(doc.get("stages", [])):
         if not isinstance(st, dict) or st.get("stage") not in STAGE_NAMES:
             raise LaunchError(f"{path}: stage {i + 1} needs 'stage' (one of {', '.join(STAGE_NAMES)})")
+        if not isinstance(st.get("options") or {}, dict):
+            raise LaunchError(f"{path}: stage {i + 1}'s options are a mapping (KEY: VALUE)")
+        try:  # the runner's options as `demonet run` will parse them: a bad one is said now, not by a stage that
+            # exits at every restart until the launch gives up on it
+            SPECS[st["stage"]].load_runner().Options.parse(st.get("options") or {})
+        except ValueError as exc:
+            raise LaunchError(f"{path}: stage {i + 1} ({st.get('name') or st['stage']}): {exc}") from None
     doc["_dir"] = str(path.parent)
     return doc
 
