@@ -183,3 +183,17 @@ def test_a_launch_file_with_a_bad_option_is_refused_in_one_line_when_it_is_read(
     with pytest.raises(LaunchError) as err:
         load_launch(bad)
     assert str(err.value) == f"{bad}: stage 1 (planner-2): option workers='many': expected an integer, got str"
+
+
+def test_demonet_run_gives_a_runner_its_parsed_options_and_what_it_builds_from_them(tmp_path):
+    from demonet.plugins import manager
+    from demonet.stage import PlannerRunner, RobotRunner
+
+    got = RobotRunner.host_options(impl="any", model=str(tmp_path), options={"planner": "bfs", "max_replans": 1,
+                                                                             "model_dir": str(tmp_path)},
+                                   stages=manager())
+    assert got["options"] == RobotOptions(planner="bfs", max_replans=1) and got["model_dir"] == str(tmp_path)
+    assert type(got["planner"].wrapped) is type(manager().create("planner", "bfs", {}).wrapped)  # the option's
+    assert "net" not in got  # no model.json in the folder: it answers "no model"
+    got = PlannerRunner.host_options(impl="bfs", model=None, options={"max_pending": 0}, stages=manager())
+    assert got == {"options": PlannerOptions(max_pending=0), "planner_name": "bfs"}

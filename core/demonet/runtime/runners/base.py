@@ -128,12 +128,13 @@ class StageRunner(threading.Thread):
         """The keyword arguments ``demonet run STAGE`` gives this runner beyond the stage object: its options,
         parsed once from ``options`` (a bad value: a one-line ValueError), and what a subclass builds from
         the model folder (:meth:`wiring`)."""
-        return {"options": cls.Options.parse(options), **cls.wiring(impl=impl, model=model, options=options,
-                                                                   stages=stages)}
+        parsed = cls.Options.parse(options)
+        return {"options": parsed, **cls.wiring(impl=impl, model=model, options=parsed, stages=stages)}
 
     @classmethod
-    def wiring(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
-        """The collaborators ``demonet run`` hands a runner (a model folder, a net, a planner object)."""
+    def wiring(cls, *, impl: str, model: str | None, options: Any, stages: Any) -> dict[str, Any]:
+        """The collaborators ``demonet run`` hands a runner (a model folder, a net, a planner object), from its
+        implementation's name, the model folder, its parsed options and the plugin manager."""
         return {}
 
     def notify(self, hook: str, **kwargs: Any) -> None:

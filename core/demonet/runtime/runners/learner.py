@@ -30,7 +30,7 @@ class LearnerRunner(StageRunner):
         super().__init__(bus, obj, **kw)
 
     @classmethod
-    def wiring(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+    def wiring(cls, *, impl: str, model: str | None, options: Any, stages: Any) -> dict[str, Any]:
         return {"model_dir": model} if model else {}
 
     def wire(self) -> None:

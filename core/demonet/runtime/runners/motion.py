@@ -50,7 +50,7 @@ class MotionRunner(StageRunner):
         return [r.message for r in self.records]
 
     @classmethod
-    def wiring(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+    def wiring(cls, *, impl: str, model: str | None, options: Any, stages: Any) -> dict[str, Any]:
         return {"model_dir": model} if model else {}
 
     def wire(self) -> None:

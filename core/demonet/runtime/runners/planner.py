@@ -90,7 +90,7 @@ class PlannerRunner(StageRunner):
         self._count_lock = threading.Lock()
 
     @classmethod
-    def wiring(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+    def wiring(cls, *, impl: str, model: str | None, options: Any, stages: Any) -> dict[str, Any]:
         """``--option cap_seconds=S cap_states=N cap_plans=N max_tokens=N workers=N max_pending=N``
         (:class:`PlannerOptions`); the net of ``--model`` until the learner publishes a newer one."""
         out: dict[str, Any] = {"planner_name": impl}

@@ -58,12 +58,12 @@ class RobotRunner(StageRunner):
         self._journal_file: ExecutionJournal | None = None  # opened at the first request with an id
 
     @classmethod
-    def wiring(cls, *, impl: str, model: str | None, options: dict[str, Any], stages: Any) -> dict[str, Any]:
+    def wiring(cls, *, impl: str, model: str | None, options: Any, stages: Any) -> dict[str, Any]:
         if not model:
             return {}
         out: dict[str, Any] = {"model_dir": model,
-                               "planner": stages.create("planner", cls.Options.parse(options).planner or
-                                                        stages.replanner(), {"model_dir": model})}
+                               "planner": stages.create("planner", options.planner or stages.replanner(),
+                                                        {"model_dir": model})}
         if Model.exists(model):
             out["net"] = Model.load(model).net  # without one it answers every request "no model"
         return out
