@@ -312,7 +312,8 @@ def test_a_journal_written_before_the_entries_were_typed_still_loads_and_resumes
     done, stuck, blocked, open_ = j.get("done"), j.get("stuck"), j.get("blocked"), j.get("open")
     assert done.request == Request(["t1", "t2"]) and done.start == Start({"p1": 1}, {"p3": 1})
     assert done.entries == [Step("t1", False, "slipped", {"p1": 1}, {"p2": 1}), Replan(["t1", "t2"], {"p1": 1}),
-                            Step("t1", True, "done", {"p2": 1}, {"p2": 1}), Step("t2", True, "done", {"p3": 1}, {"p3": 1})]
+                            Step("t1", True, "done", {"p2": 1}, {"p2": 1}),
+                            Step("t2", True, "done", {"p3": 1}, {"p3": 1})]
     assert done.reply == m.ExecuteReply(ok=True, steps_done=2, final_marking={"p3": 1}, replans=1,
                                         steps=["t1: failed: slipped", "re-plan: t1 t2", "t1: done: done",
                                                "t2: done: done"])

@@ -39,9 +39,9 @@ class ExecutionResult:
         return sum(1 for s in self.steps if isinstance(s, Step) and s.ok)
 
     def to_json(self) -> dict[str, Any]:
-        return {"steps": [s.as_dict() for s in self.steps], "replans": self.replans, "initial_marking": self.initial_marking,
-                "final_marking_seen": self.final_marking, "goal": self.goal, "success": self.success,
-                "problem": self.problem, "observed": self.observed}
+        return {"steps": [s.as_dict() for s in self.steps], "replans": self.replans,  # result.json's, as before
+                "initial_marking": self.initial_marking, "final_marking_seen": self.final_marking, "goal": self.goal,
+                "success": self.success, "problem": self.problem, "observed": self.observed}
 
 
 class Executor:

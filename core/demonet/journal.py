@@ -103,10 +103,9 @@ def entry_of(data: Any) -> Entry:
             seen = data.get("from") or {}
             return msgspec.convert({"plan": plan, "from": seen} if isinstance(plan, list) else
                                    {"error": plan, "from": seen}, Replan if isinstance(plan, list) else ReplanFailed)
+        markings = {k: data[k] for k in ("marking_seen", "marking_expected") if data.get(k) is not None}
         return msgspec.convert({"transition": data.get("transition"), "ok": data.get("ok"),
-                                "message": str(data.get("message") or ""),
-                                **{k: data[k] for k in ("marking_seen", "marking_expected") if data.get(k) is not None}},
-                               Step)
+                                "message": str(data.get("message") or ""), **markings}, Step)
     return msgspec.convert(data, Entry)
 
 
