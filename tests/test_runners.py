@@ -95,6 +95,7 @@ def test_options_are_parsed_once_from_the_command_lines_strings_with_one_set_of_
     assert (opts.cap_seconds, opts.workers, opts.cap_states, opts.max_pending) == (5.0, 3, 2_000_000, 16)
     assert PlannerOptions.parse({}) == PlannerOptions() == LIMITS
     assert SourceOptions.parse({"camera": "top"}).window == SourceOptions().window == 8
+    assert SourceOptions.parse(parse_options(["camera=2"])).camera == "2"  # a name, though it reads as a number
     assert RobotOptions.parse({"planner": "bfs", "max_replans": "2"}) == RobotOptions(planner="bfs", max_replans=2)
 
 

@@ -53,6 +53,8 @@ class Options(msgspec.Struct, kw_only=True, frozen=True):
             f = fields.get(name)
             if f is None:
                 continue
+            if f.type is str and isinstance(value, (int, float)) and not isinstance(value, bool):
+                value = str(value)  # `--option camera=2`: the command line read the name as a number
             try:
                 values[name] = msgspec.convert(value, f.type, strict=False)
             except msgspec.ValidationError as exc:
