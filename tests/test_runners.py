@@ -68,7 +68,7 @@ def test_a_thread_of_a_command_holds_no_learner_lease_and_the_robot_always_holds
 def test_what_a_stage_is_wired_to_is_what_the_access_control_lets_its_host_do():
     """The declaration's keys are the key-space's, and the identity that runs the stage (its token) may do on
     each what the runner does: the router's access control and the runners are one story."""
-    roles = {"subscribes": "subscribe", "answers": "answer", "publishes": "publish"}
+    roles = {"subscribes": "subscribe", "answers": "answer", "publishes": "publish", "asks": "ask"}
     for spec in STAGE_SPECS:
         host = next(i for i in KEYSPACE.identities if spec.name in i.tokens)
         for field, role in roles.items():
@@ -76,6 +76,15 @@ def test_what_a_stage_is_wired_to_is_what_the_access_control_lets_its_host_do():
                 assert host.name in getattr(KEYSPACE[name], role), (spec.name, role, name)
         if spec.lease:
             assert spec.lease in host.leases
+
+
+def test_a_runner_asks_only_what_its_declaration_says_it_asks(demonet_bus):
+    from demonet.stage import MotionRunner
+
+    runner = MotionRunner(demonet_bus, Obj(), token=False)
+    assert runner.ask("observation_log", m.ObservationsLog, timeout=0.2) == []  # no vision on this bus
+    with pytest.raises(ValueError, match="does not say it asks 'net'"):
+        runner.ask("net", m.NetMsg, timeout=0.2)
 
 
 def test_a_runner_is_its_stages_and_every_stage_has_one():

@@ -292,11 +292,11 @@ STAGE_SPECS: tuple[StageSpec, ...] = (
         subscribes=("frames",), answers=("observation_log",), publishes=("observations",)),
     StageSpec("motion", Motion, f"{_RUNNERS}.motion:MotionRunner", (
         Method("identify", MotionEvent), Method("generate"), Method("save"), Method("load")),
-        subscribes=("observations",), answers=("motion_log",), publishes=("motions",)),
+        subscribes=("observations",), answers=("motion_log",), publishes=("motions",), asks=("observation_log",)),
     StageSpec("learner", Learner, f"{_RUNNERS}.learner:LearnerRunner", (Method("begin", bool), Method("observe", bool)),
-              subscribes=("motions",), answers=("net",), publishes=("net",), lease="learner"),
+              subscribes=("motions",), answers=("net",), publishes=("net",), asks=("motion_log",), lease="learner"),
     StageSpec("planner", Planner, f"{_RUNNERS}.planner:PlannerRunner", (Method("plan", PlanReply, patient=True),),
-              answers=("plan",), publishes=("plans",)),
+              answers=("plan",), publishes=("plans",), asks=("net",)),
     StageSpec("robot", Robot, f"{_RUNNERS}.robot:RobotRunner", (
         Method("execute_step", StepResult, patient=True),
         Method("observe", (dict, type(None)), patient=True)),  # None: it cannot see now

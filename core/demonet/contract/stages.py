@@ -39,6 +39,7 @@ class StageSpec:
     subscribes: tuple[str, ...] = ()  # the keys (their names in the key-space) the runner reads
     answers: tuple[str, ...] = ()  # the keys it answers queries on
     publishes: tuple[str, ...] = ()  # the keys it puts on
+    asks: tuple[str, ...] = ()  # the keys it queries (catching up, the learner's net)
     lease: str = ""  # the cell's lease it holds ("": none): one of the stage per cell
 
     @property

@@ -8,7 +8,8 @@ message is logged, counted and dropped; an exception in the stage object is logg
 keeps going.
 
 Its keys are its stage's declaration's (:class:`demonet.contract.stages.StageSpec`: the keys it subscribes
-to, answers and publishes on, the lease it holds): :meth:`StageRunner.setup` declares them all, a runner only
+to, answers, publishes on and asks, the lease it holds): :meth:`StageRunner.setup` declares them all
+(:meth:`StageRunner.ask` queries one), a runner only
 says how a key is filled in (:meth:`StageRunner.key`) or read (:meth:`StageRunner.subscribe`) when it is not
 the plain way. Its options are one :class:`Options` struct a runner (the defaults are the struct's fields),
 parsed once from the CLI's ``--option K=V`` or a launch file's ``options`` (:meth:`Options.parse`).
@@ -202,6 +203,13 @@ class StageRunner(threading.Thread):
 
     def wire(self) -> None:
         """What else a runner declares (a liveliness watch, its own state)."""
+
+    def ask(self, name: str, reply_kind: Any, timeout: float, **kw: Any) -> list[Any]:
+        """Query the declared key ``name`` (one its stage's declaration says it asks) and decode every reply."""
+        spec = self.spec
+        if spec is None or name not in spec.asks:
+            raise ValueError(f"the {self.stage} stage's declaration does not say it asks {name!r}")
+        return self.bus.query(self.key(name), None, reply_kind, timeout=timeout, **kw)
 
     # subclasses ------------------------------------------------------------
     def handle(self, key: str, payload: bytes) -> None:

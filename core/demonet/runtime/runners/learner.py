@@ -49,7 +49,7 @@ class LearnerRunner(StageRunner):
 
     def catch_up(self, timeout: float = 2.0) -> bool:
         """Apply every motion message in the motion stage's log (learning is idempotent)."""
-        logs = self.bus.query(self.bus.keys.motion_log, None, m.MotionLog, timeout=timeout)
+        logs = self.ask("motion_log", m.MotionLog, timeout=timeout)
         if not logs:
             return False
         changed = False

@@ -70,7 +70,7 @@ class MotionRunner(StageRunner):
                 self.file.close()
 
     def catch_up(self, timeout: float = 2.0) -> bool:
-        logs = self.bus.query(self.bus.keys.observation_log, None, m.ObservationsLog, timeout=timeout)
+        logs = self.ask("observation_log", m.ObservationsLog, timeout=timeout)
         if not logs:
             return False
         for obs in max(logs, key=lambda lg: len(lg.observations)).observations:

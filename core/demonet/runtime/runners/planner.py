@@ -165,7 +165,7 @@ class PlannerRunner(StageRunner):
         if not learner:
             return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
         # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
-        nets = self.bus.query(self.bus.keys.net, None, m.NetMsg, timeout=0.5, accept=lambda zid: zid == learner)
+        nets = self.ask("net", m.NetMsg, timeout=0.5, accept=lambda zid: zid == learner)
         for msg in sorted(nets, key=lambda n: -n.revision):
             try:
                 self.net = PetriNet.from_message(msg)
