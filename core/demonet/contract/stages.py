@@ -3,8 +3,8 @@
 A stage is declared once: its name, the protocol its objects follow, the hook its implementations come from
 (``demonet_<stage>_implementations`` in :mod:`demonet.hookspecs`), the runner that binds it to the bus
 (named, ``module:Class``, since the runner is the runtime's and the contract does not import it), the keys
-of :data:`demonet.contract.keyspace.KEYSPACE` the runner is wired to (subscribed to, answered, published on)
-and the cell's lease it holds, and its methods the core checks: what each must return and whether it may
+of :data:`demonet.contract.keyspace.KEYSPACE` the runner is wired to (subscribed to, answered, published on,
+asked) and the cell's lease it holds, and its methods the core checks: what each must return and whether it may
 take long. Derived from it:
 ``interfaces.STAGES`` and ``PROTOCOLS``, ``guard.RETURNS`` and ``PATIENT``, ``stage.RUNNERS``; a test checks
 that every declared hook is a hook specification.
