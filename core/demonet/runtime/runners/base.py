@@ -8,10 +8,9 @@ message is logged, counted and dropped; an exception in the stage object is logg
 keeps going.
 
 Its keys are its stage's declaration's (:class:`demonet.contract.stages.StageSpec`: the keys it subscribes
-to, answers, publishes on and asks, the lease it holds): :meth:`StageRunner.setup` declares them all
-(:meth:`StageRunner.ask` queries one), a runner only
-says how a key is filled in (:meth:`StageRunner.key`) or read (:meth:`StageRunner.subscribe`) when it is not
-the plain way. Its options are one :class:`Options` struct a runner (the defaults are the struct's fields),
+to, answers, publishes on and asks, the lease it holds): :meth:`StageRunner.setup` declares them all and
+:meth:`StageRunner.ask` queries one; a runner only says how a key is filled in (:meth:`StageRunner.key`) or
+read (:meth:`StageRunner.subscribe`) when it is not the plain way. Its options are one :class:`Options` struct a runner (the defaults are the struct's fields),
 parsed once from the CLI's ``--option K=V`` or a launch file's ``options`` (:meth:`Options.parse`).
 """
 
