@@ -2,9 +2,12 @@
 
 import signal
 import subprocess
+import sys
+import threading
 import time
 
 import pytest
+import zenoh
 
 from demonet import messages as m
 from demonet import paper_cases as pc
@@ -57,16 +60,16 @@ def test_learner_and_planner_processes_exchange_typed_messages(demonet_cmd, rout
     try:
         with Bus(BusConfig(connect=[router]), cell=cell) as bus:
             assert bus.wait_alive(["learner", "planner"], timeout=15), bus.alive()
+            nets = bus.subscribe(bus.keys.net)  # the learner's net as it changes (before the motions go out)
             pub = bus.publisher(bus.keys.motions)
             for msg in pc.two_block_exact():
                 pub.put(msg)
-            deadline = time.monotonic() + 10
-            reply = None
-            while time.monotonic() < deadline:
-                reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"])
-                if reply is not None and reply.ok:
-                    break
-                time.sleep(0.1)
+            places = 0
+            while places < 5:  # the learner has learned the demonstration: the planner asks it for that net
+                item = nets.get(timeout=15)
+                assert item is not None, f"no net of 5 places from the learner (the last had {places})"
+                places = len(m.decode(m.NetMsg, item[1]).places)
+            reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"])
             assert reply is not None and reply.ok, reply
             assert reply.plan == ["t1", "t2"] and reply.planner == "bfs"
             assert (tmp_path / "model" / "model.json").exists()
@@ -82,11 +85,17 @@ def test_a_killed_stage_disappears_from_status(demonet_cmd, router, cell):
             out = subprocess.run([*demonet_cmd, "status", "--connect", router, "--cell", cell],
                                  capture_output=True, text=True, timeout=20)
             assert "learner" in out.stdout
+            gone = threading.Event()  # the router drops a killed session's token: a liveliness DELETE
+
+            def on_token(sample):
+                if sample.kind == zenoh.SampleKind.DELETE and bus.keys.alive_name(str(sample.key_expr)) == "learner":
+                    gone.set()
+
+            watch = bus.session.liveliness().declare_subscriber(bus.keys.alive(), on_token)
             learner.kill()
             learner.wait(5)
-            deadline = time.monotonic() + 10
-            while time.monotonic() < deadline and "learner" in bus.alive():
-                time.sleep(0.05)
+            assert gone.wait(10) or "learner" not in bus.alive(), "the killed learner's token stayed"
+            watch.undeclare()
             out = subprocess.run([*demonet_cmd, "status", "--connect", router, "--cell", cell],
                                  capture_output=True, text=True, timeout=20)
             assert "learner" not in out.stdout and "no stage alive" in out.stdout
@@ -236,3 +245,24 @@ def test_the_planner_host_caps_budgets_and_answers_while_a_long_search_runs(demo
     assert done == ["small", "long"], done  # the small one was answered while the long one searched
     assert replies["small"][0].ok and replies["small"][0].plan == ["t1"]
     assert not replies["long"][0].ok and "time budget of 2 s" in replies["long"][0].error, replies["long"][0]
+
+
+SIGNAL_WHILE_WAITING = """
+import os, signal, threading
+from demonet.commands.common import catch_signals
+stop = threading.Event()
+catch_signals(stop)
+with stop._cond:  # the main thread inside the event's lock, as it is for a moment in every stop.wait(...)
+    os.kill(os.getpid(), signal.SIGTERM)
+    for _ in range(1000):  # (the handler runs between these bytecodes)
+        pass
+assert stop.wait(10), "the signal never set stop"
+print("stopped")
+"""
+
+
+def test_a_signal_landing_while_the_main_thread_waits_on_stop_stops_it_and_never_hangs():
+    """SIGTERM's handler takes no lock: the event's lock is held by the main thread for a moment in every
+    wait on it, and a handler that set the event itself hung there for good (a router that never exited)."""
+    res = subprocess.run([sys.executable, "-c", SIGNAL_WHILE_WAITING], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0 and "stopped" in res.stdout, res.stderr

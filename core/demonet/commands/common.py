@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import threading
 from typing import Any, Callable
@@ -94,9 +95,25 @@ def bus_config(args: argparse.Namespace):
 
 def catch_signals(stop: threading.Event) -> None:
     """SIGTERM and SIGINT set ``stop`` from now on (before a stage says it is alive: a signal sent the moment
-    its token shows is a clean stop, not a kill)."""
+    its token shows is a clean stop, not a kill).
+
+    The handler only writes a byte to a pipe; a thread sets ``stop``. Setting the event in the handler takes
+    the event's lock, which the main thread holds while it waits on the event: a signal landing then hung the
+    process for good (a router SIGTERMed under load never exited)."""
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+
+    def relay() -> None:
+        while os.read(read_fd, 1):
+            stop.set()
+
+    threading.Thread(target=relay, name="demonet-signals", daemon=True).start()
+
     def handler(signum: int, frame: Any) -> None:
-        stop.set()
+        try:
+            os.write(write_fd, b"s")
+        except BlockingIOError:  # (a pipe full of signals: one is enough)
+            pass
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)

@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 from pathlib import Path
 from typing import Any
 
 from ..launch import Launcher, commands, load_launch
+from .common import catch_signals
 
 
 def _launch(args: argparse.Namespace) -> int:
@@ -26,8 +26,7 @@ def _launch(args: argparse.Namespace) -> int:
         Path(args.file).with_name(f".{Path(args.file).stem}.launch-state.json")
     launcher = Launcher(procs, int(r.get("max", 10)), float(r.get("window", 60)), float(r.get("backoff", 0.5)),
                         log=lambda s: print(s, file=sys.stderr, flush=True), state_file=state)
-    signal.signal(signal.SIGTERM, lambda *a: launcher.stop.set())
-    signal.signal(signal.SIGINT, lambda *a: launcher.stop.set())
+    catch_signals(launcher.stop)
     served = threading.Thread(target=_serve_status, args=(doc, args, launcher, host), daemon=True)
     served.start()
     try:
