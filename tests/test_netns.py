@@ -315,9 +315,7 @@ def test_tls_and_the_acl_across_the_hosts(cell3, tmp_path):
         res = cell3.call("perception", EXE, "status", "--mode", "client", "--connect", ep, "--cell", "sec", timeout=60)
         assert res.returncode != 0 and "cannot open a zenoh session" in res.stderr, ep
     robot = cell3.run("robot", sys.executable, "-c", ROBOT, str(tmp_path / "robot.json5"), log="tls-robot.log")
-    deadline = time.monotonic() + 20
-    while "ready" not in (tmp_path / "tls-robot.log").read_text() and time.monotonic() < deadline:
-        time.sleep(0.2)
+    log_says(tmp_path / "tls-robot.log", "ready", timeout=20)
     assert robot.poll() is None
     out = {}
     for name in ("learning", "intruder"):

@@ -53,21 +53,26 @@ def replay(demonet_cmd, router, name):
 
 
 def wait_plan(router, initial, final, places, timeout=20):
-    nets = None
+    net = None
     with Bus(BusConfig(connect=[router]), cell="replay") as bus:
+        updates = bus.subscribe(bus.keys.net)  # the learner's net as it changes, from before it is asked for
+        nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=3)  # and the one it has now
+        net = nets[0] if nets else None
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=3)
-            if nets and len(nets[0].places) >= places:
-                replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
-                                    m.PlanReply, timeout=5)
-                if replies and replies[0].ok:
-                    return nets[0], replies[0]
-            time.sleep(0.2)
+        while net is None or len(net.places) < places:
+            item = updates.get(timeout=max(deadline - time.monotonic(), 0.0))
+            if item is None:
+                break
+            net = m.decode(m.NetMsg, item[1])
+        if net is not None and len(net.places) >= places:
+            replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
+                                m.PlanReply, timeout=5)
+            if replies and replies[0].ok:
+                return net, replies[0]
     from demonet.petri import PetriNet
 
     raise AssertionError("no plan within the time allowed; the net: " +
-                         (PetriNet.from_message(nets[0]).summary() if nets else "none"))
+                         (PetriNet.from_message(net).summary() if net is not None else "none"))
 
 
 @pytest.mark.parametrize("cell", ["som", "grid"], indirect=True)
