@@ -12,11 +12,27 @@ import os as _os
 _os.environ.setdefault("OPENCV_IO_MAX_IMAGE_PIXELS", "40000000")
 _os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")  # its warnings (a bogus TIFF tag) are no line of ours
 
-from .interfaces import Block, Budget, Implementation, PlanStep, StepResult
+from . import _moved
+
+_moved.install()  # the old import paths (demonet.messages, demonet.bus, ...) keep working: demonet/_moved.py
+
+from .contract.interfaces import Block, Budget, Implementation, PlanStep, StepResult
 from .petri import PetriNet, PlanningError
 from .plugins import PluginManager, hookimpl
 
 __version__ = "0.1.0"
+
+
+
+def __getattr__(name: str):
+    """``demonet.bus`` and the like without importing them first, as when they were this package's modules."""
+    new = _moved.new_name(f"{__name__}.{name}")
+    if new is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    return importlib.import_module(new)
+
 
 __all__ = [
     "Block",

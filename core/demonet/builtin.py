@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .interfaces import Implementation
+from .contract.interfaces import Implementation
 from .plugins import hookimpl
 
 

@@ -28,7 +28,7 @@ from typing import Any, Callable, Iterable
 
 import zenoh
 
-from . import messages as m
+from .contract import messages as m
 from .contract.keyspace import KEYSPACE, Key, KeySpace, _shown, check_name  # a name's rules: the contract's
 
 log = logging.getLogger("demonet.bus")

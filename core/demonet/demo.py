@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .interfaces import Budget
+from .contract.interfaces import Budget
 from .pipeline import learn
 from .plugins import COMPARED_PLANNERS, manager
 from .usecases.imitate import imitate

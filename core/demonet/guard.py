@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 from .contract.stages import patient, returns
-from .interfaces import STAGE_SPECS, Implementation, OutsideNet
+from .contract.interfaces import STAGE_SPECS, Implementation, OutsideNet
 from .petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")

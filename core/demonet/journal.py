@@ -27,7 +27,7 @@ from typing import Any, Union
 
 import msgspec
 
-from . import messages as m
+from .contract import messages as m
 from .files import atomic_write
 
 log = logging.getLogger("demonet.journal")

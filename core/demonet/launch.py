@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from .interfaces import SPECS, STAGES
+from .contract.interfaces import SPECS, STAGES
 
 
 STAGE_NAMES = STAGES  # from the stages' declarations (demonet.interfaces.STAGE_SPECS)
@@ -209,7 +209,7 @@ class Launcher:
 
     def status(self, host: str) -> Any:
         """What this launch runs, as the ``launch/<host>`` answer."""
-        from . import messages as m
+        from .contract import messages as m
 
         stages = []
         for p in self.procs:

@@ -20,7 +20,7 @@ from typing import Any
 
 import msgspec
 
-from . import messages as m
+from .contract import messages as m
 
 log = logging.getLogger("demonet.motionlog")
 

@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-from .messages import State
+from .contract.messages import State
 from .petri import PetriNet
 
 

@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from . import messages as m
+from .contract import messages as m
 
 
 class PlanningError(RuntimeError):

@@ -14,9 +14,9 @@ from typing import Any, Iterable
 
 import pluggy
 
-from . import hookspecs
+from .contract import hookspecs
 from .guard import Guarded, PluginError
-from .interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
+from .contract.interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
 
 log = logging.getLogger("demonet.plugins")
 
@@ -178,7 +178,7 @@ class PluginManager:
     def simulator_name(self) -> str:
         """The robot a command uses when none is asked for: the first simulated world (the default robot if
         it is one), else the default robot."""
-        from .interfaces import World
+        from .contract.interfaces import World
 
         names = self.with_capability("robot", World)
         return names[0] if names else self.default("robot")
@@ -187,7 +187,7 @@ class PluginManager:
         """A robot that is a simulated world (it declares :class:`demonet.interfaces.World`: it films
         demonstrations, sets scenes up, makes faults happen, tells the truth): the default robot if it is
         one, else the first installed one."""
-        from .interfaces import World
+        from .contract.interfaces import World
 
         names = self.with_capability("robot", World)
         if not names:

@@ -46,10 +46,10 @@ from typing import Any, Iterator
 
 import msgspec
 
-from . import messages as m
+from .contract import messages as m
 from .bus import Bus
 from .contract.keyspace import KEYSPACE, KeySpace
-from .wire import from_channel, json_schema, name_of, to_channel
+from .contract.wire import from_channel, json_schema, name_of, to_channel
 
 log = logging.getLogger("demonet.record")
 

@@ -32,7 +32,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from . import messages as m
+from .contract import messages as m
 from .bus import Bus
 from .record import CellTap, block_label, block_rgb, jpeg
 
@@ -147,7 +147,7 @@ class Ros2Recorder(CellTap):
 
     def _process(self, item: tuple[int, str, bytes]) -> None:
         from .record import type_of
-        from .wire import to_channel
+        from .contract.wire import to_channel
 
         arrival, key, payload = item
         msg = self.decode(key, payload)

@@ -19,7 +19,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .messages import Frame
+from .contract.messages import Frame
 
 
 class SourceError(ValueError):

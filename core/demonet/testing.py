@@ -151,7 +151,7 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
     if not str(recording).endswith(".mcap") and not Path(str(recording)).exists():
         recording = shipped_recording(str(recording))
 
-    from . import messages as m
+    from .contract import messages as m
     from .bus import Bus, BusConfig
     from .plugins import manager
     from .record import McapSource, read_messages, type_of

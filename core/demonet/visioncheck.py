@@ -14,7 +14,7 @@ from typing import Any
 
 from .conditions import Conditions
 from .demo import CASES, MODELS
-from .interfaces import Budget
+from .contract.interfaces import Budget
 from .scenario import load_scenario
 
 # beyond the paper: (places, transitions, moves of the plan from the initial to the final picture)

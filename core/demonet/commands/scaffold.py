@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from ..interfaces import STAGES
+from demonet.contract.interfaces import STAGES
 from ..scaffold import new_plugin
 
 

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..interfaces import STAGES
+from demonet.contract.interfaces import STAGES
 from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config, catch_signals,
                      parse_marking, parse_options, wait_for_signal)
 
@@ -104,7 +104,7 @@ def cmd_status(args: argparse.Namespace) -> int:
         # a new session learns the router's liveliness tokens over a few milliseconds: ask twice
         time.sleep(0.1)
         alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
-        from .. import messages as m
+        from demonet.contract import messages as m
 
         launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
         insecure = bus.insecure(timeout=args.timeout / 2)
@@ -133,7 +133,7 @@ def cmd_status(args: argparse.Namespace) -> int:
 def cmd_execute(args: argparse.Namespace) -> int:
     """Send a plan to the cell's robot stage and wait for it to be carried out (through restarts of the
     robot stage: :func:`demonet.remote.execute`)."""
-    from .. import messages as m
+    from demonet.contract import messages as m
     from ..bus import Bus
     from ..remote import execute
 
@@ -170,7 +170,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from ..interfaces import Budget
+    from demonet.contract.interfaces import Budget
     from ..modelio import load_net
     from ..petri import PlanningError
     from ..plugins import manager
@@ -225,7 +225,7 @@ def _plan(args: argparse.Namespace) -> int:
             print(json.dumps({"ok": False, "error": str(exc), "planner": args.planner}))
         print(f"demonet: error: {exc}", file=sys.stderr)
         return EXIT_UNREACHABLE
-    from ..messages import to_builtins
+    from demonet.contract.messages import to_builtins
 
     doc = to_builtins(reply)
     doc.pop("schema", None)
@@ -254,7 +254,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    from ..wire import KEYS, name_of, schema
+    from demonet.contract.wire import KEYS, name_of, schema
 
     if not args.key:
         for k, use, req, rep, _qos in KEYS:

@@ -29,8 +29,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import messages as m
-from ..interfaces import STAGES  # the stages, from their declarations (interfaces.STAGE_SPECS)
+from . import messages as m
+from .interfaces import STAGES  # the stages, from their declarations (interfaces.STAGE_SPECS)
 ROLES = ("publish", "subscribe", "answer", "ask", "token", "watch")  # what an identity may do on a key
 USES = ("put", "query", "put and query", "liveliness token")
 

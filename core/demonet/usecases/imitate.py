@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from ..interfaces import Block, Budget, Films, Looks, OutsideNet, Scenes, World, capability
+from demonet.contract.interfaces import Block, Budget, Films, Looks, OutsideNet, Scenes, World, capability
 from .pictures import task_from_pictures
 from .situation import Situation, SituationBlock, SituationPlace, to_json, write_situation
 

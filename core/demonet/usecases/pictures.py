@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from ..interfaces import Block
+from demonet.contract.interfaces import Block
 
 
 @dataclass

@@ -6,8 +6,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .. import messages as m
-from ..interfaces import Block
+from demonet.contract import messages as m
+from demonet.contract.interfaces import Block
 from ..modelio import atomic_write
 from ..sources import array_from_frame, read_image
 from .tracker import Labeller, Tracker, UnknownColour, tracks_of_image  # noqa: F401 (UnknownColour: re-exported)

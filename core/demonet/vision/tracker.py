@@ -43,7 +43,7 @@ from typing import Protocol
 
 import numpy as np
 
-from demonet import messages as m
+from demonet.contract import messages as m
 
 from .segment import Blob, Segmenter, segment
 

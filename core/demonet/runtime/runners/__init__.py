@@ -4,7 +4,7 @@ share (the loop, the wiring, typed options)."""
 
 from __future__ import annotations
 
-from ...interfaces import STAGE_SPECS
+from demonet.contract.interfaces import STAGE_SPECS
 from .base import NoOptions, Options, StageRunner
 from .learner import LearnerRunner
 from .motion import MotionRunner

@@ -23,11 +23,11 @@ from typing import Any, ClassVar, Mapping, TypeVar
 import msgspec
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Bus, Inbox, Publisher, reply_error
 from ...contract.keyspace import parse_alive
 from ...contract.stages import StageSpec
-from ...interfaces import SPECS
+from demonet.contract.interfaces import SPECS
 from ...plugins import notify
 
 log = logging.getLogger("demonet.stage")

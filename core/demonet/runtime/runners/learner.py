@@ -8,7 +8,7 @@ from typing import Any
 
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Bus, reply
 from .base import StageRunner
 

@@ -10,9 +10,9 @@ from typing import Annotated, Any
 import msgspec
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Bus, reply, reply_error
-from ...interfaces import Budget
+from demonet.contract.interfaces import Budget
 from ...model import Model
 from ...petri import PetriNet, PlanningError
 from .base import Options, StageRunner

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import msgspec
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Bus, reply
 from ...executor import Executor
 from ...journal import ExecutionJournal, Replan, ReplanFailed, Request, Run, Step

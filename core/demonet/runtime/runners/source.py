@@ -13,7 +13,7 @@ from typing import Annotated, Any
 import msgspec
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Bus, Publisher
 from ...contract.keyspace import parse_alive
 from ...launch import RUN_ENV

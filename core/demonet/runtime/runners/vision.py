@@ -10,7 +10,7 @@ from typing import Any
 import msgspec
 import zenoh
 
-from ... import messages as m
+from demonet.contract import messages as m
 from ...bus import Inbox, reply
 from .base import StageRunner
 

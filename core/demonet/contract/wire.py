@@ -29,7 +29,7 @@ from typing import Any
 import msgspec
 
 from . import messages as m
-from .contract.keyspace import COMMANDS as COMMANDS_OF, KEYSPACE, STAGES as STAGES_OF, KeySpace
+from .keyspace import COMMANDS as COMMANDS_OF, KEYSPACE, STAGES as STAGES_OF, KeySpace
 
 # key below demonet/<cell>/, how it is used, what travels (request type, reply type for queries), QoS: from the
 # key-space's one declaration (demonet.contract.keyspace)
@@ -386,8 +386,8 @@ def schema_files(space: KeySpace = KEYSPACE) -> dict[str, str]:
     return out
 
 
-SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
-DOC = Path(__file__).resolve().parents[2] / "docs" / "wire.md"
+SCHEMA_DIR = Path(__file__).resolve().parents[1] / "schemas"  # demonet/schemas, where clients have found them
+DOC = Path(__file__).resolve().parents[3] / "docs" / "wire.md"
 
 
 def write() -> None:

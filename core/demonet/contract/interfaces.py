@@ -13,17 +13,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Protocol, runtime_checkable
 
-from .contract.stages import Method, StageSpec
+from .stages import Method, StageSpec
 
-from .messages import (
-    DemoBoundary,
-    Frame,
-    MotionEvent,
-    MotionSegment,
-    Observations,
-    PlanReply,
-    State,
-)
+from .messages import DemoBoundary, Frame, MotionEvent, MotionSegment, Observations, PlanReply, State
 
 @dataclass(frozen=True)
 class Implementation:
