@@ -17,7 +17,7 @@ from . import _moved
 _moved.install()  # the old import paths (demonet.messages, demonet.bus, ...) keep working: demonet/_moved.py
 
 from .contract.interfaces import Block, Budget, Implementation, PlanStep, StepResult
-from .petri import PetriNet, PlanningError
+from .domain.petri import PetriNet, PlanningError
 from .plugins import PluginManager, hookimpl
 
 __version__ = "0.1.0"

@@ -19,9 +19,20 @@ import sys
 
 # old path -> new path (a package's old path covers every module below it)
 MOVED: dict[str, str] = {
+    "demonet.draw": "demonet.domain.draw",
+    "demonet.files": "demonet.domain.files",
     "demonet.hookspecs": "demonet.contract.hookspecs",
     "demonet.interfaces": "demonet.contract.interfaces",
+    "demonet.learner": "demonet.domain.learner",
+    "demonet.lifted": "demonet.domain.lifted",
     "demonet.messages": "demonet.contract.messages",
+    "demonet.model": "demonet.domain.model",
+    "demonet.modelio": "demonet.domain.modelio",
+    "demonet.motionlog": "demonet.domain.motionlog",
+    "demonet.pddl": "demonet.domain.pddl",
+    "demonet.petri": "demonet.domain.petri",
+    "demonet.planning": "demonet.domain.planning",
+    "demonet.pnml": "demonet.domain.pnml",
     "demonet.wire": "demonet.contract.wire",
 }
 

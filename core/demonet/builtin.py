@@ -8,9 +8,9 @@ from .plugins import hookimpl
 
 @hookimpl
 def demonet_learner_implementations() -> list[Implementation]:
-    from .learner import PaperLearner
+    from .domain.learner import PaperLearner
 
-    from .lifted import LiftedLearner
+    from .domain.lifted import LiftedLearner
 
     return [Implementation("paper", lambda o: PaperLearner(o.get("model_dir")),
                            "the paper's five steps: states -> places, motion kinds -> transitions"),

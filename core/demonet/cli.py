@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return EXIT_USAGE
-    from .modelio import ModelError
-    from .petri import PlanningError
+    from .domain.modelio import ModelError
+    from .domain.petri import PlanningError
     from .plugins import PluginError, UnknownImplementation
 
     try:

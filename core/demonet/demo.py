@@ -70,7 +70,7 @@ def vector(net: Any, marking: dict[str, int]) -> str:
 
 
 def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) -> int:
-    from .draw import write_pictures
+    from .domain.draw import write_pictures
 
     pm = manager()
     planners = planners or [p for p in COMPARED_PLANNERS if p in pm.names("planner")] or [pm.default("planner")]

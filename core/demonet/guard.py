@@ -20,7 +20,7 @@ from typing import Any
 
 from .contract.stages import patient, returns
 from .contract.interfaces import STAGE_SPECS, Implementation, OutsideNet
-from .petri import PlanningError
+from .domain.petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")
 

@@ -28,7 +28,7 @@ from typing import Any, Union
 import msgspec
 
 from .contract import messages as m
-from .files import atomic_write
+from .domain.files import atomic_write
 
 log = logging.getLogger("demonet.journal")
 

@@ -200,7 +200,7 @@ class Launcher:
                  "message": f"exited {p.exits[-1]} {len(p.exits)} times; given up"}
         self.earlier = [e for e in self.earlier if e.get("name") != p.name] + [entry]
         if self.state_file is not None:
-            from .files import atomic_write
+            from .domain.files import atomic_write
 
             try:
                 atomic_write(self.state_file, json.dumps({"given_up": self.earlier}, indent=1))

@@ -9,7 +9,7 @@
 from __future__ import annotations
 
 from .contract.messages import State
-from .petri import PetriNet
+from .domain.petri import PetriNet
 
 
 def _place(net: PetriNet, loc: str, rel: str = "none") -> str:

@@ -68,7 +68,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
     is refused, named), the learning done in a copy that becomes the folder only when all went well
     (``check(result)``, given the copy's result, may still refuse it by raising): a failure, a kill or a full
     disk leaves the folder as it was."""
-    from .modelio import ModelError, ModelTransaction
+    from .domain.modelio import ModelError, ModelTransaction
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -167,12 +167,12 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
             if recorder is not None:
                 time.sleep(0.1)
                 recorder.close()
-    from .modelio import record_stage
+    from .domain.modelio import record_stage
 
     for stage, name in (("vision", vision), ("motion", motion), ("learner", learner)):
         record_stage(out, stage, pm.get(stage, name))
     if learned:
-        from .files import atomic_write
+        from .domain.files import atomic_write
 
         atomic_write(out / VIDEOS, json.dumps({**_videos(out), **learned}, indent=1).encode())
     dropped = sum(r.dropped for r in runners)
@@ -192,7 +192,7 @@ def _videos(out: Path) -> dict[str, str]:
 
 def _known_demos(out: Path) -> set[str]:
     """Every demonstration the model folder has messages of (the motion stage's log) or a video of."""
-    from .motionlog import demos
+    from .domain.motionlog import demos
 
     return demos(out / "motions.log") | set(_videos(out))
 

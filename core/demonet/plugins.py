@@ -199,7 +199,7 @@ class PluginManager:
     def for_model(self, stage: str, model_dir: Any, name: str | None = None) -> str:
         """The implementation to read a model's ``stage`` part with: ``name`` if given, else the one that
         made it (the model's stages.json), else the default."""
-        from .modelio import learned_with
+        from .domain.modelio import learned_with
 
         return name or learned_with(model_dir, stage) or self.default(stage)
 

@@ -359,7 +359,7 @@ class NetWatch:
         elif isinstance(msg, m.StepEvent) and msg.marking_seen:
             self.marking = dict(msg.marking_seen)  # the robot's view of the marking, step by step
         elif isinstance(msg, m.NetMsg):
-            from .petri import PetriNet
+            from .domain.petri import PetriNet
 
             self.net = PetriNet.from_message(msg)
         if self.net is None:
@@ -388,7 +388,7 @@ class NetWatch:
     def png(self) -> bytes | None:
         """The net drawn with the current marking (None without Graphviz)."""
         try:
-            from .draw import net_graph
+            from .domain.draw import net_graph
 
             return net_graph(self.net, self.current).pipe(format="png")
         except Exception:  # no Graphviz: no picture (the net's own channel still has it all)

@@ -35,7 +35,7 @@ def parse_marking(text: str) -> dict[str, int]:
             n = int(count) if count else 1
         except ValueError:
             raise ValueError(f"marking {text!r}: {part!r} is not PLACE=COUNT") from None
-        from ..modelio import check_id
+        from demonet.domain.modelio import check_id
 
         check_id(name.strip(), "place")  # a place's id: of the documented characters, shown escaped if not
         if n < 0:

@@ -18,7 +18,7 @@ from .common import add_watch_args
 
 
 def _learn(args: argparse.Namespace) -> int:
-    from ..draw import write_pictures
+    from demonet.domain.draw import write_pictures
     from ..pipeline import learn
 
     camera: dict[str, Any] | None = None

@@ -48,13 +48,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         options.setdefault("model_dir", args.model)
     lock = None
     if args.stage in ("vision", "motion", "learner") and args.model:
-        from ..modelio import ModelLock
+        from demonet.domain.modelio import ModelLock
 
         # one writer of each part of a folder: a second stage of it (or a `learn` into it) is refused, named
         lock = ModelLock(args.model, (args.stage,), f"demonet run {args.stage}")
     obj = pm.create(args.stage, impl, options)
     if args.stage in ("vision", "motion", "learner") and args.model:
-        from ..modelio import record_stage
+        from demonet.domain.modelio import record_stage
 
         Path(args.model).mkdir(parents=True, exist_ok=True)
         record_stage(args.model, args.stage, pm.get(args.stage, impl))  # which one makes this part of the model
@@ -137,7 +137,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
     from ..bus import Bus
     from ..remote import execute
 
-    from ..modelio import check_id
+    from demonet.domain.modelio import check_id
 
     plan = [check_id(t, "transition") for arg in args.plan for t in arg.replace(",", " ").split()]
     if not plan:
@@ -171,8 +171,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _plan(args: argparse.Namespace) -> int:
     from demonet.contract.interfaces import Budget
-    from ..modelio import load_net
-    from ..petri import PlanningError
+    from demonet.domain.modelio import load_net
+    from demonet.domain.petri import PlanningError
     from ..plugins import manager
 
     net = load_net(args.model)
@@ -190,15 +190,15 @@ def _plan(args: argparse.Namespace) -> int:
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
         args.planner = args.planner or manager().default("planner")
     if args.pnml:
-        from ..files import atomic_write
-        from ..pnml import write_pnml
+        from demonet.domain.files import atomic_write
+        from demonet.domain.pnml import write_pnml
 
         shown = net
         if scene is not None:
             shown.initial_marking = dict(initial)
         atomic_write(Path(args.pnml), write_pnml(shown, name=Path(model_dir).name))
     if args.pddl:  # the task as PDDL, for classical planners (a grounded scene's net: demonet.pddl)
-        from ..pddl import write_pddl
+        from demonet.domain.pddl import write_pddl
 
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
             print(f"demonet: wrote {path}", file=sys.stderr)
@@ -241,8 +241,8 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from ..draw import write_pictures
-    from ..modelio import load_net
+    from demonet.domain.draw import write_pictures
+    from demonet.domain.modelio import load_net
 
     net = load_net(args.model)
     out = Path(args.out or (args.model if Path(args.model).is_dir() else Path(args.model).parent))

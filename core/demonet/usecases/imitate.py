@@ -138,7 +138,7 @@ def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any
     """The scene's net again, from the blocks where the robot sees them now and the goal picture's (for blocks
     exchanged under a paper net: the moves the net shows, :func:`demonet.lifted.schemas_of`, with the start
     picture's spots kept); the robot is given it. Returns it and the planner to plan on it with."""
-    from ..lifted import GroundingError, ground, schemas_of, scene_of
+    from demonet.domain.lifted import GroundingError, ground, schemas_of, scene_of
 
     if looks is None or scenes is None:
         raise GroundingError("the robot measures nothing it sees or carries out no scene's net (it declares no "
@@ -166,7 +166,7 @@ def situation_of(blocks: list[Block], net: Any, vision: Any, world: Any, problem
     state, place, position as seen, where the world really has it, and ``in_place``: whether the robot takes
     it to be in that place, by its own geometry), the marking the plan needed there (``expected``) and the
     meaning of those places (location, relation, x in blocks)."""
-    from ..lifted import block_name
+    from demonet.domain.lifted import block_name
 
     out = []
     for b in blocks:

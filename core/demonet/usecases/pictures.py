@@ -62,7 +62,7 @@ def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, plann
     ``measure(image)``: a robot's own reading of a picture's blocks, with positions, for grounding;
     ``ground=False``: the model's own net even for a model that grounds (going on from a situation);
     ``net``: the model's net, when it is loaded already."""
-    from ..modelio import load_net
+    from demonet.domain.modelio import load_net
     from ..plugins import manager
 
     pm = stages or manager()
@@ -96,7 +96,7 @@ def markings_from_images(model_dir: str | Path, initial: Any, final: Any, vision
                          stages: Any = None) -> tuple[dict[str, int], dict[str, int]]:
     """The markings of two pictures in the model's own net, through the vision stage with the model's maps (the
     vision that learned the model unless ``vision`` is given; its net, loaded from ``model_dir`` unless given)."""
-    from ..modelio import load_net
+    from demonet.domain.modelio import load_net
     from ..plugins import manager
 
     if initial is None or final is None or (isinstance(initial, str) and not initial) or \

@@ -10,7 +10,7 @@ import zenoh
 
 from demonet.contract import messages as m
 from ...bus import Bus, reply
-from ...motionlog import MotionLogFile, Record
+from demonet.domain.motionlog import MotionLogFile, Record
 from .base import StageRunner
 
 log = logging.getLogger("demonet.stage")

@@ -13,8 +13,8 @@ import zenoh
 from demonet.contract import messages as m
 from ...bus import Bus, reply, reply_error
 from demonet.contract.interfaces import Budget
-from ...model import Model
-from ...petri import PetriNet, PlanningError
+from demonet.domain.model import Model
+from demonet.domain.petri import PetriNet, PlanningError
 from .base import Options, StageRunner
 
 log = logging.getLogger("demonet.stage")

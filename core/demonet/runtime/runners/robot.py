@@ -13,8 +13,8 @@ from demonet.contract import messages as m
 from ...bus import Bus, reply
 from ...executor import Executor
 from ...journal import ExecutionJournal, Replan, ReplanFailed, Request, Run, Step
-from ...model import Model
-from ...modelio import bad_id, check_id
+from demonet.domain.model import Model
+from demonet.domain.modelio import bad_id, check_id
 from .base import Options, StageRunner
 
 log = logging.getLogger("demonet.stage")

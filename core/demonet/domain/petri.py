@@ -11,7 +11,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from .contract import messages as m
+from demonet.contract import messages as m
 
 
 class PlanningError(RuntimeError):

@@ -14,8 +14,8 @@ import math
 import time
 from typing import Iterable, Mapping, Sequence
 
-from .contract import messages as m
-from .contract.interfaces import Budget
+from demonet.contract import messages as m
+from demonet.contract.interfaces import Budget
 from .petri import BudgetExceeded, CompiledNet, PetriNet, PlanningError, Unbounded, Unreachable  # noqa: F401
 
 Vec = tuple[int, ...]

@@ -30,7 +30,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from .contract import messages as m
+from demonet.contract import messages as m
 from .model import Model
 from .petri import PetriNet
 

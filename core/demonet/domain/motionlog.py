@@ -20,7 +20,7 @@ from typing import Any
 
 import msgspec
 
-from .contract import messages as m
+from demonet.contract import messages as m
 
 log = logging.getLogger("demonet.motionlog")
 
