@@ -33,6 +33,8 @@ MOVED: dict[str, str] = {
     "demonet.petri": "demonet.domain.petri",
     "demonet.planning": "demonet.domain.planning",
     "demonet.pnml": "demonet.domain.pnml",
+    "demonet.sources": "demonet.perception.sources",
+    "demonet.vision": "demonet.perception.vision",
     "demonet.wire": "demonet.contract.wire",
 }
 

@@ -22,7 +22,7 @@ def demonet_learner_implementations() -> list[Implementation]:
 @hookimpl
 def demonet_source_implementations() -> list[Implementation]:
     from .record import McapSource
-    from .sources import CameraSource, ImageSource, VideoSource
+    from .perception.sources import CameraSource, ImageSource, VideoSource
 
     return [
         Implementation("video", VideoSource, "a video file, any container OpenCV reads"),

@@ -91,7 +91,7 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
               learner: str | None, cell: str, quiet: bool, options: dict[str, dict[str, Any]] | None,
               record: str | Path | None, camera: dict[str, Any] | None,
               on_source: Callable[[Any], None] | None, connect: list[str] | None) -> LearnResult:
-    from .sources import SourceError
+    from .perception.sources import SourceError
 
     pm = manager()
     # adding to a model: with what learned it, unless told otherwise

@@ -12,8 +12,8 @@ VIDEO = {".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v"}
 def _look(args: argparse.Namespace) -> int:
     import cv2
 
-    from ..sources import read_image
-    from ..vision.look import look_image, look_video
+    from demonet.perception.sources import read_image
+    from demonet.perception.vision.look import look_image, look_video
 
     path = Path(args.input)
     if not path.exists():

@@ -124,7 +124,7 @@ def look_image(img: np.ndarray, vision: Any = None) -> Look:
 def look_video(path: str | Path, frames: list[int] | None = None, count: int = 6) -> list[Look]:
     """Chosen frames of a video (``frames``, or ``count`` spread over it), the segmentation carried from
     frame to frame as the vision does it."""
-    from ..sources import read_video
+    from demonet.perception.sources import read_video
 
     video, _ = read_video(path)
     if not video:

@@ -19,7 +19,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from .contract.messages import Frame
+from demonet.contract.messages import Frame
 
 
 class SourceError(ValueError):

@@ -9,7 +9,7 @@ from typing import Any
 from demonet.contract import messages as m
 from demonet.contract.interfaces import Block
 from demonet.domain.modelio import atomic_write
-from ..sources import array_from_frame, read_image
+from demonet.perception.sources import array_from_frame, read_image
 from .tracker import Labeller, Tracker, UnknownColour, tracks_of_image  # noqa: F401 (UnknownColour: re-exported)
 
 FILE = "vision.json"
