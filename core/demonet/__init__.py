@@ -18,7 +18,7 @@ _moved.install()  # the old import paths (demonet.messages, demonet.bus, ...) ke
 
 from .contract.interfaces import Block, Budget, Implementation, PlanStep, StepResult
 from .domain.petri import PetriNet, PlanningError
-from .plugins import PluginManager, hookimpl
+from .runtime.plugins import PluginManager, hookimpl
 
 __version__ = "0.1.0"
 

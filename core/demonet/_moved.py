@@ -19,10 +19,17 @@ import sys
 
 # old path -> new path (a package's old path covers every module below it)
 MOVED: dict[str, str] = {
+    "demonet.acl": "demonet.runtime.acl",
+    "demonet.builtin": "demonet.runtime.builtin",
+    "demonet.bus": "demonet.runtime.bus",
     "demonet.draw": "demonet.domain.draw",
+    "demonet.executor": "demonet.runtime.executor",
     "demonet.files": "demonet.domain.files",
+    "demonet.guard": "demonet.runtime.guard",
     "demonet.hookspecs": "demonet.contract.hookspecs",
     "demonet.interfaces": "demonet.contract.interfaces",
+    "demonet.journal": "demonet.runtime.journal",
+    "demonet.launch": "demonet.runtime.launch",
     "demonet.learner": "demonet.domain.learner",
     "demonet.lifted": "demonet.domain.lifted",
     "demonet.messages": "demonet.contract.messages",
@@ -32,9 +39,14 @@ MOVED: dict[str, str] = {
     "demonet.pddl": "demonet.domain.pddl",
     "demonet.petri": "demonet.domain.petri",
     "demonet.planning": "demonet.domain.planning",
+    "demonet.plugins": "demonet.runtime.plugins",
     "demonet.pnml": "demonet.domain.pnml",
+    "demonet.record": "demonet.runtime.record",
+    "demonet.remote": "demonet.runtime.remote",
     "demonet.sources": "demonet.perception.sources",
+    "demonet.stage": "demonet.runtime.runners",
     "demonet.vision": "demonet.perception.vision",
+    "demonet.watch": "demonet.runtime.watch",
     "demonet.wire": "demonet.contract.wire",
 }
 

@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     from .domain.modelio import ModelError
     from .domain.petri import PlanningError
-    from .plugins import PluginError, UnknownImplementation
+    from .runtime.plugins import PluginError, UnknownImplementation
 
     try:
         return COMMANDS[args.command](args)

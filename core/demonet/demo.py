@@ -17,7 +17,7 @@ from typing import Any
 
 from .contract.interfaces import Budget
 from .pipeline import learn
-from .plugins import COMPARED_PLANNERS, manager
+from .runtime.plugins import COMPARED_PLANNERS, manager
 from .usecases.imitate import imitate
 from .usecases.pictures import task_from_pictures
 

@@ -17,9 +17,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .bus import Bus, BusConfig
-from .plugins import manager
-from .stage import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
+from .runtime.bus import Bus, BusConfig
+from .runtime.plugins import manager
+from .runtime.runners import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
 # planning from pictures is the use case's (demonet.usecases.pictures); these names stay for their readers
 from .usecases.pictures import FAR, grounding_for, marking_of, markings_from_images, model_vision  # noqa: F401
 
@@ -120,7 +120,7 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
     with Bus(config, cell=cell) as bus:
         recorder = None
         if record is not None:
-            from .record import Recorder
+            from .runtime.record import Recorder
 
             recorder = Recorder(bus, record)
         watched = bool(connect)  # joined to a cell: its stages show in `demonet status` / `view` (learn-vision, ...)

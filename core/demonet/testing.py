@@ -31,7 +31,7 @@ def demonet_endpoint() -> str:
 @pytest.fixture
 def demonet_bus(demonet_endpoint: str) -> Iterator["object"]:
     """A peer session listening on a free loopback port, in a fresh cell; closed after the test."""
-    from .bus import Bus, BusConfig
+    from .runtime.bus import Bus, BusConfig
 
     with Bus(BusConfig(mode="peer", listen=[demonet_endpoint]), cell=f"test{free_port()}") as bus:
         yield bus
@@ -62,9 +62,9 @@ PAPER_MODELS = {
 
 
 def _simulator():
-    from .plugins import manager
+    from .runtime.plugins import manager
 
-    from .plugins import UnknownImplementation
+    from .runtime.plugins import UnknownImplementation
 
     try:
         return manager().simulator()
@@ -152,10 +152,10 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
         recording = shipped_recording(str(recording))
 
     from .contract import messages as m
-    from .bus import Bus, BusConfig
-    from .plugins import manager
-    from .record import McapSource, read_messages, type_of
-    from .stage import RUNNERS, SourceRunner
+    from .runtime.bus import Bus, BusConfig
+    from .runtime.plugins import manager
+    from .runtime.record import McapSource, read_messages, type_of
+    from .runtime.runners import RUNNERS, SourceRunner
 
     if stage not in STAGE_IO:
         raise ValueError(f"run_stage runs {', '.join(STAGE_IO)} on recordings, not {stage!r}")

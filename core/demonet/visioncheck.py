@@ -45,7 +45,7 @@ def film_set(renderer: str, conditions: Conditions, size: tuple[int, int], root:
 
                 film(load_scenario(name), d, conditions, *size)
             else:
-                from .plugins import manager
+                from .runtime.plugins import manager
 
                 manager().simulator().demonstrate(
                     name, d, size=f"{size[0]}x{size[1]}", conditions=conditions)
@@ -58,7 +58,7 @@ def check_cases(videos: dict[str, Path], root: str | Path, vision: str | None = 
     """Learn the models from ``videos`` with ``vision`` (default: the installed default) and check every paper
     case and task."""
     from .pipeline import learn, markings_from_images
-    from .plugins import manager
+    from .runtime.plugins import manager
 
     root = Path(root)
     planner = manager().create("planner", manager().replanner())

@@ -84,7 +84,7 @@ def add_watch_args(p: argparse.ArgumentParser, cell: str = "embedded") -> None:
 
 
 def bus_config(args: argparse.Namespace):
-    from ..bus import DEFAULT_ROUTER, BusConfig
+    from demonet.runtime.bus import DEFAULT_ROUTER, BusConfig
 
     connect = list(args.connect)
     if not connect and not args.config and not args.listen and args.mode != "router":

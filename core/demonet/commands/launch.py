@@ -8,7 +8,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from ..launch import Launcher, commands, load_launch
+from demonet.runtime.launch import Launcher, commands, load_launch
 from .common import catch_signals
 
 
@@ -38,7 +38,7 @@ def _launch(args: argparse.Namespace) -> int:
 
 def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, host: str) -> None:
     """Answer ``launch/<host>`` with the launcher's stages (for `demonet status`), on the stages' bus."""
-    from ..bus import Bus, BusConfig, reply
+    from demonet.runtime.bus import Bus, BusConfig, reply
     from ..contract.keyspace import alive_name
 
     bus_doc = doc.get("bus") or {}

@@ -30,7 +30,7 @@ def _look(args: argparse.Namespace) -> int:
         vision = None
         if args.model:
             from ..pipeline import model_vision
-            from ..plugins import manager
+            from demonet.runtime.plugins import manager
 
             vision = manager().create("vision", model_vision(args.model, None),
                                       {"model_dir": str(args.model), "learn": False})

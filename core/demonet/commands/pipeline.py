@@ -58,7 +58,7 @@ def _learn(args: argparse.Namespace) -> int:
 
 def simulator(options: dict[str, Any] | None = None) -> Any:
     """The simulator: a robot that also films demonstrations (:meth:`PluginManager.simulator`)."""
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     return manager().simulator(options)
 
@@ -126,10 +126,10 @@ def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
 def _imitate(args: argparse.Namespace) -> int:
     """Plan from the two pictures and have the robot (``--robot``; the simulator unless told) carry the plan out:
     the core's use case (demonet.usecases.imitate), the same for every robot."""
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
     from ..usecases.imitate import imitate
     from ..usecases.situation import from_json, read_situation
-    from ..watch import watched
+    from demonet.runtime.watch import watched
     from .common import parse_options
 
     pm = manager()

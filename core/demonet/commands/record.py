@@ -9,8 +9,8 @@ import threading
 import time
 from typing import Any
 
-from ..bus import Bus
-from ..record import McapSource, Recorder, replay
+from demonet.runtime.bus import Bus
+from demonet.runtime.record import McapSource, Recorder, replay
 from .common import add_bus_args, bus_config, wait_for_signal
 
 
@@ -54,7 +54,7 @@ def _replay(args: argparse.Namespace) -> int:
     with Bus(bus_config(args), cell=args.cell) as bus:
         bus.wait_connected(3.0)
         if args.frames_only:
-            from ..stage import SourceRunner
+            from demonet.runtime.runners import SourceRunner
 
             runner = SourceRunner(bus, McapSource({"path": args.file}), token=False, camera=args.camera)
             runner.start()

@@ -15,7 +15,7 @@ from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, a
                      parse_marking, parse_options, wait_for_signal)
 
 def cmd_plugins(args: argparse.Namespace) -> int:
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     pm = manager()
     impls = [impl for stage, by_name in pm.table().items() for impl in by_name.values()]
@@ -37,8 +37,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..bus import Bus
-    from ..plugins import manager
+    from demonet.runtime.bus import Bus
+    from demonet.runtime.plugins import manager
     from ..runtime.runners import RUNNERS
 
     pm = manager()
@@ -83,7 +83,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_router(args: argparse.Namespace) -> int:
-    from ..bus import DEFAULT_ROUTER, Bus, BusConfig
+    from demonet.runtime.bus import DEFAULT_ROUTER, Bus, BusConfig
 
     listen = args.listen or ([] if args.config else [DEFAULT_ROUTER])
     stop = threading.Event()
@@ -96,7 +96,7 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
-    from ..bus import Bus
+    from demonet.runtime.bus import Bus
 
     with Bus(bus_config(args), cell=args.cell) as bus:
         if not bus.wait_connected(timeout=max(2.0, args.timeout)):
@@ -134,8 +134,8 @@ def cmd_execute(args: argparse.Namespace) -> int:
     """Send a plan to the cell's robot stage and wait for it to be carried out (through restarts of the
     robot stage: :func:`demonet.remote.execute`)."""
     from demonet.contract import messages as m
-    from ..bus import Bus
-    from ..remote import execute
+    from demonet.runtime.bus import Bus
+    from demonet.runtime.remote import execute
 
     from demonet.domain.modelio import check_id
 
@@ -163,7 +163,7 @@ def cmd_execute(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from ..watch import watched
+    from demonet.runtime.watch import watched
 
     with watched(args.connect, args.cell, "plan"):
         return _plan(args)
@@ -173,7 +173,7 @@ def _plan(args: argparse.Namespace) -> int:
     from demonet.contract.interfaces import Budget
     from demonet.domain.modelio import load_net
     from demonet.domain.petri import PlanningError
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     net = load_net(args.model)
     model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
@@ -266,7 +266,7 @@ def cmd_schema(args: argparse.Namespace) -> int:
 
 
 def cmd_acl(args: argparse.Namespace) -> int:
-    from ..acl import HEADER, access_control, markdown_table, router_config
+    from demonet.runtime.acl import HEADER, access_control, markdown_table, router_config
 
     if args.table:
         print(markdown_table())

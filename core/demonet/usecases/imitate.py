@@ -35,8 +35,8 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     simulated world. The result has ``success`` (the robot sees the goal marking; a blind robot: every step
     acknowledged), and, from a world, ``truth_success``; a block left in a state no demonstration showed ends it
     with ``situation`` (situation.json in ``out``)."""
-    from ..executor import Executor
-    from ..plugins import manager
+    from demonet.runtime.executor import Executor
+    from demonet.runtime.plugins import manager
 
     pm = stages or manager()
     model_dir, out = Path(model_dir), Path(out)

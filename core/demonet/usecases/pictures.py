@@ -41,14 +41,14 @@ class PictureTask:
 def model_vision(model_dir: str | Path, vision: str | None = None) -> str:
     """The vision to read a model's pictures with: ``vision`` if given, else the one that learned the
     model (its stages.json), else the default."""
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     return manager().for_model("vision", model_dir, vision)
 
 
 def grounds(model_dir: str | Path, stages: Any = None) -> Any:
     """The learner object of a model whose learner grounds it for a scene (``ground``), else None."""
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     pm = stages or manager()
     learner = pm.create("learner", pm.for_model("learner", model_dir), {"model_dir": str(model_dir)})
@@ -63,7 +63,7 @@ def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, plann
     ``ground=False``: the model's own net even for a model that grounds (going on from a situation);
     ``net``: the model's net, when it is loaded already."""
     from demonet.domain.modelio import load_net
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     pm = stages or manager()
     model_net = net if net is not None else load_net(model_dir)
@@ -97,7 +97,7 @@ def markings_from_images(model_dir: str | Path, initial: Any, final: Any, vision
     """The markings of two pictures in the model's own net, through the vision stage with the model's maps (the
     vision that learned the model unless ``vision`` is given; its net, loaded from ``model_dir`` unless given)."""
     from demonet.domain.modelio import load_net
-    from ..plugins import manager
+    from demonet.runtime.plugins import manager
 
     if initial is None or final is None or (isinstance(initial, str) and not initial) or \
             (isinstance(final, str) and not final):

@@ -24,11 +24,11 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Bus, Inbox, Publisher, reply_error
+from demonet.runtime.bus import Bus, Inbox, Publisher, reply_error
 from ...contract.keyspace import parse_alive
 from ...contract.stages import StageSpec
 from demonet.contract.interfaces import SPECS
-from ...plugins import notify
+from demonet.runtime.plugins import notify
 
 log = logging.getLogger("demonet.stage")
 

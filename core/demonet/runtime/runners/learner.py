@@ -9,7 +9,7 @@ from typing import Any
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Bus, reply
+from demonet.runtime.bus import Bus, reply
 from .base import StageRunner
 
 log = logging.getLogger("demonet.stage")

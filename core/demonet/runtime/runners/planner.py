@@ -11,7 +11,7 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Bus, reply, reply_error
+from demonet.runtime.bus import Bus, reply, reply_error
 from demonet.contract.interfaces import Budget
 from demonet.domain.model import Model
 from demonet.domain.petri import PetriNet, PlanningError

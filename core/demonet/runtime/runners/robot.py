@@ -10,9 +10,9 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Bus, reply
-from ...executor import Executor
-from ...journal import ExecutionJournal, Replan, ReplanFailed, Request, Run, Step
+from demonet.runtime.bus import Bus, reply
+from demonet.runtime.executor import Executor
+from demonet.runtime.journal import ExecutionJournal, Replan, ReplanFailed, Request, Run, Step
 from demonet.domain.model import Model
 from demonet.domain.modelio import bad_id, check_id
 from .base import Options, StageRunner

@@ -14,9 +14,9 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Bus, Publisher
+from demonet.runtime.bus import Bus, Publisher
 from ...contract.keyspace import parse_alive
-from ...launch import RUN_ENV
+from demonet.runtime.launch import RUN_ENV
 from .base import Options, StageRunner
 
 log = logging.getLogger("demonet.stage")

@@ -11,7 +11,7 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
-from ...bus import Inbox, reply
+from demonet.runtime.bus import Inbox, reply
 from .base import StageRunner
 
 log = logging.getLogger("demonet.stage")

@@ -26,7 +26,7 @@ import json
 import sys
 from typing import Any
 
-from .contract.keyspace import KEYSPACE
+from demonet.contract.keyspace import KEYSPACE
 
 # identity -> role -> keys below demonet/<cell>/ ("frames/<camera>" for every camera named), derived from the
 # key-space's declaration (demonet.contract.keyspace: each key says who publishes, subscribes, answers, asks,
@@ -121,6 +121,6 @@ def markdown_table(roles: dict[str, dict[str, list[str]]] | None = None) -> str:
 if __name__ == "__main__":  # python -m demonet.acl: rewrite deploy/tls/router-tls.json5
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[2] / "deploy" / "tls" / "router-tls.json5"
+    path = Path(__file__).resolve().parents[3] / "deploy" / "tls" / "router-tls.json5"
     path.write_text(router_config_text())
     sys.stdout.write(markdown_table() + "\n")

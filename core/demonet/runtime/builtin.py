@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from .contract.interfaces import Implementation
+from demonet.contract.interfaces import Implementation
 from .plugins import hookimpl
 
 
 @hookimpl
 def demonet_learner_implementations() -> list[Implementation]:
-    from .domain.learner import PaperLearner
+    from demonet.domain.learner import PaperLearner
 
-    from .domain.lifted import LiftedLearner
+    from demonet.domain.lifted import LiftedLearner
 
     return [Implementation("paper", lambda o: PaperLearner(o.get("model_dir")),
                            "the paper's five steps: states -> places, motion kinds -> transitions"),
@@ -22,7 +22,7 @@ def demonet_learner_implementations() -> list[Implementation]:
 @hookimpl
 def demonet_source_implementations() -> list[Implementation]:
     from .record import McapSource
-    from .perception.sources import CameraSource, ImageSource, VideoSource
+    from demonet.perception.sources import CameraSource, ImageSource, VideoSource
 
     return [
         Implementation("video", VideoSource, "a video file, any container OpenCV reads"),

@@ -14,9 +14,9 @@ from typing import Any, Iterable
 
 import pluggy
 
-from .contract import hookspecs
+from demonet.contract import hookspecs
 from .guard import Guarded, PluginError
-from .contract.interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
+from demonet.contract.interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
 
 log = logging.getLogger("demonet.plugins")
 
@@ -178,7 +178,7 @@ class PluginManager:
     def simulator_name(self) -> str:
         """The robot a command uses when none is asked for: the first simulated world (the default robot if
         it is one), else the default robot."""
-        from .contract.interfaces import World
+        from demonet.contract.interfaces import World
 
         names = self.with_capability("robot", World)
         return names[0] if names else self.default("robot")
@@ -187,7 +187,7 @@ class PluginManager:
         """A robot that is a simulated world (it declares :class:`demonet.interfaces.World`: it films
         demonstrations, sets scenes up, makes faults happen, tells the truth): the default robot if it is
         one, else the first installed one."""
-        from .contract.interfaces import World
+        from demonet.contract.interfaces import World
 
         names = self.with_capability("robot", World)
         if not names:
@@ -199,7 +199,7 @@ class PluginManager:
     def for_model(self, stage: str, model_dir: Any, name: str | None = None) -> str:
         """The implementation to read a model's ``stage`` part with: ``name`` if given, else the one that
         made it (the model's stages.json), else the default."""
-        from .domain.modelio import learned_with
+        from demonet.domain.modelio import learned_with
 
         return name or learned_with(model_dir, stage) or self.default(stage)
 

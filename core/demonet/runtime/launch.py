@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from .contract.interfaces import SPECS, STAGES
+from demonet.contract.interfaces import SPECS, STAGES
 
 
 STAGE_NAMES = STAGES  # from the stages' declarations (demonet.interfaces.STAGE_SPECS)
@@ -200,7 +200,7 @@ class Launcher:
                  "message": f"exited {p.exits[-1]} {len(p.exits)} times; given up"}
         self.earlier = [e for e in self.earlier if e.get("name") != p.name] + [entry]
         if self.state_file is not None:
-            from .domain.files import atomic_write
+            from demonet.domain.files import atomic_write
 
             try:
                 atomic_write(self.state_file, json.dumps({"given_up": self.earlier}, indent=1))
@@ -209,7 +209,7 @@ class Launcher:
 
     def status(self, host: str) -> Any:
         """What this launch runs, as the ``launch/<host>`` answer."""
-        from .contract import messages as m
+        from demonet.contract import messages as m
 
         stages = []
         for p in self.procs:

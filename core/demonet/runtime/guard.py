@@ -18,9 +18,9 @@ import logging
 import time
 from typing import Any
 
-from .contract.stages import patient, returns
-from .contract.interfaces import STAGE_SPECS, Implementation, OutsideNet
-from .domain.petri import PlanningError
+from demonet.contract.stages import patient, returns
+from demonet.contract.interfaces import STAGE_SPECS, Implementation, OutsideNet
+from demonet.domain.petri import PlanningError
 
 log = logging.getLogger("demonet.plugins")
 

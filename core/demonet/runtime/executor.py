@@ -15,8 +15,8 @@ import logging
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from .contract import messages as m
-from .contract.interfaces import Budget, OutsideNet, PlanStep, StepResult
+from demonet.contract import messages as m
+from demonet.contract.interfaces import Budget, OutsideNet, PlanStep, StepResult
 from .journal import Entry, Record, Replan, ReplanFailed, Run, Start, Step
 
 log = logging.getLogger("demonet.executor")

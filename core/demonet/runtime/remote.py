@@ -18,7 +18,7 @@ import uuid
 import msgspec
 import zenoh
 
-from .contract import messages as m
+from demonet.contract import messages as m
 from .bus import Bus
 
 log = logging.getLogger("demonet.remote")

@@ -28,8 +28,8 @@ from typing import Any, Callable, Iterable
 
 import zenoh
 
-from .contract import messages as m
-from .contract.keyspace import KEYSPACE, Key, KeySpace, _shown, check_name  # a name's rules: the contract's
+from demonet.contract import messages as m
+from demonet.contract.keyspace import KEYSPACE, Key, KeySpace, _shown, check_name  # a name's rules: the contract's
 
 log = logging.getLogger("demonet.bus")
 

@@ -46,10 +46,10 @@ from typing import Any, Iterator
 
 import msgspec
 
-from .contract import messages as m
+from demonet.contract import messages as m
 from .bus import Bus
-from .contract.keyspace import KEYSPACE, KeySpace
-from .contract.wire import from_channel, json_schema, name_of, to_channel
+from demonet.contract.keyspace import KEYSPACE, KeySpace
+from demonet.contract.wire import from_channel, json_schema, name_of, to_channel
 
 log = logging.getLogger("demonet.record")
 
@@ -271,7 +271,7 @@ class Recorder(CellTap):
     def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
         from mcap.writer import CompressionType, Writer
 
-        from . import __version__
+        from demonet import __version__
 
         self.path = Path(out)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -359,7 +359,7 @@ class NetWatch:
         elif isinstance(msg, m.StepEvent) and msg.marking_seen:
             self.marking = dict(msg.marking_seen)  # the robot's view of the marking, step by step
         elif isinstance(msg, m.NetMsg):
-            from .domain.petri import PetriNet
+            from demonet.domain.petri import PetriNet
 
             self.net = PetriNet.from_message(msg)
         if self.net is None:
@@ -388,7 +388,7 @@ class NetWatch:
     def png(self) -> bytes | None:
         """The net drawn with the current marking (None without Graphviz)."""
         try:
-            from .domain.draw import net_graph
+            from demonet.domain.draw import net_graph
 
             return net_graph(self.net, self.current).pipe(format="png")
         except Exception:  # no Graphviz: no picture (the net's own channel still has it all)

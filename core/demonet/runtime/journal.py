@@ -27,8 +27,8 @@ from typing import Any, Union
 
 import msgspec
 
-from .contract import messages as m
-from .domain.files import atomic_write
+from demonet.contract import messages as m
+from demonet.domain.files import atomic_write
 
 log = logging.getLogger("demonet.journal")
 
