@@ -38,6 +38,7 @@ MOVED: dict[str, str] = {
     "demonet.motionlog": "demonet.domain.motionlog",
     "demonet.pddl": "demonet.domain.pddl",
     "demonet.petri": "demonet.domain.petri",
+    "demonet.pipeline": "demonet.usecases.learn",
     "demonet.planning": "demonet.domain.planning",
     "demonet.plugins": "demonet.runtime.plugins",
     "demonet.pnml": "demonet.domain.pnml",

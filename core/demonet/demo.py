@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from .contract.interfaces import Budget
-from .pipeline import learn
+from .usecases.learn import learn
 from .runtime.plugins import COMPARED_PLANNERS, manager
 from .usecases.imitate import imitate
 from .usecases.pictures import task_from_pictures

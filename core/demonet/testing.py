@@ -113,7 +113,7 @@ def paper_videos(tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"
 def paper_models(paper_videos: dict, tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
     """Models learned (vision ``som``) from the filmed demonstrations, once per test run: 2block, 2block+tap,
     3block, 3block+other."""
-    from .pipeline import learn
+    from .usecases.learn import learn
 
     def learn_all(root: Path) -> None:
         for name, demos in PAPER_MODELS.items():

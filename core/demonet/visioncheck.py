@@ -57,7 +57,7 @@ def check_cases(videos: dict[str, Path], root: str | Path, vision: str | None = 
                 models: dict[str, Any] | None = None) -> list[CaseResult]:
     """Learn the models from ``videos`` with ``vision`` (default: the installed default) and check every paper
     case and task."""
-    from .pipeline import learn, markings_from_images
+    from .usecases.learn import learn, markings_from_images
     from .runtime.plugins import manager
 
     root = Path(root)

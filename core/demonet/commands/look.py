@@ -29,7 +29,7 @@ def _look(args: argparse.Namespace) -> int:
     else:
         vision = None
         if args.model:
-            from ..pipeline import model_vision
+            from demonet.usecases.learn import model_vision
             from demonet.runtime.plugins import manager
 
             vision = manager().create("vision", model_vision(args.model, None),

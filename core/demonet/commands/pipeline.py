@@ -19,7 +19,7 @@ from .common import add_watch_args
 
 def _learn(args: argparse.Namespace) -> int:
     from demonet.domain.draw import write_pictures
-    from ..pipeline import learn
+    from demonet.usecases.learn import learn
 
     camera: dict[str, Any] | None = None
     on_source: Any = None
@@ -157,7 +157,7 @@ def _imitate(args: argparse.Namespace) -> int:
         while result.get("situation") and args.corrections == "auto" and corrections < 3:
             # a person shows the way out (here the simulated demonstrator, filmed), it is learned like any
             # demonstration, and the imitation goes on from where it stopped
-            from ..pipeline import learn
+            from demonet.usecases.learn import learn
 
             corrections += 1
             film = _film_correction(Path(args.out), Path(args.out) / f"correction-{corrections}")

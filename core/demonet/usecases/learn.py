@@ -17,11 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .runtime.bus import Bus, BusConfig
-from .runtime.plugins import manager
-from .runtime.runners import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
+from demonet.runtime.bus import Bus, BusConfig
+from demonet.runtime.plugins import manager
+from demonet.runtime.runners import LearnerRunner, MotionRunner, SourceRunner, VisionRunner
 # planning from pictures is the use case's (demonet.usecases.pictures); these names stay for their readers
-from .usecases.pictures import FAR, grounding_for, marking_of, markings_from_images, model_vision  # noqa: F401
+from .pictures import FAR, grounding_for, marking_of, markings_from_images, model_vision  # noqa: F401
 
 
 @dataclass
@@ -68,7 +68,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
     is refused, named), the learning done in a copy that becomes the folder only when all went well
     (``check(result)``, given the copy's result, may still refuse it by raising): a failure, a kill or a full
     disk leaves the folder as it was."""
-    from .domain.modelio import ModelError, ModelTransaction
+    from demonet.domain.modelio import ModelError, ModelTransaction
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -91,7 +91,7 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
               learner: str | None, cell: str, quiet: bool, options: dict[str, dict[str, Any]] | None,
               record: str | Path | None, camera: dict[str, Any] | None,
               on_source: Callable[[Any], None] | None, connect: list[str] | None) -> LearnResult:
-    from .perception.sources import SourceError
+    from demonet.perception.sources import SourceError
 
     pm = manager()
     # adding to a model: with what learned it, unless told otherwise
@@ -120,7 +120,7 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
     with Bus(config, cell=cell) as bus:
         recorder = None
         if record is not None:
-            from .runtime.record import Recorder
+            from demonet.runtime.record import Recorder
 
             recorder = Recorder(bus, record)
         watched = bool(connect)  # joined to a cell: its stages show in `demonet status` / `view` (learn-vision, ...)
@@ -167,12 +167,12 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
             if recorder is not None:
                 time.sleep(0.1)
                 recorder.close()
-    from .domain.modelio import record_stage
+    from demonet.domain.modelio import record_stage
 
     for stage, name in (("vision", vision), ("motion", motion), ("learner", learner)):
         record_stage(out, stage, pm.get(stage, name))
     if learned:
-        from .domain.files import atomic_write
+        from demonet.domain.files import atomic_write
 
         atomic_write(out / VIDEOS, json.dumps({**_videos(out), **learned}, indent=1).encode())
     dropped = sum(r.dropped for r in runners)
@@ -192,7 +192,7 @@ def _videos(out: Path) -> dict[str, str]:
 
 def _known_demos(out: Path) -> set[str]:
     """Every demonstration the model folder has messages of (the motion stage's log) or a video of."""
-    from .domain.motionlog import demos
+    from demonet.domain.motionlog import demos
 
     return demos(out / "motions.log") | set(_videos(out))
 
