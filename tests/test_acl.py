@@ -11,6 +11,7 @@ querier sees matched), so by the time the sentinel arrives anything allowed befo
 import json
 import subprocess
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -134,13 +135,17 @@ def test_each_identity_may_do_exactly_what_the_table_allows(router, pki, who):
     try:
         # --- put: once the client knows the router's subscribers (its publisher on the sentinel, declared after
         # them, is matched), each key, then a ping; the router sees a put iff it passed
-        pubs = {k: client.declare_publisher(full(k)) for k in KEYS if "*" not in k}
+        pubs = {k: client.declare_publisher(full(k), congestion_control=zenoh.CongestionControl.BLOCK)  # (never
+                for k in KEYS if "*" not in k}  # dropped on a loaded machine: a put that passed arrives)
         wait_matched(client.declare_publisher(full("test/mark")))
         for k, pub in pubs.items():
             if allowed(who, "put", k):  # the declarations may reach the client after the sentinel's (a loaded
                 wait_matched(pub, what=f"the router's subscriber on {k}")  # machine): known before the put
             pub.put(b"x")
         assert client.get(full("test/ping"), timeout=10) and pinged.wait(10)
+        deadline = time.monotonic() + 10  # a put that passed may be handed over after the ping's query
+        while time.monotonic() < deadline and not all(full(k) in got_puts for k in pubs if allowed(who, "put", k)):
+            client.get(full("test/ping"), timeout=1)  # (a round trip: wait on replies)
         for k in KEYS:
             if "*" not in k:
                 outcome[("put", k)] = full(k) in got_puts

@@ -456,17 +456,17 @@ def test_numbers_and_ids_in_a_model_file_are_bounded(demonet_cmd, tmp_path, mode
 
 
 def test_a_journal_line_too_deep_or_too_long_is_skipped_like_any_bad_line(tmp_path):
-    from demonet.journal import MAX_LINE, ExecutionJournal
+    from demonet.journal import MAX_LINE, ExecutionJournal, Request
 
     path = tmp_path / "executions.jsonl"
     j = ExecutionJournal(path)
-    j.write("a", "request", {"plan": ["t1"], "goal": {}, "initial": {}})
+    j.write("a", Request(plan=["t1"]))
     j.close()
     with open(path, "a") as fh:
         fh.write('{"id": "b", "k": "request", "d": ' + "[" * 100_000 + "]" * 100_000 + "}\n")
         fh.write('{"id": "c", "k": "request", "d": "' + "x" * (MAX_LINE + 10) + '"}\n')
     j = ExecutionJournal(tmp_path / "executions.jsonl")
-    j.write("d", "request", {"plan": ["t2"], "goal": {}, "initial": {}})  # and it takes requests with ids again
+    j.write("d", Request(plan=["t2"]))  # and it takes requests with ids again
     assert set(j.runs) == {"a", "d"}
     j.close()
 
