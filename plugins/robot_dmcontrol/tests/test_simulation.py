@@ -221,7 +221,6 @@ def test_a_swap_the_papers_places_cannot_see_is_seen_by_colour_and_grounded(demo
     assert done[:2] == ["t1", "t2"] and len(done) == 5 and "_across_" in done[-1], done
 
 
-@pytest.mark.slow
 def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demonet_cmd, paper_models, paper_videos,
                                                                             tmp_path):
     """`--fault knock@1`: the block just placed is pushed beside the other; no demonstration shows a way on
