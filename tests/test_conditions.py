@@ -110,7 +110,7 @@ def _run_vision(video):
     return vis, [vis.process(fr) for fr in VideoSource({"path": str(video)}).frames()]
 
 
-@pytest.mark.parametrize("renderer", ["drawn", pytest.param("sim", marks=pytest.mark.slow)])  # (sim: slow tier, its own films)
+@pytest.mark.parametrize("renderer", ["drawn", pytest.param("sim", marks=pytest.mark.slow)])  # sim: its own films
 def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, renderer):
     for name, truth, _, obs in _truth_runs(tmp_path_factory, renderer):
         held = [(ft["frame"], t.colour) for o, ft in zip(obs, truth["frames"]) for t in o.objects
@@ -118,7 +118,7 @@ def test_a_held_block_is_in_no_state_under_all_conditions(tmp_path_factory, rend
         assert not held, held[:5]
 
 
-@pytest.mark.parametrize("renderer", ["drawn", pytest.param("sim", marks=pytest.mark.slow)])  # (sim: slow tier, its own films)
+@pytest.mark.parametrize("renderer", ["drawn", pytest.param("sim", marks=pytest.mark.slow)])  # sim: its own films
 def test_the_tracker_against_ground_truth_under_all_conditions(tmp_path_factory, renderer):
     """Resting blocks within a tenth of a block of the truth (shake included); one segment per move, each
     ending after its block was put down."""
