@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 import pytest
 
-from . import paper_cases
+from .kit import paper_cases
 
 
 def free_port() -> int:

@@ -81,7 +81,7 @@ def _demonstrate(args: argparse.Namespace) -> int:
 
 
 def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str, Any]:
-    from ..conditions import conditions_for, with_look
+    from demonet.kit.conditions import conditions_for, with_look
 
     cond = with_look(conditions_for(args.conditions or [], seed=args.seed), getattr(args, "look", None),
                      getattr(args, "demonstrator", None))
@@ -90,8 +90,8 @@ def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str,
 
         cond = replace(cond, fps=args.fps)
     if args.renderer == "drawn":
-        from ..drawn import film
-        from ..scenario import load_scenario, parse_size
+        from demonet.kit.drawn import film
+        from demonet.kit.scenario import load_scenario, parse_size
 
         w, h = parse_size(args.size) if args.size else (None, None)
         return film(load_scenario(scenario), out, cond, w, h)
@@ -101,7 +101,7 @@ def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str,
 def _film_scene(args: argparse.Namespace) -> dict[str, Any]:
     """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.layouts), filmed as two
     scenarios without moves; their pictures are the scene's initial.png and final.png."""
-    from ..layouts import film_scene, scene
+    from demonet.kit.layouts import film_scene, scene
 
     sc = scene(args.blocks, args.seed, args.goal or f"tower:{args.blocks}",
                [c.strip() for c in args.colours.split(",")] if args.colours else None)
@@ -115,7 +115,7 @@ def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
     """The simulated demonstrator performs the correction of a situation, filmed (demonet.recovery)."""
     import yaml
 
-    from ..recovery import correction_scenario, read_situation
+    from demonet.kit.recovery import correction_scenario, read_situation
 
     doc = correction_scenario(read_situation(situation_dir), name="correction")
     out.mkdir(parents=True, exist_ok=True)
@@ -177,7 +177,7 @@ def _imitate(args: argparse.Namespace) -> int:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ..demo import run_demo
+    from demonet.kit.demo import run_demo
 
     return run_demo(Path(args.out), quick=args.quick, planners=[p for p in args.planners.split(",") if p])
 

@@ -15,11 +15,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .contract.interfaces import Budget
-from .usecases.learn import learn
-from .runtime.plugins import COMPARED_PLANNERS, manager
-from .usecases.imitate import imitate
-from .usecases.pictures import task_from_pictures
+from demonet.contract.interfaces import Budget
+from demonet.usecases.learn import learn
+from demonet.runtime.plugins import COMPARED_PLANNERS, manager
+from demonet.usecases.imitate import imitate
+from demonet.usecases.pictures import task_from_pictures
 
 
 @dataclass
@@ -70,7 +70,7 @@ def vector(net: Any, marking: dict[str, int]) -> str:
 
 
 def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) -> int:
-    from .domain.draw import write_pictures
+    from demonet.domain.draw import write_pictures
 
     pm = manager()
     planners = planners or [p for p in COMPARED_PLANNERS if p in pm.names("planner")] or [pm.default("planner")]

@@ -15,7 +15,7 @@ from typing import Any
 
 from .layouts import BLOCK_M
 from .scenario import LOCATIONS
-from .usecases.situation import Situation, from_json, read_situation  # noqa: F401 - read_situation: its readers
+from demonet.usecases.situation import Situation, from_json, read_situation  # noqa: F401 - read_situation: its readers
 
 
 

@@ -14,7 +14,7 @@ from typing import Any
 
 from .conditions import Conditions
 from .demo import CASES, MODELS
-from .contract.interfaces import Budget
+from demonet.contract.interfaces import Budget
 from .scenario import load_scenario
 
 # beyond the paper: (places, transitions, moves of the plan from the initial to the final picture)
@@ -45,7 +45,7 @@ def film_set(renderer: str, conditions: Conditions, size: tuple[int, int], root:
 
                 film(load_scenario(name), d, conditions, *size)
             else:
-                from .runtime.plugins import manager
+                from demonet.runtime.plugins import manager
 
                 manager().simulator().demonstrate(
                     name, d, size=f"{size[0]}x{size[1]}", conditions=conditions)
@@ -57,8 +57,8 @@ def check_cases(videos: dict[str, Path], root: str | Path, vision: str | None = 
                 models: dict[str, Any] | None = None) -> list[CaseResult]:
     """Learn the models from ``videos`` with ``vision`` (default: the installed default) and check every paper
     case and task."""
-    from .usecases.learn import learn, markings_from_images
-    from .runtime.plugins import manager
+    from demonet.usecases.learn import learn, markings_from_images
+    from demonet.runtime.plugins import manager
 
     root = Path(root)
     planner = manager().create("planner", manager().replanner())

@@ -8,8 +8,8 @@
 
 from __future__ import annotations
 
-from .contract.messages import State
-from .domain.petri import PetriNet
+from demonet.contract.messages import State
+from demonet.domain.petri import PetriNet
 
 
 def _place(net: PetriNet, loc: str, rel: str = "none") -> str:

@@ -7,7 +7,7 @@ is on it, ``below`` = it is on something. Kinds are the motion stage's ids.
 
 from __future__ import annotations
 
-from .contract.messages import DemoBoundary, MotionEvent, ObjectChange, State
+from demonet.contract.messages import DemoBoundary, MotionEvent, ObjectChange, State
 
 
 def S(loc: str, rel: str = "none") -> State:
