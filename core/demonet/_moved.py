@@ -52,13 +52,18 @@ MOVED: dict[str, str] = {
     "demonet.record": "demonet.runtime.record",
     "demonet.recovery": "demonet.kit.recovery",
     "demonet.remote": "demonet.runtime.remote",
+    "demonet.ros2": "demonet.tools.ros2",
+    "demonet.scaffold": "demonet.tools.scaffold",
     "demonet.scenario": "demonet.kit.scenario",
     "demonet.sources": "demonet.perception.sources",
     "demonet.stage": "demonet.runtime.runners",
+    "demonet.testing": "demonet.tools.testing",
+    "demonet.view": "demonet.tools.view",
     "demonet.vision": "demonet.perception.vision",
     "demonet.visioncheck": "demonet.kit.visioncheck",
     "demonet.watch": "demonet.runtime.watch",
     "demonet.wire": "demonet.contract.wire",
+    "demonet.wsrelay": "demonet.tools.wsrelay",
 }
 
 

@@ -18,7 +18,7 @@ def _record(args: argparse.Namespace) -> int:
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:
         if args.profile == "ros2":
-            from ..ros2 import Ros2Recorder
+            from demonet.tools.ros2 import Ros2Recorder
 
             rec = Ros2Recorder(bus, args.out, args.keys)
         else:
@@ -33,7 +33,7 @@ def _record(args: argparse.Namespace) -> int:
 
 
 def _view(args: argparse.Namespace) -> int:
-    from ..view import LiveView
+    from demonet.tools.view import LiveView
 
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from demonet.contract.interfaces import STAGES
-from ..scaffold import new_plugin
+from demonet.tools.scaffold import new_plugin
 
 
 def _new_plugin(args: argparse.Namespace) -> int:

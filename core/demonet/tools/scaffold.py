@@ -12,7 +12,7 @@ import keyword
 import re
 from pathlib import Path
 
-from .contract.interfaces import PROTOCOLS, STAGES
+from demonet.contract.interfaces import PROTOCOLS, STAGES
 
 PYPROJECT = '''[build-system]
 requires = ["setuptools>=64"]

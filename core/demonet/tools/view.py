@@ -30,9 +30,9 @@ import threading
 import time
 from typing import Any
 
-from .runtime.bus import Bus
-from .contract.keyspace import KEYSPACE
-from .runtime.record import CellTap
+from demonet.runtime.bus import Bus
+from demonet.contract.keyspace import KEYSPACE
+from demonet.runtime.record import CellTap
 
 log = logging.getLogger("demonet.view")
 
@@ -111,7 +111,7 @@ class LiveView(CellTap):
         """(topic, message encoding, schema) of a channel, from its topic alone."""
         from foxglove import messages as fm
 
-        from .runtime.record import FoxgloveView, _entry, _json_schema
+        from demonet.runtime.record import FoxgloveView, _entry, _json_schema
 
         if topic == self._alive_topic:
             return topic, "json", ("demonet.Alive", "jsonschema", json.dumps(ALIVE_SCHEMA).encode())

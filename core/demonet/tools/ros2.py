@@ -32,9 +32,9 @@ import re
 from pathlib import Path
 from typing import Any
 
-from .contract import messages as m
-from .runtime.bus import Bus
-from .runtime.record import CellTap, block_label, block_rgb, jpeg
+from demonet.contract import messages as m
+from demonet.runtime.bus import Bus
+from demonet.runtime.record import CellTap, block_label, block_rgb, jpeg
 
 MSG_DIR = Path(__file__).resolve().parent / "ros2"
 SEPARATOR = "=" * 80
@@ -134,7 +134,7 @@ class Ros2Recorder(CellTap):
     def __init__(self, bus: Bus, out: str | Path, keys: str = "**", jpeg_quality: int = 80):
         from mcap_ros2.writer import Writer
 
-        from .runtime.record import NetWatch
+        from demonet.runtime.record import NetWatch
 
         self.path = Path(out)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -146,8 +146,8 @@ class Ros2Recorder(CellTap):
         super().__init__(bus, keys, jpeg_quality, foxglove=False)
 
     def _process(self, item: tuple[int, str, bytes]) -> None:
-        from .runtime.record import type_of
-        from .contract.wire import to_channel
+        from demonet.runtime.record import type_of
+        from demonet.contract.wire import to_channel
 
         arrival, key, payload = item
         msg = self.decode(key, payload)

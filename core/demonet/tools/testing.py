@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 import pytest
 
-from .kit import paper_cases
+from demonet.kit import paper_cases
 
 
 def free_port() -> int:
@@ -31,7 +31,7 @@ def demonet_endpoint() -> str:
 @pytest.fixture
 def demonet_bus(demonet_endpoint: str) -> Iterator["object"]:
     """A peer session listening on a free loopback port, in a fresh cell; closed after the test."""
-    from .runtime.bus import Bus, BusConfig
+    from demonet.runtime.bus import Bus, BusConfig
 
     with Bus(BusConfig(mode="peer", listen=[demonet_endpoint]), cell=f"test{free_port()}") as bus:
         yield bus
@@ -62,9 +62,9 @@ PAPER_MODELS = {
 
 
 def _simulator():
-    from .runtime.plugins import manager
+    from demonet.runtime.plugins import manager
 
-    from .runtime.plugins import UnknownImplementation
+    from demonet.runtime.plugins import UnknownImplementation
 
     try:
         return manager().simulator()
@@ -113,7 +113,7 @@ def paper_videos(tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"
 def paper_models(paper_videos: dict, tmp_path_factory: pytest.TempPathFactory) -> dict[str, "object"]:
     """Models learned (vision ``som``) from the filmed demonstrations, once per test run: 2block, 2block+tap,
     3block, 3block+other."""
-    from .usecases.learn import learn
+    from demonet.usecases.learn import learn
 
     def learn_all(root: Path) -> None:
         for name, demos in PAPER_MODELS.items():
@@ -128,7 +128,7 @@ STAGE_IO = {"vision": ("frames/", "observations"), "motion": ("observations", "m
             "learner": ("motions", "net")}
 
 
-RECORDINGS = Path(__file__).resolve().parent / "recordings"  # shipped with demonet: the paper's 2- and 3-block films
+RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"  # shipped with demonet: the paper's 2- and 3-block films
 
 
 def shipped_recording(name: str) -> Path:
@@ -151,11 +151,11 @@ def run_stage_on_recording(stage: str, impl: str, recording: "str | object", opt
     if not str(recording).endswith(".mcap") and not Path(str(recording)).exists():
         recording = shipped_recording(str(recording))
 
-    from .contract import messages as m
-    from .runtime.bus import Bus, BusConfig
-    from .runtime.plugins import manager
-    from .runtime.record import McapSource, read_messages, type_of
-    from .runtime.runners import RUNNERS, SourceRunner
+    from demonet.contract import messages as m
+    from demonet.runtime.bus import Bus, BusConfig
+    from demonet.runtime.plugins import manager
+    from demonet.runtime.record import McapSource, read_messages, type_of
+    from demonet.runtime.runners import RUNNERS, SourceRunner
 
     if stage not in STAGE_IO:
         raise ValueError(f"run_stage runs {', '.join(STAGE_IO)} on recordings, not {stage!r}")
