@@ -23,6 +23,7 @@ MOVED: dict[str, str] = {
     "demonet.arm": "demonet.kit.arm",
     "demonet.builtin": "demonet.runtime.builtin",
     "demonet.bus": "demonet.runtime.bus",
+    "demonet.commands": "demonet.cli.commands",
     "demonet.conditions": "demonet.kit.conditions",
     "demonet.demo": "demonet.kit.demo",
     "demonet.draw": "demonet.domain.draw",

@@ -1,5 +1,5 @@
 """The ``demonet`` command line: the parser and the error policy; the commands are in
-:mod:`demonet.commands`.
+:mod:`demonet.cli.commands` (one module a group).
 
 Errors a user can fix (a missing file, an unknown implementation, an unreachable
 goal) are one line on stderr and a non-zero exit; tracebacks are for bugs.
@@ -11,7 +11,8 @@ import argparse
 import logging
 import sys
 
-from . import __version__
+from demonet import __version__
+
 from .commands import GROUPS
 from .commands.common import EXIT_UNREACHABLE, EXIT_USAGE
 
@@ -40,9 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.command:
         parser.print_help()
         return EXIT_USAGE
-    from .domain.modelio import ModelError
-    from .domain.petri import PlanningError
-    from .runtime.plugins import PluginError, UnknownImplementation
+    from demonet.domain.modelio import ModelError
+    from demonet.domain.petri import PlanningError
+    from demonet.runtime.plugins import PluginError, UnknownImplementation
 
     try:
         return COMMANDS[args.command](args)
@@ -53,6 +54,3 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         return 130
 
-
-if __name__ == "__main__":  # python -m demonet.cli
-    sys.exit(main())

@@ -39,7 +39,7 @@ def _launch(args: argparse.Namespace) -> int:
 def _serve_status(doc: dict[str, Any], args: argparse.Namespace, launcher: Any, host: str) -> None:
     """Answer ``launch/<host>`` with the launcher's stages (for `demonet status`), on the stages' bus."""
     from demonet.runtime.bus import Bus, BusConfig, reply
-    from ..contract.keyspace import alive_name
+    from demonet.contract.keyspace import alive_name
 
     bus_doc = doc.get("bus") or {}
     base = Path(doc.get("_dir", "."))

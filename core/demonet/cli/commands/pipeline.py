@@ -127,8 +127,8 @@ def _imitate(args: argparse.Namespace) -> int:
     """Plan from the two pictures and have the robot (``--robot``; the simulator unless told) carry the plan out:
     the core's use case (demonet.usecases.imitate), the same for every robot."""
     from demonet.runtime.plugins import manager
-    from ..usecases.imitate import imitate
-    from ..usecases.situation import from_json, read_situation
+    from demonet.usecases.imitate import imitate
+    from demonet.usecases.situation import from_json, read_situation
     from demonet.runtime.watch import watched
     from .common import parse_options
 

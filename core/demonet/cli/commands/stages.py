@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from demonet.contract.interfaces import STAGES
-from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config, catch_signals,
-                     parse_marking, parse_options, wait_for_signal)
+from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config,
+                     catch_signals, parse_marking, parse_options, wait_for_signal)
 
 def cmd_plugins(args: argparse.Namespace) -> int:
     from demonet.runtime.plugins import manager
@@ -39,7 +39,7 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from demonet.runtime.bus import Bus
     from demonet.runtime.plugins import manager
-    from ..runtime.runners import RUNNERS
+    from demonet.runtime.runners import RUNNERS
 
     pm = manager()
     impl = args.impl or pm.default(args.stage)
@@ -179,7 +179,7 @@ def _plan(args: argparse.Namespace) -> int:
     model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
     scene = None
     if args.initial or args.final:  # from pictures: the use case decides the net, the markings and the planner
-        from ..usecases.pictures import task_from_pictures
+        from demonet.usecases.pictures import task_from_pictures
 
         task = task_from_pictures(model_dir, args.initial, args.final, planner=args.planner, vision=args.impl_vision,
                                   net=net)
@@ -203,7 +203,7 @@ def _plan(args: argparse.Namespace) -> int:
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
             print(f"demonet: wrote {path}", file=sys.stderr)
     planner = manager().create("planner", args.planner, {"model_dir": model_dir})
-    from ..runtime.runners.planner import LIMITS, capped, marking_problem
+    from demonet.runtime.runners.planner import LIMITS, capped, marking_problem
 
     for name, marking in (("initial", initial), ("final", final)):  # the planner stage's limits, here too
         problem = marking_problem(name, marking, LIMITS.max_tokens)
