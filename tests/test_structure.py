@@ -24,23 +24,29 @@ def modules() -> dict[str, tuple[Path, bool]]:
     return out
 
 
+def imported(mod: str, f: Path, is_pkg: bool) -> list[tuple[str, list[str]]]:
+    """Every import statement of a module, as (the absolute module it imports from, the names it takes)."""
+    here = mod.split(".") if is_pkg else mod.split(".")[:-1]
+    out = []
+    for node in ast.walk(ast.parse(f.read_text())):
+        if isinstance(node, ast.Import):
+            out += [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                pkg = ".".join(here[:len(here) - (node.level - 1)] + ([node.module] if node.module else []))
+            else:
+                pkg = node.module or ""
+            out.append((pkg, [a.name for a in node.names]))
+    return out
+
+
 def imports(mods: dict[str, tuple[Path, bool]]) -> dict[str, set[str]]:
     """module -> the demonet modules it imports anywhere in it (lazy imports in functions included), not
     counting its own ancestor packages (Python runs those first whatever the module does)."""
     edges: dict[str, set[str]] = {m: set() for m in mods}
     for mod, (f, is_pkg) in mods.items():
-        here = mod.split(".") if is_pkg else mod.split(".")[:-1]
-        for node in ast.walk(ast.parse(f.read_text())):
-            targets = []
-            if isinstance(node, ast.Import):
-                targets = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                if node.level:
-                    base = here[:len(here) - (node.level - 1)]
-                    pkg = ".".join(base + ([node.module] if node.module else []))
-                else:
-                    pkg = node.module or ""
-                targets = [f"{pkg}.{a.name}" if f"{pkg}.{a.name}" in mods else pkg for a in node.names]
+        for pkg, names in imported(mod, f, is_pkg):
+            targets = [f"{pkg}.{n}" if f"{pkg}.{n}" in mods else pkg for n in names] or [pkg]
             for t in targets:
                 while t and t not in mods:
                     t = t.rpartition(".")[0]
@@ -177,18 +183,8 @@ def test_the_core_imports_its_modules_by_their_paths_now():
     """An old flat path would hide an import from the layer check; the core uses none of them."""
     from demonet._moved import new_name
 
-    old = []
-    for mod, (f, is_pkg) in core_modules().items():
-        here = mod.split(".") if is_pkg else mod.split(".")[:-1]
-        for node in ast.walk(ast.parse(f.read_text())):
-            names = []
-            if isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            elif isinstance(node, ast.ImportFrom):
-                base = (".".join(here[:len(here) - (node.level - 1)] + ([node.module] if node.module else []))
-                        if node.level else node.module or "")
-                names = [base] + [f"{base}.{a.name}" for a in node.names]
-            old += [f"{mod}: {n}" for n in names if new_name(n) is not None]
+    old = [f"{mod}: {n}" for mod, (f, is_pkg) in core_modules().items() for pkg, names in imported(mod, f, is_pkg)
+           for n in [pkg] + [f"{pkg}.{a}" for a in names] if new_name(n) is not None]
     assert not old, old
 
 
