@@ -1,6 +1,6 @@
 """The wire format, from the message types themselves: the reference docs/wire.md and the JSON Schemas
 shipped in the package (``demonet/schemas/<key>.json``) are generated from here (``python -m
-demonet.wire``; a test fails when either is out of date), and ``demonet schema [KEY]`` prints a key's
+demonet.contract.wire``; a test fails when either is out of date), and ``demonet schema [KEY]`` prints a key's
 JSON Schema. A client in any language that speaks zenoh and MessagePack needs nothing else.
 
 Two JSON Schema dialects come from the same types, both draft-07 with ``$schema`` declared, every
@@ -309,7 +309,7 @@ def _structs(space: KeySpace = KEYSPACE) -> list[type]:
 def markdown(space: KeySpace = KEYSPACE) -> str:
     out = ["# The wire format", "",
            "Generated from the key-space's declaration (`demonet.contract.keyspace`) and the message types",
-           "(`demonet.messages`) by `python -m demonet.wire` (a test fails when this file is out of",
+           "(`demonet.contract.messages`) by `python -m demonet.contract.wire` (a test fails when this file is out of",
            "date). Every key is below `demonet/<cell>/`. Payloads are MessagePack maps (msgspec structs);",
            f"this is schema version **{m.SCHEMA}**.", "",
            "**Rules.** Every top-level message has a `type` field (the tag below) and a `schema` field (the",
@@ -339,7 +339,7 @@ def markdown(space: KeySpace = KEYSPACE) -> str:
            "object of its fields (`{\"place\": \"p1\", \"weight\": 1}`), a list of lists is a list of",
            "`{\"values\": [...]}` (`PlanReply.shortest_plans`, `HwTrajectory.positions`), `MotionMsg` is one",
            "object with the fields of both messages, and binary is base64 text (`contentEncoding` `base64`).",
-           "`demonet.wire.to_channel` and `from_channel` convert, losslessly; replay reads this JSON, the JSON",
+           "`demonet.contract.wire.to_channel` and `from_channel` convert, losslessly; replay reads this JSON, the JSON",
            "of recordings made before it (the wire's shapes), and the MessagePack of the first recordings.", "",
            "## Keys", "",
            "*Hosts* are the certificate identities of the router's default-deny access control (docs/deploy.md):",
