@@ -81,9 +81,9 @@ def test_learn_gives_the_papers_nets(learned, vision):
     assert tap["inputs"] == tap["outputs"]  # the tap is a self-loop
 
 
-@pytest.mark.parametrize("vision,planner", [*(("som", p) for p in PLANNERS), ("grid", "astar"),
-                                            *(pytest.param("grid", p, marks=pytest.mark.slow)  # (make test-all)
-                                              for p in PLANNERS if p != "astar")])
+@pytest.mark.parametrize("vision,planner", [("som", "dfs-tree"), ("som", "astar"), ("grid", "astar"),
+                                            *(pytest.param(v, p, marks=pytest.mark.slow)  # (make test-all)
+                                              for v, p in (("som", "bfs"), ("grid", "dfs-tree"), ("grid", "bfs")))])
 def test_plan_from_pictures_gives_the_papers_plans(demonet_cmd, learned, paper_videos, planner, vision):
     v = paper_videos
     m2, m2t, m3, m3o = (learned[(vision, n)][0] for n in ("2block", "2block+tap", "3block", "3block+other"))

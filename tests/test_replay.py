@@ -59,18 +59,18 @@ def wait_plan(router, initial, final, places, timeout=20):
         nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=3)  # and the one it has now
         net = nets[0] if nets else None
         deadline = time.monotonic() + timeout
-        while (net is None or len(net.places) < places) and time.monotonic() < deadline:
-            item = updates.get(timeout=2.0)
-            if item is not None:
+        while time.monotonic() < deadline:
+            if net is not None and len(net.places) >= places:
+                replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
+                                    m.PlanReply, timeout=5)
+                if replies and replies[0].ok:
+                    return net, replies[0]
+            item = updates.get(timeout=2.0)  # (the planner asks the learner within 0.5 s: on a loaded machine the
+            if item is not None:             # first plan may come back without a net: ask again after a while)
                 net = m.decode(m.NetMsg, item[1])
             else:  # no change for a while: ask for the net again (a query that went unanswered on a loaded machine)
                 nets = bus.query(bus.keys.net, None, m.NetMsg, timeout=3)
                 net = nets[0] if nets else net
-        if net is not None and len(net.places) >= places:
-            replies = bus.query(bus.keys.plan, m.PlanRequest(initial_marking=initial, final_marking=final),
-                                m.PlanReply, timeout=5)
-            if replies and replies[0].ok:
-                return net, replies[0]
     from demonet.petri import PetriNet
 
     raise AssertionError("no plan within the time allowed; the net: " +

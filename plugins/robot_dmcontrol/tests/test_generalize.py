@@ -73,12 +73,14 @@ def test_from_the_tower_of_three_a_tower_of_six_at_the_end_of_the_table(lifted, 
     assert res["ik_max_error_m"] < 0.02
 
 
+@pytest.mark.slow  # (make test-all)
 def test_from_the_two_stacks_two_stacks_of_three(lifted, demonet_cmd, tmp_path):
     sc, res = imitate(demonet_cmd, lifted["4block-two-stacks"], tmp_path, 6, 13, "stacks:3,3")
     assert res["success"] and res["truth_success"], res["truth"]
     assert len(res["plan"]) == moved(sc) == 4
 
 
+@pytest.mark.slow  # (make test-all)
 def test_from_the_three_block_demonstration_a_bridge_where_it_never_stood(paper_videos, demonet_cmd, tmp_path):
     """The 3-block task's bridge, grounded (a block across two side by side) for a layout it never showed:
     the three blocks start elsewhere, the bridge stands around a spot no block starts on; learned with the
@@ -108,7 +110,7 @@ def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path
     assert p.returncode != 0 and "never showed" in p.stderr and "Traceback" not in p.stderr
 
 
-@pytest.mark.parametrize("fault", ["swap@2", "knock@2"])
+@pytest.mark.parametrize("fault", ["swap@2", pytest.param("knock@2", marks=pytest.mark.slow)])
 def test_a_lifted_model_recovers_without_asking(lifted, demonet_cmd, tmp_path, fault):
     """swap: a grounded net's tokens are blocks, so the swap is a marking of its own (a paper model sees it
     by colour and grounds its moves then: test_simulation): the robot, looking
