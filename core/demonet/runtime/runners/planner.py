@@ -20,6 +20,9 @@ from .base import Options, StageRunner
 log = logging.getLogger("demonet.stage")
 
 
+
+NET_PATIENCE = 2.0  # s: the learner's answer to "which net" (0.5 s was missed on a loaded machine: no net, no plan)
+
 class PlannerOptions(Options):
     """The planner host's limits, whatever a request asks (a request's budget is capped by them, never raised:
     :func:`capped`): ``cap_seconds``, ``cap_states``, ``cap_plans``; a marking with more than ``max_tokens``
@@ -161,11 +164,11 @@ class PlannerRunner(StageRunner):
                                initial_marking=req.initial_marking, final_marking=req.final_marking)
 
     def _fetch_net(self) -> None:
-        learner = self.bus.lease_holder("learner", timeout=0.5)
+        learner = self.bus.lease_holder("learner", timeout=NET_PATIENCE)
         if not learner:
             return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
         # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
-        nets = self.ask("net", m.NetMsg, timeout=0.5, accept=lambda zid: zid == learner)
+        nets = self.ask("net", m.NetMsg, timeout=NET_PATIENCE, accept=lambda zid: zid == learner)
         for msg in sorted(nets, key=lambda n: -n.revision):
             try:
                 self.net = PetriNet.from_message(msg)
