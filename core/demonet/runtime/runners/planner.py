@@ -19,9 +19,8 @@ from .base import Options, StageRunner
 
 log = logging.getLogger("demonet.stage")
 
-
-
 NET_PATIENCE = 2.0  # s: the learner's answer to "which net" (0.5 s was missed on a loaded machine: no net, no plan)
+
 
 class PlannerOptions(Options):
     """The planner host's limits, whatever a request asks (a request's budget is capped by them, never raised:
