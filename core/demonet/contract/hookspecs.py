@@ -6,7 +6,7 @@ There is one group per stage; each hook is called with no arguments when the cor
 builds its table of implementations (``demonet plugins``, ``--impl NAME``), and
 *all* results are collected: every plugin may offer several implementations of
 every stage. An implementation's ``factory(options)`` must return an object that
-follows the stage's protocol in :mod:`demonet.interfaces`; the core checks that.
+follows the stage's protocol in :mod:`demonet.contract.interfaces`; the core checks that.
 
 Two more hooks let plugins watch the pipeline without being a stage.
 """
@@ -27,7 +27,7 @@ def demonet_source_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation`; each factory takes options such as
-    ``{"path": "demo.mp4", "camera": "front"}`` and returns a :class:`~demonet.interfaces.Source`.
+    ``{"path": "demo.mp4", "camera": "front"}`` and returns a :class:`~demonet.contract.interfaces.Source`.
     """
 
 
@@ -39,12 +39,12 @@ def demonet_vision_implementations() -> list[Implementation]:
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation`; each factory takes options (for
     example ``{"model_dir": ...}`` to reuse a model's SOMs) and returns a
-    :class:`~demonet.interfaces.Vision`: ``process(frame) -> Observations`` for every
-    frame, a :class:`~demonet.messages.MotionSegment` in the observations when a
+    :class:`~demonet.contract.interfaces.Vision`: ``process(frame) -> Observations`` for every
+    frame, a :class:`~demonet.contract.messages.MotionSegment` in the observations when a
     motion ends, ``blocks_in_image(image) -> list[Block]`` for pictures (planning, a
     robot that looks) and ``location_x(label)`` for where a location is.
-    :class:`demonet.vision.TrackingVision` is all of it for a vision that supplies
-    only a :class:`demonet.vision.Labeller`.
+    :class:`demonet.perception.vision.TrackingVision` is all of it for a vision that supplies
+    only a :class:`demonet.perception.vision.Labeller`.
     """
 
 
@@ -55,7 +55,7 @@ def demonet_motion_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation` whose factories return a
-    :class:`~demonet.interfaces.Motion`: ``identify(segment, demo, index) -> MotionEvent``
+    :class:`~demonet.contract.interfaces.Motion`: ``identify(segment, demo, index) -> MotionEvent``
     (the kind id never changes once issued), ``generate(kind, start, goal)``, ``save``/``load``.
     """
 
@@ -67,7 +67,7 @@ def demonet_learner_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation` whose factories (options: ``model_dir``)
-    return a :class:`~demonet.interfaces.Learner`: ``begin(DemoBoundary)``,
+    return a :class:`~demonet.contract.interfaces.Learner`: ``begin(DemoBoundary)``,
     ``observe(MotionEvent) -> changed``, ``net``.
     """
 
@@ -79,8 +79,8 @@ def demonet_planner_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation` whose factories return a
-    :class:`~demonet.interfaces.Planner`: ``plan(net, initial, final, budget) -> PlanReply``.
-    A planner raises :class:`demonet.petri.PlanningError` for an unreachable goal,
+    :class:`~demonet.contract.interfaces.Planner`: ``plan(net, initial, final, budget) -> PlanReply``.
+    A planner raises :class:`demonet.domain.petri.PlanningError` for an unreachable goal,
     an unbounded net or an exhausted budget; it never returns a wrong plan.
     """
 
@@ -92,9 +92,9 @@ def demonet_robot_implementations() -> list[Implementation]:
 
     Called: once, when the core lists implementations. All results are collected.
     Returns: a list of :class:`Implementation` whose factories return a
-    :class:`~demonet.interfaces.Robot`: ``execute_step(PlanStep) -> StepResult`` and ``observe()`` (the
+    :class:`~demonet.contract.interfaces.Robot`: ``execute_step(PlanStep) -> StepResult`` and ``observe()`` (the
     marking it sees, None: it cannot look); what else it can do it declares in ``Implementation.provides``
-    (the capabilities ``World``, ``Looks``, ``Scenes``, ``Films`` of :mod:`demonet.interfaces`).
+    (the capabilities ``World``, ``Looks``, ``Scenes``, ``Films`` of :mod:`demonet.contract.interfaces`).
     """
 
 
@@ -103,14 +103,14 @@ def demonet_robot_implementations() -> list[Implementation]:
 def demonet_net_changed(net: object, model_dir: str | None) -> None:
     """Called in the learner's process after every change of the net, once it is saved.
 
-    Gets: the :class:`demonet.petri.PetriNet` and the model folder (or None).
+    Gets: the :class:`demonet.domain.petri.PetriNet` and the model folder (or None).
     Returns: nothing; every plugin that implements it is called.
     """
 
 
 @hookspec
 def demonet_plan_ready(reply: object) -> None:
-    """Called in the planner's process with every :class:`~demonet.messages.PlanReply` it sends.
+    """Called in the planner's process with every :class:`~demonet.contract.messages.PlanReply` it sends.
 
     Returns: nothing; every plugin that implements it is called.
     """
@@ -119,7 +119,7 @@ def demonet_plan_ready(reply: object) -> None:
 @hookspec
 def demonet_step_done(event: object) -> None:
     """Called in the robot's process (the robot stage, or ``demonet imitate``) with every
-    :class:`~demonet.messages.StepEvent` of a plan being carried out: each step, each re-plan, the end.
+    :class:`~demonet.contract.messages.StepEvent` of a plan being carried out: each step, each re-plan, the end.
 
     Returns: nothing; every plugin that implements it is called.
     """

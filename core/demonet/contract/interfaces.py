@@ -1,7 +1,7 @@
 """What a stage implementation is: the objects that plugins hand to the core.
 
 A plugin registers named :class:`Implementation` s through the per-stage hooks in
-:mod:`demonet.hookspecs`; each one's ``factory(options)`` builds an object that
+:mod:`demonet.contract.hookspecs`; each one's ``factory(options)`` builds an object that
 follows the stage's protocol below. The core checks the object against the
 protocol when it builds it, so a plugin returning the wrong thing is named
 with its distribution instead of failing later.
@@ -68,7 +68,7 @@ class Block:
 @runtime_checkable
 class Vision(Protocol):
     """Frames in, per-frame observations out (tracked objects, states, finished motion segments); still
-    pictures in, blocks out. :mod:`demonet.vision` is a toolkit that does all of it for a vision that
+    pictures in, blocks out. :mod:`demonet.perception.vision` is a toolkit that does all of it for a vision that
     supplies only its labellers; a vision may also be written from scratch against this protocol."""
 
     def process(self, frame: Frame) -> Observations: ...
@@ -119,7 +119,7 @@ class Learner(Protocol):
 class Planner(Protocol):
     """A net and two markings in, the shortest firing sequences out. The final marking is exact (every place
     it does not name empty); a planner that also plans partial goals takes a keyword ``goal`` ("exact", or
-    "at-least": the places named hold at least those tokens, the others are free — ``demonet.planning.GOALS``),
+    "at-least": the places named hold at least those tokens, the others are free — ``demonet.domain.planning.GOALS``),
     which the core passes only when a partial goal is asked for."""
 
     def plan(
@@ -130,7 +130,7 @@ class Planner(Protocol):
 @runtime_checkable
 class Robot(Protocol):
     """Carries out one plan step at a time and says what happened, and says what it sees. The loop over a plan
-    (look, compare the marking, re-plan) is the core's (:mod:`demonet.executor`), and so is imitation from
+    (look, compare the marking, re-plan) is the core's (:mod:`demonet.runtime.executor`), and so is imitation from
     pictures (:mod:`demonet.usecases.imitate`); a robot only does steps and looks.
 
     ``observe()`` is the marking it sees now, or None when it cannot look (a blind robot: the executor takes an
@@ -211,7 +211,7 @@ class Looks(Protocol):
 @runtime_checkable
 class Scenes(Protocol):
     """A robot that carries out the steps of a net given to it (a lifted model grounded for one scene,
-    :class:`demonet.lifted.Grounding`), not only of the model it was built with."""
+    :class:`demonet.domain.lifted.Grounding`), not only of the model it was built with."""
 
     def use_net(self, net: Any, grounding: Any = None) -> None: ...
 
@@ -273,7 +273,7 @@ class StepResult:
 # One declaration per stage (demonet.contract.stages): its protocol, its hook (demonet_<stage>_implementations),
 # its runner, the methods the core checks on every call (what each returns; which may take long), and the keys of
 # the key-space (demonet.contract.keyspace) its runner is wired to. The stages' names and order, PROTOCOLS,
-# demonet.guard's RETURNS and PATIENT and demonet.runtime.runners' RUNNERS come from it.
+# demonet.runtime.guard's RETURNS and PATIENT and demonet.runtime.runners' RUNNERS come from it.
 _RUNNERS = "demonet.runtime.runners"
 STAGE_SPECS: tuple[StageSpec, ...] = (
     StageSpec("source", Source, f"{_RUNNERS}.source:SourceRunner", (Method("frames", patient=True),),

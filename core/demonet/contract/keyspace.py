@@ -5,11 +5,11 @@ declares each key once: its pattern, how it is used, the message types on it, wh
 common names of the cell's certificates) publish, subscribe, answer, ask, hold or watch it, whether a
 recording keeps it, and for the liveliness keys the forms of the names on them. Everything else is derived:
 
-* the bus's keys: :class:`demonet.bus.Keys` (``keys.observations``, ``keys.frames("front")``, ...);
-* the wire reference and the shipped JSON Schemas: :mod:`demonet.wire` (docs/wire.md, generated; a test
+* the bus's keys: :class:`demonet.runtime.bus.Keys` (``keys.observations``, ``keys.frames("front")``, ...);
+* the wire reference and the shipped JSON Schemas: :mod:`demonet.contract.wire` (docs/wire.md, generated; a test
   fails when it is out of date);
-* the router's default-deny access control: :mod:`demonet.acl` (``ROLES``, per identity);
-* the recorder's message types and schema names: :mod:`demonet.record`.
+* the router's default-deny access control: :mod:`demonet.runtime.acl` (``ROLES``, per identity);
+* the recorder's message types and schema names: :mod:`demonet.runtime.record`.
 
 A new key is one :class:`Key` here (``KEYSPACE.with_key(...)`` makes a key-space with one more, for a test).
 
@@ -58,7 +58,7 @@ def check_name(name: str, what: str = "name") -> str:
 class Param:
     """A ``<name>`` in a key's pattern.
 
-    ``default``: what :class:`demonet.bus.Keys` puts there when not told (a wildcard reading every instance;
+    ``default``: what :class:`demonet.runtime.bus.Keys` puts there when not told (a wildcard reading every instance;
     None: it must be given). For the access control: ``reader`` is what an identity that reads (subscribe,
     ask, watch) gets there, ``owner`` what one that declares (publish, answer, token) gets: a wildcard, the
     placeholder kept (``<camera>``: the router config lists each camera), or ``{identity}``, ``{tokens}``,
@@ -88,7 +88,7 @@ _PLACEHOLDER = re.compile(r"<([a-z_]+)>")
 class Key:
     """One key below ``demonet/<cell>/``.
 
-    ``name``: its attribute on :class:`demonet.bus.Keys`; ``pattern``: the key, ``<param>`` where a name goes
+    ``name``: its attribute on :class:`demonet.runtime.bus.Keys`; ``pattern``: the key, ``<param>`` where a name goes
     (:data:`PARAMS`); ``use``: one of :data:`USES`; ``payload``: the message put, or sent with a query (None:
     a query without payload); ``reply``: a query's answer; ``note``: QoS and who, for docs/wire.md;
     ``recorded``: a recording keeps what is put on it (as ``payload``'s type). The roles (:data:`ROLES`) name
@@ -213,7 +213,7 @@ class AliveForm:
     note: str
 
 
-COMMANDS = ("plan", "imitate")  # commands that join a cell to be watched (demonet.watch)
+COMMANDS = ("plan", "imitate")  # commands that join a cell to be watched (demonet.runtime.watch)
 ALIVE_FORMS: tuple[AliveForm, ...] = (
     AliveForm("stage", "<stage>", "a stage's runner (`demonet run STAGE`, `demonet launch`)"),
     AliveForm("stage", "<stage>-<instance>", "another of the stage, by `--name` (a vision per camera, say)"),

@@ -6,7 +6,7 @@ never as a JSON list). Every struct carries ``schema``; a receiver rejects a
 message whose schema it does not know instead of misreading it.
 
 ``decode(kind, payload)`` raises :class:`MalformedMessage` with a one-line reason;
-stages log it and drop the message (see ``demonet.stage``).
+stages log it and drop the message (see ``demonet.runtime.runners``).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
-"""What a stage declaration says: one :class:`StageSpec` per stage, in ``demonet.interfaces.STAGE_SPECS``.
+"""What a stage declaration says: one :class:`StageSpec` per stage, in ``demonet.contract.interfaces.STAGE_SPECS``.
 
 A stage is declared once: its name, the protocol its objects follow, the hook its implementations come from
-(``demonet_<stage>_implementations`` in :mod:`demonet.hookspecs`), the runner that binds it to the bus
+(``demonet_<stage>_implementations`` in :mod:`demonet.contract.hookspecs`), the runner that binds it to the bus
 (named, ``module:Class``, since the runner is the runtime's and the contract does not import it), the keys
 of :data:`demonet.contract.keyspace.KEYSPACE` the runner is wired to (subscribed to, answered, published on,
 asked) and the cell's lease it holds, and its methods the core checks: what each must return and whether it may
@@ -19,7 +19,7 @@ from typing import Any
 
 @dataclass(frozen=True)
 class Method:
-    """A method of a stage's protocol the core checks on every call (:mod:`demonet.guard`): ``returns``, the
+    """A method of a stage's protocol the core checks on every call (:mod:`demonet.runtime.guard`): ``returns``, the
     type (or tuple of types) its result must be (None: anything); ``patient``: it may take long (planning, a
     robot's step, a source's frames), so a slow call is not warned about."""
 

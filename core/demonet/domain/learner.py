@@ -139,7 +139,7 @@ class PaperLearner:
             self.model.save()
 
     def learn(self, messages: list[m.MotionEvent | m.DemoBoundary]) -> PetriNet:
-        """Apply a whole symbolic demonstration (tests, ``demonet.testing``)."""
+        """Apply a whole symbolic demonstration (tests, ``demonet.tools.testing``)."""
         for msg in messages:
             if isinstance(msg, m.DemoBoundary):
                 self.begin(msg)

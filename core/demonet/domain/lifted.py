@@ -137,7 +137,7 @@ def block_name(colour: str) -> str:
 
 
 def scene_of(blocks: Iterable[Any], what: str = "picture") -> dict[str, SceneBlock]:
-    """A picture's blocks (:class:`demonet.interfaces.Block`, with ``position``) as a scene: what rests on
+    """A picture's blocks (:class:`demonet.contract.interfaces.Block`, with ``position``) as a scene: what rests on
     what. Blocks within ``NEAR`` of each other across the table are one column (a perspective leans a tall
     tower, so each is compared with the one under it), bottom to top by height: the lowest on the table,
     each other on the one below it — heights only order a column (a camera that looks down shortens them)."""
@@ -372,5 +372,5 @@ class LiftedLearner(PaperLearner):
         self._saved = doc
 
     def ground(self, start: Iterable[Any], goal: Iterable[Any]) -> Grounding:
-        """The net of a scene: the blocks of the start and goal pictures (:class:`demonet.interfaces.Block`)."""
+        """The net of a scene: the blocks of the start and goal pictures (:class:`demonet.contract.interfaces.Block`)."""
         return ground(self.schemas, scene_of(start, "start picture"), scene_of(goal, "goal picture"))

@@ -4,7 +4,7 @@ A model folder holds ``model.json`` (the truth: the net, the demonstrations seen
 motion's kind, transition and duration, the contradictions kept as variants, which motion
 events were applied), ``net.pnml`` (derived from it), and the parts other stages own
 (``motion.json``, ``vision.json``, ``stages.json``). :class:`Model` reads and writes the first
-two, atomically, model.json first (see :mod:`demonet.modelio`): learners keep their state in one,
+two, atomically, model.json first (see :mod:`demonet.domain.modelio`): learners keep their state in one,
 planners and robots load one, and a third party reads a model's demonstrations from it instead of
 parsing model.json by hand.
 """
@@ -49,7 +49,7 @@ class Model:
 
     @classmethod
     def load(cls, folder: str | Path) -> "Model":
-        """The model saved in ``folder`` (a :class:`~demonet.modelio.ModelError` if it has none, or a
+        """The model saved in ``folder`` (a :class:`~demonet.domain.modelio.ModelError` if it has none, or a
         damaged one)."""
         folder = Path(folder)
         doc = read_model_json(folder)

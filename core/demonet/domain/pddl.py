@@ -1,12 +1,12 @@
 """A planning task of a net as PDDL (STRIPS), for classical planners (Fast Downward, pyperplan).
 
-A net whose markings hold at most one token a place — a net grounded for a scene (:mod:`demonet.lifted`),
+A net whose markings hold at most one token a place — a net grounded for a scene (:mod:`demonet.domain.lifted`),
 whose tokens are blocks — is a STRIPS task: each place is a proposition (true when marked), each
 transition an action without parameters whose precondition is its pre-set, which deletes the places it
 takes and adds the places it gives (a place it reads, in both sets, stays true). The initial state is the
 start marking; the goal the places the final marking names, and for an exact goal (the default) the
 places it does not name are false: those that share a token group with a goal place (the places of one
-block's position, a spot, what is on a block: :class:`demonet.planning.SafeTask`) are false whenever the
+block's position, a spot, what is on a block: :class:`demonet.domain.planning.SafeTask`) are false whenever the
 goal's are true and need no literal; any other is a negative goal (``:negative-preconditions``, which
 Fast Downward reads and pyperplan does not). PDDL writes only the net's own moves: a plan of the PDDL task
 is a firing sequence of the net, action for transition (:func:`read_plan`).

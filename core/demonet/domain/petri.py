@@ -33,7 +33,7 @@ class Unbounded(PlanningError):
 @dataclass
 class Place:
     """A place of the paper's net: an object state (``location``, ``relation``). A place of a net
-    grounded for one scene (:mod:`demonet.lifted`) says more: whose it is (``block``), the block it
+    grounded for one scene (:mod:`demonet.domain.lifted`) says more: whose it is (``block``), the block it
     rests on (``support``, "" for the table), the table spot's position (``x``, block widths), and
     ``label``, its meaning in words."""
 

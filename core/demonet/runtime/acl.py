@@ -118,7 +118,7 @@ def markdown_table(roles: dict[str, dict[str, list[str]]] | None = None) -> str:
     return "\n".join(out)
 
 
-if __name__ == "__main__":  # python -m demonet.acl: rewrite deploy/tls/router-tls.json5
+if __name__ == "__main__":  # python -m demonet.runtime.acl: rewrite deploy/tls/router-tls.json5
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[3] / "deploy" / "tls" / "router-tls.json5"

@@ -297,7 +297,7 @@ _encodings: dict[Any, zenoh.Encoding] = {}
 
 
 def encoding(msg_or_kind: Any) -> zenoh.Encoding:
-    """The zenoh encoding of a message (see :func:`demonet.messages.encoding_of`), made once per type."""
+    """The zenoh encoding of a message (see :func:`demonet.contract.messages.encoding_of`), made once per type."""
     cls = msg_or_kind if isinstance(msg_or_kind, type) else type(msg_or_kind)
     enc = _encodings.get(cls)
     if enc is None:

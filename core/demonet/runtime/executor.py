@@ -3,7 +3,7 @@
 Fire a step with the robot, look (the robot's own observation of the marking, when it
 has one), compare with the marking the net expects, and when they differ plan again
 from what is seen, within ``max_replans``. A robot plugin implements the small
-:class:`demonet.interfaces.Robot` protocol: ``execute_step`` (and, if it can see,
+:class:`demonet.contract.interfaces.Robot` protocol: ``execute_step`` (and, if it can see,
 ``observe``); the loop, the bookkeeping and the re-planning are here, the same for
 the simulator, the hardware stub and any third-party robot. The robot stage
 (``demonet run robot``) answers execute requests on the bus with it.
@@ -24,7 +24,7 @@ log = logging.getLogger("demonet.executor")
 
 @dataclass
 class ExecutionResult:
-    steps: list[Entry] = field(default_factory=list)  # each step and re-plan (demonet.journal's entries)
+    steps: list[Entry] = field(default_factory=list)  # each step and re-plan (demonet.runtime.journal's entries)
     replans: int = 0
     initial_marking: dict[str, int] = field(default_factory=dict)
     final_marking: dict[str, int] = field(default_factory=dict)
@@ -50,13 +50,13 @@ class Executor:
     def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
                  budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None,
                  step_ids: str = "", journal: Callable[[Record], None] | None = None):
-        """``on_event``: called with a :class:`~demonet.messages.StepEvent` for every step, re-plan and the end
+        """``on_event``: called with a :class:`~demonet.contract.messages.StepEvent` for every step, re-plan and the end
         (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on).
         ``step_ids``: when given, the n-th step attempt of the run goes to the robot with ``PlanStep.id``
         ``"<step_ids>/<n>"`` (an idempotency key: a run resumed after a crash sends its in-flight step again
-        under the same id). ``journal``: called with the run's :class:`~demonet.journal.Start` once the run
-        knows it and with each entry (:class:`~demonet.journal.Step`, :class:`~demonet.journal.Replan`,
-        :class:`~demonet.journal.ReplanFailed`) before the watcher hears of it (the robot stage writes them
+        under the same id). ``journal``: called with the run's :class:`~demonet.runtime.journal.Start` once the run
+        knows it and with each entry (:class:`~demonet.runtime.journal.Step`, :class:`~demonet.runtime.journal.Replan`,
+        :class:`~demonet.runtime.journal.ReplanFailed`) before the watcher hears of it (the robot stage writes them
         down; :meth:`run`'s ``history`` takes them back)."""
         self.robot, self.net, self.planner = robot, net, planner
         self.on_event = on_event
@@ -131,7 +131,7 @@ class Executor:
             history: Run | None = None) -> ExecutionResult:
         """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
         what the robot sees, or the net's initial marking). ``history``: what the journal holds of an earlier
-        run of the same plan that stopped part-way (its :class:`~demonet.journal.Run`: start and entries), the
+        run of the same plan that stopped part-way (its :class:`~demonet.runtime.journal.Run`: start and entries), the
         run goes on from there — its steps are not done again, the step in flight when it stopped is sent
         again under its id, and it re-plans first if what is left no longer leads to the goal."""
         out = self._run(plan, goal, initial, history)
@@ -180,7 +180,7 @@ class Executor:
         """Of the planner's plans (``reply.plan``, then ``reply.shortest_plans``), the one to carry out from
         ``start``: one that does not begin with a step in ``refused`` (steps that just left the world as it
         was: the same first step would meet the same obstacle), then one that never puts two blocks on one
-        table spot (the net's domain says which marking is so crowded, :meth:`demonet.petri.PetriNet.crowded`: a
+        table spot (the net's domain says which marking is so crowded, :meth:`demonet.domain.petri.PetriNet.crowded`: a
         marking may hold two tokens there, the table may not — such a plan leans on an order the robot may
         refuse), then the planner's own."""
         plans = [list(reply.plan)] + [list(p) for p in (getattr(reply, "shortest_plans", None) or [])

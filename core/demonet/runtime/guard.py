@@ -1,12 +1,12 @@
 """Every call the core makes into a stage object, checked: who failed, and how.
 
-:meth:`demonet.plugins.PluginManager.create` hands out the stage object wrapped in a
+:meth:`demonet.runtime.plugins.PluginManager.create` hands out the stage object wrapped in a
 :class:`Guarded`. A call of one of the stage protocol's methods that raises, or returns
 something of the wrong type, becomes a :class:`PluginError` that names the
 implementation, its distribution and version ("vision 'x' (demonet-x 0.1) raised
 ZeroDivisionError in process: ..."), so a broken plugin fails fast and is easy to find. What a
 protocol says a method may raise passes unchanged: a planner's :class:`~demonet.PlanningError`
-(no plan), a robot's :class:`~demonet.interfaces.OutsideNet` (what it sees is no marking of its net), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
+(no plan), a robot's :class:`~demonet.contract.interfaces.OutsideNet` (what it sees is no marking of its net), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
 as a :class:`PluginInputError` (a ``ValueError`` too) with the implementation named. A call slower
 than ``SLOW`` seconds is named in a warning (planning and robot steps excepted: they may take long).
 Every other attribute reads and writes through to the object itself.
@@ -27,7 +27,7 @@ log = logging.getLogger("demonet.plugins")
 SLOW = 1.0
 
 # stage -> method -> the type its result must have (None: anything); (stage, method) that may take long: from
-# each stage's one declaration (demonet.interfaces.STAGE_SPECS)
+# each stage's one declaration (demonet.contract.interfaces.STAGE_SPECS)
 RETURNS: dict[str, dict[str, Any]] = returns(STAGE_SPECS)
 PATIENT: set[tuple[str, str]] = patient(STAGE_SPECS)
 
@@ -57,7 +57,7 @@ class Guarded:
 
     @property
     def provides(self) -> tuple[type, ...]:
-        """The capabilities its implementation declares (:func:`demonet.interfaces.capability`)."""
+        """The capabilities its implementation declares (:func:`demonet.contract.interfaces.capability`)."""
         return tuple(self._impl.provides)
 
     def _who(self) -> str:

@@ -1,6 +1,6 @@
 """The robot stage's journal of execute requests, ``executions.jsonl`` in its model folder.
 
-An :class:`~demonet.messages.ExecuteRequest` with an ``id`` is written down as it runs: the request,
+An :class:`~demonet.contract.messages.ExecuteRequest` with an ``id`` is written down as it runs: the request,
 then the start and goal markings once the executor knows them, then each step and re-plan as it
 is done, then the reply. A robot stage killed mid-plan and started again reads it back: the same
 ``id`` sent again (the client's retry) goes on where the run stopped — no step done twice, the
@@ -12,7 +12,7 @@ compacted (rewritten whole, atomically) to the runs not finished and the last
 ``KEEP`` finished ones whenever it holds twice that. One robot stage per journal (a lock).
 
 The records are typed (:class:`Request`, :class:`Start`, an :data:`Entry`, the reply, an
-:class:`~demonet.messages.ExecuteReply`); an entry is one of a tagged union: a :class:`Step` the robot was
+:class:`~demonet.contract.messages.ExecuteReply`); an entry is one of a tagged union: a :class:`Step` the robot was
 given, a :class:`Replan` (a new plan) or a :class:`ReplanFailed` (no plan, and why). Journals written before
 the entries were typed (an entry a plain object, ``"replan"`` holding a plan or an error) still load.
 """

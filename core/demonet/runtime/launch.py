@@ -38,7 +38,7 @@ import yaml
 from demonet.contract.interfaces import SPECS, STAGES
 
 
-STAGE_NAMES = STAGES  # from the stages' declarations (demonet.interfaces.STAGE_SPECS)
+STAGE_NAMES = STAGES  # from the stages' declarations (demonet.contract.interfaces.STAGE_SPECS)
 RUN_ENV = "DEMONET_LAUNCH_RUN"  # "<launch id>/<stage name>", in the environment of every stage a launch starts
 
 

@@ -140,7 +140,7 @@ class PluginManager:
 
     def create(self, stage: str, name: str, options: dict[str, Any] | None = None) -> Any:
         """Build the stage object of implementation ``name``, check it against the stage protocol, and hand it
-        out guarded (:mod:`demonet.guard`). The factory's options get ``stages``: this manager, for a stage
+        out guarded (:mod:`demonet.runtime.guard`). The factory's options get ``stages``: this manager, for a stage
         that builds others (``options["stages"].create("vision", ...)``) without looking one up."""
         impl = self.get(stage, name)
         opts = dict(options or {})
@@ -184,7 +184,7 @@ class PluginManager:
         return names[0] if names else self.default("robot")
 
     def simulator(self, options: dict[str, Any] | None = None) -> Any:
-        """A robot that is a simulated world (it declares :class:`demonet.interfaces.World`: it films
+        """A robot that is a simulated world (it declares :class:`demonet.contract.interfaces.World`: it films
         demonstrations, sets scenes up, makes faults happen, tells the truth): the default robot if it is
         one, else the first installed one."""
         from demonet.contract.interfaces import World

@@ -4,8 +4,8 @@ A recording has one MCAP channel per zenoh key, its topic the full key
 (``demonet/<cell>/frames/front``, ``demonet/<cell>/motions``, ...). Each message is the bus
 message as JSON (``message_encoding`` ``json``; bytes such as a frame's image as base64), its
 channel's schema the message type's JSON Schema (``jsonschema``) named ``demonet.<Type>``, in the
-dialect Foxglove's and Lichtblick's readers take (:mod:`demonet.wire`'s ``channel`` dialect: a flat
-object, one type per field; :func:`demonet.wire.to_channel`): any MCAP tool, Foxglove included,
+dialect Foxglove's and Lichtblick's readers take (:mod:`demonet.contract.wire`'s ``channel`` dialect: a flat
+object, one type per field; :func:`demonet.contract.wire.to_channel`): any MCAP tool, Foxglove included,
 decodes every field. The bus itself stays MessagePack; the conversion is made here, at record time,
 and undone at replay, so a replayed message is the one that travelled, field for field (raw frames
 are stored as JPEG; a message JSON cannot hold, with a NaN in it, say, is kept as it came, base64,
@@ -15,7 +15,7 @@ Log times, and the header stamps of the images and annotations, are the camera's
 (:class:`CameraClock`): a video's own timestamps, a live camera's capture time, so that a recording
 plays at 1x as it was filmed however fast the cell worked; what a stage makes of a frame is logged
 at that frame's time, a message without a stamp of its own just after the frame before it.
-``demonet record --profile ros2`` writes ROS 2 messages instead (:mod:`demonet.ros2`).
+``demonet record --profile ros2`` writes ROS 2 messages instead (:mod:`demonet.tools.ros2`).
 
 Beside them, what Foxglove's panels show, as protobuf with Foxglove's own schemas (from
 foxglove-sdk): each camera's frames as ``foxglove.CompressedImage`` on ``<frames key>/image``;
@@ -136,7 +136,7 @@ class CellTap:
     """Subscribes to a cell (or ``keys`` below it) and hands every sample, converted to what Foxglove reads
     (see the module's docstring), to :meth:`emit` — on its own thread, in arrival order: zenoh's callback only
     queues. ``foxglove``: also the derived channels Foxglove's panels show. :class:`Recorder` writes them to
-    MCAP; :class:`demonet.view.LiveView` serves them over Foxglove's WebSocket protocol."""
+    MCAP; :class:`demonet.tools.view.LiveView` serves them over Foxglove's WebSocket protocol."""
 
     def __init__(self, bus: Bus, keys: str = "**", jpeg_quality: int = 80, foxglove: bool = True):
         self._cell = bus.keys.prefix
@@ -258,7 +258,7 @@ _schemas: dict[Any, tuple[str, str, bytes]] = {}
 
 
 def _json_schema(kind: Any, name: str) -> tuple[str, str, bytes]:
-    """A JSON channel's schema: the channel dialect of :mod:`demonet.wire` (what Foxglove and Lichtblick read)."""
+    """A JSON channel's schema: the channel dialect of :mod:`demonet.contract.wire` (what Foxglove and Lichtblick read)."""
     if kind not in _schemas:
         _schemas[kind] = (f"demonet.{name}", "jsonschema",
                           json.dumps(json_schema(kind, "channel", title=f"demonet.{name}")).encode())
@@ -529,7 +529,7 @@ MAX_GAP = 1.0  # s: the longest pause replay plays between two recorded messages
 def replay(bus: Bus, path: str | Path, rate: float = 1.0, fast: bool = False, keys: str | None = None) -> int:
     """Publish a recording's messages into ``bus``'s cell; returns how many. A gap of more than ``MAX_GAP``
     seconds between two messages is played as ``MAX_GAP`` (a warning); a topic that is no exact key (a
-    wildcard, an empty level, too long: :func:`demonet.bus.check_key`) is a ValueError before anything of it
+    wildcard, an empty level, too long: :func:`demonet.runtime.bus.check_key`) is a ValueError before anything of it
     is sent. Each recorded stream of frames goes out as a new stream (a fresh id): a replay is a demonstration
     of its own, whoever played the recording before."""
     import uuid

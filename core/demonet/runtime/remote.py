@@ -1,10 +1,10 @@
 """Asking a cell's robot stage to carry a plan out, over the bus, through restarts of the robot stage.
 
-:func:`execute` sends an :class:`~demonet.messages.ExecuteRequest` with an id to ``robot/execute``
+:func:`execute` sends an :class:`~demonet.contract.messages.ExecuteRequest` with an id to ``robot/execute``
 and waits for the answer. A robot stage that dies mid-plan leaves the query unanswered (the router
 ends it when the stage's session goes); when the stage is back (a new liveliness token, declared
 after its queryable) the same request goes again under the same id, and the robot stage goes on
-from its journal where it stopped (:mod:`demonet.journal`): no step is carried out twice. This is
+from its journal where it stopped (:mod:`demonet.runtime.journal`): no step is carried out twice. This is
 what `demonet execute` runs.
 """
 

@@ -13,10 +13,10 @@ as rosbag2 writes them), topics ``/demonet/<cell>/...``:
   blocks or a robot's step) or the net changes; ``/demonet/<cell>/net/picture``: the net drawn with it
   (``sensor_msgs/msg/CompressedImage``, PNG);
 * every other key (``observations``, ``motions``, ``plans``, ``robot/steps``, ...): ``std_msgs/msg/String``
-  whose ``data`` is the message as the JSON channels of a Foxglove recording carry it (:mod:`demonet.wire`'s
+  whose ``data`` is the message as the JSON channels of a Foxglove recording carry it (:mod:`demonet.contract.wire`'s
   channel dialect).
 
-Header stamps and log times are the camera's (:class:`demonet.record.CameraClock`). The definitions are the
+Header stamps and log times are the camera's (:class:`demonet.runtime.record.CameraClock`). The definitions are the
 ``.msg`` files beside this module (``ros2/<package>/msg/``); ``demonet_msgs``' are demonet's own, an
 interface package (``ros2/demonet_msgs``, with its package.xml and CMakeLists.txt) to build in a ROS 2
 workspace for ``ros2 bag play`` to publish them (Foxglove needs nothing: it reads the definitions in the

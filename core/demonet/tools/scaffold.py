@@ -2,7 +2,7 @@
 
 It writes ``DIR/demonet-NAME/`` with a pyproject (entry point in the group ``demonet``), a
 package with a working implementation of the stage, a README and a passing test that uses
-``demonet.testing``. ``pip install -e DIR/demonet-NAME`` makes it show in ``demonet plugins``
+``demonet.tools.testing``. ``pip install -e DIR/demonet-NAME`` makes it show in ``demonet plugins``
 and selectable with ``--impl NAME`` (``--planner NAME`` for ``demonet plan``).
 """
 

@@ -48,7 +48,7 @@ def demonet_cmd() -> list[str]:
 
 @pytest.fixture
 def paper() -> "object":
-    """The paper's section V cases as symbolic motion messages (see :mod:`demonet.paper_cases`)."""
+    """The paper's section V cases as symbolic motion messages (see :mod:`demonet.kit.paper_cases`)."""
     return paper_cases
 
 

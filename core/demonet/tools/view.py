@@ -1,18 +1,18 @@
 """A live view of a running cell in Foxglove (``demonet view``).
 
 :class:`LiveView` subscribes to a cell and serves it over Foxglove's WebSocket protocol with foxglove-sdk's
-server — the channels of a recording (:mod:`demonet.record`), live: every key as JSON with its JSON Schema
+server — the channels of a recording (:mod:`demonet.runtime.record`), live: every key as JSON with its JSON Schema
 (topics are the full zenoh keys: ``demonet/<cell>/observations``, ``.../plans``, ``.../robot/steps``, ...),
 each camera as ``foxglove.CompressedImage`` on ``<frames key>/image`` with the tracked blocks as
 ``foxglove.ImageAnnotations`` on ``<frames key>/annotations``, the net drawn with its live marking (from
 the tracked blocks, or the marking the robot sees after each step) on ``demonet/<cell>/net/picture``, and
 the cell's living stages (liveliness tokens) on ``demonet/<cell>/alive``. In Foxglove: *Open connection*,
 ``ws://HOST:8765``; an Image panel on the image topic with the annotations topic ticked shows the camera
-with what the vision makes of it. Log times are the camera's (:class:`demonet.record.CameraClock`).
+with what the vision makes of it. Log times are the camera's (:class:`demonet.runtime.record.CameraClock`).
 
 Viewers offering either name of the protocol, ``foxglove.sdk.v1`` (what the sdk's server takes) or
 ``foxglove.websocket.v1`` (Foxglove Studio 1.x, ``@foxglove/ws-protocol``, older Lichtblick), are served:
-the sdk's server listens on loopback only, behind :class:`demonet.wsrelay.Relay` on ``host:port``.
+the sdk's server listens on loopback only, behind :class:`demonet.tools.wsrelay.Relay` on ``host:port``.
 
 Every channel a cell has is made before the server starts (the keys' JSON channels, the net's picture,
 the stage list, and the three channels of each camera named in ``cameras``, ``front`` by default), so a

@@ -2,11 +2,11 @@
 the core's executor, look again, and stop with a situation when no demonstration shows a way on.
 
 The flow is the same for every robot; what a robot can do beyond steps and looks it declares
-(:mod:`demonet.interfaces`): a simulated :class:`~demonet.interfaces.World` sets the blocks up as the start
-picture has them, makes faults happen and tells the ground truth; a robot that :class:`~demonet.interfaces.Looks`
+(:mod:`demonet.contract.interfaces`): a simulated :class:`~demonet.contract.interfaces.World` sets the blocks up as the start
+picture has them, makes faults happen and tells the ground truth; a robot that :class:`~demonet.contract.interfaces.Looks`
 measures what it sees (so that a lifted model's scene, or blocks exchanged under a paper net, are grounded
-again from its view); a robot for :class:`~demonet.interfaces.Scenes` carries out a scene's grounded net; one
-that :class:`~demonet.interfaces.Films` leaves a film. A robot with none of them (the hardware stub) imitates a
+again from its view); a robot for :class:`~demonet.contract.interfaces.Scenes` carries out a scene's grounded net; one
+that :class:`~demonet.contract.interfaces.Films` leaves a film. A robot with none of them (the hardware stub) imitates a
 model's own net, seeing through its looks or blind.
 """
 
@@ -136,7 +136,7 @@ def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any
                   goal_blocks: list[Block], spare: list[Any], plan_with: Any, planner: str | None,
                   pm: Any) -> tuple[Any, Any]:
     """The scene's net again, from the blocks where the robot sees them now and the goal picture's (for blocks
-    exchanged under a paper net: the moves the net shows, :func:`demonet.lifted.schemas_of`, with the start
+    exchanged under a paper net: the moves the net shows, :func:`demonet.domain.lifted.schemas_of`, with the start
     picture's spots kept); the robot is given it. Returns it and the planner to plan on it with."""
     from demonet.domain.lifted import GroundingError, ground, schemas_of, scene_of
 

@@ -64,7 +64,7 @@ def learn(videos: list[str | Path], out: str | Path, *, vision: str | None = Non
     source's options; every demonstration it ends is learned as it ends); returns the net.
     ``on_source(src)`` is called with each source before it plays (to end a camera's demonstration).
 
-    The folder is written as one (:class:`demonet.modelio.ModelTransaction`): one writer at a time (another
+    The folder is written as one (:class:`demonet.domain.modelio.ModelTransaction`): one writer at a time (another
     is refused, named), the learning done in a copy that becomes the folder only when all went well
     (``check(result)``, given the copy's result, may still refuse it by raising): a failure, a kill or a full
     disk leaves the folder as it was."""

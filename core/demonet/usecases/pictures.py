@@ -2,7 +2,7 @@
 
 A model whose learner grounds it for a scene (the ``lifted`` learner: its object has ``ground``) is grounded
 for the blocks the two pictures show, measured (by the robot's own lens when a robot that looks is given,
-:class:`demonet.interfaces.Looks`, else by the model's vision with ``measure``), and planned on with the
+:class:`demonet.contract.interfaces.Looks`, else by the model's vision with ``measure``), and planned on with the
 scenes' planner (``astar``: the paper's whole reachability tree is out of reach for six blocks). Any other
 model's net serves as it is: the markings are the places of the blocks' states the model's vision reads in
 the two pictures, planned on with the default planner (the paper's ``dfs-tree``). A planner asked for wins.
@@ -22,7 +22,7 @@ from demonet.contract.interfaces import Block
 @dataclass
 class PictureTask:
     """What two pictures ask for: plan on ``net`` from ``initial`` to ``final`` with ``planner``. ``grounding``:
-    the scene's (a :class:`demonet.lifted.Grounding`) when the model was grounded for it, else None (the
+    the scene's (a :class:`demonet.domain.lifted.Grounding`) when the model was grounded for it, else None (the
     model's own net, ``model_net``); ``goal_blocks``: the goal picture's blocks as measured for the grounding."""
 
     net: Any

@@ -45,7 +45,7 @@ def parse_marking(text: str) -> dict[str, int]:
 
 
 class _Insecure(argparse.Action):
-    """``--insecure``: plain TCP beyond this host accepted (:attr:`demonet.bus.BusConfig.insecure`); also for the
+    """``--insecure``: plain TCP beyond this host accepted (:attr:`demonet.runtime.bus.BusConfig.insecure`); also for the
     sessions a command opens itself (learn, plan, imitate --connect), through the environment."""
 
     def __init__(self, option_strings: list[str], dest: str, **kw: Any):

@@ -1,4 +1,4 @@
-"""``demonet launch`` (the library: :mod:`demonet.launch`)."""
+"""``demonet launch`` (the library: :mod:`demonet.runtime.launch`)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""``demonet look``: what the vision sees in a picture or a video (the library: :mod:`demonet.vision.look`)."""
+"""``demonet look``: what the vision sees in a picture or a video (the library: :mod:`demonet.perception.vision.look`)."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """CLI commands of the whole pipeline: learn, demonstrate, imitate, demo.
 
 ``demonstrate`` needs a simulator plugin: a robot implementation that declares the
-:class:`demonet.interfaces.World` capability, found through the plugin manager, never
+:class:`demonet.contract.interfaces.World` capability, found through the plugin manager, never
 imported. ``imitate`` runs the core's use case (:mod:`demonet.usecases.imitate`) with any
 robot (``--robot``; the simulator by default).
 """
@@ -99,7 +99,7 @@ def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str,
 
 
 def _film_scene(args: argparse.Namespace) -> dict[str, Any]:
-    """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.layouts), filmed as two
+    """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.kit.layouts), filmed as two
     scenarios without moves; their pictures are the scene's initial.png and final.png."""
     from demonet.kit.layouts import film_scene, scene
 
@@ -112,7 +112,7 @@ EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (sit
 
 
 def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
-    """The simulated demonstrator performs the correction of a situation, filmed (demonet.recovery)."""
+    """The simulated demonstrator performs the correction of a situation, filmed (demonet.kit.recovery)."""
     import yaml
 
     from demonet.kit.recovery import correction_scenario, read_situation

@@ -1,5 +1,5 @@
-"""``demonet record``, ``demonet view`` and ``demonet replay`` (the libraries: :mod:`demonet.record`,
-:mod:`demonet.view`)."""
+"""``demonet record``, ``demonet view`` and ``demonet replay`` (the libraries: :mod:`demonet.runtime.record`,
+:mod:`demonet.tools.view`)."""
 
 from __future__ import annotations
 

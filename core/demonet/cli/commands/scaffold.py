@@ -1,4 +1,4 @@
-"""``demonet new-plugin`` (the library: :mod:`demonet.scaffold`)."""
+"""``demonet new-plugin`` (the library: :mod:`demonet.tools.scaffold`)."""
 
 from __future__ import annotations
 

@@ -132,7 +132,7 @@ def cmd_status(args: argparse.Namespace) -> int:
 
 def cmd_execute(args: argparse.Namespace) -> int:
     """Send a plan to the cell's robot stage and wait for it to be carried out (through restarts of the
-    robot stage: :func:`demonet.remote.execute`)."""
+    robot stage: :func:`demonet.runtime.remote.execute`)."""
     from demonet.contract import messages as m
     from demonet.runtime.bus import Bus
     from demonet.runtime.remote import execute
@@ -197,7 +197,7 @@ def _plan(args: argparse.Namespace) -> int:
         if scene is not None:
             shown.initial_marking = dict(initial)
         atomic_write(Path(args.pnml), write_pnml(shown, name=Path(model_dir).name))
-    if args.pddl:  # the task as PDDL, for classical planners (a grounded scene's net: demonet.pddl)
+    if args.pddl:  # the task as PDDL, for classical planners (a grounded scene's net: demonet.domain.pddl)
         from demonet.domain.pddl import write_pddl
 
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):

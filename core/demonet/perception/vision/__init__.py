@@ -2,7 +2,7 @@
 
 A vision stage built on it supplies only its *labellers* (a :class:`Labeller`: names for colours and
 for locations) and gets the rest: ``TrackingVision(labeller, options, kind=...)`` is a complete
-:class:`demonet.interfaces.Vision`. The ``som`` vision is the paper's two SOMs as a labeller;
+:class:`demonet.contract.interfaces.Vision`. The ``som`` vision is the paper's two SOMs as a labeller;
 ``demonet new-plugin vision NAME`` writes one with fixed hue bins. What the rules are, and why:
 docs/vision.md.
 """

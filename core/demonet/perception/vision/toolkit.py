@@ -1,4 +1,4 @@
-"""``TrackingVision``: a complete vision stage from a labeller (see :mod:`demonet.vision`)."""
+"""``TrackingVision``: a complete vision stage from a labeller (see :mod:`demonet.perception.vision`)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """The stages' runners, one module a stage, each named by its stage's declaration (``StageSpec.runner`` in
-:data:`demonet.interfaces.STAGE_SPECS`), which also gives the keys it is wired to; :mod:`.base` is what they
+:data:`demonet.contract.interfaces.STAGE_SPECS`), which also gives the keys it is wired to; :mod:`.base` is what they
 share (the loop, the wiring, typed options)."""
 
 from __future__ import annotations

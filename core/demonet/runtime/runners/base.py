@@ -43,7 +43,7 @@ class Options(msgspec.Struct, kw_only=True, frozen=True):
 
     @classmethod
     def parse(cls: type[O], given: Mapping[str, Any] | None) -> O:
-        """The options out of ``given`` (``--option K=V`` as :func:`demonet.commands.common.parse_options`
+        """The options out of ``given`` (``--option K=V`` as :func:`demonet.cli.commands.common.parse_options`
         reads them, or a launch file's ``options``): the keys this runner has; the rest are the stage
         object's (its factory takes the same mapping). A value of the wrong type or out of bounds is a
         one-line :class:`ValueError` naming the option."""
@@ -93,7 +93,7 @@ class StageRunner(threading.Thread):
 
     def __init__(self, bus: Bus, obj: Any, *, name: str | None = None, token: bool = True, hooks: Any = None,
                  options: Options | None = None, **changes: Any):
-        """``obj``: the stage object (as :meth:`demonet.plugins.PluginManager.create` builds it); ``hooks``: the
+        """``obj``: the stage object (as :meth:`demonet.runtime.plugins.PluginManager.create` builds it); ``hooks``: the
         plugin manager's hook relay (``manager().pm.hook``), for the notification hooks (None: none);
         ``options``: the runner's (:attr:`Options`; its defaults when None), with ``changes`` to some fields."""
         super().__init__(name=f"demonet-{name or self.stage}", daemon=True)
@@ -140,7 +140,7 @@ class StageRunner(threading.Thread):
         return {}
 
     def notify(self, hook: str, **kwargs: Any) -> None:
-        """Call a watcher hook's every implementation (:func:`demonet.plugins.notify`)."""
+        """Call a watcher hook's every implementation (:func:`demonet.runtime.plugins.notify`)."""
         notify(self.hooks, hook, self.alive_name, **kwargs)
 
     @property

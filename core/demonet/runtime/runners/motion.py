@@ -19,7 +19,7 @@ log = logging.getLogger("demonet.stage")
 class MotionRunner(StageRunner):
     """Observations in; demo boundaries and motion events (with their kind) out.
 
-    Everything it sends is in its log first (:mod:`demonet.motionlog`, ``motions.log`` in the model folder),
+    Everything it sends is in its log first (:mod:`demonet.domain.motionlog`, ``motions.log`` in the model folder),
     with the observation it came from; a restarted motion stage rebuilds from it what it had (the motion
     numbers of each demonstration, which observations it has turned into messages), asks the vision stage
     for what it reported meanwhile (``observations/log``) and goes on: an observation seen again (a stream

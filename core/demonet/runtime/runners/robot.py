@@ -29,7 +29,7 @@ class RobotOptions(Options):
 
 
 def step_line(entry: Any) -> str:
-    """One line of an :class:`~demonet.messages.ExecuteReply`'s ``steps`` for a journal entry."""
+    """One line of an :class:`~demonet.contract.messages.ExecuteReply`'s ``steps`` for a journal entry."""
     if isinstance(entry, Replan):
         return f"re-plan: {' '.join(entry.plan)}"
     if isinstance(entry, ReplanFailed):
@@ -38,7 +38,7 @@ def step_line(entry: Any) -> str:
 
 
 class RobotRunner(StageRunner):
-    """Answers execute queries through the core's executor (:mod:`demonet.executor`): each step with the
+    """Answers execute queries through the core's executor (:mod:`demonet.runtime.executor`): each step with the
     robot object, looking after each (when the robot can see), re-planning with ``planner`` from what is
     seen. It executes only the model it was started with (``net``, from ``model_dir``)."""
 
@@ -104,7 +104,7 @@ class RobotRunner(StageRunner):
     MAX_ID = 200
 
     def execute(self, req: m.ExecuteRequest) -> m.ExecuteReply:
-        """Run one request through the executor; one with an ``id`` is journaled (:mod:`demonet.journal`) and
+        """Run one request through the executor; one with an ``id`` is journaled (:mod:`demonet.runtime.journal`) and
         resumed, or answered again, when the same id comes back."""
         history: Run | None = None
         journal = None
