@@ -254,3 +254,11 @@ def test_the_architecture_picture_names_every_layer_and_every_module_in_it():
         there = {m for m in there if m.count(".") <= 1 and not m.endswith("__main__")}
         assert drawn == there, f"{name}/: drawn but not there {sorted(drawn - there)}, there but not drawn " \
                                f"{sorted(there - drawn)}"
+
+
+def test_python_dash_m_on_an_old_path_runs_the_module_at_its_new_one():
+    old = subprocess.run([sys.executable, "-m", "demonet.wire", "--stdout"], capture_output=True, text=True, timeout=60)
+    new = subprocess.run([sys.executable, "-m", "demonet.contract.wire", "--stdout"], capture_output=True, text=True,
+                         timeout=60)
+    assert old.returncode == new.returncode == 0, old.stderr + new.stderr
+    assert old.stdout == new.stdout and old.stdout.startswith("# ")
