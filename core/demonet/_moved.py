@@ -6,7 +6,8 @@ Plugins, tests, examples, scripts and users import ``demonet.messages``, ``demon
 and a finder first on ``sys.meta_path`` (installed by ``demonet/__init__.py``) answers an old path, or any
 module below one, with the module at the new path: the same module object, not a copy, so classes,
 ``isinstance``, ``monkeypatch`` and ``mock.patch("demonet.bus.X")`` behave as before. ``python -m OLD`` runs the
-new module. The core itself imports only the new paths (tests/test_structure.py checks it).
+new module. The core itself imports only the new paths (tests/test_structure.py checks it). ``demonet.testing``
+(the plugin authors' test kit) and ``demonet.vision`` (the vision toolkit) stay the names plugins use.
 """
 
 from __future__ import annotations
