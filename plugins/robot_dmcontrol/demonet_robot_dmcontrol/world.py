@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import atexit
 import queue
+import sys
 import threading
 import weakref
 from concurrent.futures import Future
@@ -124,18 +125,25 @@ class World:
 
     def close(self) -> None:
         """Free the physics and its rendering context (on the render thread); the world is unusable after.
-        Done at interpreter exit for a world still open, before dm_control's own clean-up."""
+        Done at interpreter exit for a world that rendered and is still open, before dm_control's own clean-up."""
         physics, self.physics = getattr(self, "physics", None), None
-        if self._at_exit is not None:
-            atexit.unregister(self._at_exit)
-            self._at_exit = None
-        if physics is not None:
+        at_exit, self._at_exit = getattr(self, "_at_exit", None), None
+        if at_exit is not None:
+            atexit.unregister(at_exit)
+        if physics is None:
+            return
+        if at_exit is None:  # it never rendered: no context bound to a thread, freed here
+            physics.free()
+        elif not sys.is_finalizing():
             _renderer().call(physics.free)
 
-    def __del__(self) -> None:
+    def __del__(self, _finalizing: Callable[[], bool] = sys.is_finalizing) -> None:
+        # (is_finalizing bound now: late in finalization the module's globals are gone)
+        if _finalizing():  # the process ends, and every world that rendered was closed at exit: wait on no
+            return  # thread, the render thread may be gone (waiting on it hung `demonet demo` at exit)
         try:
             self.close()
-        except Exception:  # (at interpreter exit the render thread may be gone; nothing left to free then)
+        except Exception:  # (nothing left to free)
             pass
 
     # ---------------------------------------------------------------- blocks
