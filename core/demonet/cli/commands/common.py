@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import threading
+import weakref
 from typing import Any, Callable
 
 EXIT_USAGE = 2
@@ -93,13 +94,20 @@ def bus_config(args: argparse.Namespace):
                      insecure=bool(getattr(args, "insecure", False)) or BusConfig().insecure)
 
 
+_RELAYED: "weakref.WeakSet[threading.Event]" = weakref.WeakSet()  # the events signals already set
+
+
 def catch_signals(stop: threading.Event) -> None:
     """SIGTERM and SIGINT set ``stop`` from now on (before a stage says it is alive: a signal sent the moment
     its token shows is a clean stop, not a kill).
 
     The handler only writes a byte to a pipe; a thread sets ``stop``. Setting the event in the handler takes
     the event's lock, which the main thread holds while it waits on the event: a signal landing then hung the
-    process for good (a router SIGTERMed under load never exited)."""
+    process for good (a router SIGTERMed under load never exited). Once per event: a second call (a stage's
+    early catch, then its wait) keeps the first pipe and thread."""
+    if stop in _RELAYED:
+        return
+    _RELAYED.add(stop)
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
 
