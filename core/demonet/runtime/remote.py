@@ -97,6 +97,8 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = TIMEOUT, st
             replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=run_timeout,
                                                 accept=lambda zid: bool(robot) and zid == robot)
             if not replies and not errors and bus.refused_replies > refused:
+                if not robot and bus.lease_holder("robot", timeout=3.0):
+                    continue  # the lease's token reached this session after it asked (a loaded machine): again
                 raise RuntimeError(f"refused the answer to request {request.id} from session(s) "
                                    f"{', '.join(sorted(z[:12] for z in bus.refused_from))}: "
                                    + (f"the cell's robot is session {robot[:12]}" if robot else
