@@ -1,7 +1,7 @@
 # `make demo` runs the main job, `make test` the tests; each bootstraps .venv on first use.
 VENV    := .venv
 STAMP   := $(VENV)/.installed
-PYPROJ  := pyproject.toml $(wildcard plugins/*/pyproject.toml) $(wildcard examples/*/pyproject.toml)
+PYPROJ  := pyproject.toml kit/pyproject.toml $(wildcard plugins/*/pyproject.toml) $(wildcard examples/*/pyproject.toml)
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
@@ -17,10 +17,9 @@ demo: $(STAMP)
 
 # the suite (every capability, each at least once); test-all adds the slow tier: the same checks again on more
 # conditions, looks, frame sizes and kills (tests marked slow)
-# in two processes (pytest-xdist, a test file to a process), then the tests that install plugins, alone
+# in two processes (pytest-xdist, a test file to a process)
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow and not serial"
-	$(VENV)/bin/python -m pytest -q -m "serial and not slow"
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow"
 
 test-all: $(STAMP)
 	$(VENV)/bin/python -m pytest -q

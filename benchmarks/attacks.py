@@ -328,7 +328,7 @@ def identity(tmp: Path, runs: int):
     from test_security import FORGER, small_model
 
     from demonet import messages as m
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.bus import Bus, BusConfig
 
     def cell_with(*extra: list[str], cell: str, lease: str = "plain"):

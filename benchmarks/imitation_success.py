@@ -17,7 +17,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
-from demonet.demo import CASES, MODELS
+from demonet_kit.demo import CASES, MODELS
 from demonet.pipeline import learn
 from demonet.plugins import manager
 
@@ -29,7 +29,7 @@ def main() -> int:
     pm = manager()
     sim = pm.create("robot", "dmcontrol", {})
     from demonet_robot_dmcontrol.demonstrator import demonstrate
-    from demonet.scenario import load_scenario
+    from demonet_kit.scenario import load_scenario
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

@@ -24,8 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from demonet.conditions import conditions_for
-from demonet.visioncheck import film_set
+from demonet_kit.conditions import conditions_for
+from demonet_kit.visioncheck import film_set
 
 HERE = Path(__file__).resolve().parents[1]
 

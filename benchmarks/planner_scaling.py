@@ -215,7 +215,7 @@ def grounded_main(sizes: list[int], budget: float, repeat: int) -> int:
 
 
 def make(family: str, size: str):
-    from demonet.netfamilies import family_a, family_b
+    from demonet_kit.netfamilies import family_a, family_b
 
     if family == "a":
         return family_a(int(size))

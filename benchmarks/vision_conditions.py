@@ -21,8 +21,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from demonet.conditions import NAMES, conditions_for, with_look
-from demonet.visioncheck import check_cases, film_set
+from demonet_kit.conditions import NAMES, conditions_for, with_look
+from demonet_kit.visioncheck import check_cases, film_set
 
 
 def main() -> int:

@@ -20,7 +20,7 @@ fi
 
 [ -x .venv/bin/python ] || python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip >/dev/null 2>&1 || true
-pkgs=(-e ".[test]")
+pkgs=(-e ".[test]" -e kit)  # the core, its simulation kit, every plugin and example
 for d in plugins/*/ examples/*/; do
   [ -f "$d/pyproject.toml" ] && pkgs+=(-e "$d")
 done

@@ -2,6 +2,7 @@
 
 import inspect
 import json
+import os
 import re
 import signal
 import subprocess
@@ -21,7 +22,9 @@ PIP = [sys.executable, "-m", "pip"]
 
 @pytest.fixture(scope="module")
 def new_plugins(tmp_path_factory):
-    """One plugin per stage from `demonet new-plugin`, pip-installed editable into this environment."""
+    """One plugin per stage from `demonet new-plugin`, pip-installed into a folder of their own that the
+    commands below see on their PYTHONPATH (:data:`TPL_ENV`): the environment the other tests run in (in
+    parallel, make test) never has them."""
     exe = str(Path(sys.executable).parent / "demonet")
     where = tmp_path_factory.mktemp("new-plugins")
     stages = ["source", "vision", "motion", "learner", "planner", "robot"]
@@ -30,29 +33,32 @@ def new_plugins(tmp_path_factory):
         res = subprocess.run([exe, "new-plugin", st, f"tpl-{st}", "--dir", str(where)], capture_output=True, text=True)
         assert res.returncode == 0, res.stderr
         dirs.append(where / f"demonet-tpl-{st}")
-    args = [a for d in dirs for a in ("-e", str(d))]
-    res = subprocess.run([*PIP, "install", "-q", "--no-deps", *args], capture_output=True, text=True)
+    site = where / "site"
+    res = subprocess.run([*PIP, "install", "-q", "--no-deps", "--target", str(site), *map(str, dirs)],
+                         capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
+    TPL_ENV.clear()
+    TPL_ENV.update({**os.environ, "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")])})
     yield dict(zip(stages, dirs))
-    subprocess.run([*PIP, "uninstall", "-q", "-y", *[f"demonet-tpl-{st}" for st in stages]], capture_output=True)
 
 
-@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
+TPL_ENV: dict[str, str] = {}  # the environment in which the new plugins are installed (new_plugins fills it)
+
+
 def test_new_plugins_appear_in_demonet_plugins_and_their_own_tests_pass(demonet_cmd, new_plugins):
-    out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, timeout=60).stdout
+    out = subprocess.run([*demonet_cmd, "plugins"], capture_output=True, text=True, timeout=60, env=TPL_ENV).stdout
     for stage, d in new_plugins.items():
         assert re.search(rf"^{stage}\s+tpl-{stage}\s+demonet-tpl-{stage} 0.1.0", out, re.M), out
         res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(d / "tests")],
-                             capture_output=True, text=True, timeout=120, cwd=d)
+                             capture_output=True, text=True, timeout=120, cwd=d, env=TPL_ENV)
         assert res.returncode == 0, res.stdout[-2000:]
 
 
-@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 @pytest.mark.parametrize("stage", ["vision", "motion", "learner", "robot"])
 def test_a_new_stage_runs_as_a_process_selected_by_name(demonet_cmd, new_plugins, stage, tmp_path):
     ep = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen([*demonet_cmd, "run", stage, "--impl", f"tpl-{stage}", "--listen", ep, "--cell", "tpl",
-                             "--model", str(tmp_path)], stderr=subprocess.PIPE, text=True)
+                             "--model", str(tmp_path)], stderr=subprocess.PIPE, text=True, env=TPL_ENV)
     try:
         with Bus(BusConfig(connect=[ep]), cell="tpl") as bus:
             assert bus.wait_alive([stage], timeout=15), proc.stderr.read() if proc.poll() is not None else ""
@@ -61,24 +67,24 @@ def test_a_new_stage_runs_as_a_process_selected_by_name(demonet_cmd, new_plugins
         assert proc.wait(5) == 0
 
 
-@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, new_plugins, tmp_path):
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.learner import PaperLearner
 
     PaperLearner(tmp_path / "m").learn(pc.two_block_exact())
     res = subprocess.run([*demonet_cmd, "plan", str(tmp_path / "m"), "--initial-marking", "p1,p2", "--final-marking",
-                          "p4,p5", "--planner", "tpl-planner", "--json"], capture_output=True, text=True, timeout=60)
+                          "p4,p5", "--planner", "tpl-planner", "--json"], capture_output=True, text=True, timeout=60,
+                         env=TPL_ENV)
     assert res.returncode == 0 and '"plan": ["t1", "t2"]' in res.stdout, res.stderr
     ep = f"tcp/127.0.0.1:{free_port()}"
     vis = subprocess.Popen([*demonet_cmd, "run", "vision", "--impl", "tpl-vision", "--listen", ep, "--cell", "src"],
-                           stderr=subprocess.DEVNULL)
+                           stderr=subprocess.DEVNULL, env=TPL_ENV)
     try:
         with Bus(BusConfig(connect=[ep]), cell="src") as bus:
             assert bus.wait_alive(["vision"], timeout=15)
             inbox = bus.subscribe(bus.keys.observations)
             src = subprocess.run([*demonet_cmd, "run", "source", "--impl", "tpl-source", "--connect", ep, "--cell",
-                                  "src"], capture_output=True, text=True, timeout=60)
+                                  "src"], capture_output=True, text=True, timeout=60, env=TPL_ENV)
             assert src.returncode == 0, src.stderr
             got = []
             while len(got) < 31 and (item := inbox.get(timeout=10)) is not None:
@@ -89,24 +95,23 @@ def test_a_new_planner_plans_and_a_new_source_feeds_the_pipeline(demonet_cmd, ne
         vis.wait(5)
 
 
-@pytest.mark.serial  # installs plugins into the environment: not beside other tests (make test)
 def test_a_new_vision_learns_the_2_block_net_and_plans_from_pictures_with_its_own_model(demonet_cmd, new_plugins,
                                                                                       tmp_path):
     """The template's vision supplies only labellers (the core's toolkit does the rest): `learn` with it gives
     the paper's 2-block net, and `plan` reads the pictures with the vision that learned the model (no
     --impl-vision), not the default one."""
     film = subprocess.run([*demonet_cmd, "demonstrate", "2block-exact", "--renderer", "drawn", "--size", "320x240",
-                           "--out", str(tmp_path / "v")], capture_output=True, text=True, timeout=300)
+                           "--out", str(tmp_path / "v")], capture_output=True, text=True, timeout=300, env=TPL_ENV)
     assert film.returncode == 0, film.stderr
     res = subprocess.run([*demonet_cmd, "learn", str(tmp_path / "v" / "2block-exact.mp4"), "--out",
                           str(tmp_path / "m"), "--impl-vision", "tpl-vision", "--quiet"],
-                         capture_output=True, text=True, timeout=300)
+                         capture_output=True, text=True, timeout=300, env=TPL_ENV)
     assert res.returncode == 0, res.stderr
     assert "5 places, 2 transitions" in res.stdout, res.stdout
     assert json.loads((tmp_path / "m" / "stages.json").read_text())["vision"]["distribution"] == "demonet-tpl-vision"
     plan = subprocess.run([*demonet_cmd, "plan", str(tmp_path / "m"), "--initial", str(tmp_path / "v" / "initial.png"),
                            "--final", str(tmp_path / "v" / "final.png"), "--json"],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, env=TPL_ENV)
     assert plan.returncode == 0, plan.stderr
     assert json.loads(plan.stdout)["plan"] == ["t1", "t2"]
 
@@ -208,7 +213,7 @@ def test_a_plugin_that_raises_or_returns_the_wrong_type_is_named_and_fails_fast(
     assert res.returncode != 0
     assert "vision 'raises' (bad-calls 9.9) raised ZeroDivisionError in process" in res.stderr, res.stderr
     assert "acknowledged" not in res.stderr
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.learner import PaperLearner
 
     PaperLearner(tmp_path / "net").learn(pc.two_block_exact())
@@ -248,7 +253,7 @@ def two_block_cell(bus, pm, model_dir=None):
     """A learner and a planner runner (with the plugins' hooks) in ``bus``'s cell, fed the paper's 2-block
     demonstration until the learner has its end. The learner holds the cell's learner lease (a planner takes
     its net only from the lease holder)."""
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.stage import LearnerRunner, PlannerRunner
 
     opts = {"model_dir": str(model_dir)} if model_dir else {}

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.learner import PaperLearner
 
 
@@ -90,8 +90,8 @@ def test_python_dash_m_demonet_lists_every_command():
 
     for argv in (["-m", "demonet"], ["-m", "demonet.cli"]):
         out = subprocess.run([sys.executable, *argv, "--help"], capture_output=True, text=True, timeout=60).stdout
-        missing = [c for c in COMMANDS if f"    {c} " not in out and f"    {c}\n" not in out]
-        assert len(COMMANDS) >= 14 and not missing, (argv, missing)
+        missing = [c for c in [*COMMANDS, "demonstrate", "demo"] if f"    {c} " not in out and f"    {c}\n" not in out]
+        assert len(COMMANDS) >= 12 and not missing, (argv, missing)  # demonstrate, demo: the kit's (a plugin's)
 
 
 def test_learn_with_connect_can_be_watched_from_another_session(demonet_cmd, demonet_bus, demonet_endpoint,

@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 import pytest
 
-from demonet.conditions import NAMES, SKIN_TONES, SLEEVES, conditions_for
-from demonet.visioncheck import check_cases, film_set
+from demonet_kit.conditions import NAMES, SKIN_TONES, SLEEVES, conditions_for
+from demonet_kit.visioncheck import check_cases, film_set
 
 _films: dict = {}
 PAPER = ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other")  # the paper's videos
@@ -145,7 +145,7 @@ def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
     """Every skin tone, sleeve, glove (a red one included) and robot arm, reaching in from the frame's
     border into a video that began with the empty table, lit from dark to bright, under warm and cool casts, JPEG-compressed: whatever is segmented of
     it is the demonstrator's, never a block; the same colour lying apart on the table is a block."""
-    from demonet.conditions import ARMS, GLOVES
+    from demonet_kit.conditions import ARMS, GLOVES
     from demonet.vision.segment import Segmenter
 
     rng = np.random.default_rng(0)
@@ -169,9 +169,9 @@ def test_no_skin_tone_sleeve_glove_or_robot_arm_is_ever_a_block():
 
 def test_blocks_of_every_supported_colour_are_found_under_casts_and_shadows(tmp_path):
     """Six colours (red, green, blue, yellow, magenta, cyan), warm/cool cast, +-15 % exposure, shadows."""
-    from demonet.conditions import CameraEffects
-    from demonet.drawn import Drawer
-    from demonet.scenario import parse_scenario
+    from demonet_kit.conditions import CameraEffects
+    from demonet_kit.drawn import Drawer
+    from demonet_kit.scenario import parse_scenario
     from demonet.vision.segment import hue_name, segment
 
     sc = parse_scenario({"blocks": {"red": "LL", "green": "L", "blue": "LC", "yellow": "RC", "magenta": "R",

@@ -233,7 +233,7 @@ def test_a_robot_without_observe_is_one_that_cannot_look():
 def test_situation_json_is_written_and_read_by_one_schema(tmp_path):
     """situation.json: the typed Situation, written and read by demonet.usecases.situation; the recovery reads
     it typed; a file that is not one is a one-line error naming it."""
-    from demonet.recovery import correction_scenario
+    from demonet_kit.recovery import correction_scenario
     from demonet.usecases.situation import (Situation, SituationBlock, SituationPlace, read_situation,
                                             write_situation)
 

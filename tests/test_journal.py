@@ -6,7 +6,7 @@ nothing done before; a torn last line is cut off; old runs are compacted away.""
 import pytest
 
 from demonet import StepResult
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.executor import Executor
 from demonet import messages as m
 from demonet.journal import KEEP, ExecutionJournal, Replan, ReplanFailed, Request, Run, Start, Step

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from demonet import messages as m
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.learner import PaperLearner
 from demonet.modelio import load_net
 

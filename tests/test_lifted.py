@@ -9,9 +9,9 @@ import subprocess
 
 import pytest
 
-from demonet import paper_cases
+from demonet_kit import paper_cases
 from demonet.interfaces import Block, Budget
-from demonet.layouts import LayoutError, parse_goal, scene
+from demonet_kit.layouts import LayoutError, parse_goal, scene
 from demonet.learner import PaperLearner
 from demonet.lifted import (GroundingError, LiftedLearner, SceneBlock, ground, read_lifted, scene_from_positions,
                             schemas_of)

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 import pytest
 
-from demonet.conditions import conditions_for, with_look
-from demonet.visioncheck import check_cases, film_set
+from demonet_kit.conditions import conditions_for, with_look
+from demonet_kit.visioncheck import check_cases, film_set
 
 
 def _check(tmp_path, renderer, look, who, conds="", size=(320, 240), vision=None):
@@ -59,10 +59,10 @@ def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path)
     """A picture of the 2-block task with the blue block two block widths past where any demonstration
     put a block: plan refuses it in one line naming the block and where it stands (som snapped it to the
     nearest location before); the same picture with the block where it was plans."""
-    from demonet.conditions import Conditions
-    from demonet.drawn import Drawer, film
+    from demonet_kit.conditions import Conditions
+    from demonet_kit.drawn import Drawer, film
     from demonet.pipeline import learn
-    from demonet.scenario import load_scenario
+    from demonet_kit.scenario import load_scenario
 
     sc = load_scenario("2block-exact")
     paths = film(sc, tmp_path / "f", Conditions(), 320, 240)
@@ -84,8 +84,8 @@ def test_a_block_far_from_every_learned_location_is_an_error_naming_it(tmp_path)
 
 
 def test_demonet_look_shows_blocks_the_demonstrator_and_what_was_rejected(tmp_path):
-    from demonet.drawn import film
-    from demonet.scenario import load_scenario
+    from demonet_kit.drawn import film
+    from demonet_kit.scenario import load_scenario
 
     c = with_look(conditions_for("clutter", seed=2), "wood", "glove:red")
     paths = film(load_scenario("3block-exact"), tmp_path / "f", c, 320, 240)

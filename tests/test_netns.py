@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 
 DATA = Path(__file__).parent / "data"
 EXE = str(Path(sys.executable).parent / "demonet")

@@ -5,7 +5,7 @@ import subprocess
 
 import pytest
 
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 
 PLANNERS = ["dfs-tree", "bfs", "astar"]
 

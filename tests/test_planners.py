@@ -7,7 +7,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from demonet import Budget, PetriNet, PlanningError
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.learner import PaperLearner
 from demonet.petri import BudgetExceeded, Unbounded, Unreachable
 from demonet.plugins import manager
@@ -84,7 +84,7 @@ def test_unbounded_net_is_an_error_never_a_plan(name):
 
 @pytest.mark.parametrize("name", ["dfs-tree", "bfs"])
 def test_budget_is_reported(name):
-    from demonet.netfamilies import family_a
+    from demonet_kit.netfamilies import family_a
 
     net, initial, final = family_a(14)
     with pytest.raises(BudgetExceeded, match="budget"):
@@ -92,7 +92,7 @@ def test_budget_is_reported(name):
 
 
 def test_astar_scales_on_concurrent_moves():
-    from demonet.netfamilies import family_a, family_b
+    from demonet_kit.netfamilies import family_a, family_b
 
     net, initial, final = family_a(100)
     r = planner("astar").plan(net, initial, final, Budget(max_states=100_000))

@@ -2,7 +2,7 @@
 
 import pytest
 
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.learner import PaperLearner
 from demonet.pnml import PnmlError, read_pnml, write_pnml
 
@@ -87,7 +87,7 @@ def test_pnml_carries_net_svgs_layout_and_pm4py_still_reads_it(tmp_path):
     same graph), and PM4Py imports the file as before."""
     import xml.etree.ElementTree as ET
 
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.draw import layout
     from demonet.learner import PaperLearner
     from demonet.pnml import read_pnml, write_pnml
@@ -114,7 +114,7 @@ def test_pnml_carries_net_svgs_layout_and_pm4py_still_reads_it(tmp_path):
 
 
 def test_the_reachability_picture_names_places_by_meaning():
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.draw import reachability_graph
     from demonet.learner import PaperLearner
 

@@ -10,7 +10,7 @@ import pytest
 import zenoh
 
 from demonet import messages as m
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.bus import Bus, BusConfig
 from demonet.testing import free_port
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from demonet.recovery import correction_scenario
+from demonet_kit.recovery import correction_scenario
 
 DATA = Path(__file__).parent / "data" / "situations"
 

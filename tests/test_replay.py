@@ -11,7 +11,7 @@ import msgspec
 import pytest
 
 from demonet import messages as m
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.bus import Bus, BusConfig
 from demonet.record import read_messages
 from demonet.testing import free_port

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from demonet import messages as m
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.bus import Bus, BusConfig
 from demonet.learner import PaperLearner
 from demonet.testing import free_port
@@ -154,7 +154,7 @@ def test_fuzzed_messages_at_every_stage_key_leave_every_stage_running_and_the_mo
 
 WRITER = """
 import sys
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.learner import PaperLearner
 lr = PaperLearner(sys.argv[1])
 print("ready", flush=True)

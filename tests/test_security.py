@@ -195,7 +195,7 @@ with Bus(BusConfig(connect=[sys.argv[1]], mode="client"), cell=sys.argv[2]) as b
 
 
 def small_model(where):
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.learner import PaperLearner
 
     PaperLearner(where).learn(pc.two_block_exact())
@@ -226,7 +226,7 @@ class LoopbackRouter:
 
 def test_a_forged_robot_and_a_forged_net_are_not_taken(demonet_cmd, tmp_path):
     from demonet import messages as m
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.bus import Bus, BusConfig
 
     model = small_model(tmp_path / "model")
@@ -312,7 +312,7 @@ def test_a_stream_is_its_publishers_and_a_replay_is_a_new_stream():
 
 def test_the_planner_takes_the_net_of_the_cells_one_learner_only(demonet_cmd, tmp_path):
     from demonet import messages as m
-    from demonet import paper_cases as pc
+    from demonet_kit import paper_cases as pc
     from demonet.bus import Bus, BusConfig
 
     model = small_model(tmp_path / "model")

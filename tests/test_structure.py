@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-ROOTS = [ROOT / "core"] + sorted(p for p in (ROOT / "plugins").iterdir() if p.is_dir())
+ROOTS = [ROOT / "core", ROOT / "kit"] + sorted(p for p in (ROOT / "plugins").iterdir() if p.is_dir())
+LIBRARIES = ("demonet", "demonet_kit")  # what a plugin may import: the core, and the simulation kit (kit/)
 
 
 def modules() -> dict[str, tuple[Path, bool]]:
@@ -103,8 +104,20 @@ def test_no_plugin_imports_another_and_the_core_imports_none():
     edges = imports(mods)
     for mod, targets in edges.items():
         top = mod.split(".")[0]
-        bad = [t for t in targets if t.split(".")[0] not in (top, "demonet")]
+        allowed = ("demonet",) if top == "demonet" else (top, *LIBRARIES) if top not in LIBRARIES else LIBRARIES
+        bad = [t for t in targets if t.split(".")[0] not in allowed]
         assert not bad, f"{mod} imports {bad}"
+
+
+def test_the_core_holds_no_simulation_kit():
+    """The kit (scenarios, conditions, the drawn renderer, the paper's cases, the demo...) is its own
+    distribution: the core imports none of it, anywhere, lazily neither, and ships no scenario file."""
+    edges = imports(modules())
+    bad = sorted(f"{m} imports {t}" for m, targets in edges.items() if m.split(".")[0] == "demonet"
+                 for t in targets if t.split(".")[0] == "demonet_kit")
+    assert not bad, bad
+    assert not list((ROOT / "core").rglob("*.yaml"))
+    assert "demonet_kit" in {m.split(".")[0] for m in modules()} and "demonet_kit.hooks" in modules()
 
 
 def test_building_the_plugin_table_imports_neither_the_cli_nor_argparse():
@@ -139,7 +152,7 @@ def test_the_core_names_no_plugin_outside_its_table_of_defaults():
 
 # The core's layers, lowest first: a module of one imports its own layer and the layers below it, never one above.
 # docs/architecture.md opens with their picture (checked below); demonet/_moved.py keeps the old flat paths working.
-LAYERS = ("contract", "domain", "perception", "runtime", "usecases", "kit", "tools", "cli")
+LAYERS = ("contract", "domain", "perception", "runtime", "usecases", "tools", "cli")
 OUTSIDE = {"demonet", "demonet.__main__", "demonet._moved"}  # the package's face, `python -m demonet`, the old paths
 CORE = ROOT / "core" / "demonet"
 

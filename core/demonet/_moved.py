@@ -7,7 +7,9 @@ and a finder first on ``sys.meta_path`` (installed by ``demonet/__init__.py``) a
 module below one, with the module at the new path: the same module object, not a copy, so classes,
 ``isinstance``, ``monkeypatch`` and ``mock.patch("demonet.bus.X")`` behave as before. ``python -m OLD`` runs the
 new module. The core itself imports only the new paths (tests/test_structure.py checks it). ``demonet.testing``
-(the plugin authors' test kit) and ``demonet.vision`` (the vision toolkit) stay the names plugins use.
+(the plugin authors' test kit) and ``demonet.vision`` (the vision toolkit) stay the names plugins use. The
+simulation kit left the core for a distribution of its own (``kit/``: ``demonet_kit``); its old paths
+(``demonet.kit.*``, ``demonet.arm``, ``demonet.scenario``, ...) import its modules there when it is installed.
 """
 
 from __future__ import annotations
@@ -21,30 +23,31 @@ import sys
 # old path -> new path (a package's old path covers every module below it)
 MOVED: dict[str, str] = {
     "demonet.acl": "demonet.runtime.acl",
-    "demonet.arm": "demonet.kit.arm",
+    "demonet.arm": "demonet_kit.arm",
     "demonet.builtin": "demonet.runtime.builtin",
     "demonet.bus": "demonet.runtime.bus",
     "demonet.commands": "demonet.cli.commands",
-    "demonet.conditions": "demonet.kit.conditions",
-    "demonet.demo": "demonet.kit.demo",
+    "demonet.conditions": "demonet_kit.conditions",
+    "demonet.demo": "demonet_kit.demo",
     "demonet.draw": "demonet.domain.draw",
-    "demonet.drawn": "demonet.kit.drawn",
+    "demonet.drawn": "demonet_kit.drawn",
     "demonet.executor": "demonet.runtime.executor",
     "demonet.files": "demonet.domain.files",
     "demonet.guard": "demonet.runtime.guard",
     "demonet.hookspecs": "demonet.contract.hookspecs",
     "demonet.interfaces": "demonet.contract.interfaces",
     "demonet.journal": "demonet.runtime.journal",
+    "demonet.kit": "demonet_kit",  # the simulation and evaluation kit, its own distribution (kit/, demonet-kit)
     "demonet.launch": "demonet.runtime.launch",
-    "demonet.layouts": "demonet.kit.layouts",
+    "demonet.layouts": "demonet_kit.layouts",
     "demonet.learner": "demonet.domain.learner",
     "demonet.lifted": "demonet.domain.lifted",
     "demonet.messages": "demonet.contract.messages",
     "demonet.model": "demonet.domain.model",
     "demonet.modelio": "demonet.domain.modelio",
     "demonet.motionlog": "demonet.domain.motionlog",
-    "demonet.netfamilies": "demonet.kit.netfamilies",
-    "demonet.paper_cases": "demonet.kit.paper_cases",
+    "demonet.netfamilies": "demonet_kit.netfamilies",
+    "demonet.paper_cases": "demonet_kit.paper_cases",
     "demonet.pddl": "demonet.domain.pddl",
     "demonet.petri": "demonet.domain.petri",
     "demonet.pipeline": "demonet.usecases.learn",
@@ -52,17 +55,17 @@ MOVED: dict[str, str] = {
     "demonet.plugins": "demonet.runtime.plugins",
     "demonet.pnml": "demonet.domain.pnml",
     "demonet.record": "demonet.runtime.record",
-    "demonet.recovery": "demonet.kit.recovery",
+    "demonet.recovery": "demonet_kit.recovery",
     "demonet.remote": "demonet.runtime.remote",
     "demonet.ros2": "demonet.tools.ros2",
     "demonet.scaffold": "demonet.tools.scaffold",
-    "demonet.scenario": "demonet.kit.scenario",
+    "demonet.scenario": "demonet_kit.scenario",
     "demonet.sources": "demonet.perception.sources",
     "demonet.stage": "demonet.runtime.runners",
     "demonet.testing": "demonet.tools.testing",
     "demonet.view": "demonet.tools.view",
     "demonet.vision": "demonet.perception.vision",
-    "demonet.visioncheck": "demonet.kit.visioncheck",
+    "demonet.visioncheck": "demonet_kit.visioncheck",
     "demonet.watch": "demonet.runtime.watch",
     "demonet.wire": "demonet.contract.wire",
     "demonet.wsrelay": "demonet.tools.wsrelay",

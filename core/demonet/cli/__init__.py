@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from typing import Any
 
 from demonet import __version__
 
@@ -18,10 +19,12 @@ from .commands.common import EXIT_UNREACHABLE, EXIT_USAGE
 
 log = logging.getLogger("demonet")
 
-COMMANDS = {name: fn for group in GROUPS for name, fn in group.COMMANDS.items()}
+COMMANDS = {name: fn for group in GROUPS for name, fn in group.COMMANDS.items()}  # the core's own
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(commands: dict[str, Any] | None = None) -> argparse.ArgumentParser:
+    """The parser of the core's commands and, when ``commands`` (a dict) is given, the plugins' too (their
+    runs put in it by name)."""
     p = argparse.ArgumentParser(prog="demonet", description="Learn a Petri net of a task from videos of it being "
                                 "done, plan with it, and have a robot imitate it.")
     p.add_argument("--version", action="version", version=f"demonet {__version__}")
@@ -30,11 +33,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     for group in GROUPS:
         group.register(sub)
+    if commands is not None:
+        commands.update(plugin_commands(sub))
     return p
 
 
+def plugin_commands(sub: Any) -> dict[str, Any]:
+    """The plugins' commands (hook ``demonet_commands``: the simulation kit's ``demonstrate`` and ``demo``),
+    added to the parser; name -> run."""
+    from demonet.runtime.plugins import manager
+
+    out = {}
+    for c in manager().commands(taken=COMMANDS):
+        c.arguments(sub.add_parser(c.name, help=c.help))
+        out[c.name] = c.run
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    commands = dict(COMMANDS)
+    parser = build_parser(commands)
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
@@ -46,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     from demonet.runtime.plugins import PluginError, UnknownImplementation
 
     try:
-        return COMMANDS[args.command](args)
+        return commands[args.command](args)
     except (ValueError, ModelError, UnknownImplementation, PluginError, PlanningError, OSError,
             RuntimeError) as exc:  # OSError: a path that exists as a file, a folder that cannot be written, ...
         print(f"demonet: error: {exc}", file=sys.stderr)

@@ -8,14 +8,15 @@ builds its table of implementations (``demonet plugins``, ``--impl NAME``), and
 every stage. An implementation's ``factory(options)`` must return an object that
 follows the stage's protocol in :mod:`demonet.contract.interfaces`; the core checks that.
 
-Two more hooks let plugins watch the pipeline without being a stage.
+Three more hooks let plugins watch the pipeline without being a stage; two let a plugin add to the command
+line: its own commands, and the correction a simulated demonstrator films for ``imitate --corrections auto``.
 """
 
 from __future__ import annotations
 
 import pluggy
 
-from .interfaces import Implementation
+from .interfaces import Command, Implementation
 
 hookspec = pluggy.HookspecMarker("demonet")
 
@@ -122,4 +123,23 @@ def demonet_step_done(event: object) -> None:
     :class:`~demonet.contract.messages.StepEvent` of a plan being carried out: each step, each re-plan, the end.
 
     Returns: nothing; every plugin that implements it is called.
+    """
+
+
+# ------------------------------------------------------------ the command line
+@hookspec
+def demonet_commands() -> list[Command]:
+    """Subcommands a plugin adds to ``demonet`` (the simulation kit adds ``demonstrate`` and ``demo``).
+
+    Returns: a list of :class:`~demonet.contract.interfaces.Command`; every plugin's are added. A name the
+    core or another plugin already has is refused with a warning (the first one stays).
+    """
+
+
+@hookspec(firstresult=True)
+def demonet_film_correction(situation_dir: str, out: str) -> dict | None:
+    """Film a person (a simulated demonstrator) putting right the situation an imitation stopped in
+    (``situation_dir/situation.json``), for ``imitate --corrections auto``, which then learns the film.
+
+    Returns: what was filmed (``{"video": PATH, ...}``), or None if this plugin cannot; the first answer wins.
     """

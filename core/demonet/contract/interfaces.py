@@ -38,6 +38,21 @@ class Implementation:
     provides: tuple[type, ...] = ()  # the object's capabilities beyond its stage's protocol (a robot's World, ...)
 
 
+@dataclass(frozen=True)
+class Command:
+    """A ``demonet`` subcommand a plugin adds (hook ``demonet_commands``): ``demonet NAME ...``.
+
+    ``arguments(parser)`` adds its options to its ``argparse`` parser; ``run(args)`` carries it out and returns
+    the exit code. Errors a user can fix are raised as ``ValueError``/``OSError`` (one line, exit 1), as the
+    core's own commands do.
+    """
+
+    name: str
+    help: str
+    arguments: Callable[[Any], None]
+    run: Callable[[Any], int]
+
+
 @runtime_checkable
 class Source(Protocol):
     """Produces frames. ``live`` sources (a webcam) are read latest-frame-first;
@@ -136,8 +151,8 @@ class Robot(Protocol):
     ``observe()`` is the marking it sees now, or None when it cannot look (a blind robot: the executor takes an
     acknowledged step as done and a failed one as not done); it raises :class:`OutsideNet` when what it sees
     is no marking of the net. What else a robot can do it declares, as typed capabilities
-    (``Implementation(..., provides=(World, Looks, ...))``, below), never found by looking for a method.
-    Optional, as before: ``attach_bus(bus)``, to talk to hardware over the robot stage's own zenoh session."""
+    (``Implementation(..., provides=(World, Looks, ...))``, below), never found by looking for a method: a
+    robot that talks to hardware over the caller's zenoh session declares :class:`OnBus`."""
 
     def execute_step(self, step: "PlanStep") -> "StepResult": ...
 
@@ -230,7 +245,29 @@ class Films(Protocol):
         ...
 
 
-CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films}
+@runtime_checkable
+class OnBus(Protocol):
+    """A robot that talks to its hardware over zenoh: the robot stage (or ``demonet imitate``) hands it its own
+    session on the cell (``attach_bus``) before the first step, and ``close()`` when it is done with it (what
+    the robot opened itself it closes there)."""
+
+    def attach_bus(self, bus: Any) -> None: ...
+
+    def close(self) -> None: ...
+
+
+# ------------------------------------------------------------------ a learner's capability
+@runtime_checkable
+class Grounds(Protocol):
+    """A learner whose model is of a kind of block, not of named ones (the ``lifted`` learner): it grounds
+    the model for a scene, the blocks of a start and a goal picture (:class:`~demonet.contract.interfaces.Block`
+    lists), as a net over those blocks and the table spots they need."""
+
+    def ground(self, start: Any, goal: Any) -> Any: ...
+
+
+CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films,
+                                 "OnBus": OnBus, "Grounds": Grounds}
 
 
 def capability(obj: Any, cap: type) -> Any:

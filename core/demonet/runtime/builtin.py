@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from demonet.contract.interfaces import Implementation
+from demonet.contract.interfaces import Grounds, Implementation
 from .plugins import hookimpl
 
 
@@ -16,7 +16,7 @@ def demonet_learner_implementations() -> list[Implementation]:
                            "the paper's five steps: states -> places, motion kinds -> transitions"),
             Implementation("lifted", lambda o: LiftedLearner(o.get("model_dir")),
                            "the paper's net, and moves with locations as parameters (lifted.json), grounded "
-                           "for each scene: new layouts, more blocks")]
+                           "for each scene: new layouts, more blocks", provides=(Grounds,))]
 
 
 @hookimpl

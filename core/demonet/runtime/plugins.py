@@ -16,7 +16,7 @@ import pluggy
 
 from demonet.contract import hookspecs
 from .guard import Guarded, PluginError
-from demonet.contract.interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Implementation
+from demonet.contract.interfaces import CAPABILITIES, PROTOCOLS, SPECS, STAGES, Command, Implementation
 
 log = logging.getLogger("demonet.plugins")
 
@@ -98,22 +98,9 @@ class PluginManager:
             return self._table
         table: dict[str, dict[str, Implementation]] = {s: {} for s in STAGES}
         for stage in STAGES:
-            hook = SPECS[stage].hook  # demonet_<stage>_implementations, as the stage's declaration names it
-            caller = getattr(self.pm.hook, hook)
-            for impl in caller.get_hookimpls():
-                info = self.plugins.get(impl.plugin_name)
-                dist = info.distribution if info else "?"
-                version = info.version if info else "?"
-                try:
-                    result = impl.function()
-                except Exception as exc:
-                    self._problem(f"plugin {impl.plugin_name!r} ({dist}) raised in "
-                                  f"{hook}: {type(exc).__name__}: {exc}")
-                    continue
-                if not isinstance(result, (list, tuple)) or not all(isinstance(r, Implementation) for r in result):
-                    self._problem(f"plugin {impl.plugin_name!r} ({dist}) returned {type(result).__name__} from "
-                                  f"{hook}; expected a list of demonet.Implementation")
-                    continue
+            # demonet_<stage>_implementations, as the stage's declaration names it
+            hook = SPECS[stage].hook
+            for impl, dist, version, result in self._lists(hook, Implementation, "demonet.Implementation"):
                 for r in result:
                     if r.name in table[stage]:
                         other = table[stage][r.name]
@@ -125,6 +112,39 @@ class PluginManager:
                     )
         self._table = table
         return table
+
+    def _lists(self, hook: str, kind: type, named: str) -> Iterable[tuple[Any, str, str, list]]:
+        """Each plugin's answer to a hook that returns a list of ``kind``, as (hook implementation, its
+        distribution, version, the list); a plugin that raises or answers something else is a problem, skipped."""
+        for impl in getattr(self.pm.hook, hook).get_hookimpls():
+            info = self.plugins.get(impl.plugin_name)
+            dist = info.distribution if info else "?"
+            version = info.version if info else "?"
+            try:
+                result = impl.function()
+            except Exception as exc:
+                self._problem(f"plugin {impl.plugin_name!r} ({dist}) raised in {hook}: {type(exc).__name__}: {exc}")
+                continue
+            if not isinstance(result, (list, tuple)) or not all(isinstance(r, kind) for r in result):
+                self._problem(f"plugin {impl.plugin_name!r} ({dist}) returned {type(result).__name__} from "
+                              f"{hook}; expected a list of {named}")
+                continue
+            yield impl, dist, version, list(result)
+
+    def commands(self, taken: Iterable[str] = ()) -> list[Command]:
+        """The subcommands plugins add (hook ``demonet_commands``), in plugin order; one whose name is
+        ``taken`` (a core command) or already added is refused with a problem, as is a plugin that raises or
+        returns something else than Commands."""
+        seen, out = set(taken), []
+        for _, dist, _, result in self._lists("demonet_commands", Command, "demonet.contract.interfaces.Command"):
+            for c in result:
+                if c.name in seen:
+                    self._problem(f"command {c.name!r} of {dist} clashes with one demonet already has; "
+                                  f"keeping the first")
+                    continue
+                seen.add(c.name)
+                out.append(c)
+        return sorted(out, key=lambda c: c.name)
 
     def names(self, stage: str) -> list[str]:
         return sorted(self.table()[stage])

@@ -225,10 +225,10 @@ TESTS = {
     frames = list(src.frames())
     assert frames[-1].eos and len(frames) == 31
 ''',
-    "vision": '''    from demonet.conditions import conditions_for
-    from demonet.drawn import film
+    "vision": '''    from demonet_kit.conditions import conditions_for
+    from demonet_kit.drawn import film
     from demonet.pipeline import learn
-    from demonet.scenario import load_scenario
+    from demonet_kit.scenario import load_scenario
 
     # a demonstration drawn by demonet's OpenCV renderer, learned with this vision: the paper's 2-block net
     video = tmp_path / "video"

@@ -13,8 +13,6 @@ from typing import Callable, Iterator
 
 import pytest
 
-from demonet.kit import paper_cases
-
 
 def free_port() -> int:
     with socket.socket() as s:
@@ -48,8 +46,9 @@ def demonet_cmd() -> list[str]:
 
 @pytest.fixture
 def paper() -> "object":
-    """The paper's section V cases as symbolic motion messages (see :mod:`demonet.kit.paper_cases`)."""
-    return paper_cases
+    """The paper's section V cases as symbolic motion messages (see :mod:`demonet_kit.paper_cases`: the
+    simulation kit, its own distribution; skipped when it is not installed)."""
+    return pytest.importorskip("demonet_kit.paper_cases", reason="the simulation kit (demonet-kit) is not installed")
 
 
 PAPER_SCENARIOS = ("2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other")

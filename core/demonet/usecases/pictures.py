@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from demonet.contract.interfaces import Block
+from demonet.contract.interfaces import Block, Grounds, capability
 
 
 @dataclass
@@ -47,12 +47,13 @@ def model_vision(model_dir: str | Path, vision: str | None = None) -> str:
 
 
 def grounds(model_dir: str | Path, stages: Any = None) -> Any:
-    """The learner object of a model whose learner grounds it for a scene (``ground``), else None."""
+    """The learner object of a model whose learner grounds it for a scene (it declares
+    :class:`~demonet.contract.interfaces.Grounds`), else None."""
     from demonet.runtime.plugins import manager
 
     pm = stages or manager()
     learner = pm.create("learner", pm.for_model("learner", model_dir), {"model_dir": str(model_dir)})
-    return learner if callable(getattr(learner, "ground", None)) else None
+    return capability(learner, Grounds)
 
 
 def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, planner: str | None = None,

@@ -1,7 +1,7 @@
 """``situation.json``: what a robot saw when an imitation stopped for a correction, typed.
 
 :mod:`demonet.usecases.imitate` writes it when a block is in a state no demonstration showed (or in places
-from which no plan reaches the goal); :mod:`demonet.kit.recovery` reads it to work out the correction a person is
+from which no plan reaches the goal); :mod:`demonet_kit.recovery` reads it to work out the correction a person is
 asked to demonstrate, and ``imitate --resume`` goes on from it. One schema, written and read by this module.
 """
 

@@ -6,7 +6,7 @@ from typing import Callable
 
 import numpy as np
 
-from demonet.arm import FRONT, HOME
+from demonet_kit.arm import FRONT, HOME
 
 from .ik import ArmIK
 from .parts import BLOCK

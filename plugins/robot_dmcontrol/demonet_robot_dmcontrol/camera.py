@@ -13,7 +13,7 @@ from demonet.messages import Frame
 from demonet.sources import eos_frame, frame_from_array
 
 from .demonstrator import Demonstrator
-from demonet.scenario import load_scenario
+from demonet_kit.scenario import load_scenario
 
 
 class SimCameraSource:

@@ -23,8 +23,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .parts import BLOCK, COLOURS
-from demonet.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb
-from demonet.scenario import LOCATIONS, Move, Scenario, reach
+from demonet_kit.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb
+from demonet_kit.scenario import LOCATIONS, Move, Scenario, reach
 from .world import World, WorldOptions
 
 GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it

@@ -142,7 +142,7 @@ class SimRobot:
                     conditions: Any = None) -> dict[str, Path]:
         """Film a scenario; ``conditions``: a :class:`demonet.conditions.Conditions` (webcam-like video)."""
         from .demonstrator import demonstrate
-        from demonet.scenario import load_scenario, parse_size
+        from demonet_kit.scenario import load_scenario, parse_size
 
         width, height = parse_size(size) if size else (None, None)
         return demonstrate(load_scenario(scenario), Path(out), width, height, conditions=conditions)
@@ -384,7 +384,7 @@ class SimRobot:
             layout = self._picture(initial)[1]
             goal_layout = self._picture(final)[1]
             if scenario:
-                from demonet.scenario import load_scenario
+                from demonet_kit.scenario import load_scenario
 
                 sc = load_scenario(scenario)
                 layout = {b: np.array(p) + np.array([0.0, 0.0, 0.0005]) for b, p in sc.positions.items()} or layout
@@ -395,7 +395,7 @@ class SimRobot:
                 layout = {b.colour: np.array(b.truth_m) + np.array([0.0, 0.0, 0.0005]) for b in resume.blocks}
             elif scenario:
                 from .demonstrator import Demonstrator
-                from demonet.scenario import load_scenario
+                from demonet_kit.scenario import load_scenario
 
                 demo = Demonstrator(load_scenario(scenario))
                 demo.place_initial()

@@ -27,8 +27,8 @@ COLOURS: dict[str, tuple[float, float, float]] = {
     "cyan": (0.08, 0.70, 0.80),
 }
 
-# the arm's numbers live in the core (demonet.arm), shared with the hardware bridge
-from demonet.arm import NAO_HAND, NAO_JOINTS, NAO_LOWER_ARM, NAO_UPPER_ARM, SCALE, SHOULDER, TIP  # noqa: E402
+# the arm's numbers live in the simulation kit (demonet_kit.arm), shared with the hardware bridge
+from demonet_kit.arm import NAO_HAND, NAO_JOINTS, NAO_LOWER_ARM, NAO_UPPER_ARM, SCALE, SHOULDER, TIP  # noqa: E402
 
 
 class TableArena(composer.Arena):

@@ -14,7 +14,7 @@ from typing import Any, Callable
 import numpy as np
 from dm_control import mjcf
 
-from demonet.arm import HOME  # the arm's rest pose, out of the camera's view
+from demonet_kit.arm import HOME  # the arm's rest pose, out of the camera's view
 
 from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 

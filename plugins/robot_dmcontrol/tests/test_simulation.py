@@ -6,14 +6,14 @@ import cv2
 import numpy as np
 import pytest
 
-from demonet import arm as nao
+from demonet_kit import arm as nao
 from demonet import messages as m
 from demonet.plugins import manager
 from demonet.sources import read_video
-from demonet.arm import READY
+from demonet_kit.arm import READY
 from demonet_robot_dmcontrol.arm import SimArm, grasp_point
 from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
-from demonet.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
+from demonet_kit.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
 from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy
 
 

@@ -27,7 +27,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from demonet import arm as nao
+from demonet_kit import arm as nao
 from demonet import messages as m
 from demonet.bus import Bus, BusConfig, reply
 

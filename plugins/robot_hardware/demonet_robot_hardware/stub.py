@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 
 from demonet import PlanStep, StepResult
-from demonet import arm as nao
-from demonet.arm import HOME, READY
+from demonet_kit import arm as nao
+from demonet_kit.arm import HOME, READY
 from demonet import messages as m
 from demonet.bus import Bus, BusConfig, DEFAULT_ROUTER
 

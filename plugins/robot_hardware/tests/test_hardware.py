@@ -10,7 +10,7 @@ import pytest
 from demonet import PlanStep
 from demonet.bus import Bus, BusConfig
 from demonet.learner import PaperLearner
-from demonet import paper_cases as pc
+from demonet_kit import paper_cases as pc
 from demonet.plugins import manager
 from demonet.testing import free_port
 

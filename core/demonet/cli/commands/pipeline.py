@@ -1,9 +1,10 @@
-"""CLI commands of the whole pipeline: learn, demonstrate, imitate, demo.
+"""CLI commands of the whole pipeline: learn, imitate.
 
-``demonstrate`` needs a simulator plugin: a robot implementation that declares the
-:class:`demonet.contract.interfaces.World` capability, found through the plugin manager, never
-imported. ``imitate`` runs the core's use case (:mod:`demonet.usecases.imitate`) with any
-robot (``--robot``; the simulator by default).
+``imitate`` runs the core's use case (:mod:`demonet.usecases.imitate`) with any robot (``--robot``; the
+simulator by default: a robot implementation that declares the :class:`demonet.contract.interfaces.World`
+capability, found through the plugin manager, never imported). ``demonstrate`` and ``demo`` are the simulation
+kit's (a plugin's commands, hook ``demonet_commands``); ``--corrections auto`` has a correction filmed by the
+plugin that answers ``demonet_film_correction`` (the kit's simulated demonstrator).
 """
 
 from __future__ import annotations
@@ -56,76 +57,13 @@ def _learn(args: argparse.Namespace) -> int:
     return 0
 
 
-def simulator(options: dict[str, Any] | None = None) -> Any:
-    """The simulator: a robot that also films demonstrations (:meth:`PluginManager.simulator`)."""
-    from demonet.runtime.plugins import manager
-
-    return manager().simulator(options)
-
-
-def _demonstrate(args: argparse.Namespace) -> int:
-    if args.correct:
-        paths = _film_correction(Path(args.correct), Path(args.out))
-        for k, v in paths.items():
-            print(f"{k}: {v}")
-        return 0
-    if args.blocks:
-        paths = _film_scene(args)
-    elif not args.scenario:
-        raise ValueError("give a scenario, --blocks N (a scene), or --correct DIR")
-    else:
-        paths = _film(args, args.scenario, args.out)
-    for k, v in paths.items():
-        print(f"{k}: {v}")
-    return 0
-
-
-def _film(args: argparse.Namespace, scenario: str, out: str | Path) -> dict[str, Any]:
-    from demonet.kit.conditions import conditions_for, with_look
-
-    cond = with_look(conditions_for(args.conditions or [], seed=args.seed), getattr(args, "look", None),
-                     getattr(args, "demonstrator", None))
-    if args.fps:
-        from dataclasses import replace
-
-        cond = replace(cond, fps=args.fps)
-    if args.renderer == "drawn":
-        from demonet.kit.drawn import film
-        from demonet.kit.scenario import load_scenario, parse_size
-
-        w, h = parse_size(args.size) if args.size else (None, None)
-        return film(load_scenario(scenario), out, cond, w, h)
-    return simulator().demonstrate(scenario, out, size=args.size, conditions=cond)
-
-
-def _film_scene(args: argparse.Namespace) -> dict[str, Any]:
-    """``--blocks N``: a start layout (seeded) and a goal arrangement of it (demonet.kit.layouts), filmed as two
-    scenarios without moves; their pictures are the scene's initial.png and final.png."""
-    from demonet.kit.layouts import film_scene, scene
-
-    sc = scene(args.blocks, args.seed, args.goal or f"tower:{args.blocks}",
-               [c.strip() for c in args.colours.split(",")] if args.colours else None)
-    return film_scene(sc, args.out, lambda scenario, folder: _film(args, scenario, folder))
-
-
 EXIT_OUTSIDE_NET = 4  # imitate: a block in a state no demonstration showed (situation.json says which)
-
-
-def _film_correction(situation_dir: Path, out: Path) -> dict[str, Any]:
-    """The simulated demonstrator performs the correction of a situation, filmed (demonet.kit.recovery)."""
-    import yaml
-
-    from demonet.kit.recovery import correction_scenario, read_situation
-
-    doc = correction_scenario(read_situation(situation_dir), name="correction")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "correction.yaml").write_text(yaml.safe_dump(doc, sort_keys=False))
-    return simulator().demonstrate(str(out / "correction.yaml"), out)
 
 
 def _imitate(args: argparse.Namespace) -> int:
     """Plan from the two pictures and have the robot (``--robot``; the simulator unless told) carry the plan out:
     the core's use case (demonet.usecases.imitate), the same for every robot."""
+    from demonet.contract.interfaces import OnBus, capability
     from demonet.runtime.plugins import manager
     from demonet.usecases.imitate import imitate
     from demonet.usecases.situation import from_json, read_situation
@@ -138,19 +76,22 @@ def _imitate(args: argparse.Namespace) -> int:
     def run(bus: Any, resume: Any, faults: list[str]) -> dict[str, Any]:
         robot = pm.create("robot", name, {"model_dir": args.model, "planner": args.planner,
                                           "vision": args.impl_vision, **parse_options(args.option)})
-        if bus is not None and callable(getattr(robot, "attach_bus", None)):
-            robot.attach_bus(bus)  # a robot that talks to hardware: over this command's session on the cell
+        on_bus = capability(robot, OnBus)
+        if bus is not None and on_bus:
+            on_bus.attach_bus(bus)  # a robot that talks to hardware: over this command's session on the cell
         try:
             return imitate(robot, args.model, args.initial or args.final, args.final, args.out, planner=args.planner,
                            vision=args.impl_vision, scenario=args.scenario, faults=faults, seed=args.seed,
                            resume=resume, name=name, stages=pm)
         finally:
-            close = getattr(robot, "close", None)  # a robot that opened a session of its own closes it
-            if callable(close):
-                close()
+            if on_bus:
+                on_bus.close()  # what it opened itself (a session of its own when no bus was given)
 
     if not args.initial and not args.resume:
         raise ValueError("give --initial IMAGE (or --resume DIR)")
+    if args.corrections == "auto" and not pm.pm.hook.demonet_film_correction.get_hookimpls():
+        raise ValueError("--corrections auto needs a plugin that films corrections (hook demonet_film_correction: "
+                         "the simulation kit, demonet-kit); none is installed")
     with watched(args.connect, args.cell, "imitate") as bus:
         result = run(bus, read_situation(args.resume) if args.resume else None, args.fault)
         faults, replans, corrections = list(result.get("faults", [])), int(result.get("replans", 0)), 0
@@ -160,7 +101,8 @@ def _imitate(args: argparse.Namespace) -> int:
             from demonet.usecases.learn import learn
 
             corrections += 1
-            film = _film_correction(Path(args.out), Path(args.out) / f"correction-{corrections}")
+            film = pm.pm.hook.demonet_film_correction(situation_dir=str(args.out),
+                                                      out=str(Path(args.out) / f"correction-{corrections}"))
             learn([film["video"]], args.model, model=args.model, quiet=True)
             result = run(bus, from_json(result["situation"]), [])
             faults += result.get("faults", [])
@@ -174,12 +116,6 @@ def _imitate(args: argparse.Namespace) -> int:
         print(f"demonet: {result['situation']['problem']} (see {shown})", file=sys.stderr)
         return EXIT_OUTSIDE_NET
     return 0 if result.get("success") else 1
-
-
-def _demo(args: argparse.Namespace) -> int:
-    from demonet.kit.demo import run_demo
-
-    return run_demo(Path(args.out), quick=args.quick, planners=[p for p in args.planners.split(",") if p])
 
 
 def register(sub: Any) -> None:
@@ -198,30 +134,6 @@ def register(sub: Any) -> None:
     s.add_argument("--quiet", action="store_true")
     s.add_argument("--record", help="also record every message of the run to this MCAP file")
     add_watch_args(s)
-
-    s = sub.add_parser("demonstrate", help="film a scenario in the simulator")
-    s.add_argument("scenario", nargs="?", help="a scenario YAML file or the name of a shipped one")
-    s.add_argument("--correct", metavar="DIR", help="film the correction of the situation imitate left in DIR "
-                                                    "(situation.json): the block put back where the plan needs it")
-    s.add_argument("--out", required=True)
-    s.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 640x480")
-    s.add_argument("--conditions", default="",
-                   help="webcam conditions, comma-separated: light, shake, shadows, raised, skin, clutter, "
-                        "timing, or all (default: a clean render)")
-    s.add_argument("--seed", type=int, default=0, help="which draw of the conditions (and of a scene's layout)")
-    s.add_argument("--blocks", type=int, default=0, help="a scene instead of a scenario: N blocks (up to 6) at "
-                                                         "random table positions (--seed), and a goal picture")
-    s.add_argument("--goal", default=None, help="with --blocks: tower:K, tower:K@free, tower:K@X, stacks:A,B,..., "
-                                                "row, bridge (default: a tower of all the blocks)")
-    s.add_argument("--colours", default=None, help="with --blocks: the blocks' colours, comma-separated (default: "
-                                                   "red, green, blue, yellow, magenta, cyan, as many as blocks)")
-    s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")
-    s.add_argument("--look", default=None, help="how the blocks look: plain (default), muted, wood, printed")
-    s.add_argument("--demonstrator", default=None,
-                   help="who demonstrates: hand (default), glove[:COLOUR] (red, blue, yellow, black, white), "
-                        "arm[:COLOUR] (a robot arm: white, grey, black)")
-    s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
-                   help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet.drawn), not the simulator")
 
     s = sub.add_parser("imitate", help="plan from two pictures and have a robot carry the plan out (the simulator "
                                        "unless --robot says)")
@@ -248,10 +160,6 @@ def register(sub: Any) -> None:
                         "simulated demonstrator, learn it into MODEL, and go on")
     add_watch_args(s)
 
-    s = sub.add_parser("demo", help="the paper's section V end to end, beside the paper's results")
-    s.add_argument("--out", default="demo-output")
-    s.add_argument("--quick", action="store_true", help="skip the imitations")
-    s.add_argument("--planners", default="", help="comma-separated (default: the paper's dfs-tree, bfs and astar)")
 
 
-COMMANDS = {"learn": _learn, "demonstrate": _demonstrate, "imitate": _imitate, "demo": _demo}
+COMMANDS = {"learn": _learn, "imitate": _imitate}

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from demonet.contract.interfaces import STAGES
+from demonet.contract.interfaces import STAGES, OnBus, capability
 from .common import (INSECURE_HELP, EXIT_UNREACHABLE, _Insecure, add_bus_args, add_watch_args, bus_config,
                      catch_signals, parse_marking, parse_options, wait_for_signal)
 
@@ -63,7 +63,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                                                                  stages=pm)}
     stop = threading.Event()
     with Bus(bus_config(args), cell=args.cell) as bus:
-        if callable(getattr(obj, "attach_bus", None)):
+        if capability(obj, OnBus):
             obj.attach_bus(bus)  # a robot that talks to hardware over the cell uses the stage's session
         runner = RUNNERS[args.stage](bus, obj, **kwargs)
         catch_signals(stop)  # before its token: a stop asked for as soon as it shows is a clean one
@@ -73,6 +73,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         wait_for_signal(stop, (lambda: finished.is_set()) if finished is not None else None)
         runner.stop()
         runner.join(timeout=1.5)
+        if capability(obj, OnBus):
+            obj.close()  # what the robot opened itself (a camera it looks through), before the session goes
         error = getattr(runner, "error", "")
     if lock is not None:
         lock.release()

@@ -1,5 +1,5 @@
 """Does a vision hold under webcam conditions? Film the paper's demonstrations (and two tasks past
-the paper) with a renderer under :mod:`demonet.kit.conditions`, learn every model from the videos, plan
+the paper) with a renderer under :mod:`demonet_kit.conditions`, learn every model from the videos, plan
 every case from its pictures, and compare with what the paper (or the task) says.
 
 Used by the condition tests and ``benchmarks/vision_conditions.py``; a third-party vision can be

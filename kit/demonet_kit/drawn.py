@@ -1,11 +1,11 @@
 """An OpenCV renderer of block demonstrations that is not the simulator.
 
-It films a scenario (:mod:`demonet.kit.scenario`) the way a person in front of a
+It films a scenario (:mod:`demonet_kit.scenario`) the way a person in front of a
 webcam would be filmed, drawn with OpenCV polygons from a small pinhole camera: a
 table with a little grain under uneven light, a wall, cubes whose top and side
 faces show as the camera sees them, a hand (palm in front of what it carries,
 fingers, a forearm rising back to the person, a sleeve) and, under
-:class:`demonet.kit.conditions.Conditions`, everything a real camera brings: drifting
+:class:`demonet_kit.conditions.Conditions`, everything a real camera brings: drifting
 exposure and white balance, shake and drift, soft shadows under blocks and under
 the hand (falling across the blocks), a raised camera, any skin tone, still
 clutter of low saturation, pauses in mid-air, hesitations and a re-grasp, 15-60 fps,

@@ -3,7 +3,7 @@
 A :class:`Conditions` names them (exposure and white-balance drift, shake and drift of
 a hand-held camera, shadows, a raised camera, a skin tone and sleeve, still clutter,
 human timing, the frame rate); any renderer of demonstrations reads it (the
-simulator's demonstrator and :mod:`demonet.kit.drawn`, an OpenCV renderer that is not the
+simulator's demonstrator and :mod:`demonet_kit.drawn`, an OpenCV renderer that is not the
 simulator). :class:`CameraEffects` is the part that happens inside a camera, so both
 renderers share it: auto-exposure and white balance that drift over time, sensor
 noise and JPEG compression, and the per-frame offset of a shaking camera.
