@@ -1,0 +1,110 @@
+"""The JACO imitates through the core (demonet.usecases.imitate, `demonet imitate --robot jaco`): the paper's
+2-block and 3-block tasks from their pictures, a drop recovered, a block that slips taken again, a step out of
+reach refused before the arm moves. Models are learned from the NAO-style world's films (the shared session
+fixtures); every outcome is judged by the simulator's ground truth, which the learner never sees."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from demonet import PlanStep
+from demonet.runtime.plugins import manager
+from demonet.usecases.imitate import imitate
+
+
+def jaco(model):
+    return manager().create("robot", "jaco", {"model_dir": str(model)})
+
+
+def test_the_2block_task_through_demonet_imitate(demonet_cmd, paper_models, paper_videos, tmp_path):
+    v = paper_videos["2block-exact"]
+    res = subprocess.run([*demonet_cmd, "imitate", str(paper_models["2block"]), "--initial", str(v / "initial.png"),
+                          "--final", str(v / "final.png"), "--robot", "jaco", "--out", str(tmp_path)],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert doc["plan"] == ["t1", "t2"] and doc["success"] and doc["truth_success"], doc["truth"]
+    assert doc["replans"] == 0 and (tmp_path / "imitation.mp4").stat().st_size > 0
+
+
+def test_the_3block_task_the_green_block_across_two(paper_models, paper_videos, tmp_path):
+    v = paper_videos["3block-exact"]
+    res = imitate(jaco(paper_models["3block"]), paper_models["3block"], v / "initial.png", v / "final.png", tmp_path,
+                  name="jaco")
+    assert res["plan"] in (["t1", "t2", "t3"], ["t2", "t1", "t3"])
+    assert res["success"] and res["truth_success"], res["truth"]
+
+
+def recover(demonet_cmd, model, video, out, *extra):
+    res = subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(video / "initial.png"), "--final",
+                          str(video / "final.png"), "--robot", "jaco", "--fault", "drop@1", "--out", str(out), *extra],
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr[-2000:]
+    return json.loads((out / "result.json").read_text())
+
+
+def test_a_drop_mid_carry_is_recovered_with_a_correction(demonet_cmd, paper_models, paper_videos, tmp_path):
+    """drop@1: the fingers open half way and the red block lands between L and C, where no demonstration left
+    one; `--corrections auto` has the demonstrator show the way out (filmed by the NAO-style world), learns it
+    into the model, and the JACO goes on from where it stopped, to the goal by the truth."""
+    import shutil
+
+    model = tmp_path / "model"
+    shutil.copytree(paper_models["2block"], model)
+    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "a", "--corrections", "auto")
+    assert [(f["kind"], f["step"]) for f in doc["faults"]] == [("drop", 1)], doc["faults"]
+    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 1, doc["truth"]
+
+
+@pytest.mark.slow
+def test_a_drop_once_corrected_is_recovered_without_asking_again(demonet_cmd, paper_models, paper_videos, tmp_path):
+    import shutil
+
+    model = tmp_path / "model"
+    shutil.copytree(paper_models["2block"], model)
+    recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "a", "--corrections", "auto")
+    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "b")
+    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0 and doc["replans"] >= 1
+
+
+def test_a_block_that_slips_from_the_fingers_is_taken_again(paper_models, paper_videos, monkeypatch):
+    """The first grasp of the step is on a wet block (its friction and the fingers' nearly nil): the check sees it
+    did not rise with the hand, the camera finds it again, the second grasp holds, and the step is done."""
+    v = paper_videos["2block-exact"]
+    robot = jaco(paper_models["2block"])
+    robot.set_up(v / "initial.png", v / "final.png")
+    arm, world = robot.arm, robot.world
+    wet = world.physics.bind([world.blocks["red"].geom, *world.hand.finger_geoms])
+    dry = np.array(wet.friction)
+    wet.friction[:, 0] = 0.02
+    real_release = arm.release_and_rise
+
+    def dry_off():  # between the grasps: dry again
+        wet.friction[:] = dry
+        real_release()
+
+    monkeypatch.setattr(arm, "release_and_rise", dry_off)
+    res = robot.execute_step(PlanStep(transition="t1", inputs={}, outputs={}))
+    assert res.ok, res.message
+    assert robot.regrasps == 1
+    assert res.observed_marking == {"p2": 1, "p3": 1}
+    assert abs(world.block_pos("red")[0]) < 0.25 * 0.05  # at C, by the truth
+
+
+def test_a_step_out_of_reach_is_refused_before_the_arm_moves(paper_models, paper_videos, monkeypatch):
+    import demonet_robot_jaco.arm as jaco_arm
+
+    v = paper_videos["2block-exact"]
+    robot = jaco(paper_models["2block"])
+    robot.set_up(v / "initial.png", v / "final.png")
+    monkeypatch.setattr(jaco_arm, "REACH_X", 0.1)  # an arm that reaches 2 blocks either side: L is out of reach
+    joints, blocks = np.array(robot.arm.joints.qpos), robot.world.block_positions()
+    res = robot.execute_step(PlanStep(transition="t1", inputs={}, outputs={}))
+    assert not res.ok and "refused before moving" in res.message and "workspace" in res.message, res.message
+    assert res.observed_marking == {"p1": 1, "p2": 1}
+    assert np.allclose(robot.arm.joints.qpos, joints, atol=1e-6)
+    assert all(np.allclose(robot.world.block_pos(c), p, atol=1e-6) for c, p in blocks.items())
