@@ -10,8 +10,9 @@ close the fingers, check the grasp (the block rises with the hand and the finger
 contacts), take it again when it slipped, carry it along the path, set it down, open, park; look again. The
 loop over a plan, re-planning from what is seen and imitation from pictures are the core's
 (demonet.runtime.executor, demonet.usecases.imitate): this robot only carries out steps and looks, and declares
-what else it is — a simulated World (set up, faults, the ground truth), Looks (what its camera measures) and
-Films. Everything it knows of the blocks comes through the camera and the model's vision, never from the
+what else it is — a simulated World (set up, faults, the ground truth), Looks (what its camera measures), Scenes
+(a scene's grounded net: a lifted model's, or the paper net's moves grounded again after blocks were exchanged)
+and Films. Everything it knows of the blocks comes through the camera and the model's vision, never from the
 simulator's state (the ground truth is the World capability's, for judging).
 """
 
@@ -28,7 +29,7 @@ import numpy as np
 from demonet import Block, PlanStep, StepResult
 from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
-from .arm import (HOME_TIP, SAFE_Z, GraspError, JacoArmDriver, Slipped, Unreachable, block_path_to_grip,
+from .arm import (GRIP, HOME_TIP, REACH_Z, SAFE_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip,
                   grasp_point, in_workspace)
 from .faults import Fault, parse_faults
 from .scene import BLOCK, COLOURS
@@ -37,6 +38,7 @@ from .world import JacoWorld, WorldOptions
 log = logging.getLogger("demonet.robot.jaco")
 
 LIFT = 0.015  # m: a block is lifted clear before the learned motion and set down after it
+CEILING = REACH_Z[1] - GRIP[2] - 0.005  # m: the highest a held block's centre goes (the arm's reach)
 NEAR = 0.85  # block widths: a block within this of its location's x is in its place
 REGRASPS = 2  # how many times a block that slipped is taken again
 
@@ -97,6 +99,11 @@ class JacoRobot:
         self.steps_done = 0
         self.regrasps = 0  # how many times a block slipped and was taken again (all steps)
         self._net = None
+        self._model_net = None  # the model's own net (``_net`` is a scene's, when one is given: Scenes)
+        self._grounding: Any = None  # the scene's grounding (a lifted model, or blocks exchanged), else None
+        self._view = ""  # the camera's lens: "" the demonstrations', "wide" for grounded scenes
+        self._lenses: list[JacoWorld] = []
+        self._measured_cache: dict[str, tuple[list[Block], dict[str, np.ndarray]]] = {}
         self._vision = None
         self._motion = None
         self._goal_layout: dict[str, np.ndarray] = {}
@@ -110,14 +117,14 @@ class JacoRobot:
     def _load(self, model_dir: Path) -> None:
         from demonet.domain.modelio import load_net
 
-        if self._net is not None and self.model_dir == Path(model_dir):
+        if self._model_net is not None and self.model_dir == Path(model_dir):
             return
         if self.stages is None:
             raise ExecutionError("the JACO robot needs the core's stage factory (options['stages']): build it with "
                                  "demonet.runtime.plugins.manager().create('robot', 'jaco', ...)")
         self.model_dir = Path(model_dir)
         pm = self.stages
-        self._net = load_net(self.model_dir)
+        self._net = self._model_net = load_net(self.model_dir)
         vision = pm.for_model("vision", self.model_dir, self.vision_name)
         motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
@@ -133,7 +140,8 @@ class JacoRobot:
         """A world with the blocks of ``layout`` (colour -> centre, metres), settled, and the arm parked."""
         if self.world is not None:
             self.world.close()
-        self.world = JacoWorld(WorldOptions(blocks=list(layout)))
+        size = {"width": 640, "height": 480} if self._view == "wide" else {}  # the wide lens: as many pixels
+        self.world = JacoWorld(WorldOptions(blocks=list(layout), view=self._view, **size))
         for colour, pos in layout.items():
             self.world.set_block(colour, pos)
         self.world.physics.forward()
@@ -161,6 +169,8 @@ class JacoRobot:
         return place.id if place is not None else None
 
     def marking(self, blocks: list[Seen]) -> dict[str, int]:
+        if self._grounding is not None:
+            return self._grounded_marking(blocks)
         out: Counter[str] = Counter()
         for s in blocks:
             p = self._place_of(s.block.state)
@@ -182,8 +192,49 @@ class JacoRobot:
     def _seen_now(self) -> dict[str, int]:
         blocks = self._look()
         marking = self.marking(blocks)
-        self._seen = (dict(marking), self._identity(blocks))
+        self._seen = (dict(marking), self._identity(blocks)) if self._grounding is None else None
         return marking
+
+    # ------------------------------------------------------------ capability: Scenes
+    def use_net(self, net: Any, grounding: Any = None) -> None:
+        """Scenes: carry out the steps of ``net`` from now on — the model's own, or a scene's grounded net
+        (``grounding``, a :class:`demonet.domain.lifted.Grounding`: its places say whose block is where)."""
+        self._ready()
+        self._grounding = grounding
+        self._net = net if net is not None else self._model_net
+        self._seen, self._exchanged = None, ""
+
+    def _grounded_marking(self, blocks: list[Seen]) -> dict[str, int]:
+        """A grounded net's marking: who rests on whom, and at which spot, from where the camera puts them."""
+        from demonet.domain.lifted import GroundingError, scene_from_positions
+
+        items = [(_name(s.block.colour), float(s.world[0]) / BLOCK, float(s.world[2]) / BLOCK) for s in blocks]
+        try:
+            return self._grounding.marking_of_scene(scene_from_positions(items, "camera's view"), "camera's view")
+        except GroundingError as exc:
+            raise OutsideNet(str(exc)) from None
+
+    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen]) -> np.ndarray:
+        """Where a grounded place puts the block: on its support block, across both of a bridge's, or at its
+        table spot."""
+        if "+" in dst.support:
+            under = [b for b in blocks if _name(b.block.colour) in dst.support.split("+")]
+            if len(under) != 2:
+                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {dst.support.replace('+', ' and ')}")
+            return np.array([float(np.mean([b.world[0] for b in under])), 0.0, max(b.world[2] for b in under) + BLOCK])
+        if dst.support:
+            under = next((b for b in blocks if _name(b.block.colour) == dst.support), None)
+            if under is None:
+                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {dst.support} block")
+            column = [b for b in blocks if b is not moved and abs(b.world[0] - under.world[0]) < 0.5 * BLOCK
+                      and b.world[2] <= under.world[2] + 0.01]
+            bottom = min(column, key=lambda b: b.world[2])  # over the column's bottom block: errors do not add up
+            x = float(bottom.world[0]) if abs(bottom.world[0] - under.world[0]) < 0.3 * BLOCK else float(under.world[0])
+            return np.array([x, 0.0, under.world[2] + BLOCK])
+        gx = float(dst.x) * BLOCK
+        if any(abs(b.world[0] - gx) < NEAR * BLOCK for b in blocks if b is not moved):
+            raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
+        return np.array([gx, 0.0, BLOCK / 2])
 
     def observe(self) -> dict[str, int]:
         """The marking the camera sees now, through the model's vision."""
@@ -205,22 +256,50 @@ class JacoRobot:
                 for s in self._look()]
 
     def measure(self, image: Any) -> list[Block]:
-        """Looks: a picture's blocks measured through this camera's geometry (block widths, the table frame)."""
+        """Looks: a picture's blocks measured through the lens that took it (block widths, the table frame)."""
+        self._ready()
+        return list(self._picture(image)[0])
+
+    def _measured(self, image: Any, lens: JacoWorld) -> tuple[list[Block], dict[str, np.ndarray]]:
+        """A picture's blocks with positions measured through ``lens``'s geometry, and the layout matching it."""
         import dataclasses
 
+        from demonet.domain.lifted import scene_from_positions
         from demonet.perception.sources import read_image
 
-        self._ready()
         img = read_image(image) if isinstance(image, (str, Path)) else image
         h, w = img.shape[:2]
-        lens = self.world if self.world is not None else JacoWorld(WorldOptions(blocks=[], with_arm=False))
-        out = []
+        found = []
         for b in self._vision.blocks_in_image(img):
             base = lens.unproject(*b.base_pixel, plane_y=-BLOCK / 2, width=w, height=h) + \
                 np.array([0.0, BLOCK / 2, BLOCK / 2])
-            out.append(dataclasses.replace(b, colour=_name(b.colour),
-                                           position=(float(base[0]) / BLOCK, float(base[2]) / BLOCK)))
-        return out
+            found.append(dataclasses.replace(b, colour=_name(b.colour),
+                                             position=(float(base[0]) / BLOCK, float(base[2]) / BLOCK)))
+        for b in found:
+            if b.colour not in COLOURS:
+                raise ExecutionError(f"the picture shows a {b.colour} block; the simulator has {', '.join(COLOURS)}")
+        scene = scene_from_positions([(b.colour, b.position[0], b.position[1]) for b in found])
+        base_x: dict[str, float] = {}
+        for name in sorted(scene, key=lambda n: scene[n].level):  # a column stands on its bottom block's x
+            sb = scene[name]
+            base_x[name] = float(np.mean([base_x[u] for u in sb.supports])) if sb.on else sb.x
+        layout = {n: np.array([base_x[n] * BLOCK, 0.0, BLOCK / 2 + sb.level * BLOCK + 0.0005])
+                  for n, sb in scene.items()}
+        return found, layout
+
+    def _picture(self, image: Any) -> tuple[list[Block], dict[str, np.ndarray]]:
+        """:meth:`_measured` through the lens that took the picture (the scenes' wide one, or the
+        demonstrations'): the one whose geometry puts the lowest block on the table, half a block up."""
+        key = str(image) if isinstance(image, (str, Path)) else None
+        if key is not None and key in self._measured_cache:
+            return self._measured_cache[key]
+        if not self._lenses:
+            self._lenses = [JacoWorld(WorldOptions(blocks=[], with_arm=False, view=v)) for v in ("wide", "")]
+        found = [self._measured(image, lens) for lens in self._lenses]
+        best = min(found, key=lambda f: abs(min(b.position[1] for b in f[0]) - 0.5) if f[0] else 0.0)
+        if key is not None:
+            self._measured_cache[key] = best
+        return best
 
     # ------------------------------------------------------------ capability: World
     def demonstrate(self, scenario: str, out: str | Path, size: str | None = None,
@@ -252,13 +331,15 @@ class JacoRobot:
         if scenario:
             raise ValueError("the jaco robot sets its blocks up from the start picture (or a situation), not from a "
                              "scenario")
-        if scene:
-            raise ValueError("the jaco robot carries out a model's own net, not a scene's grounded net")
-        if resume is not None:
-            layout = {b.colour: np.array(b.truth_m) + np.array([0.0, 0.0, 0.0005]) for b in resume.blocks}
+        self._view = "wide" if scene else ""
+        if scene:  # a lifted model's scene, seen by the wide lens: measured through the lens that took it
+            layout, self._goal_layout = self._picture(initial)[1], self._picture(final)[1]
         else:
-            layout = self.layout_from_picture(read_image(initial))
-        self._goal_layout = self.layout_from_picture(read_image(final))
+            if resume is not None:
+                layout = {b.colour: np.array(b.truth_m) + np.array([0.0, 0.0, 0.0005]) for b in resume.blocks}
+            else:
+                layout = self.layout_from_picture(read_image(initial))
+            self._goal_layout = self.layout_from_picture(read_image(final))
         self._seen, self._exchanged = None, ""
         self.setup_world(layout)
         self._record()
@@ -373,7 +454,7 @@ class JacoRobot:
             now = None
         if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
             raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
-        if now is not None and self._seen is not None and now == self._seen[0]:
+        if now is not None and self._seen is not None and now == self._seen[0] and self._grounding is None:
             was, ident = self._seen[1], self._identity(blocks)
             moved = sorted(c for c in ident if c in was and ident[c] != was[c])
             if moved:  # the same marking, other blocks in its places
@@ -384,16 +465,28 @@ class JacoRobot:
             raise ExecutionError(f"{t.id} does not say which block it moves")
         src_place, dst_place = t.moved
         dst = self._net.places[dst_place]
-        block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
+        src = self._net.places[src_place]
+        if self._grounding is not None:  # a scene's net: the place names the block
+            block = next((b for b in blocks if _name(b.block.colour) == src.block), None)
+        else:
+            block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
         if block is None:
-            raise ExecutionError(f"no block is in {src_place} ({self._net.places[src_place].meaning}) for {t.id}")
+            raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
         start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
-        goal = self._goal(dst, block, blocks, start)
+        goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
+            self._goal(dst, block, blocks, start)
         colour = _name(block.block.colour)
-        lift = np.array([0.0, 0.0, LIFT])
+        lift0 = lift1 = LIFT  # lifted clear first and set down last, so that it never drags across its support
+        if self._grounding is not None:  # a scene's tall towers: carried above every block on the way
+            lo, hi = sorted((float(start[0]), float(goal[0])))
+            tops = [float(b.world[2]) + BLOCK / 2 for b in blocks
+                    if b is not block and lo - BLOCK <= b.world[0] <= hi + BLOCK]
+            clear = min(max(tops, default=0.0) + 0.9 * BLOCK, CEILING)  # the held block's centre
+            lift0, lift1 = max(LIFT, clear - float(start[2])), max(LIFT, clear - float(goal[2]))
+        up0, up1 = np.array([0.0, 0.0, lift0]), np.array([0.0, 0.0, lift1])
         short = t.is_self_loop or np.linalg.norm(goal - start) < 0.3 * BLOCK
-        path = np.asarray(self._motion.generate(t.kind, start + lift, goal + lift, samples=30 if short else 60), float)
+        path = np.asarray(self._motion.generate(t.kind, start + up0, goal + up1, samples=30 if short else 60), float)
         try:  # the whole of it solved before the arm moves: a step out of reach is refused here
             grips = block_path_to_grip(path)
             self.arm.plan_path(np.vstack([grasp_point(start) + [0, 0, 0.06], grasp_point(start), grips,
@@ -404,7 +497,7 @@ class JacoRobot:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         self._begun = True
         arm = self.arm
-        start = self._pick(colour, start, blocks)
+        start = self._pick(colour, start, blocks, lift0)
         if mid_carry:
             half = len(grips) // 2
             arm.follow(grips[:half], 0.9)
@@ -424,11 +517,11 @@ class JacoRobot:
         arm.place(goal)
         arm.park()
 
-    def _pick(self, colour: str, centre: np.ndarray, blocks: list[Seen]) -> np.ndarray:
+    def _pick(self, colour: str, centre: np.ndarray, blocks: list[Seen], lift: float = LIFT) -> np.ndarray:
         """Take the block with the fingers, checked; when it slips, look again (the camera) and take it again."""
         for attempt in range(REGRASPS + 1):
             try:
-                self.arm.pick(colour, centre, lift=LIFT)
+                self.arm.pick(colour, centre, lift=lift)
                 return centre
             except Slipped as exc:
                 if attempt == REGRASPS:
