@@ -97,7 +97,8 @@ def demonstrate_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("--look", default=None, help="how the blocks look: plain (default), muted, wood, printed")
     s.add_argument("--demonstrator", default=None,
                    help="who demonstrates: hand (default), glove[:COLOUR] (red, blue, yellow, black, white), "
-                        "arm[:COLOUR] (a robot arm: white, grey, black)")
+                        "arm[:COLOUR] (a robot arm: white, grey, black), nao (the simulator's own arm, under "
+                        "physics)")
     s.add_argument("--renderer", choices=["sim", "drawn"], default="sim",
                    help="sim: the simulator's camera; drawn: the OpenCV renderer (demonet_kit.drawn), not the "
                         "simulator")

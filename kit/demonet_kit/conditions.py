@@ -40,8 +40,10 @@ SLEEVES: dict[str, tuple[float, float, float]] = {
 # grain; ``printed`` saturated paint with a letter printed on each face and a gloss highlight.
 LOOKS = ("plain", "muted", "wood", "printed")
 # Who demonstrates (``demonstrate --demonstrator``): a bare ``hand`` (of the skin tone), a ``glove``
-# (of any colour, a red one included) or a robot ``arm`` (white, grey or black, with a gripper).
-DEMONSTRATORS = ("hand", "glove", "arm")
+# (of any colour, a red one included), a robot ``arm`` (white, grey or black, with a gripper), or, in the
+# simulator only, ``nao``: its own NAO-style arm carrying the scenario out with its magnet, under physics, as a
+# teleoperated robot would (the drawn renderer has no such arm).
+DEMONSTRATORS = ("hand", "glove", "arm", "nao")
 GLOVES: dict[str, tuple[float, float, float]] = {
     "red": (0.78, 0.14, 0.12), "blue": (0.15, 0.30, 0.75), "yellow": (0.90, 0.78, 0.20),
     "black": (0.10, 0.10, 0.11), "white": (0.90, 0.90, 0.88),
@@ -149,6 +151,8 @@ def with_look(c: "Conditions", look: str | None = None, demonstrator: str | None
         raise ValueError(f"unknown look {look!r}; looks: {', '.join(LOOKS)}")
     if who not in DEMONSTRATORS:
         raise ValueError(f"unknown demonstrator {who!r}; demonstrators: {', '.join(DEMONSTRATORS)}")
+    if who == "nao" and wear:
+        raise ValueError("the NAO-style arm demonstrates in its own colours: --demonstrator nao takes none")
     out = replace(c, look=look, demonstrator=who, wear=wear or c.wear)
     out.wear_rgb()  # an unknown colour is an error now, not when filming
     return out

@@ -82,6 +82,9 @@ class Scene:
     """The state of the table at one instant and how to draw it."""
 
     def __init__(self, sc: Scenario, c: Conditions, width: int, height: int):
+        if c.demonstrator == "nao":
+            raise ValueError("the drawn renderer has no NAO-style arm: --demonstrator nao films in the simulator "
+                             "(--renderer sim); --demonstrator arm[:COLOUR] draws a robot arm here")
         self.sc, self.c = sc, c
         self.rng = np.random.default_rng([sc.seed, c.seed, 11])
         self.cam = Camera(width, height, elevation=9.0 + c.elevation)

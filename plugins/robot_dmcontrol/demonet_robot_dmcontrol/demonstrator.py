@@ -1,4 +1,4 @@
-"""The demonstrator: performs a scenario with a mocap hand and films it.
+"""The demonstrator: performs a scenario with a mocap hand (or the NAO-style arm) and films it.
 
 A move: the hand comes down from out of view, takes the block from above (its palm
 in front of the block's top, between block and camera, as a real hand would be),
@@ -6,6 +6,10 @@ carries it on a lifted arc with a little tremor, puts it down, lets go and withd
 While carried, the block follows the hand kinematically (the demonstrator is a
 person, not a controller under test); everything else is simulated. A tap pushes
 the block about 0.15 block widths and leaves it in its state.
+
+With ``--demonstrator nao`` the scenario is carried out by the NAO-style arm itself, as a teleoperated robot
+would demonstrate: under physics, with its magnet (the executor's own moves: up from home, over the block, a
+guarded descent, magnet on, a lifted arc to the target, set down, magnet off, home), filmed frame by frame.
 
 Output (``demonstrate``): ``<name>.mp4`` (30 fps), ``initial.png``,
 ``intermediate.png`` (after the first move), ``final.png`` and ``<name>.truth.json``:
@@ -26,6 +30,8 @@ from .parts import BLOCK, COLOURS
 from demonet_kit.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb
 from demonet_kit.scenario import LOCATIONS, Move, Scenario, reach
 from .world import World, WorldOptions
+
+NAO = "nao"  # the demonstrator that is the simulator's own arm (demonet_kit.conditions.DEMONSTRATORS)
 
 GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it
 PARK = np.array([0.0, 0.45, 0.55])
@@ -76,12 +82,14 @@ class Demonstrator:
                 vary = scenario.colours * (1.0 if c.look in ("plain", "printed") else 0.33)
                 rgb[b] = tuple(np.clip(base + self.rng.normal(0, vary, 3), 0, 1)) if vary else tuple(base)
         wear = c.wear_rgb()  # a glove covers the hand; a robot arm's links are its colour, hand and forearm
+        self.nao = c.demonstrator == NAO  # the NAO-style arm demonstrates (no hand in the world)
         light = 0.7 * (1 + scenario.light * self.rng.normal())
         self.width = width or scenario.width
         self.height = height or scenario.height
         opts = WorldOptions(blocks=scenario.blocks, width=self.width, height=self.height, light=light,
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
-                            camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=False,
+                            camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=self.nao,
+                            with_hand=not self.nao,
                             colours=rgb, shadows=c.shadows, raise_camera=c.elevation, clutter=c.clutter,
                             skin=wear or (SKIN_TONES[c.skin] if c.skin else None),
                             sleeve=wear if c.demonstrator == "arm" else SLEEVES[c.sleeve] if c.sleeve else None,
@@ -176,7 +184,40 @@ class Demonstrator:
     def _speed(self) -> float:
         return float(self._timing.uniform(0.65, 1.6)) if self.cond.hesitate else 1.0
 
+    def perform_with_arm(self, mv: Move, record: Callable[[], None]) -> None:
+        """The move carried out by the NAO-style arm under physics, its magnet holding the block."""
+        from .arm import SimArm, grasp_point
+
+        arm = SimArm(self.world, record=record, frame_dt=self.dt)
+        start = self.world.block_pos(mv.block)
+        g0 = grasp_point(start)
+        arm.approach(g0 + np.array([0, 0, 0.05]), 1.4 * self._speed())
+        if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
+            raise RuntimeError(f"scenario {self.sc.name}: the arm found no {mv.block} block at "
+                               f"{np.round(start, 3).tolist()}")
+        arm.magnet(True)
+        self.carried = mv.block
+        if mv.tap:  # slid a little along the table, never lifted
+            end = g0 + np.array([0.15 * BLOCK, 0.0, -0.002])
+            arm.follow(np.array(list(self._path(arm.tip(), end, 0.35))), 0.35)
+        else:
+            end = grasp_point(self.target_of(mv))
+            up = np.array([0.0, 0.0, 0.012])
+            arm.move_to(g0 + up, 0.3, samples=8)
+            lift = max(start[2], end[2] - BLOCK / 2) - max(g0[2], end[2]) + 1.4 * BLOCK
+            seconds = 1.4 * self._speed()
+            arm.follow(np.array(list(self._path(g0 + up, end + up, seconds, lift=lift))), seconds)
+            arm.move_to(end + np.array([0, 0, -0.004]), 0.35, samples=12)  # pressed onto its support
+        arm.settle(0.2)
+        arm.magnet(False)
+        self.carried = None
+        arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
+        arm.home(1.0)
+        arm.settle(0.3)
+
     def perform(self, mv: Move, record: Callable[[], None]) -> None:
+        if self.nao:
+            return self.perform_with_arm(mv, record)
         c = self.cond
         start = self.world.block_pos(mv.block)
         grasp = start + np.array([0, 0, GRASP_Z])

@@ -95,6 +95,28 @@ def test_the_demonstrators_video_decodes_and_its_truth_matches_the_rendered_bloc
     assert [mv["block"] for mv in truth["moves"]] == ["red", "blue"]
 
 
+def test_the_nao_arm_demonstrates_a_scenario_under_physics_and_is_filmed(tmp_path):
+    """--demonstrator nao: the NAO-style arm itself carries the scenario out with its magnet (a teleoperated
+    robot's demonstration); by the truth both moves are done, and the arm is in the film while it works and
+    out of it at the start and the end."""
+    from demonet_kit.conditions import Conditions, with_look
+
+    sim = manager().simulator()
+    paths = sim.demonstrate("2block-exact", tmp_path, conditions=with_look(Conditions(), demonstrator="nao"))
+    truth = json.loads(paths["truth"].read_text())
+    end = truth["frames"][-1]["blocks"]
+    assert abs(end["red"][0] - LOCATIONS["C"] * BLOCK) < 0.3 * BLOCK and abs(end["red"][2] - BLOCK / 2) < 0.005
+    assert abs(end["blue"][0] - end["red"][0]) < 0.3 * BLOCK and abs(end["blue"][2] - 1.5 * BLOCK) < 0.005
+    frames, _ = read_video(paths["video"])
+    first, last = frames[0].astype(int), frames[-1].astype(int)
+    middle = frames[truth["moves"][0]["first_frame"] + 40].astype(int)
+    assert np.abs(middle - first).mean() > 2.0  # the arm is in view mid-move (a few % of the picture's pixels)
+    assert np.abs(last[:40] - first[:40]).mean() < 0.5  # and gone at the end (the top rows: wall, no block)
+    with pytest.raises(ValueError, match="drawn renderer has no NAO-style arm"):
+        from demonet_kit.drawn import film
+        film(load_scenario("2block-exact"), tmp_path / "d", with_look(Conditions(), demonstrator="nao"))
+
+
 def test_scenarios_ship_for_the_paper_and_beyond_and_bad_ones_are_clear_errors(tmp_path):
     names = set(scenario_names())
     assert {"2block-exact", "2block-tap", "2block-greenblue", "3block-exact", "3block-other",
