@@ -43,8 +43,6 @@ class Slipped(RuntimeError):
     """The block is not in the fingers: they do not touch it, or it did not rise (or move) with the hand."""
 
 
-GraspError = Slipped
-
 
 def in_workspace(p: np.ndarray) -> bool:
     """Is ``p`` (a grip-site target, metres) inside the box the hand reaches pointing down?"""

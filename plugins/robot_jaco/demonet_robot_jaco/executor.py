@@ -29,8 +29,7 @@ import numpy as np
 from demonet import Block, PlanStep, StepResult
 from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
-from .arm import (GRIP, HOME_TIP, REACH_Z, SAFE_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip,
-                  grasp_point, in_workspace)
+from .arm import GRIP, REACH_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip, grasp_point, in_workspace
 from .faults import Fault, parse_faults
 from .scene import BLOCK, COLOURS
 from .world import JacoWorld, WorldOptions
@@ -220,7 +219,8 @@ class JacoRobot:
         if "+" in dst.support:
             under = [b for b in blocks if _name(b.block.colour) in dst.support.split("+")]
             if len(under) != 2:
-                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {dst.support.replace('+', ' and ')}")
+                pair = dst.support.replace("+", " and ")
+                raise ExecutionError(f"{dst.id} ({dst.meaning}): the camera sees no {pair}")
             return np.array([float(np.mean([b.world[0] for b in under])), 0.0, max(b.world[2] for b in under) + BLOCK])
         if dst.support:
             under = next((b for b in blocks if _name(b.block.colour) == dst.support), None)
@@ -601,6 +601,3 @@ class JacoRobot:
             z = (max(p[2] for p in below) + BLOCK) if (level and below) else BLOCK / 2
             layout[colour] = np.array([x, 0.0, z + 0.0005])
         return layout
-
-
-__all__ = ["JacoRobot", "HOME_TIP", "SAFE_Z"]

@@ -108,3 +108,23 @@ def test_a_step_out_of_reach_is_refused_before_the_arm_moves(paper_models, paper
     assert res.observed_marking == {"p1": 1, "p2": 1}
     assert np.allclose(robot.arm.joints.qpos, joints, atol=1e-6)
     assert all(np.allclose(robot.world.block_pos(c), p, atol=1e-6) for c, p in blocks.items())
+
+
+@pytest.mark.slow
+def test_a_lifted_model_builds_a_tower_of_six_at_the_end_of_the_table(demonet_cmd, tmp_path):
+    """Generalization: the tower of three learned with the lifted learner, imitated on a scene of six blocks
+    (seed 117 builds the tower at the table's right end, the highest the JACO reaches), the scene grounded for
+    the JACO (Scenes) and judged by the truth."""
+    from demonet.usecases.learn import learn
+
+    run = lambda *a: subprocess.run([*demonet_cmd, *a], check=True, capture_output=True, timeout=600)  # noqa: E731
+    run("demonstrate", "tower-of-three", "--out", str(tmp_path / "v"))
+    learn([tmp_path / "v" / "tower-of-three.mp4"], tmp_path / "model", learner="lifted", quiet=True)
+    run("demonstrate", "--blocks", "6", "--seed", "117", "--goal", "tower:6", "--out", str(tmp_path / "scene"))
+    s = tmp_path / "scene"
+    p = subprocess.run([*demonet_cmd, "imitate", str(tmp_path / "model"), "--initial", str(s / "initial.png"),
+                        "--final", str(s / "final.png"), "--robot", "jaco", "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=900)
+    doc = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert p.returncode == 0, (p.stderr[-1500:], doc.get("problem"))
+    assert doc["success"] and doc["truth_success"] and len(doc["plan"]) == 5, doc["truth"]
