@@ -20,6 +20,15 @@ READY_TIP = np.array([0.0, 0.0, SAFE_Z])  # above the table's centre, clear of e
 # blocks: it rises in joint space to FRONT (high, right, in front of every block), and from there moves
 # in straight lines no lower than SAFE_Z. (The workspace close to the shoulder is hollow.)
 FRONT_TIP = np.array([0.25, -0.08, 0.2])
+REACH_TOL = 0.004  # m: a waypoint the IK puts the pad further from than this is out of the arm's reach
+
+
+class OutOfReach(RuntimeError):
+    """The arm cannot put its pad where a move needs it (``point``, ``error`` metres short)."""
+
+    def __init__(self, message: str, point: np.ndarray, error: float):
+        super().__init__(message)
+        self.point, self.error = np.asarray(point, float), float(error)
 
 
 class SimArm:
@@ -50,12 +59,21 @@ class SimArm:
     def tip(self) -> np.ndarray:
         return np.array(self.world.physics.bind(self.world.arm.tip).xpos, float)
 
-    def follow(self, points: np.ndarray, seconds: float) -> float:
-        """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error."""
+    def follow(self, points: np.ndarray, seconds: float, stop_above: float | None = None) -> float:
+        """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error.
+        ``stop_above``: an IK error larger than this stops the arm where it is (:class:`OutOfReach`): it never
+        swings on toward a point it cannot reach."""
         worst = 0.0
         per = seconds / max(1, len(points))
         for p in points:
-            self.q, err = self.ik.solve(np.asarray(p, float), self.q, iters=60)
+            q, err = self.ik.solve(np.asarray(p, float), self.q, iters=60)
+            if stop_above is not None and err > stop_above:
+                q, err = self.ik.solve(np.asarray(p, float), self.q, iters=300)  # (a harder point: more steps)
+                if err > stop_above:
+                    self.max_error = max(self.max_error, err)
+                    raise OutOfReach(f"the arm stopped: it reaches {1000 * err:.0f} mm short of "
+                                     f"{np.round(p, 3).tolist()}", p, err)
+            self.q = q
             worst = max(worst, err)
             self.world.arm_actuators.ctrl[:] = self.q
             self._step(per)
@@ -76,6 +94,19 @@ class SimArm:
             self.q = start + (q - start) * (10 * a ** 3 - 15 * a ** 4 + 6 * a ** 5)
             self.world.arm_actuators.ctrl[:] = self.q
             self._step(seconds / n)
+
+    def reach_error(self, points: list[np.ndarray], high: float = SAFE_Z) -> tuple[float, np.ndarray | None]:
+        """Before moving: the worst IK error along a move's waypoints (``points``, in the order the arm goes
+        through them, after :meth:`approach`'s way in at height ``high``), solved on the IK's own data from
+        the pose the arm leaves home by; (error, the worst point). Nothing moves."""
+        q = FRONT.copy() if np.linalg.norm(self.q - HOME) < 0.05 else self.q.copy()
+        way = ([np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []) + [np.array([0.0, 0.0, high])]
+        worst, where = 0.0, None
+        for p in way + [np.asarray(p, float) for p in points]:
+            q, err = self.ik.solve(p, q, iters=200)
+            if err > worst:
+                worst, where = err, p
+        return worst, where
 
     def approach(self, target: np.ndarray, seconds: float = 1.6, high: float = SAFE_Z) -> float:
         """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``;

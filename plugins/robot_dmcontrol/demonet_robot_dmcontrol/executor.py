@@ -28,7 +28,7 @@ from demonet import messages as m
 from demonet.interfaces import OutsideNet as SeesNoMarking
 from demonet.modelio import load_net
 
-from .arm import SAFE_Z, SimArm, climb, grasp_point
+from .arm import REACH_TOL, SAFE_Z, OutOfReach, SimArm, climb, grasp_point
 from .faults import Fault, parse_faults
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
@@ -510,6 +510,13 @@ class SimRobot:
         if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
             path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
         arm = self.arm
+        # the whole move checked for reach before the arm stirs: a step it cannot do is refused, nothing moves
+        err, where = arm.reach_error([g0 + np.array([0, 0, 0.05]), g0, g0 + lift0, *path, g1 + lift1, g1],
+                                     high=high)
+        if err > REACH_TOL:
+            spot = dst.meaning or dst_place
+            raise ExecutionError(f"{t.id} refused before moving: the arm cannot reach the {colour} block's way "
+                                 f"to {spot} ({1000 * err:.0f} mm short at {np.round(where, 3).tolist()} m)")
         self._begun = True
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
@@ -531,7 +538,11 @@ class SimRobot:
                 arm.home(1.0)
                 return
         else:
-            arm.follow(path, 1.8)
+            try:
+                arm.follow(path, 1.8, stop_above=2 * REACH_TOL)  # never swinging on toward a point out of reach
+            except OutOfReach as exc:
+                raise ExecutionError(f"{t.id}: {exc} carrying the {colour} block to {dst.meaning or dst_place}") \
+                    from None
         if lift1[2] > lift[2]:  # set down from above
             arm.move_to(g1 + lift, *_vertical(lift1))
         # press the block onto its support so that it stands flat before the magnet lets go

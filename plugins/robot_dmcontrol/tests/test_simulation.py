@@ -11,7 +11,7 @@ from demonet import messages as m
 from demonet.plugins import manager
 from demonet.sources import read_video
 from demonet_kit.arm import READY
-from demonet_robot_dmcontrol.arm import SimArm, grasp_point
+from demonet_robot_dmcontrol.arm import REACH_TOL, OutOfReach, SimArm, grasp_point
 from demonet_robot_dmcontrol.parts import BLOCK, COLOURS
 from demonet_kit.scenario import LOCATIONS, ScenarioError, load_scenario, parse_scenario, scenario_names
 from demonet_robot_dmcontrol.world import World, WorldOptions, place_xy
@@ -51,6 +51,47 @@ def test_the_arm_reaches_every_block_position_of_the_scenarios():
             target = grasp_point(np.array([x * BLOCK, 0.0, BLOCK / 2 + level * BLOCK]))
             _, err = arm.ik.solve(target, READY, iters=300)
             assert err < 0.002, (name, level, err)
+
+
+def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_reach_stops_it():
+    w = World(WorldOptions(blocks=["red"], with_hand=False))
+    arm = SimArm(w)
+    q0 = np.array(w.arm_joints.qpos, float)
+    near = [grasp_point(np.array([x * BLOCK, 0.0, BLOCK / 2])) for x in (-3, 0, 3)]
+    err, _ = arm.reach_error(near)
+    assert err < REACH_TOL
+    far = grasp_point(np.array([0.45, 0.0, BLOCK / 2]))  # beyond the table's end
+    err, where = arm.reach_error(near + [far])
+    assert err > 0.05 and np.allclose(where, far)
+    assert np.allclose(w.arm_joints.qpos, q0)  # solved on the IK's own data: nothing moved
+    arm.approach(near[1] + [0, 0, 0.05])
+    before = arm.tip()
+    with pytest.raises(OutOfReach, match="the arm stopped"):
+        arm.follow(np.linspace(near[1] + [0, 0, 0.05], far, 30), 1.0, stop_above=2 * REACH_TOL)
+    stopped = arm.tip()
+    assert stopped[0] < 0.40 and np.linalg.norm(stopped - before) < 0.35  # it stopped short, it did not swing on
+
+
+def test_a_step_the_arm_cannot_do_is_refused_before_anything_moves(paper_models, paper_videos, monkeypatch):
+    """(Every step of the paper's cases is in reach: the refusal is provoked by a tolerance no IK meets.)"""
+    from demonet.interfaces import PlanStep
+    from demonet.sources import read_image
+    import demonet_robot_dmcontrol.executor as ex
+
+    model = paper_models["2block"]
+    robot = manager().create("robot", "dmcontrol", {"model_dir": str(model)})
+    robot._load(model)
+    robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
+                      record=False)
+    blocks = robot.world.block_positions()
+    q0 = np.array(robot.world.arm_joints.qpos, float)
+    monkeypatch.setattr(ex, "REACH_TOL", -1.0)
+    res = robot.execute_step(PlanStep("t1", {"p1": 1}, {"p3": 1}))
+    assert not res.ok and "refused before moving" in res.message and "block's way to" in res.message, res.message
+    assert "red" in res.message
+    assert robot.steps_done == 0 and np.allclose(robot.world.arm_joints.qpos, q0)
+    after = robot.world.block_positions()
+    assert all(np.allclose(after[c], blocks[c], atol=1e-4) for c in blocks)
 
 
 def test_a_scripted_pick_and_place_stacks_a_block_that_stands_for_two_seconds():
