@@ -172,3 +172,79 @@ def test_a_resumed_run_takes_a_replan_made_on_an_earlier_resume_from_what_it_saw
         ["t1", "t2"], GOAL, history=history)
     assert res.success and robot.done == ["t1", "t3", "t2"], res.to_json()
     assert res.replans == 2 and sum(1 for s in res.steps if isinstance(s, Step) and not s.ok) == 1, res.to_json()
+
+
+# ------------------------------------------------------------------ a partial goal (--goal at-least)
+class Slips(Table):
+    """The first time it is asked, its step reports done but the block slips back (the camera sees nothing
+    changed); after that it does what it is asked."""
+
+    slipped = False
+
+    def execute_step(self, step):
+        if not self.slipped:
+            self.slipped = True
+            return StepResult(True, "done (it slipped back)", observed_marking=dict(self.marking))
+        return super().execute_step(step)
+
+
+class Asked:
+    """bfs, noting the goal mode of every plan asked for (``None``: asked without the keyword)."""
+
+    def __init__(self):
+        self.modes = []
+
+    def plan(self, net, initial, final, budget, goal="exact"):
+        self.modes.append(goal)
+        return manager().create("planner", "bfs", {}).plan(net, initial, final, budget, goal=goal)
+
+
+def two_block_net() -> PetriNet:
+    from demonet.learner import PaperLearner
+    from demonet_kit import paper_cases as pc
+
+    lr = PaperLearner()
+    lr.learn(pc.two_block_exact())
+    return lr.net
+
+
+def test_a_replan_keeps_the_partial_goal_and_done_means_it_holds_at_least():
+    """Goal: red in the centre (p3), blue free. The first step slips; the re-plan is asked at-least too (an
+    exact {p3} is unreachable: blue would have to vanish), and the run succeeds with blue where it stood."""
+    net = two_block_net()
+    net.initial_marking = {"p1": 1, "p2": 1}
+    robot, planner = Slips(net), Asked()
+    res = Executor(robot, net, planner, max_replans=2, budget=Budget(max_seconds=5)).run(
+        ["t1"], {"p3": 1}, goal_mode="at-least")
+    assert res.success and res.final_marking == {"p2": 1, "p3": 1}, res.to_json()
+    assert res.replans == 1 and planner.modes == ["at-least"] and robot.done == ["t1"]
+    assert res.to_json()["goal_mode"] == "at-least"
+    exact = Executor(Table(net), net, Asked()).run(["t1"], {"p3": 1})  # the same end, judged exact: not done
+    assert not exact.success and exact.final_marking == {"p2": 1, "p3": 1}
+
+
+def test_a_partial_goal_with_a_planner_that_plans_exact_goals_only_is_a_failed_replan_not_an_exact_one():
+    net = two_block_net()
+    net.initial_marking = {"p1": 1, "p2": 1}
+
+    class ExactOnly:
+        def plan(self, net, initial, final, budget):
+            raise AssertionError("asked without its goal")
+
+    res = Executor(Slips(net), net, ExactOnly(), max_replans=2).run(["t1"], {"p3": 1}, goal_mode="at-least")
+    assert not res.success and "plans exact goals only" in res.problem, res.to_json()
+
+
+def test_a_resumed_run_keeps_the_goal_mode_its_journal_started_with():
+    net = two_block_net()
+    net.initial_marking = {"p1": 1, "p2": 1}
+    start = dict(net.initial_marking)
+    history = Run(Request(["t1"], goal={"p3": 1}, goal_mode="at-least"),
+                  Start(initial=start, goal={"p3": 1}, mode="at-least"),
+                  [Step("t1", True, "done (it slipped back)", marking_seen=start,
+                        marking_expected=net.fire(start, "t1"))])
+    planner = Asked()
+    res = Executor(Table(net), net, planner, max_replans=2).run(["t1"], {"p3": 1}, history=history)
+    assert res.success and planner.modes == ["at-least"] and res.goal_mode == "at-least", res.to_json()
+    old = Start(initial=start, goal={"p3": 1})  # a journal written before goal modes: exact
+    assert old.mode == "exact"

@@ -244,6 +244,91 @@ def test_at_least_goal_already_met_is_the_empty_plan(name):
     assert planner(name).plan(net, start, one, Budget(), goal="at-least").plan == []
 
 
+def test_a_partial_goal_picture_of_a_grounded_scene_names_only_the_blocks_it_shows():
+    """A scene's goal picture that shows only green on red (blue left out, the spots it shows empty free):
+    its marking is green's place and green's clear top; one move (green onto red), blue where it stood.
+    Exact, a picture that leaves a block out is refused; a partial one may not bring in a block."""
+    from demonet.lifted import GroundingError, ground, scene_from_positions
+    from demonet.planning import plan_goal
+
+    def scene(cols):
+        return scene_from_positions([(b, x, lvl) for x, col in cols for lvl, b in enumerate(col)])
+
+    start = scene([(0.0, ["red"]), (2.0, ["blue"]), (4.0, ["green"])])
+    shows = scene([(0.0, ["red", "green"])])
+    g = ground(SCHEMAS, start, shows, partial=True)
+    assert g.final == {"red_at_s1": 1, "green_on_red": 1, "green_free": 1}
+    for name in ("astar", "bfs"):
+        r = plan_goal(planner(name), g.net, g.initial, g.final, Budget(), "at-least", name)
+        end = g.net.run(g.initial, r.plan)
+        assert len(r.plan) == 1 and end["green_on_red"] == 1 and end["blue_at_s2"] == 1, (name, r.plan)
+    with pytest.raises(GroundingError, match="same blocks"):
+        ground(SCHEMAS, start, shows)
+    with pytest.raises(GroundingError, match="not bring new ones"):
+        ground(SCHEMAS, scene([(0.0, ["red"])]), shows, partial=True)
+
+
+def template_planner(tmp_path):
+    """The planner `demonet new-plugin planner` writes, imported from the folder it writes (not installed)."""
+    import importlib.util
+    import sys
+
+    from demonet.tools.scaffold import new_plugin
+
+    root = new_plugin("planner", "tplgoal", tmp_path)
+    spec = importlib.util.spec_from_file_location("demonet_tplgoal", root / "demonet_tplgoal" / "__init__.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["demonet_tplgoal"] = mod
+    spec.loader.exec_module(mod)
+    return mod.TplgoalPlanner({})
+
+
+def test_a_partial_goal_leaves_a_free_places_token_where_it_is(tmp_path):
+    """Red to the centre (p3), nothing said of blue (p2): one move, and blue's token stays in p2 — for every
+    installed planner, the new-plugin template's too, asked as the core asks them (plan_goal)."""
+    from demonet.planning import plan_goal
+
+    net = net_of(pc.two_block_exact())
+    start = pc.TWO_BLOCK["initial"]
+    impls = {name: planner(name) for name in GOAL_PLANNERS if name in manager().names("planner")}
+    impls["template"] = template_planner(tmp_path)
+    for name, impl in impls.items():
+        r = plan_goal(impl, net, start, {"p3": 1}, Budget(), "at-least", name)
+        assert r.plan == ["t1"] and r.goal == "at-least", name
+        assert net.run(start, r.plan) == {"p2": 1, "p3": 1}, name
+        with pytest.raises(Unreachable, match="exact"):
+            plan_goal(impl, net, start, {"p3": 1}, Budget(), "exact", name)
+
+
+def test_the_planner_example_of_plugins_md_plans_partial_goals():
+    import re
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "plugins.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", doc, re.S) if "class Bfs1" in b)
+    ns: dict = {}
+    exec(block, ns)  # noqa: S102 - the docs' own example
+    bfs1, net, start = ns["Bfs1"]({}), net_of(pc.two_block_exact()), pc.TWO_BLOCK["initial"]
+    assert bfs1.plan(net, start, pc.TWO_BLOCK["final"], Budget()).plan == ["t1", "t2"]
+    assert bfs1.plan(net, start, {"p3": 1}, Budget(), goal="at-least").plan == ["t1"]
+    assert bfs1.plan(net, start, {"p2": 1}, Budget(), goal="at-least").plan == []
+    with pytest.raises(Unreachable, match="exact"):
+        bfs1.plan(net, start, {"p3": 1}, Budget())
+
+
+def test_a_planner_without_the_goal_keyword_serves_exact_goals_and_is_refused_a_partial_one():
+    from demonet.planning import plan_goal
+
+    class Old:  # written before goals: plan(net, initial, final, budget)
+        def plan(self, net, initial, final, budget):
+            return planner("bfs").plan(net, initial, final, budget)
+
+    net = net_of(pc.two_block_exact())
+    case = pc.TWO_BLOCK
+    assert plan_goal(Old(), net, case["initial"], case["final"], Budget()).plan == ["t1", "t2"]
+    with pytest.raises(PlanningError, match="exact goals only"):
+        plan_goal(Old(), net, case["initial"], {"p3": 1}, Budget(), "at-least", "old")
+
+
 # --------------------------------------------------------------------------------- PDDL
 def test_the_pddl_of_a_grounded_task_is_solved_by_pyperplan_to_the_same_length(tmp_path):
     pytest.importorskip("pyperplan")

@@ -193,16 +193,29 @@ class NetMsg(Msg, tag="net"):
 
 
 # ------------------------------------------------------------------------ plan
+Goal = Literal["exact", "at-least"]
+"""What a final marking asks: ``exact`` — the whole marking, every place it does not name empty;
+``at-least`` — the places it names hold at least those tokens, the others are free (a partial goal)."""
+
+
 class PlanRequest(Msg, tag="plan_request"):
+    """Plan from ``initial_marking`` to ``final_marking``; ``goal``: ``exact`` (the default: the final marking
+    is the whole marking, every place it does not name empty) or ``at-least`` (the places it names hold at
+    least those tokens, the others are free). A request without ``goal`` (sent before it existed) is exact."""
+
     initial_marking: dict[str, int]
     final_marking: dict[str, int]
     planner: str = ""
     max_plans: int = 16
     max_states: int = 1_000_000
     max_seconds: float = 60.0
+    goal: Goal = "exact"
 
 
 class PlanReply(Msg, tag="plan_reply"):
+    """A plan, or why there is none; ``goal``: the goal it was planned for (``exact`` or ``at-least``, as asked:
+    an at-least plan ends in a marking that covers ``final_marking``, not one equal to it)."""
+
     ok: bool
     error: str = ""
     initial_marking: dict[str, int] = {}
@@ -213,6 +226,7 @@ class PlanReply(Msg, tag="plan_reply"):
     planner: str = ""
     states_explored: int = 0
     seconds: float = 0.0
+    goal: Goal = "exact"
 
 
 # ----------------------------------------------------------------------- robot
@@ -223,13 +237,15 @@ class ExecuteRequest(Msg, tag="execute"):
     this request (a fresh one per plan, e.g. a UUID): the robot stage journals a request with an id, and
     the same id sent again — after the robot stage was restarted mid-plan, or a reply was lost — goes on
     where it stopped (no step carried out twice) or is answered again if it had finished. The same id
-    with another plan is refused."""
+    with another plan is refused. ``goal_mode``: ``exact`` (the default) or ``at-least`` — how ``goal`` is
+    met (the places it names hold at least those tokens, the others free), in the re-plans and at the end."""
 
     plan: list[str]
     model_dir: str = ""
     initial: dict[str, int] = {}
     goal: dict[str, int] = {}
     id: str = ""
+    goal_mode: Goal = "exact"
 
 
 class ExecuteReply(Msg, tag="execute_reply"):

@@ -209,6 +209,26 @@ class Grounding:
         if missing or extra:
             raise GroundingError(f"the {what} shows blocks {', '.join(sorted(scene))}; the scene has "
                                  f"{', '.join(self.blocks)}")
+        marking, used = self._shown(scene, what)
+        for spot in self.spots:
+            if spot not in used:
+                marking[f"{spot}_empty"] = 1
+        return marking
+
+    def partial_marking(self, scene: dict[str, SceneBlock], what: str = "goal picture") -> dict[str, int]:
+        """The partial goal a picture of some of the scene's blocks sets (``--goal at-least``): the place of
+        each block it shows (at its spot, on the block it shows under it, across two) and, for each shown block
+        it shows nothing on, its ``_free`` place (shown clear, it stays clear). What it does not show is free:
+        the blocks it leaves out, and the spots it shows empty (an empty spot in a picture is not a demand)."""
+        extra = [b for b in scene if b not in self.blocks]
+        if extra:
+            raise GroundingError(f"the {what} shows blocks {', '.join(sorted(extra))} the scene has not "
+                                 f"({', '.join(self.blocks)})")
+        return self._shown(scene, what)[0]
+
+    def _shown(self, scene: dict[str, SceneBlock], what: str) -> tuple[dict[str, int], set[str]]:
+        """The places of the blocks a picture shows (each at its spot, on or across what it rests on; ``_free``
+        for each it shows nothing on), and the spots they take."""
         marking: dict[str, int] = {}
         used: set[str] = set()
         for s in scene.values():
@@ -227,13 +247,10 @@ class Grounding:
             used.add(spot)
             marking[f"{s.name}_at_{spot}"] = 1
         covered = {b for s in scene.values() for b in s.supports}
-        for b in self.blocks:
+        for b in scene:
             if b not in covered:
                 marking[f"{b}_free"] = 1
-        for spot in self.spots:
-            if spot not in used:
-                marking[f"{spot}_empty"] = 1
-        return marking
+        return marking, used
 
 
 def spot_near(spots: dict[str, float], x: float) -> str | None:
@@ -254,10 +271,17 @@ def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
 
 
 def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
-           goal: dict[str, SceneBlock], also: Iterable[dict[str, SceneBlock]] = ()) -> Grounding:
+           goal: dict[str, SceneBlock], also: Iterable[dict[str, SceneBlock]] = (),
+           partial: bool = False) -> Grounding:
     """The grounded net of a scene, with the markings of its two pictures; ``also``: other pictures of the
-    scene whose table positions are spots too (a robot that looks again keeps the spots it started with)."""
-    if sorted(start) != sorted(goal):
+    scene whose table positions are spots too (a robot that looks again keeps the spots it started with).
+    ``partial``: the goal picture is a partial goal (``--goal at-least``): it may show fewer blocks than the
+    start, and its marking names only what it shows (:meth:`Grounding.partial_marking`)."""
+    if partial and set(goal) - set(start):
+        raise GroundingError(f"the goal picture shows {', '.join(sorted(set(goal) - set(start)))}, which the start "
+                             f"picture does not ({', '.join(sorted(start))}): a partial goal may leave blocks out, "
+                             "not bring new ones")
+    if not partial and sorted(start) != sorted(goal):
         raise GroundingError(f"the start picture shows {', '.join(sorted(start))}, the goal picture "
                              f"{', '.join(sorted(goal))}: the same blocks are needed in both")
     if not schemas:
@@ -338,7 +362,7 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                     f"move {b} from {s} across {y} at {at[y]} and {z} at {at[z]}")
     g = Grounding(net, {}, {}, spots, blocks, dict(schemas))
     g.initial = g.marking_of_scene(start, "start picture")
-    g.final = g.marking_of_scene(goal, "goal picture")
+    g.final = g.partial_marking(goal, "goal picture") if partial else g.marking_of_scene(goal, "goal picture")
     net.initial_marking = dict(g.initial)
     net.check()
     return g
@@ -371,6 +395,8 @@ class LiftedLearner(PaperLearner):
         atomic_write(self.model_dir / FILE, json.dumps(doc, indent=1))
         self._saved = doc
 
-    def ground(self, start: Iterable[Any], goal: Iterable[Any]) -> Grounding:
-        """The net of a scene: the blocks of the start and goal pictures (:class:`demonet.contract.interfaces.Block`)."""
-        return ground(self.schemas, scene_of(start, "start picture"), scene_of(goal, "goal picture"))
+    def ground(self, start: Iterable[Any], goal: Iterable[Any], partial: bool = False) -> Grounding:
+        """The net of a scene: the blocks of the start and goal pictures (:class:`demonet.contract.interfaces.Block`);
+        ``partial``: the goal picture a partial goal (:func:`ground`)."""
+        return ground(self.schemas, scene_of(start, "start picture"), scene_of(goal, "goal picture"),
+                      partial=partial)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, Sequence, get_args
 
 from demonet.contract import messages as m
 from demonet.contract.interfaces import Budget
@@ -135,7 +135,7 @@ def linearizations(cn: CompiledNet, plan: Sequence[int], limit: int) -> tuple[li
 
 
 # ---------------------------------------------------------------------------------------- goals
-GOALS = ("exact", "at-least")
+GOALS: tuple[str, ...] = get_args(m.Goal)  # ("exact", "at-least"), as the wire declares them
 """What a final marking asks: ``exact`` (the default) — every place holds exactly the tokens it names, every
 place it does not name is empty; ``at-least`` — every place it names holds at least those tokens, the other
 places are free (a partial goal)."""
@@ -154,6 +154,16 @@ def reached(vec: Vec, goal: Vec, mode: str = "exact") -> bool:
     return all(x >= y for x, y in zip(vec, goal))
 
 
+def holds(marking: Mapping[str, int], goal: Mapping[str, int], mode: str = "exact") -> bool:
+    """Whether the marking ``marking`` (place -> tokens) satisfies the final marking ``goal`` under ``mode``:
+    exact, the same tokens in every place (a place absent or 0 is empty); at-least, every place ``goal`` names
+    holds at least its tokens."""
+    check_goal(mode)
+    if mode == "exact":
+        return {p: c for p, c in marking.items() if c} == {p: c for p, c in goal.items() if c}
+    return all(marking.get(p, 0) >= c for p, c in goal.items())
+
+
 def goal_test(goal: Vec, mode: str = "exact"):
     """``reached`` as a one-argument test (exact: one comparison of tuples)."""
     check_goal(mode)
@@ -161,6 +171,38 @@ def goal_test(goal: Vec, mode: str = "exact"):
         return goal.__eq__
     need = [(i, c) for i, c in enumerate(goal) if c]
     return lambda vec: all(vec[i] >= c for i, c in need)
+
+
+def takes_goal(planner: object) -> bool:
+    """Whether a planner object (or the plugin object a guarded one wraps) plans partial goals: its ``plan``
+    takes the keyword ``goal``."""
+    import inspect
+
+    inner = getattr(planner, "wrapped", planner)
+    try:
+        return "goal" in inspect.signature(inner.plan).parameters
+    except (TypeError, ValueError, AttributeError):
+        return False
+
+
+def plan_goal(planner: object, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
+              budget: Budget, goal: str = "exact", name: str = "") -> m.PlanReply:
+    """``planner.plan`` for a goal of either mode (:data:`GOALS`), as every caller in the core asks it (the
+    ``plan`` command, the planner stage, the executor's re-plans, imitation): an exact goal is asked without
+    the keyword (so a planner written before goals serves it); a partial one passes ``goal="at-least"``, and a
+    planner whose ``plan`` takes no ``goal`` is refused with a :class:`PlanningError` (never planned as
+    exact). The reply says which goal it planned for (``PlanReply.goal``)."""
+    check_goal(goal)
+    if goal == "exact":
+        reply = planner.plan(net, initial, final, budget)  # type: ignore[attr-defined]
+    else:
+        if not takes_goal(planner):
+            raise PlanningError(f"the {name or 'chosen'} planner plans exact goals only (its plan takes no goal); "
+                                f"--goal {goal} needs one that does")
+        reply = planner.plan(net, initial, final, budget, goal=goal)  # type: ignore[attr-defined]
+    if isinstance(reply, m.PlanReply):
+        reply.goal = goal  # type: ignore[assignment]
+    return reply
 
 
 def describe_goal(mode: str) -> str:

@@ -17,6 +17,7 @@ from typing import Any, Callable
 
 from demonet.contract import messages as m
 from demonet.contract.interfaces import Budget, OutsideNet, PlanStep, StepResult
+from demonet.domain.planning import check_goal, holds, plan_goal
 from .journal import Entry, Record, Replan, ReplanFailed, Run, Start, Step
 
 log = logging.getLogger("demonet.executor")
@@ -29,6 +30,7 @@ class ExecutionResult:
     initial_marking: dict[str, int] = field(default_factory=dict)
     final_marking: dict[str, int] = field(default_factory=dict)
     goal: dict[str, int] = field(default_factory=dict)
+    goal_mode: str = "exact"  # how ``goal`` is met: "exact" or "at-least" (demonet.domain.planning.GOALS)
     success: bool = False
     problem: str = ""
     observed: bool = True  # False: the robot cannot see; markings after a step are what the net expects
@@ -41,7 +43,8 @@ class ExecutionResult:
     def to_json(self) -> dict[str, Any]:
         return {"steps": [s.as_dict() for s in self.steps], "replans": self.replans,  # result.json's, as before
                 "initial_marking": self.initial_marking, "final_marking_seen": self.final_marking, "goal": self.goal,
-                "success": self.success, "problem": self.problem, "observed": self.observed}
+                "goal_mode": self.goal_mode, "success": self.success, "problem": self.problem,
+                "observed": self.observed}
 
 
 class Executor:
@@ -128,13 +131,16 @@ class Executor:
         return res
 
     def run(self, plan: list[str], goal: dict[str, int] | None = None, initial: dict[str, int] | None = None,
-            history: Run | None = None) -> ExecutionResult:
+            history: Run | None = None, goal_mode: str = "exact") -> ExecutionResult:
         """Carry ``plan`` out; ``goal`` defaults to where the plan leads from the start (``initial``, or
-        what the robot sees, or the net's initial marking). ``history``: what the journal holds of an earlier
-        run of the same plan that stopped part-way (its :class:`~demonet.runtime.journal.Run`: start and entries), the
-        run goes on from there — its steps are not done again, the step in flight when it stopped is sent
-        again under its id, and it re-plans first if what is left no longer leads to the goal."""
-        out = self._run(plan, goal, initial, history)
+        what the robot sees, or the net's initial marking). ``goal_mode``: how the goal is met
+        (:data:`demonet.domain.planning.GOALS`): ``exact``, the whole marking; ``at-least``, the places it names
+        hold at least those tokens, the others free — every re-plan asks the planner for the same, and the run
+        succeeds when the marking seen at the end holds the goal so. ``history``: what the journal holds of an
+        earlier run of the same plan that stopped part-way (its :class:`~demonet.runtime.journal.Run`: start and
+        entries), the run goes on from there — its steps are not done again, the step in flight when it stopped
+        is sent again under its id, and it re-plans first if what is left no longer leads to the goal."""
+        out = self._run(plan, goal, initial, history, check_goal(goal_mode))
         self._event(out)
         return out
 
@@ -145,7 +151,7 @@ class Executor:
         "end" — the run had ended, only its answer was lost; and the steps refused from that marking)."""
         start = history.start
         assert start is not None
-        out.initial_marking, out.goal = dict(start.initial), dict(start.goal)
+        out.initial_marking, out.goal, out.goal_mode = dict(start.initial), dict(start.goal), start.mode
         todo, expected, state = list(plan), dict(start.initial), "step"
         refused: set[str] = set()
         for e in history.entries:
@@ -208,7 +214,7 @@ class Executor:
             return None
         out.replans += 1
         try:
-            reply = self.planner.plan(self.net, seen, goal, self.budget)
+            reply = plan_goal(self.planner, self.net, seen, goal, self.budget, out.goal_mode, self.name)
         except Exception as exc:  # noqa: BLE001 - PlanningError: nothing to do from here
             self._add(out, ReplanFailed(str(exc), dict(seen)))
             out.problem = f"no plan from {seen}: {exc}"
@@ -219,8 +225,8 @@ class Executor:
         return todo
 
     def _run(self, plan: list[str], goal: dict[str, int] | None, initial: dict[str, int] | None,
-             history: Run | None) -> ExecutionResult:
-        out = ExecutionResult(observed=self.can_see)
+             history: Run | None, goal_mode: str = "exact") -> ExecutionResult:
+        out = ExecutionResult(observed=self.can_see, goal_mode=goal_mode)
         unknown = [t for t in plan if t not in self.net.transitions]
         if unknown:
             out.problem = f"refused: transition(s) {', '.join(unknown)} not in the model"
@@ -241,7 +247,7 @@ class Executor:
             out.problem = f"the plan does not fire from {expected}: {exc}"
             return out
         out.goal = goal
-        self._write(Start(initial=dict(expected), goal=dict(goal)))
+        self._write(Start(initial=dict(expected), goal=dict(goal), mode=goal_mode))
         return self._loop(out, list(plan), expected, goal)
 
     def _resumed(self, out: ExecutionResult, plan: list[str], history: Run) -> ExecutionResult:
@@ -329,5 +335,6 @@ class Executor:
         except Exception as exc:  # noqa: BLE001
             final, out.problem = {}, out.problem or str(exc)
         out.final_marking = final if final is not None else expected
-        out.success = out.final_marking == goal and not todo and not (out.problem and out.final_marking != goal)
+        met = holds(out.final_marking, goal, out.goal_mode)
+        out.success = met and not todo and not (out.problem and not met)
         return out

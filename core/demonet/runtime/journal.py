@@ -40,6 +40,7 @@ class Request(msgspec.Struct, forbid_unknown_fields=True):
     plan: list[str]
     goal: dict[str, int] = {}
     initial: dict[str, int] = {}
+    goal_mode: str = "exact"  # how the goal is met (exact, at-least); a journal written before it: exact
 
 
 class Start(msgspec.Struct, forbid_unknown_fields=True):
@@ -47,6 +48,7 @@ class Start(msgspec.Struct, forbid_unknown_fields=True):
 
     initial: dict[str, int]
     goal: dict[str, int]
+    mode: str = "exact"  # the goal's mode (exact, at-least); a journal written before it: exact
 
 
 class Step(msgspec.Struct, tag_field="entry", tag="step", omit_defaults=True, forbid_unknown_fields=True):

@@ -168,7 +168,7 @@ class {cls}:
 
 from demonet import Budget, PetriNet
 from demonet import messages as m
-from demonet.planning import Clock, make_reply, prepare, unreachable
+from demonet.planning import Clock, goal_test, make_reply, prepare, unreachable
 
 
 class {cls}:
@@ -177,14 +177,20 @@ class {cls}:
     def __init__(self, options: dict[str, Any]):
         self.options = options
 
-    def plan(self, net: PetriNet, initial: dict[str, int], final: dict[str, int], budget: Budget) -> m.PlanReply:
-        cn, start, goal = prepare(net, initial, final)
+    def plan(self, net: PetriNet, initial: dict[str, int], final: dict[str, int], budget: Budget,
+             goal: str = "exact") -> m.PlanReply:
+        """``goal``: "exact" (the final marking is the whole marking) or "at-least" (the places it names hold
+        at least those tokens, the others are free: `demonet plan --goal at-least`)."""
+        cn, start, want = prepare(net, initial, final, goal)
+        is_goal = goal_test(want, goal)
         clock = Clock(budget, "{name}")
         parent = {{start: None}}
         queue = deque([start])
+        reached = None
         while queue:
             vec = queue.popleft()
-            if vec == goal:
+            if is_goal(vec):
+                reached = vec
                 break
             for k in cn.enabled(vec):
                 nxt = cn.fire(vec, k)
@@ -192,9 +198,9 @@ class {cls}:
                     clock.tick()
                     parent[nxt] = (vec, k)
                     queue.append(nxt)
-        if goal not in parent:
-            raise unreachable("{name}", clock.states)
-        plan, cur = [], goal
+        if reached is None:
+            raise unreachable("{name}", clock.states, goal)
+        plan, cur = [], reached
         while parent[cur] is not None:
             cur, k = parent[cur]
             plan.append(cn.transition_ids[k])
@@ -254,6 +260,9 @@ TESTS = {
     lr.learn(paper.two_block_exact())
     reply = create({{}}).plan(lr.net, paper.TWO_BLOCK["initial"], paper.TWO_BLOCK["final"], Budget())
     assert reply.plan == ["t1", "t2"]
+    # a partial goal (--goal at-least): red in the centre, blue left free where it stands
+    partial = create({{}}).plan(lr.net, paper.TWO_BLOCK["initial"], {{"p3": 1}}, Budget(), goal="at-least")
+    assert partial.plan == ["t1"] and lr.net.run(paper.TWO_BLOCK["initial"], partial.plan) == {{"p2": 1, "p3": 1}}
 ''',
     "robot": '''    from demonet import PlanStep
 

@@ -28,17 +28,22 @@ PLAN_SECONDS = 30.0
 def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: str | Path, *,
             planner: str | None = None, vision: str | None = None, scenario: str | None = None,
             faults: list[str] | None = None, seed: int | None = None, resume: Situation | None = None,
-            max_replans: int = 3, name: str = "robot", stages: Any = None) -> dict[str, Any]:
+            max_replans: int = 3, name: str = "robot", stages: Any = None,
+            goal_mode: str = "exact") -> dict[str, Any]:
     """Plan from the pictures ``initial`` and ``final`` and have ``robot`` (a guarded robot object) carry the plan
     out; ``out``: the folder of result.json (and situation.json, the film). ``scenario``, ``faults``
     (``KIND@STEP``, or ``random`` with ``seed``) and ``resume`` (a situation to go on from) need a robot that is a
-    simulated world. The result has ``success`` (the robot sees the goal marking; a blind robot: every step
-    acknowledged), and, from a world, ``truth_success``; a block left in a state no demonstration showed ends it
-    with ``situation`` (situation.json in ``out``)."""
+    simulated world. ``goal_mode``: ``exact`` (the goal picture is the whole goal) or ``at-least`` (each block
+    it shows where and as it shows it, the others free: :func:`demonet.usecases.pictures.task_from_pictures`),
+    kept by every re-plan. The result has ``success`` (the robot sees a marking that holds the goal in that
+    mode; a blind robot: every step acknowledged), and, from a world, ``truth_success``; a block left in a
+    state no demonstration showed ends it with ``situation`` (situation.json in ``out``)."""
+    from demonet.domain.planning import check_goal, plan_goal
     from demonet.runtime.executor import Executor
     from demonet.runtime.plugins import manager
 
     pm = stages or manager()
+    check_goal(goal_mode)
     model_dir, out = Path(model_dir), Path(out)
     world, looks = capability(robot, World), capability(robot, Looks)
     scenes, films = capability(robot, Scenes), capability(robot, Films)
@@ -48,7 +53,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     out.mkdir(parents=True, exist_ok=True)
     task = task_from_pictures(model_dir, initial, final, planner=planner, vision=vision,
                               measure=looks.measure if looks is not None else None, ground=resume is None,
-                              stages=pm)
+                              stages=pm, goal=goal_mode)
     if task.grounded and scenes is None:
         raise ValueError(f"the model is grounded for each scene (a lifted model), and robot {name!r} carries out "
                          "only its model's own net (it declares no Scenes capability)")
@@ -58,7 +63,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     if world is not None:
         asked = world.inject(list(faults or []), seed, max(1, len(task.net.transitions)))
         world.set_up(initial, final, scenario=scenario, resume=resume, scene=task.grounded)
-    base = {"model": str(model_dir), "planner": planner}
+    base = {"model": str(model_dir), "planner": planner, "goal_mode": goal_mode}
 
     def situation(problem: str, expected: dict[str, int], net: Any) -> dict[str, Any]:
         vis = pm.create("vision", pm.for_model("vision", model_dir, vision), {"model_dir": str(model_dir),
@@ -83,7 +88,8 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         start = dict(task.initial)
     want_start = start if resume is not None else task.initial
     plan_with = pm.create("planner", task.planner)
-    reply = plan_with.plan(task.net, start, task.final, Budget(max_seconds=PLAN_SECONDS))
+    reply = plan_goal(plan_with, task.net, start, task.final, Budget(max_seconds=PLAN_SECONDS), goal_mode,
+                      task.planner)
     pm.notify("demonet_plan_ready", name, reply=reply)
 
     def executor(net: Any, planner_obj: Any) -> Executor:
@@ -94,7 +100,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     plan = ex.choose(reply, start)  # the planner's, unless another shortest order keeps the table's spots
     result = {**base, "initial_marking_seen": start, "initial_marking_of_picture": want_start,
               "final_marking_wanted": task.final, "plan": plan}
-    run = ex.run(plan, task.final, initial=start)
+    run = ex.run(plan, task.final, initial=start, goal_mode=goal_mode)
     result.update(run.to_json())
     goal, grounding, outside = task.final, task.grounding, run.outside
     exchanged = not task.grounded and outside is not None and outside.exchanged  # blocks exchanged places
@@ -108,13 +114,14 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         regrounded += 1
         try:
             grounding, plan_with = _ground_again(robot, looks, scenes, task, grounding, initial, final, goal_blocks,
-                                                 spare, plan_with, planner, pm)
-            reply = plan_with.plan(grounding.net, grounding.initial, grounding.final, Budget(max_seconds=PLAN_SECONDS))
+                                                 spare, plan_with, planner, pm, goal_mode)
+            reply = plan_goal(plan_with, grounding.net, grounding.initial, grounding.final,
+                              Budget(max_seconds=PLAN_SECONDS), goal_mode, planner or "")
         except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
             result["problem"] = f"grounded again from the camera's view: {exc}"
             break
         goal = grounding.final
-        again = executor(grounding.net, plan_with).run(reply.plan, goal)
+        again = executor(grounding.net, plan_with).run(reply.plan, goal, goal_mode=goal_mode)
         outside = again.outside
         doc = again.to_json()
         result["steps"] = result["steps"] + [{"regrounded": list(grounding.spots.values()), "plan": reply.plan}] + \
@@ -134,7 +141,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
 
 def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any, initial: Any, final: Any,
                   goal_blocks: list[Block], spare: list[Any], plan_with: Any, planner: str | None,
-                  pm: Any) -> tuple[Any, Any]:
+                  pm: Any, goal_mode: str = "exact") -> tuple[Any, Any]:
     """The scene's net again, from the blocks where the robot sees them now and the goal picture's (for blocks
     exchanged under a paper net: the moves the net shows, :func:`demonet.domain.lifted.schemas_of`, with the start
     picture's spots kept); the robot is given it. Returns it and the planner to plan on it with."""
@@ -155,7 +162,7 @@ def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any
     else:
         schemas = grounding.schemas
     now = scene_of(looks.look(), "camera's view")
-    g = ground(schemas, now, scene_of(goal_blocks, "goal picture"), also=spare)
+    g = ground(schemas, now, scene_of(goal_blocks, "goal picture"), also=spare, partial=goal_mode != "exact")
     scenes.use_net(g.net, g)
     return g, plan_with
 

@@ -7,6 +7,14 @@ scenes' planner (``astar``: the paper's whole reachability tree is out of reach 
 model's net serves as it is: the markings are the places of the blocks' states the model's vision reads in
 the two pictures, planned on with the default planner (the paper's ``dfs-tree``). A planner asked for wins.
 ``demonet plan``, ``demonet imitate`` (any robot), the demo and the benchmarks all come through here.
+
+**A partial goal** (``goal="at-least"``, ``--goal at-least``): the goal picture says only what it shows. Each
+block it shows must end where and as it shows it — at that location, on what it shows it on, and with what it
+shows on it (nothing: it stays clear, since what rests on a block is part of its state) — and the blocks it
+does not show are free, wherever they end. In a model's own net that is the goal picture's marking read
+*at least* (the places of the shown blocks' states hold those tokens, every other place is free); in a scene's
+grounded net, the shown blocks' places and the ``_free`` places of those shown clear (the spots it shows empty
+are free too). A goal picture may so show fewer blocks than the start picture, never one the start does not.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ class PictureTask:
     model_net: Any
     grounding: Any = None
     goal_blocks: list[Block] = field(default_factory=list)
+    goal: str = "exact"  # how ``final`` is met: exact, or at-least (a partial goal: see the module)
 
     @property
     def grounded(self) -> bool:
@@ -58,14 +67,17 @@ def grounds(model_dir: str | Path, stages: Any = None) -> Any:
 
 def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, planner: str | None = None,
                        vision: str | None = None, measure: Callable[[Any], list[Block]] | None = None,
-                       ground: bool = True, net: Any = None, stages: Any = None) -> PictureTask:
-    """The planning task of two pictures (paths or BGR arrays) for the model in ``model_dir`` (see the module).
+                       ground: bool = True, net: Any = None, stages: Any = None, goal: str = "exact") -> PictureTask:
+    """The planning task of two pictures (paths or BGR arrays) for the model in ``model_dir`` (see the module;
+    ``goal``: ``exact`` or ``at-least``, the goal picture a partial goal).
     ``measure(image)``: a robot's own reading of a picture's blocks, with positions, for grounding;
     ``ground=False``: the model's own net even for a model that grounds (going on from a situation);
     ``net``: the model's net, when it is loaded already."""
     from demonet.domain.modelio import load_net
+    from demonet.domain.planning import check_goal
     from demonet.runtime.plugins import manager
 
+    check_goal(goal)
     pm = stages or manager()
     model_net = net if net is not None else load_net(model_dir)
     learner = grounds(model_dir, pm) if ground else None
@@ -83,13 +95,28 @@ def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, plann
             except ValueError as exc:
                 raise ValueError(f"the {what} picture {image if isinstance(image, (str, Path)) else ''}: "
                                  f"{exc}") from None
-        g = learner.ground(*blocks)
+        if goal == "exact":
+            g = learner.ground(*blocks)
+        elif "partial" in _parameters(getattr(learner, "wrapped", learner).ground):  # the plugin's own signature
+            g = learner.ground(*blocks, partial=True)
+        else:
+            raise ValueError("this model's learner grounds whole goal pictures only (its ground takes no partial): "
+                             "--goal at-least needs one that does")
         return PictureTask(g.net, dict(g.initial), dict(g.final), planner or pm.scene_planner(), model_net, g,
-                           list(blocks[1]))
+                           list(blocks[1]), goal)
     if initial is None or final is None:
         raise ValueError("give both --initial and --final pictures")
-    start, goal = markings_from_images(model_dir, initial, final, vision, net=model_net, stages=pm)
-    return PictureTask(model_net, start, goal, planner or pm.default("planner"), model_net)
+    start, final_marking = markings_from_images(model_dir, initial, final, vision, net=model_net, stages=pm)
+    return PictureTask(model_net, start, final_marking, planner or pm.default("planner"), model_net, goal=goal)
+
+
+def _parameters(fn: Any) -> tuple[str, ...]:
+    import inspect
+
+    try:
+        return tuple(inspect.signature(fn).parameters)
+    except (TypeError, ValueError):
+        return ()
 
 
 def markings_from_images(model_dir: str | Path, initial: Any, final: Any, vision: str | None = None,

@@ -82,7 +82,7 @@ def _imitate(args: argparse.Namespace) -> int:
         try:
             return imitate(robot, args.model, args.initial or args.final, args.final, args.out, planner=args.planner,
                            vision=args.impl_vision, scenario=args.scenario, faults=faults, seed=args.seed,
-                           resume=resume, name=name, stages=pm)
+                           resume=resume, name=name, stages=pm, goal_mode=args.goal)
         finally:
             if on_bus:
                 on_bus.close()  # what it opened itself (a session of its own when no bus was given)
@@ -144,6 +144,10 @@ def register(sub: Any) -> None:
                    help="an option of the robot (repeatable), e.g. looks=CAMERA|VIDEO|PICTURE for the hardware robot")
     s.add_argument("--initial", help="picture of the start (not with --resume)")
     s.add_argument("--final", required=True)
+    s.add_argument("--goal", choices=["exact", "at-least"], default="exact",
+                   help="exact (default): the goal picture is the whole goal, every block as it shows it; at-least: "
+                        "each block it shows is where, and as, it shows it (on what, with nothing or what on it), "
+                        "the blocks it does not show are free (a partial goal; docs/architecture.md)")
     s.add_argument("--out", required=True)
     s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "

@@ -147,7 +147,8 @@ def cmd_execute(args: argparse.Namespace) -> int:
     if args.id:
         check_id(args.id, "request id")
     req = m.ExecuteRequest(plan=plan, initial=parse_marking(args.initial_marking) if args.initial_marking else {},
-                           goal=parse_marking(args.final_marking) if args.final_marking else {}, id=args.id or "")
+                           goal=parse_marking(args.final_marking) if args.final_marking else {}, id=args.id or "",
+                           goal_mode=args.goal)
     with Bus(bus_config(args), cell=args.cell) as bus:
         if not bus.wait_connected(timeout=5.0):
             raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
@@ -167,30 +168,41 @@ def cmd_execute(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from demonet.runtime.watch import watched
 
-    with watched(args.connect, args.cell, "plan"):
-        return _plan(args)
+    if args.remote and not args.connect:
+        raise ValueError("--remote asks the cell's planner stage: give --connect EP (and --cell C)")
+    if not args.model and not (args.remote and args.initial_marking and args.final_marking):
+        raise ValueError("give the MODEL folder (only --remote with --initial-marking/--final-marking needs none)")
+    if not args.model and (args.pnml or args.pddl):
+        raise ValueError("--pnml and --pddl write the MODEL's net: give the MODEL folder")
+    with watched(args.connect, args.cell, "plan") as bus:
+        return _plan(args, bus)
 
 
-def _plan(args: argparse.Namespace) -> int:
+def _plan(args: argparse.Namespace, bus: Any = None) -> int:
     from demonet.contract.interfaces import Budget
     from demonet.domain.modelio import load_net
     from demonet.domain.petri import PlanningError
+    from demonet.domain.planning import plan_goal
     from demonet.runtime.plugins import manager
 
-    net = load_net(args.model)
-    model_dir = args.model if Path(args.model).is_dir() else str(Path(args.model).parent)
+    net = load_net(args.model) if args.model else None
+    model_dir = (args.model if Path(args.model).is_dir() else str(Path(args.model).parent)) if args.model else ""
     scene = None
     if args.initial or args.final:  # from pictures: the use case decides the net, the markings and the planner
         from demonet.usecases.pictures import task_from_pictures
 
         task = task_from_pictures(model_dir, args.initial, args.final, planner=args.planner, vision=args.impl_vision,
-                                  net=net)
+                                  net=net, goal=args.goal)
+        if args.remote and task.grounded:
+            raise ValueError("a lifted model is grounded for each scene, and the cell's planner stage plans on the "
+                             "learner's net: plan these pictures here (without --remote)")
         net, initial, final, args.planner, scene = task.net, task.initial, task.final, task.planner, task.grounding
     else:
         if not (args.initial_marking and args.final_marking):
             raise ValueError("give --initial/--final IMAGE or --initial-marking/--final-marking")
         initial, final = parse_marking(args.initial_marking), parse_marking(args.final_marking)
-        args.planner = args.planner or manager().default("planner")
+        if not args.remote:
+            args.planner = args.planner or manager().default("planner")
     if args.pnml:
         from demonet.domain.files import atomic_write
         from demonet.domain.pnml import write_pnml
@@ -204,7 +216,6 @@ def _plan(args: argparse.Namespace) -> int:
 
         for path in write_pddl(net, initial, final, args.pddl, goal=args.goal, name=Path(model_dir).name):
             print(f"demonet: wrote {path}", file=sys.stderr)
-    planner = manager().create("planner", args.planner, {"model_dir": model_dir})
     from demonet.runtime.runners.planner import LIMITS, capped, marking_problem
 
     for name, marking in (("initial", initial), ("final", final)):  # the planner stage's limits, here too
@@ -213,20 +224,24 @@ def _plan(args: argparse.Namespace) -> int:
             raise ValueError(problem)
     budget = capped(Budget(max_states=args.max_states, max_seconds=args.max_seconds, max_plans=args.max_plans),
                     LIMITS.caps)
-    try:
-        if args.goal != "exact":
-            import inspect
-
-            if "goal" not in inspect.signature(planner.wrapped.plan).parameters:
-                raise ValueError(f"the {args.planner} planner plans exact goals only (it takes no goal)")
-        # a partial goal travels as a keyword, so that a planner that knows only exact goals still serves those
-        reply = planner.plan(net, initial, final, budget, **({"goal": args.goal} if args.goal != "exact" else {}))
-        manager().notify("demonet_plan_ready", "plan", reply=reply)
-    except PlanningError as exc:
-        if args.json:
-            print(json.dumps({"ok": False, "error": str(exc), "planner": args.planner}))
-        print(f"demonet: error: {exc}", file=sys.stderr)
-        return EXIT_UNREACHABLE
+    if args.remote:
+        reply = _ask_planner_stage(bus, initial, final, budget, args)
+        if not reply.ok:
+            if args.json:
+                print(json.dumps({"ok": False, "error": reply.error, "planner": reply.planner, "goal": reply.goal}))
+            print(f"demonet: error: {reply.error}", file=sys.stderr)
+            return EXIT_UNREACHABLE
+        args.planner = reply.planner or args.planner
+    else:
+        planner = manager().create("planner", args.planner, {"model_dir": model_dir})
+        try:  # a partial goal travels as a keyword, so that a planner that knows only exact goals still serves those
+            reply = plan_goal(planner, net, initial, final, budget, args.goal, args.planner)
+            manager().notify("demonet_plan_ready", "plan", reply=reply)
+        except PlanningError as exc:
+            if args.json:
+                print(json.dumps({"ok": False, "error": str(exc), "planner": args.planner, "goal": args.goal}))
+            print(f"demonet: error: {exc}", file=sys.stderr)
+            return EXIT_UNREACHABLE
     from demonet.contract.messages import to_builtins
 
     doc = to_builtins(reply)
@@ -235,11 +250,36 @@ def _plan(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(doc))
     else:
-        print(f"{args.planner}: plan {' '.join(reply.plan) or '(nothing to do)'}")
+        print(f"{args.planner}: plan {' '.join(reply.plan) or '(nothing to do)'}"
+              + (" (goal at-least: the places named hold at least those tokens)" if reply.goal != "exact" else ""))
         print("  shortest plans: " + "; ".join(" ".join(p) or "()" for p in reply.shortest_plans)
               + (" ..." if reply.shortest_plans_truncated else ""))
         print(f"  {reply.states_explored} markings explored in {reply.seconds:.4f} s")
     return 0
+
+
+PLANNER_PATIENCE = 5.0  # s: for the planner stage's token to show, when plan --remote has just joined the cell
+
+
+def _ask_planner_stage(bus: Any, initial: dict[str, int], final: dict[str, int], budget: Any,
+                       args: argparse.Namespace) -> Any:
+    """``plan --remote``: the task as a PlanRequest (its goal too) to the cell's planner stages on ``plan``, and
+    the answer: a plan if one of them planned it (with ``--planner``, only that planner's host plans; the
+    others refuse), else the first refusal."""
+    from demonet.contract import messages as m
+
+    # its liveliness token, seen by this session, is declared after its queryable: the query then reaches it
+    if not bus.wait_alive([args.stage], timeout=PLANNER_PATIENCE):
+        raise ConnectionError(f"no planner stage {args.stage!r} is alive on cell {args.cell!r} (start one: "
+                              "`demonet run planner`; --stage names another)")
+    req = m.PlanRequest(initial_marking=dict(initial), final_marking=dict(final), planner=args.planner or "",
+                        max_plans=budget.max_plans, max_states=budget.max_states, max_seconds=budget.max_seconds,
+                        goal=args.goal)
+    replies, errors = bus.query_replies(bus.keys.plan, req, m.PlanReply, timeout=budget.max_seconds + 10.0)
+    if not replies:
+        raise ConnectionError(f"no planner stage answered on cell {args.cell!r}"
+                              + (f": {errors[0]}" if errors else " (start one: `demonet run planner`)"))
+    return next((r for r in replies if r.ok), replies[0])
 
 
 def cmd_show(args: argparse.Namespace) -> int:
@@ -315,7 +355,7 @@ def register(sub: Any) -> None:
     add_bus_args(s)
 
     s = sub.add_parser("plan", help="plan from an initial to a final marking (or picture)")
-    s.add_argument("model", help="model folder, model.json or .pnml")
+    s.add_argument("model", nargs="?", help="model folder, model.json or .pnml (not needed by --remote with markings)")
     s.add_argument("--pnml", metavar="FILE", help="also write the net planned on as PNML (for a lifted model: the "
                                                   "net grounded for the pictures' scene, with their start marking)")
     s.add_argument("--initial", help="picture of the start")
@@ -329,6 +369,10 @@ def register(sub: Any) -> None:
                                                  "actions.tsv maps actions to transitions) for a classical planner: "
                                                  "a net of at most one token a place, e.g. a grounded scene's")
     s.add_argument("--planner", default=None, help="default: the installed default planner (dfs-tree)")
+    s.add_argument("--remote", action="store_true",
+                   help="ask the cell's planner stage at --connect instead of planning here (a PlanRequest on "
+                        "`plan`, with its --goal; the stage plans on the learner's net)")
+    s.add_argument("--stage", default="planner", help="with --remote: the planner stage's liveliness name")
     s.add_argument("--impl-vision", default=None, help="the vision to read pictures with (default: the one "
                                                      "that learned the model)")
     s.add_argument("--json", action="store_true")
@@ -348,6 +392,9 @@ def register(sub: Any) -> None:
     s.add_argument("plan", nargs="+", help="the transitions, in order (e.g. t1 t2 t3, or t1,t2,t3)")
     s.add_argument("--initial-marking", help="where it starts (default: what the robot sees, or the net's)")
     s.add_argument("--final-marking", help="the goal (default: where the plan leads)")
+    s.add_argument("--goal", choices=["exact", "at-least"], default="exact",
+                   help="how the robot meets the goal, in its re-plans and at the end: exact (default), or at-least "
+                        "(the places --final-marking names hold at least those tokens, the others are free)")
     s.add_argument("--id", help="the request's id (default: a fresh one); the same id again resumes or re-answers")
     s.add_argument("--robot", default="robot", help="the robot stage's liveliness name")
     s.add_argument("--timeout", type=float, default=30.0,

@@ -15,6 +15,7 @@ from demonet.runtime.bus import Bus, reply, reply_error
 from demonet.contract.interfaces import Budget
 from demonet.domain.model import Model
 from demonet.domain.petri import PetriNet, PlanningError
+from demonet.domain.planning import plan_goal
 from .base import Options, StageRunner
 
 log = logging.getLogger("demonet.stage")
@@ -116,7 +117,7 @@ class PlannerRunner(StageRunner):
             problem = marking_problem(name, marking, self.max_tokens)
             if problem:
                 reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
-                                         final_marking=req.final_marking, error=problem))
+                                         final_marking=req.final_marking, goal=req.goal, error=problem))
                 return
         with self._count_lock:
             busy = self._pending >= self.max_pending
@@ -124,7 +125,7 @@ class PlannerRunner(StageRunner):
                 self._pending += 1
         if busy:
             reply(query, m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
-                                     final_marking=req.final_marking,
+                                     final_marking=req.final_marking, goal=req.goal,
                                      error=f"busy: {self.max_pending} plan requests are waiting; ask again later"))
             return
         self._pool.submit(self._answer, query, req)
@@ -152,15 +153,16 @@ class PlannerRunner(StageRunner):
             return m.PlanReply(ok=False, error="the planner has no net yet (no learner answered)")
         if req.planner and self.planner_name and req.planner != self.planner_name:
             return m.PlanReply(ok=False, planner=self.planner_name, initial_marking=req.initial_marking,
-                               final_marking=req.final_marking,
+                               final_marking=req.final_marking, goal=req.goal,
                                error=f"this planner host runs {self.planner_name!r}, not {req.planner!r}")
         budget = capped(Budget(max_states=req.max_states, max_seconds=req.max_seconds, max_plans=req.max_plans),
                         self.caps)
-        try:
-            return self.obj.plan(net, req.initial_marking, req.final_marking, budget)
+        try:  # the request's goal (exact or at-least) as the planner takes it, or refused (plan_goal)
+            return plan_goal(self.obj, net, req.initial_marking, req.final_marking, budget, req.goal,
+                             self.planner_name)
         except PlanningError as exc:
             return m.PlanReply(ok=False, error=str(exc), planner=self.planner_name,
-                               initial_marking=req.initial_marking, final_marking=req.final_marking)
+                               initial_marking=req.initial_marking, final_marking=req.final_marking, goal=req.goal)
 
     def _fetch_net(self) -> None:
         learner = self.bus.lease_holder("learner", timeout=NET_PATIENCE)

@@ -124,12 +124,13 @@ class RobotRunner(StageRunner):
                 log.info("%s: resuming request %s after %d step(s)", self.alive_name, req.id,
                          sum(1 for e in run.entries if isinstance(e, Step)))
             else:
-                journal.write(req.id, Request(plan=list(req.plan), goal=dict(req.goal), initial=dict(req.initial)))
+                journal.write(req.id, Request(plan=list(req.plan), goal=dict(req.goal), initial=dict(req.initial),
+                                             goal_mode=req.goal_mode))
         ex = Executor(self.obj, self.net, self.planner, model_dir=str(self.model_dir or ""),
                       max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event,
                       step_ids=req.id, journal=(lambda record: journal.write(req.id, record)) if journal else None)
         res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None,
-                     history=history)
+                     history=history, goal_mode=req.goal_mode)
         out = m.ExecuteReply(ok=res.success, error="" if res.success else (res.problem or
                              "the goal marking was not reached"), steps_done=res.steps_done,
                              final_marking=res.final_marking, replans=res.replans,
