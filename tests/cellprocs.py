@@ -39,3 +39,18 @@ def cell_with_view(demonet_cmd, prefix="v"):
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+
+
+async def subscribe_advertised(ws, doc, subs):
+    """A viewer's answer to an ``advertise`` (``doc``) on the WebSocket ``ws``: one subscribe to every channel it
+    names, at once, each under the next subscription id; ``subs`` (subscription id -> channel) is added to.
+    Returns the channels advertised."""
+    import json
+
+    new = []
+    for ch in doc["channels"]:
+        sid = len(subs) + 1
+        subs[sid] = ch
+        new.append({"id": sid, "channelId": ch["id"]})
+    await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+    return doc["channels"]

@@ -28,6 +28,7 @@ def protobuf_class(channel):
 async def watch(url, want, timeout=90.0, subprotocol="foxglove.sdk.v1"):
     """Subscribe to every channel as it is advertised; collect decoded messages until ``want(got)``."""
     import websockets
+    from cellprocs import subscribe_advertised
 
     got = {}  # topic -> decoded messages
     channels, subs = {}, {}
@@ -42,12 +43,7 @@ async def watch(url, want, timeout=90.0, subprotocol="foxglove.sdk.v1"):
                 if isinstance(msg, str):
                     doc = json.loads(msg)
                     if doc["op"] == "advertise":
-                        new = []
-                        for ch in doc["channels"]:
-                            sid = len(subs) + 1
-                            channels[ch["id"]], subs[sid] = ch, ch
-                            new.append({"id": sid, "channelId": ch["id"]})
-                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+                        channels.update({ch["id"]: ch for ch in await subscribe_advertised(ws, doc, subs)})
                     continue
                 assert msg[0] == 0x01, f"opcode {msg[0]}"  # message data
                 sid, _log_time = struct.unpack_from("<IQ", msg, 1)
