@@ -197,3 +197,46 @@ def test_the_robot_stage_keeps_the_goal_mode_of_an_execute_request_in_its_replan
         assert journal.get("partial").request.goal_mode == "at-least"
     finally:
         journal.close()
+
+
+def test_plan_from_pictures_of_a_scene_with_a_partial_goal_picture(demonet_cmd, tmp_path):
+    """A lifted model, a 3-block scene's start picture, and a goal picture (drawn renderer) of the scene's goal
+    without the tower's top block: exact it is refused in one line (the same blocks are needed); at least,
+    one move puts the tower's foot where the picture has it, clear; the left-out block stays where it stood."""
+    import yaml
+
+    from demonet.lifted import LiftedLearner
+    from demonet.modelio import record_stage
+    from demonet.plugins import manager
+
+    model = tmp_path / "model"
+    LiftedLearner(model).learn(pc.two_block_exact())
+    pm = manager()
+    record_stage(model, "learner", pm.get("learner", "lifted"))
+    record_stage(model, "vision", pm.get("vision", "grid"))  # colours by hue: no learned map needed
+    scene = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "3", "--seed", "2", "--goal", "tower:2@free",
+                    "--renderer", "drawn", "--out", str(scene)], check=True, capture_output=True, timeout=300)
+    sc = json.loads((scene / "scene.json").read_text())
+    foot, top = sc["order"][:2]
+    goal = yaml.safe_load((scene / "goal.yaml").read_text())
+    for part in ("blocks", "positions"):
+        goal[part].pop(top)
+    goal["name"] += "-partial"
+    (tmp_path / "partial.yaml").write_text(yaml.safe_dump(goal, sort_keys=False))
+    subprocess.run([*demonet_cmd, "demonstrate", str(tmp_path / "partial.yaml"), "--renderer", "drawn", "--out",
+                    str(tmp_path / "partial")], check=True, capture_output=True, timeout=300)
+
+    def plan(*extra):
+        return subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(scene / "initial.png"), "--final",
+                               str(tmp_path / "partial" / "initial.png"), "--json", *extra],
+                              capture_output=True, text=True, timeout=120)
+
+    exact = plan()
+    assert exact.returncode != 0 and "at-least" in exact.stderr and "Traceback" not in exact.stderr
+    partial = plan("--goal", "at-least")
+    assert partial.returncode == 0, partial.stderr[-1500:]
+    doc = json.loads(partial.stdout)
+    assert doc["goal"] == "at-least" and len(doc["plan"]) == 1 and doc["plan"][0].startswith(f"{foot}_")
+    assert f"{foot}_free" in doc["final_marking"] and not any(p.startswith(f"{top}_") for p in doc["final_marking"])
+    assert not any(p.endswith("_empty") for p in doc["final_marking"])  # a spot shown empty is no demand
