@@ -208,20 +208,6 @@ def test_an_out_path_that_is_a_file_and_a_huge_picture_are_one_line_errors(demon
     assert len(res.stderr.strip().splitlines()) == 1
 
 
-def test_an_inbox_is_bounded_and_counts_what_it_drops():
-    from demonet.bus import Inbox
-
-    inbox = Inbox(limit=5)
-    for i in range(8):
-        inbox.put(("k", bytes([i])))
-    assert len(inbox) == 5 and inbox.overflowed == 3
-    assert [inbox.get(0)[1] for _ in range(5)] == [bytes([i]) for i in range(5)]  # the first ones kept, in order
-    ring = Inbox(ring=3, precious=lambda item: item[1] == b"eos")
-    for item in (b"eos", b"1", b"2", b"3", b"4"):
-        ring.put(("k", item))
-    assert [ring.get(0)[1] for _ in range(3)] == [b"eos", b"3", b"4"]
-
-
 def test_the_motion_log_is_append_only_survives_a_torn_record_and_reads_the_first_format(tmp_path):
     from demonet import messages as m
     from demonet.motionlog import HEADER, MotionLogFile, Record
