@@ -240,3 +240,44 @@ def test_plan_from_pictures_of_a_scene_with_a_partial_goal_picture(demonet_cmd, 
     assert doc["goal"] == "at-least" and len(doc["plan"]) == 1 and doc["plan"][0].startswith(f"{foot}_")
     assert f"{foot}_free" in doc["final_marking"] and not any(p.startswith(f"{top}_") for p in doc["final_marking"])
     assert not any(p.endswith("_empty") for p in doc["final_marking"])  # a spot shown empty is no demand
+
+
+@pytest.mark.slow  # about 40 s of its own (make test-all); the paper model's imitation above is in the suite
+def test_imitate_a_scene_with_a_partial_goal_picture_in_the_simulator(demonet_cmd, tmp_path):
+    """A lifted model learned from the simulator's 2-block film; a 3-block scene (the simulator's wide view) whose
+    goal picture leaves the tower's top block out. Exact: refused in one line. At least: the simulated arm puts
+    the tower's foot where the picture has it (one move), the left-out block stays; the camera's marking holds
+    the partial goal and the simulator's truth has each block the picture shows where it shows it."""
+    import yaml
+
+    from demonet.pipeline import learn
+
+    subprocess.run([*demonet_cmd, "demonstrate", "2block-exact", "--out", str(tmp_path / "v")], check=True,
+                   capture_output=True, timeout=600)
+    learn([tmp_path / "v" / "2block-exact.mp4"], tmp_path / "model", learner="lifted", quiet=True)
+    scene = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "3", "--seed", "11", "--goal", "tower:2@free", "--out",
+                    str(scene)], check=True, capture_output=True, timeout=600)
+    sc = json.loads((scene / "scene.json").read_text())
+    foot, top = sc["order"][:2]
+    goal = yaml.safe_load((scene / "goal.yaml").read_text())
+    for part in ("blocks", "positions"):
+        goal[part].pop(top)
+    goal["name"] += "-partial"
+    (tmp_path / "partial.yaml").write_text(yaml.safe_dump(goal, sort_keys=False))
+    subprocess.run([*demonet_cmd, "demonstrate", str(tmp_path / "partial.yaml"), "--out", str(tmp_path / "partial")],
+                   check=True, capture_output=True, timeout=600)
+
+    def imitate(out, *extra):
+        return subprocess.run([*demonet_cmd, "imitate", str(tmp_path / "model"), "--initial",
+                               str(scene / "initial.png"), "--final", str(tmp_path / "partial" / "initial.png"), "--out", str(tmp_path / out),
+                               *extra], capture_output=True, text=True, timeout=600)
+
+    exact = imitate("exact")
+    assert exact.returncode != 0 and "--goal at-least" in exact.stderr and "Traceback" not in exact.stderr
+    partial = imitate("out", "--goal", "at-least")
+    assert partial.returncode == 0, partial.stderr[-2000:]
+    res = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert res["goal_mode"] == "at-least" and res["success"] and res["truth_success"], res
+    assert len(res["plan"]) == 1 and res["plan"][0].startswith(f"{foot}_") and set(res["truth"]) == set(goal["blocks"])
+    assert all(res["final_marking_seen"].get(p, 0) >= n for p, n in res["final_marking_wanted"].items())

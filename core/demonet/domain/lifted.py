@@ -283,8 +283,8 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                              "not bring new ones")
     if not partial and sorted(start) != sorted(goal):
         raise GroundingError(f"the start picture shows {', '.join(sorted(start))}, the goal picture "
-                             f"{', '.join(sorted(goal))}: the same blocks are needed in both (a goal picture that leaves "
-                             "blocks free: --goal at-least)")
+                             f"{', '.join(sorted(goal))}: the same blocks are needed in both (a goal picture "
+                             "that leaves blocks free: --goal at-least)")
     if not schemas:
         raise GroundingError("the lifted model has no move it can generalize (the demonstrations showed none "
                              "of shift, stack, unstack, restack, bridge)")
