@@ -199,12 +199,30 @@ def test_the_robot_stage_keeps_the_goal_mode_of_an_execute_request_in_its_replan
         journal.close()
 
 
+def scene_without_the_towers_top(demonet_cmd, tmp_path, seed, renderer=()):
+    """`demonstrate --blocks 3 --goal tower:2@free` (start and goal pictures in tmp_path/scene), and a picture of
+    its goal without the tower's top block (tmp_path/partial/initial.png, filmed from the goal's scenario with
+    that block taken out). Returns (scene folder, that picture, the tower's foot, its top, the blocks shown)."""
+    import yaml
+
+    scene = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "3", "--seed", str(seed), "--goal", "tower:2@free",
+                    *renderer, "--out", str(scene)], check=True, capture_output=True, timeout=600)
+    foot, top = json.loads((scene / "scene.json").read_text())["order"][:2]
+    goal = yaml.safe_load((scene / "goal.yaml").read_text())
+    for part in ("blocks", "positions"):
+        goal[part].pop(top)
+    goal["name"] += "-partial"
+    (tmp_path / "partial.yaml").write_text(yaml.safe_dump(goal, sort_keys=False))
+    subprocess.run([*demonet_cmd, "demonstrate", str(tmp_path / "partial.yaml"), *renderer, "--out",
+                    str(tmp_path / "partial")], check=True, capture_output=True, timeout=600)
+    return scene, tmp_path / "partial" / "initial.png", foot, top, set(goal["blocks"])
+
+
 def test_plan_from_pictures_of_a_scene_with_a_partial_goal_picture(demonet_cmd, tmp_path):
     """A lifted model, a 3-block scene's start picture, and a goal picture (drawn renderer) of the scene's goal
     without the tower's top block: exact it is refused in one line (the same blocks are needed); at least,
     one move puts the tower's foot where the picture has it, clear; the left-out block stays where it stood."""
-    import yaml
-
     from demonet.lifted import LiftedLearner
     from demonet.modelio import record_stage
     from demonet.plugins import manager
@@ -214,22 +232,11 @@ def test_plan_from_pictures_of_a_scene_with_a_partial_goal_picture(demonet_cmd, 
     pm = manager()
     record_stage(model, "learner", pm.get("learner", "lifted"))
     record_stage(model, "vision", pm.get("vision", "grid"))  # colours by hue: no learned map needed
-    scene = tmp_path / "scene"
-    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "3", "--seed", "2", "--goal", "tower:2@free",
-                    "--renderer", "drawn", "--out", str(scene)], check=True, capture_output=True, timeout=300)
-    sc = json.loads((scene / "scene.json").read_text())
-    foot, top = sc["order"][:2]
-    goal = yaml.safe_load((scene / "goal.yaml").read_text())
-    for part in ("blocks", "positions"):
-        goal[part].pop(top)
-    goal["name"] += "-partial"
-    (tmp_path / "partial.yaml").write_text(yaml.safe_dump(goal, sort_keys=False))
-    subprocess.run([*demonet_cmd, "demonstrate", str(tmp_path / "partial.yaml"), "--renderer", "drawn", "--out",
-                    str(tmp_path / "partial")], check=True, capture_output=True, timeout=300)
+    scene, picture, foot, top, _ = scene_without_the_towers_top(demonet_cmd, tmp_path, 2, ("--renderer", "drawn"))
 
     def plan(*extra):
         return subprocess.run([*demonet_cmd, "plan", str(model), "--initial", str(scene / "initial.png"), "--final",
-                               str(tmp_path / "partial" / "initial.png"), "--json", *extra],
+                               str(picture), "--json", *extra],
                               capture_output=True, text=True, timeout=120)
 
     exact = plan()
@@ -248,29 +255,16 @@ def test_imitate_a_scene_with_a_partial_goal_picture_in_the_simulator(demonet_cm
     goal picture leaves the tower's top block out. Exact: refused in one line. At least: the simulated arm puts
     the tower's foot where the picture has it (one move), the left-out block stays; the camera's marking holds
     the partial goal and the simulator's truth has each block the picture shows where it shows it."""
-    import yaml
-
     from demonet.pipeline import learn
 
     subprocess.run([*demonet_cmd, "demonstrate", "2block-exact", "--out", str(tmp_path / "v")], check=True,
                    capture_output=True, timeout=600)
     learn([tmp_path / "v" / "2block-exact.mp4"], tmp_path / "model", learner="lifted", quiet=True)
-    scene = tmp_path / "scene"
-    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "3", "--seed", "11", "--goal", "tower:2@free", "--out",
-                    str(scene)], check=True, capture_output=True, timeout=600)
-    sc = json.loads((scene / "scene.json").read_text())
-    foot, top = sc["order"][:2]
-    goal = yaml.safe_load((scene / "goal.yaml").read_text())
-    for part in ("blocks", "positions"):
-        goal[part].pop(top)
-    goal["name"] += "-partial"
-    (tmp_path / "partial.yaml").write_text(yaml.safe_dump(goal, sort_keys=False))
-    subprocess.run([*demonet_cmd, "demonstrate", str(tmp_path / "partial.yaml"), "--out", str(tmp_path / "partial")],
-                   check=True, capture_output=True, timeout=600)
+    scene, picture, foot, top, shown = scene_without_the_towers_top(demonet_cmd, tmp_path, 11)
 
     def imitate(out, *extra):
         return subprocess.run([*demonet_cmd, "imitate", str(tmp_path / "model"), "--initial",
-                               str(scene / "initial.png"), "--final", str(tmp_path / "partial" / "initial.png"), "--out", str(tmp_path / out),
+                               str(scene / "initial.png"), "--final", str(picture), "--out", str(tmp_path / out),
                                *extra], capture_output=True, text=True, timeout=600)
 
     exact = imitate("exact")
@@ -279,5 +273,5 @@ def test_imitate_a_scene_with_a_partial_goal_picture_in_the_simulator(demonet_cm
     assert partial.returncode == 0, partial.stderr[-2000:]
     res = json.loads((tmp_path / "out" / "result.json").read_text())
     assert res["goal_mode"] == "at-least" and res["success"] and res["truth_success"], res
-    assert len(res["plan"]) == 1 and res["plan"][0].startswith(f"{foot}_") and set(res["truth"]) == set(goal["blocks"])
+    assert len(res["plan"]) == 1 and res["plan"][0].startswith(f"{foot}_") and set(res["truth"]) == shown
     assert all(res["final_marking_seen"].get(p, 0) >= n for p, n in res["final_marking_wanted"].items())
