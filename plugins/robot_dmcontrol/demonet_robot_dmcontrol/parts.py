@@ -14,98 +14,11 @@ os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 import numpy as np  # noqa: E402
 from dm_control import composer, mjcf  # noqa: E402
 
-BLOCK = 0.05  # edge of a block (m)
-
-COLOURS: dict[str, tuple[float, float, float]] = {
-    "red": (0.85, 0.08, 0.08),
-    "green": (0.10, 0.65, 0.15),
-    "blue": (0.08, 0.20, 0.85),
-    "yellow": (0.92, 0.80, 0.08),
-    "orange": (0.95, 0.45, 0.05),
-    "purple": (0.50, 0.10, 0.80),
-    "magenta": (0.80, 0.10, 0.65),
-    "cyan": (0.08, 0.70, 0.80),
-}
+# the table, its blocks and the front camera are the simulation kit's, shared with the JACO's world
+from demonet_kit.scene import BLOCK, COLOURS, Block, TableArena  # noqa: E402,F401
 
 # the arm's numbers live in the simulation kit (demonet_kit.arm), shared with the hardware bridge
 from demonet_kit.arm import NAO_HAND, NAO_JOINTS, NAO_LOWER_ARM, NAO_UPPER_ARM, SCALE, SHOULDER, TIP  # noqa: E402
-
-
-class TableArena(composer.Arena):
-    """A grey table under soft, uneven light, seen by one fixed camera from the robot's side."""
-
-    def _build(self, name: str = "table", camera_tilt: float = 0.637, light: float = 0.7,
-               light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = 34.0,
-               camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), shadows: bool = False,
-               raise_camera: float = 0.0, clutter: bool = False) -> None:
-        super()._build(name=name)
-        root = self._mjcf_root
-        # shadows cost ~10x render time on this CPU (docs/simulation.md): only under the shadows condition
-        root.visual.quality.shadowsize = 2048 if shadows else 0
-        root.visual.headlight.ambient = (0.25, 0.25, 0.25)
-        root.visual.headlight.diffuse = (0.35, 0.35, 0.35)
-        root.visual.headlight.specular = (0.0, 0.0, 0.0)
-        root.option.timestep = 0.002
-        root.option.cone = "elliptic"
-        root.option.noslip_iterations = 3
-        for geom in list(root.worldbody.find_all("geom")):
-            geom.remove()
-        for light_el in list(root.worldbody.find_all("light")):
-            light_el.remove()
-        wall = root.asset.add("texture", name="wall", type="2d", builtin="flat", width=8, height=8,
-                              rgb1=(0.55, 0.56, 0.58), rgb2=(0.5, 0.5, 0.52))
-        wall_mat = root.asset.add("material", name="wall", texture=wall, rgba=(0.55, 0.56, 0.58, 1))
-        root.worldbody.add("geom", name="backdrop", type="box", size=(1.5, 0.01, 0.8), pos=(0, 0.6, 0.3),
-                           material=wall_mat, contype=0, conaffinity=0)
-        root.worldbody.add("geom", name="table", type="box", size=(0.6, 0.35, 0.02), pos=(0, 0.1, -0.02),
-                           rgba=(0.62, 0.60, 0.57, 1), friction=(1.0, 0.02, 0.001))
-        root.worldbody.add("geom", name="floor", type="plane", size=(2, 2, 0.1), pos=(0, 0, -0.75),
-                           rgba=(0.4, 0.4, 0.4, 1))
-        lx, ly = light_offset
-        root.worldbody.add("light", name="key", pos=(-0.4 + lx, -0.5 + ly, 0.9), dir=(0.4, 0.5, -0.9),
-                           diffuse=(light, light, light * 0.95), castshadow=bool(shadows))
-        root.worldbody.add("light", name="fill", pos=(0.6, 0.2, 0.6), dir=(-0.6, -0.2, -0.6),
-                           diffuse=(0.25, 0.25, 0.27), castshadow=False)
-        if clutter:  # still things of low saturation behind the blocks and on the wall: never objects
-            root.worldbody.add("geom", name="mug", type="cylinder", size=(0.03, 0.035), pos=(-0.30, 0.22, 0.035),
-                               rgba=(0.50, 0.57, 0.60, 1), contype=0, conaffinity=0)
-            root.worldbody.add("geom", name="box", type="box", size=(0.045, 0.035, 0.03), pos=(0.30, 0.25, 0.03),
-                               euler=(0, 0, 0.3), rgba=(0.58, 0.52, 0.44, 1), contype=0, conaffinity=0)
-            root.worldbody.add("geom", name="poster", type="box", size=(0.08, 0.002, 0.06), pos=(0.15, 0.585, 0.25),
-                               rgba=(0.62, 0.60, 0.66, 1), contype=0, conaffinity=0)
-        cx, cy, cz = camera_offset
-        # the camera looks at about (0, 0.034, 0.025) from 0.664 m; raising it swings it up on that circle
-        tilt = camera_tilt + np.deg2rad(raise_camera)
-        s, c = np.sin(tilt), np.cos(tilt)
-        target, dist = np.array([0.0, 0.034, 0.025]), 0.664
-        pos = target + dist * np.array([0.0, -c, s]) if raise_camera else np.array([0.0, -0.50, 0.42])
-        self.camera = root.worldbody.add("camera", name="front", pos=tuple(pos + [cx, cy, cz]),
-                                         xyaxes=(1, 0, 0, 0, s, c), fovy=fovy)
-
-
-class Block(composer.Entity):
-    """An equal-sized block of one colour (a free body when attached)."""
-
-    def _build(self, name: str, colour: str, rgb: tuple[float, float, float] | None = None,
-               grain: float = 0.0) -> None:
-        self._mjcf_root = mjcf.RootElement(model=name)
-        self.colour = colour
-        r, g, b = rgb or COLOURS[colour]
-        self.body = self._mjcf_root.worldbody.add("body", name="block")
-        extra = {}
-        if grain:  # a textured face: MuJoCo's procedural speckle of the paint and a darker shade of it
-            tex = self._mjcf_root.asset.add("texture", name="grain", type="2d", builtin="flat", mark="random",
-                                            random=grain, width=64, height=64, rgb1=(r, g, b),
-                                            markrgb=(r * 0.72, g * 0.72, b * 0.72))
-            extra["material"] = self._mjcf_root.asset.add("material", name="paint", texture=tex, texrepeat=(1, 1))
-            r = g = b = 1.0  # the texture carries the colour
-        self.geom = self.body.add("geom", name="geom", type="box", size=(BLOCK / 2,) * 3, rgba=(r, g, b, 1), **extra,
-                                  mass=0.05, friction=(1.0, 0.02, 0.001), solref=(0.004, 1), condim=3,  # no torsional friction: the pad may turn above it
-                                  contype=1, conaffinity=3)
-
-    @property
-    def mjcf_model(self):
-        return self._mjcf_root
 
 
 class NaoArm(composer.Robot):

@@ -3,62 +3,21 @@
 from __future__ import annotations
 
 import atexit
-import queue
 import sys
-import threading
 import weakref
-from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from dm_control import mjcf
 
 from demonet_kit.arm import HOME  # the arm's rest pose, out of the camera's view
 
+from demonet_kit.scene import WIDE_FOVY, renderer as _renderer  # the one render thread of the process
+
 from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 
 
-WIDE_FOVY = 50.0  # degrees: the "wide" view's lens (the demonstrations' is 34)
-
-
-class _RenderThread:
-    """The one thread of a process that renders and frees every world's OpenGL context. dm_control's EGL
-    context stays current on whichever thread last rendered with it (a zenoh callback's, a stage's), and
-    can be neither used nor freed from another: freed at interpreter exit from the main thread, it
-    printed EGL_BAD_ACCESS tracebacks after a green test run."""
-
-    def __init__(self) -> None:
-        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name="demonet-render", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            fn, fut = self._jobs.get()
-            try:
-                fut.set_result(fn())
-            except BaseException as exc:  # handed to the caller
-                fut.set_exception(exc)
-
-    def call(self, fn: Callable[[], Any]) -> Any:
-        if threading.current_thread() is self._thread:
-            return fn()
-        fut: Future = Future()
-        self._jobs.put((fn, fut))
-        return fut.result()
-
-
-_render_thread: _RenderThread | None = None
-_render_lock = threading.Lock()
-
-
-def _renderer() -> _RenderThread:
-    global _render_thread
-    with _render_lock:
-        if _render_thread is None:
-            _render_thread = _RenderThread()
-        return _render_thread
 
 
 def _close_at_exit(ref: "weakref.ref[World]") -> None:

@@ -18,7 +18,7 @@ from typing import Callable
 import numpy as np
 from dm_control.utils import inverse_kinematics as ik
 
-from .scene import BLOCK
+from demonet_kit.scene import BLOCK
 from .world import JacoWorld
 
 DOWN = np.array([0.0, 0.70710678118, 0.70710678118, 0.0])  # the grip site pointing straight down, fingers along y

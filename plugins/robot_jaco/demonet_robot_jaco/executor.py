@@ -31,7 +31,7 @@ from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
 from .arm import GRIP, REACH_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip, grasp_point, in_workspace
 from .faults import Fault, parse_faults
-from .scene import BLOCK, COLOURS
+from demonet_kit.scene import BLOCK, COLOURS
 from .world import JacoWorld, WorldOptions
 
 log = logging.getLogger("demonet.robot.jaco")

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .scene import BLOCK
+from demonet_kit.scene import BLOCK
 
 KINDS: dict[str, type["Fault"]] = {}  # kind -> class, in the order defined (``random`` draws from it)
 KNOCK_SPAN = 4.6  # block widths from the table's centre that a knocked block may land in (the table's top)

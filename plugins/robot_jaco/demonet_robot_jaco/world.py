@@ -1,4 +1,4 @@
-"""The JACO's world: the NAO-style world's table, blocks and front camera (:mod:`.scene`), and dm_control's
+"""The JACO's world: the NAO-style world's table, blocks and front camera (the simulation kit's :mod:`demonet_kit.scene`), and dm_control's
 Kinova JACO arm with its three-finger hand, mounted on a bracket from the back wall behind the blocks.
 
 Where the arm stands: the camera looks down at the blocks (its view's top edge falls about 20 degrees below the
@@ -11,61 +11,20 @@ the table's side instead, the far side (x = -0.25 m) was out of reach of a downw
 from __future__ import annotations
 
 import atexit
-import queue
 import sys
-import threading
 import weakref
-from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 from dm_control import mjcf
 from dm_control.entities.manipulators.kinova import JacoArm, JacoHand
 
-from .scene import BLOCK, COLOURS, Block, TableArena
+from demonet_kit.scene import BLOCK, COLOURS, WIDE_FOVY, Block, TableArena, renderer as _renderer
 
 BASE_POS = (0.0, 0.42, 0.14)  # the arm's base (m), on a bracket from the back wall
 BASE_YAW = -np.pi / 2  # the base turned so that its joint angles below reach toward the camera
 BRACKET = dict(type="box", size=(0.05, 0.09, 0.01), pos=(0.0, 0.50, 0.13), rgba=(0.35, 0.35, 0.37, 1))
-WIDE_FOVY = 50.0  # the scenes' wide lens, as the NAO-style world has it
-
-
-class _RenderThread:
-    """The one thread of a process that renders and frees every world's OpenGL context (an EGL context stays
-    current on the thread that last rendered with it; see demonet-robot-dmcontrol's world.py)."""
-
-    def __init__(self) -> None:
-        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name="demonet-jaco-render", daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while True:
-            fn, fut = self._jobs.get()
-            try:
-                fut.set_result(fn())
-            except BaseException as exc:  # handed to the caller
-                fut.set_exception(exc)
-
-    def call(self, fn: Callable[[], Any]) -> Any:
-        if threading.current_thread() is self._thread:
-            return fn()
-        fut: Future = Future()
-        self._jobs.put((fn, fut))
-        return fut.result()
-
-
-_render_thread: _RenderThread | None = None
-_render_lock = threading.Lock()
-
-
-def _renderer() -> _RenderThread:
-    global _render_thread
-    with _render_lock:
-        if _render_thread is None:
-            _render_thread = _RenderThread()
-        return _render_thread
 
 
 def _close_at_exit(ref: "weakref.ref[JacoWorld]") -> None:

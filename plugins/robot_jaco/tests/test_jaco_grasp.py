@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from demonet_robot_jaco.arm import JacoArmDriver, Slipped, Unreachable, grasp_point
-from demonet_robot_jaco.scene import BLOCK
+from demonet_kit.scene import BLOCK
 from demonet_robot_jaco.world import JacoWorld, WorldOptions, place_xy
 
 

@@ -1,7 +1,8 @@
-"""The scene's parts as dm_control composer entities: the table arena (lights, backdrop, the front camera) and a
-block. They are the NAO-style world's (demonet-robot-dmcontrol's parts.py), copied, not imported (no plugin imports
-another): the same table, blocks, light and lens, so that a model's vision, which learned from that world's films,
-reads this world's pictures. Keep the two in step (or move them into the simulation kit, demonet_kit/scene.py).
+"""The simulated scene both robot plugins build their worlds on (dm_control composer entities): the table
+arena (its lights, backdrop and the front camera) and a block; and the one thread of a process that renders
+every world (:func:`renderer`). The NAO-style world (demonet-robot-dmcontrol) and the JACO's
+(demonet-robot-jaco) share them, so that a model's vision, which learned from the NAO-style world's films,
+reads either world's pictures. Needs dm_control (the robot plugins' dependency: ``demonet-kit[sim]``).
 
 Frame: the table top is z = 0, x runs across the table (left to right as the camera sees it), y away from the
 camera, z up. Lengths in metres.
@@ -14,10 +15,16 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import queue  # noqa: E402
+import threading  # noqa: E402
+from concurrent.futures import Future  # noqa: E402
+from typing import Any, Callable  # noqa: E402
+
 import numpy as np  # noqa: E402
 from dm_control import composer, mjcf  # noqa: E402
 
 BLOCK = 0.05  # edge of a block (m)
+WIDE_FOVY = 50.0  # degrees: the scenes' wide lens ("view: wide"; the demonstrations' is 34)
 
 COLOURS: dict[str, tuple[float, float, float]] = {
     "red": (0.85, 0.08, 0.08),
@@ -106,3 +113,43 @@ class Block(composer.Entity):
     @property
     def mjcf_model(self):
         return self._mjcf_root
+
+
+class RenderThread:
+    """The one thread of a process that renders and frees every world's OpenGL context. dm_control's EGL
+    context stays current on whichever thread last rendered with it (a zenoh callback's, a stage's), and
+    can be neither used nor freed from another: freed at interpreter exit from the main thread, it
+    printed EGL_BAD_ACCESS tracebacks after a green test run."""
+
+    def __init__(self) -> None:
+        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name="demonet-render", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            fn, fut = self._jobs.get()
+            try:
+                fut.set_result(fn())
+            except BaseException as exc:  # handed to the caller
+                fut.set_exception(exc)
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        if threading.current_thread() is self._thread:
+            return fn()
+        fut: Future = Future()
+        self._jobs.put((fn, fut))
+        return fut.result()
+
+
+_render_thread: RenderThread | None = None
+_render_lock = threading.Lock()
+
+
+def renderer() -> RenderThread:
+    """This process's render thread (made at the first render of any world)."""
+    global _render_thread
+    with _render_lock:
+        if _render_thread is None:
+            _render_thread = RenderThread()
+        return _render_thread
