@@ -32,7 +32,8 @@ HERE = Path(__file__).resolve().parents[1]
 
 def tree_env(tree: Path) -> dict[str, str]:
     """The environment in which ``demonet`` runs the code of checkout ``tree``."""
-    dirs = [tree / "core"] + sorted(p for group in ("plugins", "examples") for p in (tree / group).glob("*")
+    kit = [tree / "kit"] if (tree / "kit" / "pyproject.toml").exists() else []  # (the kit in core/ before #30)
+    dirs = [tree / "core"] + kit + sorted(p for group in ("plugins", "examples") for p in (tree / group).glob("*")
                                     if (p / "pyproject.toml").exists())
     return {**os.environ, "PYTHONPATH": os.pathsep.join(str(d) for d in dirs)}
 
