@@ -32,9 +32,19 @@ def boom():
 broken = SimpleNamespace(demonet_commands=hookimpl(boom))
 
 
+def bad_options(p):
+    p.add_argument("--x")
+    p.add_argument("--x")  # argparse refuses a second --x
+
+
+clumsy = SimpleNamespace(demonet_commands=hookimpl(lambda: [Command("clumsy", "bad options", bad_options,
+                                                                    lambda a: 0)]))
+
+
 @pytest.fixture
 def pm(monkeypatch):
-    pm = plugins.PluginManager(load_entrypoints=False, extra=[("good", good), ("clash", clash), ("wrong", wrong), ("broken", broken)])
+    pm = plugins.PluginManager(load_entrypoints=False, extra=[("good", good), ("clash", clash), ("wrong", wrong), ("broken", broken),
+                                                                  ("clumsy", clumsy)])
     monkeypatch.setattr(plugins, "_manager", pm)
     return pm
 
@@ -42,12 +52,13 @@ def pm(monkeypatch):
 def test_a_plugins_command_runs_and_its_errors_are_one_line(pm, capsys):
     from demonet.cli import COMMANDS, main
 
-    assert [c.name for c in pm.commands(taken=COMMANDS)] == ["hello"]
+    assert [c.name for c in pm.commands(taken=COMMANDS)] == ["clumsy", "hello"]
     problems = "\n".join(pm.problems)
     assert "command 'learn'" in problems and "clashes" in problems
     assert "'wrong'" in problems and "expected a list of demonet.contract.interfaces.Command" in problems
     assert "raised in demonet_commands: RuntimeError: broken" in problems
-    assert main(["hello", "world"]) == 0
+    assert main(["hello", "world"]) == 0  # (clumsy's options fail: it is left out, the rest stands)
+    assert "command 'clumsy': its options failed: ArgumentError" in "\n".join(pm.problems)
     assert capsys.readouterr().out == "hello, world\n"
     assert main(["hello", "nobody"]) == 1
     assert capsys.readouterr().err.strip() == "demonet: error: nobody is there"

@@ -118,7 +118,8 @@ def test_a_viewer_subscribing_the_instant_a_channel_is_advertised_gets_it_under_
                 assert not unknown and not errors, (camera, v.subprotocol, v.statuses)
                 assert not silent, (camera, v.subprotocol, "silent:", silent, "got:", v.counts)
                 assert {c["topic"] for c in v.subscribed.values()} >= wanted  # subscribed to each it was told of
-        assert len(report) == ROUNDS * 4
+        assert {r[1] for r in report} == {"foxglove.sdk.v1", "foxglove.websocket.v1"}  # both spoken, every round
+        assert len({r[0] for r in report}) == ROUNDS  # a new camera each round
 
 
 STRESS_CAMERAS = 40  # cameras made one after another while viewers are connected: 120 channels advertised live

@@ -2,8 +2,10 @@
 
 Films the paper's demonstrations in the simulator, learns the nets from the videos
 (vision -> motion -> learner over zenoh), plans every test case from the start and
-goal pictures with every planner, has the simulated arm imitate each plan, and
-prints one table. Nothing in it is looked up: every number comes from this run.
+goal pictures with every planner, has every simulated robot installed (each robot implementation that
+declares the World capability: the NAO-style arm, the JACO) imitate each plan through the core's use case,
+and prints one table, a column of imitations per robot. Nothing in it is looked up: every number comes
+from this run.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from demonet.contract.interfaces import Budget
+from demonet.contract.interfaces import Budget, World
 from demonet.usecases.learn import learn
 from demonet.runtime.plugins import COMPARED_PLANNERS, manager
 from demonet.usecases.imitate import imitate
@@ -123,26 +125,32 @@ def run_demo(out: Path, quick: bool = False, planners: list[str] | None = None) 
         row["matches_paper"] = match
         ok_all &= match and agree
         rows.append(row)
+    robots = [pm.simulator_name()] + [n for n in pm.with_capability("robot", World) if n != pm.simulator_name()]
+    for row in rows:
+        row["imitations"] = {}
     if not quick:
-        say("[4/5] imitating every plan in the simulator")
+        say("[4/5] imitating every plan with " + ", ".join(robots) + " (every simulated robot installed)")
         for i, row in enumerate(rows):
             c = row["paper"]
             d = out / "imitations" / f"{i + 1}-{c.model}-{c.name.replace(' ', '-').replace('(', '').replace(')', '')}"
             start_pic = out / "demonstrations" / c.pictures[0] / f"{c.pictures[1]}.png"
             goal_pic = out / "demonstrations" / c.pictures[2] / f"{c.pictures[3]}.png"
-            robot = pm.simulator({"model_dir": str(out / "models" / c.model)})
-            try:
-                res = imitate(robot, out / "models" / c.model, start_pic, goal_pic, d, stages=pm,
-                              name=pm.simulator_name())
-                row["imitation"] = "success" if res["success"] else f"failed (saw {vector(nets[c.model], res['final_marking_seen'])})"
-                if res.get("replans"):
-                    row["imitation"] += f", {res['replans']} re-plan(s)"
-                ok_all &= bool(res["success"])
-            except Exception as exc:
-                row["imitation"] = f"error: {exc}"
-                ok_all = False
-            say(f"  {c.setting}, {c.name}: {row['imitation']}  ({d / 'imitation.mp4'})")
-    print_table(rows)
+            for name in robots:
+                where = d if name == robots[0] else d.with_name(f"{d.name}-{name}")
+                robot = pm.create("robot", name, {"model_dir": str(out / "models" / c.model)})
+                try:
+                    res = imitate(robot, out / "models" / c.model, start_pic, goal_pic, where, stages=pm, name=name)
+                    text = "success" if res["success"] else f"failed (saw {vector(nets[c.model], res['final_marking_seen'])})"
+                    if res.get("replans"):
+                        text += f", {res['replans']} re-plan(s)"
+                    ok_all &= bool(res["success"])
+                except Exception as exc:
+                    text = f"error: {exc}"
+                    ok_all = False
+                row["imitations"][name] = text
+                say(f"  {c.setting}, {c.name}, {name}: {text}  ({where / 'imitation.mp4'})")
+            row["imitation"] = row["imitations"][robots[0]]
+    print_table(rows, robots if not quick else [])
     beyond = None
     if not quick:
         beyond = generalized(out, pm, sim)
@@ -182,15 +190,17 @@ def generalized(out: Path, pm: Any, sim: Any) -> dict[str, Any]:
     return row
 
 
-def print_table(rows: list[dict[str, Any]]) -> None:
+def print_table(rows: list[dict[str, Any]], robots: list[str] | None = None) -> None:
+    """The table, a column of imitations per robot (``robots``; none: one column, "skipped")."""
+    robots = robots or []
     head = ["setting", "case", "P ours/paper", "T ours/paper", "initial marking", "final marking", "plan (ours)",
-            "plan (paper)", "shortest plans", "imitation"]
+            "plan (paper)", "shortest plans"] + ([f"imitation: {n}" for n in robots] or ["imitation"])
     body = []
     for r in rows:
         c = r["paper"]
         body.append([r["setting"], r["case"], f"{r['places']}/{c.paper_places}", f"{r['transitions']}/{c.paper_transitions}",
                      r["initial"], r["final"], r["plan"] + ("" if r["planners_agree"] else " (planners differ!)"),
-                     c.paper_plan, r["shortest"], r["imitation"]])
+                     c.paper_plan, r["shortest"]] + ([r["imitations"].get(n, "") for n in robots] or [r["imitation"]]))
     widths = [max(len(str(x)) for x in col) for col in zip(head, *body)]
     line = "  ".join(h.ljust(w) for h, w in zip(head, widths))
     print(line)

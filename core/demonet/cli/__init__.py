@@ -43,8 +43,14 @@ def plugin_commands(sub: Any) -> dict[str, Any]:
     added to the parser; name -> run."""
     from demonet.runtime.plugins import manager
 
+    pm = manager()
     out = {}
-    for c in manager().commands(taken=COMMANDS):
+    for c in pm.commands(taken=COMMANDS):
+        try:
+            c.arguments(argparse.ArgumentParser(prog=c.name, add_help=False))  # tried first, on a parser of its own
+        except Exception as exc:  # a plugin's broken options never take the command line down
+            pm._problem(f"command {c.name!r}: its options failed: {type(exc).__name__}: {exc}; left out")
+            continue
         c.arguments(sub.add_parser(c.name, help=c.help))
         out[c.name] = c.run
     return out

@@ -319,6 +319,11 @@ def markdown(space: KeySpace = KEYSPACE) -> str:
            "type, with `ok=false` and `error` when the request was understood but failed (no plan, a step not",
            "done); a request that could not be decoded, or a plugin that raised, gets a zenoh *error reply* whose",
            "payload is one line of plain text.", "",
+           "**Versions in one cell.** A field added with a default (`PlanRequest.goal`, `PlanReply.goal`,",
+           "`ExecuteRequest.goal_mode`) is read from an older sender as its default; but every message of a",
+           "newer sender carries it, and an older receiver refuses the unknown field: in a cell of mixed",
+           "versions, upgrade the hosts that answer (the planner's, the robot's) before the ones that ask, and",
+           "replay a recording with a demonet at least as new as the one that made it.", "",
            "**Encodings.** Every put, query payload and reply carries the zenoh encoding",
            f"`{m.ENCODING_PREFIX}<Type>/<version>` (`{m.encoding_of(m.Frame)}`, "
            f"`{m.encoding_of(m.MotionEvent)}`, ...): the",

@@ -176,6 +176,9 @@ class Relay:
 
         async def again(frame: str, delay: float) -> None:
             await asyncio.sleep(delay)
+            sub = json.loads(frame)["subscriptions"][0]
+            if subs.asked.get(sub["channelId"]) != sub["id"]:
+                return  # the viewer unsubscribed meanwhile, or subscribed again with another id: nothing to ask
             try:
                 await server.send(frame)
             except Exception as exc:  # the server's connection ended meanwhile: so does the viewer's

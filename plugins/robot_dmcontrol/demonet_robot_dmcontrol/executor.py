@@ -540,9 +540,13 @@ class SimRobot:
         else:
             try:
                 arm.follow(path, 1.8, stop_above=2 * REACH_TOL)  # never swinging on toward a point out of reach
-            except OutOfReach as exc:
-                raise ExecutionError(f"{t.id}: {exc} carrying the {colour} block to {dst.meaning or dst_place}") \
-                    from None
+            except OutOfReach as exc:  # stopped where it was: let the block go (it falls where physics puts it),
+                arm.magnet(False)  # rise clear and go home, so that the next step starts as every step does
+                arm.settle(0.5)
+                arm.move_to(arm.tip() + np.array([0, 0, 0.03]), 0.3)
+                arm.home(1.0, high=max(SAFE_Z, min(CEILING, float(arm.tip()[2]))))
+                raise ExecutionError(f"{t.id}: {exc} carrying the {colour} block to {dst.meaning or dst_place}; "
+                                     "the block let go there") from None
         if lift1[2] > lift[2]:  # set down from above
             arm.move_to(g1 + lift, *_vertical(lift1))
         # press the block onto its support so that it stands flat before the magnet lets go

@@ -75,14 +75,9 @@ def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_re
 def test_a_step_the_arm_cannot_do_is_refused_before_anything_moves(paper_models, paper_videos, monkeypatch):
     """(Every step of the paper's cases is in reach: the refusal is provoked by a tolerance no IK meets.)"""
     from demonet.interfaces import PlanStep
-    from demonet.sources import read_image
     import demonet_robot_dmcontrol.executor as ex
 
-    model = paper_models["2block"]
-    robot = manager().create("robot", "dmcontrol", {"model_dir": str(model)})
-    robot._load(model)
-    robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
-                      record=False)
+    robot = _two_block_robot(paper_models, paper_videos)
     blocks = robot.world.block_positions()
     q0 = np.array(robot.world.arm_joints.qpos, float)
     monkeypatch.setattr(ex, "REACH_TOL", -1.0)
@@ -92,6 +87,42 @@ def test_a_step_the_arm_cannot_do_is_refused_before_anything_moves(paper_models,
     assert robot.steps_done == 0 and np.allclose(robot.world.arm_joints.qpos, q0)
     after = robot.world.block_positions()
     assert all(np.allclose(after[c], blocks[c], atol=1e-4) for c in blocks)
+
+
+def _two_block_robot(paper_models, paper_videos):
+    """The simulated robot with the paper's 2-block model, its world set up as the start picture shows it."""
+    from demonet.sources import read_image
+
+    model = paper_models["2block"]
+    robot = manager().create("robot", "dmcontrol", {"model_dir": str(model)})
+    robot._load(model)
+    robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
+                      record=False)
+    return robot
+
+
+def test_a_carry_stopped_out_of_reach_lets_the_block_go_and_goes_home(paper_models, paper_videos, monkeypatch):
+    """(The IK's failure mid-carry is provoked: every step of the paper's cases is in reach.)"""
+    from demonet.interfaces import PlanStep
+    from demonet_kit.arm import HOME
+    import demonet_robot_dmcontrol.arm as arm_mod
+
+    robot = _two_block_robot(paper_models, paper_videos)
+    follow = arm_mod.SimArm.follow
+
+    def stops_half_way(self, points, seconds, stop_above=None):
+        if stop_above is None:
+            return follow(self, points, seconds)
+        follow(self, points[: len(points) // 2], seconds / 2)
+        raise OutOfReach("the arm stopped: it reaches 30 mm short of [0.3, 0.0, 0.2]", points[-1], 0.03)
+
+    monkeypatch.setattr(arm_mod.SimArm, "follow", stops_half_way)
+    res = robot.execute_step(PlanStep("t1", {"p1": 1}, {"p3": 1}))
+    assert not res.ok and "the arm stopped" in res.message and "let go" in res.message, res.message
+    assert float(np.ravel(robot.world.magnet.ctrl)[0]) == 0.0  # the magnet off
+    assert np.linalg.norm(np.array(robot.world.arm_joints.qpos) - HOME) < 0.1  # and the arm home
+    robot.world.step(500)
+    assert robot.world.block_velocity("red") < 1e-2 and robot.world.block_pos("red")[2] < BLOCK  # on the table
 
 
 def test_a_scripted_pick_and_place_stacks_a_block_that_stands_for_two_seconds():
@@ -175,14 +206,10 @@ def test_scenarios_ship_for_the_paper_and_beyond_and_bad_ones_are_clear_errors(t
 def test_a_plan_over_the_bus_through_the_core_executor_reaches_the_goal(paper_models, paper_videos, demonet_bus):
     """The robot stage (the core's executor) runs the simulator: refused transitions, then a whole plan."""
     from demonet.modelio import load_net
-    from demonet.sources import read_image
     from demonet.stage import RobotRunner
 
     model = paper_models["2block"]
-    robot = manager().create("robot", "dmcontrol", {"model_dir": str(model)})
-    robot._load(model)
-    robot.setup_world(robot.layout_from_picture(read_image(paper_videos["2block-exact"] / "initial.png")),
-                      record=False)
+    robot = _two_block_robot(paper_models, paper_videos)
     runner = RobotRunner(demonet_bus, robot, net=load_net(model), model_dir=str(model),
                          planner=manager().create("planner", "astar"), token=False)
     runner.start()

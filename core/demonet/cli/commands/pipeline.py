@@ -103,6 +103,9 @@ def _imitate(args: argparse.Namespace) -> int:
             corrections += 1
             film = pm.pm.hook.demonet_film_correction(situation_dir=str(args.out),
                                                       out=str(Path(args.out) / f"correction-{corrections}"))
+            if not isinstance(film, dict) or not film.get("video"):
+                raise ValueError("no plugin filmed the correction (hook demonet_film_correction answered "
+                                 f"{type(film).__name__}); see {Path(args.out) / 'situation.json'}")
             learn([film["video"]], args.model, model=args.model, quiet=True)
             result = run(bus, from_json(result["situation"]), [])
             faults += result.get("faults", [])

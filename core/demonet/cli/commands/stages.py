@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import sys
 import threading
 import time
@@ -35,6 +36,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
         print(f"problem: {problem}", file=sys.stderr)
     return 1 if args.check and pm.problems else 0
 
+log = logging.getLogger("demonet")
+
 
 def cmd_run(args: argparse.Namespace) -> int:
     from demonet.runtime.bus import Bus
@@ -65,17 +68,21 @@ def cmd_run(args: argparse.Namespace) -> int:
     with Bus(bus_config(args), cell=args.cell) as bus:
         if capability(obj, OnBus):
             obj.attach_bus(bus)  # a robot that talks to hardware over the cell uses the stage's session
-        runner = RUNNERS[args.stage](bus, obj, **kwargs)
-        catch_signals(stop)  # before its token: a stop asked for as soon as it shows is a clean one
-        runner.start()
-        print(f"demonet: {args.stage} stage '{impl}' running in cell {args.cell}", file=sys.stderr, flush=True)
-        finished = getattr(runner, "finished", None)
-        wait_for_signal(stop, (lambda: finished.is_set()) if finished is not None else None)
-        runner.stop()
-        runner.join(timeout=1.5)
-        if capability(obj, OnBus):
-            obj.close()  # what the robot opened itself (a camera it looks through), before the session goes
-        error = getattr(runner, "error", "")
+        try:
+            runner = RUNNERS[args.stage](bus, obj, **kwargs)
+            catch_signals(stop)  # before its token: a stop asked for as soon as it shows is a clean one
+            runner.start()
+            print(f"demonet: {args.stage} stage '{impl}' running in cell {args.cell}", file=sys.stderr, flush=True)
+            finished = getattr(runner, "finished", None)
+            wait_for_signal(stop, (lambda: finished.is_set()) if finished is not None else None)
+            runner.stop()
+            runner.join(timeout=1.5)
+            if runner.is_alive():
+                log.warning("%s stage: a call was still in flight at the stop (%.1f s later)", args.stage, 1.5)
+            error = getattr(runner, "error", "")
+        finally:
+            if capability(obj, OnBus):
+                obj.close()  # what the robot opened itself (a camera it looks through), before the session goes
     if lock is not None:
         lock.release()
     if error:
