@@ -261,9 +261,10 @@ class OnBus(Protocol):
 class Grounds(Protocol):
     """A learner whose model is of a kind of block, not of named ones (the ``lifted`` learner): it grounds
     the model for a scene, the blocks of a start and a goal picture (:class:`~demonet.contract.interfaces.Block`
-    lists), as a net over those blocks and the table spots they need."""
+    lists), as a net over those blocks and the table spots they need. ``partial``: the goal picture is a
+    partial goal (``--goal at-least``): the blocks it shows where and as it shows them, the others free."""
 
-    def ground(self, start: Any, goal: Any) -> Any: ...
+    def ground(self, start: Any, goal: Any, partial: bool = False) -> Any: ...
 
 
 CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films,

@@ -95,28 +95,13 @@ def task_from_pictures(model_dir: str | Path, initial: Any, final: Any, *, plann
             except ValueError as exc:
                 raise ValueError(f"the {what} picture {image if isinstance(image, (str, Path)) else ''}: "
                                  f"{exc}") from None
-        if goal == "exact":
-            g = learner.ground(*blocks)
-        elif "partial" in _parameters(getattr(learner, "wrapped", learner).ground):  # the plugin's own signature
-            g = learner.ground(*blocks, partial=True)
-        else:
-            raise ValueError("this model's learner grounds whole goal pictures only (its ground takes no partial): "
-                             "--goal at-least needs one that does")
+        g = learner.ground(*blocks) if goal == "exact" else learner.ground(*blocks, partial=True)  # (Grounds)
         return PictureTask(g.net, dict(g.initial), dict(g.final), planner or pm.scene_planner(), model_net, g,
                            list(blocks[1]), goal)
     if initial is None or final is None:
         raise ValueError("give both --initial and --final pictures")
     start, final_marking = markings_from_images(model_dir, initial, final, vision, net=model_net, stages=pm)
     return PictureTask(model_net, start, final_marking, planner or pm.default("planner"), model_net, goal=goal)
-
-
-def _parameters(fn: Any) -> tuple[str, ...]:
-    import inspect
-
-    try:
-        return tuple(inspect.signature(fn).parameters)
-    except (TypeError, ValueError):
-        return ()
 
 
 def markings_from_images(model_dir: str | Path, initial: Any, final: Any, vision: str | None = None,
