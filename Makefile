@@ -19,7 +19,7 @@ demo: $(STAMP)
 # conditions, looks, frame sizes and kills (tests marked slow)
 # in two processes (pytest-xdist, a test file to a process)
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow"
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile -m "not slow" --durations=15
 
 test-all: $(STAMP)
 	$(VENV)/bin/python -m pytest -q

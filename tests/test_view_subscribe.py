@@ -23,6 +23,8 @@ import json
 import struct
 from pathlib import Path
 
+import pytest
+
 DATA = Path(__file__).parent / "data"
 ROUNDS = 4  # a fresh camera each: 4 rounds x 4 viewers = 16 viewers subscribing as channels appear
 PROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
@@ -79,6 +81,7 @@ class Viewer:
                 pass  # what it lacks is asserted by the test, with what it got
 
 
+@pytest.mark.slow  # (make test-all) the race as it comes, a cell and a replay; the suite plays it on purpose below
 def test_a_viewer_subscribing_the_instant_a_channel_is_advertised_gets_it_under_both_protocols(demonet_cmd):
     from cellprocs import cell_with_view
 

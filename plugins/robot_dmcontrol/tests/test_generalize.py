@@ -64,6 +64,7 @@ def test_from_the_tower_of_three_a_tower_of_five_from_a_random_layout(lifted, de
     assert len(res["plan"]) == moved(sc) == 4
 
 
+@pytest.mark.slow  # (make test-all) a minute; the suite keeps the stack anywhere free and the lifted recoveries
 def test_from_the_tower_of_three_a_tower_of_six_at_the_end_of_the_table(lifted, demonet_cmd, tmp_path):
     """Seed 117 builds the tower at the table's right end: a carry from the other end stretches the learned
     motion's arc above the arm's reach unless the path is capped at its ceiling (it failed before 37bb2df)."""

@@ -31,6 +31,7 @@ def test_the_2block_task_through_demonet_imitate(demonet_cmd, paper_models, pape
     assert doc["replans"] == 0 and (tmp_path / "imitation.mp4").stat().st_size > 0
 
 
+@pytest.mark.slow  # (make test-all) the suite keeps one JACO imitation, the 2-block task; this one is 30 s more
 def test_the_3block_task_the_green_block_across_two(paper_models, paper_videos, tmp_path):
     v = paper_videos["3block-exact"]
     res = imitate(jaco(paper_models["3block"]), paper_models["3block"], v / "initial.png", v / "final.png", tmp_path,
@@ -47,6 +48,7 @@ def recover(demonet_cmd, model, video, out, *extra):
     return json.loads((out / "result.json").read_text())
 
 
+@pytest.mark.slow  # (make test-all) about a minute: a fault, a film of the correction, a learn, the rest of the plan
 def test_a_drop_mid_carry_is_recovered_with_a_correction(demonet_cmd, paper_models, paper_videos, tmp_path):
     """drop@1: the fingers open half way and the red block lands between L and C, where no demonstration left
     one; `--corrections auto` has the demonstrator show the way out (filmed by the NAO-style world), learns it
