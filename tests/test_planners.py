@@ -269,7 +269,8 @@ def test_a_partial_goal_picture_of_a_grounded_scene_names_only_the_blocks_it_sho
 
 
 def template_planner(tmp_path):
-    """The planner `demonet new-plugin planner` writes, imported from the folder it writes (not installed)."""
+    """The planner `demonet new-plugin planner` writes, imported from the folder it writes (not installed), and
+    made by a plugin manager from its hook, as an installed one is (with the capabilities it declares)."""
     import importlib.util
     import sys
 
@@ -280,7 +281,9 @@ def template_planner(tmp_path):
     mod = importlib.util.module_from_spec(spec)
     sys.modules["demonet_tplgoal"] = mod
     spec.loader.exec_module(mod)
-    return mod.TplgoalPlanner({})
+    from demonet.runtime.plugins import PluginManager
+
+    return PluginManager(load_entrypoints=False, extra=[("tplgoal", mod)]).create("planner", "tplgoal")
 
 
 def test_a_partial_goal_leaves_a_free_places_token_where_it_is(tmp_path):
@@ -313,12 +316,15 @@ def test_the_planner_example_of_plugins_md_plans_partial_goals():
     assert bfs1.plan(net, start, {"p2": 1}, Budget(), goal="at-least").plan == []
     with pytest.raises(Unreachable, match="exact"):
         bfs1.plan(net, start, {"p3": 1}, Budget())
+    from demonet.contract.interfaces import PartialGoals
+
+    assert ns["demonet_planner_implementations"]()[0].provides == (PartialGoals,)  # it says so, as it must
 
 
-def test_a_planner_without_the_goal_keyword_serves_exact_goals_and_is_refused_a_partial_one():
+def test_a_planner_that_declares_no_partial_goals_serves_exact_goals_and_is_refused_a_partial_one():
     from demonet.planning import plan_goal
 
-    class Old:  # written before goals: plan(net, initial, final, budget)
+    class Old:  # written before goals: plan(net, initial, final, budget), no PartialGoals declared
         def plan(self, net, initial, final, budget):
             return planner("bfs").plan(net, initial, final, budget)
 

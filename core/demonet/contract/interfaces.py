@@ -256,6 +256,17 @@ class OnBus(Protocol):
     def close(self) -> None: ...
 
 
+# ------------------------------------------------------------------ a planner's capability
+@runtime_checkable
+class PartialGoals(Protocol):
+    """A planner that plans partial goals: ``plan(net, initial, final, budget, goal="at-least")`` reaches a
+    marking in which every place ``final`` names holds at least its tokens, the others free (``goal="exact"``,
+    the default, is the whole marking). A planner that does not declare it is asked exact goals only, and a
+    partial one is refused for it (:func:`demonet.domain.planning.plan_goal`)."""
+
+    def plan(self, net: Any, initial: Any, final: Any, budget: Any, goal: str = "exact") -> Any: ...
+
+
 # ------------------------------------------------------------------ a learner's capability
 @runtime_checkable
 class Grounds(Protocol):
@@ -268,7 +279,7 @@ class Grounds(Protocol):
 
 
 CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films,
-                                 "OnBus": OnBus, "Grounds": Grounds}
+                                 "OnBus": OnBus, "Grounds": Grounds, "PartialGoals": PartialGoals}
 
 
 def capability(obj: Any, cap: type) -> Any:

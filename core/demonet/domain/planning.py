@@ -174,15 +174,11 @@ def goal_test(goal: Vec, mode: str = "exact"):
 
 
 def takes_goal(planner: object) -> bool:
-    """Whether a planner object (or the plugin object a guarded one wraps) plans partial goals: its ``plan``
-    takes the keyword ``goal``."""
-    import inspect
+    """Whether a planner plans partial goals: its implementation declares
+    :class:`~demonet.contract.interfaces.PartialGoals` (``Implementation(..., provides=(PartialGoals,))``)."""
+    from demonet.contract.interfaces import PartialGoals, capability
 
-    inner = getattr(planner, "wrapped", planner)
-    try:
-        return "goal" in inspect.signature(inner.plan).parameters
-    except (TypeError, ValueError, AttributeError):
-        return False
+    return capability(planner, PartialGoals) is not None
 
 
 def plan_goal(planner: object, net: PetriNet, initial: Mapping[str, int], final: Mapping[str, int],
@@ -197,7 +193,7 @@ def plan_goal(planner: object, net: PetriNet, initial: Mapping[str, int], final:
         reply = planner.plan(net, initial, final, budget)  # type: ignore[attr-defined]
     else:
         if not takes_goal(planner):
-            raise PlanningError(f"the {name or 'chosen'} planner plans exact goals only (its plan takes no goal); "
+            raise PlanningError(f"the {name or 'chosen'} planner plans exact goals only (it declares no PartialGoals); "
                                 f"--goal {goal} needs one that does")
         reply = planner.plan(net, initial, final, budget, goal=goal)  # type: ignore[attr-defined]
     if isinstance(reply, m.PlanReply):

@@ -279,12 +279,12 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from demonet import Implementation, hookimpl
-
+{caps_import}
 {impl}
 
 @hookimpl
 def demonet_{stage}_implementations() -> list[Implementation]:
-    return [Implementation("{name}", {cls}, "{stage} '{name}' (from the template)")]
+    return [Implementation("{name}", {cls}, "{stage} '{name}' (from the template)"{provides})]
 '''
 
 TEST = '''"""The plugin's own test: it is installed, found by name, and does its stage's work."""
@@ -330,6 +330,9 @@ def new_plugin(stage: str, name: str, where: Path) -> Path:
     usage = USAGE.get(stage, "demonet run {stage} --impl {name}").format(**fmt)
     (root / "README.md").write_text(README.format(usage=usage, **fmt))
     impl = IMPLS[stage].format(**fmt)
-    (root / module / "__init__.py").write_text(PACKAGE.format(impl=impl, **fmt))
+    planner = stage == "planner"  # the template's planner plans partial goals too, and says so
+    caps = {"caps_import": "from demonet.contract.interfaces import PartialGoals\n" if planner else "",
+            "provides": ", provides=(PartialGoals,)" if planner else ""}
+    (root / module / "__init__.py").write_text(PACKAGE.format(impl=impl, **caps, **fmt))
     (root / "tests" / f"test_{module}.py").write_text(TEST.format(body=TESTS[stage].format(**fmt), **fmt))
     return root

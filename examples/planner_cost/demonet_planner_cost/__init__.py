@@ -6,6 +6,7 @@ import heapq
 from typing import Any
 
 from demonet import Budget, Implementation, PetriNet, hookimpl
+from demonet.contract.interfaces import PartialGoals
 from demonet import messages as m
 from demonet.model import Model
 from demonet.planning import Clock, NotSafe, SafeTask, goal_test, make_reply, prepare, safe_astar, unreachable
@@ -69,4 +70,5 @@ class CostPlanner:
 
 @hookimpl
 def demonet_planner_implementations() -> list[Implementation]:
-    return [Implementation("cost", CostPlanner, "the quickest plan: demonstrated motion durations as costs")]
+    return [Implementation("cost", CostPlanner, "the quickest plan: demonstrated motion durations as costs",
+                           provides=(PartialGoals,))]
