@@ -4,6 +4,7 @@ table refuses: a block set down on a spot another block holds."""
 from __future__ import annotations
 
 from demonet import Budget, StepResult
+from demonet.contract.interfaces import PartialGoals
 from demonet.executor import Executor
 from demonet.journal import Replan, Request, Run, Start, Step
 from demonet.petri import PetriNet
@@ -189,7 +190,10 @@ class Slips(Table):
 
 
 class Asked:
-    """bfs, noting the goal mode of every plan asked for (``None``: asked without the keyword)."""
+    """bfs, noting the goal mode of every plan asked for (``None``: asked without the keyword); it declares
+    partial goals as an implementation would (``provides``, what a guarded stage object carries)."""
+
+    provides = (PartialGoals,)
 
     def __init__(self):
         self.modes = []
