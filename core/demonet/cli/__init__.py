@@ -58,7 +58,9 @@ def plugin_commands(sub: Any) -> dict[str, Any]:
 
 def main(argv: list[str] | None = None) -> int:
     commands = dict(COMMANDS)
-    parser = build_parser(commands)
+    words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
+    # a core command runs without the plugins' commands (their table is loaded only to list or run them)
+    parser = build_parser(None if words and words[0] in COMMANDS else commands)
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
