@@ -57,6 +57,7 @@ def test_a_query_gets_ok_replies_decoded_and_error_malformed_and_refused_ones_ap
     t = threading.Thread(target=serve)
     t.start()
     ask = m.PlanRequest(initial_marking={"p1": 1}, final_marking={"p4": 1})
+    assert b.wait_queryable(b.keys.plan, 10)  # else the first query may go out before b knows of a's queryable
     ok, errors = b.query_replies(b.keys.plan, ask, m.PlanReply, timeout=10)
     assert [r.plan for r in ok] == [["t1", "t2"]] and errors == []
     ok, errors = b.query_replies(b.keys.plan, ask, m.PlanReply, timeout=10)
@@ -103,6 +104,13 @@ def test_a_key_that_is_no_exact_key_is_refused_in_one_line(key, why):
         check_key(key)
     assert "\n" not in str(exc.value)
     assert check_key("demonet/c/frames/*", wildcards=True) == "demonet/c/frames/*"
+
+
+def test_waiting_for_a_queryable_sees_it_declared_and_times_out_without_one(pair):
+    a, b = pair
+    assert not b.wait_queryable(b.keys.plan, 0.3)
+    a.queryable(a.keys.plan)
+    assert b.wait_queryable(b.keys.plan, 10)
 
 
 def test_a_bus_closes_once_and_every_declaration_with_it(demonet_endpoint):

@@ -442,6 +442,22 @@ class Bus:
         self._keep(self.session.declare_queryable(check_key(key, wildcards=True), inbox.put))
         return inbox
 
+    def wait_queryable(self, key: str, timeout: float) -> bool:
+        """Wait until this session knows of a queryable on ``key`` (a query sent before the declaration has
+        reached it gets no answer at all); False after ``timeout`` s."""
+        querier = self.session.declare_querier(check_key(key, wildcards=True))
+        try:
+            if querier.matching_status.matching:
+                return True
+            done = threading.Event()
+            listener = querier.declare_matching_listener(lambda status: status.matching and done.set())
+            try:
+                return querier.matching_status.matching or done.wait(timeout)
+            finally:
+                listener.undeclare()
+        finally:
+            querier.undeclare()
+
     def query(self, key: str, msg: m.Msg | None, reply_kind: object, timeout: float = 10.0,
               accept: Callable[[str], bool] | None = None) -> list[Any]:
         """Send a query and decode every ok reply as ``reply_kind`` (malformed replies are skipped; ``accept``:

@@ -279,6 +279,7 @@ def _ask_planner_stage(bus: Any, initial: dict[str, int], final: dict[str, int],
     if not bus.wait_alive([args.stage], timeout=PLANNER_PATIENCE):
         raise ConnectionError(f"no planner stage {args.stage!r} is alive on cell {args.cell!r} (start one: "
                               "`demonet run planner`; --stage names another)")
+    bus.wait_queryable(bus.keys.plan, PLANNER_PATIENCE)  # and its queryable, should a router pass them apart
     req = m.PlanRequest(initial_marking=dict(initial), final_marking=dict(final), planner=args.planner or "",
                         max_plans=budget.max_plans, max_states=budget.max_states, max_seconds=budget.max_seconds,
                         goal=args.goal)
