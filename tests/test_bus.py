@@ -113,6 +113,25 @@ def test_waiting_for_a_queryable_sees_it_declared_and_times_out_without_one(pair
     assert b.wait_queryable(b.keys.plan, 10)
 
 
+def test_a_lease_held_is_lost_to_an_earlier_holder_seen_later(pair):
+    a, b = pair
+    lost = []
+    got = threading.Event()
+    b.lease("robot", on_lost=lambda why: (lost.append(why), got.set()))
+    seen = threading.Event()
+    a.on_liveliness(a.keys.lease("robot"), lambda s: b.zid in str(s.key_expr) and seen.set())
+    assert seen.wait(10) and a.lease_holder("robot", timeout=2) == b.zid
+    # a's lease from before b's (two halves of a cell joined again): b hears of it and gives way
+    earlier = a.session.liveliness().declare_token(a.keys.lease("robot", f"{1}-{a.zid}"))  # kept: a dropped one goes
+    assert got.wait(10)
+    assert len(lost) == 1 and "lost the cell's robot lease" in lost[0] and a.zid[:12] in lost[0]
+    assert b.lease_holder("robot", timeout=2) == a.zid  # the earlier one is the one clients take
+    with pytest.raises(Exception) as exc:  # and one taking it after both is refused as before
+        b.lease("robot", wait=0.3)
+    assert "has a robot already" in str(exc.value)
+    earlier.undeclare()
+
+
 def test_a_bus_closes_once_and_every_declaration_with_it(demonet_endpoint):
     bus = Bus(BusConfig(mode="peer", listen=[demonet_endpoint]), cell="closing")
     bus.subscribe(bus.keys.motions)

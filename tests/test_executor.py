@@ -252,3 +252,21 @@ def test_a_resumed_run_keeps_the_goal_mode_its_journal_started_with():
     assert res.success and planner.modes == ["at-least"] and res.goal_mode == "at-least", res.to_json()
     old = Start(initial=start, goal={"p3": 1})  # a journal written before goal modes: exact
     assert old.mode == "exact"
+
+
+def test_a_halt_ends_the_run_before_the_next_step_and_that_step_is_never_sent():
+    net = corrected_net()
+    table = Table(net)
+    why = []
+    ex = Executor(table, net, halt=lambda: why[0] if why else "")
+    table_step = table.execute_step
+
+    def step_then_lose(step):  # the lease goes while the first step is in flight
+        res = table_step(step)
+        why.append("lost the cell's robot lease to session abc")
+        return res
+
+    table.execute_step = step_then_lose
+    out = ex.run(["t3", "t1", "t2"])
+    assert table.done == ["t3"] and not out.success
+    assert out.problem == "stopped before t1: lost the cell's robot lease to session abc"

@@ -34,7 +34,7 @@ class Recorder:
             self.did["publish"].append(key)
         return object()
 
-    def lease(self, role, wait=3.0):
+    def lease(self, role, wait=3.0, on_lost=None):
         self.did["lease"].append(role)
 
     def on_liveliness(self, key, callback):

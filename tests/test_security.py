@@ -182,7 +182,7 @@ with Bus(BusConfig(connect=[sys.argv[1]], mode="client"), cell=sys.argv[2]) as b
     execute, net = bus.queryable(bus.keys.execute), bus.queryable(bus.keys.net)
     bus.token("robot")  # a robot's liveliness, but not its lease
     if sys.argv[3:] == ["lease"]:  # a forger that takes a lease too, after the real holder's
-        bus.session.liveliness().declare_token(bus.keys.lease("robot", f"{2**62}-{bus.zid}"))
+        lease = bus.session.liveliness().declare_token(bus.keys.lease("robot", f"{2**62}-{bus.zid}"))
     forged = PetriNet()
     forged.revision = 10 ** 6
     print("ready", flush=True)
@@ -268,6 +268,17 @@ def test_one_robot_per_cell(demonet_cmd, tmp_path):
         lines = [ln for ln in res.stderr.splitlines() if ln.startswith("demonet: error:")]
         assert len(lines) == 1 and "has a robot already" in lines[0] and holder[:12] in lines[0], res.stderr
         assert procs[1].poll() is None  # the first robot goes on
+        # a lease from before the first robot's shows up later (two halves of a cell joined again, or two started
+        # at once): the later robot ends in one line, and a client no longer takes its answers
+        with Bus(BusConfig(connect=[router], mode="client"), cell="one") as bus, \
+                Bus(BusConfig(connect=[router], mode="client"), cell="one") as client:
+            earlier = bus.session.liveliness().declare_token(bus.keys.lease("robot", f"1-{bus.zid}"))
+            assert procs[1].wait(30) == 1
+            assert client.lease_holder("robot") == bus.zid
+            earlier.undeclare()
+        err = procs[1].stderr.read()
+        lines = [ln for ln in err.splitlines() if ln.startswith("demonet: error:")]
+        assert len(lines) == 1 and "lost the cell's robot lease" in lines[0] and "Traceback" not in err, err
 
 
 # --------------------------------------------------------------------------------- streams owned by their publisher

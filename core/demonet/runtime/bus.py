@@ -544,17 +544,42 @@ class Bus:
         holders = self.lease_holders(role, timeout)
         return holders[0][1] if holders else ""
 
-    def lease(self, role: str, wait: float = 3.0) -> None:
+    def lease(self, role: str, wait: float = 3.0, on_lost: Callable[[str], None] | None = None) -> None:
         """Hold the cell's lease of ``role``: one session per cell (a liveliness token ``lease/<role>/<since>-<zid>``,
         which goes with the session). Of two holders the earlier keeps it; a later one waits up to ``wait`` s for
         the earlier to go (a restarted stage whose predecessor's token the router has not dropped yet) and then
-        raises :class:`LeaseHeld`, naming the holder."""
+        raises :class:`LeaseHeld`, naming the holder. The lease is watched for as long as the session holds it:
+        an earlier holder seen later (two started at once, each before the other's token reached it; two halves
+        of a cell joined again) takes it, and ``on_lost(why)`` is called once, from zenoh's thread (None: a
+        warning only); the token stays until the session closes, so a client keeps taking the earlier one."""
         since = time.time_ns()
         mine = (since, self.zid)
         token = self.session.liveliness().declare_token(self.keys.lease(role, f"{since}-{self.zid}"))
         gone = threading.Condition()
+        state = {"held": False, "lost": False}
+        seen: set[tuple[int, str]] = set()
+
+        def lost_to(holder: tuple[int, str]) -> None:
+            if state["lost"]:
+                return
+            state["lost"] = True
+            at = time.strftime("%H:%M:%S", time.localtime(holder[0] / 1e9))
+            why = (f"lost the cell's {role} lease to session {holder[1][:12]} (its lease is from {at}, earlier "
+                   f"than this one's: two {role}s in cell {self.keys.cell}; the earlier one keeps it)")
+            log.error("%s", why)
+            if on_lost is not None:
+                try:
+                    on_lost(why)
+                except Exception:  # noqa: BLE001 - zenoh's thread must not die of it
+                    log.exception("the lease's on_lost raised")
 
         def on_change(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                since_s, _, zid = self.keys.param(str(sample.key_expr), "lease", "holder").partition("-")
+                if since_s.isdigit() and zid and (int(since_s), zid) < mine:
+                    seen.add((int(since_s), zid))
+                    if state["held"]:
+                        lost_to((int(since_s), zid))
             with gone:
                 gone.notify_all()
 
@@ -574,9 +599,15 @@ class Bus:
                                     f"first, or use another --cell)")
                 with gone:
                     gone.wait(timeout=min(left, 0.5))
-        finally:
+        except BaseException:
             sub.undeclare()
+            raise
         self._keep(token)
+        self._keep(sub)
+        state["held"] = True
+        late = sorted(h for h in seen if h in set(self.lease_holders(role, timeout=0.2)))
+        if late:  # came while it was taking it, and is still there
+            lost_to(late[0])
 
     def on_liveliness(self, key: str, callback: Any) -> Any:
         """Call ``callback(sample)`` from zenoh's thread for every liveliness token on ``key`` now (history)

@@ -52,7 +52,8 @@ class Executor:
 
     def __init__(self, robot: Any, net: Any, planner: Any = None, *, model_dir: str = "", max_replans: int = 3,
                  budget: Budget | None = None, name: str = "robot", on_event: Callable[[Any], None] | None = None,
-                 step_ids: str = "", journal: Callable[[Record], None] | None = None):
+                 step_ids: str = "", journal: Callable[[Record], None] | None = None,
+                 halt: Callable[[], str] | None = None):
         """``on_event``: called with a :class:`~demonet.contract.messages.StepEvent` for every step, re-plan and the end
         (the robot stage publishes them on ``robot/steps``; one that raises is logged, the run goes on).
         ``step_ids``: when given, the n-th step attempt of the run goes to the robot with ``PlanStep.id``
@@ -60,8 +61,10 @@ class Executor:
         under the same id). ``journal``: called with the run's :class:`~demonet.runtime.journal.Start` once the run
         knows it and with each entry (:class:`~demonet.runtime.journal.Step`, :class:`~demonet.runtime.journal.Replan`,
         :class:`~demonet.runtime.journal.ReplanFailed`) before the watcher hears of it (the robot stage writes them
-        down; :meth:`run`'s ``history`` takes them back)."""
+        down; :meth:`run`'s ``history`` takes them back). ``halt``: asked before every step; a reason it gives
+        ends the run there, that step not sent (the robot stage's: it lost the cell's robot lease)."""
         self.robot, self.net, self.planner = robot, net, planner
+        self.halt = halt
         self.on_event = on_event
         self.step_ids = step_ids
         self.journal = journal
@@ -300,6 +303,11 @@ class Executor:
                 want = self.net.fire(expected, tid)
             except Exception as exc:  # noqa: BLE001
                 self._add(out, Step(tid, False, f"not enabled in {expected}: {exc}"))
+                break
+            why = self.halt() if self.halt is not None else ""
+            if why:
+                todo.insert(0, tid)
+                out.problem = f"stopped before {tid}: {why}"
                 break
             res = self.step(tid)
             seen = res.observed_marking

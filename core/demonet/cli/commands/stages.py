@@ -116,7 +116,7 @@ def cmd_status(args: argparse.Namespace) -> int:
         from demonet.contract import messages as m
 
         launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
-        insecure = bus.insecure(timeout=args.timeout / 2)
+        insecure = sorted(set(bus.insecure(timeout=args.timeout)) | set(bus.insecure(timeout=args.timeout / 2)))
         mine = list(bus.insecure_endpoints)
     given = [(ls.host, st) for ls in launches for st in ls.given_up]
     if args.json:

@@ -110,6 +110,9 @@ class StageRunner(threading.Thread):
         self.last_problem = ""
         self._token = token
         self.pubs: dict[str, Publisher] = {}
+        self.finished = threading.Event()  # set when the stage ends on its own (``demonet run`` then exits)
+        self.error = ""  # why it ended, if it failed (``demonet run``: the one-line error, exit 1)
+        self.lease_lost = ""  # why it no longer holds its stage's lease (another holder came first)
 
     @property
     def spec(self) -> StageSpec | None:
@@ -178,7 +181,9 @@ class StageRunner(threading.Thread):
         spec = self.spec
         if spec is not None:
             if spec.lease and self.holds_lease:
-                self.bus.lease(spec.lease)  # one of the stage per cell: a second one refuses to start (LeaseHeld)
+                # one of the stage per cell: a second one refuses to start (LeaseHeld); one that finds out later
+                # that another came first (two started at once, a cell joined again) ends: on_lease_lost
+                self.bus.lease(spec.lease, on_lost=self.on_lease_lost)
             for name in spec.subscribes:
                 self.subscribe(name, self.key(name))
             for name in spec.answers:
@@ -186,6 +191,14 @@ class StageRunner(threading.Thread):
             for name in spec.publishes:
                 self.pubs[name] = self.publisher(name, self.key(name))
         self.wire()
+
+    def on_lease_lost(self, why: str) -> None:
+        """Another session holds the stage's lease from before this one took it: answer nothing more, and end
+        (``demonet run`` exits 1 with ``why``; a robot stops before its next step: :class:`RobotRunner`)."""
+        self.lease_lost = why
+        self.error = why
+        self.stop_event.set()
+        self.finished.set()
 
     def key(self, name: str) -> str:
         """The full key of the declared key ``name`` this runner uses (a key with parameters: every instance)."""

@@ -95,6 +95,9 @@ class RobotRunner(StageRunner):
             reply(query, m.ExecuteReply(ok=False, error=f"refused: this robot executes only its own model "
                                                         f"({self.model_dir or 'none'}), not {req.model_dir}"))
             return
+        if self.lease_lost:
+            reply(query, m.ExecuteReply(ok=False, error=f"refused: {self.lease_lost}"))
+            return
         if self.net is None:
             reply(query, m.ExecuteReply(ok=False, error="the robot stage has no model (start it with --model)"))
             return
@@ -128,7 +131,8 @@ class RobotRunner(StageRunner):
                                              goal_mode=req.goal_mode))
         ex = Executor(self.obj, self.net, self.planner, model_dir=str(self.model_dir or ""),
                       max_replans=self.max_replans, name=self.alive_name, on_event=self._on_event,
-                      step_ids=req.id, journal=(lambda record: journal.write(req.id, record)) if journal else None)
+                      step_ids=req.id, journal=(lambda record: journal.write(req.id, record)) if journal else None,
+                      halt=lambda: self.lease_lost)  # another robot holds the cell: not one more step
         res = ex.run(list(req.plan), goal=dict(req.goal) or None, initial=dict(req.initial) or None,
                      history=history, goal_mode=req.goal_mode)
         out = m.ExecuteReply(ok=res.success, error="" if res.success else (res.problem or
