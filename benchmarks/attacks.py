@@ -27,6 +27,7 @@ import signal
 import struct
 import subprocess
 import sys
+import threading
 import tempfile
 import time
 from collections import Counter
@@ -381,7 +382,11 @@ def identity(tmp: Path, runs: int):
         ep, procs = cell_with(["run", "robot", "--impl", "hardware", "--model", str(model)], cell="f3")
         try:
             with Bus(BusConfig(connect=[ep], mode="client"), cell="f3") as bus:
-                bus.wait_alive(["robot"], timeout=60)
+                # the forger's robot token is up at once: wait for the real robot's lease (else both start together,
+                # "two robot stages started at once", and the second may be the one that stays)
+                held = threading.Event()
+                bus.on_liveliness(bus.keys.lease("robot"), lambda sample: held.set())
+                held.wait(60)
             res = cli("run", "robot", "--impl", "hardware", "--model", str(other), "--connect", ep, "--mode",
                       "client", "--cell", "f3", timeout=60)
             return refused(res, "has a robot already")
@@ -410,6 +415,61 @@ def identity(tmp: Path, runs: int):
         finally:
             stop(procs)
     yield "a forger with a later lease beside the real robot", later_lease
+
+    def robots_at_once():
+        a, b = small_model(tmp / "ro" / "a"), small_model(tmp / "ro" / "b")
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        procs = [subprocess.Popen([*DEMONET, "router", "--listen", ep], stderr=subprocess.PIPE, text=True)]
+        procs[0].stderr.readline()
+        robots = [subprocess.Popen([*DEMONET, "run", "robot", "--impl", "hardware", "--model", str(model), "--connect",
+                                    ep, "--mode", "client", "--cell", "f5"], stderr=subprocess.PIPE, text=True)
+                  for model in (a, b)]  # started together: each may take the lease before it hears of the other
+        procs += robots
+        try:
+            deadline = time.monotonic() + 40
+            while all(r.poll() is None for r in robots) and time.monotonic() < deadline:
+                try:
+                    robots[0].wait(0.2)
+                except subprocess.TimeoutExpired:
+                    pass
+            ended = [r for r in robots if r.poll() is not None]
+            if len(ended) != 1:
+                return "wrong", f"{2 - len(ended)} robot stage(s) left running in one cell"
+            err = ended[0].stderr.read()
+            if "Traceback" in err or ended[0].returncode != 1:
+                return "traceback" if "Traceback" in err else "wrong", err.strip()[-200:]
+            line = [ln for ln in err.splitlines() if ln.startswith("demonet: error:")]
+            return ("clean", line[0][:90]) if len(line) == 1 and "robot" in line[0] else ("wrong", err.strip()[-200:])
+        finally:
+            stop(procs)
+    yield "two robot stages started at once", robots_at_once
+
+    def earlier_lease_later():
+        model = small_model(tmp / "el" / "a")
+        ep = f"tcp/127.0.0.1:{free_port()}"
+        procs = [subprocess.Popen([*DEMONET, "router", "--listen", ep], stderr=subprocess.PIPE, text=True)]
+        procs[0].stderr.readline()
+        robot = subprocess.Popen([*DEMONET, "run", "robot", "--impl", "hardware", "--model", str(model), "--connect",
+                                  ep, "--mode", "client", "--cell", "f6"], stderr=subprocess.PIPE, text=True)
+        procs.append(robot)
+        try:
+            with Bus(BusConfig(connect=[ep], mode="client"), cell="f6") as bus:
+                bus.wait_alive(["robot"], timeout=60)
+                # a lease older than the robot's shows up (a cell's two halves joined again): one of them must go
+                token = bus.session.liveliness().declare_token(bus.keys.lease("robot", f"1-{bus.zid}"))
+                try:
+                    robot.wait(30)
+                except subprocess.TimeoutExpired:
+                    return "wrong", "the robot went on beside an earlier lease holder"
+                finally:
+                    token.undeclare()
+            err = robot.stderr.read()
+            if "Traceback" in err:
+                return "traceback", err.strip()[-200:]
+            return refused(subprocess.CompletedProcess([], robot.returncode, "", err), "lost the cell's robot lease")
+        finally:
+            stop(procs)
+    yield "an earlier lease seen after the robot took its own", earlier_lease_later
 
 
 # ------------------------------------------------------------------------------------------------------- inputs
