@@ -1,7 +1,7 @@
 """Generalization past what was shown (issue #17; docs/BENCHMARKS.md): models learned with the `lifted`
 learner from the simulator's films of three demonstrations, imitated on scenes they never showed.
 
-    .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33,bridge3]
+    .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33,bridge3] [--robot jaco]
 
 Per task, ``--layouts`` seeded random layouts (`demonet demonstrate --blocks N --seed S --goal G`): the
 imitation in the simulator (`demonet imitate`, goal given as a picture) judged by the camera (`success`)
@@ -56,6 +56,7 @@ def main() -> int:
     ap.add_argument("--layouts", type=int, default=20)
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--first-seed", type=int, default=100)
+    ap.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
     args = ap.parse_args()
     tasks = [t for t in args.tasks.split(",") if t]
     from demonet.interfaces import Budget
@@ -89,7 +90,7 @@ def main() -> int:
                 shortest += len(reply.plan) == moved
                 out = root / task / f"imitation-{seed}"
                 p = run("imitate", str(learned[demo]["lifted"]), "--initial", str(scene / "initial.png"),
-                        "--final", str(scene / "final.png"), "--out", str(out))
+                        "--final", str(scene / "final.png"), "--out", str(out), "--robot", args.robot)
                 try:
                     res = json.loads((out / "result.json").read_text())
                 except (OSError, ValueError):
@@ -101,7 +102,7 @@ def main() -> int:
                 p = run("plan", str(learned[demo]["paper"]), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png"))
                 refused += p.returncode != 0
-            row = {"task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
+            row = {"robot": args.robot, "task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
                    "camera_success": ok, "truth_success": truth, "shortest": shortest,
                    "plan_ms_median": round(1000 * statistics.median(times), 1),
                    "plan_ms_max": round(1000 * max(times), 1),

@@ -1,6 +1,6 @@
 """Imitation success rate: every paper case, N times each with a randomised start (docs/BENCHMARKS.md).
 
-    .venv/bin/python benchmarks/imitation_success.py [--runs 20]
+    .venv/bin/python benchmarks/imitation_success.py [--runs 20] [--robot dmcontrol|jaco]
 
 The models are learned once from the simulator's videos (as `demonet demo` does). Each run
 films the case's start scenario with a new seed (position jitter 0.08 block, lighting and
@@ -25,6 +25,7 @@ from demonet.plugins import manager
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=20)
+    ap.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
     args = ap.parse_args()
     pm = manager()
     sim = pm.create("robot", "dmcontrol", {})
@@ -37,7 +38,7 @@ def main() -> int:
             sim.demonstrate(s, tmp / "demos" / s)
         models = {name: learn([tmp / "demos" / d / f"{d}.mp4" for d in demos], tmp / "models" / name, quiet=True)
                   for name, demos in MODELS.items()}
-        print(f"{'case':<40}{'camera':>10}{'truth':>10}")
+        print(f"robot {args.robot}\n{'case':<40}{'camera':>10}{'truth':>10}")
         total = ok_all = truth_all = 0
         for c in CASES:
             ok = truth = 0
@@ -46,13 +47,13 @@ def main() -> int:
                 sc = replace(sc, seed=1000 + run, jitter=0.08, light=0.15, camera=0.002, name=f"{sc.name}-{run}")
                 start_dir = tmp / "starts" / f"{c.name}-{run}".replace(" ", "_")
                 paths = demonstrate(sc, start_dir)
-                robot = pm.create("robot", "dmcontrol", {"model_dir": str(models[c.model].model_dir)})
+                robot = pm.create("robot", args.robot, {"model_dir": str(models[c.model].model_dir)})
                 goal = tmp / "demos" / c.pictures[2] / f"{c.pictures[3]}.png"
                 try:
                     from demonet.usecases.imitate import imitate
 
                     res = imitate(robot, models[c.model].model_dir, paths[c.pictures[1]], goal, start_dir / "imit",
-                                  name="dmcontrol")
+                                  name=args.robot)
                     ok += bool(res["success"])
                     truth += bool(res.get("truth_success"))
                 except Exception as exc:  # an error is a failed run

@@ -2,7 +2,7 @@
 at each step, N seeds each, with `--corrections auto`: truth-judged success, re-plans, corrections asked
 for; then the same runs again with the corrected model (corrections asked for should be 0).
 
-    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap] [--jobs 2]
+    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap] [--jobs 2] [--robot jaco]
 
 Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --corrections auto`, a process
 of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
@@ -43,8 +43,10 @@ def main() -> int:
     p.add_argument("--kinds", default="drop,knock,undo,swap")
     p.add_argument("--learner", default="paper", help="paper (default) or lifted")
     p.add_argument("--jitter", type=float, default=0.15, help="block widths of start jitter per seed")
+    p.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
     p.add_argument("--jobs", type=int, default=1, help="seeds run side by side (each a process of its own)")
     args = p.parse_args()
+    print(f"robot {args.robot}")
     print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
           f"{'2nd pass truth':>16}{'2nd corrections':>17}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -71,7 +73,7 @@ def main() -> int:
                 shutil.copytree(base, model)
                 common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
                           str(demo / "final.png"), "--fault", f"{kind}@{step}", "--scenario",
-                          str(tmp / task / f"start-{seed}.yaml"), "--corrections", "auto"]
+                          str(tmp / task / f"start-{seed}.yaml"), "--corrections", "auto", "--robot", args.robot]
                 return (run([*common, "--out", str(tmp / task / f"r1-{model.name}")]),
                         run([*common, "--out", str(tmp / task / f"r2-{model.name}")]))
 
