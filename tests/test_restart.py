@@ -240,7 +240,11 @@ def run_robot_kill(demonet_cmd, tmp: Path, model_src: Path, seed: int | None) ->
     finally:
         bus.close()
         bridge.terminate()
-        bridge.wait(10)
+        try:
+            bridge.wait(10)
+        except subprocess.TimeoutExpired:  # a bridge that does not stop must not hide why the run failed
+            bridge.kill()
+            bridge.wait(10)
         os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(15)
