@@ -246,6 +246,17 @@ class Films(Protocol):
 
 
 @runtime_checkable
+class ChecksReach(Protocol):
+    """A robot that can tell before it moves whether it reaches a whole plan: ``check_plan(steps)`` follows the
+    steps through the world as it sees it now (each block where the step before left it) and returns "" when
+    the arm reaches every grasp, carry and place, else one line naming the first step it cannot do, the block
+    and the spot. The core's executor asks it before the first step and before each re-planned plan, and a
+    refused plan moves nothing."""
+
+    def check_plan(self, steps: list[Any]) -> str: ...
+
+
+@runtime_checkable
 class OnBus(Protocol):
     """A robot that talks to its hardware over zenoh: the robot stage (or ``demonet imitate``) hands it its own
     session on the cell (``attach_bus``) before the first step, and ``close()`` when it is done with it (what
@@ -279,7 +290,7 @@ class Grounds(Protocol):
 
 
 CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films,
-                                 "OnBus": OnBus, "Grounds": Grounds, "PartialGoals": PartialGoals}
+                                 "ChecksReach": ChecksReach, "OnBus": OnBus, "Grounds": Grounds, "PartialGoals": PartialGoals}
 
 
 def capability(obj: Any, cap: type) -> Any:

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from demonet.contract import messages as m
-from demonet.contract.interfaces import Budget, OutsideNet, PlanStep, StepResult
+from demonet.contract.interfaces import Budget, ChecksReach, OutsideNet, PlanStep, StepResult, capability
 from demonet.domain.planning import check_goal, holds, plan_goal
 from .journal import Entry, Record, Replan, ReplanFailed, Run, Start, Step
 
@@ -294,9 +294,23 @@ class Executor:
             expected, refused = seen, set()
         return self._loop(out, todo, expected, goal, refused)
 
+    def unreachable(self, plan: list[str]) -> str:
+        """Why the robot cannot carry ``plan`` out from where it stands ("" when it can, or cannot tell: a robot
+        that does not declare :class:`~demonet.contract.interfaces.ChecksReach`)."""
+        robot = capability(self.robot, ChecksReach)
+        if robot is None or not plan:
+            return ""
+        steps = [PlanStep(tid, dict(self.net.transitions[tid].inputs), dict(self.net.transitions[tid].outputs),
+                          self.net.transitions[tid].kind, self.model_dir) for tid in plan]
+        return str(robot.check_plan(steps) or "")
+
     def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
               goal: dict[str, int], refused: set[str] | None = None) -> ExecutionResult:
         refused = set(refused or ())  # steps that failed from ``expected`` and left it as it was
+        why = self.unreachable(todo)  # the whole plan, before the arm stirs
+        if why:
+            out.problem = f"refused before moving: {why}"
+            return self._finish(out, todo, expected, goal)
         while todo:
             tid = todo.pop(0)
             try:
@@ -333,6 +347,10 @@ class Executor:
                 if again is None:
                     break
                 todo = again
+                why = self.unreachable(todo)  # a new plan is checked as the first one was
+                if why:
+                    out.problem = f"the new plan refused before moving on: {why}"
+                    break
             expected = seen
         return self._finish(out, todo, expected, goal)
 

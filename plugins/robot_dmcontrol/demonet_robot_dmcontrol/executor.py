@@ -70,6 +70,10 @@ class Exchanged(ExecutionError):
     """Blocks exchanged their places: the paper's marking is the same, the colours in its places are not."""
 
 
+class Unreachable(ExecutionError):
+    """A step the arm cannot reach, found before it moves."""
+
+
 class NotEnabled(ExecutionError):
     """What the camera sees just before a step is not a marking the step fires from (the world changed
     since the last look): the step is not begun; ``seen`` is that marking."""
@@ -85,6 +89,25 @@ class Seen:
 
     block: Block
     world: np.ndarray
+
+
+@dataclass
+class Move:
+    """One step's way, worked out before the arm stirs (:meth:`SimRobot._move`)."""
+
+    colour: str
+    block: Seen
+    start: np.ndarray
+    goal: np.ndarray
+    g0: np.ndarray
+    g1: np.ndarray
+    lift: np.ndarray
+    lift0: np.ndarray
+    lift1: np.ndarray
+    high: float
+    path: np.ndarray
+    dst: Any
+    dst_place: str
 
 
 class SimRobot:
@@ -472,51 +495,13 @@ class SimRobot:
                 self._exchanged = (f"{t.id} not begun: the {' and '.join(moved)} blocks exchanged places since the "
                                    "last look (the net's places do not tell blocks apart)")
                 raise Exchanged(self._exchanged)
-        if t.moved is None:
-            raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
-                                 "tool data?)")
-        src_place, dst_place = t.moved
-        src = self._net.places[src_place]
-        dst = self._net.places[dst_place]
-        if self._grounding is not None:  # a scene's net: the place names the block
-            block = next((b for b in blocks if _name(b.block.colour) == src.block), None)
-        else:
-            block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
-        if block is None:
-            raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
-        start = np.array(block.world)
-        start[2] = max(start[2], BLOCK / 2)
-        goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
-            self._goal(dst, block, blocks, start)
-        colour = "".join(c for c in block.block.colour if c.isalpha())
+        mv = self._move(t, blocks)
+        colour, g0, g1, lift, lift0, lift1, high, path, dst, dst_place = (
+            mv.colour, mv.g0, mv.g1, mv.lift, mv.lift0, mv.lift1, mv.high, mv.path, mv.dst, mv.dst_place)
+        goal, start = mv.goal, mv.start
         if colour in self.world.blocks:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
-        g0, g1 = grasp_point(start), grasp_point(goal)
-        # the learned motion carries the block from just above where it was to just above where it goes:
-        # lifted clear first and set down last, so that it never drags across what it stood on
-        lift = lift0 = lift1 = np.array([0.0, 0.0, LIFT])
-        high = SAFE_Z
-        if self._grounding is not None:  # a scene's tall towers: carried above every block on the way
-            high = min(CEILING, max(SAFE_Z, max(float(b.world[2]) for b in blocks) + BLOCK / 2 + 0.04))
-            lo, hi = sorted((float(start[0]), float(goal[0])))
-            tops = [float(b.world[2]) + BLOCK / 2 for b in blocks
-                    if b is not block and lo - BLOCK <= b.world[0] <= hi + BLOCK]
-            clear = max(tops, default=0.0) + 0.4 * BLOCK + (g0[2] - start[2]) + BLOCK / 2  # the grasp height
-            clear = min(clear, CEILING)
-            lift0 = np.array([0.0, 0.0, max(LIFT, clear - g0[2])])
-            lift1 = np.array([0.0, 0.0, max(LIFT, clear - g1[2])])
-        short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
-        path = self._motion.generate(t.kind, g0 + lift0, g1 + lift1, samples=40 if short else 80)
-        if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
-            path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
         arm = self.arm
-        # the whole move checked for reach before the arm stirs: a step it cannot do is refused, nothing moves
-        err, where = arm.reach_error([g0 + np.array([0, 0, 0.05]), g0, g0 + lift0, *path, g1 + lift1, g1],
-                                     high=high)
-        if err > REACH_TOL:
-            spot = dst.meaning or dst_place
-            raise ExecutionError(f"{t.id} refused before moving: the arm cannot reach the {colour} block's way "
-                                 f"to {spot} ({1000 * err:.0f} mm short at {np.round(where, 3).tolist()} m)")
         self._begun = True
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
@@ -557,6 +542,84 @@ class SimRobot:
         arm.move_to(arm.tip() + np.array([0, 0, up]), 0.4)
         arm.home(1.0, high=min(CEILING, max(high, float(goal[2]) + BLOCK / 2 + 0.04)) if high > SAFE_Z else SAFE_Z)
         arm.settle(0.5)
+
+    def _move(self, t: Any, blocks: list[Seen]) -> "Move":
+        """The way step ``t`` takes with the blocks where ``blocks`` has them: which block, from where to where,
+        the learned motion between and how high it goes, checked for reach (an :class:`ExecutionError` when
+        the arm cannot do it: nothing has moved)."""
+        if t.moved is None:
+            raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
+                                 "tool data?)")
+        src_place, dst_place = t.moved
+        src = self._net.places[src_place]
+        dst = self._net.places[dst_place]
+        if self._grounding is not None:  # a scene's net: the place names the block
+            block = next((b for b in blocks if _name(b.block.colour) == src.block), None)
+        else:
+            block = next((b for b in blocks if self._place_of(b.block.state) == src_place), None)
+        if block is None:
+            raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
+        start = np.array(block.world)
+        start[2] = max(start[2], BLOCK / 2)
+        goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
+            self._goal(dst, block, blocks, start)
+        colour = "".join(c for c in block.block.colour if c.isalpha())
+        g0, g1 = grasp_point(start), grasp_point(goal)
+        # the learned motion carries the block from just above where it was to just above where it goes:
+        # lifted clear first and set down last, so that it never drags across what it stood on
+        lift = lift0 = lift1 = np.array([0.0, 0.0, LIFT])
+        high = SAFE_Z
+        if self._grounding is not None:  # a scene's tall towers: carried above every block on the way
+            high = min(CEILING, max(SAFE_Z, max(float(b.world[2]) for b in blocks) + BLOCK / 2 + 0.04))
+            lo, hi = sorted((float(start[0]), float(goal[0])))
+            tops = [float(b.world[2]) + BLOCK / 2 for b in blocks
+                    if b is not block and lo - BLOCK <= b.world[0] <= hi + BLOCK]
+            clear = max(tops, default=0.0) + 0.4 * BLOCK + (g0[2] - start[2]) + BLOCK / 2  # the grasp height
+            clear = min(clear, CEILING)
+            lift0 = np.array([0.0, 0.0, max(LIFT, clear - g0[2])])
+            lift1 = np.array([0.0, 0.0, max(LIFT, clear - g1[2])])
+        short = t.is_self_loop or np.linalg.norm(g1 - g0) < 0.3 * BLOCK  # a tap needs fewer waypoints
+        path = self._motion.generate(t.kind, g0 + lift0, g1 + lift1, samples=40 if short else 80)
+        if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
+            path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
+        # the whole move checked for reach before the arm stirs: a step it cannot do is refused, nothing moves
+        err, where = self.arm.reach_error([g0 + np.array([0, 0, 0.05]), g0, g0 + lift0, *path, g1 + lift1, g1],
+                                     high=high)
+        if err > REACH_TOL:
+            spot = dst.meaning or dst_place
+            raise Unreachable(f"{t.id} refused before moving: the arm cannot reach the {colour} block's way "
+                                 f"to {spot} ({1000 * err:.0f} mm short at {np.round(where, 3).tolist()} m)")
+        return Move(colour, block, start, goal, g0, g1, lift, lift0, lift1, high, path, dst, dst_place)
+
+    # ----------------------------------------------------- capability: ChecksReach
+    def check_plan(self, steps: list[PlanStep]) -> str:
+        """ChecksReach: follow ``steps`` through the blocks as the camera sees them now, each moved block put
+        where its step sets it down, and check every move for reach as the step itself will (grasp, carry,
+        place); "" when the arm reaches them all, else the first refusal, in one line. A step whose block it
+        cannot follow (a paper net's support, whose place a move changed) ends the check there: "" for the
+        rest, which each step checks again before it moves."""
+        import dataclasses
+
+        if self.world is None or self._net is None:
+            return ""
+        blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
+        for n, step in enumerate(steps, 1):
+            t = self._net.transitions.get(step.transition)
+            if t is None or t.moved is None:
+                return ""
+            try:
+                mv = self._move(t, blocks)
+            except Unreachable as exc:
+                return f"step {n} of the plan, {exc}"
+            except ExecutionError:
+                return ""  # not a matter of reach (a block it cannot follow): the step says so when it comes
+            moved = Seen(mv.block.block, np.array(mv.goal, dtype=float))
+            if self._grounding is None and mv.dst is not None:
+                moved = Seen(dataclasses.replace(mv.block.block, state=m.State(location=mv.dst.location,
+                                                                               relation=mv.dst.relation)),
+                             moved.world)
+            blocks = [moved if b is mv.block else b for b in blocks]
+        return ""
 
     def _goal(self, dst: Any, moved: Seen, blocks: list[Seen], start: np.ndarray) -> np.ndarray:
         x = self._vision.location_x(dst.location)

@@ -89,6 +89,43 @@ def test_a_step_the_arm_cannot_do_is_refused_before_anything_moves(paper_models,
     assert all(np.allclose(after[c], blocks[c], atol=1e-4) for c in blocks)
 
 
+def test_a_plan_with_a_step_out_of_reach_is_refused_whole_before_its_first_step(paper_models, paper_videos,
+                                                                                 monkeypatch):
+    """The whole plan is checked before the arm stirs (ChecksReach, asked by the core's executor): each step's
+    way worked out with the blocks where the steps before leave them. (Provoked, as above: the arm is made to
+    miss any set-down higher than the table, so only the step that stacks is out of reach.)"""
+    import re
+
+    import demonet_robot_dmcontrol.arm as arm_mod
+    from demonet.executor import Executor
+
+    robot = _two_block_robot(paper_models, paper_videos)
+    blocks = robot.world.block_positions()
+    q0 = np.array(robot.world.arm_joints.qpos, float)
+    table = grasp_point(np.array([0.0, 0.0, BLOCK / 2]))[2]
+    reach = arm_mod.SimArm.reach_error
+
+    def no_stacking(self, points, high=arm_mod.SAFE_Z):
+        if points[-1][2] > table + BLOCK / 2:
+            return 0.05, np.array(points[-1])
+        return reach(self, points, high=high)
+
+    monkeypatch.setattr(arm_mod.SimArm, "reach_error", no_stacking)
+    net = robot._net
+    stacking = [t for t in ("t1", "t2") if net.places[net.transitions[t].moved[1]].relation != "none"]
+    assert stacking == ["t2"]  # the paper's 2-block task: a block moved on the table, then one onto it
+    out = Executor(robot, net).run(["t1", "t2"])
+    assert not out.success and out.problem.startswith("refused before moving: step 2 of the plan, t2 refused "
+                                                      "before moving"), out.problem
+    assert robot.steps_done == 0 and not out.steps and np.allclose(robot.world.arm_joints.qpos, q0)
+    after = robot.world.block_positions()
+    assert all(np.allclose(after[c], blocks[c], atol=1e-4) for c in blocks)  # nothing moved
+    # the refused set-down is over where t1 will have put its block, not where that block stands now
+    x = float(re.search(r"short at \[([-0-9.e]+),", out.problem).group(1))
+    first = robot._move(net.transitions["t1"], robot._look())
+    assert abs(x - float(first.goal[0])) < 0.3 * BLOCK and abs(x - float(first.start[0])) > BLOCK, (x, first)
+
+
 def _two_block_robot(paper_models, paper_videos):
     """The simulated robot with the paper's 2-block model, its world set up as the start picture shows it."""
     from demonet.sources import read_image

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from demonet import Block, PlanStep, StepResult
+from demonet.contract import messages as m
 from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
 from .arm import GRIP, REACH_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip, grasp_point, in_workspace
@@ -446,21 +447,10 @@ class JacoRobot:
     def last_start(self) -> np.ndarray | None:
         return self._last_start
 
-    def _carry_out(self, t: Any, mid_carry: list[Fault] | None = None) -> None:
-        blocks = self._look()
-        try:  # a robot looks before it reaches: a step whose blocks are not where it needs them is not begun
-            now = self.marking(blocks)
-        except OutsideNet:
-            now = None
-        if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
-            raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
-        if now is not None and self._seen is not None and now == self._seen[0] and self._grounding is None:
-            was, ident = self._seen[1], self._identity(blocks)
-            moved = sorted(c for c in ident if c in was and ident[c] != was[c])
-            if moved:  # the same marking, other blocks in its places
-                self._exchanged = (f"{t.id} not begun: the {' and '.join(moved)} blocks exchanged places since the "
-                                   "last look (the net's places do not tell blocks apart)")
-                raise ExecutionError(self._exchanged)
+    def _move(self, t: Any, blocks: list[Seen], now: dict[str, int] | None = None) -> tuple:
+        """Step ``t``'s way with the blocks where ``blocks`` has them: (colour, the block, start, goal, the lift
+        at the start, the hand's path), solved whole by the IK (a :class:`Refused` when a point of it is out of
+        reach, ``now`` the marking it leaves; nothing has moved)."""
         if t.moved is None:
             raise ExecutionError(f"{t.id} does not say which block it moves")
         src_place, dst_place = t.moved
@@ -493,6 +483,53 @@ class JacoRobot:
                                           grasp_point(goal), grasp_point(goal) + [0, 0, 0.05]]))
         except Unreachable as exc:
             raise Refused(f"{t.id} refused before moving: {exc}", now) from None
+        return colour, block, start, goal, lift0, grips
+
+    # ----------------------------------------------------- capability: ChecksReach
+    def check_plan(self, steps: list[PlanStep]) -> str:
+        """ChecksReach: follow ``steps`` through the blocks as the camera sees them now, each moved block put
+        where its step sets it down, and solve every step's way as the step itself will; "" when the arm
+        reaches them all, else the first refusal, in one line (a step whose block it cannot follow ends the
+        check: that step checks itself when it comes)."""
+        import dataclasses
+
+        if self.world is None or self._net is None or self.arm is None:
+            return ""
+        blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
+        for n, step in enumerate(steps, 1):
+            t = self._net.transitions.get(step.transition)
+            if t is None or t.moved is None:
+                return ""
+            try:
+                _, block, _, goal, _, _ = self._move(t, blocks)
+            except Refused as exc:
+                return f"step {n} of the plan, {exc}"
+            except ExecutionError:
+                return ""
+            moved = Seen(block.block, np.array(goal, dtype=float))
+            if self._grounding is None:
+                dst = self._net.places[t.moved[1]]
+                moved = Seen(dataclasses.replace(block.block, state=m.State(location=dst.location,
+                                                                            relation=dst.relation)), moved.world)
+            blocks = [moved if b is block else b for b in blocks]
+        return ""
+
+    def _carry_out(self, t: Any, mid_carry: list[Fault] | None = None) -> None:
+        blocks = self._look()
+        try:  # a robot looks before it reaches: a step whose blocks are not where it needs them is not begun
+            now = self.marking(blocks)
+        except OutsideNet:
+            now = None
+        if now is not None and any(now.get(p, 0) < n for p, n in t.inputs.items()):
+            raise NotEnabled(f"{t.id} not begun: the camera sees {now}, which it does not fire from", now)
+        if now is not None and self._seen is not None and now == self._seen[0] and self._grounding is None:
+            was, ident = self._seen[1], self._identity(blocks)
+            moved = sorted(c for c in ident if c in was and ident[c] != was[c])
+            if moved:  # the same marking, other blocks in its places
+                self._exchanged = (f"{t.id} not begun: the {' and '.join(moved)} blocks exchanged places since the "
+                                   "last look (the net's places do not tell blocks apart)")
+                raise ExecutionError(self._exchanged)
+        colour, block, start, goal, lift0, grips = self._move(t, blocks, now)
         if colour in self.world.blocks:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         self._begun = True

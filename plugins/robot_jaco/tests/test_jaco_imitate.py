@@ -112,6 +112,35 @@ def test_a_step_out_of_reach_is_refused_before_the_arm_moves(paper_models, paper
     assert all(np.allclose(robot.world.block_pos(c), p, atol=1e-6) for c, p in blocks.items())
 
 
+def test_a_plan_with_a_step_out_of_reach_is_refused_whole_before_its_first_step(paper_models, paper_videos,
+                                                                                 monkeypatch):
+    """ChecksReach, asked by the core's executor before the arm stirs: every step's way solved with the blocks
+    where the steps before leave them. (Provoked: the arm is made to miss any set-down higher than the table,
+    so only the step that stacks, the second, is out of reach.)"""
+    import demonet_robot_jaco.arm as jaco_arm
+    from demonet.runtime.executor import Executor
+
+    v = paper_videos["2block-exact"]
+    robot = jaco(paper_models["2block"])
+    robot.set_up(v / "initial.png", v / "final.png")
+    table = float(jaco_arm.grasp_point(np.array([0.0, 0.0, 0.025]))[2])
+    plan_path = jaco_arm.JacoArmDriver.plan_path
+
+    def no_stacking(self, points):
+        if float(np.asarray(points)[-1][2]) > table + 0.075:  # the way up from a set-down a block high or more
+            raise jaco_arm.Unreachable(f"{np.round(points[-1], 3).tolist()} (provoked)")
+        return plan_path(self, points)
+
+    monkeypatch.setattr(jaco_arm.JacoArmDriver, "plan_path", no_stacking)
+    joints, blocks = np.array(robot.arm.joints.qpos), robot.world.block_positions()
+    out = Executor(robot, robot._net).run(["t1", "t2"])
+    assert not out.success and out.problem.startswith("refused before moving: step 2 of the plan, t2 refused "
+                                                      "before moving"), out.problem
+    assert robot.steps_done == 0 and not out.steps
+    assert np.allclose(robot.arm.joints.qpos, joints, atol=1e-6)
+    assert all(np.allclose(robot.world.block_pos(c), p, atol=1e-6) for c, p in blocks.items())
+
+
 @pytest.mark.slow
 def test_a_lifted_model_builds_a_tower_of_six_at_the_end_of_the_table(demonet_cmd, tmp_path):
     """Generalization: the tower of three learned with the lifted learner, imitated on a scene of six blocks
