@@ -10,6 +10,7 @@ import msgspec
 import zenoh
 
 from demonet.contract import messages as m
+from demonet.contract.interfaces import World, capability
 from demonet.runtime.bus import Bus, reply
 from demonet.runtime.executor import Executor
 from demonet.runtime.journal import ExecutionJournal, Replan, ReplanFailed, Request, Run, Step
@@ -22,10 +23,15 @@ log = logging.getLogger("demonet.stage")
 
 class RobotOptions(Options):
     """``planner``: the planner implementation it re-plans with ("": the plugin manager's re-planner);
-    ``max_replans``: how many times a run may re-plan."""
+    ``max_replans``: how many times a run may re-plan; ``initial``: a picture a simulated robot (one that
+    declares :class:`~demonet.contract.interfaces.World`) sets its blocks up as, before the stage shows in
+    the cell, and ``final`` the goal picture its ground truth is judged against (default: ``initial``) — a
+    simulator standing in a cell for a real robot, which finds its blocks where they are."""
 
     planner: str = ""
     max_replans: Annotated[int, msgspec.Meta(ge=0)] = 3
+    initial: str = ""
+    final: str = ""
 
 
 def step_line(entry: Any) -> str:
@@ -74,6 +80,19 @@ class RobotRunner(StageRunner):
 
     def wire(self) -> None:
         self.steps = self.pubs["steps"]
+        if self.options.initial:
+            world = capability(self.obj, World)
+            if world is None:
+                raise ValueError(f"option initial: the robot {type(self.obj).__name__} declares no World (only a "
+                                 "simulated robot sets its blocks up from a picture; a real one finds them where "
+                                 "they are)")
+            world.set_up(self.options.initial, self.options.final or self.options.initial)
+            log.info("%s: the world set up as %s", self.alive_name, self.options.initial)
+
+    def truth(self) -> tuple[bool, dict[str, Any]] | None:
+        """A simulated robot's ground truth against its ``final`` picture (None for a robot with no World)."""
+        world = capability(self.obj, World)
+        return world.truth() if world is not None and self.options.initial else None
 
     def _on_event(self, event: m.StepEvent) -> None:
         self.steps.put(event)  # for watchers (view, record): each step as it is done
@@ -141,6 +160,10 @@ class RobotRunner(StageRunner):
                              steps=[step_line(s) for s in res.steps])
         if journal is not None:
             journal.write(req.id, out)
+        truth = self.truth()
+        if truth is not None:
+            log.info("%s: ground truth against %s: %s", self.alive_name, self.options.final or self.options.initial,
+                     "every block where it is to be" if truth[0] else f"not so: {truth[1]}")
         return out
 
     def _journal(self) -> ExecutionJournal:
