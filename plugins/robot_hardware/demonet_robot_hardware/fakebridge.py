@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import shutil
-import signal
 import threading
 from collections import OrderedDict
 
@@ -30,6 +29,7 @@ import numpy as np
 from demonet_kit import arm as nao
 from demonet import messages as m
 from demonet.bus import Bus, BusConfig, reply
+from demonet.runtime.signals import catch_signals
 
 
 def check(traj: m.HwTrajectory) -> str:
@@ -64,8 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     done: OrderedDict[str, m.HwAck] = OrderedDict()  # ids carried out, and their answers (the last 1000)
     log = open(args.log, "a", encoding="utf-8") if args.log else None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *a: stop.set())
-    signal.signal(signal.SIGINT, lambda *a: stop.set())
+    catch_signals(stop)  # not stop.set() in the handler: it takes the lock the loop's stop.wait() holds
     with Bus(BusConfig(connect=args.connect), cell=args.cell) as bus:
         inbox = bus.queryable(bus.keys.hw("trajectory"))
         bus.token("hw-bridge")
