@@ -69,7 +69,7 @@ def test_learner_and_planner_processes_exchange_typed_messages(demonet_cmd, rout
                 item = nets.get(timeout=15)
                 assert item is not None, f"no net of 5 places from the learner (the last had {places})"
                 places = len(m.decode(m.NetMsg, item[1]).places)
-            reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"])
+            reply = plan_query(bus, pc.TWO_BLOCK["initial"], pc.TWO_BLOCK["final"], timeout=30)
             assert reply is not None and reply.ok, reply
             assert reply.plan == ["t1", "t2"] and reply.planner == "bfs"
             assert (tmp_path / "model" / "model.json").exists()

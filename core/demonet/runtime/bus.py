@@ -550,19 +550,27 @@ class Bus:
         the earlier to go (a restarted stage whose predecessor's token the router has not dropped yet) and then
         raises :class:`LeaseHeld`, naming the holder. The lease is watched for as long as the session holds it:
         an earlier holder seen later (two started at once, each before the other's token reached it; two halves
-        of a cell joined again) takes it, and ``on_lost(why)`` is called once, from zenoh's thread (None: a
-        warning only); the token stays until the session closes, so a client keeps taking the earlier one."""
+        of a cell joined again) takes it, and ``on_lost(why)`` is called once (from zenoh's thread, or from this
+        call when the earlier one came while it was taking the lease; None: an error logged only); the token
+        stays until the session closes, so a client keeps taking the earlier one. Without TLS and the ACL anyone
+        on the cell can so stop a stage, by declaring an earlier lease (docs/deploy.md)."""
         since = time.time_ns()
         mine = (since, self.zid)
         token = self.session.liveliness().declare_token(self.keys.lease(role, f"{since}-{self.zid}"))
         gone = threading.Condition()
+        lock = threading.Lock()
         state = {"held": False, "lost": False}
-        seen: set[tuple[int, str]] = set()
+        present: set[tuple[int, str]] = set()  # earlier holders that came (PUT) and have not gone (DELETE)
 
-        def lost_to(holder: tuple[int, str]) -> None:
-            if state["lost"]:
-                return
-            state["lost"] = True
+        def holder_of(sample: zenoh.Sample) -> tuple[int, str] | None:
+            since_s, _, zid = self.keys.param(str(sample.key_expr), "lease", "holder").partition("-")
+            return (int(since_s), zid) if since_s.isdigit() and zid else None
+
+        def lost_to(holder: tuple[int, str]) -> None:  # called with ``lock`` not held
+            with lock:
+                if state["lost"]:
+                    return
+                state["lost"] = True
             at = time.strftime("%H:%M:%S", time.localtime(holder[0] / 1e9))
             why = (f"lost the cell's {role} lease to session {holder[1][:12]} (its lease is from {at}, earlier "
                    f"than this one's: two {role}s in cell {self.keys.cell}; the earlier one keeps it)")
@@ -574,12 +582,17 @@ class Bus:
                     log.exception("the lease's on_lost raised")
 
         def on_change(sample: zenoh.Sample) -> None:
-            if sample.kind == zenoh.SampleKind.PUT:
-                since_s, _, zid = self.keys.param(str(sample.key_expr), "lease", "holder").partition("-")
-                if since_s.isdigit() and zid and (int(since_s), zid) < mine:
-                    seen.add((int(since_s), zid))
-                    if state["held"]:
-                        lost_to((int(since_s), zid))
+            holder = holder_of(sample)
+            lose = None
+            if holder is not None and holder < mine:
+                with lock:
+                    if sample.kind == zenoh.SampleKind.PUT:
+                        present.add(holder)
+                        lose = holder if state["held"] else None
+                    else:
+                        present.discard(holder)
+            if lose is not None:
+                lost_to(lose)
             with gone:
                 gone.notify_all()
 
@@ -604,10 +617,11 @@ class Bus:
             raise
         self._keep(token)
         self._keep(sub)
-        state["held"] = True
-        late = sorted(h for h in seen if h in set(self.lease_holders(role, timeout=0.2)))
-        if late:  # came while it was taking it, and is still there
-            lost_to(late[0])
+        with lock:
+            state["held"] = True
+            late = min(present) if present else None  # came while it was taking it, and is still there
+        if late is not None:
+            lost_to(late)
 
     def on_liveliness(self, key: str, callback: Any) -> Any:
         """Call ``callback(sample)`` from zenoh's thread for every liveliness token on ``key`` now (history)

@@ -302,7 +302,12 @@ class Executor:
             return ""
         steps = [PlanStep(tid, dict(self.net.transitions[tid].inputs), dict(self.net.transitions[tid].outputs),
                           self.net.transitions[tid].kind, self.model_dir) for tid in plan]
-        return str(robot.check_plan(steps) or "")
+        try:
+            return str(robot.check_plan(steps) or "")
+        except Exception as exc:  # noqa: BLE001 - the check is a robot's foresight: each step checks itself too
+            log.warning("%s: the plan's reach check failed (%s: %s); each step is checked when it comes", self.name,
+                        type(exc).__name__, exc)
+            return ""
 
     def _loop(self, out: ExecutionResult, todo: list[str], expected: dict[str, int],
               goal: dict[str, int], refused: set[str] | None = None) -> ExecutionResult:
@@ -350,6 +355,7 @@ class Executor:
                 why = self.unreachable(todo)  # a new plan is checked as the first one was
                 if why:
                     out.problem = f"the new plan refused before moving on: {why}"
+                    expected = seen
                     break
             expected = seen
         return self._finish(out, todo, expected, goal)

@@ -596,10 +596,13 @@ class SimRobot:
         """ChecksReach: follow ``steps`` through the blocks as the camera sees them now, each moved block put
         where its step sets it down, and check every move for reach as the step itself will (grasp, carry,
         place); "" when the arm reaches them all, else the first refusal, in one line. A step whose block it
-        cannot follow (a paper net's support, whose place a move changed) ends the check there: "" for the
-        rest, which each step checks again before it moves."""
+        cannot follow ends the check there (for a paper net: after a step that puts a block onto another or
+        takes one off, whose supports' places change too): "" for the rest, which each step checks again
+        before it moves."""
         import dataclasses
 
+        if self._net is None and steps and steps[0].model_dir:
+            self._load(Path(steps[0].model_dir))
         if self.world is None or self._net is None:
             return ""
         blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
@@ -614,7 +617,10 @@ class SimRobot:
             except ExecutionError:
                 return ""  # not a matter of reach (a block it cannot follow): the step says so when it comes
             moved = Seen(mv.block.block, np.array(mv.goal, dtype=float))
-            if self._grounding is None and mv.dst is not None:
+            if self._grounding is None:  # a paper net's places: the moved block's state is its new place's
+                src = self._net.places[t.moved[0]]
+                if mv.dst.relation in ("below", "both") or src.relation in ("below", "both"):
+                    return ""  # a support gained or left: the other blocks' states change too (not followed)
                 moved = Seen(dataclasses.replace(mv.block.block, state=m.State(location=mv.dst.location,
                                                                                relation=mv.dst.relation)),
                              moved.world)

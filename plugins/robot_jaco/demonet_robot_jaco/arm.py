@@ -97,9 +97,10 @@ class JacoArmDriver:
                                   f"{i + 1} would leave its range)")
         return q, err
 
-    def plan_path(self, points: np.ndarray) -> list[np.ndarray]:
+    def plan_path(self, points: np.ndarray, record: bool = True) -> list[np.ndarray]:
         """IK for each of ``points`` (N x 3), each solved from the one before; raises :class:`Unreachable`
-        before anything moves when one is outside the workspace or unsolved (a path is checked whole first)."""
+        before anything moves when one is outside the workspace or unsolved (a path is checked whole first).
+        ``record``: the largest IK error counts in ``max_error`` (False: a plan's dry run, never carried out)."""
         qs, seed = [], self.q.copy()
         for p in np.asarray(points, float):
             if not in_workspace(p):
@@ -109,7 +110,8 @@ class JacoArmDriver:
             if err > 0.004:
                 raise Unreachable(f"the arm cannot reach {np.round(p, 3).tolist()} pointing down (IK error "
                                   f"{err * 1000:.0f} mm)")
-            self.max_error = max(self.max_error, err)
+            if record:
+                self.max_error = max(self.max_error, err)
             qs.append(q)
             seed = q
         return qs

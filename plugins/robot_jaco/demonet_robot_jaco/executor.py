@@ -447,7 +447,7 @@ class JacoRobot:
     def last_start(self) -> np.ndarray | None:
         return self._last_start
 
-    def _move(self, t: Any, blocks: list[Seen], now: dict[str, int] | None = None) -> tuple:
+    def _move(self, t: Any, blocks: list[Seen], now: dict[str, int] | None = None, dry: bool = False) -> tuple:
         """Step ``t``'s way with the blocks where ``blocks`` has them: (colour, the block, start, goal, the lift
         at the start, the hand's path), solved whole by the IK (a :class:`Refused` when a point of it is out of
         reach, ``now`` the marking it leaves; nothing has moved)."""
@@ -480,7 +480,7 @@ class JacoRobot:
         try:  # the whole of it solved before the arm moves: a step out of reach is refused here
             grips = block_path_to_grip(path)
             self.arm.plan_path(np.vstack([grasp_point(start) + [0, 0, 0.06], grasp_point(start), grips,
-                                          grasp_point(goal), grasp_point(goal) + [0, 0, 0.05]]))
+                                          grasp_point(goal), grasp_point(goal) + [0, 0, 0.05]]), record=not dry)
         except Unreachable as exc:
             raise Refused(f"{t.id} refused before moving: {exc}", now) from None
         return colour, block, start, goal, lift0, grips
@@ -490,9 +490,12 @@ class JacoRobot:
         """ChecksReach: follow ``steps`` through the blocks as the camera sees them now, each moved block put
         where its step sets it down, and solve every step's way as the step itself will; "" when the arm
         reaches them all, else the first refusal, in one line (a step whose block it cannot follow ends the
-        check: that step checks itself when it comes)."""
+        check, as after a paper net's step onto or off another block: the rest check themselves as they
+        come)."""
         import dataclasses
 
+        if self._net is None and steps and steps[0].model_dir:
+            self._load(Path(steps[0].model_dir))
         if self.world is None or self._net is None or self.arm is None:
             return ""
         blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
@@ -501,14 +504,16 @@ class JacoRobot:
             if t is None or t.moved is None:
                 return ""
             try:
-                _, block, _, goal, _, _ = self._move(t, blocks)
+                _, block, _, goal, _, _ = self._move(t, blocks, dry=True)
             except Refused as exc:
                 return f"step {n} of the plan, {exc}"
             except ExecutionError:
                 return ""
             moved = Seen(block.block, np.array(goal, dtype=float))
-            if self._grounding is None:
-                dst = self._net.places[t.moved[1]]
+            if self._grounding is None:  # a paper net's places: the moved block's state is its new place's
+                dst, src = self._net.places[t.moved[1]], self._net.places[t.moved[0]]
+                if dst.relation in ("below", "both") or src.relation in ("below", "both"):
+                    return ""  # a support gained or left: the other blocks' states change too (not followed)
                 moved = Seen(dataclasses.replace(block.block, state=m.State(location=dst.location,
                                                                             relation=dst.relation)), moved.world)
             blocks = [moved if b is block else b for b in blocks]

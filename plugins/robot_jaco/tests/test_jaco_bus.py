@@ -25,25 +25,30 @@ def router(demonet_cmd):
         proc.wait(20)
 
 
-def test_a_jaco_robot_stage_carries_out_a_plan_sent_over_the_bus(demonet_cmd, router, paper_models, paper_videos):
+def test_a_jaco_robot_stage_carries_out_a_plan_sent_over_the_bus(demonet_cmd, router, paper_models, paper_videos,
+                                                                   tmp_path):
     v = paper_videos["2block-exact"]
     ep = router
     stage = None
+    log = open(tmp_path / "stage.log", "w")  # a file, not a pipe nobody reads while it runs (a full pipe blocks it)
     try:
         stage = subprocess.Popen([*demonet_cmd, "--verbose", "run", "robot", "--impl", "jaco", "--model",
                                   str(paper_models["2block"]), "--option", f"initial={v / 'initial.png'}",
                                   "--option", f"final={v / 'final.png'}", "--connect", ep, "--mode", "client",
-                                  "--cell", "jc"], stderr=subprocess.PIPE, text=True)
+                                  "--cell", "jc"], stderr=log, text=True)
         with Bus(BusConfig(connect=[ep], mode="client"), cell="jc") as bus:
             assert bus.wait_alive(["robot"], timeout=240), "the JACO stage never showed"
         res = subprocess.run([*demonet_cmd, "execute", "t1", "t2", "--connect", ep, "--cell", "jc", "--timeout",
                               "300"], capture_output=True, text=True, timeout=400)
         assert res.returncode == 0 and "done: 2 step(s)" in res.stdout, res.stdout + res.stderr
         stage.terminate()
-        err = stage.communicate(timeout=60)[1]
+        stage.wait(60)
+        log.close()
+        err = (tmp_path / "stage.log").read_text()
         assert "ground truth against" in err and "every block where it is to be" in err, err[-3000:]
         assert "Traceback" not in err, err[-3000:]
     finally:
+        log.close()
         for p in (stage,):
             if p is not None and p.poll() is None:
                 p.terminate()

@@ -126,10 +126,10 @@ def test_a_plan_with_a_step_out_of_reach_is_refused_whole_before_its_first_step(
     table = float(jaco_arm.grasp_point(np.array([0.0, 0.0, 0.025]))[2])
     plan_path = jaco_arm.JacoArmDriver.plan_path
 
-    def no_stacking(self, points):
+    def no_stacking(self, points, record=True):
         if float(np.asarray(points)[-1][2]) > table + 0.075:  # the way up from a set-down a block high or more
             raise jaco_arm.Unreachable(f"{np.round(points[-1], 3).tolist()} (provoked)")
-        return plan_path(self, points)
+        return plan_path(self, points, record=record)
 
     monkeypatch.setattr(jaco_arm.JacoArmDriver, "plan_path", no_stacking)
     joints, blocks = np.array(robot.arm.joints.qpos), robot.world.block_positions()

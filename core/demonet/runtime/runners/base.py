@@ -193,12 +193,12 @@ class StageRunner(threading.Thread):
         self.wire()
 
     def on_lease_lost(self, why: str) -> None:
-        """Another session holds the stage's lease from before this one took it: answer nothing more, and end
-        (``demonet run`` exits 1 with ``why``; a robot stops before its next step: :class:`RobotRunner`)."""
+        """Another session holds the stage's lease from before this one took it: the item in hand is finished
+        (a robot stops before its next step: :class:`RobotRunner`), every query still queued is refused with
+        ``why``, and the stage ends (``finished``: ``demonet run`` exits 1 with ``why``)."""
         self.lease_lost = why
         self.error = why
         self.stop_event.set()
-        self.finished.set()
 
     def key(self, name: str) -> str:
         """The full key of the declared key ``name`` this runner uses (a key with parameters: every instance)."""
@@ -241,6 +241,21 @@ class StageRunner(threading.Thread):
                 self.idle()
                 continue
             self.process(item)
+        if self.lease_lost:
+            self._refuse_queued()
+
+    def _refuse_queued(self) -> None:
+        """The lease is another's: every query still queued gets the refusal (a sample is dropped), then the
+        stage has finished."""
+        try:
+            while True:
+                item = self.inbox.get(timeout=0)
+                if item is None:
+                    break
+                if not isinstance(item, tuple):
+                    reply_error(item, f"refused: {self.lease_lost}")
+        finally:
+            self.finished.set()
 
     def process(self, item: Any) -> None:
         try:

@@ -21,6 +21,8 @@ from .base import Options, StageRunner
 log = logging.getLogger("demonet.stage")
 
 NET_PATIENCE = 2.0  # s: the learner's answer to "which net" (0.5 s was missed on a loaded machine: no net, no plan)
+FIRST_NET_PATIENCE = 10.0  # s: the same while the planner has no net at all (a learner busy saving, on a loaded
+# machine, answered after 2 s: with no net to fall back on, the plan was refused)
 
 
 class PlannerOptions(Options):
@@ -165,11 +167,12 @@ class PlannerRunner(StageRunner):
                                initial_marking=req.initial_marking, final_marking=req.final_marking, goal=req.goal)
 
     def _fetch_net(self) -> None:
+        patience = NET_PATIENCE if self.net is not None else FIRST_NET_PATIENCE
         learner = self.bus.lease_holder("learner", timeout=NET_PATIENCE)
         if not learner:
             return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
         # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
-        nets = self.ask("net", m.NetMsg, timeout=NET_PATIENCE, accept=lambda zid: zid == learner)
+        nets = self.ask("net", m.NetMsg, timeout=patience, accept=lambda zid: zid == learner)
         for msg in sorted(nets, key=lambda n: -n.revision):
             try:
                 self.net = PetriNet.from_message(msg)

@@ -80,6 +80,8 @@ class RobotRunner(StageRunner):
 
     def wire(self) -> None:
         self.steps = self.pubs["steps"]
+        if self.options.final and not self.options.initial:
+            raise ValueError("option final: the goal picture needs the start picture too (option initial)")
         if self.options.initial:
             world = capability(self.obj, World)
             if world is None:
@@ -160,7 +162,11 @@ class RobotRunner(StageRunner):
                              steps=[step_line(s) for s in res.steps])
         if journal is not None:
             journal.write(req.id, out)
-        truth = self.truth()
+        try:
+            truth = self.truth()
+        except Exception as exc:  # noqa: BLE001 - the answer stands; the truth is only logged
+            log.warning("%s: no ground truth (%s: %s)", self.alive_name, type(exc).__name__, exc)
+            truth = None
         if truth is not None:
             log.info("%s: ground truth against %s: %s", self.alive_name, self.options.final or self.options.initial,
                      "every block where it is to be" if truth[0] else f"not so: {truth[1]}")
