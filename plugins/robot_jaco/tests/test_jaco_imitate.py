@@ -48,7 +48,6 @@ def recover(demonet_cmd, model, video, out, *extra):
     return json.loads((out / "result.json").read_text())
 
 
-@pytest.mark.slow  # (make test-all) about a minute: a fault, a film of the correction, a learn, the rest of the plan
 def test_a_drop_mid_carry_is_recovered_with_a_correction(demonet_cmd, paper_models, paper_videos, tmp_path):
     """drop@1: the fingers open half way and the red block lands between L and C, where no demonstration left
     one; `--corrections auto` has the demonstrator show the way out (filmed by the NAO-style world), learns it
