@@ -40,6 +40,11 @@ class Recorder:
     def on_liveliness(self, key, callback):
         pass
 
+    def watch_lease(self, role):
+        from demonet.runtime.bus import LeaseWatch
+
+        return LeaseWatch(self, role)
+
 
 class Obj:
     live = False

@@ -340,6 +340,35 @@ class Publisher:
             self._pub.put(payload, source_info=self._source())
 
 
+class LeaseWatch:
+    """A role's lease in the cell as its tokens come and go (a liveliness subscriber with history: the tokens there
+    when it is declared, then each PUT and DELETE) — what holds the lease now, without a liveliness query
+    that a loaded machine can leave unanswered."""
+
+    def __init__(self, bus: "Bus", role: str):
+        self.bus, self.role = bus, role
+        self.sub: Any = None  # the subscriber (:meth:`Bus.release` it when done)
+        self.present: set[tuple[int, str]] = set()
+        self.changed = threading.Condition()
+
+    def __call__(self, sample: zenoh.Sample) -> None:  # from zenoh's thread
+        since, _, zid = self.bus.keys.param(str(sample.key_expr), "lease", "holder").partition("-")
+        if not (since.isdigit() and zid):
+            return
+        with self.changed:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.present.add((int(since), zid))
+            else:
+                self.present.discard((int(since), zid))
+            self.changed.notify_all()
+
+    def holder(self, timeout: float = 0.0) -> str:
+        """The zid of the earliest holder ("" when none is seen within ``timeout`` s)."""
+        with self.changed:
+            self.changed.wait_for(lambda: bool(self.present), timeout=timeout)
+            return min(self.present)[1] if self.present else ""
+
+
 class Bus:
     """One zenoh session bound to a cell. Use as a context manager."""
 
@@ -543,6 +572,13 @@ class Bus:
         """The zid of the session that holds ``role``'s lease ("" when none does)."""
         holders = self.lease_holders(role, timeout)
         return holders[0][1] if holders else ""
+
+    def watch_lease(self, role: str) -> LeaseWatch:
+        """Follow who holds ``role``'s lease in this cell (:class:`LeaseWatch`: ``holder(timeout)``), from a
+        liveliness subscriber kept until :meth:`release` (of ``.sub``) or :meth:`close`."""
+        watch = LeaseWatch(self, role)
+        watch.sub = self.on_liveliness(self.keys.lease(role), watch)
+        return watch
 
     def lease(self, role: str, wait: float = 3.0, on_lost: Callable[[str], None] | None = None) -> None:
         """Hold the cell's lease of ``role``: one session per cell (a liveliness token ``lease/<role>/<since>-<zid>``,

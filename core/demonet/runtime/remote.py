@@ -70,6 +70,7 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = TIMEOUT, st
         request = msgspec.structs.replace(request, id=uuid.uuid4().hex)
     tokens = _Tokens(bus.keys.alive(stage))
     sub = bus.on_liveliness(tokens.key, tokens)
+    leases = bus.watch_lease("robot")
     deadline = time.monotonic() + timeout
     sent = 0
     try:
@@ -91,13 +92,14 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = TIMEOUT, st
             if sent and on_retry is not None:
                 on_retry(sent)
             sent += 1
-            robot = bus.lease_holder("robot")  # the one robot of the cell: only its answer is taken
+            # the one robot of the cell: only its answer is taken (the lease as watched, else as asked for)
+            robot = leases.holder(timeout=1.0) or bus.lease_holder("robot")
             refused = bus.refused_replies
             began = time.monotonic()
             replies, errors = bus.query_replies(bus.keys.execute, request, m.ExecuteReply, timeout=run_timeout,
                                                 accept=lambda zid: bool(robot) and zid == robot)
             if not replies and not errors and bus.refused_replies > refused:
-                if not robot and bus.lease_holder("robot", timeout=3.0):
+                if not robot and (leases.holder(timeout=3.0) or bus.lease_holder("robot", timeout=3.0)):
                     continue  # the lease's token reached this session after it asked (a loaded machine): again
                 raise RuntimeError(f"refused the answer to request {request.id} from session(s) "
                                    f"{', '.join(sorted(z[:12] for z in bus.refused_from))}: "
@@ -114,3 +116,4 @@ def execute(bus: Bus, request: m.ExecuteRequest, *, timeout: float = TIMEOUT, st
             tokens.wait(lambda: tokens.puts > seen, deadline, RETRY)  # one that came up after this was sent
     finally:
         bus.release(sub)
+        bus.release(leases.sub)

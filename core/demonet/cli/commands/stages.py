@@ -105,18 +105,25 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
+    import zenoh
+
     from demonet.runtime.bus import Bus
 
     with Bus(bus_config(args), cell=args.cell) as bus:
         if not bus.wait_connected(timeout=max(2.0, args.timeout)):
             raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
-        # a new session learns the router's liveliness tokens over a few milliseconds: ask twice
+        # a new session learns the router's liveliness tokens over a few milliseconds: the tokens as a
+        # subscriber with history hears of them, and as two queries find them
+        heard: set[str] = set()
+        bus.on_liveliness(bus.keys.insecure("*"), lambda sample: heard.add(str(sample.key_expr))
+                          if sample.kind == zenoh.SampleKind.PUT else None)
         time.sleep(0.1)
         alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
         from demonet.contract import messages as m
 
         launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
-        insecure = sorted(set(bus.insecure(timeout=args.timeout)) | set(bus.insecure(timeout=args.timeout / 2)))
+        insecure = sorted((set(bus.insecure(timeout=args.timeout)) | set(bus.insecure(timeout=args.timeout / 2))
+                           | {bus.keys.param(k, "insecure", "stage") for k in list(heard)}) - {""})
         mine = list(bus.insecure_endpoints)
     given = [(ls.host, st) for ls in launches for st in ls.given_up]
     if args.json:

@@ -105,6 +105,7 @@ class PlannerRunner(StageRunner):
 
     def wire(self) -> None:
         self.plans = self.pubs["plans"]
+        self.learner_lease = self.bus.watch_lease("learner")  # whose net it takes: watched, not asked each plan
 
     def stop(self) -> None:
         super().stop()
@@ -168,7 +169,7 @@ class PlannerRunner(StageRunner):
 
     def _fetch_net(self) -> None:
         patience = NET_PATIENCE if self.net is not None else FIRST_NET_PATIENCE
-        learner = self.bus.lease_holder("learner", timeout=NET_PATIENCE)
+        learner = self.learner_lease.holder(timeout=NET_PATIENCE)
         if not learner:
             return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
         # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
