@@ -169,7 +169,8 @@ class PlannerRunner(StageRunner):
 
     def _fetch_net(self) -> None:
         patience = NET_PATIENCE if self.net is not None else FIRST_NET_PATIENCE
-        learner = self.learner_lease.holder(timeout=NET_PATIENCE)
+        # the watch has the cell's lease tokens from its start: a wait only while the planner has no net at all
+        learner = self.learner_lease.holder(timeout=0.0 if self.net is not None else NET_PATIENCE)
         if not learner:
             return  # no learner holds the cell's lease: the net it has (nobody else's is taken)
         # only the learner's answer, whatever else answers on `net` (and so never a revision above the learner's)
