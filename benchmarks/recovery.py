@@ -60,8 +60,8 @@ def main() -> int:
                             "--impl-learner", args.learner], check=True, capture_output=True)
             import yaml
 
-            shipped = yaml.safe_load((Path(__import__("demonet").__file__).parent / "scenarios" /
-                                      f"{scenario}.yaml").read_text())
+            shipped = yaml.safe_load((Path(__import__("demonet_kit").__file__).parent / "scenarios" /
+                                      f"{scenario}.yaml").read_text())  # the kit's since it left the core
             for seed in range(args.seeds):
                 (tmp / task / f"start-{seed}.yaml").write_text(yaml.safe_dump(
                     {**shipped, "moves": [], "name": f"start-{seed}",
