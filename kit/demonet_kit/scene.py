@@ -153,3 +153,37 @@ def renderer() -> RenderThread:
         if _render_thread is None:
             _render_thread = RenderThread()
         return _render_thread
+
+
+def follow_plan(steps: list[Any], net: Any, blocks: list[Any], move: Callable[[Any, list[Any]], tuple[Any, Any]],
+                refused: type[Exception], stuck: type[Exception], grounded: bool) -> str:
+    """A simulated robot's ChecksReach, shared by both arms: follow ``steps`` (PlanSteps of ``net``) through
+    ``blocks`` (the robot's own seen blocks: dataclasses with ``block`` and ``world``), each moved block set
+    where its step puts it. ``move(t, blocks)`` works a step's way out as the step itself will and returns (the
+    block it moves, where it goes), raising ``refused`` when the arm cannot reach it and ``stuck`` when it
+    cannot tell. Returns "" when every step is reached, else the first refusal in one line. A step it cannot
+    follow ends the check ("" for the rest, which check themselves as they come): ``stuck``, or, for a paper
+    net (not ``grounded``), after a step onto or off another block, whose supports' places change too."""
+    import dataclasses
+
+    from demonet.contract import messages as m
+
+    for n, step in enumerate(steps, 1):
+        t = net.transitions.get(step.transition)
+        if t is None or t.moved is None:
+            return ""
+        try:
+            block, goal = move(t, blocks)
+        except refused as exc:
+            return f"step {n} of the plan, {exc}"
+        except stuck:
+            return ""
+        moved = dataclasses.replace(block, world=np.array(goal, dtype=float))
+        if not grounded:  # a paper net's places: the moved block's state is its new place's
+            src, dst = net.places[t.moved[0]], net.places[t.moved[1]]
+            if dst.relation in ("below", "both") or src.relation in ("below", "both"):
+                return ""  # a support gained or left: the other blocks' states change too (not followed)
+            moved = dataclasses.replace(moved, block=dataclasses.replace(
+                block.block, state=m.State(location=dst.location, relation=dst.relation)))
+        blocks = [moved if b is block else b for b in blocks]
+    return ""

@@ -32,6 +32,7 @@ from .arm import REACH_TOL, SAFE_Z, OutOfReach, SimArm, climb, grasp_point
 from .faults import Fault, parse_faults
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
+from demonet_kit.scene import follow_plan
 
 log = logging.getLogger("demonet.robot")
 
@@ -599,33 +600,17 @@ class SimRobot:
         cannot follow ends the check there (for a paper net: after a step that puts a block onto another or
         takes one off, whose supports' places change too): "" for the rest, which each step checks again
         before it moves."""
-        import dataclasses
-
         if self._net is None and steps and steps[0].model_dir:
             self._load(Path(steps[0].model_dir))
         if self.world is None or self._net is None:
             return ""
-        blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
-        for n, step in enumerate(steps, 1):
-            t = self._net.transitions.get(step.transition)
-            if t is None or t.moved is None:
-                return ""
-            try:
-                mv = self._move(t, blocks)
-            except Unreachable as exc:
-                return f"step {n} of the plan, {exc}"
-            except ExecutionError:
-                return ""  # not a matter of reach (a block it cannot follow): the step says so when it comes
-            moved = Seen(mv.block.block, np.array(mv.goal, dtype=float))
-            if self._grounding is None:  # a paper net's places: the moved block's state is its new place's
-                src = self._net.places[t.moved[0]]
-                if mv.dst.relation in ("below", "both") or src.relation in ("below", "both"):
-                    return ""  # a support gained or left: the other blocks' states change too (not followed)
-                moved = Seen(dataclasses.replace(mv.block.block, state=m.State(location=mv.dst.location,
-                                                                               relation=mv.dst.relation)),
-                             moved.world)
-            blocks = [moved if b is mv.block else b for b in blocks]
-        return ""
+
+        def move(t: Any, blocks: list[Seen]) -> tuple[Seen, np.ndarray]:
+            mv = self._move(t, blocks)
+            return mv.block, mv.goal
+
+        return follow_plan(steps, self._net, self._look(), move, Unreachable, ExecutionError,
+                           self._grounding is not None)
 
     def _goal(self, dst: Any, moved: Seen, blocks: list[Seen], start: np.ndarray) -> np.ndarray:
         x = self._vision.location_x(dst.location)

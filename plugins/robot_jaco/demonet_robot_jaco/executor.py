@@ -27,12 +27,11 @@ from typing import Any
 import numpy as np
 
 from demonet import Block, PlanStep, StepResult
-from demonet.contract import messages as m
 from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
 from .arm import GRIP, REACH_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip, grasp_point, in_workspace
 from .faults import Fault, parse_faults
-from demonet_kit.scene import BLOCK, COLOURS
+from demonet_kit.scene import BLOCK, COLOURS, follow_plan
 from .world import JacoWorld, WorldOptions
 
 log = logging.getLogger("demonet.robot.jaco")
@@ -492,32 +491,16 @@ class JacoRobot:
         reaches them all, else the first refusal, in one line (a step whose block it cannot follow ends the
         check, as after a paper net's step onto or off another block: the rest check themselves as they
         come)."""
-        import dataclasses
-
         if self._net is None and steps and steps[0].model_dir:
             self._load(Path(steps[0].model_dir))
         if self.world is None or self._net is None or self.arm is None:
             return ""
-        blocks = [Seen(b.block, np.array(b.world, dtype=float)) for b in self._look()]
-        for n, step in enumerate(steps, 1):
-            t = self._net.transitions.get(step.transition)
-            if t is None or t.moved is None:
-                return ""
-            try:
-                _, block, _, goal, _, _ = self._move(t, blocks, dry=True)
-            except Refused as exc:
-                return f"step {n} of the plan, {exc}"
-            except ExecutionError:
-                return ""
-            moved = Seen(block.block, np.array(goal, dtype=float))
-            if self._grounding is None:  # a paper net's places: the moved block's state is its new place's
-                dst, src = self._net.places[t.moved[1]], self._net.places[t.moved[0]]
-                if dst.relation in ("below", "both") or src.relation in ("below", "both"):
-                    return ""  # a support gained or left: the other blocks' states change too (not followed)
-                moved = Seen(dataclasses.replace(block.block, state=m.State(location=dst.location,
-                                                                            relation=dst.relation)), moved.world)
-            blocks = [moved if b is block else b for b in blocks]
-        return ""
+
+        def move(t: Any, blocks: list[Seen]) -> tuple[Seen, np.ndarray]:
+            _, block, _, goal, _, _ = self._move(t, blocks, dry=True)
+            return block, goal
+
+        return follow_plan(steps, self._net, self._look(), move, Refused, ExecutionError, self._grounding is not None)
 
     def _carry_out(self, t: Any, mid_carry: list[Fault] | None = None) -> None:
         blocks = self._look()
