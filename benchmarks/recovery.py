@@ -8,7 +8,10 @@ Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --cor
 of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
 Seeds vary the start: each seed lays the demonstration's blocks out again with its own jitter (the
 scenario's layout, `variation.seed` = the seed and `jitter` 0.15 block, given to imitate as `--scenario`),
-so the paper's absolute places still hold them. ``--learner lifted`` runs the same with the lifted
+so the paper's absolute places still hold them. A robot that sets its blocks up from the start picture
+rather than from a scenario (the JACO) gets that start filmed instead (`demonet demonstrate` of the same
+start scenario, its `initial.png` given as `--initial`): `--starts picture`, the default for every robot
+but `dmcontrol`. ``--learner lifted`` runs the same with the lifted
 learner (issue #17), whose grounded net re-plans a swap and re-grounds a block knocked somewhere new.
 About half a minute a run here."""
 
@@ -45,8 +48,13 @@ def main() -> int:
     p.add_argument("--jitter", type=float, default=0.15, help="block widths of start jitter per seed")
     p.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
     p.add_argument("--jobs", type=int, default=1, help="seeds run side by side (each a process of its own)")
+    p.add_argument("--starts", choices=("scenario", "picture"), default=None,
+                   help="how each seed's start is given: as a scenario (the NAO-style world lays it out exactly) "
+                        "or as a film's start picture (a robot that sets up from pictures); default: scenario "
+                        "for dmcontrol, picture otherwise")
     args = p.parse_args()
-    print(f"robot {args.robot}")
+    starts = args.starts or ("scenario" if args.robot == "dmcontrol" else "picture")
+    print(f"robot {args.robot}, starts as {starts}s")
     print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
           f"{'2nd pass truth':>16}{'2nd corrections':>17}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -63,17 +71,25 @@ def main() -> int:
             shipped = yaml.safe_load((Path(__import__("demonet_kit").__file__).parent / "scenarios" /
                                       f"{scenario}.yaml").read_text())  # the kit's since it left the core
             for seed in range(args.seeds):
-                (tmp / task / f"start-{seed}.yaml").write_text(yaml.safe_dump(
+                start = tmp / task / f"start-{seed}.yaml"
+                start.write_text(yaml.safe_dump(
                     {**shipped, "moves": [], "name": f"start-{seed}",
                      "variation": {"seed": 1000 + seed, "jitter": args.jitter}}))
+                if starts == "picture":
+                    subprocess.run([DEMONET, "demonstrate", str(start), "--out", str(tmp / task / f"start-{seed}")],
+                                   check=True, capture_output=True)
+
+            def start_of(seed: int) -> list[str]:
+                if starts == "picture":
+                    return ["--initial", str(tmp / task / f"start-{seed}" / "initial.png")]
+                return ["--initial", str(demo / "initial.png"), "--scenario", str(tmp / task / f"start-{seed}.yaml")]
 
             def pair(kind: str, step: int, seed: int) -> tuple[dict, dict]:
                 """The first pass on a fresh copy of the model, then the second on what it became."""
                 model = tmp / task / f"m-{kind}{step}-{seed}"
                 shutil.copytree(base, model)
-                common = ["imitate", str(model), "--initial", str(demo / "initial.png"), "--final",
-                          str(demo / "final.png"), "--fault", f"{kind}@{step}", "--scenario",
-                          str(tmp / task / f"start-{seed}.yaml"), "--corrections", "auto", "--robot", args.robot]
+                common = ["imitate", str(model), *start_of(seed), "--final", str(demo / "final.png"),
+                          "--fault", f"{kind}@{step}", "--corrections", "auto", "--robot", args.robot]
                 return (run([*common, "--out", str(tmp / task / f"r1-{model.name}")]),
                         run([*common, "--out", str(tmp / task / f"r2-{model.name}")]))
 
