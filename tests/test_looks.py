@@ -110,3 +110,17 @@ def test_demonet_look_shows_blocks_the_demonstrator_and_what_was_rejected(tmp_pa
 def test_every_case_holds_in_the_simulator_with_textured_blocks_and_a_glove(tmp_path):
     """The simulator's own rendering: MuJoCo's speckle texture on the blocks and a red glove."""
     _check(tmp_path, "sim", "printed", "glove:red")
+
+
+def test_a_robot_arm_demonstrating_in_the_simulator_gives_the_paper_nets(tmp_path):
+    """The NAO-style arm itself carries the 2-block task, its tap and the tower of three out under physics
+    (``--demonstrator nao``, wooden-looking blocks), as a teleoperated robot demonstrates: from behind its
+    shoulder the camera sees the arm cross in front of blocks it does not take, lift a block slowly (the
+    only one at rest then), set blocks down from a centimetre above. The paper's nets come out of the films
+    alone, and every case they serve plans from its pictures."""
+    c = with_look(conditions_for("", seed=1), "wood", "nao")
+    videos = film_set("sim", c, (320, 240), tmp_path / "films",
+                      scenarios=("2block-exact", "2block-tap", "2block-greenblue", "tower-of-three"))
+    results = check_cases(videos, tmp_path / "models")
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert len(results) >= 5 and not bad, "\n".join(bad)

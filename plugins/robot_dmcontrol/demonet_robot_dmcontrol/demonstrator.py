@@ -197,9 +197,13 @@ class Demonstrator:
                                f"{np.round(start, 3).tolist()}")
         arm.magnet(True)
         self.carried = mv.block
-        if mv.tap:  # slid a little along the table, never lifted
-            end = g0 + np.array([0.15 * BLOCK, 0.0, -0.002])
-            arm.follow(np.array(list(self._path(arm.tip(), end, 0.35))), 0.35)
+        if mv.tap:  # slid a little along the table, never lifted: borne just clear of the table's friction
+            # (pressed down, the magnet dragged it 0.03 block of its 0.15), the pad led 0.2 block, as the block
+            # lags the pad: it slides about 0.15
+            end = g0 + np.array([0.2 * BLOCK, 0.0, 0.003])
+            arm.move_to(g0 + np.array([0.0, 0.0, 0.003]), 0.15, samples=4)
+            arm.follow(np.array(list(self._path(arm.tip(), end, 0.5))), 0.5)
+            arm.move_to(end - np.array([0.0, 0.0, 0.003]), 0.3, samples=6)
         else:
             end = grasp_point(self.target_of(mv))
             up = np.array([0.0, 0.0, 0.012])

@@ -157,6 +157,8 @@ class Tracker:
         self.dt = 1.0 / 30
         self.segmenter = Segmenter()  # the demonstrator's region and the background's shift, frame to frame
         self.shift0: np.ndarray | None = None  # the background's shift less the blocks' offset, when they agreed
+        self.unsteady = 0.0  # the camera's largest recent jump, frame to frame (pixels; decays)
+        self.suspect: dict[str, int] = {}  # colour -> the frame it last strayed from blocks that disagreed
 
     # ---------------------------------------------------------------- time
     def _clock(self, stamp: float) -> None:
@@ -185,6 +187,10 @@ class Tracker:
     def to_blocks(self, px: float, py: float) -> np.ndarray:
         return np.array([(px - self.width / 2) / self.block_px, (self.table_v - py) / self.block_px])
 
+    def _pixel(self, pos: np.ndarray) -> np.ndarray:
+        """Where a position (block widths: centre x, bottom + 0.5) is in the image, without the camera's offset."""
+        return np.array([pos[0] * self.block_px + self.width / 2, self.table_v - (pos[1] - 0.5) * self.block_px])
+
     def rest_pixel(self, t: Track) -> np.ndarray:
         """Where a track's rest position is in the image, without the camera's offset: (centre x, bottom)."""
         return np.array([t.rest_pos[0] * self.block_px + self.width / 2,
@@ -200,13 +206,24 @@ class Tracker:
         return (abs(lower.rest_pos[0] - upper_x) < 0.85 and bottom > lower_bottom + 0.4
                 and bottom < max(lower.top, lower_bottom + 1.0) + tol)
 
-    def _supported(self, t: Track, pos: np.ndarray | None = None) -> bool:
-        """On the table line, or on a resting block below it."""
+    def _supported(self, t: Track, pos: np.ndarray | None = None, below: frozenset = frozenset()) -> bool:
+        """On the table line, or on a resting block below it: one that has not moved, or one in this
+        motion that is at rest again (a block the demonstrator's arm brushed in passing still bears the
+        block put on it)."""
         x, y = t.pos if pos is None else pos
         if abs(y - 0.5) < 0.25:
             return True
-        return any(self._on(x, y, o, o.rest_pos[1]) for o in self.tracks.values()
-                   if o is not t and o.rest_pos is not None and not o.moving)
+        below = below | {id(t)}
+        for o in self.tracks.values():
+            if o is t or id(o) in below or o.rest_pos is None:
+                continue
+            if not o.moving:
+                if self._on(x, y, o, o.rest_pos[1]):
+                    return True
+            elif (o.still >= self.rest_frames and o.visible and self._on(x, y, o, o.pos[1])
+                  and self._supported(o, below=below)):  # (less of it shows: what stands on it hides its top)
+                return True
+        return False
 
     # ------------------------------------------------------------------ frames
     def update(self, img: np.ndarray, stamp: float) -> tuple[list[m.TrackedObject], list[m.ObjectChange] | None,
@@ -282,7 +299,7 @@ class Tracker:
     def _stabilise(self, matched: list[tuple[Track, Blob]]) -> None:
         """The camera's offset this frame: the displacement most resting blocks share."""
         bp = self.block_px
-        disp = []
+        disp, who = [], []
         for tr, blob in matched:
             if tr.rest_pos is None:
                 continue
@@ -290,16 +307,39 @@ class Tracker:
             occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
             # a block the demonstrator touches (or is beside: their regions meet) may be being pushed
             touched = blob.mover > 0.5
-            disp.append((raw - self.rest_pixel(tr), 0.3 if tr.moving or touched else 0.6 if occluded else 1.0,
-                         tr.moving))
+            # a block in this motion that is still again (where it was put, or where an arm passing in front
+            # of it left it: it never moved) rests as the others do
+            moving = tr.moving and tr.still < self.rest_frames
+            here = self.rest_pixel(tr) if not tr.moving else self._pixel(
+                _median_rows(np.array(list(tr.history)[-self.rest_frames:])))  # where it has been still since
+            disp.append((raw - here,
+                         0.3 if moving or touched else 0.6 if occluded else 1.0, moving))
+            who.append(tr.colour)
         still = [(d, w) for d, w, moving in disp if not moving]
+        still_who = [c for c, (_, _, moving) in zip(who, disp) if not moving]
         if not still:  # every block in motion (the only block lifted): never camera motion; the background says
             self._background_offset()
             return
         # the blocks that rest agree on the offset; with fewer than two of them, moving ones have no say
-        disp = [(d, w) for d, w, _ in disp] if sum(w for _, w in still) >= 1.5 else still
+        few = sum(w for _, w in still) < 1.5
+        disp = still if few else [(d, w) for d, w, _ in disp]
         limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
         tol = 0.05 * bp
+        recent = 2.0 / self.dt  # frames: what disagreed this long ago is still suspect
+        # a steady camera (on a tripod: it has not been seen to jump while blocks agreed) need not follow blocks
+        # the demonstrator touches; a shaken one must, for they are then all there is to follow
+        if few and max(w for _, w in disp) < 0.6 and self.unsteady < 2 * tol:
+            if len(disp) >= 2 and not any(np.linalg.norm(e - d) < tol
+                                          for i, (e, _) in enumerate(disp) for d, _ in disp[i + 1:]):
+                # only blocks the demonstrator touches, and no two of them agree: one of them is being moved (a
+                # slow lift) and none says which; the camera stays where it was rather than follow the lift,
+                # and those that strayed from it are suspect for a while (alone, they say nothing)
+                for c, (e, _) in zip(still_who, disp):
+                    if np.linalg.norm(e - self.offset) >= tol:
+                        self.suspect[c] = self.frames
+                return
+            if len(disp) == 1 and self.frames - self.suspect.get(still_who[0], -10 ** 9) <= recent:
+                return
         if len(disp) >= 2 and self.shift0 is not None:
             # the blocks disagree (one is being pushed, by a hand not touching it in the picture): the
             # background has a say, one vote, as a block at rest would (its registration against the first frame)
@@ -322,6 +362,8 @@ class Tracker:
         if near:
             ws = np.array([w for _, w in near])
             best = (np.array([e for e, _ in near]) * ws[:, None]).sum(axis=0) / ws.sum()
+        if not few:  # how far the camera has been seen to jump frame to frame, while blocks agreed on it
+            self.unsteady = max(0.995 * self.unsteady, float(np.linalg.norm(np.asarray(best, float) - self.offset)))
         self.offset = np.asarray(best, float)
         self.drift = 0.9 * self.drift + 0.1 * self.offset
         if self.frames % 10 == 0 and self.segmenter.shift is not None:  # how the background's registration
@@ -474,6 +516,8 @@ class Tracker:
         # their colours), so it must be displaced further before it counts as moving
         stacked = tr.state is not None and tr.state.relation in ("below", "both")
         limit = 0.5 if tr.occluded else self.move_threshold * (1.6 if stacked else 1.0)
+        if tr.rest_area and blob.area < 0.35 * tr.rest_area and not tr.moving:
+            return  # a sliver beside what hides it (an arm passing in front) says little of where it is
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
             tr.moving = True
@@ -483,7 +527,13 @@ class Tracker:
         no hand on it)."""
         if t.still < self.rest_frames:
             return False
-        return not t.moving or (self._released(t) and self._supported(t))
+        return not t.moving or ((self._released(t) or self._bearing(t)) and self._supported(t))
+
+    def _bearing(self, t: Track) -> bool:
+        """Does a block still in view stand on ``t`` now? Then less of ``t`` shows than at its rest (its
+        top face is hidden), and that is no hand on it."""
+        return t.visible and any(o is not t and o.visible and o.still >= self.rest_frames
+                                 and self._on(o.pos[0], o.pos[1], t, t.pos[1]) for o in self.tracks.values())
 
     @staticmethod
     def _released(t: Track) -> bool:
@@ -595,8 +645,17 @@ class Tracker:
             t.rest_height = t.bbox[3]
         self.in_motion = False
         self._label_states()
-        disp = {t.colour: float(np.linalg.norm(t.rest_pos - self.motion_start.get(t.colour, t.rest_pos)))
-                for t in tracks}
+        def displaced(t: Track) -> float:
+            """How far it moved; a block that stands as it stood (on the table, or on a block, as before) can
+            only have moved along it: a rise or fall of its bottom edge is a set-down from just above (a
+            slow hand's last centimetre) or an edge something in front of it hid, never a motion."""
+            d = t.rest_pos - self.motion_start.get(t.colour, t.rest_pos)
+            was = self.before.get(t.colour)
+            if was is not None and t.state is not None and was.relation == t.state.relation:
+                return float(abs(d[0]))
+            return float(np.linalg.norm(d))
+
+        disp = {t.colour: displaced(t) for t in tracks}
         moved = max(disp, key=disp.get)
         if disp[moved] < self.move_threshold * 0.8 or not self.before:
             return None  # it settled back where it was: jitter, not a motion
