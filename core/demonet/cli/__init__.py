@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from typing import Any
 
@@ -56,6 +57,23 @@ def plugin_commands(sub: Any) -> dict[str, Any]:
     return out
 
 
+# a stage's or router's process, its session closed and its threads joined, ends without the interpreter's
+# finalization: a zenoh thread still calling into Python as the interpreter finalizes is stopped by a forced
+# unwind across Rust frames, and the process aborts ("FATAL: exception not rethrown", exit -6; seen for
+# stages SIGTERMed under load, tests/test_authoring.py)
+PROCESS_EXIT = ("run", "router")
+
+
+def _exit_now(rc: int) -> None:
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(rc)
+
+
 def main(argv: list[str] | None = None) -> int:
     commands = dict(COMMANDS)
     words = [a for a in (sys.argv[1:] if argv is None else argv) if not a.startswith("-")]
@@ -72,7 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     from demonet.runtime.plugins import PluginError, UnknownImplementation
 
     try:
-        return commands[args.command](args)
+        rc = commands[args.command](args)
+        if argv is None and args.command in PROCESS_EXIT:
+            _exit_now(rc)
+        return rc
     except (ValueError, ModelError, UnknownImplementation, PluginError, PlanningError, OSError,
             RuntimeError) as exc:  # OSError: a path that exists as a file, a folder that cannot be written, ...
         print(f"demonet: error: {exc}", file=sys.stderr)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from typing import Any, ClassVar, Mapping, TypeVar
 
 import msgspec
@@ -170,8 +171,14 @@ class StageRunner(threading.Thread):
                     parse_alive(self.bus.keys.alive_name(str(sample.key_expr))).is_stage(stage):
                 seen.set()
 
-        self.bus.on_liveliness(self.bus.keys.alive(), on_token)
-        return seen.wait(timeout)
+        sub = self.bus.on_liveliness(self.bus.keys.alive(), on_token)
+        try:  # a stop asked for meanwhile ends the wait: the stage then exits at once, no call left in flight
+            end = time.monotonic() + timeout
+            while not seen.is_set() and not self.stop_event.is_set() and time.monotonic() < end:
+                seen.wait(min(0.05, max(0.0, end - time.monotonic())))
+            return seen.is_set()
+        finally:
+            self.bus.release(sub)
 
     # wiring, from the stage's declaration ----------------------------------
     def setup(self) -> None:
