@@ -85,7 +85,8 @@ def demonstrate_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("--size", default=None, help="WIDTHxHEIGHT, e.g. 640x480")
     s.add_argument("--conditions", default="",
                    help="webcam conditions, comma-separated: light, shake, shadows, raised, skin, clutter, "
-                        "timing, or all (default: a clean render)")
+                        "timing, or all (default: a clean render); and front (the camera in front of the "
+                        "table, raised 10-20 degrees), with any of them")
     s.add_argument("--seed", type=int, default=0, help="which draw of the conditions (and of a scene's layout)")
     s.add_argument("--blocks", type=int, default=0, help="a scene instead of a scenario: N blocks (up to 6) at "
                                                          "random table positions (--seed), and a goal picture")

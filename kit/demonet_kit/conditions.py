@@ -9,7 +9,9 @@ renderers share it: auto-exposure and white balance that drift over time, sensor
 noise and JPEG compression, and the per-frame offset of a shaking camera.
 
 ``conditions_for(["shake", "light"], seed=3)`` draws one instance of each named
-condition from its class; ``"all"`` is every condition at once.
+condition from its class; ``"all"`` is every condition at once. ``"front"`` (a camera in front of
+the table, raised 10-20 degrees, instead of the renderer's usual view) is one of :data:`VIEWS`: a
+placement of the camera, not part of ``"all"`` (whose camera is ``raised``), but combined with any.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from typing import Iterable
 import numpy as np
 
 NAMES = ("light", "shake", "shadows", "raised", "skin", "clutter", "timing")
+VIEWS = ("front",)  # other placements of the camera: with any condition, never in "all"
 
 # skin tones (RGB, 0..1), light to dark and reddish; sleeves of low saturation
 SKIN_TONES: dict[str, tuple[float, float, float]] = {
@@ -110,6 +113,7 @@ class Conditions:
     drift: float = 0.0  # slow camera drift over the whole video, fraction of the image width
     shadows: bool = False
     elevation: float = 0.0  # degrees the camera is raised above the renderer's usual view
+    front: float = 0.0  # a camera in front of the table, this many degrees above it (0: the renderer's view)
     skin: str | None = None  # a name from SKIN_TONES (None: the renderer's own)
     sleeve: str | None = None  # a name from SLEEVES (None: bare forearm)
     clutter: bool = False
@@ -127,6 +131,10 @@ class Conditions:
     @property
     def clean(self) -> bool:
         return not self.names
+
+    def camera_elevation(self, usual: float) -> float:
+        """Degrees above the table the camera looks down from, for a renderer whose usual view is ``usual``."""
+        return (self.front or usual) + self.elevation
 
     def label(self) -> str:
         extra = [x for x, plain in ((self.look, "plain"), (self.demonstrator, "hand")) if x != plain]
@@ -165,9 +173,10 @@ def conditions_for(names: Iterable[str] | str, seed: int = 0) -> Conditions:
     names = list(names)
     if "all" in names:
         names = list(NAMES)
-    unknown = [n for n in names if n not in NAMES and n != "clean"]
+    unknown = [n for n in names if n not in NAMES and n not in VIEWS and n != "clean"]
     if unknown:
-        raise ValueError(f"unknown condition(s) {', '.join(unknown)}; conditions: {', '.join(NAMES)}, all")
+        raise ValueError(f"unknown condition(s) {', '.join(unknown)}; conditions: {', '.join(NAMES)}, all, "
+                         f"and the views {', '.join(VIEWS)}")
     names = [n for n in names if n != "clean"]
     rng = np.random.default_rng(seed)
     c = Conditions(seed=seed, names=tuple(names), noise=3.0 if names else 0.0, jpeg=80 if names else 0)
@@ -179,6 +188,8 @@ def conditions_for(names: Iterable[str] | str, seed: int = 0) -> Conditions:
         c = replace(c, shadows=True)
     if "raised" in names:
         c = replace(c, elevation=float(rng.uniform(8.0, 14.0)))
+    if "front" in names:  # (a draw of its own, so that adding it changes no other condition's draw)
+        c = replace(c, front=float(np.random.default_rng([seed, 20]).uniform(10.0, 20.0)))
     if "skin" in names:
         tones = list(SKIN_TONES)
         c = replace(c, skin=tones[int(rng.integers(len(tones)))],

@@ -87,7 +87,7 @@ class Scene:
                              "(--renderer sim); --demonstrator arm[:COLOUR] draws a robot arm here")
         self.sc, self.c = sc, c
         self.rng = np.random.default_rng([sc.seed, c.seed, 11])
-        self.cam = Camera(width, height, elevation=9.0 + c.elevation)
+        self.cam = Camera(width, height, elevation=c.camera_elevation(9.0))
         self.w, self.h = width, height
         self.blocks: dict[str, np.ndarray] = {}  # bottom-centre positions
         self.yaw: dict[str, float] = {}

@@ -38,10 +38,13 @@ COLOURS: dict[str, tuple[float, float, float]] = {
 }
 
 
+CAMERA_TILT = 0.637  # radians (36.5 degrees) the front camera looks down by, as NAO's head camera does
+
+
 class TableArena(composer.Arena):
     """A grey table under soft, uneven light, seen by one fixed camera from the robot's side."""
 
-    def _build(self, name: str = "table", camera_tilt: float = 0.637, light: float = 0.7,
+    def _build(self, name: str = "table", camera_tilt: float = CAMERA_TILT, light: float = 0.7,
                light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = 34.0,
                camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), shadows: bool = False,
                raise_camera: float = 0.0, clutter: bool = False) -> None:

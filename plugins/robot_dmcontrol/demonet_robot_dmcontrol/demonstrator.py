@@ -29,8 +29,10 @@ import numpy as np
 from .parts import BLOCK, COLOURS
 from demonet_kit.conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb
 from demonet_kit.scenario import LOCATIONS, Move, Scenario, reach
+from demonet_kit.scene import CAMERA_TILT
 from .world import World, WorldOptions
 
+USUAL_ELEVATION = float(np.degrees(CAMERA_TILT))  # the front camera's usual tilt
 NAO = "nao"  # the demonstrator that is the simulator's own arm (demonet_kit.conditions.DEMONSTRATORS)
 
 GRASP_Z = BLOCK / 2 + 0.004  # mocap point above a block's centre when holding it
@@ -90,7 +92,8 @@ class Demonstrator:
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
                             camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=self.nao,
                             with_hand=not self.nao,
-                            colours=rgb, shadows=c.shadows, raise_camera=c.elevation, clutter=c.clutter,
+                            colours=rgb, shadows=c.shadows, clutter=c.clutter,
+                            raise_camera=c.camera_elevation(USUAL_ELEVATION) - USUAL_ELEVATION,
                             skin=wear or (SKIN_TONES[c.skin] if c.skin else None),
                             sleeve=wear if c.demonstrator == "arm" else SLEEVES[c.sleeve] if c.sleeve else None,
                             view=scenario.view, grain=0.35 if c.look in ("wood", "printed") else 0.0)

@@ -158,7 +158,6 @@ class Tracker:
         self.segmenter = Segmenter()  # the demonstrator's region and the background's shift, frame to frame
         self.shift0: np.ndarray | None = None  # the background's shift less the blocks' offset, when they agreed
         self.unsteady = 0.0  # the camera's largest recent jump, frame to frame (pixels; decays)
-        self.suspect: dict[str, int] = {}  # colour -> the frame it last strayed from blocks that disagreed
 
     # ---------------------------------------------------------------- time
     def _clock(self, stamp: float) -> None:
@@ -299,7 +298,7 @@ class Tracker:
     def _stabilise(self, matched: list[tuple[Track, Blob]]) -> None:
         """The camera's offset this frame: the displacement most resting blocks share."""
         bp = self.block_px
-        disp, who = [], []
+        disp = []
         for tr, blob in matched:
             if tr.rest_pos is None:
                 continue
@@ -314,9 +313,7 @@ class Tracker:
                 _median_rows(np.array(list(tr.history)[-self.rest_frames:])))  # where it has been still since
             disp.append((raw - here,
                          0.3 if moving or touched else 0.6 if occluded else 1.0, moving))
-            who.append(tr.colour)
         still = [(d, w) for d, w, moving in disp if not moving]
-        still_who = [c for c, (_, _, moving) in zip(who, disp) if not moving]
         if not still:  # every block in motion (the only block lifted): never camera motion; the background says
             self._background_offset()
             return
@@ -325,21 +322,12 @@ class Tracker:
         disp = still if few else [(d, w) for d, w, _ in disp]
         limit = max(0.02 * self.width, 0.3 * bp)  # how far a shake takes the camera from its drift
         tol = 0.05 * bp
-        recent = 2.0 / self.dt  # frames: what disagreed this long ago is still suspect
-        # a steady camera (on a tripod: it has not been seen to jump while blocks agreed) need not follow blocks
-        # the demonstrator touches; a shaken one must, for they are then all there is to follow
-        if few and max(w for _, w in disp) < 0.6 and self.unsteady < 2 * tol:
-            if len(disp) >= 2 and not any(np.linalg.norm(e - d) < tol
-                                          for i, (e, _) in enumerate(disp) for d, _ in disp[i + 1:]):
-                # only blocks the demonstrator touches, and no two of them agree: one of them is being moved (a
-                # slow lift) and none says which; the camera stays where it was rather than follow the lift,
-                # and those that strayed from it are suspect for a while (alone, they say nothing)
-                for c, (e, _) in zip(still_who, disp):
-                    if np.linalg.norm(e - self.offset) >= tol:
-                        self.suspect[c] = self.frames
-                return
-            if len(disp) == 1 and self.frames - self.suspect.get(still_who[0], -10 ** 9) <= recent:
-                return
+        # a steady camera (on a tripod: it has not been seen to jump while blocks agreed) is not moved by blocks
+        # the demonstrator touches alone: one of them may be being lifted slowly (a robot arm's lift), and an
+        # offset that follows it puts every block after off by as much; a shaken camera is followed, for they
+        # are then all there is to follow
+        if few and max(w for _, w in disp) < 0.6 and self.unsteady < tol:
+            return
         if len(disp) >= 2 and self.shift0 is not None:
             # the blocks disagree (one is being pushed, by a hand not touching it in the picture): the
             # background has a say, one vote, as a block at rest would (its registration against the first frame)
