@@ -50,6 +50,25 @@ def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
     assert_all_hold(results)
 
 
+@pytest.mark.parametrize("renderer,conds", [("drawn", "front,light,shake,shadows,skin,clutter,timing"),
+                                             pytest.param("sim", "front", marks=pytest.mark.slow)])
+def test_every_case_holds_with_the_camera_in_front_of_the_table(tmp_path_factory, renderer, conds):
+    # the camera in front of the table, 10-20 degrees above it (the wall behind in view, the blocks' tops
+    # barely), not the renderer's usual view: in the drawn world with every other condition at once, and in
+    # the simulator (slow tier)
+    videos, root = films(tmp_path_factory, renderer, conds, (320, 240), seed=1)
+    results = check_cases(videos, root / "models")
+    assert len(results) == 9
+    assert_all_hold(results)
+
+
+def test_the_nao_arm_is_not_filmed_from_the_front():
+    from demonet_kit.conditions import with_look
+
+    with pytest.raises(ValueError, match="camera's side"):
+        with_look(conditions_for("front", 1), demonstrator="nao")
+
+
 @pytest.mark.slow
 def test_every_case_holds_at_640x480_drawn_under_all_conditions(tmp_path_factory):
     # the paper's five videos (7 cases; the suite's time: the tasks past the paper are checked at 320x240)

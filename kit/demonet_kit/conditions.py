@@ -161,6 +161,9 @@ def with_look(c: "Conditions", look: str | None = None, demonstrator: str | None
         raise ValueError(f"unknown demonstrator {who!r}; demonstrators: {', '.join(DEMONSTRATORS)}")
     if who == "nao" and wear:
         raise ValueError("the NAO-style arm demonstrates in its own colours: --demonstrator nao takes none")
+    if who == "nao" and c.front:
+        raise ValueError("the NAO-style arm stands on the camera's side of the table: a front camera 10-20 degrees "
+                         "up sees its shoulder, not the blocks; film the arm from the usual view")
     out = replace(c, look=look, demonstrator=who, wear=wear or c.wear)
     out.wear_rgb()  # an unknown colour is an error now, not when filming
     return out
