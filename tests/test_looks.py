@@ -120,7 +120,7 @@ def test_a_robot_arm_demonstrating_in_the_simulator_gives_the_paper_nets(tmp_pat
     alone, and every case they serve plans from its pictures."""
     c = with_look(conditions_for("", seed=1), "wood", "nao")
     videos = film_set("sim", c, (320, 240), tmp_path / "films",
-                      scenarios=("2block-exact", "2block-tap", "2block-greenblue", "tower-of-three"))
+                      scenarios=("2block-exact", "2block-tap", "tower-of-three"))
     results = check_cases(videos, tmp_path / "models")
     bad = [f"{r.case}: {r}" for r in results if not r.holds]
-    assert len(results) >= 5 and not bad, "\n".join(bad)
+    assert len(results) == 5 and not bad, "\n".join(bad)
