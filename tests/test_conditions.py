@@ -50,12 +50,13 @@ def test_every_case_holds_under_each_condition_drawn(tmp_path_factory, cond):
     assert_all_hold(results)
 
 
+@pytest.mark.slow  # (47 s of the suite's time; `raised` in all conditions takes the drawn camera to 17-23 degrees)
 @pytest.mark.parametrize("renderer,conds", [("drawn", "front,light,shake,shadows,skin,clutter,timing"),
-                                             pytest.param("sim", "front", marks=pytest.mark.slow)])
+                                             ("sim", "front")])
 def test_every_case_holds_with_the_camera_in_front_of_the_table(tmp_path_factory, renderer, conds):
     # the camera in front of the table, 10-20 degrees above it (the wall behind in view, the blocks' tops
     # barely), not the renderer's usual view: in the drawn world with every other condition at once, on the
-    # paper's 2- and 3-block videos (6 cases; the suite's time), and in the simulator on every video (slow tier)
+    # paper's 2- and 3-block videos (6 cases), and in the simulator on every video (both in the slow tier)
     scen = ("2block-exact", "2block-tap", "3block-exact", "3block-other") if renderer == "drawn" else None
     videos, root = films(tmp_path_factory, renderer, conds, (320, 240), seed=1, scenarios=scen)
     results = check_cases(videos, root / "models")
