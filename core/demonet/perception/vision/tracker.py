@@ -192,8 +192,7 @@ class Tracker:
 
     def rest_pixel(self, t: Track) -> np.ndarray:
         """Where a track's rest position is in the image, without the camera's offset: (centre x, bottom)."""
-        return np.array([t.rest_pos[0] * self.block_px + self.width / 2,
-                         self.table_v - (t.rest_pos[1] - 0.5) * self.block_px])
+        return self._pixel(t.rest_pos)
 
     @staticmethod
     def _on(upper_x: float, upper_y: float, lower: Track, lower_y: float, tol: float = 0.25) -> bool:
@@ -633,6 +632,7 @@ class Tracker:
             t.rest_height = t.bbox[3]
         self.in_motion = False
         self._label_states()
+
         def displaced(t: Track) -> float:
             """How far it moved; a block that stands as it stood (on the table, or on a block, as before) can
             only have moved along it: a rise or fall of its bottom edge is a set-down from just above (a
