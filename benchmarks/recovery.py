@@ -13,12 +13,17 @@ rather than from a scenario (the JACO) gets that start filmed instead (`demonet 
 start scenario, its `initial.png` given as `--initial`): `--starts picture`, the default for every robot
 but `dmcontrol`. ``--learner lifted`` runs the same with the lifted
 learner (issue #17), whose grounded net re-plans a swap and re-grounds a block knocked somewhere new.
+The second pass repeats the fault with a new landing (`--landing new`, the default; issue #28): a drop lets
+go at another point of the carry (`drop@STEP:F`, F drawn per seed from 0.25-0.75, the two passes at least
+0.2 apart), a knock pushes the block another distance or the other way (`knock@STEP:D`); undo and swap
+land where they must. `--landing same` repeats the first pass's fault as it was.
 About half a minute a run here."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import random
 import shutil
 import statistics
 import subprocess
@@ -39,6 +44,22 @@ def run(args: list[str]) -> dict:
     return doc
 
 
+def faults(kind: str, step: int, seed: int, landing: str) -> tuple[str, str]:
+    """The first pass's fault and the second's (``--fault`` items): with ``landing`` new, the repeat lands
+    elsewhere (a drop at another fraction of the carry, a knock another distance or way)."""
+    rng = random.Random(f"{kind}@{step}/{seed}")
+    if kind == "drop":
+        f1 = rng.uniform(0.25, 0.75)
+        f2 = f1 if landing == "same" else rng.choice([f for f in (rng.uniform(0.25, 0.75) for _ in range(50))
+                                                      if abs(f - f1) >= 0.2] or [1 - f1])
+        return f"drop@{step}:{f1:.2f}", f"drop@{step}:{f2:.2f}"
+    if kind == "knock":
+        d1 = rng.choice((1.6, 2.6, -1.6, -2.6))
+        d2 = d1 if landing == "same" else rng.choice([d for d in (1.6, 2.6, 3.6, -1.6, -2.6, -3.6) if d != d1])
+        return f"knock@{step}:{d1:g}", f"knock@{step}:{d2:g}"
+    return f"{kind}@{step}", f"{kind}@{step}"
+
+
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--seeds", type=int, default=1)
@@ -52,9 +73,11 @@ def main() -> int:
                    help="how each seed's start is given: as a scenario (the NAO-style world lays it out exactly) "
                         "or as a film's start picture (a robot that sets up from pictures); default: scenario "
                         "for dmcontrol, picture otherwise")
+    p.add_argument("--landing", choices=("new", "same"), default="new",
+                   help="the second pass's fault: landing somewhere new (default) or as in the first pass")
     args = p.parse_args()
     starts = args.starts or ("scenario" if args.robot == "dmcontrol" else "picture")
-    print(f"robot {args.robot}, starts as {starts}s")
+    print(f"robot {args.robot}, starts as {starts}s, the repeat landing {args.landing}")
     print(f"{'task':<8}{'fault':<9}{'truth ok':>10}{'camera ok':>11}{'replans':>9}{'corrections':>13}"
           f"{'2nd pass truth':>16}{'2nd corrections':>17}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -89,9 +112,12 @@ def main() -> int:
                 model = tmp / task / f"m-{kind}{step}-{seed}"
                 shutil.copytree(base, model)
                 common = ["imitate", str(model), *start_of(seed), "--final", str(demo / "final.png"),
-                          "--fault", f"{kind}@{step}", "--corrections", "auto", "--robot", args.robot]
-                return (run([*common, "--out", str(tmp / task / f"r1-{model.name}")]),
-                        run([*common, "--out", str(tmp / task / f"r2-{model.name}")]))
+                          "--corrections", "auto", "--robot", args.robot]
+                once, again = faults(kind, step, seed, args.landing)
+                a = run([*common, "--fault", once, "--out", str(tmp / task / f"r1-{model.name}")])
+                b = run([*common, "--fault", again, "--out", str(tmp / task / f"r2-{model.name}")])
+                a["fault"], b["fault"] = once, again
+                return a, b
 
             for kind in args.kinds.split(","):
                 for step in range(1, steps + 1):
@@ -101,8 +127,9 @@ def main() -> int:
                     n = len(first)
                     for seed, (a, b) in enumerate(pairs):
                         if not (a.get("truth_success") and b.get("truth_success")):
-                            print(f"  seed {seed}: 1st {a.get('problem') or 'truth ' + str(a.get('truth_success'))}"
-                                  f" | 2nd {b.get('problem') or 'truth ' + str(b.get('truth_success'))}", flush=True)
+                            print(f"  seed {seed}: 1st {a['fault']} {a.get('problem') or 'truth ' + str(a.get('truth_success'))}"
+                                  f" | 2nd {b['fault']} {b.get('problem') or 'truth ' + str(b.get('truth_success'))}",
+                                  flush=True)
                     print(f"{task:<8}{kind + '@' + str(step):<9}"
                           f"{sum(bool(r.get('truth_success')) for r in first):>7}/{n}"
                           f"{sum(bool(r.get('success')) for r in first):>8}/{n}"

@@ -21,7 +21,10 @@ the paper's net only.
 
 **Grounding** (:meth:`LiftedLearner.ground`): a scene is the blocks of the start picture and of the goal
 picture (colour, position, what each rests on). Its table *spots* are the table positions of either
-picture (within 0.85 block they are one spot). The grounded net has, for every block X, the places
+picture (within ``MERGE``, 0.3 block, they are one spot: a block farther than that from where the goal wants
+it is not there). Spots closer than ``NEAR`` overlap: a block is set down at a spot only when every spot
+it overlaps is empty too (read arcs), so a block that came down half a block beside its goal spot (a drop)
+is moved onto it, and no two blocks are ever put into one another. The grounded net has, for every block X, the places
 ``X at s`` (each spot), ``X on Y`` (each other block) and ``X free``, and ``s empty`` for every spot; its
 tokens are blocks. Every learned schema gives a transition for each binding of its variables; a schema
 never demonstrated gives none (from a demonstration of stacking alone, nothing is ever put on the
@@ -51,7 +54,10 @@ log = logging.getLogger("demonet.lifted")
 FILE = "lifted.json"
 FORMAT = "demonet-lifted"
 VERSION = 1
-NEAR = 0.85  # block widths: two table positions closer than this are one spot; a support is this close
+NEAR = 0.85  # block widths: a support is this close; two table spots closer than this overlap (one block
+# at a time in either)
+MERGE = 0.3  # block widths: table positions closer than this are one spot (a block is "at" a spot within
+# it: the ground truth allows a quarter block, the camera's reading of a block at rest varies by less than 0.1)
 BRIDGE_OFF = 0.4  # block widths: a block across two is this far from each support at least (a block on one
 # leans less: a tower seen from above drifts 0.25 a level)
 SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",
@@ -254,20 +260,25 @@ class Grounding:
 
 
 def spot_near(spots: dict[str, float], x: float) -> str | None:
-    """The spot within ``NEAR`` of ``x`` (the nearest), or None."""
+    """The spot within ``MERGE`` of ``x`` (the nearest), or None."""
     best = min(spots, key=lambda s: abs(spots[s] - x), default=None)
-    return best if best is not None and abs(spots[best] - x) < NEAR else None
+    return best if best is not None and abs(spots[best] - x) < MERGE else None
 
 
 def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
-    """The table positions of the scenes, one spot for positions within ``NEAR`` (the first seen wins),
+    """The table positions of the scenes, one spot for positions within ``MERGE`` (the first seen wins),
     named s1, s2... from left to right."""
     xs: list[float] = []
     for scene in scenes:
         for s in scene.values():
-            if not s.on and all(abs(s.x - x) >= NEAR for x in xs):
+            if not s.on and all(abs(s.x - x) >= MERGE for x in xs):
                 xs.append(s.x)
     return {f"s{i + 1}": round(x, 3) for i, x in enumerate(sorted(xs))}
+
+
+def overlaps(spots: dict[str, float]) -> dict[str, list[str]]:
+    """For each spot, the other spots closer than ``NEAR`` (a block at one leaves no room at the other)."""
+    return {s: [o for o in spots if o != s and abs(spots[o] - x) < NEAR] for s, x in spots.items()}
 
 
 def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
@@ -315,12 +326,19 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
     for s, x in spots.items():
         place(f"{s}_empty", s, "none", "", x=x, label=f"{s} ({x:+.1f}) empty")
 
-    def add(name: str, tid: str, ins: list[str], outs: list[str], moved: tuple[str, str], label: str) -> None:
-        kind = schemas[name]["kinds"][0]
-        inputs = {p: 1 for p in ins}
-        outputs = {p: 1 for p in outs}
-        net.transitions[tid] = Transition(tid, kind, inputs, outputs, label, moved)
+    near = overlaps(spots)
 
+    def room(s2: str, leaving: str = "") -> list[str]:
+        """The places read to set a block down at ``s2``: every spot it overlaps empty (the one the block
+        leaves is, once it has left)."""
+        return [f"{o}_empty" for o in near[s2] if o != leaving]
+
+    def add(name: str, tid: str, ins: list[str], outs: list[str], moved: tuple[str, str], label: str,
+            read: list[str] = ()) -> None:
+        kind = schemas[name]["kinds"][0]
+        inputs = {p: 1 for p in [*ins, *read]}
+        outputs = {p: 1 for p in [*outs, *read]}
+        net.transitions[tid] = Transition(tid, kind, inputs, outputs, label, moved)
 
     for b in blocks:
         free = f"{b}_free"
@@ -331,7 +349,8 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                 for s2 in spots:
                     if s2 != s:
                         add("shift", f"{b}_{s}_to_{s2}", [here, free, f"{s2}_empty"],
-                            [f"{b}_at_{s2}", free, f"{s}_empty"], (here, f"{b}_at_{s2}"), f"move {b} from {s} to {s2}")
+                            [f"{b}_at_{s2}", free, f"{s}_empty"], (here, f"{b}_at_{s2}"), f"move {b} from {s} to {s2}",
+                            read=room(s2, leaving=s))
             if "stack" in schemas:
                 for o in others:
                     add("stack", f"{b}_{s}_onto_{o}", [here, free, f"{o}_free"],
@@ -341,7 +360,8 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
             if "unstack" in schemas:
                 for s in spots:
                     add("unstack", f"{b}_off_{o}_to_{s}", [on, free, f"{s}_empty"],
-                        [f"{b}_at_{s}", free, f"{o}_free"], (on, f"{b}_at_{s}"), f"move {b} off {o} to {s}")
+                        [f"{b}_at_{s}", free, f"{o}_free"], (on, f"{b}_at_{s}"), f"move {b} off {o} to {s}",
+                        read=room(s))
             if "restack" in schemas:
                 for o2 in others:
                     if o2 != o:

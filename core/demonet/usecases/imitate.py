@@ -23,19 +23,23 @@ from .situation import Situation, SituationBlock, SituationPlace, to_json, write
 NEAR = 0.85  # block widths: a block within this of its location's x is in its place (the robot's geometry)
 BLOCK_M = 0.05  # a block's edge in metres: a situation's positions (what the simulated demonstrator takes)
 PLAN_SECONDS = 30.0
+RECOVER = ("schemas", "ask")  # how a paper net's imitation gets out of a state no demonstration leads on from
 
 
 def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: str | Path, *,
             planner: str | None = None, vision: str | None = None, scenario: str | None = None,
             faults: list[str] | None = None, seed: int | None = None, resume: Situation | None = None,
             max_replans: int = 3, name: str = "robot", stages: Any = None,
-            goal_mode: str = "exact") -> dict[str, Any]:
+            goal_mode: str = "exact", recover: str = "schemas") -> dict[str, Any]:
     """Plan from the pictures ``initial`` and ``final`` and have ``robot`` (a guarded robot object) carry the plan
     out; ``out``: the folder of result.json (and situation.json, the film). ``scenario``, ``faults``
     (``KIND@STEP``, or ``random`` with ``seed``) and ``resume`` (a situation to go on from) need a robot that is a
     simulated world. ``goal_mode``: ``exact`` (the goal picture is the whole goal) or ``at-least`` (each block
     it shows where and as it shows it, the others free: :func:`demonet.usecases.pictures.task_from_pictures`),
-    kept by every re-plan. The result has ``success`` (the robot sees a marking that holds the goal in that
+    kept by every re-plan. ``recover``: under a paper net, a block off the net's places (dropped, knocked) or a
+    marking no demonstration leads on from is put back by the moves the net's transitions show (``schemas``,
+    grounded for the blocks as the robot sees them; a person is asked only when none applies) or a person is
+    asked at once (``ask``). The result has ``success`` (the robot sees a marking that holds the goal in that
     mode; a blind robot: every step acknowledged), and, from a world, ``truth_success``; a block left in a
     state no demonstration showed ends it with ``situation`` (situation.json in ``out``)."""
     from demonet.domain.planning import check_goal, plan_goal
@@ -44,6 +48,8 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
 
     pm = stages or manager()
     check_goal(goal_mode)
+    if recover not in RECOVER:
+        raise ValueError(f"recover {recover!r}: one of {', '.join(RECOVER)}")
     model_dir, out = Path(model_dir), Path(out)
     world, looks = capability(robot, World), capability(robot, Looks)
     scenes, films = capability(robot, Scenes), capability(robot, Films)
@@ -106,21 +112,36 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     exchanged = not task.grounded and outside is not None and outside.exchanged  # blocks exchanged places
     if exchanged:  # under a paper net, which cannot tell them apart
         result["exchanged"] = str(outside)
-    regrounded, goal_blocks, spare = 0, list(task.goal_blocks), []
-    while (grounding is not None or exchanged) and outside is not None and regrounded < max_replans:
+    stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
+    # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
+    expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
+                    goal)  # where the paper net's plan needed the blocks (a situation's)
+    # a block off the net's places (dropped, knocked) or a marking no demonstration leads on from, under a paper
+    # net: the moves its transitions show (the lifted schemas) grounded for the blocks as they are, as for blocks
+    # exchanged; a correction is asked only when no schema applies (no grounding, no plan)
+    off = recover == "schemas" and not task.grounded and not exchanged and not result["success"] and \
+        (outside is not None or stuck) and looks is not None and scenes is not None and \
+        bool(_schemas(task.model_net))
+    if off:
+        result["off_places"] = str(outside) if outside is not None else result["problem"]
+    regrounded, goal_blocks, spare, by_schemas = 0, list(task.goal_blocks), [], False
+    while (grounding is not None or exchanged or off) and (outside is not None or (off and not regrounded)) \
+            and regrounded < max_replans:
         # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene, not a
         # state no demonstration showed. Ground again from what the robot sees now, and go on. Blocks exchanged
-        # under a paper net: the moves its transitions show grounded for the blocks as they are, likewise.
+        # or off the places of a paper net: the moves its transitions show grounded for the blocks as they are.
         regrounded += 1
         try:
             grounding, plan_with = _ground_again(robot, looks, scenes, task, grounding, initial, final, goal_blocks,
                                                  spare, plan_with, planner, pm, goal_mode)
             reply = plan_goal(plan_with, grounding.net, grounding.initial, grounding.final,
                               Budget(max_seconds=PLAN_SECONDS), goal_mode, planner or "")
+            if not reply.ok:
+                raise RuntimeError(reply.error or "no plan")
         except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
             result["problem"] = f"grounded again from the camera's view: {exc}"
             break
-        goal = grounding.final
+        goal, by_schemas = grounding.final, True
         again = executor(grounding.net, plan_with).run(reply.plan, goal, goal_mode=goal_mode)
         outside = again.outside
         doc = again.to_json()
@@ -130,13 +151,18 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         result["replans"] = int(result.get("replans", 0)) + 1
     if regrounded:
         result["regrounded"] = regrounded
-    stuck = str(result.get("problem", "")).startswith("no plan from")  # in places of the net, but no
-    # demonstration shows a way out (a grounded net has no situation to correct: it grounds again)
     if not task.grounded and not exchanged and not result["success"] and (outside is not None or stuck):
-        expected = next((st["marking_expected"] for st in reversed(result["steps"]) if "marking_expected" in st),
-                        goal)
+        # no schema applied (or none carried it through): a person is asked to show a way on from here
+        if by_schemas and scenes is not None:
+            scenes.use_net(task.net, None)  # the paper net's places again, for the correction and --resume
         result["situation"] = situation(result["problem"], expected, task.net)
     return _conclude(result, out, world, films, asked)
+
+
+def _schemas(net: Any) -> dict[str, Any]:
+    from demonet.domain.lifted import schemas_of
+
+    return schemas_of(net)
 
 
 def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any, initial: Any, final: Any,

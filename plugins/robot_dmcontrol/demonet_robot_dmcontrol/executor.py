@@ -29,7 +29,7 @@ from demonet.interfaces import OutsideNet as SeesNoMarking
 from demonet.modelio import load_net
 
 from .arm import REACH_TOL, SAFE_Z, OutOfReach, SimArm, climb, grasp_point
-from .faults import Fault, parse_faults
+from demonet_kit.faults import Fault, cut, parse_faults
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
 from demonet_kit.scene import follow_plan
@@ -127,7 +127,7 @@ class SimRobot:
         self.world: World | None = None
         self.arm: SimArm | None = None
         self.frames: list[np.ndarray] = []
-        self.faults: list[Fault] = []  # what the simulated world does to the plan (demonet_robot_dmcontrol.faults)
+        self.faults: list[Fault] = []  # what the simulated world does to the plan (demonet_kit.faults)
         self.fault_log: list[dict[str, Any]] = []
         self.steps_done = 0
         self._net = None
@@ -357,7 +357,7 @@ class SimRobot:
 
     # ---------------------------------------------------------------- faults
     def _faults(self, due: list[Fault], when: str, t: Any) -> None:
-        """The simulated world going wrong at this step (``--fault KIND@STEP``, :mod:`.faults`): each fault
+        """The simulated world going wrong at this step (``--fault KIND@STEP``, :mod:`demonet_kit.faults`): each fault
         due ``before`` or ``after`` the step acts; what it did is logged, and the world settles."""
         if self.world is None:
             return
@@ -374,6 +374,11 @@ class SimRobot:
     def _fault_done(self, f: Fault, t: Any, what: str) -> None:
         f.happened = True
         self.fault_log.append({"kind": f.kind, "step": f.step, "transition": t.id, "what": what})
+
+    def let_go(self) -> str:
+        """For a fault: the hand lets the block it carries go (what a ``drop`` does); says how."""
+        self.arm.magnet(False)
+        return "slipped from the magnet"
 
     @property
     def last_moved(self) -> str | None:
@@ -509,8 +514,8 @@ class SimRobot:
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
         arm.move_to(g0 + lift0, *_vertical(lift0))
-        if mid_carry:  # a fault half way through the carry (the magnet lets go: the block lands where physics
-            half = len(path) // 2  # puts it, and the arm carries nothing on)
+        if mid_carry:  # a fault part way through the carry (the magnet lets go: the block lands where physics
+            half = cut(mid_carry, len(path))  # puts it, and the arm carries nothing on)
             arm.follow(path[:half], 0.9)
             acted = False
             for f in mid_carry:

@@ -1,4 +1,4 @@
-"""Faults are one class a kind (demonet_robot_dmcontrol.faults): a kind defined here, in one class, is taken
+"""Faults are one class a kind (demonet_kit.faults): a kind defined here, in one class, is taken
 by ``--fault``'s parser and acts in an imitation through the core's use case."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 
 from demonet.plugins import manager
 from demonet.usecases.imitate import imitate
-from demonet_robot_dmcontrol.faults import KINDS, Fault, parse_faults
+from demonet_kit.faults import KINDS, Fault, parse_faults
 from demonet_robot_dmcontrol.parts import BLOCK
 
 

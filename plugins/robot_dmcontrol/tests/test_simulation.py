@@ -350,13 +350,15 @@ def test_a_swap_the_papers_places_cannot_see_is_seen_by_colour_and_grounded(demo
 
 def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demonet_cmd, paper_models, paper_videos,
                                                                             tmp_path):
-    """`--fault knock@1`: the block just placed is pushed beside the other; no demonstration shows a way on
-    from there. The executor stops, says what it sees, writes situation.json and situation.png, and exits 4
-    (not 1: a correction is asked for, not a failure)."""
+    """`--fault knock@1 --recover ask`: the block just placed is pushed beside the other; no demonstration
+    shows a way on from there, and a person is to be asked (not the net's moves grounded). The executor stops,
+    says what it sees, writes situation.json and situation.png, and exits 4 (not 1: a correction is asked
+    for, not a failure)."""
     import subprocess
 
     v = paper_videos["2block-exact"]
-    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "knock@1")
+    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "knock@1",
+                         "--recover", "ask")
     assert res.returncode == 4, res.stderr[-2000:]
     situation = json.loads((tmp_path / "situation.json").read_text())
     assert {b["colour"] for b in situation["blocks"]} == {"red", "blue"} and situation["problem"]
@@ -389,10 +391,34 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
 
 
 @pytest.mark.slow
+def test_a_repeated_drop_landing_elsewhere_is_put_back_by_the_schemas_asking_nobody(demonet_cmd, paper_models,
+                                                                                     paper_videos, tmp_path):
+    """The 3-block task, the blue block dropped twice on its way to C-0.6: half way it lands on the table 1.1
+    blocks short; at 0.7 of the carry it comes down on green at C. Neither is a state any demonstration
+    showed; each time the moves the net shows (shift, unstack, bridge) are grounded for the blocks as the
+    camera sees them, and the arm reaches the goal by the truth with no correction asked."""
+    import shutil
+
+    model = tmp_path / "model"
+    shutil.copytree(paper_models["3block"], model)
+    seen = []
+    for out, fault in (("a", "drop@2"), ("b", "drop@2:0.7")):
+        res = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / out, "--fault", fault, "--corrections",
+                             "auto", "--scenario", "3block-exact", timeout=900, task="3block-exact")
+        doc = json.loads((tmp_path / out / "result.json").read_text())
+        assert res.returncode == 0, (res.stderr[-2000:], doc.get("problem"))
+        assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0, doc["truth"]
+        assert doc["regrounded"] >= 1 and doc["off_places"], doc
+        seen.append(doc["off_places"])
+    assert seen[0] != seen[1], seen
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("task,fault", [("2block", "knock@1"), ("2block", "drop@1"), ("3block", "knock@1")])
 def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_cmd, paper_models, paper_videos,
                                                                        tmp_path, task, fault):
-    """knock: the block just placed pushed aside; drop: the block slips from the magnet mid-carry and lands
+    """With ``--recover ask`` (a person asked, not the net's moves grounded). knock: the block just placed
+    pushed aside; drop: the block slips from the magnet mid-carry and lands
     where physics puts it (the vision reads the nearest location, the geometry says it is not there). On
     the 3-block task the knocked block lands in the spot the next step needs: the corrected net's two
     shortest plans differ in order, and only the one that clears that spot first can be carried out."""
@@ -402,11 +428,12 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
     shutil.copytree(paper_models[task], model)
     scenario = f"{task}-exact"
     first = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "a", "--fault", fault, "--corrections", "auto",
-                           timeout=900, task=scenario)
+                           "--recover", "ask", timeout=900, task=scenario)
     assert first.returncode == 0, first.stderr[-2000:]
     a = json.loads((tmp_path / "a" / "result.json").read_text())
     assert a["success"] and a["truth_success"] and a["corrections"] == 1
-    again = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "b", "--fault", fault, task=scenario)
+    again = imitate_2block(demonet_cmd, model, paper_videos, tmp_path / "b", "--fault", fault, "--recover", "ask",
+                           task=scenario)
     assert again.returncode == 0, again.stderr[-2000:]
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert b["success"] and b["truth_success"] and b["corrections"] == 0 and b["replans"] >= 1

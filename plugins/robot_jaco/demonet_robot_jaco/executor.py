@@ -30,7 +30,7 @@ from demonet import Block, PlanStep, StepResult
 from demonet.contract.interfaces import OutsideNet as SeesNoMarking
 
 from .arm import GRIP, REACH_Z, JacoArmDriver, Slipped, Unreachable, block_path_to_grip, grasp_point, in_workspace
-from .faults import Fault, parse_faults
+from demonet_kit.faults import Fault, cut, parse_faults
 from demonet_kit.scene import BLOCK, COLOURS, follow_plan
 from .world import JacoWorld, WorldOptions
 
@@ -438,6 +438,11 @@ class JacoRobot:
         f.happened = True
         self.fault_log.append({"kind": f.kind, "step": f.step, "transition": t.id, "what": what})
 
+    def let_go(self) -> str:
+        """For a fault: the hand lets the block it carries go (what a ``drop`` does); says how."""
+        self.arm.grip(False, 0.4)
+        return "dropped from the fingers"
+
     @property
     def last_moved(self) -> str | None:
         return self._last_moved
@@ -524,7 +529,7 @@ class JacoRobot:
         arm = self.arm
         start = self._pick(colour, start, blocks, lift0)
         if mid_carry:
-            half = len(grips) // 2
+            half = cut(mid_carry, len(grips))
             arm.follow(grips[:half], 0.9)
             acted = False
             for f in mid_carry:

@@ -40,35 +40,48 @@ def test_the_3block_task_the_green_block_across_two(paper_models, paper_videos, 
     assert res["success"] and res["truth_success"], res["truth"]
 
 
-def recover(demonet_cmd, model, video, out, *extra):
+def recover(demonet_cmd, model, video, out, *extra, fault="drop@1"):
     res = subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(video / "initial.png"), "--final",
-                          str(video / "final.png"), "--robot", "jaco", "--fault", "drop@1", "--out", str(out), *extra],
+                          str(video / "final.png"), "--robot", "jaco", "--fault", fault, "--out", str(out), *extra],
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
     return json.loads((out / "result.json").read_text())
 
 
-def test_a_drop_mid_carry_is_recovered_with_a_correction(demonet_cmd, paper_models, paper_videos, tmp_path):
+def test_a_drop_mid_carry_is_put_back_by_the_schemas_and_again_elsewhere(demonet_cmd, paper_models, paper_videos,
+                                                                          tmp_path):
     """drop@1: the fingers open half way and the red block lands between L and C, where no demonstration left
-    one; `--corrections auto` has the demonstrator show the way out (filmed by the NAO-style world), learns it
-    into the model, and the JACO goes on from where it stopped, to the goal by the truth."""
+    one. The moves the net shows (shift, stack) are grounded for the blocks where the camera sees them, and the
+    JACO carries it to the goal by the truth, asking nobody. The same fault again, the fingers opening at 0.7
+    of the carry, lands the block elsewhere (0.9 block short of C): recovered the same way, no correction asked."""
     import shutil
 
     model = tmp_path / "model"
     shutil.copytree(paper_models["2block"], model)
-    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "a", "--corrections", "auto")
-    assert [(f["kind"], f["step"]) for f in doc["faults"]] == [("drop", 1)], doc["faults"]
-    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 1, doc["truth"]
+    where = []
+    for out, fault in (("a", "drop@1"), ("b", "drop@1:0.7")):
+        doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / out, "--corrections", "auto",
+                      fault=fault)
+        assert [(f["kind"], f["step"]) for f in doc["faults"]] == [("drop", 1)], doc["faults"]
+        assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0, (doc["truth"], doc.get("problem"))
+        assert doc["regrounded"] >= 1 and "no demonstration" in doc["off_places"], doc
+        where.append(doc["off_places"])
+    assert where[0] != where[1], where  # it landed somewhere else the second time
 
 
 @pytest.mark.slow
-def test_a_drop_once_corrected_is_recovered_without_asking_again(demonet_cmd, paper_models, paper_videos, tmp_path):
+def test_a_drop_corrected_by_a_person_is_recovered_without_asking_again(demonet_cmd, paper_models, paper_videos,
+                                                                         tmp_path):
+    """`--recover ask`: the person is asked at once (the paper's way); `--corrections auto` films the way out,
+    learns it into the model, and the JACO goes on to the goal; the same fault again asks nobody."""
     import shutil
 
     model = tmp_path / "model"
     shutil.copytree(paper_models["2block"], model)
-    recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "a", "--corrections", "auto")
-    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "b")
+    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "a", "--corrections", "auto",
+                  "--recover", "ask")
+    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 1, doc["truth"]
+    doc = recover(demonet_cmd, model, paper_videos["2block-exact"], tmp_path / "b", "--recover", "ask")
     assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0 and doc["replans"] >= 1
 
 

@@ -82,7 +82,8 @@ def _imitate(args: argparse.Namespace) -> int:
         try:
             return imitate(robot, args.model, args.initial or args.final, args.final, args.out, planner=args.planner,
                            vision=args.impl_vision, scenario=args.scenario, faults=faults, seed=args.seed,
-                           resume=resume, name=name, stages=pm, goal_mode=args.goal)
+                           resume=resume, name=name, stages=pm, goal_mode=args.goal,
+                           recover=args.recover)
         finally:
             if on_bus:
                 on_bus.close()  # what it opened itself (a session of its own when no bus was given)
@@ -157,9 +158,15 @@ def register(sub: Any) -> None:
                                                      "that learned the model)")
     s.add_argument("--scenario", help="start layout (scenario) matching the initial picture; default: from it")
     s.add_argument("--fault", action="append", default=[],
-                   help="KIND@STEP: the simulated world goes wrong at that step (drop, knock, undo, swap; repeat for "
-                        "more), or 'random' with --seed; exit 4 when a block ends in a state no demonstration showed")
+                   help="KIND@STEP[:ARG]: the simulated world goes wrong at that step (drop, knock, undo, swap; repeat "
+                        "for more; ARG: where it lands, drop:FRACTION of the carry, knock:BLOCKS pushed), or "
+                        "'random' with --seed; exit 4 when a block ends in a state nothing leads on from")
     s.add_argument("--seed", type=int, default=0, help="with --fault random: which draw")
+    s.add_argument("--recover", choices=["schemas", "ask"], default="schemas",
+                   help="a block off the net's places (dropped, knocked) or a marking no demonstration leads on "
+                        "from: schemas (default): put back with the moves the net's transitions show, grounded for "
+                        "the blocks as the robot sees them, a person asked only when none applies; ask: a person "
+                        "is asked at once (situation.json, exit 4), the paper's own way")
     s.add_argument("--resume", metavar="DIR", help="go on from the situation an imitation stopped in (DIR/situation"
                                                    ".json), once a correction is learned into the model")
     s.add_argument("--corrections", choices=["ask", "auto"], default="ask",
