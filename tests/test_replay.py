@@ -180,8 +180,8 @@ def test_a_damaged_recording_is_a_clear_error(demonet_cmd, tmp_path):
 def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_path, paper_videos):
     """`learn --record` on the 3-block demonstration: no msgpack channel; every message of every channel decodes
     with what Foxglove reads (JSON against its channel's JSON Schema; protobuf from the schema's descriptors
-    alone); frames are JPEG images, blocks are annotated, the net is a picture; and replay gives the bus
-    messages back."""
+    alone); frames are JPEG images, blocks are annotated, and so is the demonstrator's hand while it is in
+    view (the overlay of `demonet look`); the net is a picture; and replay gives the bus messages back."""
     import json as _json
 
     import jsonschema
@@ -194,7 +194,7 @@ def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_
                          timeout=300)
     assert res.returncode == 0, res.stderr
     counts: dict[str, int] = {}
-    images = annotated = pictures = 0
+    images = annotated = pictures = hand = 0
     decoders = DecoderFactory()
     with open(rec, "rb") as fh:
         reader = make_reader(fh)
@@ -219,9 +219,11 @@ def test_a_recording_of_learn_decodes_in_foxglove_formats_only(demonet_cmd, tmp_
                 else:
                     assert schema.name == "foxglove.ImageAnnotations"
                     annotated += bool(decoded.points) and all(len(p.points) == 4 for p in decoded.points)
+                    hand += any(t.text == "demonstrator" for t in decoded.texts)
     frames = counts["demonet/embedded/frames/front"]
     assert images == frames - 1  # every frame but the end-of-stream mark
     assert annotated > frames / 2 and pictures >= 2
+    assert frames / 4 < hand < frames  # the hand comes in, carries three blocks, and leaves
     assert {"demonet/embedded/observations", "demonet/embedded/motions", "demonet/embedded/net"} <= set(counts)
     back = list(read_messages(rec))
     assert [t for t, _, _ in back].count("frames/front") == frames

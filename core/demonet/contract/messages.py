@@ -80,6 +80,16 @@ class TrackedObject(msgspec.Struct, forbid_unknown_fields=True):
     state: State | None = None
 
 
+class Region(msgspec.Struct, forbid_unknown_fields=True):
+    """A region of the frame the vision saw that is no block: the demonstrator's (``kind`` "demonstrator"), or
+    one that stood out from the background and was rejected, with ``why`` ("too small", "too grey").
+    ``bbox``: x, y, width, height in the frame's pixels."""
+
+    kind: Literal["demonstrator", "rejected"]
+    bbox: tuple[float, float, float, float]
+    why: str = ""
+
+
 class TrajectoryPoint(msgspec.Struct, array_like=True):
     t: float
     x: float
@@ -115,6 +125,7 @@ class Observations(Msg, tag="observations"):
     initial: list[ObjectChange] | None = None  # first resting states of a demo (before == after)
     error: str = ""  # the vision failed on this frame (and says why): a file source stops, it does not wait
     stream: str = ""  # the frame's stream (a source takes credit only from its own)
+    regions: list[Region] = []  # what else the vision saw in the frame (the overlay of ``demonet look``)
 
 
 class ObservationsLog(Msg, tag="observations_log"):

@@ -335,6 +335,14 @@ def block_rgb(name: str) -> tuple[float, float, float]:
     return colorsys.hsv_to_rgb((zlib.crc32(name.encode()) % 360) / 360.0, 0.8, 0.9)
 
 
+def region_look(reg: m.Region) -> tuple[tuple[float, float, float], float, str]:
+    """How a region is drawn over the image, as ``demonet look`` draws it: the demonstrator magenta and filled
+    faintly, a rejected region grey with why; (rgb, fill alpha, text)."""
+    if reg.kind == "demonstrator":
+        return (1.0, 0.0, 1.0), 0.2, "demonstrator"
+    return (0.6, 0.6, 0.6), 0.0, reg.why or "rejected"
+
+
 def block_label(o: m.TrackedObject) -> str:
     """The text beside a tracked block: its colour name and its state (or that it moves)."""
     return o.colour + (f" {o.state.describe()}" if o.state is not None else " (moving)" if o.moving else "")
@@ -400,7 +408,8 @@ class FoxgloveView:
 
     Frames become ``foxglove.CompressedImage``; observations ``foxglove.ImageAnnotations`` (a box per tracked
     block in the block's own colour, filled faintly, thicker while it moves, and a text with its colour name
-    and state); a net, or the marking the blocks are in changing, a PNG of the net with that marking
+    and state; the demonstrator's region in magenta, each region the vision rejected in grey with why: the
+    overlay of ``demonet look``); a net, or the marking the blocks are in changing, a PNG of the net with that marking
     (``net/picture``); a robot's step, the net with the marking it sees. Every header stamp is the message's
     log time, the camera's time (:class:`CameraClock`). The messages and their schemas are foxglove-sdk's."""
 
@@ -456,6 +465,18 @@ class FoxgloveView:
             texts.append(fm.TextAnnotation(timestamp=stamp, position=fm.Point2(x=x, y=max(0.0, y - 4)),
                                            text=block_label(o), font_size=12.0, text_color=colour,
                                            background_color=fm.Color(r=0, g=0, b=0, a=0.6)))
+        for reg in obs.regions:  # what else the vision saw: the demonstrator, the regions rejected and why
+            x, y, w, h = reg.bbox
+            (r, g, b), fill, label = region_look(reg)
+            colour = fm.Color(r=r, g=g, b=b, a=1.0)
+            points.append(fm.PointsAnnotation(
+                timestamp=stamp, type=fm.PointsAnnotationType.LineLoop, outline_color=colour,
+                fill_color=fm.Color(r=r, g=g, b=b, a=fill), thickness=1.0,
+                points=[fm.Point2(x=x, y=y), fm.Point2(x=x + w, y=y), fm.Point2(x=x + w, y=y + h),
+                        fm.Point2(x=x, y=y + h)]))
+            texts.append(fm.TextAnnotation(timestamp=stamp, position=fm.Point2(x=x, y=y + h), text=label,
+                                           font_size=10.0, text_color=colour,
+                                           background_color=fm.Color(r=0, g=0, b=0, a=0.4)))
         return fm.ImageAnnotations(points=points, texts=texts)
 
 

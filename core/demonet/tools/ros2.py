@@ -34,7 +34,7 @@ from typing import Any
 
 from demonet.contract import messages as m
 from demonet.runtime.bus import Bus
-from demonet.runtime.record import CellTap, block_label, block_rgb, jpeg
+from demonet.runtime.record import CellTap, block_label, block_rgb, jpeg, region_look
 
 MSG_DIR = Path(__file__).resolve().parent / "ros2"
 SEPARATOR = "=" * 80
@@ -108,7 +108,8 @@ def net_message(net: m.NetMsg, t_ns: int) -> dict[str, Any]:
 
 
 def annotations_message(obs: m.Observations, t_ns: int) -> dict[str, Any]:
-    """An Observations' tracked blocks as ``foxglove_msgs/msg/ImageAnnotations``."""
+    """An Observations' tracked blocks, and the demonstrator and rejected regions, as
+    ``foxglove_msgs/msg/ImageAnnotations``."""
     stamp = _time(t_ns)
     points, texts = [], []
     for o in obs.objects:
@@ -122,6 +123,16 @@ def annotations_message(obs: m.Observations, t_ns: int) -> dict[str, Any]:
         texts.append({"timestamp": stamp, "position": {"x": x, "y": max(0.0, y - 4)}, "text": block_label(o),
                       "font_size": 12.0, "text_color": colour, "background_color": {"r": 0.0, "g": 0.0, "b": 0.0,
                                                                                      "a": 0.6}})
+    for reg in obs.regions:  # the demonstrator and the rejected regions, as the Foxglove profile draws them
+        x, y, w, h = reg.bbox
+        (r, g, b), fill, label = region_look(reg)
+        colour = {"r": r, "g": g, "b": b, "a": 1.0}
+        points.append({"timestamp": stamp, "type": 2, "outline_color": colour, "outline_colors": [],
+                       "fill_color": {"r": r, "g": g, "b": b, "a": fill}, "thickness": 1.0,
+                       "points": [{"x": x, "y": y}, {"x": x + w, "y": y}, {"x": x + w, "y": y + h},
+                                  {"x": x, "y": y + h}]})
+        texts.append({"timestamp": stamp, "position": {"x": x, "y": y + h}, "text": label, "font_size": 10.0,
+                      "text_color": colour, "background_color": {"r": 0.0, "g": 0.0, "b": 0.0, "a": 0.4}})
     return {"circles": [], "points": points, "texts": texts}
 
 

@@ -52,7 +52,7 @@ class TrackingVision:
         if self.block_scale is None and self.tracker.block_px:
             self.block_scale = self.tracker.block_scale = self.tracker.block_px / img.shape[1]
         return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=objects,
-                              demo=frame.demo, segment=seg, initial=initial)
+                              demo=frame.demo, segment=seg, initial=initial, regions=list(self.tracker.regions))
 
     def blocks_in_image(self, image: Any) -> list[Block]:
         img = read_image(image) if isinstance(image, (str, Path)) else image

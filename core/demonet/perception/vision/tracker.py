@@ -156,6 +156,7 @@ class Tracker:
         self.stamps: deque = deque(maxlen=16)
         self.dt = 1.0 / 30
         self.segmenter = Segmenter()  # the demonstrator's region and the background's shift, frame to frame
+        self.regions: list[m.Region] = []  # the last frame's demonstrator and rejected regions (frame pixels)
         self.shift0: np.ndarray | None = None  # the background's shift less the blocks' offset, when they agreed
         self.unsteady = 0.0  # the camera's largest recent jump, frame to frame (pixels; decays)
 
@@ -231,7 +232,11 @@ class Tracker:
         self.width = img.shape[1]
         if self.block_px is None and self.block_scale:
             self.block_px = self.block_scale * self.width
-        blobs = sorted(self.segmenter(img), key=lambda b: -b.area)
+        blobs = sorted(self.segmenter(img, debug=True), key=lambda b: -b.area)  # (debug: the rejected regions
+        # too, for the overlay: a few per cent of the segmentation's time)
+        scene = self.segmenter.scene
+        self.regions = [m.Region("demonstrator", box) for box in scene.mover_boxes()] + \
+            [m.Region("rejected", r.bbox, r.reason) for r in scene.rejected if r.reason != "demonstrator"]
         matched: list[tuple[Track, Blob]] = []
         rest: list[Blob] = []
         mine: dict[str, list[Blob]] = {}
