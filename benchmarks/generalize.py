@@ -84,10 +84,13 @@ def main() -> int:
                 moved = sum(sc["start"][b] != sc["goal"][b] for b in sc["blocks"])
                 g = grounding_for(learned[demo]["lifted"], str(scene / "initial.png"), str(scene / "final.png"))
                 c0 = time.perf_counter()
-                reply = astar.plan(g.net, g.initial, g.final, Budget(max_seconds=30))
+                try:  # a scene the grounding has no plan for is a layout lost, not the end of the benchmark
+                    reply = astar.plan(g.net, g.initial, g.final, Budget(max_seconds=30))
+                    shortest += len(reply.plan) == moved
+                except Exception as exc:  # noqa: BLE001 - recorded with the layout
+                    failures.append(f"{seed}: no plan on the grounded net: {str(exc)[:120]}")
                 times.append(time.perf_counter() - c0)
                 sizes.append((len(g.net.places), len(g.net.transitions)))
-                shortest += len(reply.plan) == moved
                 out = root / task / f"imitation-{seed}"
                 p = run("imitate", str(learned[demo]["lifted"]), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png"), "--out", str(out), "--robot", args.robot)

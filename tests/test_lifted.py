@@ -77,12 +77,12 @@ def test_grounding_a_two_block_scene_anywhere_on_the_table():
 
 
 def test_a_block_half_a_block_from_its_goal_spot_is_moved_onto_it_and_spots_that_overlap_hold_one_block():
-    """A dropped block that came down 0.5 block beside where the goal wants it is not there (the truth allows
-    a quarter): its own spot, which overlaps the goal's. It is moved onto the goal spot, and nothing is set down
+    """Grounded precisely (the robot's camera after a fault), a dropped block that came down 0.5 block beside
+    where the goal wants it is not there (the truth allows a quarter): its own spot, which overlaps the goal's. It is moved onto the goal spot, and nothing is set down
     at a spot another block overlaps."""
     schemas = learned(paper_cases.two_block_exact()).schemas
-    g = ground(schemas, table(red=0.5, blue=2.0), tower(0.0, "red", "blue"))
-    assert sorted(g.spots.values()) == [0.0, 0.5, 2.0]  # within 0.3 a spot, not within 0.85 as before
+    g = ground(schemas, table(red=0.5, blue=2.0), tower(0.0, "red", "blue"), precise=True)
+    assert sorted(g.spots.values()) == [0.0, 0.5, 2.0]  # within 0.3 a spot (precise), not within 0.85
     reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=10))
     at = {x: s for s, x in g.spots.items()}
     assert reply.plan == [f"red_{at[0.5]}_to_{at[0.0]}", "blue_s3_onto_red"], reply.plan
@@ -94,6 +94,9 @@ def test_a_block_half_a_block_from_its_goal_spot_is_moved_onto_it_and_spots_that
     assert g.marking_of_scene(table(red=0.2, blue=2.1))["red_at_s1"] == 1
     with pytest.raises(GroundingError, match="at no spot of this scene"):
         g.marking_of_scene(table(red=1.2, blue=2.0))
+    # pictures through a wide lens (not precise): positions within 0.85 are one spot, as the start's
+    loose = ground(schemas, table(red=0.5, blue=2.0), tower(0.0, "red", "blue"))
+    assert sorted(loose.spots.values()) == [0.5, 2.0] and loose.marking_of_scene(table(red=0.1, blue=2.0))
 
 
 def test_the_papers_net_refuses_the_same_scene():

@@ -126,9 +126,10 @@ class Knock(Fault):
         if self.arg is not None:
             tries.insert(0, float(self.arg))
         dx = next((d for d in tries if abs(x0 + d) <= KNOCK_SPAN and all(abs(x0 + d - o) >= 1.2 for o in others)),
-                  tries[0])
+                  away * KNOCK_TRIES[0])
         w.set_block(moved, np.array([(x0 + dx) * BLOCK, 0.0, BLOCK / 2 + 0.0005]))
-        return f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks {'right' if dx > 0 else 'left'}"
+        asked = f" ({self.arg:g} asked: no room there)" if self.arg is not None and dx != self.arg else ""
+        return f"the {moved} block pushed off, to the table {abs(dx):.1f} blocks {'right' if dx > 0 else 'left'}{asked}"
 
 
 class Undo(Fault):
@@ -173,8 +174,8 @@ def parse_faults(items: list[str] | None, seed: int | None = None, steps: int = 
             out.append(KINDS[kind](rng.randint(1, max(1, steps))))
             continue
         kind, _, rest = item.partition("@")
-        step, _, arg_text = rest.partition(":")
-        if kind not in KINDS or not step.isdigit() or int(step) < 1:
+        step, colon, arg_text = rest.partition(":")
+        if kind not in KINDS or not (step.isascii() and step.isdigit()) or int(step) < 1 or (colon and not arg_text):
             raise ValueError(f"--fault {item!r}: KIND@STEP[:ARG] with KIND one of {', '.join(KINDS)} and STEP 1, "
                              f"2, ... (or 'random' with --seed)")
         try:

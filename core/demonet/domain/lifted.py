@@ -21,10 +21,13 @@ the paper's net only.
 
 **Grounding** (:meth:`LiftedLearner.ground`): a scene is the blocks of the start picture and of the goal
 picture (colour, position, what each rests on). Its table *spots* are the table positions of either
-picture (within ``MERGE``, 0.3 block, they are one spot: a block farther than that from where the goal wants
-it is not there). Spots closer than ``NEAR`` overlap: a block is set down at a spot only when every spot
-it overlaps is empty too (read arcs), so a block that came down half a block beside its goal spot (a drop)
-is moved onto it, and no two blocks are ever put into one another. The grounded net has, for every block X, the places
+picture (within 0.85 block they are one spot: pictures of one scene through a wide lens read a block's
+foot up to 0.4 block apart where a tall tower hides it). A *precise* grounding (the robot's own camera
+looking again after a fault, against the goal picture through the demonstrations' lens, which reads a
+resting block to a tenth) merges only within ``MERGE``, 0.3 block, the goal picture's positions first: a
+block half a block beside its goal spot (a drop) is not there, and is moved onto it. Spots closer than
+``NEAR`` overlap: a block is set down at a spot only when every spot it overlaps is empty too (read arcs), so
+no two blocks are ever put into one another. The grounded net has, for every block X, the places
 ``X at s`` (each spot), ``X on Y`` (each other block) and ``X free``, and ``s empty`` for every spot; its
 tokens are blocks. Every learned schema gives a transition for each binding of its variables; a schema
 never demonstrated gives none (from a demonstration of stacking alone, nothing is ever put on the
@@ -56,8 +59,9 @@ FORMAT = "demonet-lifted"
 VERSION = 1
 NEAR = 0.85  # block widths: a support is this close; two table spots closer than this overlap (one block
 # at a time in either)
-MERGE = 0.3  # block widths: table positions closer than this are one spot (a block is "at" a spot within
-# it: the ground truth allows a quarter block, the camera's reading of a block at rest varies by less than 0.1)
+MERGE = 0.3  # block widths: in a precise grounding, table positions closer than this are one spot (a block is
+# "at" a spot within it: the ground truth allows a quarter block, one camera's reading of a block at rest varies
+# by less than 0.1)
 BRIDGE_OFF = 0.4  # block widths: a block across two is this far from each support at least (a block on one
 # leans less: a tower seen from above drifts 0.25 a level)
 SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",
@@ -201,9 +205,10 @@ class Grounding:
     spots: dict[str, float]
     blocks: list[str]
     schemas: dict[str, dict[str, Any]] = field(default_factory=dict)  # the lifted model's, as grounded
+    within: float = NEAR  # block widths: a table position this close to a spot is at it (MERGE when precise)
 
     def spot_of(self, x: float) -> str | None:
-        return spot_near(self.spots, x)
+        return spot_near(self.spots, x, self.within)
 
     def marking(self, blocks: Iterable[Any], what: str = "picture") -> dict[str, int]:
         """The marking of a picture's blocks (a :class:`GroundingError` names a block in no place)."""
@@ -259,19 +264,19 @@ class Grounding:
         return marking, used
 
 
-def spot_near(spots: dict[str, float], x: float) -> str | None:
-    """The spot within ``MERGE`` of ``x`` (the nearest), or None."""
+def spot_near(spots: dict[str, float], x: float, within: float = NEAR) -> str | None:
+    """The spot within ``within`` of ``x`` (the nearest), or None."""
     best = min(spots, key=lambda s: abs(spots[s] - x), default=None)
-    return best if best is not None and abs(spots[best] - x) < MERGE else None
+    return best if best is not None and abs(spots[best] - x) < within else None
 
 
-def spots_of(*scenes: dict[str, SceneBlock]) -> dict[str, float]:
-    """The table positions of the scenes, one spot for positions within ``MERGE`` (the first seen wins),
+def spots_of(*scenes: dict[str, SceneBlock], within: float = NEAR) -> dict[str, float]:
+    """The table positions of the scenes, one spot for positions within ``within`` (the first seen wins),
     named s1, s2... from left to right."""
     xs: list[float] = []
     for scene in scenes:
         for s in scene.values():
-            if not s.on and all(abs(s.x - x) >= MERGE for x in xs):
+            if not s.on and all(abs(s.x - x) >= within for x in xs):
                 xs.append(s.x)
     return {f"s{i + 1}": round(x, 3) for i, x in enumerate(sorted(xs))}
 
@@ -283,11 +288,13 @@ def overlaps(spots: dict[str, float]) -> dict[str, list[str]]:
 
 def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
            goal: dict[str, SceneBlock], also: Iterable[dict[str, SceneBlock]] = (),
-           partial: bool = False) -> Grounding:
+           partial: bool = False, precise: bool = False) -> Grounding:
     """The grounded net of a scene, with the markings of its two pictures; ``also``: other pictures of the
     scene whose table positions are spots too (a robot that looks again keeps the spots it started with).
     ``partial``: the goal picture is a partial goal (``--goal at-least``): it may show fewer blocks than the
-    start, and its marking names only what it shows (:meth:`Grounding.partial_marking`)."""
+    start, and its marking names only what it shows (:meth:`Grounding.partial_marking`). ``precise``:
+    the scene's pictures come through one camera that reads a resting block to a tenth of a block: table
+    positions are one spot within ``MERGE`` (the goal's first), else within ``NEAR`` (the start's first)."""
     if partial and set(goal) - set(start):
         raise GroundingError(f"the goal picture shows {', '.join(sorted(set(goal) - set(start)))}, which the start "
                              f"picture does not ({', '.join(sorted(start))}): a partial goal may leave blocks out, "
@@ -301,7 +308,8 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                              "of shift, stack, unstack, restack, bridge)")
     blocks = sorted(start)
     also = list(also)  # read twice: for spots and for bridges
-    spots = spots_of(start, goal, *also)
+    within = MERGE if precise else NEAR
+    spots = spots_of(goal, start, *also, within=within) if precise else spots_of(start, goal, *also, within=within)
     net = PetriNet()
 
     def place(pid: str, location: str, relation: str, block: str, support: str = "", x: float | None = None,
@@ -371,7 +379,7 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
         goal_bridge = goal[b].supports if b in goal and len(goal[b].supports) == 2 else []
         if "bridge" in schemas and goal_bridge and all(not goal[u].on for u in goal_bridge):
             y, z = goal_bridge
-            at = {u: spot_near(spots, goal[u].x) for u in (y, z)}
+            at = {u: spot_near(spots, goal[u].x, within) for u in (y, z)}
             for s in spots:
                 if s in at.values():
                     continue
@@ -381,7 +389,7 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
                     [here, free, f"{y}_free", f"{z}_free", *read],
                     [on_place(b, f"{y}+{z}"), free, f"{s}_empty", *read], (here, on_place(b, f"{y}+{z}")),
                     f"move {b} from {s} across {y} at {at[y]} and {z} at {at[z]}")
-    g = Grounding(net, {}, {}, spots, blocks, dict(schemas))
+    g = Grounding(net, {}, {}, spots, blocks, dict(schemas), within)
     g.initial = g.marking_of_scene(start, "start picture")
     g.final = g.partial_marking(goal, "goal picture") if partial else g.marking_of_scene(goal, "goal picture")
     net.initial_marking = dict(g.initial)

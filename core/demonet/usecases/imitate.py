@@ -108,6 +108,8 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
               "final_marking_wanted": task.final, "plan": plan}
     run = ex.run(plan, task.final, initial=start, goal_mode=goal_mode)
     result.update(run.to_json())
+    if not reply.ok and not result["success"] and not result.get("problem"):  # no plan from the start itself
+        result["problem"] = f"no plan from {start}: {reply.error or 'the planner found none'}"
     goal, grounding, outside = task.final, task.grounding, run.outside
     exchanged = not task.grounded and outside is not None and outside.exchanged  # blocks exchanged places
     if exchanged:  # under a paper net, which cannot tell them apart
@@ -124,7 +126,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         bool(_schemas(task.model_net))
     if off:
         result["off_places"] = str(outside) if outside is not None else result["problem"]
-    regrounded, goal_blocks, spare, by_schemas = 0, list(task.goal_blocks), [], False
+    regrounded, goal_blocks, spare = 0, list(task.goal_blocks), []
     while (grounding is not None or exchanged or off) and (outside is not None or (off and not regrounded)) \
             and regrounded < max_replans:
         # a lifted model knows no absolute positions: a block somewhere new is a new spot of the scene, not a
@@ -141,7 +143,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         except Exception as exc:  # noqa: BLE001 - nothing to do from here: the result says why
             result["problem"] = f"grounded again from the camera's view: {exc}"
             break
-        goal, by_schemas = grounding.final, True
+        goal = grounding.final
         again = executor(grounding.net, plan_with).run(reply.plan, goal, goal_mode=goal_mode)
         outside = again.outside
         doc = again.to_json()
@@ -151,10 +153,11 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         result["replans"] = int(result.get("replans", 0)) + 1
     if regrounded:
         result["regrounded"] = regrounded
-    if not task.grounded and not exchanged and not result["success"] and (outside is not None or stuck):
-        # no schema applied (or none carried it through): a person is asked to show a way on from here
-        if by_schemas and scenes is not None:
-            scenes.use_net(task.net, None)  # the paper net's places again, for the correction and --resume
+    if off and regrounded and scenes is not None and not result["success"]:
+        scenes.use_net(task.net, None)  # the paper net's places again, for the correction and --resume
+    if not task.grounded and not exchanged and not result["success"] and (outside is not None or stuck or off):
+        # no schema applied, or the plan grounded from them did not get there (refused, no plan, a step that
+        # failed): a person is asked to show a way on from here
         result["situation"] = situation(result["problem"], expected, task.net)
     return _conclude(result, out, world, films, asked)
 
@@ -188,7 +191,10 @@ def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any
     else:
         schemas = grounding.schemas
     now = scene_of(looks.look(), "camera's view")
-    g = ground(schemas, now, scene_of(goal_blocks, "goal picture"), also=spare, partial=goal_mode != "exact")
+    # under a paper net, the goal picture and the robot's view come through the demonstrations' lens: a block
+    # half a block from where the goal has it is not there (a precise grounding)
+    g = ground(schemas, now, scene_of(goal_blocks, "goal picture"), also=spare, partial=goal_mode != "exact",
+               precise=task.grounding is None)
     scenes.use_net(g.net, g)
     return g, plan_with
 

@@ -56,6 +56,9 @@ def _positions(blocks: list[Seen]) -> list[tuple[str, float, float]]:
 CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
 # tower's crossings and lifts stop there
 
+AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
+# it is in no place (a drop short of it, say: the ground truth allows a quarter block; the camera's reading of a
+# block at rest varies by less than a tenth)
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 
@@ -212,6 +215,10 @@ class SimRobot:
             if not self._in_place(s):  # the geometry the steps use disagrees with the vision's label
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - x):.1f} blocks from "
                                  f"{s.block.state.location}, where no demonstration left one")
+            if self._aim is not None and p == self._aim[2] and _name(s.block.colour) == self._aim[0] and \
+                    abs(s.world[0] / BLOCK - self._aim[1]) > AIMED:  # the vision's label, not where it was to be
+                raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - self._aim[1]):.1f} blocks "
+                                 f"from where its step was to set it down ({self._net.places[p].meaning})")
             out[p] += 1
         return dict(out)
 
@@ -311,7 +318,7 @@ class SimRobot:
         self._ready()
         self._grounding = grounding
         self._net = net if net is not None else self._model_net
-        self._seen, self._exchanged = None, ""  # a scene's tokens are blocks: nothing exchanged to tell
+        self._seen, self._exchanged, self._aim = None, "", None  # a scene's tokens are blocks: nothing exchanged
 
     def _ready(self) -> None:
         if self.model_dir is None:
@@ -433,7 +440,7 @@ class SimRobot:
                 layout = self.layout_from_picture(read_image(initial))
             goal_layout = self.layout_from_picture(read_image(final))
         self._goal_layout = goal_layout
-        self._seen, self._exchanged = None, ""
+        self._seen, self._exchanged, self._aim = None, "", None
         self.setup_world(layout)
         self._record()
 
@@ -483,6 +490,7 @@ class SimRobot:
         return ok, report
 
     _begun = False  # the arm has begun the step in hand (errors before it leave the step not begun)
+    _aim: tuple[str, float, str] | None = None  # the block the last step set down on the table: (name, x, place)
     _last_moved: str | None = None
     _last_start: np.ndarray | None = None
 
@@ -504,6 +512,9 @@ class SimRobot:
         mv = self._move(t, blocks)
         colour, g0, g1, lift, lift0, lift1, high, path, dst, dst_place = (
             mv.colour, mv.g0, mv.g1, mv.lift, mv.lift0, mv.lift1, mv.high, mv.path, mv.dst, mv.dst_place)
+        # where the block is to be set down on the table: the look after the step holds it to that (AIMED)
+        self._aim = (_name(mv.block.block.colour), float(mv.goal[0]) / BLOCK, dst_place) \
+            if dst.table_spot and self._grounding is None else None
         goal, start = mv.goal, mv.start
         if colour in self.world.blocks:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)

@@ -36,6 +36,9 @@ from .world import JacoWorld, WorldOptions
 
 log = logging.getLogger("demonet.robot.jaco")
 
+AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
+# it is in no place (a drop short of it, say: the ground truth allows a quarter block; the camera's reading of a
+# block at rest varies by less than a tenth)
 LIFT = 0.015  # m: a block is lifted clear before the learned motion and set down after it
 CEILING = REACH_Z[1] - GRIP[2] - 0.005  # m: the highest a held block's centre goes (the arm's reach)
 NEAR = 0.85  # block widths: a block within this of its location's x is in its place
@@ -109,6 +112,7 @@ class JacoRobot:
         self._seen: tuple[dict[str, int], dict[str, str]] | None = None
         self._exchanged = ""
         self._last_moved: str | None = None
+        self._aim: tuple[str, float, str] | None = None  # the block the last step set down on the table
         self._last_start: np.ndarray | None = None
         self._begun = False
 
@@ -182,6 +186,10 @@ class JacoRobot:
             if x is not None and abs(s.world[0] / BLOCK - x) > NEAR:
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - x):.1f} blocks from "
                                  f"{s.block.state.location}, where no demonstration left one")
+            if self._aim is not None and p == self._aim[2] and _name(s.block.colour) == self._aim[0] and \
+                    abs(s.world[0] / BLOCK - self._aim[1]) > AIMED:  # the vision's label, not where it was to be
+                raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - self._aim[1]):.1f} blocks "
+                                 f"from where its step was to set it down ({self._net.places[p].meaning})")
             out[p] += 1
         return dict(out)
 
@@ -201,7 +209,7 @@ class JacoRobot:
         self._ready()
         self._grounding = grounding
         self._net = net if net is not None else self._model_net
-        self._seen, self._exchanged = None, ""
+        self._seen, self._exchanged, self._aim = None, "", None
 
     def _grounded_marking(self, blocks: list[Seen]) -> dict[str, int]:
         """A grounded net's marking: who rests on whom, and at which spot, from where the camera puts them."""
@@ -340,7 +348,7 @@ class JacoRobot:
             else:
                 layout = self.layout_from_picture(read_image(initial))
             self._goal_layout = self.layout_from_picture(read_image(final))
-        self._seen, self._exchanged = None, ""
+        self._seen, self._exchanged, self._aim = None, "", None
         self.setup_world(layout)
         self._record()
 
@@ -523,6 +531,11 @@ class JacoRobot:
                                    "last look (the net's places do not tell blocks apart)")
                 raise ExecutionError(self._exchanged)
         colour, block, start, goal, lift0, grips = self._move(t, blocks, now)
+        dst_place = t.moved[1] if t.moved else ""
+        # where the block is to be set down on the table: the look after the step holds it to that (AIMED)
+        self._aim = (_name(block.block.colour), float(goal[0]) / BLOCK, dst_place) \
+            if dst_place in self._net.places and self._net.places[dst_place].table_spot and self._grounding is None \
+            else None
         if colour in self.world.blocks:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         self._begun = True
