@@ -113,14 +113,15 @@ def test_every_case_holds_in_the_simulator_with_textured_blocks_and_a_glove(tmp_
 
 
 def test_a_robot_arm_demonstrating_in_the_simulator_gives_the_paper_nets(tmp_path):
-    """The NAO-style arm itself carries the 2-block task, its tap and the tower of three out under physics
-    (``--demonstrator nao``, wooden-looking blocks), as a teleoperated robot demonstrates: from behind its
-    shoulder the camera sees the arm cross in front of blocks it does not take, lift a block slowly (the
-    only one at rest then), set blocks down from a centimetre above. The paper's nets come out of the films
-    alone, and every case they serve plans from its pictures."""
+    """The NAO-style arm itself carries the 2-block task, its tap, the tower of three and the two stacks out
+    under physics (``--demonstrator nao``, wooden-looking blocks), as a teleoperated robot demonstrates: from
+    behind its shoulder the camera sees the arm cross in front of blocks it does not take, lift a block slowly
+    (the only one at rest then), set blocks down from a centimetre above and let go slowly (the block it set
+    down half hidden by the gripper as it comes to rest). The paper's nets come out of the films alone, and
+    every case they serve plans from its pictures."""
     c = with_look(conditions_for("", seed=1), "wood", "nao")
     videos = film_set("sim", c, (320, 240), tmp_path / "films",
-                      scenarios=("2block-exact", "2block-tap", "tower-of-three"))
+                      scenarios=("2block-exact", "2block-tap", "tower-of-three", "4block-two-stacks"))
     results = check_cases(videos, tmp_path / "models")
     bad = [f"{r.case}: {r}" for r in results if not r.holds]
-    assert len(results) == 5 and not bad, "\n".join(bad)
+    assert len(results) == 6 and not bad, "\n".join(bad)

@@ -78,6 +78,8 @@ class Labeller(Protocol):
 
 
 HISTORY = 64  # positions kept per track (a few seconds at the highest frame rate)
+UNVEIL_SECONDS = 1.5  # after a motion ends, a block that shows itself more is read again this long
+UNVEIL_AREA = 1.2  # ... when it shows this much more of itself than when it came to rest
 
 
 @dataclass
@@ -146,6 +148,7 @@ class Tracker:
         self.table_v: float | None = None
         self.width = 0
         self.in_motion = False
+        self.ended_at = -np.inf  # the stamp at which the last motion ended
         self.motion_start: dict[str, np.ndarray] = {}
         self.before: dict[str, m.State] = {}
         self.trajectory: dict[str, list[m.TrajectoryPoint]] = {}
@@ -549,7 +552,7 @@ class Tracker:
                     self.trajectory.setdefault(t.colour, []).append(m.TrajectoryPoint(stamp, float(t.pos[0]),
                                                                                      float(t.pos[1])))
             if settled:
-                seg = self._end_motion()
+                seg = self._end_motion(stamp)
         elif settled and not any(t.moving for t in tracks):
             n = self.rest_frames
             for t in tracks:  # at rest: refresh rest positions (against compression noise, never creeping)
@@ -557,6 +560,8 @@ class Tracker:
                 # never while a hand is on it (it may be being pushed), never creeping from where it settled
                 if t.rest_anchor is None:
                     t.rest_pos = now
+                elif self._unveiled(t, now, stamp):
+                    t.rest_pos, t.rest_anchor, t.rest_area = now, now.copy(), t.area
                 elif (t.visible and not t.occluded and (t.blob is None or t.blob.mover <= 0.5)
                       and np.linalg.norm(now - t.rest_anchor) < 0.03):
                     t.rest_pos = now
@@ -625,9 +630,22 @@ class Tracker:
             pts.append(m.TrajectoryPoint(stamp - (len(back) - i) * dt, float(pos[0]), float(pos[1])))
         return pts
 
-    def _end_motion(self) -> m.MotionSegment | None:
+    def _unveiled(self, t: Track, now: np.ndarray, stamp: float) -> bool:
+        """A block that came to rest partly hidden — a robot's gripper still on it as the motion ended, slow to
+        let go — and that shows itself more now (``UNVEIL_AREA`` of the area it rested with), still, near
+        where it settled: its rest is read again from what shows, shortly after the motion only (so that a
+        slow push later is still a push). Else the gripper's last millimetres read as the block's place, and
+        the difference as a motion the next time something moves."""
+        if stamp - self.ended_at > UNVEIL_SECONDS or not (t.visible and not t.occluded and t.rest_area):
+            return False
+        recent = np.asarray(list(t.history)[-self.rest_frames:])
+        return (t.area >= UNVEIL_AREA * t.rest_area and float(np.linalg.norm(now - t.rest_anchor)) < 0.3
+                and float(np.abs(recent - now).max()) < 0.03)
+
+    def _end_motion(self, stamp: float) -> m.MotionSegment | None:
         tracks = list(self.tracks.values())
         n = self.rest_frames
+        self.ended_at = stamp
         for t in tracks:
             t.rest_pos = np.mean(list(t.history)[-n:], axis=0)
             t.rest_anchor = t.rest_pos.copy()
