@@ -162,11 +162,14 @@ class Robot(Protocol):
 class OutsideNet(RuntimeError):
     """What a robot sees is no marking of its net: a block in a state no demonstration showed, or held, or
     (``exchanged``) blocks that exchanged places since its last look, which a net whose places count blocks
-    cannot tell apart. Raised by ``Robot.observe``; passed through the guard unchanged."""
+    cannot tell apart. ``block``: the colour of a block the robot takes to be off its place although the
+    vision names one (set down too far from where its step aimed), which a situation then shows as not in
+    place. Raised by ``Robot.observe``; passed through the guard unchanged."""
 
-    def __init__(self, message: str, exchanged: bool = False):
+    def __init__(self, message: str, exchanged: bool = False, block: str = ""):
         super().__init__(message)
         self.exchanged = exchanged
+        self.block = block
 
 
 # ------------------------------------------------------------------ a robot's capabilities

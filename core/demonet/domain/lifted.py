@@ -334,7 +334,7 @@ def ground(schemas: dict[str, dict[str, Any]], start: dict[str, SceneBlock],
     for s, x in spots.items():
         place(f"{s}_empty", s, "none", "", x=x, label=f"{s} ({x:+.1f}) empty")
 
-    near = overlaps(spots)
+    near = overlaps(spots) if precise else {s: [] for s in spots}  # (merged within NEAR: none overlap)
 
     def room(s2: str, leaving: str = "") -> list[str]:
         """The places read to set a block down at ``s2``: every spot it overlaps empty (the one the block

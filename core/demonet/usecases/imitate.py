@@ -75,7 +75,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
         vis = pm.create("vision", pm.for_model("vision", model_dir, vision), {"model_dir": str(model_dir),
                                                                               "learn": False})
         sit = situation_of(looks.look() if looks is not None else [], net, vis, world, problem, expected,
-                           model_dir, final)
+                           model_dir, final, off=off_block)
         write_situation(out, sit)
         if films is not None:
             films.snapshot(out / "situation.png")
@@ -111,6 +111,7 @@ def imitate(robot: Any, model_dir: str | Path, initial: Any, final: Any, out: st
     if not reply.ok and not result["success"] and not result.get("problem"):  # no plan from the start itself
         result["problem"] = f"no plan from {start}: {reply.error or 'the planner found none'}"
     goal, grounding, outside = task.final, task.grounding, run.outside
+    off_block = outside.block if outside is not None else ""  # a block the robot takes to be off its place
     exchanged = not task.grounded and outside is not None and outside.exchanged  # blocks exchanged places
     if exchanged:  # under a paper net, which cannot tell them apart
         result["exchanged"] = str(outside)
@@ -200,11 +201,12 @@ def _ground_again(robot: Any, looks: Any, scenes: Any, task: Any, grounding: Any
 
 
 def situation_of(blocks: list[Block], net: Any, vision: Any, world: Any, problem: str, expected: dict[str, int],
-                 model_dir: Any, final: Any) -> Situation:
+                 model_dir: Any, final: Any, off: str = "") -> Situation:
     """What the robot sees, written for the person asked to demonstrate a way out of it: every block (colour,
     state, place, position as seen, where the world really has it, and ``in_place``: whether the robot takes
-    it to be in that place, by its own geometry), the marking the plan needed there (``expected``) and the
-    meaning of those places (location, relation, x in blocks)."""
+    it to be in that place, by its own geometry; never the ``off`` block, which the robot said is off its place),
+    the marking the plan needed there (``expected``) and the meaning of those places (location, relation, x in
+    blocks)."""
     from demonet.domain.lifted import block_name
 
     out = []
@@ -220,7 +222,8 @@ def situation_of(blocks: list[Block], net: Any, vision: Any, world: Any, problem
         out.append(SituationBlock(colour=colour, state=b.state.describe() if b.state is not None else None,
                                   place=place.id if place is not None else None, world_m=seen, truth_m=truth_m,
                                   x_blocks=round(truth[0] / BLOCK_M, 3),
-                                  in_place=place is not None and (lx is None or abs(x - lx) <= NEAR)))
+                                  in_place=place is not None and (lx is None or abs(x - lx) <= NEAR)
+                                  and not (off and colour == block_name(off))))
     places = {}
     for pid in sorted(set(expected) | {b.place for b in out if b.place}):
         p = net.places[pid]

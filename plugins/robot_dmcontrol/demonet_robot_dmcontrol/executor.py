@@ -57,8 +57,8 @@ CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = Â
 # tower's crossings and lifts stop there
 
 AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
-# it is in no place (a drop short of it, say: the ground truth allows a quarter block; the camera's reading of a
-# block at rest varies by less than a tenth)
+# it is in no place (a drop short of it, say). The ground truth allows a quarter block: one 0.25-0.3 off passes
+# here and fails by truth, the margin kept for the camera's reading of a block at rest (it varies by ~0.1)
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 
@@ -218,7 +218,8 @@ class SimRobot:
             if self._aim is not None and p == self._aim[2] and _name(s.block.colour) == self._aim[0] and \
                     abs(s.world[0] / BLOCK - self._aim[1]) > AIMED:  # the vision's label, not where it was to be
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - self._aim[1]):.1f} blocks "
-                                 f"from where its step was to set it down ({self._net.places[p].meaning})")
+                                 f"from where its step was to set it down ({self._net.places[p].meaning})",
+                                 block=s.block.colour)
             out[p] += 1
         return dict(out)
 

@@ -37,8 +37,8 @@ from .world import JacoWorld, WorldOptions
 log = logging.getLogger("demonet.robot.jaco")
 
 AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
-# it is in no place (a drop short of it, say: the ground truth allows a quarter block; the camera's reading of a
-# block at rest varies by less than a tenth)
+# it is in no place (a drop short of it, say). The ground truth allows a quarter block: one 0.25-0.3 off passes
+# here and fails by truth, the margin kept for the camera's reading of a block at rest (it varies by ~0.1)
 LIFT = 0.015  # m: a block is lifted clear before the learned motion and set down after it
 CEILING = REACH_Z[1] - GRIP[2] - 0.005  # m: the highest a held block's centre goes (the arm's reach)
 NEAR = 0.85  # block widths: a block within this of its location's x is in its place
@@ -189,7 +189,8 @@ class JacoRobot:
             if self._aim is not None and p == self._aim[2] and _name(s.block.colour) == self._aim[0] and \
                     abs(s.world[0] / BLOCK - self._aim[1]) > AIMED:  # the vision's label, not where it was to be
                 raise OutsideNet(f"the {s.block.colour} block lies {abs(s.world[0] / BLOCK - self._aim[1]):.1f} blocks "
-                                 f"from where its step was to set it down ({self._net.places[p].meaning})")
+                                 f"from where its step was to set it down ({self._net.places[p].meaning})",
+                                 block=s.block.colour)
             out[p] += 1
         return dict(out)
 
