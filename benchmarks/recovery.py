@@ -2,7 +2,7 @@
 at each step, N seeds each, with `--corrections auto`: truth-judged success, re-plans, corrections asked
 for; then the same runs again with the corrected model (corrections asked for should be 0).
 
-    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--tasks 2block,3block] [--kinds drop,knock,undo,swap] [--jobs 2] [--robot jaco]
+    .venv/bin/python benchmarks/recovery.py [--seeds 1] [--first-seed 0] [--tasks 2block,3block] [--kinds drop,knock,undo,swap] [--jobs 2] [--robot jaco]
 
 Each run is `demonet imitate MODEL --initial I --final F --fault KIND@STEP --corrections auto`, a process
 of its own, on a fresh copy of the learned model; the second pass runs it again on the corrected model.
@@ -63,6 +63,7 @@ def faults(kind: str, step: int, seed: int, landing: str) -> tuple[str, str]:
 def main() -> int:
     p = argparse.ArgumentParser()
     p.add_argument("--seeds", type=int, default=1)
+    p.add_argument("--first-seed", type=int, default=0, help="the first seed (runs of seeds 0-4 and 5-9 make ten)")
     p.add_argument("--tasks", default="2block,3block")
     p.add_argument("--kinds", default="drop,knock,undo,swap")
     p.add_argument("--learner", default="paper", help="paper (default) or lifted")
@@ -93,7 +94,8 @@ def main() -> int:
 
             shipped = yaml.safe_load((Path(__import__("demonet_kit").__file__).parent / "scenarios" /
                                       f"{scenario}.yaml").read_text())  # the kit's since it left the core
-            for seed in range(args.seeds):
+            seeds = range(args.first_seed, args.first_seed + args.seeds)
+            for seed in seeds:
                 start = tmp / task / f"start-{seed}.yaml"
                 start.write_text(yaml.safe_dump(
                     {**shipped, "moves": [], "name": f"start-{seed}",
@@ -122,10 +124,10 @@ def main() -> int:
             for kind in args.kinds.split(","):
                 for step in range(1, steps + 1):
                     with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-                        pairs = list(pool.map(lambda seed: pair(kind, step, seed), range(args.seeds)))
+                        pairs = list(pool.map(lambda seed: pair(kind, step, seed), seeds))
                     first, second = [a for a, _ in pairs], [b for _, b in pairs]
                     n = len(first)
-                    for seed, (a, b) in enumerate(pairs):
+                    for seed, (a, b) in zip(seeds, pairs):
                         if not (a.get("truth_success") and b.get("truth_success")):
                             print(f"  seed {seed}: 1st {a['fault']} {a.get('problem') or 'truth ' + str(a.get('truth_success'))}"
                                   f" | 2nd {b['fault']} {b.get('problem') or 'truth ' + str(b.get('truth_success'))}",
