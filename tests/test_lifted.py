@@ -82,7 +82,7 @@ def test_a_block_half_a_block_from_its_goal_spot_is_moved_onto_it_and_spots_that
     at a spot another block overlaps."""
     schemas = learned(paper_cases.two_block_exact()).schemas
     g = ground(schemas, table(red=0.5, blue=2.0), tower(0.0, "red", "blue"), precise=True)
-    assert sorted(g.spots.values()) == [0.0, 0.5, 2.0]  # within 0.3 a spot (precise), not within 0.85
+    assert sorted(g.spots.values()) == [0.0, 0.5, 2.0]  # within 0.2 a spot (precise), not within 0.85
     reply = planner("astar").plan(g.net, g.initial, g.final, Budget(max_seconds=10))
     at = {x: s for s, x in g.spots.items()}
     assert reply.plan == [f"red_{at[0.5]}_to_{at[0.0]}", "blue_s3_onto_red"], reply.plan
@@ -90,8 +90,8 @@ def test_a_block_half_a_block_from_its_goal_spot_is_moved_onto_it_and_spots_that
     move = g.net.transitions[f"blue_s3_to_{at[0.0]}"]
     assert move.inputs.get(f"{at[0.5]}_empty") == 1 == move.outputs.get(f"{at[0.5]}_empty")  # read, not taken
     assert move.id not in g.net.enabled(g.initial)
-    # a reading within 0.3 of a spot is at it (the camera's noise), farther is not
-    assert g.marking_of_scene(table(red=0.2, blue=2.1))["red_at_s1"] == 1
+    # a reading within 0.2 of a spot is at it (the camera's noise), farther is not
+    assert g.marking_of_scene(table(red=0.15, blue=2.1))["red_at_s1"] == 1
     with pytest.raises(GroundingError, match="at no spot of this scene"):
         g.marking_of_scene(table(red=1.2, blue=2.0))
     # pictures through a wide lens (not precise): positions within 0.85 are one spot, as the start's

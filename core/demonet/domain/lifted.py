@@ -24,7 +24,7 @@ picture (colour, position, what each rests on). Its table *spots* are the table 
 picture (within 0.85 block they are one spot: pictures of one scene through a wide lens read a block's
 foot up to 0.4 block apart where a tall tower hides it). A *precise* grounding (the robot's own camera
 looking again after a fault, against the goal picture through the demonstrations' lens, which reads a
-resting block to a tenth) merges only within ``MERGE``, 0.3 block, the goal picture's positions first: a
+resting block to a tenth) merges only within ``MERGE``, 0.2 block, the goal picture's positions first: a
 block half a block beside its goal spot (a drop) is not there, and is moved onto it. Spots closer than
 ``NEAR`` overlap: a block is set down at a spot only when every spot it overlaps is empty too (read arcs), so
 no two blocks are ever put into one another. The grounded net has, for every block X, the places
@@ -59,9 +59,9 @@ FORMAT = "demonet-lifted"
 VERSION = 1
 NEAR = 0.85  # block widths: a support is this close; two table spots closer than this overlap (one block
 # at a time in either)
-MERGE = 0.3  # block widths: in a precise grounding, table positions closer than this are one spot (a block is
-# "at" a spot within it: the ground truth allows a quarter block, one camera's reading of a block at rest varies
-# by less than 0.1)
+MERGE = 0.2  # block widths: in a precise grounding, table positions closer than this are one spot (a block is
+# "at" a spot within it: inside the ground truth's quarter block by a camera's error at rest; at 0.3 a drop that
+# came down 0.3 block from the goal picture's position was taken as there and failed by the truth)
 BRIDGE_OFF = 0.4  # block widths: a block across two is this far from each support at least (a block on one
 # leans less: a tower seen from above drifts 0.25 a level)
 SCHEMAS = {("table", "table"): "shift", ("table", "block"): "stack", ("block", "table"): "unstack",

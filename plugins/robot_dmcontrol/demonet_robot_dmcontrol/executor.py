@@ -56,9 +56,9 @@ def _positions(blocks: list[Seen]) -> list[tuple[str, float, float]]:
 CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = ±0.2 m, measured); a tall
 # tower's crossings and lifts stop there
 
-AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
-# it is in no place (a drop short of it, say). The ground truth allows a quarter block: one 0.25-0.3 off passes
-# here and fails by truth, the margin kept for the camera's reading of a block at rest (it varies by ~0.1)
+AIMED = 0.25  # block widths: a block a step set down on the table lies within this of where the step aimed, or
+# it is in no place (a drop short of it, say): the ground truth's quarter block. A block the arm set down right
+# but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 

@@ -36,9 +36,9 @@ from .world import JacoWorld, WorldOptions
 
 log = logging.getLogger("demonet.robot.jaco")
 
-AIMED = 0.3  # block widths: a block a step set down on the table lies within this of where the step aimed, or
-# it is in no place (a drop short of it, say). The ground truth allows a quarter block: one 0.25-0.3 off passes
-# here and fails by truth, the margin kept for the camera's reading of a block at rest (it varies by ~0.1)
+AIMED = 0.25  # block widths: a block a step set down on the table lies within this of where the step aimed, or
+# it is in no place (a drop short of it, say): the ground truth's quarter block. A block the arm set down right
+# but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
 LIFT = 0.015  # m: a block is lifted clear before the learned motion and set down after it
 CEILING = REACH_Z[1] - GRIP[2] - 0.005  # m: the highest a held block's centre goes (the arm's reach)
 NEAR = 0.85  # block widths: a block within this of its location's x is in its place
