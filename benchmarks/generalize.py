@@ -2,12 +2,15 @@
 learner from the simulator's films of three demonstrations, imitated on scenes they never showed.
 
     .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33,bridge3] [--robot jaco]
+        [--spread table]
 
 Per task, ``--layouts`` seeded random layouts (`demonet demonstrate --blocks N --seed S --goal G`): the
 imitation in the simulator (`demonet imitate`, goal given as a picture) judged by the camera (`success`)
 and by the simulator's ground truth (`truth_success`), the plan's length against the blocks the goal moves,
 planning time (astar on the grounded net, the median) and the grounded net's size. Then the same pictures
-with the paper's learner (a model learned from the same film): how many it refuses."""
+with the paper's learner (a model learned from the same film): how many it refuses. ``--spread table``: the
+layouts over the whole table the wide lens sees, the outermost two blocks at its edges (`demonstrate --spread
+table`)."""
 
 from __future__ import annotations
 
@@ -57,6 +60,7 @@ def main() -> int:
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
+    ap.add_argument("--spread", default="", choices=["", "table"], help="table: layouts over the whole table")
     args = ap.parse_args()
     tasks = [t for t in args.tasks.split(",") if t]
     from demonet.interfaces import Budget
@@ -76,7 +80,7 @@ def main() -> int:
             for i in range(args.layouts):
                 seed = args.first_seed + i
                 scene = root / task / f"scene-{seed}"
-                extra = ["--colours", colours] if colours else []
+                extra = (["--colours", colours] if colours else []) + (["--spread", args.spread] if args.spread else [])
                 p = run("demonstrate", "--blocks", str(n), "--seed", str(seed), "--goal", goal, *extra,
                         "--out", str(scene))
                 assert p.returncode == 0, p.stderr
@@ -105,7 +109,7 @@ def main() -> int:
                 p = run("plan", str(learned[demo]["paper"]), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png"))
                 refused += p.returncode != 0
-            row = {"robot": args.robot, "task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
+            row = {"robot": args.robot, "spread": args.spread or "middle", "task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
                    "camera_success": ok, "truth_success": truth, "shortest": shortest,
                    "plan_ms_median": round(1000 * statistics.median(times), 1),
                    "plan_ms_max": round(1000 * max(times), 1),

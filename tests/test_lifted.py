@@ -252,6 +252,29 @@ def test_scene_layouts_are_seeded_and_their_goals_are_what_they_say():
             parse_goal(bad, 6)
 
 
+def test_a_layout_spread_over_the_whole_table_has_blocks_at_both_edges_and_its_stacks_where_they_show():
+    """--spread table (issue #28): the outermost blocks at the wide lens's table edges, each stack's foot
+    where the whole stack shows in the picture (a stack's top leans outward in the perspective)."""
+    from demonet_kit.layouts import GAP, LEAN, TABLE_SPAN
+
+    for seed in range(20):
+        for n, goal in ((6, "tower:6"), (6, "stacks:3,3"), (4, "tower:4@0"), (2, "tower:2@free"), (3, "bridge")):
+            sc = scene(n, seed, goal, spread="table")
+            xs = sorted(x for x, _ in sc["start"].values())
+            assert xs[0] == -TABLE_SPAN and xs[-1] == TABLE_SPAN, (seed, goal, xs)
+            assert all(q - p >= GAP for p, q in zip(xs, xs[1:]))
+            feet = {x for x, lv in sc["goal"].values() if lv == 0 and any(
+                lv2 > 0 and abs(x2 - x) < 0.7 for x2, lv2 in sc["goal"].values())}
+            for foot in feet:
+                height = 1 + max(lv for x, lv in sc["goal"].values() if abs(x - foot) < 0.7)
+                assert abs(foot) <= TABLE_SPAN - LEAN * (height - 1) + 1e-9, (seed, goal, foot, height)
+    at = scene(4, 3, "tower:4@0", spread="table")  # a tower at X: no block that stays is in its way
+    assert all(abs(x) >= GAP for b, (x, _) in at["start"].items() if at["goal"][b] == at["start"][b])
+    assert scene(6, 3, "tower:6") == scene(6, 3, "tower:6", spread="")  # the default layouts as they were
+    with pytest.raises(LayoutError, match="--spread"):
+        scene(3, 1, "tower:3", spread="wall")
+
+
 def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demonet_cmd):
     from demonet.pnml import read_pnml
 

@@ -55,7 +55,7 @@ def film_scene(args: argparse.Namespace) -> dict[str, Any]:
     from .layouts import film_scene as film_layouts, scene
 
     sc = scene(args.blocks, args.seed, args.goal or f"tower:{args.blocks}",
-               [c.strip() for c in args.colours.split(",")] if args.colours else None)
+               [c.strip() for c in args.colours.split(",")] if args.colours else None, spread=args.spread)
     return film_layouts(sc, args.out, lambda scenario, folder: film(args, scenario, folder))
 
 
@@ -94,6 +94,9 @@ def demonstrate_arguments(s: argparse.ArgumentParser) -> None:
                                                 "row, bridge (default: a tower of all the blocks)")
     s.add_argument("--colours", default=None, help="with --blocks: the blocks' colours, comma-separated (default: "
                                                    "red, green, blue, yellow, magenta, cyan, as many as blocks)")
+    s.add_argument("--spread", choices=["table"], default="",
+                   help="with --blocks: table lays the blocks out over the whole table the wide lens sees, the "
+                        "outermost two at its edges (default: within 4.2 block widths of the centre)")
     s.add_argument("--fps", type=int, default=None, help="frame rate (default: the scenario's)")
     s.add_argument("--look", default=None, help="how the blocks look: plain (default), muted, wood, printed")
     s.add_argument("--demonstrator", default=None,

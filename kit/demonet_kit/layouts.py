@@ -13,7 +13,8 @@ start and the goal: their pictures are ``initial.png`` and ``final.png``), with 
                     spot no block starts on (the 3-block task's arrangement, anywhere; 3 or 4 blocks)
 
 Blocks not named by the goal stay where they start. Positions are in metres (``positions`` of a scenario:
-block centres, blocks 5 cm).
+block centres, blocks 5 cm). ``--spread table`` lays the blocks out over the whole table the scenes' wide
+lens sees, the outermost two at its edges (±``TABLE_SPAN``); by default they start within ±``SPAN``.
 """
 
 from __future__ import annotations
@@ -25,6 +26,14 @@ from typing import Any
 BLOCK_M = 0.05  # a block's edge in metres (the unit of a scenario's ``positions``)
 COLOURS = ("red", "green", "blue", "yellow", "magenta", "cyan")  # a scene's blocks' colours, in order (or --colours)
 SPAN = 4.2  # block widths either side of the table's centre that blocks are laid out in
+# --spread table: the outermost blocks' centres this far out, at the table's edges as the scenes' wide lens
+# sees them: its table line on the blocks' plane is ±8.1 block widths (benchmarks/reach.py), but a block's
+# near corners lean outward in the perspective, so a block on the table is whole in the picture up to 6.8,
+# with a margin (16 px at 640x480, away from the border where the demonstrator comes in) up to 6.6
+TABLE_SPAN = 6.6
+LEAN = 0.4  # block widths: a stack's top leans this much farther out a level, so a stack of h stands within
+#             ±(TABLE_SPAN - LEAN * (h - 1)) to be whole in the picture (a tower of six within ±4.6)
+SPREADS = ("", "table")
 GAP = 1.6  # block widths between two blocks' centres on the table, at least
 BRIDGE = 1.2  # block widths between a bridge's supports' centres (the 3-block task's CL and CR)
 
@@ -33,18 +42,23 @@ class LayoutError(ValueError):
     pass
 
 
-def random_xs(n: int, rng: random.Random, avoid: list[float] | None = None, clear: float = GAP) -> list[float]:
-    """``n`` table positions (block widths) at least ``GAP`` apart, and ``clear`` from those in ``avoid``."""
+def random_xs(n: int, rng: random.Random, avoid: list[float] | None = None, clear: float = GAP,
+              span: float = SPAN, ends: bool = False) -> list[float]:
+    """``n`` table positions (block widths, within ±``span``) at least ``GAP`` apart, and ``clear`` from those
+    in ``avoid``; ``ends``: two of them at -``span`` and +``span`` (in a seeded place of the list)."""
     avoid = list(avoid or [])
     for _ in range(10_000):
-        xs: list[float] = []
-        for _ in range(n):
+        xs: list[float] = [-span, span][:n] if ends else []
+        if any(abs(x - o) < clear for x in xs for o in avoid):
+            break
+        for _ in range(n - len(xs)):
             for _ in range(200):
-                x = rng.uniform(-SPAN, SPAN)
+                x = rng.uniform(-span, span)
                 if all(abs(x - o) >= GAP for o in xs) and all(abs(x - o) >= clear for o in avoid):
                     xs.append(round(x, 3))
                     break
         if len(xs) == n:
+            rng.shuffle(xs) if ends else None
             return xs
     raise LayoutError(f"{n} blocks do not fit on the table {GAP} blocks apart")
 
@@ -77,11 +91,15 @@ def _pos(x: float, level: int) -> list[float]:
     return [round(x * BLOCK_M, 5), 0.0, round(BLOCK_M / 2 + level * BLOCK_M, 5)]
 
 
-def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dict[str, Any]:
+def scene(n: int, seed: int, goal: str, colours: list[str] | None = None, spread: str = "") -> dict[str, Any]:
     """The start and goal of a scene: ``{"blocks": [...], "order": [...], "start": {colour: [x, level]},
-    "goal": {colour: [x, level]}, "start_scenario": {...}, "goal_scenario": {...}}`` (x in block widths)."""
+    "goal": {colour: [x, level]}, "start_scenario": {...}, "goal_scenario": {...}}`` (x in block widths).
+    ``spread``: "" within ±SPAN, "table" over the whole table (the outermost two at ±TABLE_SPAN)."""
     if not 1 <= n <= len(COLOURS):
         raise LayoutError(f"--blocks {n}: a scene has 1 to {len(COLOURS)} blocks")
+    if spread not in SPREADS:
+        raise LayoutError(f"--spread {spread!r}: one of {', '.join(s or 'the default' for s in SPREADS)}")
+    span, ends = (TABLE_SPAN, n >= 2) if spread == "table" else (SPAN, False)
     blocks = list(colours or COLOURS[:n])
     if len(blocks) != n or len(set(blocks)) != n:
         raise LayoutError(f"--colours {','.join(blocks)}: {n} different colours for {n} blocks")
@@ -94,21 +112,39 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
         # a fifth of a block apart, turned, touch
         base = round(rng.uniform(-SPAN / 2, SPAN / 2), 3)
         try:
-            xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2], clear=BRIDGE)
+            xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2], clear=BRIDGE, span=span, ends=ends)
         except LayoutError:
             raise LayoutError(f"goal {goal!r}: no room on the table for a bridge beside {n} blocks") from None
+    elif kind == "tower" and where not in ("", "free"):  # a tower at X: no block starts within GAP of it
+        try:
+            xs = random_xs(n, rng, avoid=[float(where)], span=span, ends=ends)
+        except LayoutError:
+            raise LayoutError(f"goal {goal!r}: no room on the table for {n} blocks clear of {where}") from None
     else:
-        xs = random_xs(n, rng)
+        xs = random_xs(n, rng, span=span, ends=ends)
     start = {b: (x, 0) for b, x in zip(blocks, xs)}
     order = list(blocks)
     rng.shuffle(order)
+
+    def inside(i: int, height: int) -> None:  # spread table: order[i], a stack's foot, where it shows whole
+        if spread != "table":
+            return
+        lim = TABLE_SPAN - LEAN * (height - 1) + 1e-9
+        j = next((j for j in range(i, n) if abs(start[order[j]][0]) <= lim), None)
+        if j is None:
+            raise LayoutError(f"goal {goal!r}: no block starts where a stack of {height} shows whole")
+        order[i], order[j] = order[j], order[i]
+
     final = dict(start)
     if kind == "tower":
         k = sizes[0]
+        if not where:  # on its first block's spot
+            inside(0, k)
         tower = order[:k]
         base = start[tower[0]][0]
         if where == "free":  # a spot no block starts on
-            base = random_xs(1, rng, avoid=[x for x, _ in start.values()])[0]
+            base = random_xs(1, rng, avoid=[x for x, _ in start.values()],
+                             span=span if spread != "table" else TABLE_SPAN - LEAN * (k - 1))[0]
         elif where:
             base = float(where)
         for level, b in enumerate(tower):
@@ -116,6 +152,7 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
     elif kind == "stacks":
         i = 0
         for size in sizes:
+            inside(i, size)
             stack = order[i:i + size]
             for level, b in enumerate(stack):
                 final[b] = (start[stack[0]][0], level)
@@ -125,10 +162,10 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
         final[left], final[right], final[top] = (round(base - BRIDGE / 2, 3), 0), (round(base + BRIDGE / 2, 3), 0), \
             (base, 1)
     else:  # row
-        step = min(GAP + 0.2, 2 * SPAN / max(1, n - 1))
+        step = min(GAP + 0.2, 2 * span / max(1, n - 1))
         for i, b in enumerate(order):
             final[b] = (round((i - (n - 1) / 2) * step, 3), 0)
-    name = f"scene-{n}-{seed}"
+    name = f"scene-{n}-{seed}" + (f"-{spread}" if spread else "")
 
     def scenario(which: str, where: dict[str, tuple[float, int]]) -> dict[str, Any]:
         # the blocks are named where they stand (the scenario's layout); positions put them exactly
@@ -136,7 +173,7 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None) -> dic
                 "positions": {b: _pos(x, lv) for b, (x, lv) in where.items()}, "moves": [], "view": "wide",
                 "size": [640, 480]}
 
-    return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed,
+    return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed, "spread": spread,
             "start": {b: list(v) for b, v in start.items()}, "goal": {b: list(v) for b, v in final.items()},
             "start_scenario": scenario("start", start), "goal_scenario": scenario("goal", final)}
 

@@ -9,7 +9,7 @@ import numpy as np
 from demonet_kit.arm import FRONT, HOME
 
 from .ik import ArmIK
-from .parts import BLOCK
+from .parts import BLOCK, RAIL_RANGE
 from .world import World
 
 PAD = 0.0  # the tip site is the pad's lowest point
@@ -21,6 +21,24 @@ READY_TIP = np.array([0.0, 0.0, SAFE_Z])  # above the table's centre, clear of e
 # in straight lines no lower than SAFE_Z. (The workspace close to the shoulder is hollow.)
 FRONT_TIP = np.array([0.25, -0.08, 0.2])
 REACH_TOL = 0.004  # m: a waypoint the IK puts the pad further from than this is out of the arm's reach
+# The torso's rail (parts.NaoArm): the arm alone reaches ±0.24 m across the table at every level up to six
+# (benchmarks/reach.py), but beyond ±0.18 a lift to the ceiling can turn its IK to another branch (a joint
+# jumping 0.3 rad between waypoints, an elbow ending at its limit): so the torso follows the hand along its
+# rail beyond ±RAIL_FREE (the paper cases' L and R at ±0.15 m, and everything between, move as they did
+# without a rail; LL and RR at ±0.2 m, 0.04 m of rail) and only over the table, so that on the way home
+# (in front of the table, FRONT_TIP) the torso is back at 0.
+RAIL_FREE = 0.16
+RAIL_OVER = (FRONT_TIP[1], -0.04)  # y: the torso begins to follow at the first, fully at the second
+
+
+def rail_of(point: np.ndarray) -> float:
+    """Where the torso stands on its rail while the pad is at ``point``: 0 within ±RAIL_FREE of the table's
+    centre, beyond it as far out as the pad is (up to the rail's end), a continuous function of the point
+    so that a path's rail moves are as smooth as the path."""
+    x, y = float(point[0]), float(point[1])
+    over = np.sign(x) * max(0.0, abs(x) - RAIL_FREE)
+    weight = min(1.0, max(0.0, (y - RAIL_OVER[0]) / (RAIL_OVER[1] - RAIL_OVER[0])))
+    return float(np.clip(over * weight, -RAIL_RANGE, RAIL_RANGE))
 
 
 class OutOfReach(RuntimeError):
@@ -40,8 +58,10 @@ class SimArm:
         self.world = world
         ph = world.physics
         self.ik = ArmIK(ph.model.ptr, [ph.bind(j).element_id for j in world.arm.joints],
-                        ph.bind(world.arm.tip).element_id, ph.bind(world.arm.hand).element_id)
+                        ph.bind(world.arm.tip).element_id, ph.bind(world.arm.hand).element_id,
+                        rail_id=ph.bind(world.arm.rail).element_id)
         self.q = np.array(world.arm_joints.qpos, float)
+        self.base = float(world.rail_joint.qpos[0])  # the torso's place on its rail, as commanded
         self.record = record
         self.frame_dt = frame_dt
         self._since = 0.0
@@ -59,6 +79,18 @@ class SimArm:
     def tip(self) -> np.ndarray:
         return np.array(self.world.physics.bind(self.world.arm.tip).xpos, float)
 
+    def solve(self, point: np.ndarray, q0: np.ndarray, iters: int) -> tuple[np.ndarray, float, float]:
+        """The joints (the torso on its rail where :func:`rail_of` puts it) for the pad at ``point``, pad down;
+        (q, IK error, the rail's place). Nothing moves."""
+        base = rail_of(point)
+        q, err = self.ik.solve(np.asarray(point, float), q0, iters=iters, base=base)
+        return q, err, base
+
+    def _command(self, q: np.ndarray, base: float) -> None:
+        self.q, self.base = q, base
+        self.world.arm_actuators.ctrl[:] = q
+        self.world.rail.ctrl = base
+
     def follow(self, points: np.ndarray, seconds: float, stop_above: float | None = None) -> float:
         """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error.
         ``stop_above``: an IK error larger than this stops the arm where it is (:class:`OutOfReach`): it never
@@ -66,16 +98,15 @@ class SimArm:
         worst = 0.0
         per = seconds / max(1, len(points))
         for p in points:
-            q, err = self.ik.solve(np.asarray(p, float), self.q, iters=60)
+            q, err, base = self.solve(p, self.q, iters=60)
             if stop_above is not None and err > stop_above:
-                q, err = self.ik.solve(np.asarray(p, float), self.q, iters=300)  # (a harder point: more steps)
+                q, err, base = self.solve(p, self.q, iters=300)  # (a harder point: more steps)
                 if err > stop_above:
                     self.max_error = max(self.max_error, err)
                     raise OutOfReach(f"the arm stopped: it reaches {1000 * err:.0f} mm short of "
                                      f"{np.round(p, 3).tolist()}", p, err)
-            self.q = q
             worst = max(worst, err)
-            self.world.arm_actuators.ctrl[:] = self.q
+            self._command(q, base)
             self._step(per)
         self.max_error = max(self.max_error, worst)
         return worst
@@ -88,11 +119,11 @@ class SimArm:
         return self.follow(start + (np.asarray(target) - start) * s, seconds)
 
     def _joints_to(self, q: np.ndarray, seconds: float) -> None:
+        """A move in joint space (between home and FRONT, in front of the table: the torso stays)."""
         start = self.q.copy()
         n = max(2, int(seconds / 0.02))
         for a in np.linspace(0, 1, n):
-            self.q = start + (q - start) * (10 * a ** 3 - 15 * a ** 4 + 6 * a ** 5)
-            self.world.arm_actuators.ctrl[:] = self.q
+            self._command(start + (q - start) * (10 * a ** 3 - 15 * a ** 4 + 6 * a ** 5), self.base)
             self._step(seconds / n)
 
     def reach_error(self, points: list[np.ndarray], high: float = SAFE_Z) -> tuple[float, np.ndarray | None]:
@@ -103,7 +134,7 @@ class SimArm:
         way = ([np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []) + [np.array([0.0, 0.0, high])]
         worst, where = 0.0, None
         for p in way + [np.asarray(p, float) for p in points]:
-            q, err = self.ik.solve(p, q, iters=200)
+            q, err, _ = self.solve(p, q, iters=200)
             if err > worst:
                 worst, where = err, p
         return worst, where
@@ -139,8 +170,8 @@ class SimArm:
         n = 30
         for a in np.linspace(0, 1, n)[1:]:
             p = start + (end - start) * a
-            self.q, _ = self.ik.solve(p, self.q, iters=40)
-            self.world.arm_actuators.ctrl[:] = self.q
+            q, _, base = self.solve(p, self.q, iters=40)
+            self._command(q, base)
             self._step(seconds / n)
             if self.touching():
                 self.move_to(self.tip() - np.array([0, 0, 0.002]), 0.08, samples=3)

@@ -13,9 +13,10 @@ import numpy as np
 
 class ArmIK:
     def __init__(self, model: mujoco.MjModel, joint_ids: list[int], tip_site: int, hand_body: int,
-                 orientation_weight: float = 0.3, damping: float = 0.02):
+                 orientation_weight: float = 0.3, damping: float = 0.02, rail_id: int | None = None):
         self.model = model
         self.data = mujoco.MjData(model)
+        self.rail = None if rail_id is None else int(model.jnt_qposadr[rail_id])  # the torso's slide, set, not solved
         self.qadr = np.array([model.jnt_qposadr[j] for j in joint_ids])
         self.dadr = np.array([model.jnt_dofadr[j] for j in joint_ids])
         self.lo = np.array([model.jnt_range[j][0] for j in joint_ids])
@@ -27,20 +28,24 @@ class ArmIK:
         self._jp = np.zeros((3, model.nv))
         self._jr = np.zeros((3, model.nv))
 
-    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tip position and pad normal (the palm's outward normal, the hand's -z) at joint angles ``q``."""
+    def forward(self, q: np.ndarray, base: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position and pad normal (the palm's outward normal, the hand's -z) at joint angles ``q``
+        (``base``: the torso's place on its rail)."""
         self.data.qpos[self.qadr] = q
+        if self.rail is not None:
+            self.data.qpos[self.rail] = base
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site].copy(), -self.data.xmat[self.body].reshape(3, 3)[:, 2].copy()
 
     def solve(self, target: np.ndarray, q0: np.ndarray, down: bool = True, iters: int = 200,
-              tol: float = 5e-4) -> tuple[np.ndarray, float]:
-        """Joint angles putting the tip at ``target`` (pad down); returns (q, position error)."""
+              tol: float = 5e-4, base: float = 0.0) -> tuple[np.ndarray, float]:
+        """Joint angles putting the tip at ``target`` (pad down) with the torso at ``base`` on its rail;
+        returns (q, position error)."""
         q = np.clip(np.asarray(q0, float).copy(), self.lo, self.hi)
         want = np.array([0.0, 0.0, -1.0])
         err = np.inf
         for _ in range(iters):
-            pos, normal = self.forward(q)
+            pos, normal = self.forward(q, base)
             ep = target - pos
             eo = np.cross(normal, want) if down else np.zeros(3)
             err = float(np.linalg.norm(ep))
@@ -55,5 +60,5 @@ class ArmIK:
             if step > 0.3:
                 dq *= 0.3 / step
             q = np.clip(q + dq, self.lo, self.hi)
-        pos, _ = self.forward(q)
+        pos, _ = self.forward(q, base)
         return q, float(np.linalg.norm(target - pos))

@@ -21,9 +21,15 @@ from demonet_kit.scene import BLOCK, COLOURS, Block, TableArena  # noqa: E402,F4
 from demonet_kit.arm import NAO_HAND, NAO_JOINTS, NAO_LOWER_ARM, NAO_UPPER_ARM, SCALE, SHOULDER, TIP  # noqa: E402
 
 
+RAIL_RANGE = 0.2  # m: the torso slides this far either way along its rail (the arm.py's rail_of says when)
+
+
 class NaoArm(composer.Robot):
     """A NAO-style left arm: NAO's five joints and joint ranges, NAO's link proportions scaled by
-    ``scale``, and an electromagnet hand (a MuJoCo adhesion actuator on a flat pad)."""
+    ``scale``, and an electromagnet hand (a MuJoCo adhesion actuator on a flat pad). The torso stands
+    on a linear rail along the table's near edge (a cell's "seventh axis", a slide joint with a
+    position servo): the arm alone reaches ±0.24 m of the table at every tower level up to six, the
+    wide lens sees ±0.405 m."""
 
     def _build(self, name: str = "nao", scale: float = SCALE, shoulder: tuple[float, float, float] = SHOULDER):
         self._mjcf_root = mjcf.RootElement(model=name)
@@ -35,7 +41,12 @@ class NaoArm(composer.Robot):
         grey = (0.75, 0.76, 0.78, 1)
         self.scale = scale
         up, low, hand = NAO_UPPER_ARM * scale, NAO_LOWER_ARM * scale, NAO_HAND * scale
+        sx, sy, sz = shoulder
+        root.worldbody.add("geom", name="rail", type="box", size=(RAIL_RANGE + 0.08, 0.03, 0.01),
+                           pos=(sx + 0.09, sy - 0.06, sz - 0.21), rgba=(0.3, 0.3, 0.32, 1))
         base = root.worldbody.add("body", name="torso", pos=shoulder)
+        self.rail = base.add("joint", name="rail", type="slide", axis=(1, 0, 0), range=(-RAIL_RANGE, RAIL_RANGE),
+                             limited=True, damping=20.0, armature=0.5)
         base.add("geom", name="torso", type="box", size=(0.06, 0.05, 0.12), pos=(0.09, -0.06, -0.08), rgba=grey)
         # NAO frame (x forward, y left, z up) -> world: forward = +y, left = -x, up = +z
         fwd, left, upv = (0, 1, 0), (-1, 0, 0), (0, 0, 1)
@@ -64,6 +75,9 @@ class NaoArm(composer.Robot):
         for j in self.joints:
             root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,
                               forcelimited=True, forcerange=(-40, 40))
+        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=4000.0, kv=400.0,
+                                            ctrllimited=True, ctrlrange=(-RAIL_RANGE, RAIL_RANGE),
+                                            forcelimited=True, forcerange=(-400, 400))
         root.default.joint.damping = 2.0
         for j in self.joints:
             j.damping = 1.0

@@ -75,7 +75,9 @@ class World:
         self._joint_of = {c: self._frames[c].find_all("joint")[0] for c in self.blocks}
         if self.arm is not None:
             self.arm_joints = self.physics.bind(self.arm.joints)
-            self.arm_actuators = self.physics.bind([a for a in self.arm.actuators if a.name != "magnet"])
+            self.arm_actuators = self.physics.bind([a for a in self.arm.actuators if a.name not in ("magnet", "rail")])
+            self.rail_joint = self.physics.bind(self.arm.rail)
+            self.rail = self.physics.bind(self.arm.rail_servo)
             self.magnet = self.physics.bind(self.arm.magnet)
             self.arm_joints.qpos[:] = HOME
             self.arm_actuators.ctrl[:] = HOME

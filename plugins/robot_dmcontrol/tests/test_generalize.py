@@ -29,10 +29,10 @@ def lifted(tmp_path_factory):
     return out
 
 
-def imitate(demonet_cmd, model, tmp, blocks: int, seed: int, goal: str) -> tuple[dict, dict]:
+def imitate(demonet_cmd, model, tmp, blocks: int, seed: int, goal: str, *extra: str) -> tuple[dict, dict]:
     scene = tmp / "scene"
     subprocess.run([*demonet_cmd, "demonstrate", "--blocks", str(blocks), "--seed", str(seed), "--goal", goal,
-                    "--out", str(scene)], check=True, capture_output=True)
+                    *extra, "--out", str(scene)], check=True, capture_output=True)
     p = subprocess.run([*demonet_cmd, "imitate", str(model), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png"), "--out", str(tmp / "out")],
                        capture_output=True, text=True)
@@ -72,6 +72,20 @@ def test_from_the_tower_of_three_a_tower_of_six_at_the_end_of_the_table(lifted, 
     assert res["success"] and res["truth_success"], res["truth"]
     assert len(res["plan"]) == moved(sc) == 5
     assert res["ik_max_error_m"] < 0.02
+
+
+def test_a_tower_of_six_at_the_tables_middle_from_blocks_at_both_its_ends(lifted, tmp_path_factory, demonet_cmd,
+                                                                           tmp_path):
+    """Issue #28 item 3: the blocks spread over the whole table the wide lens sees (`--spread table`: two at
+    its edges, ±6.6 block widths), built into a tower of six at its middle; the arm's torso follows it along
+    its rail. Learned from the tower of three and the 2-block film (the move to a free spot)."""
+    model = tmp_path_factory.mktemp("both") / "model"
+    learn([lifted[n].parent / "v" / n / f"{n}.mp4" for n in ("tower-of-three", "2block-exact")], model,
+          learner="lifted", quiet=True)
+    sc, res = imitate(demonet_cmd, model, tmp_path, 6, 101, "tower:6@0", "--spread", "table")
+    assert sorted(x for x, _ in sc["start"].values())[::5] == [-6.6, 6.6]
+    assert res["success"] and res["truth_success"], (res["truth"], res.get("problem"))
+    assert len(res["plan"]) == moved(sc) == 6 and res["ik_max_error_m"] < 0.008
 
 
 @pytest.mark.slow  # (make test-all)

@@ -53,6 +53,25 @@ def test_the_arm_reaches_every_block_position_of_the_scenarios():
             assert err < 0.002, (name, level, err)
 
 
+def test_the_arm_reaches_the_whole_table_the_wide_lens_sees_at_every_level_its_torso_on_a_rail():
+    """Issue #28 item 3: the wide lens sees the table to ±0.405 m; the arm alone reaches ±0.24 m, so its torso
+    follows the hand along a rail beyond ±RAIL_FREE (not for the paper cases' L..R, nor on the way home), and
+    every grasp point across the table is reached at levels 1-6 on a way from the ready pose (nothing moves)."""
+    from demonet_robot_dmcontrol.arm import RAIL_FREE, rail_of
+
+    assert all(rail_of(np.array([x * BLOCK, 0.0, 0.1])) == 0.0 for x in LOCATIONS.values() if abs(x * BLOCK) <= RAIL_FREE)
+    w = World(WorldOptions(blocks=["red"], with_hand=False, view="wide"))
+    arm = SimArm(w)
+    for x in np.linspace(-0.38, 0.38, 9):  # a block's centre half a block in from each of the table's edges
+        err, where = arm.reach_error([grasp_point(np.array([x, 0.0, BLOCK / 2 + level * BLOCK])) for level in range(6)],
+                                     high=0.32)
+        assert err < REACH_TOL, (x, where, err)
+    arm.approach(grasp_point(np.array([0.36, 0.0, BLOCK / 2])), high=0.2)
+    assert float(w.rail_joint.qpos[0]) > 0.1 and np.linalg.norm(arm.tip()[:2] - [0.36, 0.0]) < 0.01
+    arm.home(high=0.2)
+    assert abs(float(w.rail_joint.qpos[0])) < 0.005  # home: the torso back where the camera never sees it
+
+
 def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_reach_stops_it():
     w = World(WorldOptions(blocks=["red"], with_hand=False))
     arm = SimArm(w)
@@ -60,7 +79,7 @@ def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_re
     near = [grasp_point(np.array([x * BLOCK, 0.0, BLOCK / 2])) for x in (-3, 0, 3)]
     err, _ = arm.reach_error(near)
     assert err < REACH_TOL
-    far = grasp_point(np.array([0.45, 0.0, BLOCK / 2]))  # beyond the table's end
+    far = grasp_point(np.array([0.65, 0.0, BLOCK / 2]))  # beyond the table's end and the rail's
     err, where = arm.reach_error(near + [far])
     assert err > 0.05 and np.allclose(where, far)
     assert np.allclose(w.arm_joints.qpos, q0)  # solved on the IK's own data: nothing moved
@@ -69,7 +88,7 @@ def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_re
     with pytest.raises(OutOfReach, match="the arm stopped"):
         arm.follow(np.linspace(near[1] + [0, 0, 0.05], far, 30), 1.0, stop_above=2 * REACH_TOL)
     stopped = arm.tip()
-    assert stopped[0] < 0.40 and np.linalg.norm(stopped - before) < 0.35  # it stopped short, it did not swing on
+    assert stopped[0] < 0.50 and np.linalg.norm(stopped - before) < 0.5  # it stopped short, it did not swing on
 
 
 def test_a_step_the_arm_cannot_do_is_refused_before_anything_moves(paper_models, paper_videos, monkeypatch):
