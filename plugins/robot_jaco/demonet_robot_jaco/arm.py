@@ -16,9 +16,10 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from dm_control.utils import inverse_kinematics as ik
 
-from demonet_kit.scene import BLOCK
+from demonet_kit.scene import BLOCK  # first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
+from dm_control.utils import inverse_kinematics as ik  # noqa: E402
+
 from .world import JacoWorld
 
 DOWN = np.array([0.0, 0.70710678118, 0.70710678118, 0.0])  # the grip site pointing straight down, fingers along y

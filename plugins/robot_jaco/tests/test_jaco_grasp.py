@@ -72,3 +72,17 @@ def test_a_grasp_that_does_not_lift_the_block_is_told_and_a_point_out_of_reach_r
     with pytest.raises(Unreachable, match="outside the JACO's workspace"):
         arm.follow(np.array([[0.1, 0.0, 0.1], [0.45, 0.0, 0.1]]), 1.0)  # solved whole before it moves
     assert np.allclose(arm.joints.qpos, before, atol=1e-6)
+
+
+@pytest.mark.parametrize("module", ["demonet_robot_jaco.executor", "demonet_robot_dmcontrol.executor"])
+def test_a_robot_renders_headless_with_no_mujoco_gl_set(module):
+    """`demonet imitate --robot jaco` on a machine with no display and no MUJOCO_GL set died in mjr_makeContext
+    (dm_control chose GLFW: the JACO's arm imported dm_control before the kit's scene set EGL)."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM", "DISPLAY")}
+    p = subprocess.run([sys.executable, "-c", f"import {module}; from dm_control import _render; print(_render.BACKEND)"],
+                       capture_output=True, text=True, env=env)
+    assert p.returncode == 0 and p.stdout.split() == ["egl"], p.stderr[-800:]
