@@ -20,7 +20,7 @@ import numpy as np
 from demonet_kit.scene import BLOCK  # first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
 from dm_control.utils import inverse_kinematics as ik  # noqa: E402
 
-from .world import JacoWorld
+from .world import RAIL_RANGE, JacoWorld
 
 DOWN = np.array([0.0, 0.70710678118, 0.70710678118, 0.0])  # the grip site pointing straight down, fingers along y
 GRIP = np.array([0.0, -0.012, 0.020])  # m: the grip site from a held block's centre: 2 cm above it (the
@@ -29,7 +29,9 @@ GRIP = np.array([0.0, -0.012, 0.020])  # m: the grip site from a held block's ce
 HOME_TIP = np.array([0.0, 0.22, 0.36])  # parked above and behind the blocks: out of the camera's view
 SAFE_Z = 0.22  # the grip site's height crossing the table: a block held above a stack of three clears it
 HOME_SEED = np.array([2.819, 3.275, 0.651, 6.13, 0.6, 1.095])  # joint angles near HOME_TIP (an IK seed)
-REACH_X = 0.275  # m: how far across the table the hand reaches, pointing down (measured; either side)
+REACH_X = 0.275  # m: how far across the table the hand reaches, pointing down (measured; either side), from
+#                  where the carriage stands on its rail (rail_of)
+RAIL_SPEED = 0.4  # m/s: the carriage's top speed along its rail
 REACH_Z = (0.0, 0.37)  # m: the grip site's lowest and highest reach over the table
 KP = 20.0  # 1/s: the position loop's gain (joint error to velocity command)
 FINGER_SPEED = 2.0  # rad/s commanded to the fingers closing or opening
@@ -45,10 +47,22 @@ class Slipped(RuntimeError):
 
 
 
-def in_workspace(p: np.ndarray) -> bool:
-    """Is ``p`` (a grip-site target, metres) inside the box the hand reaches pointing down?"""
+RAIL_FREE = 0.2  # m: within ±this of the table's centre (every paper case) the carriage stays at 0
+
+
+def rail_of(point: np.ndarray) -> float:
+    """Where the carriage stands on its rail while the grip site is at ``point``: 0 within ±RAIL_FREE, beyond it
+    as far out as the hand is (up to the rail's end); continuous, so a path's rail moves are as smooth as it."""
+    x = float(point[0])
+    return float(np.clip(np.sign(x) * max(0.0, abs(x) - RAIL_FREE), -RAIL_RANGE, RAIL_RANGE))
+
+
+def in_workspace(p: np.ndarray, base: float | None = None) -> bool:
+    """Is ``p`` (a grip-site target, metres) inside the box the hand reaches pointing down, the carriage at
+    ``base`` on its rail (None: where :func:`rail_of` puts it)?"""
     p = np.asarray(p, float)
-    return bool(abs(p[0]) <= REACH_X and -0.06 <= p[1] <= 0.25 and REACH_Z[0] <= p[2] <= REACH_Z[1])
+    base = rail_of(p) if base is None else base
+    return bool(abs(p[0] - base) <= REACH_X and -0.06 <= p[1] <= 0.25 and REACH_Z[0] <= p[2] <= REACH_Z[1])
 
 
 class JacoArmDriver:
@@ -70,6 +84,9 @@ class JacoArmDriver:
         self._names = [j.full_identifier for j in world.arm.joints]
         self._ik = ph.copy(share_model=True)
         self._ik_joints = self._ik.bind(world.arm.joints)
+        self.rail = ph.bind(world.rail_servo_element)
+        self._ik_rail = self._ik.bind(world.rail_joint_element)
+        self.base = 0.0  # the carriage's place on its rail, as commanded
         self._finger_geoms = {ph.bind(g).element_id: int(g.name[-1]) for g in world.hand.finger_geoms}
         self._hand_geoms = set(self._finger_geoms) | {ph.bind(g).element_id for g in world.hand.hand_geom}
         self.record = record
@@ -84,10 +101,12 @@ class JacoArmDriver:
         ph.forward()
 
     # ------------------------------------------------------------------ IK
-    def solve(self, target: np.ndarray, seed: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-        """Joint angles putting the grip site at ``target`` pointing down, from ``seed`` (the last command);
-        returns (q, position error in metres). Raises :class:`Unreachable` for a solution outside the limits."""
+    def solve(self, target: np.ndarray, seed: np.ndarray | None = None, base: float = 0.0) -> tuple[np.ndarray, float]:
+        """Joint angles putting the grip site at ``target`` pointing down, from ``seed`` (the last command), the
+        carriage at ``base`` on its rail (set, not solved); returns (q, position error in metres). Raises
+        :class:`Unreachable` for a solution outside the limits."""
         self._ik_joints.qpos[:] = self.q if seed is None else seed
+        self._ik_rail.qpos[:] = base
         r = ik.qpos_from_site_pose(self._ik, self.site, target_pos=np.asarray(target, float), target_quat=DOWN,
                                    joint_names=self._names, max_steps=100, tol=1e-10, inplace=True)
         q = np.array(self._ik_joints.qpos, float)
@@ -98,22 +117,24 @@ class JacoArmDriver:
                                   f"{i + 1} would leave its range)")
         return q, err
 
-    def plan_path(self, points: np.ndarray, record: bool = True) -> list[np.ndarray]:
-        """IK for each of ``points`` (N x 3), each solved from the one before; raises :class:`Unreachable`
+    def plan_path(self, points: np.ndarray, record: bool = True) -> list[tuple[np.ndarray, float]]:
+        """IK for each of ``points`` (N x 3), each solved from the one before, the carriage where
+        :func:`rail_of` puts it: (joint angles, the carriage's place) a point. Raises :class:`Unreachable`
         before anything moves when one is outside the workspace or unsolved (a path is checked whole first).
         ``record``: the largest IK error counts in ``max_error`` (False: a plan's dry run, never carried out)."""
         qs, seed = [], self.q.copy()
         for p in np.asarray(points, float):
-            if not in_workspace(p):
-                raise Unreachable(f"{np.round(p, 3).tolist()} is outside the JACO's workspace (|x| <= {REACH_X} m, "
-                                  f"grip height {REACH_Z[0]} to {REACH_Z[1]} m)")
-            q, err = self.solve(p, seed)
+            base = rail_of(p)
+            if not in_workspace(p, base):
+                raise Unreachable(f"{np.round(p, 3).tolist()} is outside the JACO's workspace (|x| <= "
+                                  f"{REACH_X + RAIL_RANGE:g} m with its rail, grip height {REACH_Z[0]} to {REACH_Z[1]} m)")
+            q, err = self.solve(p, seed, base)
             if err > 0.004:
                 raise Unreachable(f"the arm cannot reach {np.round(p, 3).tolist()} pointing down (IK error "
                                   f"{err * 1000:.0f} mm)")
             if record:
                 self.max_error = max(self.max_error, err)
-            qs.append(q)
+            qs.append((q, base))
             seed = q
         return qs
 
@@ -124,6 +145,7 @@ class JacoArmDriver:
         bias = np.array(ph.data.qfrc_bias[self._dofs]) / self._kv  # gravity and the rest, fed forward
         self.actuators.ctrl[:] = np.clip(KP * e + bias, -self._vmax, self._vmax)
         self.finger_act.ctrl[:] = self._finger_cmd
+        self.rail.ctrl = self.base
 
     def _step(self, seconds: float) -> None:
         dt = self.world.physics.model.opt.timestep
@@ -141,17 +163,19 @@ class JacoArmDriver:
     def tip(self) -> np.ndarray:
         return np.array(self.world.physics.named.data.site_xpos[self.site], float)
 
-    def _drive(self, qs: list[np.ndarray], seconds: float, wait: bool = True) -> None:
-        """Through the joint waypoints ``qs`` in at least ``seconds`` (each segment as long as the joints'
-        speed limits need, at 80 %), then wait until the arm is there."""
+    def _drive(self, qs: list[tuple[np.ndarray, float]], seconds: float, wait: bool = True) -> None:
+        """Through the waypoints ``qs`` (joint angles, the carriage's place) in at least ``seconds`` (each
+        segment as long as the joints' speed limits need, at 80 %, and the rail's), then wait until the arm is
+        there."""
         dt = self.world.physics.model.opt.timestep
         per = seconds / max(1, len(qs))
-        for q in qs:
-            start = self.q.copy()
-            need = float(np.max(np.abs(q - start) / (0.8 * self._vmax)))
+        for q, base in qs:
+            start, b0 = self.q.copy(), self.base
+            need = max(float(np.max(np.abs(q - start) / (0.8 * self._vmax))), abs(base - b0) / RAIL_SPEED)
             n = max(1, int(round(max(per, need) / dt)))
             for k in range(1, n + 1):
                 self.q = start + (q - start) * (k / n)
+                self.base = b0 + (base - b0) * (k / n)
                 self._step(dt)
         for _ in range(100 if wait else 0):  # the loop lags the command: give it up to 0.2 s more to arrive
             if np.max(np.abs(self.q - np.array(self.joints.qpos))) < 0.004:
@@ -168,8 +192,8 @@ class JacoArmDriver:
             return
         offset = self.world.block_pos(holding) - self.tip()
         per = seconds / max(1, len(qs))
-        for q in qs:
-            self._drive([q], per, wait=False)
+        for waypoint in qs:
+            self._drive([waypoint], per, wait=False)
             self.check_held(holding, offset)
         self._drive([], 0.0)
 
@@ -296,6 +320,6 @@ def block_path_to_grip(path: np.ndarray) -> np.ndarray:
     site's, capped to the workspace: across no farther than the hand reaches, and no higher (a learned arc
     stretched over a long carry is flattened at the ceiling instead of leaving the arm's reach)."""
     p = np.array(path, float)
-    p[:, 0] = np.clip(p[:, 0], -REACH_X, REACH_X)
+    p[:, 0] = np.clip(p[:, 0], -REACH_X - RAIL_RANGE, REACH_X + RAIL_RANGE)
     p[:, 2] = np.clip(p[:, 2], BLOCK / 2, REACH_Z[1] - GRIP[2] - 0.005)
     return p + GRIP

@@ -5,7 +5,9 @@ Where the arm stands: the camera looks down at the blocks (its view's top edge f
 horizontal), so a base 0.42 m behind the blocks' row and 0.14 m above the table is out of its view, and so is
 the arm parked high over its base (:data:`HOME_TIP`); from there the hand reaches every spot of the table the
 scenarios use (x within ±0.275 m, up to three blocks high) with the hand pointing straight down. Mounted on
-the table's side instead, the far side (x = -0.25 m) was out of reach of a downward hand.
+the table's side instead, the far side (x = -0.25 m) was out of reach of a downward hand. The bracket is a
+carriage on a rail along the back wall (±``RAIL_RANGE``): beyond ±0.2 m it follows the hand
+(:func:`.arm.rail_of`), so the hand reaches the whole table the scenes' wide lens sees (±0.405 m).
 """
 
 from __future__ import annotations
@@ -25,6 +27,9 @@ from demonet_kit.scene import BLOCK, COLOURS, WIDE_FOVY, Block, TableArena, rend
 BASE_POS = (0.0, 0.42, 0.14)  # the arm's base (m), on a bracket from the back wall
 BASE_YAW = -np.pi / 2  # the base turned so that its joint angles below reach toward the camera
 BRACKET = dict(type="box", size=(0.05, 0.09, 0.01), pos=(0.0, 0.50, 0.13), rgba=(0.35, 0.35, 0.37, 1))
+# The bracket is a carriage on a rail along the back wall (a linear axis, as a cell's arm has one): the hand
+# alone reaches ±0.275 m across the table pointing down, the scenes' wide lens sees ±0.405 m (arm.rail_of)
+RAIL_RANGE = 0.2  # m either way
 
 
 def _close_at_exit(ref: "weakref.ref[JacoWorld]") -> None:
@@ -63,11 +68,23 @@ class JacoWorld:
             self._frames[colour] = frame
         self.arm = self.hand = None
         if o.with_arm:
-            self.arena.mjcf_model.worldbody.add("geom", name="bracket", contype=0, conaffinity=0, **BRACKET)
+            world = self.arena.mjcf_model.worldbody
+            bx, by, bz = BRACKET["pos"]
+            world.add("geom", name="rail", type="box", size=(RAIL_RANGE + 0.08, 0.015, 0.01),
+                      pos=(bx, by + 0.08, bz + 0.02), contype=0, conaffinity=0, rgba=(0.3, 0.3, 0.32, 1))
+            carriage = world.add("body", name="carriage", pos=BASE_POS)
+            self.rail_joint_element = carriage.add("joint", name="rail", type="slide", axis=(1, 0, 0),
+                                                   range=(-RAIL_RANGE, RAIL_RANGE), limited=True, damping=20.0,
+                                                   armature=0.5)
+            carriage.add("geom", name="bracket", contype=0, conaffinity=0, mass=2.0,
+                         **{**BRACKET, "pos": (bx - BASE_POS[0], by - BASE_POS[1], bz - BASE_POS[2])})
+            site = carriage.add("site", name="mount", euler=(0.0, 0.0, BASE_YAW))
+            self.rail_servo_element = self.arena.mjcf_model.actuator.add(
+                "position", name="rail", joint=self.rail_joint_element, kp=4000.0, kv=400.0, ctrllimited=True,
+                ctrlrange=(-RAIL_RANGE, RAIL_RANGE), forcelimited=True, forcerange=(-400, 400))
             self.arm, self.hand = JacoArm(), JacoHand()
             self.arm.attach(self.hand)
-            mount = self.arena.attach(self.arm)
-            mount.pos, mount.euler = BASE_POS, (0.0, 0.0, BASE_YAW)
+            self.arena.attach(self.arm, attach_site=site)
         self.physics = mjcf.Physics.from_mjcf_model(self.arena.mjcf_model)
         self._joint_of = {c: self._frames[c].find_all("joint")[0] for c in self.blocks}
         self._block_geom = {self.physics.bind(b.geom).element_id: c for c, b in self.blocks.items()}

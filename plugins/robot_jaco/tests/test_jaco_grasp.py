@@ -70,7 +70,7 @@ def test_a_grasp_that_does_not_lift_the_block_is_told_and_a_point_out_of_reach_r
     arm.release_and_rise()
     before = np.array(arm.joints.qpos)
     with pytest.raises(Unreachable, match="outside the JACO's workspace"):
-        arm.follow(np.array([[0.1, 0.0, 0.1], [0.45, 0.0, 0.1]]), 1.0)  # solved whole before it moves
+        arm.follow(np.array([[0.1, 0.0, 0.1], [0.6, 0.0, 0.1]]), 1.0)  # solved whole before it moves (past the rail)
     assert np.allclose(arm.joints.qpos, before, atol=1e-6)
 
 
