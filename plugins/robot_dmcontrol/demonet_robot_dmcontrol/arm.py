@@ -28,6 +28,8 @@ REACH_TOL = 0.004  # m: a waypoint the IK puts the pad further from than this is
 # without a rail; LL and RR at ±0.2 m, 0.04 m of rail) and only over the table, so that on the way home
 # (in front of the table, FRONT_TIP) the torso is back at 0.
 RAIL_FREE = 0.16
+RAIL_SPEED = 0.2  # m/s: the torso's top speed along its rail (a waypoint waits for it: a torso thrown along
+#                   the rail swings the arm, whose pad dipped 4.5 cm crossing above a tower and swept its top off)
 RAIL_OVER = (FRONT_TIP[1], -0.04)  # y: the torso begins to follow at the first, fully at the second
 
 
@@ -106,8 +108,9 @@ class SimArm:
                     raise OutOfReach(f"the arm stopped: it reaches {1000 * err:.0f} mm short of "
                                      f"{np.round(p, 3).tolist()}", p, err)
             worst = max(worst, err)
+            wait = abs(base - self.base) / RAIL_SPEED
             self._command(q, base)
-            self._step(per)
+            self._step(max(per, wait))
         self.max_error = max(self.max_error, worst)
         return worst
 

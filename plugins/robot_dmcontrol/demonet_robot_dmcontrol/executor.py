@@ -345,7 +345,7 @@ class SimRobot:
         if self.world is None:
             return StepResult(False, "the simulator has no world set up (imitate sets it up from a picture)")
         step_no = self.steps_done + 1
-        self._begun = False
+        self._begun, self._squared = False, ""
         due = [f for f in self.faults if f.step == step_no and not f.happened]  # each happens once
         try:
             self._faults(due, "before", t)
@@ -361,7 +361,7 @@ class SimRobot:
             if self._begun:  # a step the arm began counts (STEP of --fault counts the steps begun)
                 self.steps_done = step_no
             return StepResult(False, str(exc))
-        return StepResult(True, f"{t.id} done", observed_marking=seen)
+        return StepResult(True, f"{t.id} done" + (f"; {self._squared}" if self._squared else ""), observed_marking=seen)
 
     # ---------------------------------------------------------------- faults
     def _faults(self, due: list[Fault], when: str, t: Any) -> None:
@@ -492,6 +492,7 @@ class SimRobot:
 
     _begun = False  # the arm has begun the step in hand (errors before it leave the step not begun)
     _aim: tuple[str, float, str] | None = None  # the block the last step set down on the table: (name, x, place)
+    _squared = ""  # what the step's look after it set right (_square_up), for its message
     _last_moved: str | None = None
     _last_start: np.ndarray | None = None
 
@@ -539,6 +540,7 @@ class SimRobot:
             if acted:
                 arm.settle(0.8)
                 arm.home(1.0)
+                self._square_up(t, mv)
                 return
         else:
             try:
@@ -560,6 +562,49 @@ class SimRobot:
         arm.move_to(arm.tip() + np.array([0, 0, up]), 0.4)
         arm.home(1.0, high=min(CEILING, max(high, float(goal[2]) + BLOCK / 2 + 0.04)) if high > SAFE_Z else SAFE_Z)
         arm.settle(0.5)
+        self._square_up(t, mv)
+
+    def _square_up(self, t: Any, mv: "Move") -> None:
+        """The look after a step that sets its block on others: a block lying on them more than AIMED from where
+        the step aimed (let go above a support's edge, say) is in its place by the net but not as the
+        demonstration left it, and no move of the net's can say so (on red is on red); so the arm takes it again
+        where it lies and sets it down square, once. Left as it is when it is not on its supports (the look
+        says the rest), out of reach, or not found under the hand."""
+        if mv.dst.table_spot:
+            return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
+        blocks = self._look()
+        block = next((b for b in blocks if _name(b.block.colour) == _name(mv.block.block.colour)), None)
+        if block is None or block.world[2] < BLOCK:
+            return
+        try:
+            goal = self._grounded_goal(mv.dst, block, blocks) if self._grounding is not None else \
+                self._goal(mv.dst, block, blocks, np.array(block.world))
+        except ExecutionError:
+            return
+        if abs(float(block.world[0] - goal[0])) <= AIMED * BLOCK:
+            return
+        g0, g1 = grasp_point(np.array(block.world)), grasp_point(goal)
+        over0, over1 = g0 + np.array([0, 0, 0.03]), g1 + np.array([0, 0, 0.03])
+        err, _ = self.arm.reach_error([g0 + np.array([0, 0, 0.05]), g0, over0, over1, g1], high=mv.high)
+        if err > REACH_TOL:
+            return
+        arm = self.arm
+        arm.approach(g0 + np.array([0, 0, 0.05]), 1.2, high=mv.high)
+        if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
+            arm.home(1.0, high=mv.high)
+            return
+        arm.magnet(True)
+        arm.move_to(over0, 0.4)
+        arm.move_to(over1, 0.6)
+        arm.move_to(g1 + np.array([0, 0, -0.004]), 0.35, samples=12)
+        arm.settle(0.2)
+        arm.magnet(False)
+        arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.4)
+        arm.home(1.0, high=mv.high)
+        arm.settle(0.5)
+        self._squared = (f"the {mv.colour} block lay {abs(float(block.world[0] - goal[0])) / BLOCK:.2f} blocks off "
+                         "its aim on its support: taken again and set down square")
+        log.info("%s: %s", t.id, self._squared)
 
     def _move(self, t: Any, blocks: list[Seen]) -> "Move":
         """The way step ``t`` takes with the blocks where ``blocks`` has them: which block, from where to where,

@@ -46,7 +46,7 @@ class NaoArm(composer.Robot):
                            pos=(sx + 0.09, sy - 0.06, sz - 0.21), rgba=(0.3, 0.3, 0.32, 1))
         base = root.worldbody.add("body", name="torso", pos=shoulder)
         self.rail = base.add("joint", name="rail", type="slide", axis=(1, 0, 0), range=(-RAIL_RANGE, RAIL_RANGE),
-                             limited=True, damping=20.0, armature=0.5)
+                             limited=True, damping=5.0, armature=0.5)
         base.add("geom", name="torso", type="box", size=(0.06, 0.05, 0.12), pos=(0.09, -0.06, -0.08), rgba=grey)
         # NAO frame (x forward, y left, z up) -> world: forward = +y, left = -x, up = +z
         fwd, left, upv = (0, 1, 0), (-1, 0, 0), (0, 0, 1)
@@ -75,9 +75,9 @@ class NaoArm(composer.Robot):
         for j in self.joints:
             root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,
                               forcelimited=True, forcerange=(-40, 40))
-        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=4000.0, kv=400.0,
+        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=200000.0, kv=1500.0,
                                             ctrllimited=True, ctrlrange=(-RAIL_RANGE, RAIL_RANGE),
-                                            forcelimited=True, forcerange=(-400, 400))
+                                            forcelimited=True, forcerange=(-3000, 3000))
         root.default.joint.damping = 2.0
         for j in self.joints:
             j.damping = 1.0

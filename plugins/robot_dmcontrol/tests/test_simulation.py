@@ -409,6 +409,20 @@ def test_a_state_no_demonstration_shows_stops_with_the_situation_and_exit_4(demo
     assert doc["success"] and doc["truth_success"]
 
 
+def test_a_block_dropped_onto_its_supports_edge_is_taken_again_and_set_down_square(demonet_cmd, paper_models,
+                                                                                     paper_videos, tmp_path):
+    """drop@2:0.75 on the 2-block task: the magnet lets the blue block go above red's edge, and it comes to rest
+    on red half a block off centre: on red by the net (so no move of it says otherwise), 0.3 block and more from
+    where the demonstration left it by the truth. The look after the step sees it off its aim, and the arm takes
+    it again where it lies and sets it down square (benchmarks/recovery.py, seed 8, lost it before)."""
+    res = imitate_2block(demonet_cmd, paper_models["2block"], paper_videos, tmp_path, "--fault", "drop@2:0.75")
+    doc = json.loads((tmp_path / "result.json").read_text())
+    assert res.returncode == 0, (res.stderr[-2000:], doc.get("problem"))
+    assert [(f["kind"], f["step"]) for f in doc["faults"]] == [("drop", 2)], doc["faults"]
+    assert "taken again and set down square" in doc["steps"][-1]["message"], doc["steps"]
+    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0, doc["truth"]
+
+
 @pytest.mark.slow
 def test_a_repeated_drop_landing_elsewhere_is_put_back_by_the_schemas_asking_nobody(demonet_cmd, paper_models,
                                                                                      paper_videos, tmp_path):

@@ -31,7 +31,7 @@ SAFE_Z = 0.22  # the grip site's height crossing the table: a block held above a
 HOME_SEED = np.array([2.819, 3.275, 0.651, 6.13, 0.6, 1.095])  # joint angles near HOME_TIP (an IK seed)
 REACH_X = 0.275  # m: how far across the table the hand reaches, pointing down (measured; either side), from
 #                  where the carriage stands on its rail (rail_of)
-RAIL_SPEED = 0.4  # m/s: the carriage's top speed along its rail
+RAIL_SPEED = 0.2  # m/s: the carriage's top speed along its rail (thrown faster, it swings the arm)
 REACH_Z = (0.0, 0.37)  # m: the grip site's lowest and highest reach over the table
 KP = 20.0  # 1/s: the position loop's gain (joint error to velocity command)
 FINGER_SPEED = 2.0  # rad/s commanded to the fingers closing or opening

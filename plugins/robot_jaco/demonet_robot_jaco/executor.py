@@ -113,6 +113,7 @@ class JacoRobot:
         self._exchanged = ""
         self._last_moved: str | None = None
         self._aim: tuple[str, float, str] | None = None  # the block the last step set down on the table
+        self._squared = ""  # what the step's look after it set right (_square_up), for its message
         self._last_start: np.ndarray | None = None
         self._begun = False
 
@@ -414,7 +415,7 @@ class JacoRobot:
         if self.world is None:
             return StepResult(False, "the JACO world has no blocks set up (imitate sets it up from a picture)")
         step_no = self.steps_done + 1
-        self._begun = False
+        self._begun, self._squared = False, ""
         due = [f for f in self.faults if f.step == step_no and not f.happened]
         try:
             self._faults(due, "before", t)
@@ -430,7 +431,7 @@ class JacoRobot:
             if self._begun:
                 self.steps_done = step_no
             return StepResult(False, str(exc))
-        return StepResult(True, f"{t.id} done", observed_marking=seen)
+        return StepResult(True, f"{t.id} done" + (f"; {self._squared}" if self._squared else ""), observed_marking=seen)
 
     def _faults(self, due: list[Fault], when: str, t: Any) -> None:
         for f in due:
@@ -554,12 +555,52 @@ class JacoRobot:
             if acted:  # the fingers let go: the block lands where physics puts it, the arm carries nothing on
                 arm.settle(0.6)
                 arm.park()
+                self._square_up(t, colour, dst_place)
                 return
             self._carry(colour, grips[half:], goal, t, 0.9)
         else:
             self._carry(colour, grips, goal, t, 1.8)
         arm.place(goal)
         arm.park()
+        self._square_up(t, colour, dst_place)
+
+    def _square_up(self, t: Any, colour: str, dst_place: str) -> None:
+        """The look after a step that sets its block on others: a block lying on them more than AIMED from where
+        the step aimed (let go above a support's edge, say) is in its place by the net but not as the
+        demonstration left it, and no move of the net's can say so (on red is on red); so the hand takes it
+        again where it lies and sets it down square, once. Left as it is when it is not on its supports (the
+        look says the rest), out of reach, or slips."""
+        dst = self._net.places.get(dst_place)
+        if dst is None or dst.table_spot:
+            return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
+        blocks = self._look()
+        block = next((b for b in blocks if _name(b.block.colour) == _name(colour)), None)
+        if block is None or block.world[2] < BLOCK:
+            return
+        here = np.array(block.world)
+        try:
+            goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
+                self._goal(dst, block, blocks, here)
+        except ExecutionError:
+            return
+        off = abs(float(here[0] - goal[0])) / BLOCK
+        if off <= AIMED:
+            return
+        over = np.array([0.0, 0.0, 0.03])
+        try:
+            self.arm.plan_path(np.vstack([grasp_point(here) + [0, 0, 0.06], grasp_point(here), grasp_point(here) + over,
+                                          grasp_point(goal) + over, grasp_point(goal)]), record=False)
+            self._pick(colour, here, blocks, lift=0.03)
+            self.arm.move_to(grasp_point(goal) + over, 0.6, holding=colour)
+            self.arm.place(goal, holding=colour)
+        except (Unreachable, Slipped, ExecutionError) as exc:
+            log.info("%s: the %s block %.2f blocks off its aim left as it is: %s", t.id, colour, off, exc)
+            self.arm.release_and_rise()
+            self.arm.park()
+            return
+        self.arm.park()
+        self._squared = f"the {colour} block lay {off:.2f} blocks off its aim on its support: taken again and set down square"
+        log.info("%s: %s", t.id, self._squared)
 
     def _pick(self, colour: str, centre: np.ndarray, blocks: list[Seen], lift: float = LIFT) -> np.ndarray:
         """Take the block with the fingers, checked; when it slips, look again (the camera) and take it again."""

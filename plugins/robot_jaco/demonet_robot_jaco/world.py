@@ -74,14 +74,14 @@ class JacoWorld:
                       pos=(bx, by + 0.08, bz + 0.02), contype=0, conaffinity=0, rgba=(0.3, 0.3, 0.32, 1))
             carriage = world.add("body", name="carriage", pos=BASE_POS)
             self.rail_joint_element = carriage.add("joint", name="rail", type="slide", axis=(1, 0, 0),
-                                                   range=(-RAIL_RANGE, RAIL_RANGE), limited=True, damping=20.0,
+                                                   range=(-RAIL_RANGE, RAIL_RANGE), limited=True, damping=5.0,
                                                    armature=0.5)
             carriage.add("geom", name="bracket", contype=0, conaffinity=0, mass=2.0,
                          **{**BRACKET, "pos": (bx - BASE_POS[0], by - BASE_POS[1], bz - BASE_POS[2])})
             site = carriage.add("site", name="mount", euler=(0.0, 0.0, BASE_YAW))
             self.rail_servo_element = self.arena.mjcf_model.actuator.add(
-                "position", name="rail", joint=self.rail_joint_element, kp=4000.0, kv=400.0, ctrllimited=True,
-                ctrlrange=(-RAIL_RANGE, RAIL_RANGE), forcelimited=True, forcerange=(-400, 400))
+                "position", name="rail", joint=self.rail_joint_element, kp=200000.0, kv=1500.0, ctrllimited=True,
+                ctrlrange=(-RAIL_RANGE, RAIL_RANGE), forcelimited=True, forcerange=(-3000, 3000))
             self.arm, self.hand = JacoArm(), JacoHand()
             self.arm.attach(self.hand)
             self.arena.attach(self.arm, attach_site=site)

@@ -69,6 +69,16 @@ def test_a_drop_mid_carry_is_put_back_by_the_schemas_and_again_elsewhere(demonet
     assert where[0] != where[1], where  # it landed somewhere else the second time
 
 
+@pytest.mark.slow  # (the NAO-style arm's is in the suite: test_simulation)
+def test_a_block_dropped_onto_its_supports_edge_is_taken_again_and_set_down_square(demonet_cmd, paper_models,
+                                                                                     paper_videos, tmp_path):
+    """drop@2:0.75: the fingers open above red's edge and blue rests on red off centre; the look after the step
+    sees it off its aim, and the hand takes it again and sets it down square, by the truth."""
+    doc = recover(demonet_cmd, paper_models["2block"], paper_videos["2block-exact"], tmp_path, fault="drop@2:0.75")
+    assert "taken again and set down square" in doc["steps"][-1]["message"], doc["steps"]
+    assert doc["success"] and doc["truth_success"] and doc["corrections"] == 0, doc["truth"]
+
+
 @pytest.mark.slow
 def test_a_drop_corrected_by_a_person_is_recovered_without_asking_again(demonet_cmd, paper_models, paper_videos,
                                                                          tmp_path):
