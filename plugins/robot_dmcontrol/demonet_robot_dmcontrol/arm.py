@@ -64,6 +64,7 @@ class SimArm:
                         rail_id=ph.bind(world.arm.rail).element_id)
         self.q = np.array(world.arm_joints.qpos, float)
         self.base = float(world.rail_joint.qpos[0])  # the torso's place on its rail, as commanded
+        self._ramp = (self.base, self.base)  # the rail's command over the next step: from, to
         self.record = record
         self.frame_dt = frame_dt
         self._since = 0.0
@@ -71,12 +72,17 @@ class SimArm:
 
     def _step(self, seconds: float) -> None:
         dt = self.world.physics.model.opt.timestep
-        for _ in range(max(1, int(round(seconds / dt)))):
+        n = max(1, int(round(seconds / dt)))
+        r0, r1 = self._ramp
+        for i in range(n):
+            if r0 != r1:  # the rail's command ramped over the step, not thrown at its servo at once
+                self.world.rail.ctrl = r0 + (r1 - r0) * (i + 1) / n
             self.world.step(1)
             self._since += dt
             if self.record is not None and self._since >= self.frame_dt - 1e-9:
                 self._since = 0.0
                 self.record()
+        self._ramp = (r1, r1)
 
     def tip(self) -> np.ndarray:
         return np.array(self.world.physics.bind(self.world.arm.tip).xpos, float)
@@ -89,9 +95,10 @@ class SimArm:
         return q, err, base
 
     def _command(self, q: np.ndarray, base: float) -> None:
+        """Joint angles and the torso's place to go to (the rail's command is ramped there over the next step)."""
+        self._ramp = (self.base, base)
         self.q, self.base = q, base
         self.world.arm_actuators.ctrl[:] = q
-        self.world.rail.ctrl = base
 
     def follow(self, points: np.ndarray, seconds: float, stop_above: float | None = None) -> float:
         """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error.

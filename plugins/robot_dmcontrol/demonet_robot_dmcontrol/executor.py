@@ -523,10 +523,11 @@ class SimRobot:
         arm = self.arm
         self._begun = True
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
-        if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
+        found = self._feel_for(g0, on_blocks=float(start[2]) > BLOCK)
+        if found is None:
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
-        arm.move_to(g0 + lift0, *_vertical(lift0))
+        arm.move_to(found + lift0, *_vertical(lift0))
         if mid_carry:  # a fault part way through the carry (the magnet lets go: the block lands where physics
             half = cut(mid_carry, len(path))  # puts it, and the arm carries nothing on)
             arm.follow(path[:half], 0.9)
@@ -564,13 +565,34 @@ class SimRobot:
         arm.settle(0.5)
         self._square_up(t, mv)
 
+    def _feel_for(self, g: np.ndarray, on_blocks: bool) -> np.ndarray | None:
+        """A guarded descent onto the block's top at the grasp point ``g`` the camera gave; where the pad touches
+        it (None: it found none). The camera reads a block at a fixed depth (the paper's), so a block pushed
+        along its line of sight (a drop that came down on another and shoved both back) stands 2-3 cm deeper and
+        reads higher than it is: on blocks, the pad feels on a block deeper than its top (its support's top is
+        half a block farther), and when it finds nothing it feels again a block's half to either side of the
+        line of sight, once each. (On the table the pad meets nothing deeper than a block's top: it touches
+        blocks only.)"""
+        arm = self.arm
+        tries = [(0.0, 0.015)] + ([(0.0, 0.035), (BLOCK / 2, 0.035), (-BLOCK / 2, 0.035)] if on_blocks else [])
+        for i, (dy, extra) in enumerate(tries):
+            here = g + np.array([0.0, dy, 0.0])
+            if i:
+                arm.move_to(arm.tip() + np.array([0.0, 0.0, 0.05]), 0.3)
+                arm.move_to(here + np.array([0.0, 0.0, 0.05]), 0.4)
+            if arm.descend_until_contact(here, extra=extra, seconds=0.5 + (extra - 0.015) * 25):
+                return here
+        return None
+
     def _square_up(self, t: Any, mv: "Move") -> None:
         """The look after a step that sets its block on others: a block lying on them more than AIMED from where
         the step aimed (let go above a support's edge, say) is in its place by the net but not as the
         demonstration left it, and no move of the net's can say so (on red is on red); so the arm takes it again
         where it lies and sets it down square, once. Left as it is when it is not on its supports (the look
-        says the rest), out of reach, or not found under the hand."""
-        if mv.dst.table_spot:
+        says the rest), out of reach, or not found under the hand; and in a scene's grounded net, whose wide
+        lens reads a tall stack's blocks a few tenths of a block apart from look to look (re-placing on that
+        noise toppled towers: generalize.py --spread table, tower4 17/20)."""
+        if mv.dst.table_spot or self._grounding is not None:
             return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
         blocks = self._look()
         block = next((b for b in blocks if _name(b.block.colour) == _name(mv.block.block.colour)), None)
@@ -590,7 +612,7 @@ class SimRobot:
             return
         arm = self.arm
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.2, high=mv.high)
-        if not arm.descend_until_contact(g0, extra=0.015, seconds=0.5):
+        if self._feel_for(g0, on_blocks=True) is None:
             arm.home(1.0, high=mv.high)
             return
         arm.magnet(True)

@@ -75,9 +75,9 @@ class NaoArm(composer.Robot):
         for j in self.joints:
             root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,
                               forcelimited=True, forcerange=(-40, 40))
-        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=200000.0, kv=1500.0,
+        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=20000.0, kv=800.0,
                                             ctrllimited=True, ctrlrange=(-RAIL_RANGE, RAIL_RANGE),
-                                            forcelimited=True, forcerange=(-3000, 3000))
+                                            forcelimited=True, forcerange=(-1500, 1500))
         root.default.joint.damping = 2.0
         for j in self.joints:
             j.damping = 1.0

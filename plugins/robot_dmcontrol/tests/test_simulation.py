@@ -72,6 +72,32 @@ def test_the_arm_reaches_the_whole_table_the_wide_lens_sees_at_every_level_its_t
     assert abs(float(w.rail_joint.qpos[0])) < 0.005  # home: the torso back where the camera never sees it
 
 
+def test_a_block_pushed_along_the_cameras_line_of_sight_is_felt_for_and_taken():
+    """recovery.py, 3block drop@3:0.57 (seed 0): green came down on red and shoved both 3.3 cm deeper; the camera
+    (a fixed depth, the paper's) reads green 2 cm higher than it is, and the guarded descent stopped 5 mm above
+    it four times ("the hand found no block"). On blocks the pad now feels deeper, then to either side."""
+    import types
+
+    from demonet_robot_dmcontrol.executor import SimRobot
+
+    w = World(WorldOptions(blocks=["red", "green"], with_hand=False))
+    w.set_block("red", np.array([0.013, 0.031, BLOCK / 2]))
+    w.set_block("green", np.array([0.012, 0.033, 1.5 * BLOCK]))  # as the truth had them
+    w.physics.forward()
+    w.step(300)
+    arm = SimArm(w)
+    g = grasp_point(np.array([0.012, 0.0, 0.095]))  # where the camera saw green
+    arm.approach(g + [0, 0, 0.05], 1.4)
+    assert not arm.descend_until_contact(g, extra=0.015)  # the descent as it was
+    arm.move_to(arm.tip() + [0, 0, 0.05], 0.3)
+    found = SimRobot._feel_for(types.SimpleNamespace(arm=arm), g, on_blocks=True)
+    assert found is not None
+    arm.magnet(True)
+    arm.move_to(found + [0, 0, 0.05], 0.5)
+    arm.settle(0.3)
+    assert w.block_pos("green")[2] > 2 * BLOCK and w.block_pos("red")[2] < BLOCK  # green lifted, red left
+
+
 def test_a_move_out_of_reach_is_found_before_the_arm_moves_and_a_carry_out_of_reach_stops_it():
     w = World(WorldOptions(blocks=["red"], with_hand=False))
     arm = SimArm(w)

@@ -569,9 +569,10 @@ class JacoRobot:
         the step aimed (let go above a support's edge, say) is in its place by the net but not as the
         demonstration left it, and no move of the net's can say so (on red is on red); so the hand takes it
         again where it lies and sets it down square, once. Left as it is when it is not on its supports (the
-        look says the rest), out of reach, or slips."""
+        look says the rest), out of reach, or slips; and in a scene's grounded net, whose wide lens reads a tall
+        stack's blocks a few tenths of a block apart from look to look."""
         dst = self._net.places.get(dst_place)
-        if dst is None or dst.table_spot:
+        if dst is None or dst.table_spot or self._grounding is not None:
             return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
         blocks = self._look()
         block = next((b for b in blocks if _name(b.block.colour) == _name(colour)), None)

@@ -80,8 +80,8 @@ class JacoWorld:
                          **{**BRACKET, "pos": (bx - BASE_POS[0], by - BASE_POS[1], bz - BASE_POS[2])})
             site = carriage.add("site", name="mount", euler=(0.0, 0.0, BASE_YAW))
             self.rail_servo_element = self.arena.mjcf_model.actuator.add(
-                "position", name="rail", joint=self.rail_joint_element, kp=200000.0, kv=1500.0, ctrllimited=True,
-                ctrlrange=(-RAIL_RANGE, RAIL_RANGE), forcelimited=True, forcerange=(-3000, 3000))
+                "position", name="rail", joint=self.rail_joint_element, kp=20000.0, kv=800.0, ctrllimited=True,
+                ctrlrange=(-RAIL_RANGE, RAIL_RANGE), forcelimited=True, forcerange=(-1500, 1500))
             self.arm, self.hand = JacoArm(), JacoHand()
             self.arm.attach(self.hand)
             self.arena.attach(self.arm, attach_site=site)
