@@ -258,7 +258,8 @@ def test_a_layout_spread_over_the_whole_table_has_blocks_at_both_edges_and_its_s
     from demonet_kit.layouts import GAP, LEAN, TABLE_SPAN
 
     for seed in range(20):
-        for n, goal in ((6, "tower:6"), (6, "stacks:3,3"), (4, "tower:4@0"), (2, "tower:2@free"), (3, "bridge")):
+        for n, goal in ((6, "tower:6"), (6, "stacks:3,3"), (6, "stacks:2,2,2"), (4, "tower:4@0"), (2, "tower:2@free"),
+                        (3, "bridge")):
             sc = scene(n, seed, goal, spread="table")
             xs = sorted(x for x, _ in sc["start"].values())
             assert xs[0] == -TABLE_SPAN and xs[-1] == TABLE_SPAN, (seed, goal, xs)
@@ -268,9 +269,15 @@ def test_a_layout_spread_over_the_whole_table_has_blocks_at_both_edges_and_its_s
             for foot in feet:
                 height = 1 + max(lv for x, lv in sc["goal"].values() if abs(x - foot) < 0.7)
                 assert abs(foot) <= TABLE_SPAN - LEAN * (height - 1) + 1e-9, (seed, goal, foot, height)
-    at = scene(4, 3, "tower:4@0", spread="table")  # a tower at X: no block that stays is in its way
-    assert all(abs(x) >= GAP for b, (x, _) in at["start"].items() if at["goal"][b] == at["start"][b])
-    assert scene(6, 3, "tower:6") == scene(6, 3, "tower:6", spread="")  # the default layouts as they were
+    at = scene(4, 3, "tower:4@0", spread="table")  # a tower at X: no block starts in its way
+    assert all(abs(x) >= GAP for x, _ in at["start"].values())
+    # the default layouts as they were before --spread (f7b603c): a seed's scene is the same scene
+    assert scene(6, 3, "tower:6")["start"] == {"red": [-0.87, 0], "green": [4.156, 0], "blue": [0.881, 0],
+                                               "yellow": [-4.095, 0], "magenta": [-2.481, 0], "cyan": [2.536, 0]}
+    old = scene(4, 7, "tower:4@0")
+    assert old["start"] == {"red": [-1.48, 0], "green": [1.268, 0], "blue": [-3.592, 0], "yellow": [3.761, 0]}
+    assert old["goal"] == {"red": [0.0, 2], "green": [0.0, 0], "blue": [0.0, 1], "yellow": [0.0, 3]}
+    assert scene(6, 1, "stacks:3,3")["goal"]["yellow"] == [0.954, 2] and "spread" not in old
     with pytest.raises(LayoutError, match="--spread"):
         scene(3, 1, "tower:3", spread="wall")
 

@@ -115,8 +115,8 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None, spread
             xs = random_xs(n, rng, avoid=[base - BRIDGE / 2, base + BRIDGE / 2], clear=BRIDGE, span=span, ends=ends)
         except LayoutError:
             raise LayoutError(f"goal {goal!r}: no room on the table for a bridge beside {n} blocks") from None
-    elif kind == "tower" and where not in ("", "free"):  # a tower at X: no block starts within GAP of it
-        try:
+    elif kind == "tower" and where not in ("", "free") and spread == "table":  # no block starts within GAP of X
+        try:  # (the default layouts are as they always were: a seed's scene is the same scene)
             xs = random_xs(n, rng, avoid=[float(where)], span=span, ends=ends)
         except LayoutError:
             raise LayoutError(f"goal {goal!r}: no room on the table for {n} blocks clear of {where}") from None
@@ -126,20 +126,40 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None, spread
     order = list(blocks)
     rng.shuffle(order)
 
-    def inside(i: int, height: int) -> None:  # spread table: order[i], a stack's foot, where it shows whole
+    def lim(height: int) -> float:  # spread table: where a stack of ``height``'s foot shows the whole stack
+        return TABLE_SPAN - LEAN * (height - 1) + 1e-9
+
+    def feet_inside(sizes: list[int]) -> None:  # spread table: each stack's foot (its first block in ``order``)
+        # one that starts where the whole stack shows: the first such block swapped into the foot's place, stack
+        # by stack; when that leaves a later stack none, the feet chosen before the tops instead (the blocks at
+        # the table's edges go on top)
         if spread != "table":
             return
-        lim = TABLE_SPAN - LEAN * (height - 1) + 1e-9
-        j = next((j for j in range(i, n) if abs(start[order[j]][0]) <= lim), None)
-        if j is None:
-            raise LayoutError(f"goal {goal!r}: no block starts where a stack of {height} shows whole")
-        order[i], order[j] = order[j], order[i]
+        was, i = list(order), 0
+        for height in sizes:
+            j = next((j for j in range(i, n) if abs(start[order[j]][0]) <= lim(height)), None)
+            if j is None:
+                break
+            order[i], order[j] = order[j], order[i]
+            i += height
+        else:
+            return
+        order[:] = was
+        feet: list[str] = []
+        for height in sizes:
+            foot = next((b for b in order if b not in feet and abs(start[b][0]) <= lim(height)), None)
+            if foot is None:
+                raise LayoutError(f"goal {goal!r}: no block starts where a stack of {height} shows whole")
+            feet.append(foot)
+        tops = [b for b in order if b not in feet]
+        order[:] = [b for foot, height in zip(feet, sizes) for b in [foot] + [tops.pop(0) for _ in range(height - 1)]] \
+            + tops
 
     final = dict(start)
     if kind == "tower":
         k = sizes[0]
         if not where:  # on its first block's spot
-            inside(0, k)
+            feet_inside([k])
         tower = order[:k]
         base = start[tower[0]][0]
         if where == "free":  # a spot no block starts on
@@ -150,9 +170,9 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None, spread
         for level, b in enumerate(tower):
             final[b] = (base, level)
     elif kind == "stacks":
+        feet_inside(sizes)
         i = 0
         for size in sizes:
-            inside(i, size)
             stack = order[i:i + size]
             for level, b in enumerate(stack):
                 final[b] = (start[stack[0]][0], level)
@@ -173,7 +193,7 @@ def scene(n: int, seed: int, goal: str, colours: list[str] | None = None, spread
                 "positions": {b: _pos(x, lv) for b, (x, lv) in where.items()}, "moves": [], "view": "wide",
                 "size": [640, 480]}
 
-    return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed, "spread": spread,
+    return {"blocks": blocks, "order": order, "goal_spec": goal, "seed": seed, **({"spread": spread} if spread else {}),
             "start": {b: list(v) for b, v in start.items()}, "goal": {b: list(v) for b, v in final.items()},
             "start_scenario": scenario("start", start), "goal_scenario": scenario("goal", final)}
 

@@ -570,9 +570,9 @@ class SimRobot:
         it (None: it found none). The camera reads a block at a fixed depth (the paper's), so a block pushed
         along its line of sight (a drop that came down on another and shoved both back) stands 2-3 cm deeper and
         reads higher than it is: on blocks, the pad feels on a block deeper than its top (its support's top is
-        half a block farther), and when it finds nothing it feels again a block's half to either side of the
-        line of sight, once each. (On the table the pad meets nothing deeper than a block's top: it touches
-        blocks only.)"""
+        half a block farther), and when it finds nothing it feels again half a block farther along the line of
+        sight and half a block nearer, once each. (On the table the pad meets nothing deeper than a block's
+        top: it touches blocks only.)"""
         arm = self.arm
         tries = [(0.0, 0.015)] + ([(0.0, 0.035), (BLOCK / 2, 0.035), (-BLOCK / 2, 0.035)] if on_blocks else [])
         for i, (dy, extra) in enumerate(tries):
@@ -596,11 +596,10 @@ class SimRobot:
             return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
         blocks = self._look()
         block = next((b for b in blocks if _name(b.block.colour) == _name(mv.block.block.colour)), None)
-        if block is None or block.world[2] < BLOCK:
-            return
+        if block is None or block.world[2] < BLOCK or self._place_of(block.block.state) != mv.dst_place:
+            return  # (a block that came down on others than its step's: not its place; the look says the rest)
         try:
-            goal = self._grounded_goal(mv.dst, block, blocks) if self._grounding is not None else \
-                self._goal(mv.dst, block, blocks, np.array(block.world))
+            goal = self._goal(mv.dst, block, blocks, np.array(block.world))
         except ExecutionError:
             return
         if abs(float(block.world[0] - goal[0])) <= AIMED * BLOCK:

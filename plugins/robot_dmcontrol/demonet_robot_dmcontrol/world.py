@@ -9,11 +9,12 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from dm_control import mjcf
+
+# the kit's scene first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
+from demonet_kit.scene import WIDE_FOVY, renderer as _renderer  # the one render thread of the process
+from dm_control import mjcf  # noqa: E402
 
 from demonet_kit.arm import HOME  # the arm's rest pose, out of the camera's view
-
-from demonet_kit.scene import WIDE_FOVY, renderer as _renderer  # the one render thread of the process
 
 from .parts import BLOCK, COLOURS, Block, DemonstratorHand, NaoArm, TableArena
 

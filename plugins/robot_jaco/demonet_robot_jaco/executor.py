@@ -576,12 +576,11 @@ class JacoRobot:
             return  # (on the table, a block off its aim is off its place: OutsideNet, put back by the schemas)
         blocks = self._look()
         block = next((b for b in blocks if _name(b.block.colour) == _name(colour)), None)
-        if block is None or block.world[2] < BLOCK:
-            return
+        if block is None or block.world[2] < BLOCK or self._place_of(block.block.state) != dst_place:
+            return  # (a block that came down on others than its step's: not its place; the look says the rest)
         here = np.array(block.world)
         try:
-            goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
-                self._goal(dst, block, blocks, here)
+            goal = self._goal(dst, block, blocks, here)
         except ExecutionError:
             return
         off = abs(float(here[0] - goal[0])) / BLOCK

@@ -19,10 +19,11 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
-from dm_control import mjcf
-from dm_control.entities.manipulators.kinova import JacoArm, JacoHand
 
+# the kit's scene first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
 from demonet_kit.scene import BLOCK, COLOURS, WIDE_FOVY, Block, TableArena, renderer as _renderer
+from dm_control import mjcf  # noqa: E402
+from dm_control.entities.manipulators.kinova import JacoArm, JacoHand  # noqa: E402
 
 BASE_POS = (0.0, 0.42, 0.14)  # the arm's base (m), on a bracket from the back wall
 BASE_YAW = -np.pi / 2  # the base turned so that its joint angles below reach toward the camera

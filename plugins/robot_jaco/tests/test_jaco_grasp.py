@@ -74,7 +74,8 @@ def test_a_grasp_that_does_not_lift_the_block_is_told_and_a_point_out_of_reach_r
     assert np.allclose(arm.joints.qpos, before, atol=1e-6)
 
 
-@pytest.mark.parametrize("module", ["demonet_robot_jaco.executor", "demonet_robot_dmcontrol.executor"])
+@pytest.mark.parametrize("module", ["demonet_robot_jaco.executor", "demonet_robot_jaco.world",
+                                    "demonet_robot_dmcontrol.executor", "demonet_robot_dmcontrol.world"])
 def test_a_robot_renders_headless_with_no_mujoco_gl_set(module):
     """`demonet imitate --robot jaco` on a machine with no display and no MUJOCO_GL set died in mjr_makeContext
     (dm_control chose GLFW: the JACO's arm imported dm_control before the kit's scene set EGL)."""
