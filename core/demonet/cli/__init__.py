@@ -60,8 +60,9 @@ def plugin_commands(sub: Any) -> dict[str, Any]:
 # a stage's or router's process, its session closed and its threads joined, ends without the interpreter's
 # finalization: a zenoh thread still calling into Python as the interpreter finalizes is stopped by a forced
 # unwind across Rust frames, and the process aborts ("FATAL: exception not rethrown", exit -6; seen for
-# stages SIGTERMed under load, tests/test_authoring.py)
-PROCESS_EXIT = ("run", "router")
+# stages SIGTERMed under load, tests/test_authoring.py; and for a launch giving up on a stage, its sessions
+# closed and its stages stopped, tests/test_processes.py, a clean clone's suite beside two benchmarks)
+PROCESS_EXIT = ("run", "router", "launch")
 
 
 def _exit_now(rc: int) -> None:

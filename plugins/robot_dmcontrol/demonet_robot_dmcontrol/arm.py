@@ -61,9 +61,10 @@ class SimArm:
         ph = world.physics
         self.ik = ArmIK(ph.model.ptr, [ph.bind(j).element_id for j in world.arm.joints],
                         ph.bind(world.arm.tip).element_id, ph.bind(world.arm.hand).element_id,
-                        rail_id=ph.bind(world.arm.rail).element_id)
+                        rail_id=None if world.arm.rail is None else ph.bind(world.arm.rail).element_id)
+        self.has_rail = world.arm.rail is not None
         self.q = np.array(world.arm_joints.qpos, float)
-        self.base = float(world.rail_joint.qpos[0])  # the torso's place on its rail, as commanded
+        self.base = float(world.rail_joint.qpos[0]) if self.has_rail else 0.0  # the torso's place, as commanded
         self._ramp = (self.base, self.base)  # the rail's command over the next step: from, to
         self.record = record
         self.frame_dt = frame_dt
@@ -74,6 +75,9 @@ class SimArm:
         dt = self.world.physics.model.opt.timestep
         n = max(1, int(round(seconds / dt)))
         r0, r1 = self._ramp
+        data, brake = self.world.physics.data, self.world.rail_brake
+        if r0 != r1:  # (never without a rail: its place is always 0)
+            data.eq_active[brake] = 0  # the brake off while the rail moves the torso
         for i in range(n):
             if r0 != r1:  # the rail's command ramped over the step, not thrown at its servo at once
                 self.world.rail.ctrl = r0 + (r1 - r0) * (i + 1) / n
@@ -82,6 +86,9 @@ class SimArm:
             if self.record is not None and self._since >= self.frame_dt - 1e-9:
                 self._since = 0.0
                 self.record()
+        if r0 != r1:  # and on again where it was to go
+            self.world.physics.model.eq_data[brake][0] = r1
+            data.eq_active[brake] = 1
         self._ramp = (r1, r1)
 
     def tip(self) -> np.ndarray:
@@ -90,7 +97,7 @@ class SimArm:
     def solve(self, point: np.ndarray, q0: np.ndarray, iters: int) -> tuple[np.ndarray, float, float]:
         """The joints (the torso on its rail where :func:`rail_of` puts it) for the pad at ``point``, pad down;
         (q, IK error, the rail's place). Nothing moves."""
-        base = rail_of(point)
+        base = rail_of(point) if self.has_rail else 0.0
         q, err = self.ik.solve(np.asarray(point, float), q0, iters=iters, base=base)
         return q, err, base
 

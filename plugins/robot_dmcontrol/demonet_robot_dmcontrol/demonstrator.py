@@ -91,6 +91,7 @@ class Demonstrator:
         opts = WorldOptions(blocks=scenario.blocks, width=self.width, height=self.height, light=light,
                             light_offset=tuple(self.rng.normal(0, 0.3 * scenario.light, 2)),
                             camera_offset=tuple(self.rng.normal(0, scenario.camera, 3)), with_arm=self.nao,
+                            rail=False,  # the NAO arm demonstrating stands fixed, as it always has
                             with_hand=not self.nao,
                             colours=rgb, shadows=c.shadows, clutter=c.clutter,
                             raise_camera=c.camera_elevation(USUAL_ELEVATION) - USUAL_ELEVATION,

@@ -31,7 +31,8 @@ class NaoArm(composer.Robot):
     position servo): the arm alone reaches ±0.24 m of the table at every tower level up to six, the
     wide lens sees ±0.405 m."""
 
-    def _build(self, name: str = "nao", scale: float = SCALE, shoulder: tuple[float, float, float] = SHOULDER):
+    def _build(self, name: str = "nao", scale: float = SCALE, shoulder: tuple[float, float, float] = SHOULDER,
+               rail: bool = True):
         self._mjcf_root = mjcf.RootElement(model=name)
         root = self._mjcf_root
         root.default.joint.damping = 0.5
@@ -42,11 +43,13 @@ class NaoArm(composer.Robot):
         self.scale = scale
         up, low, hand = NAO_UPPER_ARM * scale, NAO_LOWER_ARM * scale, NAO_HAND * scale
         sx, sy, sz = shoulder
-        root.worldbody.add("geom", name="rail", type="box", size=(RAIL_RANGE + 0.08, 0.03, 0.01),
-                           pos=(sx + 0.09, sy - 0.06, sz - 0.21), rgba=(0.3, 0.3, 0.32, 1))
         base = root.worldbody.add("body", name="torso", pos=shoulder)
-        self.rail = base.add("joint", name="rail", type="slide", axis=(1, 0, 0), range=(-RAIL_RANGE, RAIL_RANGE),
-                             limited=True, damping=5.0, armature=0.5)
+        self.rail = self.rail_servo = self.rail_brake = None  # rail=False: the torso fixed, as it always stood
+        if rail:
+            root.worldbody.add("geom", name="rail", type="box", size=(RAIL_RANGE + 0.08, 0.03, 0.01),
+                               pos=(sx + 0.09, sy - 0.06, sz - 0.21), rgba=(0.3, 0.3, 0.32, 1))
+            self.rail = base.add("joint", name="rail", type="slide", axis=(1, 0, 0), range=(-RAIL_RANGE, RAIL_RANGE),
+                                 limited=True, damping=5.0, armature=0.5)
         base.add("geom", name="torso", type="box", size=(0.06, 0.05, 0.12), pos=(0.09, -0.06, -0.08), rgba=grey)
         # NAO frame (x forward, y left, z up) -> world: forward = +y, left = -x, up = +z
         fwd, left, upv = (0, 1, 0), (-1, 0, 0), (0, 0, 1)
@@ -75,9 +78,14 @@ class NaoArm(composer.Robot):
         for j in self.joints:
             root.actuator.add("position", name=j.name, joint=j, kp=250.0, kv=6.0, ctrllimited=True, ctrlrange=j.range,
                               forcelimited=True, forcerange=(-40, 40))
-        self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=20000.0, kv=800.0,
-                                            ctrllimited=True, ctrlrange=(-RAIL_RANGE, RAIL_RANGE),
-                                            forcelimited=True, forcerange=(-1500, 1500))
+        if rail:
+            self.rail_servo = root.actuator.add("position", name="rail", joint=self.rail, kp=20000.0, kv=800.0,
+                                                ctrllimited=True, ctrlrange=(-RAIL_RANGE, RAIL_RANGE),
+                                                forcelimited=True, forcerange=(-1500, 1500))
+            # the rail's brake: the torso held where it stands while the rail is not moving it (an equality on
+            # the slide, released for a move): the arm's pushes never shift it on its servo
+            self.rail_brake = root.equality.add("joint", name="rail_brake", joint1=self.rail,
+                                                polycoef=(0, 0, 0, 0, 0))
         root.default.joint.damping = 2.0
         for j in self.joints:
             j.damping = 1.0

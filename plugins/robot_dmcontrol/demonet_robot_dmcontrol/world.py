@@ -45,6 +45,7 @@ class WorldOptions:
     skin: tuple[float, float, float] | None = None
     sleeve: tuple[float, float, float] | None = None
     grain: float = 0.0  # the blocks' faces speckled with a darker shade of their paint (0: flat paint)
+    rail: bool = True  # the arm's torso on its rail (False: fixed, as the NAO arm demonstrating has always stood)
 
 
 class World:
@@ -68,7 +69,7 @@ class World:
             frame.pos = (0.0, 0.0, -0.5 - i * 0.1)  # parked under the table until placed
             self.blocks[colour] = block
             self._frames[colour] = frame
-        self.arm = NaoArm() if o.with_arm else None
+        self.arm = NaoArm(rail=o.rail) if o.with_arm else None
         if self.arm is not None:
             self.arena.attach(self.arm)
         self.hand = DemonstratorHand(self.arena, skin_rgb=o.skin, sleeve_rgb=o.sleeve) if o.with_hand else None
@@ -77,8 +78,11 @@ class World:
         if self.arm is not None:
             self.arm_joints = self.physics.bind(self.arm.joints)
             self.arm_actuators = self.physics.bind([a for a in self.arm.actuators if a.name not in ("magnet", "rail")])
-            self.rail_joint = self.physics.bind(self.arm.rail)
-            self.rail = self.physics.bind(self.arm.rail_servo)
+            self.rail_joint = self.rail = self.rail_brake = None
+            if self.arm.rail is not None:
+                self.rail_joint = self.physics.bind(self.arm.rail)
+                self.rail = self.physics.bind(self.arm.rail_servo)
+                self.rail_brake = self.physics.bind(self.arm.rail_brake).element_id  # (an index: eq_active, eq_data)
             self.magnet = self.physics.bind(self.arm.magnet)
             self.arm_joints.qpos[:] = HOME
             self.arm_actuators.ctrl[:] = HOME
