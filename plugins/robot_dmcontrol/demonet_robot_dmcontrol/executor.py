@@ -523,7 +523,7 @@ class SimRobot:
         arm = self.arm
         self._begun = True
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
-        found = self._feel_for(g0, on_blocks=float(start[2]) > BLOCK)
+        found = self._feel_for(g0)
         if found is None:
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
@@ -565,16 +565,17 @@ class SimRobot:
         arm.settle(0.5)
         self._square_up(t, mv)
 
-    def _feel_for(self, g: np.ndarray, on_blocks: bool) -> np.ndarray | None:
+    def _feel_for(self, g: np.ndarray) -> np.ndarray | None:
         """A guarded descent onto the block's top at the grasp point ``g`` the camera gave; where the pad touches
         it (None: it found none). The camera reads a block at a fixed depth (the paper's), so a block pushed
         along its line of sight (a drop that came down on another and shoved both back) stands 2-3 cm deeper and
-        reads higher than it is: on blocks, the pad feels on a block deeper than its top (its support's top is
-        half a block farther), and when it finds nothing it feels again half a block farther along the line of
-        sight and half a block nearer, once each. (On the table the pad meets nothing deeper than a block's
-        top: it touches blocks only.)"""
+        reads higher than it is (on blocks, and on the table after a long carry set it down off its line in
+        depth: generalize.py --spread table's bridges): the pad feels on a block deeper than its top (a
+        support's top is half a block farther; on the table it meets nothing deeper: it touches blocks only),
+        and when it finds nothing it feels again half a block farther along the line of sight and half a block
+        nearer, once each."""
         arm = self.arm
-        tries = [(0.0, 0.015)] + ([(0.0, 0.035), (BLOCK / 2, 0.035), (-BLOCK / 2, 0.035)] if on_blocks else [])
+        tries = [(0.0, 0.015), (0.0, 0.035), (BLOCK / 2, 0.035), (-BLOCK / 2, 0.035)]
         for i, (dy, extra) in enumerate(tries):
             here = g + np.array([0.0, dy, 0.0])
             if i:
@@ -611,7 +612,7 @@ class SimRobot:
             return
         arm = self.arm
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.2, high=mv.high)
-        if self._feel_for(g0, on_blocks=True) is None:
+        if self._feel_for(g0) is None:
             arm.home(1.0, high=mv.high)
             return
         arm.magnet(True)

@@ -90,7 +90,7 @@ def test_a_block_pushed_along_the_cameras_line_of_sight_is_felt_for_and_taken():
     arm.approach(g + [0, 0, 0.05], 1.4)
     assert not arm.descend_until_contact(g, extra=0.015)  # the descent as it was
     arm.move_to(arm.tip() + [0, 0, 0.05], 0.3)
-    found = SimRobot._feel_for(types.SimpleNamespace(arm=arm), g, on_blocks=True)
+    found = SimRobot._feel_for(types.SimpleNamespace(arm=arm), g)
     assert found is not None
     arm.magnet(True)
     arm.move_to(found + [0, 0, 0.05], 0.5)
