@@ -6,7 +6,7 @@ from typing import Callable
 
 import numpy as np
 
-from demonet_kit.arm import FRONT, HOME
+from demonet_kit.arm import FRONT, HOME, READY
 
 from .ik import ArmIK
 from .parts import BLOCK, RAIL_RANGE
@@ -31,14 +31,28 @@ RAIL_FREE = 0.16
 RAIL_SPEED = 0.2  # m/s: the torso's top speed along its rail (a waypoint waits for it: a torso thrown along
 #                   the rail swings the arm, whose pad dipped 4.5 cm crossing above a tower and swept its top off)
 RAIL_OVER = (FRONT_TIP[1], -0.04)  # y: the torso begins to follow at the first, fully at the second
+# The hand's heading about the vertical is not the 5-joint arm's to choose (pad down takes five of its six
+# degrees of freedom), so a block on the pad turns as the hand crosses the table: up to 45 degrees from
+# one end to the other. Beside another block that turn sweeps its corner into it (a bridge's second foot
+# set down a fifth of a block from the first: generalize.py --spread table, bridge3). The rail is the sixth
+# degree of freedom: a step can choose where the torso stands at either end (:meth:`SimArm.stances`).
+STANCE_STEP = 0.02  # m: the torso's places tried along the rail
+STANCE_COST = 25.0  # degrees of turn a metre of the torso away from rail_of's place is worth
+TURN_OK = 6.0  # degrees (of a quarter turn): a block turned less than this clears a neighbour a fifth of a block off
 
 
-def rail_of(point: np.ndarray) -> float:
+def quarter(turn: float) -> float:
+    """A turn about the vertical as a cube sees it (it looks the same every quarter turn): -45..45 degrees."""
+    return float((turn + 45.0) % 90.0 - 45.0)
+
+
+def rail_of(point: np.ndarray, offset: float = 0.0) -> float:
     """Where the torso stands on its rail while the pad is at ``point``: 0 within ±RAIL_FREE of the table's
     centre, beyond it as far out as the pad is (up to the rail's end), a continuous function of the point
-    so that a path's rail moves are as smooth as the path."""
+    so that a path's rail moves are as smooth as the path; ``offset``: a step's stance, the torso that much
+    farther along (over the table only, so that in front of it, on the way home, the torso is back at 0)."""
     x, y = float(point[0]), float(point[1])
-    over = np.sign(x) * max(0.0, abs(x) - RAIL_FREE)
+    over = np.sign(x) * max(0.0, abs(x) - RAIL_FREE) + offset
     weight = min(1.0, max(0.0, (y - RAIL_OVER[0]) / (RAIL_OVER[1] - RAIL_OVER[0])))
     return float(np.clip(over * weight, -RAIL_RANGE, RAIL_RANGE))
 
@@ -66,6 +80,7 @@ class SimArm:
         self.q = np.array(world.arm_joints.qpos, float)
         self.base = float(world.rail_joint.qpos[0]) if self.has_rail else 0.0  # the torso's place, as commanded
         self._ramp = (self.base, self.base)  # the rail's command over the next step: from, to
+        self.offset = 0.0  # the step's stance: the torso this far along its rail from rail_of's place (stances)
         self.record = record
         self.frame_dt = frame_dt
         self._since = 0.0
@@ -94,10 +109,11 @@ class SimArm:
     def tip(self) -> np.ndarray:
         return np.array(self.world.physics.bind(self.world.arm.tip).xpos, float)
 
-    def solve(self, point: np.ndarray, q0: np.ndarray, iters: int) -> tuple[np.ndarray, float, float]:
-        """The joints (the torso on its rail where :func:`rail_of` puts it) for the pad at ``point``, pad down;
-        (q, IK error, the rail's place). Nothing moves."""
-        base = rail_of(point) if self.has_rail else 0.0
+    def solve(self, point: np.ndarray, q0: np.ndarray, iters: int,
+              offset: float | None = None) -> tuple[np.ndarray, float, float]:
+        """The joints (the torso on its rail where :func:`rail_of` puts it, ``offset`` or the step's stance
+        farther) for the pad at ``point``, pad down; (q, IK error, the rail's place). Nothing moves."""
+        base = rail_of(point, self.offset if offset is None else offset) if self.has_rail else 0.0
         q, err = self.ik.solve(np.asarray(point, float), q0, iters=iters, base=base)
         return q, err, base
 
@@ -107,13 +123,17 @@ class SimArm:
         self.q, self.base = q, base
         self.world.arm_actuators.ctrl[:] = q
 
-    def follow(self, points: np.ndarray, seconds: float, stop_above: float | None = None) -> float:
+    def follow(self, points: np.ndarray, seconds: float, stop_above: float | None = None,
+               offsets: np.ndarray | None = None) -> float:
         """Move the tip through ``points`` (N x 3, pad facing down) in ``seconds``; returns the worst IK error.
         ``stop_above``: an IK error larger than this stops the arm where it is (:class:`OutOfReach`): it never
-        swings on toward a point it cannot reach."""
+        swings on toward a point it cannot reach. ``offsets``: the stance at each point (a carry from one
+        end's stance to the other's); the last one is the stance from then on."""
         worst = 0.0
         per = seconds / max(1, len(points))
-        for p in points:
+        for i, p in enumerate(points):
+            if offsets is not None:
+                self.offset = float(offsets[i])
             q, err, base = self.solve(p, self.q, iters=60)
             if stop_above is not None and err > stop_above:
                 q, err, base = self.solve(p, self.q, iters=300)  # (a harder point: more steps)
@@ -143,18 +163,49 @@ class SimArm:
             self._command(start + (q - start) * (10 * a ** 3 - 15 * a ** 4 + 6 * a ** 5), self.base)
             self._step(seconds / n)
 
-    def reach_error(self, points: list[np.ndarray], high: float = SAFE_Z) -> tuple[float, np.ndarray | None]:
+    def reach_error(self, points: list[np.ndarray], high: float = SAFE_Z,
+                    offsets: list[float] | None = None) -> tuple[float, np.ndarray | None]:
         """Before moving: the worst IK error along a move's waypoints (``points``, in the order the arm goes
-        through them, after :meth:`approach`'s way in at height ``high``), solved on the IK's own data from
-        the pose the arm leaves home by; (error, the worst point). Nothing moves."""
+        through them, after :meth:`approach`'s way in at height ``high``; ``offsets``: the stance at each),
+        solved on the IK's own data from the pose the arm leaves home by; (error, the worst point). Nothing
+        moves."""
         q = FRONT.copy() if np.linalg.norm(self.q - HOME) < 0.05 else self.q.copy()
         way = ([np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []) + [np.array([0.0, 0.0, high])]
+        offsets = [0.0] * len(points) if offsets is None else list(offsets)
         worst, where = 0.0, None
-        for p in way + [np.asarray(p, float) for p in points]:
-            q, err, _ = self.solve(p, q, iters=200)
+        for p, off in zip(way + [np.asarray(p, float) for p in points], [offsets[0]] * len(way) + offsets):
+            q, err, _ = self.solve(p, q, iters=200, offset=off)
             if err > worst:
                 worst, where = err, p
         return worst, where
+
+    def stances(self, g0: np.ndarray, g1: np.ndarray) -> tuple[float, float, float, float]:
+        """Where the torso stands (offsets along its rail from :func:`rail_of`'s place) to take a block with the
+        pad at ``g0`` and set it down with the pad at ``g1`` so that the block turns as little as it can, as a
+        cube sees it (:func:`quarter`), a metre of the torso off its usual place worth STANCE_COST degrees;
+        (offset at g0, at g1, the turn with none, the turn with them). Nothing moves."""
+        def turns(g: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
+            q, err, base = self.solve(g, READY, iters=300, offset=0.0)
+            usual = self.ik.heading(q, base)
+            if not self.has_rail:
+                return usual, []
+            found = []
+            for b in np.arange(-RAIL_RANGE, RAIL_RANGE + 1e-9, STANCE_STEP):
+                qq, e = self.ik.solve(np.asarray(g, float), q, iters=300, base=float(b))
+                if e <= REACH_TOL / 2:
+                    found.append((float(b) - base, self.ik.heading(qq, float(b))))
+            return usual, found
+
+        h0, at0 = turns(g0)
+        h1, at1 = turns(g1)
+        usual = abs(quarter(h1 - h0))
+        best = (usual, 0.0, 0.0)
+        for o0, a in at0:
+            for o1, b in at1:
+                turn = abs(quarter(b - a))
+                if turn + STANCE_COST * (abs(o0) + abs(o1)) < best[0] + STANCE_COST * (abs(best[1]) + abs(best[2])):
+                    best = (turn, o0, o1)
+        return best[1], best[2], usual, best[0]
 
     def approach(self, target: np.ndarray, seconds: float = 1.6, high: float = SAFE_Z) -> float:
         """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``;
@@ -208,11 +259,11 @@ class SimArm:
             self.move_to(np.array([0.0, 0.0, high]), seconds * 0.3)
             self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), seconds * 0.3)
             self.move_to(FRONT_TIP, *climb(high, FRONT_TIP[2], seconds * 0.2))
-            self._joints_to(HOME, seconds * 0.35)
-            return
-        self.move_to(READY_TIP, seconds * 0.2)
-        self.move_to(FRONT_TIP, seconds * 0.25)
+        else:
+            self.move_to(READY_TIP, seconds * 0.2)
+            self.move_to(FRONT_TIP, seconds * 0.25)
         self._joints_to(HOME, seconds * 0.35)
+        self.offset = 0.0  # (in front of the table the torso stands at 0 whatever the stance: the step's is over)
 
     def magnet(self, on: bool, seconds: float = 0.25) -> None:
         """Ramp the electromagnet (a step tears the pad off the block or flings it)."""

@@ -28,7 +28,7 @@ from demonet import messages as m
 from demonet.interfaces import OutsideNet as SeesNoMarking
 from demonet.modelio import load_net
 
-from .arm import REACH_TOL, SAFE_Z, OutOfReach, SimArm, climb, grasp_point
+from .arm import REACH_TOL, SAFE_Z, TURN_OK, OutOfReach, SimArm, climb, grasp_point
 from demonet_kit.faults import Fault, cut, parse_faults
 from .parts import BLOCK, COLOURS
 from .world import World, WorldOptions
@@ -59,6 +59,8 @@ CEILING = 0.345  # m: the highest the pad reaches all across the table (at x = Â
 AIMED = 0.25  # block widths: a block a step set down on the table lies within this of where the step aimed, or
 # it is in no place (a drop short of it, say): the ground truth's quarter block. A block the arm set down right
 # but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
+BESIDE = 1.6  # block widths: a block set down this near another's centre (beside it, not on it) is turned as
+# little as the rail lets it be on the way (SimArm.stances): a turned cube reaches a fifth of a block farther
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 
@@ -112,6 +114,11 @@ class Move:
     path: np.ndarray
     dst: Any
     dst_place: str
+    stance: tuple[float, float] = (0.0, 0.0)  # the torso's offsets along its rail at the take and the set-down
+
+    def offsets(self) -> np.ndarray:
+        """The stance at each of the carry's waypoints: from the take's to the set-down's."""
+        return np.linspace(self.stance[0], self.stance[1], len(self.path))
 
 
 class SimRobot:
@@ -522,6 +529,7 @@ class SimRobot:
             self._last_moved, self._last_start = colour, self.world.block_pos(colour)
         arm = self.arm
         self._begun = True
+        arm.offset = mv.stance[0]
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         found = self._feel_for(g0)
         if found is None:
@@ -530,14 +538,14 @@ class SimRobot:
         arm.move_to(found + lift0, *_vertical(lift0))
         if mid_carry:  # a fault part way through the carry (the magnet lets go: the block lands where physics
             half = cut(mid_carry, len(path))  # puts it, and the arm carries nothing on)
-            arm.follow(path[:half], 0.9)
+            arm.follow(path[:half], 0.9, offsets=mv.offsets()[:half])
             acted = False
             for f in mid_carry:
                 what = f.during(self, t, colour)
                 if what is not None:
                     self._fault_done(f, t, what)
                     acted = True
-            arm.follow(path[half:], 0.9)
+            arm.follow(path[half:], 0.9, offsets=mv.offsets()[half:])
             if acted:
                 arm.settle(0.8)
                 arm.home(1.0)
@@ -545,7 +553,8 @@ class SimRobot:
                 return
         else:
             try:
-                arm.follow(path, 1.8, stop_above=2 * REACH_TOL)  # never swinging on toward a point out of reach
+                # never swinging on toward a point out of reach
+                arm.follow(path, 1.8, stop_above=2 * REACH_TOL, offsets=mv.offsets())
             except OutOfReach as exc:  # stopped where it was: let the block go (it falls where physics puts it),
                 arm.magnet(False)  # rise clear and go home, so that the next step starts as every step does
                 arm.settle(0.5)
@@ -611,6 +620,7 @@ class SimRobot:
         if err > REACH_TOL:
             return
         arm = self.arm
+        arm.offset = 0.0
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.2, high=mv.high)
         if self._feel_for(g0) is None:
             arm.home(1.0, high=mv.high)
@@ -668,13 +678,29 @@ class SimRobot:
         if self._grounding is not None:  # a motion stretched across a scene arcs as much higher as it is
             path[:, 2] = np.minimum(path[:, 2], CEILING)  # longer: no higher than the arm reaches
         # the whole move checked for reach before the arm stirs: a step it cannot do is refused, nothing moves
-        err, where = self.arm.reach_error([g0 + np.array([0, 0, 0.05]), g0, g0 + lift0, *path, g1 + lift1, g1],
-                                     high=high)
+        way = [g0 + np.array([0, 0, 0.05]), g0, g0 + lift0, *path, g1 + lift1, g1]
+        err, where = self.arm.reach_error(way, high=high)
         if err > REACH_TOL:
             spot = dst.meaning or dst_place
             raise Unreachable(f"{t.id} refused before moving: the arm cannot reach the {colour} block's way "
                                  f"to {spot} ({1000 * err:.0f} mm short at {np.round(where, 3).tolist()} m)")
-        return Move(colour, block, start, goal, g0, g1, lift, lift0, lift1, high, path, dst, dst_place)
+        mv = Move(colour, block, start, goal, g0, g1, lift, lift0, lift1, high, path, dst, dst_place)
+        if self._beside(goal, block, blocks):  # set down beside another block: turned as little as it can be
+            o0, o1, usual, turn = self.arm.stances(g0, g1)
+            if usual > TURN_OK and (o0 or o1):
+                offsets = [o0] * 3 + list(np.linspace(o0, o1, len(path))) + [o1] * 2
+                if self.arm.reach_error(way, high=high, offsets=offsets)[0] <= REACH_TOL:
+                    mv.stance = (o0, o1)
+                    log.info("%s: the %s block set down beside another: the torso at %+.2f m and %+.2f m on its "
+                             "rail turns it %.0f degrees, not %.0f", t.id, colour, o0, o1, turn, usual)
+        return mv
+
+    @staticmethod
+    def _beside(goal: np.ndarray, moved: Seen, blocks: list[Seen]) -> bool:
+        """Does a block stand beside where ``moved`` is set down (``goal``, its centre), within BESIDE of it and
+        high enough for the block coming down to meet it (not one it is set down on)?"""
+        return any(abs(float(b.world[0] - goal[0])) < BESIDE * BLOCK and abs(float(b.world[0] - goal[0])) >= 0.85 * BLOCK
+                   and float(b.world[2]) > float(goal[2]) - BLOCK + 0.005 for b in blocks if b is not moved)
 
     # ----------------------------------------------------- capability: ChecksReach
     def check_plan(self, steps: list[PlanStep]) -> str:

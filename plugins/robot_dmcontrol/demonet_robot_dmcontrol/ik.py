@@ -37,6 +37,13 @@ class ArmIK:
         mujoco.mj_kinematics(self.model, self.data)
         return self.data.site_xpos[self.site].copy(), -self.data.xmat[self.body].reshape(3, 3)[:, 2].copy()
 
+    def heading(self, q: np.ndarray, base: float = 0.0) -> float:
+        """The hand's heading about the vertical at joint angles ``q`` (degrees: its long axis in the table's
+        plane, from the table's x axis); with the pad down, a block on the pad turns with it."""
+        self.forward(q, base)
+        axis = self.data.xmat[self.body].reshape(3, 3)[:, 1]
+        return float(np.degrees(np.arctan2(axis[1], axis[0])))
+
     def solve(self, target: np.ndarray, q0: np.ndarray, down: bool = True, iters: int = 200,
               tol: float = 5e-4, base: float = 0.0) -> tuple[np.ndarray, float]:
         """Joint angles putting the tip at ``target`` (pad down) with the torso at ``base`` on its rail;

@@ -150,10 +150,10 @@ def test_a_plan_with_a_step_out_of_reach_is_refused_whole_before_its_first_step(
     table = grasp_point(np.array([0.0, 0.0, BLOCK / 2]))[2]
     reach = arm_mod.SimArm.reach_error
 
-    def no_stacking(self, points, high=arm_mod.SAFE_Z):
+    def no_stacking(self, points, high=arm_mod.SAFE_Z, offsets=None):
         if points[-1][2] > table + BLOCK / 2:
             return 0.05, np.array(points[-1])
-        return reach(self, points, high=high)
+        return reach(self, points, high=high, offsets=offsets)
 
     monkeypatch.setattr(arm_mod.SimArm, "reach_error", no_stacking)
     net = robot._net
@@ -192,9 +192,9 @@ def test_a_carry_stopped_out_of_reach_lets_the_block_go_and_goes_home(paper_mode
     robot = _two_block_robot(paper_models, paper_videos)
     follow = arm_mod.SimArm.follow
 
-    def stops_half_way(self, points, seconds, stop_above=None):
+    def stops_half_way(self, points, seconds, stop_above=None, offsets=None):
         if stop_above is None:
-            return follow(self, points, seconds)
+            return follow(self, points, seconds, offsets=offsets)
         follow(self, points[: len(points) // 2], seconds / 2)
         raise OutOfReach("the arm stopped: it reaches 30 mm short of [0.3, 0.0, 0.2]", points[-1], 0.03)
 
