@@ -36,6 +36,7 @@ RAIL_OVER = (FRONT_TIP[1], -0.04)  # y: the torso begins to follow at the first,
 # one end to the other. Beside another block that turn sweeps its corner into it (a bridge's second foot
 # set down a fifth of a block from the first: generalize.py --spread table, bridge3). The rail is the sixth
 # degree of freedom: a step can choose where the torso stands at either end (:meth:`SimArm.stances`).
+PAD_DOWN = 0.995  # the pad's normal this close to straight down (the IK's own test): flat on a block's top
 STANCE_STEP = 0.02  # m: the torso's places tried along the rail
 STANCE_COST = 25.0  # degrees of turn a metre of the torso away from rail_of's place is worth
 TURN_OK = 6.0  # degrees (of a quarter turn): a block turned less than this clears a neighbour a fifth of a block off
@@ -148,12 +149,14 @@ class SimArm:
         self.max_error = max(self.max_error, worst)
         return worst
 
-    def move_to(self, target: np.ndarray, seconds: float, samples: int = 40) -> float:
-        """Straight-line interpolation from where the tip is (the paper's grasp and release motions)."""
+    def move_to(self, target: np.ndarray, seconds: float, samples: int = 40, stance: float | None = None) -> float:
+        """Straight-line interpolation from where the tip is (the paper's grasp and release motions); ``stance``:
+        the torso's offset on arrival, ramped there along the way."""
         start = self.tip()
         s = np.linspace(0, 1, samples)[:, None]
         s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-        return self.follow(start + (np.asarray(target) - start) * s, seconds)
+        offsets = None if stance is None else self.offset + (stance - self.offset) * s[:, 0]
+        return self.follow(start + (np.asarray(target) - start) * s, seconds, offsets=offsets)
 
     def _joints_to(self, q: np.ndarray, seconds: float) -> None:
         """A move in joint space (between home and FRONT, in front of the table: the torso stays)."""
@@ -173,51 +176,83 @@ class SimArm:
         way = ([np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []) + [np.array([0.0, 0.0, high])]
         offsets = [0.0] * len(points) if offsets is None else list(offsets)
         worst, where = 0.0, None
-        for p, off in zip(way + [np.asarray(p, float) for p in points], [offsets[0]] * len(way) + offsets):
+        for p, off in zip(way + [np.asarray(p, float) for p in points], [0.0] * len(way) + offsets):
             q, err, _ = self.solve(p, q, iters=200, offset=off)
             if err > worst:
                 worst, where = err, p
         return worst, where
 
-    def stances(self, g0: np.ndarray, g1: np.ndarray) -> tuple[float, float, float, float]:
-        """Where the torso stands (offsets along its rail from :func:`rail_of`'s place) to take a block with the
-        pad at ``g0`` and set it down with the pad at ``g1`` so that the block turns as little as it can, as a
-        cube sees it (:func:`quarter`), a metre of the torso off its usual place worth STANCE_COST degrees;
-        (offset at g0, at g1, the turn with none, the turn with them). Nothing moves."""
+    def transit(self, points: list[np.ndarray], offsets: list[float], high: float = SAFE_Z) -> tuple[float, float]:
+        """Before moving: a dry run of a whole step as the arm will move it, from FRONT over to ``points`` (the
+        move's waypoints, ``offsets`` the stance at each) and home again, a sample every centimetre solved as
+        :meth:`follow` solves it (from the pose before, 60 iterations); (the worst IK error, the hand's turn
+        from the first of ``points`` to the last, as a cube sees it). Where the torso stands off its usual
+        place a waypoint can be in reach and the way to it not (the IK turning to another branch part way),
+        which :meth:`reach_error`'s waypoints alone do not show; and the IK's branch along the way, not a
+        solution found for the end alone, is the heading the hand has there. Nothing moves."""
+        pts = [np.asarray(p, float) for p in points]
+        first, last = pts[0], pts[-1]
+        over = [np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []
+        ready = np.array([0.0, 0.0, high])
+        way_in = [FRONT_TIP, *over, ready, np.array([first[0], first[1], max(first[2], high)])]
+        way_out = [last + np.array([0.0, 0.0, 0.05]), np.array([last[0], last[1], max(last[2] + 0.05, high)]), ready,
+                   *over, FRONT_TIP]
+        keys = way_in + pts + way_out
+        offs = [0.0] * (len(way_in) - 1) + [offsets[0]] + list(offsets) + [offsets[-1]] * 2 + [0.0] * (len(way_out) - 2)
+        q, worst, at = FRONT.copy(), 0.0, {}
+        ends = {len(way_in): "first", len(way_in) + len(pts) - 1: "last"}
+        for i, (a, b, oa, ob) in enumerate(zip(keys, keys[1:], offs, offs[1:])):
+            if i in ends:
+                at[ends[i]] = self.ik.heading(q, rail_of(a, oa) if self.has_rail else 0.0)
+            n = max(1, int(np.ceil(np.linalg.norm(b - a) / 0.01)))
+            for k in range(1, n + 1):
+                p, off = a + (b - a) * k / n, oa + (ob - oa) * k / n
+                q1, err, _ = self.solve(p, q, iters=60, offset=off)
+                if err > 2 * REACH_TOL:  # (follow's carry solves such a point again, longer)
+                    q1, err, _ = self.solve(p, q, iters=300, offset=off)
+                q, worst = q1, max(worst, err)
+        return worst, abs(quarter(at["last"] - at["first"]))
+
+    def stances(self, g0: np.ndarray, g1: np.ndarray) -> tuple[float, list[tuple[float, float, float]]]:
+        """Where the torso could stand (offsets along its rail from :func:`rail_of`'s place) to take a block with
+        the pad at ``g0`` and set it down with the pad at ``g1`` turned as little as it can be, as a cube sees it
+        (:func:`quarter`): (the turn with the torso where it usually stands, [(turn, offset at g0, offset at
+        g1), ...] best first, a metre of the torso off its usual place worth STANCE_COST degrees, only those
+        that turn it less). Both ends reached with the pad down; the way between is the caller's to check
+        (:meth:`transit_error`). Nothing moves."""
         def turns(g: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
             q, err, base = self.solve(g, READY, iters=300, offset=0.0)
             usual = self.ik.heading(q, base)
-            if not self.has_rail:
-                return usual, []
             found = []
-            for b in np.arange(-RAIL_RANGE, RAIL_RANGE + 1e-9, STANCE_STEP):
+            for b in np.arange(-RAIL_RANGE, RAIL_RANGE + 1e-9, STANCE_STEP) if self.has_rail else []:
+                if abs(float(g[0]) - b) > RAIL_FREE + 1e-9:  # (the arm reaches farther, but turns branches there)
+                    continue
                 qq, e = self.ik.solve(np.asarray(g, float), q, iters=300, base=float(b))
-                if e <= REACH_TOL / 2:
+                if e <= REACH_TOL / 2 and self.ik.forward(qq, float(b))[1][2] < -PAD_DOWN:  # reached, pad down
                     found.append((float(b) - base, self.ik.heading(qq, float(b))))
             return usual, found
 
         h0, at0 = turns(g0)
         h1, at1 = turns(g1)
         usual = abs(quarter(h1 - h0))
-        best = (usual, 0.0, 0.0)
-        for o0, a in at0:
-            for o1, b in at1:
-                turn = abs(quarter(b - a))
-                if turn + STANCE_COST * (abs(o0) + abs(o1)) < best[0] + STANCE_COST * (abs(best[1]) + abs(best[2])):
-                    best = (turn, o0, o1)
-        return best[1], best[2], usual, best[0]
+        options = sorted((abs(quarter(b - a)) + STANCE_COST * (abs(o0) + abs(o1)), abs(quarter(b - a)), o0, o1)
+                         for o0, a in at0 for o1, b in at1)
+        return usual, [(turn, o0, o1) for cost, turn, o0, o1 in options if cost < usual]
 
     def approach(self, target: np.ndarray, seconds: float = 1.6, high: float = SAFE_Z) -> float:
         """From home up to FRONT, over to the ready pose above the table's centre, then over ``target``;
-        ``high``: the height the hand crosses the table at (above every stack: SAFE_Z clears three)."""
+        ``high``: the height the hand crosses the table at (above every stack: SAFE_Z clears three). The step's
+        stance (``offset``) is taken on the way from the ready pose over the target: the way in from home is
+        the same whatever it is (close in front of the shoulder the workspace is hollow)."""
         target = np.asarray(target, float)
+        stance, self.offset = self.offset, 0.0
         if np.linalg.norm(self.q - HOME) < 0.05:
             self._joints_to(FRONT, seconds * 0.35)
         err = 0.0
         if high > SAFE_Z:  # up beside the table first (FRONT's x), then across above the stacks
             err = self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), *climb(self.tip()[2], high, seconds * 0.25))
         err = max(err, self.move_to(np.array([0.0, 0.0, high]), seconds * 0.25))
-        err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], high)]), seconds * 0.2))
+        err = max(err, self.move_to(np.array([target[0], target[1], max(target[2], high)]), seconds * 0.2, stance=stance))
         return max(err, self.move_to(target, *climb(high, target[2], seconds * 0.2)))
 
     def touching(self) -> bool:
@@ -251,19 +286,19 @@ class SimArm:
         return False
 
     def home(self, seconds: float = 1.2, high: float = SAFE_Z) -> None:
-        """Up clear of every stack (``high``), to FRONT, then hang down out of the camera's view."""
+        """Up clear of every stack (``high``), to FRONT, then hang down out of the camera's view (the torso back
+        from the step's stance on the way to the ready pose)."""
         tip = self.tip()
         if tip[2] < high:
             self.move_to(np.array([tip[0], tip[1], high]), *climb(tip[2], high, seconds * 0.2))
         if high > SAFE_Z:  # across above the stacks, and down beside the table (FRONT's x)
-            self.move_to(np.array([0.0, 0.0, high]), seconds * 0.3)
+            self.move_to(np.array([0.0, 0.0, high]), seconds * 0.3, stance=0.0)
             self.move_to(np.array([FRONT_TIP[0], FRONT_TIP[1], high]), seconds * 0.3)
             self.move_to(FRONT_TIP, *climb(high, FRONT_TIP[2], seconds * 0.2))
         else:
-            self.move_to(READY_TIP, seconds * 0.2)
+            self.move_to(READY_TIP, seconds * 0.2, stance=0.0)
             self.move_to(FRONT_TIP, seconds * 0.25)
         self._joints_to(HOME, seconds * 0.35)
-        self.offset = 0.0  # (in front of the table the torso stands at 0 whatever the stance: the step's is over)
 
     def magnet(self, on: bool, seconds: float = 0.25) -> None:
         """Ramp the electromagnet (a step tears the pad off the block or flings it)."""

@@ -61,6 +61,9 @@ AIMED = 0.25  # block widths: a block a step set down on the table lies within t
 # but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
 BESIDE = 1.6  # block widths: a block set down this near another's centre (beside it, not on it) is turned as
 # little as the rail lets it be on the way (SimArm.stances): a turned cube reaches a fifth of a block farther
+SPACING = 1.15  # block widths: a block set down on the table beside another (a grounded spot) keeps at least this
+SHIFT_MAX = 0.2  # from its neighbour's centre, as the camera sees it, moved off its spot by up to this
+STANCES_TRIED = 6  # the best stances whose way there and home is tried before the torso stands as it usually does
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
 
@@ -685,14 +688,18 @@ class SimRobot:
             raise Unreachable(f"{t.id} refused before moving: the arm cannot reach the {colour} block's way "
                                  f"to {spot} ({1000 * err:.0f} mm short at {np.round(where, 3).tolist()} m)")
         mv = Move(colour, block, start, goal, g0, g1, lift, lift0, lift1, high, path, dst, dst_place)
-        if self._beside(goal, block, blocks):  # set down beside another block: turned as little as it can be
-            o0, o1, usual, turn = self.arm.stances(g0, g1)
-            if usual > TURN_OK and (o0 or o1):
+        # a block set down beside another, or on the table in a scene (where the next may be set down beside it,
+        # a bridge's second foot a fifth of a block from the first): turned as little as it can be
+        if (self._grounding is not None and dst.table_spot) or self._beside(goal, block, blocks):
+            usual, options = self.arm.stances(g0, g1)
+            for _, o0, o1 in options[:STANCES_TRIED] if usual > TURN_OK else []:
                 offsets = [o0] * 3 + list(np.linspace(o0, o1, len(path))) + [o1] * 2
-                if self.arm.reach_error(way, high=high, offsets=offsets)[0] <= REACH_TOL:
+                err, turn = self.arm.transit(way, offsets, high=high)  # the way there and home too, as it will go
+                if err <= 2 * REACH_TOL and turn < min(usual, TURN_OK * 2):
                     mv.stance = (o0, o1)
-                    log.info("%s: the %s block set down beside another: the torso at %+.2f m and %+.2f m on its "
-                             "rail turns it %.0f degrees, not %.0f", t.id, colour, o0, o1, turn, usual)
+                    log.info("%s: the %s block set down beside another: the torso at %+.2f m and %+.2f m off its "
+                             "usual places on the rail turns it %.0f degrees, not %.0f", t.id, colour, o0, o1, turn, usual)
+                    break
         return mv
 
     @staticmethod
@@ -762,8 +769,19 @@ class SimRobot:
             x = float(bottom.world[0]) if abs(bottom.world[0] - under.world[0]) < 0.3 * BLOCK else float(under.world[0])
             return np.array([x, 0.0, under.world[2] + BLOCK])
         gx = float(dst.x) * BLOCK
-        if any(abs(b.world[0] - gx) < 0.85 * BLOCK for b in blocks if b is not moved):
+        others = [float(b.world[0]) for b in blocks if b is not moved]
+        if any(abs(x - gx) < 0.85 * BLOCK for x in others):
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
+        # beside a block set down a little off its own spot (a bridge's first foot, say), the spot keeps its gap
+        # to that block as the camera sees it rather than its place on the table: a block coming down beside
+        # another a few millimetres off grazes it and shoves it away
+        near = [x for x in others if abs(x - gx) < SPACING * BLOCK]
+        if len(near) == 1:
+            side = 1.0 if gx >= near[0] else -1.0
+            shifted = near[0] + side * SPACING * BLOCK
+            if abs(shifted - gx) <= SHIFT_MAX * BLOCK and not any(abs(x - shifted) < SPACING * BLOCK for x in others
+                                                                   if x != near[0]):
+                gx = shifted
         return np.array([gx, 0.0, BLOCK / 2])
 
     @staticmethod
