@@ -112,6 +112,20 @@ def test_from_the_three_block_demonstration_a_bridge_where_it_never_stood(paper_
     assert len(res["plan"]) == moved(sc) == 3 and "_across_" in res["plan"][-1], res["plan"]
 
 
+@pytest.mark.slow  # (make test-all)
+def test_a_bridge_at_the_middle_from_blocks_at_both_ends_of_the_table(paper_videos, demonet_cmd, tmp_path):
+    """Issue #28: a bridge over the whole table (`--spread table`, seed 111: red and blue at the table's ends).
+    Red, carried from its end to beside green, turned some 44 degrees with the hand and its corner shoved green
+    two blocks away; the stance the rail gives turns it a few degrees (SimArm.stances)."""
+    film = paper_videos["3block-exact"]
+    model = tmp_path / "model"
+    learn([film / "3block-exact.mp4"], model, learner="lifted", quiet=True)
+    sc, res = imitate(demonet_cmd, model, tmp_path, 3, 111, "bridge", "--spread", "table")
+    assert sorted(abs(x) for x, _ in sc["start"].values())[-2:] == [6.6, 6.6]
+    assert res["success"] and res["truth_success"], (res["truth"], res.get("problem"))
+    assert len(res["plan"]) == moved(sc) == 3 and "_across_" in res["plan"][-1], res["plan"]
+
+
 def test_the_papers_learner_refuses_the_same_scene(lifted, demonet_cmd, tmp_path):
     """The contrast: the same films learned by the paper's learner; a layout never shown is refused with
     a one-line error."""

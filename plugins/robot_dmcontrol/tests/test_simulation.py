@@ -234,6 +234,59 @@ def test_a_scripted_pick_and_place_stacks_a_block_that_stands_for_two_seconds():
     assert w.block_velocity("red") < 1e-3
 
 
+def _carry(w: World, arm: SimArm, colour: str, to_x: float, stance: tuple[float, float]) -> float:
+    """Take ``colour`` where it stands, carry it to ``to_x`` (block widths) on the table and set it down, the
+    torso at ``stance`` (offsets at the take and the set-down); the block's turn about the vertical (degrees)."""
+    g0, g1 = grasp_point(w.block_pos(colour)), grasp_point(place_xy(to_x) + [0, 0, BLOCK / 2])
+    path = np.linspace(g0 + [0, 0, 0.07], g1 + [0, 0, 0.07], 60)
+    arm.offset = stance[0]
+    arm.approach(g0 + [0, 0, 0.05])
+    assert arm.descend_until_contact(g0)
+    arm.magnet(True)
+    arm.move_to(g0 + [0, 0, 0.07], 0.5)
+    arm.follow(path, 1.8, offsets=np.linspace(stance[0], stance[1], len(path)))
+    arm.move_to(g1 - [0, 0, 0.004], 0.6)
+    arm.settle(0.2)
+    arm.magnet(False)
+    arm.move_to(arm.tip() + [0, 0, 0.05], 0.4)
+    arm.home()
+    arm.settle(0.5)
+    q = w.block_quat(colour)
+    return float(np.degrees(2 * np.arctan2(q[3], q[0])))
+
+
+def test_a_block_carried_across_the_table_turns_little_with_the_stance_the_rail_gives():
+    """The 5-joint arm cannot choose its hand's heading with the pad down: a block carried from one end of
+    the table to the middle turns with it (some 45 degrees), and set down beside another its corner sweeps
+    into it. The rail is a sixth degree of freedom: the stance chosen by the dry run of the whole move
+    (SimArm.stances, SimArm.transit) turns it a few degrees, and the arm reaches every point of it."""
+    from demonet_robot_dmcontrol.arm import TURN_OK, quarter
+
+    w = World(WorldOptions(blocks=["red", "blue"], with_hand=False, view="wide"))
+    arm = SimArm(w)
+    w.set_block("red", place_xy(-6.6))
+    w.set_block("blue", place_xy(6.6))
+    w.step(200)
+    g0, g1 = grasp_point(w.block_pos("red")), grasp_point(place_xy(2.0) + [0, 0, BLOCK / 2])
+    usual, options = arm.stances(g0, g1)
+    assert usual > 30 and options and options[0][0] < usual / 2, (usual, options[:3])
+    way = [g0 + [0, 0, 0.05], g0, *np.linspace(g0 + [0, 0, 0.07], g1 + [0, 0, 0.07], 60), g1]
+    chosen = None
+    for _, o0, o1 in options[:6]:
+        err, turn = arm.transit(way, [o0] * 2 + [o0 + (o1 - o0) * i / 59 for i in range(60)] + [o1])
+        if err <= 2 * REACH_TOL and turn < 2 * TURN_OK:
+            chosen = (o0, o1)
+            break
+    assert chosen is not None
+    assert arm.transit(way, [0.0] * len(way))[1] > 30  # the usual stance, as the dry run goes: the same turn
+    turned = _carry(w, arm, "red", 2.0, chosen)
+    assert abs(quarter(turned)) < 2 * TURN_OK, turned
+    assert arm.max_error <= 2 * REACH_TOL and np.linalg.norm(w.block_pos("red")[:2] - place_xy(2.0)[:2]) < 0.25 * BLOCK
+    assert abs(float(w.rail_joint.qpos[0])) < 1e-3  # home: the torso back at 0
+    turned = _carry(w, arm, "blue", -2.0, (0.0, 0.0))  # from the other end, standing as usual: it turns
+    assert abs(quarter(turned)) > 20, turned
+
+
 def test_the_demonstrators_video_decodes_and_its_truth_matches_the_rendered_blocks(paper_videos):
     d = paper_videos["2block-exact"]
     truth = json.loads((d / "2block-exact.truth.json").read_text())
