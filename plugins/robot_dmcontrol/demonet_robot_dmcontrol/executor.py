@@ -697,8 +697,8 @@ class SimRobot:
                 err, turn = self.arm.transit(way, offsets, high=high)  # the way there and home too, as it will go
                 if err <= 2 * REACH_TOL and turn < min(usual, TURN_OK * 2):
                     mv.stance = (o0, o1)
-                    log.info("%s: the %s block set down beside another: the torso at %+.2f m and %+.2f m off its "
-                             "usual places on the rail turns it %.0f degrees, not %.0f", t.id, colour, o0, o1, turn, usual)
+                    log.info("%s: the torso %+.2f m and %+.2f m off its usual places on the rail turns the %s block "
+                             "%.0f degrees, not %.0f", t.id, o0, o1, colour, turn, usual)
                     break
         return mv
 
@@ -775,7 +775,8 @@ class SimRobot:
         # beside a block set down a little off its own spot (a bridge's first foot, say), the spot keeps its gap
         # to that block as the camera sees it rather than its place on the table: a block coming down beside
         # another a few millimetres off grazes it and shoves it away
-        near = [x for x in others if abs(x - gx) < SPACING * BLOCK]
+        near = [float(b.world[0]) for b in blocks if b is not moved and float(b.world[2]) < BLOCK  # (a column's foot)
+                and abs(float(b.world[0]) - gx) < SPACING * BLOCK]
         if len(near) == 1:
             side = 1.0 if gx >= near[0] else -1.0
             shifted = near[0] + side * SPACING * BLOCK
