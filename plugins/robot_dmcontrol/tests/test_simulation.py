@@ -549,3 +549,30 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
     assert again.returncode == 0, again.stderr[-2000:]
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert b["success"] and b["truth_success"] and b["corrections"] == 0 and b["replans"] >= 1
+
+
+def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
+    """A bridge's second foot goes 1.2 blocks from the first by the goal picture; the first, set down 0.15 block
+    off its own spot (a long carry lets it slip on the pad), would leave the second 3 mm: the spot keeps 1.15
+    blocks from the foot of the column beside it as the camera sees it, moved up to 0.2 block, and no farther
+    (nor into another block)."""
+    from types import SimpleNamespace
+
+    from demonet import Block
+    from demonet_robot_dmcontrol.executor import Seen, SimRobot
+
+    def seen(colour, x, level=0):
+        return Seen(Block(colour, (0.0, 0.0), (0.0, 0.0), (x, level + 0.5), None),
+                    np.array([x * BLOCK, 0.0, (level + 0.5) * BLOCK]))
+
+    def goal_x(spot, blocks):
+        dst = SimpleNamespace(support="", x=spot, id="s4", meaning="green on the table at s4")
+        return float(SimRobot._grounded_goal(None, dst, seen("green", -2.0), [seen("green", -2.0), *blocks])[0]) / BLOCK
+
+    assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.29)  # moved 0.1 away from blue
+    assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.188)  # where the goal has it: 1.2 off
+    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.14, 1)]) == pytest.approx(2.29)  # a column: one
+    assert goal_x(2.188, [seen("blue", 1.30)]) == pytest.approx(2.188)  # 0.26 would be too far: left as it is
+    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.4)]) == pytest.approx(2.188)  # no room beyond it
+    with pytest.raises(Exception, match="already there"):
+        goal_x(2.188, [seen("blue", 1.5)])
