@@ -182,25 +182,31 @@ class SimArm:
                 worst, where = err, p
         return worst, where
 
-    def transit(self, points: list[np.ndarray], offsets: list[float], high: float = SAFE_Z) -> tuple[float, float]:
+    def transit(self, points: list[np.ndarray], offsets: list[float], high: float = SAFE_Z,
+                home_high: float | None = None) -> tuple[float, float]:
         """Before moving: a dry run of a whole step as the arm will move it, from FRONT over to ``points`` (the
-        move's waypoints, ``offsets`` the stance at each) and home again, a sample every centimetre solved as
-        :meth:`follow` solves it (from the pose before, 60 iterations); (the worst IK error, the hand's turn
+        move's waypoints, ``offsets`` the stance at each) and home again (at ``home_high``, else ``high``), a
+        sample every centimetre solved as :meth:`follow` solves it (from the pose before, 60 iterations; among
+        the move's own waypoints a point missed by 8 mm again with 300, as the carry does); (the worst IK error, the hand's turn
         from the first of ``points`` to the last, as a cube sees it). Where the torso stands off its usual
         place a waypoint can be in reach and the way to it not (the IK turning to another branch part way),
         which :meth:`reach_error`'s waypoints alone do not show; and the IK's branch along the way, not a
         solution found for the end alone, is the heading the hand has there. Nothing moves."""
         pts = [np.asarray(p, float) for p in points]
+        if len(pts) < 2 or len(offsets) != len(pts):
+            raise ValueError("transit: two waypoints or more, a stance for each")
         first, last = pts[0], pts[-1]
+        back = high if home_high is None else home_high
         over = [np.array([FRONT_TIP[0], FRONT_TIP[1], high])] if high > SAFE_Z else []
-        ready = np.array([0.0, 0.0, high])
-        way_in = [FRONT_TIP, *over, ready, np.array([first[0], first[1], max(first[2], high)])]
-        way_out = [last + np.array([0.0, 0.0, 0.05]), np.array([last[0], last[1], max(last[2] + 0.05, high)]), ready,
-                   *over, FRONT_TIP]
+        over_out = [np.array([FRONT_TIP[0], FRONT_TIP[1], back])] if back > SAFE_Z else []
+        way_in = [FRONT_TIP, *over, np.array([0.0, 0.0, high]), np.array([first[0], first[1], max(first[2], high)])]
+        way_out = [last + np.array([0.0, 0.0, 0.05]), np.array([last[0], last[1], max(last[2] + 0.05, back)]),
+                   np.array([0.0, 0.0, back]), *over_out, FRONT_TIP]
         keys = way_in + pts + way_out
         offs = [0.0] * (len(way_in) - 1) + [offsets[0]] + list(offsets) + [offsets[-1]] * 2 + [0.0] * (len(way_out) - 2)
         q, worst, at = FRONT.copy(), 0.0, {}
         ends = {len(way_in): "first", len(way_in) + len(pts) - 1: "last"}
+        own = range(len(way_in), len(way_in) + len(pts) - 1)  # the segments between the move's own waypoints
         for i, (a, b, oa, ob) in enumerate(zip(keys, keys[1:], offs, offs[1:])):
             if i in ends:
                 at[ends[i]] = self.ik.heading(q, rail_of(a, oa) if self.has_rail else 0.0)
@@ -208,7 +214,7 @@ class SimArm:
             for k in range(1, n + 1):
                 p, off = a + (b - a) * k / n, oa + (ob - oa) * k / n
                 q1, err, _ = self.solve(p, q, iters=60, offset=off)
-                if err > 2 * REACH_TOL:  # (follow's carry solves such a point again, longer)
+                if err > 2 * REACH_TOL and i in own:  # (follow's carry solves such a point again, longer)
                     q1, err, _ = self.solve(p, q, iters=300, offset=off)
                 q, worst = q1, max(worst, err)
         return worst, abs(quarter(at["last"] - at["first"]))
@@ -219,7 +225,7 @@ class SimArm:
         (:func:`quarter`): (the turn with the torso where it usually stands, [(turn, offset at g0, offset at
         g1), ...] best first, a metre of the torso off its usual place worth STANCE_COST degrees, only those
         that turn it less). Both ends reached with the pad down; the way between is the caller's to check
-        (:meth:`transit_error`). Nothing moves."""
+        (:meth:`transit`). Nothing moves."""
         def turns(g: np.ndarray) -> tuple[float, list[tuple[float, float]]]:
             q, err, base = self.solve(g, READY, iters=300, offset=0.0)
             usual = self.ik.heading(q, base)

@@ -536,6 +536,9 @@ class SimRobot:
         arm.approach(g0 + np.array([0, 0, 0.05]), 1.4, high=high)
         found = self._feel_for(g0)
         if found is None:
+            if arm.offset:  # the stance given back on the way home (the next step's way in starts from there)
+                arm.move_to(arm.tip() + np.array([0, 0, 0.05]), 0.3)
+                arm.home(1.0, high=high)
             raise ExecutionError(f"the hand found no block at {np.round(start, 3).tolist()} for {t.id}")
         arm.magnet(True)
         arm.move_to(found + lift0, *_vertical(lift0))
@@ -573,7 +576,7 @@ class SimRobot:
         arm.magnet(False)
         up = 0.05 if high <= SAFE_Z else max(0.02, min(0.05, CEILING - float(arm.tip()[2])))
         arm.move_to(arm.tip() + np.array([0, 0, up]), 0.4)
-        arm.home(1.0, high=min(CEILING, max(high, float(goal[2]) + BLOCK / 2 + 0.04)) if high > SAFE_Z else SAFE_Z)
+        arm.home(1.0, high=self._home_high(high, goal))
         arm.settle(0.5)
         self._square_up(t, mv)
 
@@ -694,13 +697,19 @@ class SimRobot:
             usual, options = self.arm.stances(g0, g1)
             for _, o0, o1 in options[:STANCES_TRIED] if usual > TURN_OK else []:
                 offsets = [o0] * 3 + list(np.linspace(o0, o1, len(path))) + [o1] * 2
-                err, turn = self.arm.transit(way, offsets, high=high)  # the way there and home too, as it will go
+                err, turn = self.arm.transit(way, offsets, high=high, home_high=self._home_high(high, goal))
+                # (the way there and home too, as it will go)
                 if err <= 2 * REACH_TOL and turn < min(usual, TURN_OK * 2):
                     mv.stance = (o0, o1)
                     log.info("%s: the torso %+.2f m and %+.2f m off its usual places on the rail turns the %s block "
                              "%.0f degrees, not %.0f", t.id, o0, o1, colour, turn, usual)
                     break
         return mv
+
+    @staticmethod
+    def _home_high(high: float, goal: np.ndarray) -> float:
+        """The height the arm crosses the table at on its way home from setting a block down at ``goal``."""
+        return min(CEILING, max(high, float(goal[2]) + BLOCK / 2 + 0.04)) if high > SAFE_Z else SAFE_Z
 
     @staticmethod
     def _beside(goal: np.ndarray, moved: Seen, blocks: list[Seen]) -> bool:
@@ -781,7 +790,7 @@ class SimRobot:
             side = 1.0 if gx >= near[0] else -1.0
             shifted = near[0] + side * SPACING * BLOCK
             if abs(shifted - gx) <= SHIFT_MAX * BLOCK and not any(abs(x - shifted) < SPACING * BLOCK for x in others
-                                                                   if x != near[0]):
+                                                                   if abs(x - near[0]) > BLOCK / 2):  # (its column)
                 gx = shifted
         return np.array([gx, 0.0, BLOCK / 2])
 

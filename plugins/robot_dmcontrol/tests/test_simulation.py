@@ -282,7 +282,7 @@ def test_a_block_carried_across_the_table_turns_little_with_the_stance_the_rail_
     turned = _carry(w, arm, "red", 2.0, chosen)
     assert abs(quarter(turned)) < 2 * TURN_OK, turned
     assert arm.max_error <= 2 * REACH_TOL and np.linalg.norm(w.block_pos("red")[:2] - place_xy(2.0)[:2]) < 0.25 * BLOCK
-    assert abs(float(w.rail_joint.qpos[0])) < 1e-3  # home: the torso back at 0
+    assert arm.offset == 0.0 and abs(float(w.rail_joint.qpos[0])) < 1e-3  # home: the stance given back
     turned = _carry(w, arm, "blue", -2.0, (0.0, 0.0))  # from the other end, standing as usual: it turns
     assert abs(quarter(turned)) > 20, turned
 
@@ -571,7 +571,7 @@ def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
 
     assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.29)  # moved 0.1 away from blue
     assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.188)  # where the goal has it: 1.2 off
-    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.14, 1)]) == pytest.approx(2.29)  # a column: one
+    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.16, 1)]) == pytest.approx(2.29)  # a column: one
     assert goal_x(2.188, [seen("blue", 1.30)]) == pytest.approx(2.188)  # 0.26 would be too far: left as it is
     assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.4)]) == pytest.approx(2.188)  # no room beyond it
     with pytest.raises(Exception, match="already there"):
