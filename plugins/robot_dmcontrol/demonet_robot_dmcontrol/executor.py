@@ -644,10 +644,11 @@ class SimRobot:
                          "its aim on its support: taken again and set down square")
         log.info("%s: %s", t.id, self._squared)
 
-    def _move(self, t: Any, blocks: list[Seen]) -> "Move":
+    def _move(self, t: Any, blocks: list[Seen], stance: bool = True) -> "Move":
         """The way step ``t`` takes with the blocks where ``blocks`` has them: which block, from where to where,
         the learned motion between and how high it goes, checked for reach (an :class:`ExecutionError` when
-        the arm cannot do it: nothing has moved)."""
+        the arm cannot do it: nothing has moved); ``stance``: choose the torso's stance too (the plan's check
+        before the first step does not: a stance is taken only where the usual one reaches)."""
         if t.moved is None:
             raise ExecutionError(f"{t.id} does not say which block it moves (a net from PNML without demonet's "
                                  "tool data?)")
@@ -693,7 +694,7 @@ class SimRobot:
         mv = Move(colour, block, start, goal, g0, g1, lift, lift0, lift1, high, path, dst, dst_place)
         # a block set down beside another, or on the table in a scene (where the next may be set down beside it,
         # a bridge's second foot a fifth of a block from the first): turned as little as it can be
-        if (self._grounding is not None and dst.table_spot) or self._beside(goal, block, blocks):
+        if stance and ((self._grounding is not None and dst.table_spot) or self._beside(goal, block, blocks)):
             usual, options = self.arm.stances(g0, g1)
             for _, o0, o1 in options[:STANCES_TRIED] if usual > TURN_OK else []:
                 offsets = [o0] * 3 + list(np.linspace(o0, o1, len(path))) + [o1] * 2
@@ -732,7 +733,7 @@ class SimRobot:
             return ""
 
         def move(t: Any, blocks: list[Seen]) -> tuple[Seen, np.ndarray]:
-            mv = self._move(t, blocks)
+            mv = self._move(t, blocks, stance=False)  # (a stance is taken only where reach holds without one)
             return mv.block, mv.goal
 
         return follow_plan(steps, self._net, self._look(), move, Unreachable, ExecutionError,
