@@ -31,7 +31,6 @@ def test_the_2block_task_through_demonet_imitate(demonet_cmd, paper_models, pape
     assert doc["replans"] == 0 and (tmp_path / "imitation.mp4").stat().st_size > 0
 
 
-@pytest.mark.slow  # (make test-all) the suite keeps one JACO imitation, the 2-block task; this one is 30 s more
 def test_the_3block_task_the_green_block_across_two(paper_models, paper_videos, tmp_path):
     v = paper_videos["3block-exact"]
     res = imitate(jaco(paper_models["3block"]), paper_models["3block"], v / "initial.png", v / "final.png", tmp_path,
@@ -161,6 +160,27 @@ def test_a_plan_with_a_step_out_of_reach_is_refused_whole_before_its_first_step(
     assert robot.steps_done == 0 and not out.steps
     assert np.allclose(robot.arm.joints.qpos, joints, atol=1e-6)
     assert all(np.allclose(robot.world.block_pos(c), p, atol=1e-6) for c, p in blocks.items())
+
+
+def test_a_lifted_model_puts_a_stack_where_no_demonstration_built_one(demonet_cmd, paper_videos, tmp_path):
+    """Generalization, the suite's one for the JACO: the 2-block film learned with the lifted learner (through
+    the vision: no ground truth feeds the learner), imitated on a scene it never showed (seed 11: two blocks
+    elsewhere on the table, the stack wanted on a spot where neither stood), grounded for the JACO (Scenes) and
+    judged by the truth. The tower of six at the table's end is the slow tier's."""
+    from demonet.usecases.learn import learn
+
+    learn([paper_videos["2block-exact"] / "2block-exact.mp4"], tmp_path / "model", learner="lifted", quiet=True)
+    s = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "2", "--seed", "11", "--goal", "tower:2@free", "--out",
+                    str(s)], check=True, capture_output=True, timeout=300)
+    p = subprocess.run([*demonet_cmd, "imitate", str(tmp_path / "model"), "--initial", str(s / "initial.png"),
+                        "--final", str(s / "final.png"), "--robot", "jaco", "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=600)
+    doc = json.loads((tmp_path / "out" / "result.json").read_text())
+    assert p.returncode == 0, (p.stderr[-1500:], doc.get("problem"))
+    scene = json.loads((s / "scene.json").read_text())
+    assert sum(scene["start"][b] != scene["goal"][b] for b in scene["blocks"]) == 2  # neither block was in place
+    assert doc["success"] and doc["truth_success"] and len(doc["plan"]) == 2, doc["truth"]
 
 
 @pytest.mark.slow
