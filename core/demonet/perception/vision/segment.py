@@ -36,6 +36,7 @@ CHROMA_MIN = 11.0  # chroma distance from the background (Cr, Cb units of 0..255
 LIGHT_MIN = 22.0  # luma distance (0..255) that makes a grey thing (a robot arm) stand out
 MOVER_MEMORY = 60  # frames a part of the demonstrator stays it apart from the border (2 s at 30 fps)
 TINY = 64  # width of the image the background is modelled on; its median window is ~0.4 of that
+KERNEL3 = np.ones((3, 3), np.uint8)
 
 
 @dataclass
@@ -83,8 +84,11 @@ class Scene:
     age: np.ndarray | None = None  # frames since each pixel of the demonstrator's was last at the border or moving
     scale: int = 1
     rejected: list[Rejected] = field(default_factory=list)
+    boxes: list[tuple[float, float, float, float]] | None = None  # mover_boxes, when _segment knew them
 
     def mover_boxes(self) -> list[tuple[float, float, float, float]]:
+        if self.boxes is not None:
+            return self.boxes
         if self.mover is None or not self.mover.any():
             return []
         n, _, stats, _ = cv2.connectedComponentsWithStats(self.mover, connectivity=8)
@@ -137,12 +141,13 @@ class Segmenter:
         self._grey: np.ndarray | None = None
         self._scale = 1
         self._shift: tuple[float, float] | None | bool = None
+        self._first: list = []  # the first frame as each frame is compared with it (_First)
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         # (the first frame has no reference: nothing has come in yet, as compared with itself)
         blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.first_ycc, debug,
-                                           self.scene.age)
+                                           self.scene.age, self._first)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
         self.prev_mover = self.scene.mover_half
@@ -199,12 +204,39 @@ def segment_scene(bgr: np.ndarray, min_area_frac: float = 0.0006) -> tuple[list[
     return blobs, scene
 
 
+@dataclass
+class _First:
+    """What each frame is compared with of the video's first frame (``of``), worked out once: the first frame
+    at half the segmented size, its range within 3 pixels (``lo``..``hi``), its luma sampled (+1) for the
+    exposure's ratio, and the luma change that counts as something come in."""
+
+    of: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    luma: np.ndarray
+    since_min: float
+
+
+def _first_frame(first_ycc: np.ndarray, cache: list | None) -> _First:
+    if cache and cache[0].of is first_ycc:
+        return cache[0]
+    sh, sw = first_ycc.shape[:2]
+    y0 = cv2.resize(first_ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
+    k7 = np.ones((7, 7), np.uint8)
+    out = _First(of=first_ycc, lo=cv2.erode(y0, k7), hi=cv2.dilate(y0, k7),
+                 luma=y0[::4, ::4, 0].astype(np.float32) + 1.0, since_min=max(25.0, 0.12 * _median(y0[::4, ::4, 0])))
+    if cache is not None:
+        cache[:] = [out]
+    return out
+
+
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
-             first_ycc: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None
-             ) -> tuple[list[Blob], Scene, np.ndarray]:
+             first_ycc: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None,
+             first: list | None = None) -> tuple[list[Blob], Scene, np.ndarray]:
     """One frame's blobs. ``first_ycc``: the video's first frame in YCrCb (None for a still picture,
     which has no demonstrator: only what has changed since the first frame and touches the border is);
-    ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age."""
+    ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age; ``first``: a
+    list that keeps what is compared with of the first frame from one frame to the next."""
     bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
@@ -236,7 +268,8 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     # must never join a block to something at the border)
     hs_ = (sw // 2, sh // 2)
     wide_c, wide_l = cv2.split(wide)
-    half = cv2.bitwise_and(cv2.compare(cv2.resize(colourful, hs_, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT),
+    colour_half = cv2.compare(cv2.resize(colourful, hs_, interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
+    half = cv2.bitwise_and(colour_half,
                            cv2.compare(cv2.resize(chroma, hs_, interpolation=cv2.INTER_AREA), wide_c + c_min,
                                        cv2.CMP_GT))
     half = cv2.bitwise_or(half, cv2.compare(cv2.resize(light, hs_, interpolation=cv2.INTER_AREA), wide_l + l_min,
@@ -250,14 +283,12 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # swings the median of the frame; a pixel differs only from all of the first frame within 3 pixels
         # of it, so a camera shaken or drifted a little turns no edge into a change)
         y1 = cv2.resize(ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-        y0 = cv2.resize(first_ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-        ratio = _median((y0[::4, ::4, 0].astype(np.float32) + 1.0) / (y1[::4, ::4, 0].astype(np.float32) + 1.0))
+        y0 = _first_frame(first_ycc, first)
+        ratio = _median(y0.luma / (y1[::4, ::4, 0].astype(np.float32) + 1.0))
         y1 = cv2.merge([cv2.convertScaleAbs(y1[:, :, 0], alpha=ratio), y1[:, :, 1], y1[:, :, 2]])
-        k7 = np.ones((7, 7), np.uint8)
-        lo, hi = cv2.erode(y0, k7), cv2.dilate(y0, k7)
-        out = cv2.max(cv2.subtract(y1, hi), cv2.subtract(lo, y1)).astype(np.float32)  # 0 within the range
+        out = cv2.max(cv2.subtract(y1, y0.hi), cv2.subtract(y0.lo, y1)).astype(np.float32)  # 0 within the range
         since = out[:, :, 0]
-        half = cv2.bitwise_or(half, cv2.compare(since, max(25.0, 0.12 * _median(y0[::4, ::4, 0])), cv2.CMP_GT))
+        half = cv2.bitwise_or(half, cv2.compare(since, y0.since_min, cv2.CMP_GT))
         half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(out[:, :, 1], out[:, :, 2]), c_min, cv2.CMP_GT))
     kernel = np.ones((3, 3), np.uint8)
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
@@ -298,15 +329,19 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
             age[one > 0] = min(int(ages[j]), 255)
         scene.mover_half, scene.age = mover_half, age
         mover = cv2.resize(mover_half, (sw, sh), interpolation=cv2.INTER_NEAREST)
+        if (hw_ * 2, hh_ * 2) == (sw, sh):  # an exact doubling: the full-size regions are these, twice as wide
+            k = 2 * scale
+            scene.boxes = [tuple(float(v) * k for v in stats[j][:4]) for j in np.flatnonzero(movers)
+                           if 4 * stats[j, cv2.CC_STAT_AREA] >= 0.001 * sw * sh]
     else:
         scene.mover_half = np.zeros_like(fg)
         mover = np.zeros_like(mask)
+        scene.boxes = []
     scene.mover = mover
     min_area = min_area_frac * sh * sw
     hue, sat = hsv[:, :, 0], hsv[:, :, 1]
     hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
     if debug:
-        colour_half = cv2.compare(cv2.resize(colourful, (hw_, hh_), interpolation=cv2.INTER_AREA), 127, cv2.CMP_GT)
         scene.rejected += _rejected(fg, cc, stats, movers, colour_half > 0, min_area / 4, scale * 2)
     if hist.sum() < min_area:
         return [], scene, grey
@@ -391,15 +426,18 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
     sub = (slice(y0, y1), slice(x0, x1))
     loc = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
     piece = cv2.compare(cc[loc], main, cv2.CMP_EQ)  # the main region only: its colour and its bottom edge
-    inner = cv2.erode(piece, np.ones((3, 3), np.uint8))  # the colour of its inside: edges blend with the table
-    mean = cv2.mean(small[sub], mask=inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece)[:3]
-    px = np.uint8([[mean]])
+    inner = cv2.erode(piece, KERNEL3)  # the colour of its inside: edges blend with the table
+    if cv2.countNonZero(inner) < 0.3 * cv2.countNonZero(piece):
+        inner = piece  # (too thin to have an inside)
+    mean = cv2.mean(small[sub], mask=inner)[:3]
+    # (a row of eight copies: OpenCV converts a 1x1 image to Lab by a path 13 times slower, to the same values)
+    px = np.repeat(np.uint8([[mean]]), 8, axis=1)
     lab = cv2.cvtColor(px, cv2.COLOR_BGR2LAB)[0, 0].astype(float)
     crcb = tuple(float(v) for v in cv2.cvtColor(px, cv2.COLOR_BGR2YCrCb)[0, 0, 1:])
     # the median hue of its inside, not the histogram's mode: a muted colour's hues spread wide, and
     # the mode wanders within the spread from picture to picture; the median holds against the band
     # where it meets another block (their colours blended)
-    hs = hues[sub][(inner if cv2.countNonZero(inner) >= 0.3 * cv2.countNonZero(piece) else piece) > 0]
+    hs = hues[sub][inner > 0]
     hue = (mode + _median_offset(hs, mode)) % 180 if len(hs) else mode
     # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
     # two, the very last left out), each row's ends taken by the median, so that one row of noise
@@ -417,10 +455,12 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
         # the table's beyond it and the block's own, is that much block (a tap of 0.15 block is 4-5 pixels
         # at 320 wide; whole pixels would blur it by one)
         sw_ = sat.shape[1]
-        fl = _coverage(sat, ys, firsts - 1, np.clip(firsts - 3, 0, sw_ - 1), typical)
-        fr = _coverage(sat, ys, lasts + 1, np.clip(lasts + 3, 0, sw_ - 1), typical)
-        lo = float(np.median(firsts - fl)) - x0
-        hi = float(np.median(lasts + fr)) - x0
+        ends = np.concatenate([firsts - 1, lasts + 1])  # both ends in one pass
+        beyond = np.minimum(np.maximum(np.concatenate([firsts - 3, lasts + 3]), 0), sw_ - 1)
+        cover = _coverage(sat, np.concatenate([ys, ys]), ends, beyond, typical)
+        fl, fr = cover[:len(ys)], cover[len(ys):]
+        lo = _median_exact(firsts - fl) - x0
+        hi = _median_exact(lasts + fr) - x0
         base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
     else:
         base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
@@ -435,11 +475,11 @@ def _coverage(sat: np.ndarray, ys: np.ndarray, xs: np.ndarray, beyond: np.ndarra
     """How much of each pixel (ys, xs) is block: its saturation between the background's (at ``beyond``)
     and the block's typical one, 0..1 (0 outside the image)."""
     inside = (xs >= 0) & (xs < sat.shape[1])
-    xs = np.clip(xs, 0, sat.shape[1] - 1)
+    xs = np.minimum(np.maximum(xs, 0), sat.shape[1] - 1)  # (np.clip, without its overhead: per blob per frame)
     edge = sat[ys, xs].astype(np.float32)
     bg = sat[ys, beyond].astype(np.float32)
     span = np.maximum(typical - bg, 1.0)
-    return np.where(inside, np.clip((edge - bg) / span, 0.0, 1.0), 0.0)
+    return np.where(inside, np.minimum(np.maximum((edge - bg) / span, 0.0), 1.0), 0.0)
 
 
 def _touching(parts: list[int], stats: np.ndarray, gap: int) -> list[list[int]]:
@@ -462,10 +502,19 @@ def _median(a: np.ndarray) -> float:
     return float(np.partition(a, len(a) // 2)[len(a) // 2]) if len(a) else 0.0
 
 
+def _median_exact(a: np.ndarray) -> float:
+    """np.median of a small 1-d array (the mean of the middle two when even), without its overhead."""
+    s = np.sort(a)
+    n = len(s)
+    return float(s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2)
+
+
 def _median_offset(hues: np.ndarray, mode: float) -> float:
     """The median of the hues' offsets from ``mode`` (-90..90, on the hue circle), by a histogram."""
-    off = (hues.astype(np.int16) - int(round(mode)) + 90) % 180  # 0..179, the mode at 90
-    counts = np.cumsum(np.bincount(off.ravel(), minlength=180))
+    # (the hues' histogram turned so that the mode sits at 90: the offsets' histogram, 0..179)
+    c = np.bincount(hues.ravel(), minlength=180)
+    k = (90 - int(round(mode))) % 180
+    counts = np.cumsum(np.concatenate([c[180 - k:], c[:180 - k]]))  # (np.roll(c, k), without its overhead)
     return float(np.searchsorted(counts, counts[-1] / 2.0)) - 90.0 + (mode - round(mode))
 
 

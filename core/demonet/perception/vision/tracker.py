@@ -119,6 +119,16 @@ def _median_rows(a: np.ndarray) -> np.ndarray:
     return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
+def _norm(v) -> np.floating:
+    """np.linalg.norm(v) (no axis, the 2-norm), to the same bits, without its overhead (called ~35 times a
+    frame)."""
+    x = np.asarray(v)
+    if not issubclass(x.dtype.type, np.inexact):
+        x = x.astype(float)
+    x = x.ravel(order="K")
+    return np.sqrt(x.dot(x))
+
+
 def _overlaps(a: tuple, b: tuple, margin: float) -> bool:
     """Do boxes (x, y, w, h) overlap, ``b`` grown by ``margin`` on every side?"""
     return (a[0] < b[0] + b[2] + margin and b[0] - margin < a[0] + a[2]
@@ -338,32 +348,32 @@ class Tracker:
         if len(disp) >= 2 and self.shift0 is not None:
             # the blocks disagree (one is being pushed, by a hand not touching it in the picture): the
             # background has a say, one vote, as a block at rest would (its registration against the first frame)
-            apart = any(np.linalg.norm(e - d) >= tol for e, _ in disp for d, _ in disp)
+            apart = any(_norm(e - d) >= tol for e, _ in disp for d, _ in disp)
             if apart and self.segmenter.shift is not None:
                 bgo = np.array(self.segmenter.shift) - self.shift0
-                if np.linalg.norm(bgo - self.drift) <= limit:
+                if _norm(bgo - self.drift) <= limit:
                     disp = disp + [(bgo, 1.0)]
         best, key = None, None
         for d, _ in disp + [(self.offset, 0.0)]:
-            if np.linalg.norm(d - self.drift) > limit:
+            if _norm(d - self.drift) > limit:
                 continue
-            support = sum(w for e, w in disp if np.linalg.norm(e - d) < tol)
-            k = (round(support, 3), -float(np.linalg.norm(d - self.offset)))
+            support = sum(w for e, w in disp if _norm(e - d) < tol)
+            k = (round(support, 3), -float(_norm(d - self.offset)))
             if key is None or k > key:
                 best, key = d, k
         if best is None:
             return
-        near = [(e, w) for e, w in disp if np.linalg.norm(e - best) < tol]
+        near = [(e, w) for e, w in disp if _norm(e - best) < tol]
         if near:
             ws = np.array([w for _, w in near])
             best = (np.array([e for e, _ in near]) * ws[:, None]).sum(axis=0) / ws.sum()
         if not few:  # how far the camera has been seen to jump frame to frame, while blocks agreed on it
-            self.unsteady = max(0.995 * self.unsteady, float(np.linalg.norm(np.asarray(best, float) - self.offset)))
+            self.unsteady = max(0.995 * self.unsteady, float(_norm(np.asarray(best, float) - self.offset)))
         self.offset = np.asarray(best, float)
         self.drift = 0.9 * self.drift + 0.1 * self.offset
         if self.frames % 10 == 0 and self.segmenter.shift is not None:  # how the background's registration
             s0 = np.array(self.segmenter.shift) - self.offset  # relates to the blocks' (now and then: it costs)
-            if self.shift0 is None or np.linalg.norm(s0 - self.shift0) < limit:  # a wild match teaches nothing
+            if self.shift0 is None or _norm(s0 - self.shift0) < limit:  # a wild match teaches nothing
                 self.shift0 = s0 if self.shift0 is None else 0.9 * self.shift0 + 0.1 * s0
 
     def _background_offset(self) -> None:
@@ -375,7 +385,7 @@ class Tracker:
         if self.shift0 is None:
             self.shift0 = np.array(shift) - self.offset
         offset = np.array(shift) - self.shift0
-        if np.linalg.norm(offset - self.drift) > max(0.02 * self.width, 0.3 * (self.block_px or 0.0)):
+        if _norm(offset - self.drift) > max(0.02 * self.width, 0.3 * (self.block_px or 0.0)):
             return  # no camera is shaken that far in a frame: a poor match (a scene with little texture)
         self.offset = offset
         self.drift = 0.9 * self.drift + 0.1 * self.offset
@@ -496,7 +506,7 @@ class Tracker:
         tr.occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
         hist = tr.history
         ref = hist[-self.still_lag] if len(hist) >= self.still_lag else (hist[0] if hist else pos)
-        change = float(np.linalg.norm(pos - ref))
+        change = float(_norm(pos - ref))
         tr.still = tr.still + 1 if change < 0.07 else 0
         hist.append(pos.copy())
         if candidate or tr.rest_pos is None or (tr.rest_anchor is None and not tr.occluded and not self.in_motion
@@ -506,7 +516,7 @@ class Tracker:
         # (a block's bottom against the block it stands on, under compression) never starts a motion
         k = max(3, int(round(0.1 / self.dt)))
         recent = _median_rows(np.array(list(hist)[-k:])) if len(hist) >= k else pos
-        disp = float(np.linalg.norm(recent - tr.rest_pos))
+        disp = float(_norm(recent - tr.rest_pos))
         # a block standing on another has a noisier bottom edge (where the two meet, compression mixes
         # their colours), so it must be displaced further before it counts as moving
         stacked = tr.state is not None and tr.state.relation in ("below", "both")
@@ -563,7 +573,7 @@ class Tracker:
                 elif self._unveiled(t, now, stamp):
                     t.rest_pos, t.rest_anchor, t.rest_area = now, now.copy(), t.area
                 elif (t.visible and not t.occluded and (t.blob is None or t.blob.mover <= 0.5)
-                      and np.linalg.norm(now - t.rest_anchor) < 0.03):
+                      and _norm(now - t.rest_anchor) < 0.03):
                     t.rest_pos = now
                 if not t.occluded and t.visible and (t.blob is None or t.blob.mover <= 0.5):
                     # (never while the demonstrator touches it: a hand of its colour would swell it)
@@ -622,7 +632,7 @@ class Tracker:
         back = []
         hist = list(t.history)
         for k, pos in enumerate(reversed(hist[:-1])):
-            if np.linalg.norm(pos - t.rest_pos) <= 0.02 or k > 15:
+            if _norm(pos - t.rest_pos) <= 0.02 or k > 15:
                 break
             back.append(pos)
         pts = [m.TrajectoryPoint(stamp - (len(back) + 1) * dt, float(t.rest_pos[0]), float(t.rest_pos[1]))]
@@ -639,7 +649,7 @@ class Tracker:
         if stamp - self.ended_at > UNVEIL_SECONDS or not (t.visible and not t.occluded and t.rest_area):
             return False
         recent = np.asarray(list(t.history)[-self.rest_frames:])
-        return (t.area >= UNVEIL_AREA * t.rest_area and float(np.linalg.norm(now - t.rest_anchor)) < 0.3
+        return (t.area >= UNVEIL_AREA * t.rest_area and float(_norm(now - t.rest_anchor)) < 0.3
                 and float(np.abs(recent - now).max()) < 0.03)
 
     def _end_motion(self, stamp: float) -> m.MotionSegment | None:
@@ -664,7 +674,7 @@ class Tracker:
             was = self.before.get(t.colour)
             if was is not None and t.state is not None and was.relation == t.state.relation:
                 return float(abs(d[0]))
-            return float(np.linalg.norm(d))
+            return float(_norm(d))
 
         disp = {t.colour: displaced(t) for t in tracks}
         moved = max(disp, key=disp.get)
