@@ -9,7 +9,7 @@ import importlib
 import cv2
 import numpy as np
 
-from demonet.perception.vision.tracker import _median_rows, _norm
+from demonet.perception.vision.tracker import _norm
 
 seg = importlib.import_module("demonet.perception.vision.segment")  # (the package's `segment` is the function)
 
@@ -18,11 +18,11 @@ def test_the_small_medians_and_norms_are_numpys_to_the_bit():
     rng = np.random.default_rng(5)
     for n in range(1, 40):
         a = rng.normal(size=n) * 10
-        assert seg._median_exact(a) == float(np.median(a))
+        assert float(seg._median_rows(a)) == float(np.median(a))
         ints = rng.integers(-50, 50, size=n)
-        assert seg._median_exact(ints) == float(np.median(ints))
+        assert float(seg._median_rows(ints)) == float(np.median(ints))
         rows = rng.normal(size=(n, 2))
-        assert (_median_rows(rows) == np.median(rows, axis=0)).all()
+        assert (seg._median_rows(rows) == np.median(rows, axis=0)).all()
     for v in (rng.normal(size=2), rng.normal(size=2).astype(np.float32), np.array([3, 4]), [1.5, -2.0],
               rng.normal(size=(2, 2))):
         got, want = _norm(v), np.linalg.norm(v)

@@ -136,23 +136,22 @@ class Segmenter:
     def __init__(self, min_area_frac: float = 0.0006):
         self.min_area_frac = min_area_frac
         self.prev_mover: np.ndarray | None = None
-        self.first_ycc: np.ndarray | None = None  # the video's first frame (YCrCb): what has come in since
         self.ref_grey: np.ndarray | None = None
         self._grey: np.ndarray | None = None
         self._scale = 1
         self._shift: tuple[float, float] | None | bool = None
-        self._first: list = []  # the first frame as each frame is compared with it (_First)
+        self._first: _First | None = None  # the video's first frame (YCrCb): what has come in since
         self.scene = Scene()
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         # (the first frame has no reference: nothing has come in yet, as compared with itself)
-        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self.first_ycc, debug,
-                                           self.scene.age, self._first)
+        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self._first, debug,
+                                           self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
         self.prev_mover = self.scene.mover_half
-        if self.first_ycc is None or self.first_ycc.shape != self.scene.ycc.shape:
-            self.first_ycc = self.scene.ycc  # the first frame (or the first at a new size)
+        if self._first is None or self._first.of.shape != self.scene.ycc.shape:
+            self._first = _first_frame(self.scene.ycc)  # the first frame (or the first at a new size)
             self.ref_grey = None
         self._grey, self._scale, self._shift = grey, self.scene.scale, False
         if self.ref_grey is None:
@@ -217,26 +216,21 @@ class _First:
     since_min: float
 
 
-def _first_frame(first_ycc: np.ndarray, cache: list | None) -> _First:
-    if cache and cache[0].of is first_ycc:
-        return cache[0]
+def _first_frame(first_ycc: np.ndarray) -> _First:
     sh, sw = first_ycc.shape[:2]
     y0 = cv2.resize(first_ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
     k7 = np.ones((7, 7), np.uint8)
-    out = _First(of=first_ycc, lo=cv2.erode(y0, k7), hi=cv2.dilate(y0, k7),
-                 luma=y0[::4, ::4, 0].astype(np.float32) + 1.0, since_min=max(25.0, 0.12 * _median(y0[::4, ::4, 0])))
-    if cache is not None:
-        cache[:] = [out]
-    return out
+    return _First(of=first_ycc, lo=cv2.erode(y0, k7), hi=cv2.dilate(y0, k7),
+                  luma=y0[::4, ::4, 0].astype(np.float32) + 1.0, since_min=max(25.0, 0.12 * _median(y0[::4, ::4, 0])))
 
 
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
-             first_ycc: np.ndarray | None = None, debug: bool = False, prev_age: np.ndarray | None = None,
-             first: list | None = None) -> tuple[list[Blob], Scene, np.ndarray]:
-    """One frame's blobs. ``first_ycc``: the video's first frame in YCrCb (None for a still picture,
-    which has no demonstrator: only what has changed since the first frame and touches the border is);
-    ``prev_mover``/``prev_age``: the demonstrator's region in the frame before, and its age; ``first``: a
-    list that keeps what is compared with of the first frame from one frame to the next."""
+             first: _First | None = None, debug: bool = False, prev_age: np.ndarray | None = None
+             ) -> tuple[list[Blob], Scene, np.ndarray]:
+    """One frame's blobs. ``first``: the video's first frame (YCrCb, ``first.of``) as each frame is compared
+    with it (None for a still picture, which has no demonstrator: only what has changed since the first frame
+    and touches the border is); ``prev_mover``/``prev_age``: the demonstrator's region in the frame before,
+    and its age."""
     bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
@@ -275,7 +269,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     half = cv2.bitwise_or(half, cv2.compare(cv2.resize(light, hs_, interpolation=cv2.INTER_AREA), wide_l + l_min,
                                             cv2.CMP_GT))
     since = None
-    if first_ycc is not None and first_ycc.shape == ycc.shape:
+    if first is not None and first.of.shape == ycc.shape:
         # and in a video, what differs from its first frame (the empty scene: a hand as large as half the
         # picture is its own background in a median, not in the first frame), in luma (exposure taken out)
         # or in chroma
@@ -283,14 +277,14 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # swings the median of the frame; a pixel differs only from all of the first frame within 3 pixels
         # of it, so a camera shaken or drifted a little turns no edge into a change)
         y1 = cv2.resize(ycc, (sw // 2, sh // 2), interpolation=cv2.INTER_AREA)
-        y0 = _first_frame(first_ycc, first)
+        y0 = first
         ratio = _median(y0.luma / (y1[::4, ::4, 0].astype(np.float32) + 1.0))
         y1 = cv2.merge([cv2.convertScaleAbs(y1[:, :, 0], alpha=ratio), y1[:, :, 1], y1[:, :, 2]])
         out = cv2.max(cv2.subtract(y1, y0.hi), cv2.subtract(y0.lo, y1)).astype(np.float32)  # 0 within the range
         since = out[:, :, 0]
         half = cv2.bitwise_or(half, cv2.compare(since, y0.since_min, cv2.CMP_GT))
         half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(out[:, :, 1], out[:, :, 2]), c_min, cv2.CMP_GT))
-    kernel = np.ones((3, 3), np.uint8)
+    kernel = KERNEL3
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
     # an arm, a wrist, a block are not), so a strip never joins a block to something at the border; then
     # bridged across the few pixels where it crosses an edge of the background (the wrist over the table's
@@ -309,7 +303,7 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         elif movers.any():  # what reaches in has come in: a still thing at the border (clutter) has not
             changed = np.bincount(cc[since > 18], minlength=n)
             movers &= changed >= 0.25 * stats[:, cv2.CC_STAT_AREA]
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first_ycc is not None:
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first is not None:
             # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
             # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
             # the frames since it last touched the border
@@ -459,8 +453,8 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
         beyond = np.minimum(np.maximum(np.concatenate([firsts - 3, lasts + 3]), 0), sw_ - 1)
         cover = _coverage(sat, np.concatenate([ys, ys]), ends, beyond, typical)
         fl, fr = cover[:len(ys)], cover[len(ys):]
-        lo = _median_exact(firsts - fl) - x0
-        hi = _median_exact(lasts + fr) - x0
+        lo = float(_median_rows(firsts - fl)) - x0
+        hi = float(_median_rows(lasts + fr)) - x0
         base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
     else:
         base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
@@ -502,11 +496,11 @@ def _median(a: np.ndarray) -> float:
     return float(np.partition(a, len(a) // 2)[len(a) // 2]) if len(a) else 0.0
 
 
-def _median_exact(a: np.ndarray) -> float:
-    """np.median of a small 1-d array (the mean of the middle two when even), without its overhead."""
-    s = np.sort(a)
+def _median_rows(a: np.ndarray) -> np.ndarray:
+    """np.median(a, axis=0) of a small array, without np.median's overhead (it is called per block per frame)."""
+    s = np.sort(a, axis=0)
     n = len(s)
-    return float(s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2)
+    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
 def _median_offset(hues: np.ndarray, mode: float) -> float:

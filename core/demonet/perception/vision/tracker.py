@@ -45,7 +45,7 @@ import numpy as np
 
 from demonet.contract import messages as m
 
-from .segment import Blob, Segmenter, segment
+from .segment import Blob, Segmenter, _median_rows, segment
 
 log = logging.getLogger("demonet.vision")
 
@@ -110,13 +110,6 @@ class Track:
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
-
-
-def _median_rows(a: np.ndarray) -> np.ndarray:
-    """np.median(a, axis=0) of a small array, without np.median's overhead (it is called per block per frame)."""
-    s = np.sort(a, axis=0)
-    n = len(s)
-    return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
 def _norm(v) -> np.floating:
