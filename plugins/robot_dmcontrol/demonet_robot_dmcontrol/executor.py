@@ -61,8 +61,11 @@ AIMED = 0.25  # block widths: a block a step set down on the table lies within t
 # but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
 BESIDE = 1.6  # block widths: a block set down this near another's centre (beside it, not on it) is turned as
 # little as the rail lets it be on the way (SimArm.stances): a turned cube reaches a fifth of a block farther
-SPACING = 1.15  # block widths: a block set down on the table beside another (a grounded spot) keeps at least this
-SHIFT_MAX = 0.2  # from its neighbour's centre, as the camera sees it, moved off its spot by up to this
+SPACING = 1.3  # block widths: a block set down on the table beside another (a grounded spot) is kept this far
+CLEAR = 1.15  # from its neighbour's centre as the camera sees it, and at least CLEAR, moved off its spot by up to
+SHIFT_MAX = 0.2  # SHIFT_MAX for it. The camera does not see how a block is turned: a neighbour set down as the arm
+# usually turns a block (up to 20 degrees: 0.64 block from its centre to its side) beside one set down with a
+# stance (under 6 degrees: 0.55), taken 0.05 block off its centre by the camera's error at the grasp, meet at 1.24
 STANCES_TRIED = 6  # the best stances whose way there and home is tried before the torso stands as it usually does
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
@@ -789,10 +792,11 @@ class SimRobot:
                 and abs(float(b.world[0]) - gx) < SPACING * BLOCK]
         if len(near) == 1:
             side = 1.0 if gx >= near[0] else -1.0
-            shifted = near[0] + side * SPACING * BLOCK
-            if abs(shifted - gx) <= SHIFT_MAX * BLOCK and not any(abs(x - shifted) < SPACING * BLOCK for x in others
-                                                                   if abs(x - near[0]) > BLOCK / 2):  # (its column)
-                gx = shifted
+            gap = abs(gx - near[0])
+            room = [side * (x - gx) - CLEAR * BLOCK for x in others if side * (x - gx) > 0]  # (blocks beyond it)
+            shift = max(0.0, min([SPACING * BLOCK - gap, SHIFT_MAX * BLOCK, *room]))
+            if gap + shift >= CLEAR * BLOCK - 1e-9:
+                gx += side * shift
         return np.array([gx, 0.0, BLOCK / 2])
 
     @staticmethod

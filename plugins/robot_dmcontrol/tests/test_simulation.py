@@ -553,9 +553,10 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
 
 def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
     """A bridge's second foot goes 1.2 blocks from the first by the goal picture; the first, set down 0.15 block
-    off its own spot (a long carry lets it slip on the pad), would leave the second 3 mm: the spot keeps 1.15
-    blocks from the foot of the column beside it as the camera sees it, moved up to 0.2 block, and no farther
-    (nor into another block)."""
+    off its own spot (a long carry lets it slip on the pad), would leave the second 3 mm, and a neighbour the
+    arm turned 20 degrees reaches 0.64 block from its centre: the spot is moved away from the foot of the column
+    beside it as the camera sees it toward 1.3 blocks, by up to 0.2 block, when that leaves it at least 1.15
+    (and no nearer another block than that)."""
     from types import SimpleNamespace
 
     from demonet import Block
@@ -569,10 +570,12 @@ def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
         dst = SimpleNamespace(support="", x=spot, id="s4", meaning="green on the table at s4")
         return float(SimRobot._grounded_goal(None, dst, seen("green", -2.0), [seen("green", -2.0), *blocks])[0]) / BLOCK
 
-    assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.29)  # moved 0.1 away from blue
-    assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.188)  # where the goal has it: 1.2 off
-    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.16, 1)]) == pytest.approx(2.29)  # a column: one
-    assert goal_x(2.188, [seen("blue", 1.30)]) == pytest.approx(2.188)  # 0.26 would be too far: left as it is
+    assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.388)  # moved 0.2 away from blue: 1.25 off
+    assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.288)  # where the goal has it, 1.2 off: to 1.3
+    assert goal_x(2.188, [seen("blue", 0.8)]) == pytest.approx(2.188)  # 1.39 off already: left as it is
+    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.16, 1)]) == pytest.approx(2.388)  # a column: one
+    assert goal_x(2.188, [seen("blue", 1.30)]) == pytest.approx(2.188)  # 0.2 leaves 1.09: left as it is
     assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.4)]) == pytest.approx(2.188)  # no room beyond it
+    assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.5)]) == pytest.approx(2.35)  # as far as 1.15 from red
     with pytest.raises(Exception, match="already there"):
         goal_x(2.188, [seen("blue", 1.5)])
