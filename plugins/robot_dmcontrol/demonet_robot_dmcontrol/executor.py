@@ -797,6 +797,9 @@ class SimRobot:
             shift = max(0.0, min([SPACING * BLOCK - gap, SHIFT_MAX * BLOCK, *room]))
             if gap + shift >= CLEAR * BLOCK - 1e-9:
                 gx += side * shift
+                if shift > 0:
+                    log.info("%s: the spot moved %.2f block off its place, %.2f blocks from the block beside it",
+                             dst.id, shift / BLOCK, (gap + shift) / BLOCK)
         return np.array([gx, 0.0, BLOCK / 2])
 
     @staticmethod
