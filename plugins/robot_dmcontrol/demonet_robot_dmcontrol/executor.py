@@ -61,11 +61,14 @@ AIMED = 0.25  # block widths: a block a step set down on the table lies within t
 # but read farther off by the camera is grounded again and moved the little way (a step more, not a failure)
 BESIDE = 1.6  # block widths: a block set down this near another's centre (beside it, not on it) is turned as
 # little as the rail lets it be on the way (SimArm.stances): a turned cube reaches a fifth of a block farther
-SPACING = 1.3  # block widths: a block set down on the table beside another (a grounded spot) is kept this far
-CLEAR = 1.15  # from its neighbour's centre as the camera sees it, and at least CLEAR, moved off its spot by up to
-SHIFT_MAX = 0.2  # SHIFT_MAX for it. The camera does not see how a block is turned: a neighbour set down as the arm
-# usually turns a block (up to 20 degrees: 0.64 block from its centre to its side) beside one set down with a
-# stance (under 6 degrees: 0.55), taken 0.05 block off its centre by the camera's error at the grasp, meet at 1.24
+SPACING = 1.3  # block widths: a grounded table spot beside a block is moved away from it (its foot, as the
+CLEAR = 1.15  # camera sees it): by what it takes to leave CLEAR between their centres (up to SHIFT_MAX) or,
+SHIFT_MAX = 0.2  # where that is less, toward SPACING by up to PREFER_MAX (so that a block set down there is
+PREFER_MAX = 0.1  # within a precise grounding's 0.2 block of its spot); never nearer than CLEAR to a block beyond
+# it, and left where it is when CLEAR cannot be had. The camera does not see how a block is turned: a neighbour
+# set down as the arm usually turns a block (up to 20 degrees: 0.64 block from its centre to its side) beside one
+# set down with a stance (under 12 degrees: 0.59), taken 0.05 block off its centre by the camera's error at the
+# grasp, meet at 1.28
 STANCES_TRIED = 6  # the best stances whose way there and home is tried before the torso stands as it usually does
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
@@ -666,7 +669,7 @@ class SimRobot:
             raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
         start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
-        goal = self._grounded_goal(dst, block, blocks) if self._grounding is not None else \
+        goal = self._grounded_goal(dst, block, blocks, quiet=not stance) if self._grounding is not None else \
             self._goal(dst, block, blocks, start)
         colour = "".join(c for c in block.block.colour if c.isalpha())
         g0, g1 = grasp_point(start), grasp_point(goal)
@@ -763,9 +766,9 @@ class SimRobot:
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
         return np.array([gx, 0.0, BLOCK / 2])
 
-    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen]) -> np.ndarray:
+    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen], quiet: bool = False) -> np.ndarray:
         """Where a grounded place puts the block: on top of its support block, across both of a bridge's
-        (midway, on the higher), or at its table spot."""
+        (midway, on the higher), or at its table spot (``quiet``: do not log a spot moved beside a block)."""
         if "+" in dst.support:
             under = [b for b in blocks if _name(b.block.colour) in dst.support.split("+")]
             if len(under) != 2:
@@ -785,19 +788,21 @@ class SimRobot:
         others = [float(b.world[0]) for b in blocks if b is not moved]
         if any(abs(x - gx) < 0.85 * BLOCK for x in others):
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
-        # beside a block set down a little off its own spot (a bridge's first foot, say), the spot keeps its gap
-        # to that block as the camera sees it rather than its place on the table: a block coming down beside
-        # another a few millimetres off grazes it and shoves it away
-        near = [float(b.world[0]) for b in blocks if b is not moved and float(b.world[2]) < BLOCK  # (a column's foot)
+        # beside a block (a bridge's first foot set down a little off its own spot, a neighbour turned on the
+        # table), the spot keeps its gap to that block as the camera sees it rather than its place on the table:
+        # a block coming down beside another a few millimetres off grazes it and shoves it away
+        feet = [float(b.world[0]) for b in blocks if b is not moved and float(b.world[2]) < BLOCK  # (a column's foot)
                 and abs(float(b.world[0]) - gx) < SPACING * BLOCK]
-        if len(near) == 1:
-            side = 1.0 if gx >= near[0] else -1.0
-            gap = abs(gx - near[0])
+        if feet:
+            near = min(feet, key=lambda x: abs(x - gx))
+            side = 1.0 if gx >= near else -1.0
+            gap = abs(gx - near)
             room = [side * (x - gx) - CLEAR * BLOCK for x in others if side * (x - gx) > 0]  # (blocks beyond it)
-            shift = max(0.0, min([SPACING * BLOCK - gap, SHIFT_MAX * BLOCK, *room]))
-            if gap + shift >= CLEAR * BLOCK - 1e-9:
+            shift = max(CLEAR * BLOCK - gap, min(SPACING * BLOCK - gap, PREFER_MAX * BLOCK))
+            shift = max(0.0, min([shift, SHIFT_MAX * BLOCK, *room]))
+            if gap + shift >= CLEAR * BLOCK - 1e-9 and shift > 1e-6:
                 gx += side * shift
-                if shift > 0:
+                if not quiet:
                     log.info("%s: the spot moved %.2f block off its place, %.2f blocks from the block beside it",
                              dst.id, shift / BLOCK, (gap + shift) / BLOCK)
         return np.array([gx, 0.0, BLOCK / 2])
