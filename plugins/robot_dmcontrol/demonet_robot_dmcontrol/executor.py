@@ -62,13 +62,14 @@ AIMED = 0.25  # block widths: a block a step set down on the table lies within t
 BESIDE = 1.6  # block widths: a block set down this near another's centre (beside it, not on it) is turned as
 # little as the rail lets it be on the way (SimArm.stances): a turned cube reaches a fifth of a block farther
 SPACING = 1.3  # block widths: a grounded table spot beside a block is moved away from it (its foot, as the
-CLEAR = 1.15  # camera sees it): by what it takes to leave CLEAR between their centres (up to SHIFT_MAX) or,
-SHIFT_MAX = 0.2  # where that is less, toward SPACING by up to PREFER_MAX (so that a block set down there is
-PREFER_MAX = 0.1  # within a precise grounding's 0.2 block of its spot); never nearer than CLEAR to a block beyond
-# it, and left where it is when CLEAR cannot be had. The camera does not see how a block is turned: a neighbour
-# set down as the arm usually turns a block (up to 20 degrees: 0.64 block from its centre to its side) beside one
-# set down with a stance (under 12 degrees: 0.59), taken 0.05 block off its centre by the camera's error at the
-# grasp, meet at 1.28
+CLEAR = 1.15  # camera sees it): by what it takes to leave CLEAR between their centres (up to SHIFT_MAX) or, where
+SHIFT_MAX = 0.2  # that is less and the block beside it is one this arm set down turned, toward SPACING by up to
+PREFER_MAX = 0.1  # PREFER_MAX (so that a block set down there is within a precise grounding's 0.2 block of its
+# spot); never nearer than CLEAR to a block beyond it, and left where it is when CLEAR cannot be had. The camera
+# does not see how a block is turned, but the arm knows how it set one down: a neighbour set down as the arm
+# usually turns a block (no stance: up to 20 degrees, 0.64 block from its centre to its side) beside one set
+# down with a stance (under 12 degrees: 0.59), taken 0.05 block off its centre by the camera's error at the
+# grasp, meet at 1.28; two set down square (6 degrees or less, or with a stance) at 1.15
 STANCES_TRIED = 6  # the best stances whose way there and home is tried before the torso stands as it usually does
 LIFT = 0.012  # how far a block is lifted clear before the learned motion, and set down after it
 
@@ -124,6 +125,7 @@ class Move:
     dst: Any
     dst_place: str
     stance: tuple[float, float] = (0.0, 0.0)  # the torso's offsets along its rail at the take and the set-down
+    square: bool = False  # set down turned TURN_OK or less, or with a stance (else as the arm turns it)
 
     def offsets(self) -> np.ndarray:
         """The stance at each of the carry's waypoints: from the take's to the set-down's."""
@@ -158,6 +160,7 @@ class SimRobot:
         self._seen: tuple[dict[str, int], dict[str, str]] | None = None  # the marking and whose block is in
         # which place, at the last look after a step (a paper net's places do not tell blocks apart)
         self._exchanged = ""  # why the blocks are known to be exchanged (observe() says so, until grounded)
+        self._turned: set[str] = set()  # the blocks this arm set down on the table turned as it turns them
         self._lenses: list[World] = []
         self._vision = None
         self._motion = None
@@ -194,6 +197,7 @@ class SimRobot:
     def setup_world(self, layout: dict[str, np.ndarray], record: bool = True) -> None:
         size = {"width": 640, "height": 480} if self._view == "wide" else {}  # the wide lens: blocks as many pixels
         self.world = World(WorldOptions(blocks=list(layout), with_hand=False, view=self._view, **size))
+        self._turned = set()  # (laid out square)
         for colour, pos in layout.items():
             self.world.set_block(colour, pos)
         self.world.physics.forward()
@@ -557,6 +561,7 @@ class SimRobot:
                 if what is not None:
                     self._fault_done(f, t, what)
                     acted = True
+                    self._turned.add(colour)  # (it fell as physics put it)
             arm.follow(path[half:], 0.9, offsets=mv.offsets()[half:])
             if acted:
                 arm.settle(0.8)
@@ -584,6 +589,9 @@ class SimRobot:
         arm.move_to(arm.tip() + np.array([0, 0, up]), 0.4)
         arm.home(1.0, high=self._home_high(high, goal))
         arm.settle(0.5)
+        self._turned.discard(colour)
+        if dst.table_spot and not mv.square:
+            self._turned.add(colour)
         self._square_up(t, mv)
 
     def _feel_for(self, g: np.ndarray) -> np.ndarray | None:
@@ -669,7 +677,8 @@ class SimRobot:
             raise ExecutionError(f"no block is in {src_place} ({src.meaning}) for {t.id}")
         start = np.array(block.world)
         start[2] = max(start[2], BLOCK / 2)
-        goal = self._grounded_goal(dst, block, blocks, quiet=not stance) if self._grounding is not None else \
+        goal = self._grounded_goal(dst, block, blocks, quiet=not stance, turned=self._turned) \
+            if self._grounding is not None else \
             self._goal(dst, block, blocks, start)
         colour = "".join(c for c in block.block.colour if c.isalpha())
         g0, g1 = grasp_point(start), grasp_point(goal)
@@ -702,12 +711,13 @@ class SimRobot:
         # a bridge's second foot a fifth of a block from the first): turned as little as it can be
         if stance and ((self._grounding is not None and dst.table_spot) or self._beside(goal, block, blocks)):
             usual, options = self.arm.stances(g0, g1)
+            mv.square = usual <= TURN_OK
             for _, o0, o1 in options[:STANCES_TRIED] if usual > TURN_OK else []:
                 offsets = [o0] * 3 + list(np.linspace(o0, o1, len(path))) + [o1] * 2
                 err, turn = self.arm.transit(way, offsets, high=high, home_high=self._home_high(high, goal))
                 # (the way there and home too, as it will go)
                 if err <= 2 * REACH_TOL and turn < min(usual, TURN_OK * 2):
-                    mv.stance = (o0, o1)
+                    mv.stance, mv.square = (o0, o1), True
                     log.info("%s: the torso %+.2f m and %+.2f m off its usual places on the rail turns the %s block "
                              "%.0f degrees, not %.0f", t.id, o0, o1, colour, turn, usual)
                     break
@@ -766,9 +776,11 @@ class SimRobot:
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
         return np.array([gx, 0.0, BLOCK / 2])
 
-    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen], quiet: bool = False) -> np.ndarray:
+    def _grounded_goal(self, dst: Any, moved: Seen, blocks: list[Seen], quiet: bool = False,
+                       turned: set[str] | frozenset[str] = frozenset()) -> np.ndarray:
         """Where a grounded place puts the block: on top of its support block, across both of a bridge's
-        (midway, on the higher), or at its table spot (``quiet``: do not log a spot moved beside a block)."""
+        (midway, on the higher), or at its table spot, kept clear of the block beside it (``turned``: the
+        blocks set down turned; ``quiet``: do not log a spot moved beside a block)."""
         if "+" in dst.support:
             under = [b for b in blocks if _name(b.block.colour) in dst.support.split("+")]
             if len(under) != 2:
@@ -788,17 +800,19 @@ class SimRobot:
         others = [float(b.world[0]) for b in blocks if b is not moved]
         if any(abs(x - gx) < 0.85 * BLOCK for x in others):
             raise ExecutionError(f"{dst.id} ({dst.meaning}) is on the table, but a block is already there")
-        # beside a block (a bridge's first foot set down a little off its own spot, a neighbour turned on the
-        # table), the spot keeps its gap to that block as the camera sees it rather than its place on the table:
-        # a block coming down beside another a few millimetres off grazes it and shoves it away
-        feet = [float(b.world[0]) for b in blocks if b is not moved and float(b.world[2]) < BLOCK  # (a column's foot)
+        # beside a block (a bridge's first foot set down a little off its own spot, a neighbour set down turned),
+        # the spot keeps its gap to that block as the camera sees it rather than its place on the table: a block
+        # coming down beside another a few millimetres off grazes it and shoves it away
+        feet = [b for b in blocks if b is not moved and float(b.world[2]) < BLOCK  # (a column's foot)
                 and abs(float(b.world[0]) - gx) < SPACING * BLOCK]
         if feet:
-            near = min(feet, key=lambda x: abs(x - gx))
+            foot = min(feet, key=lambda b: abs(float(b.world[0]) - gx))
+            near = float(foot.world[0])
             side = 1.0 if gx >= near else -1.0
             gap = abs(gx - near)
             room = [side * (x - gx) - CLEAR * BLOCK for x in others if side * (x - gx) > 0]  # (blocks beyond it)
-            shift = max(CLEAR * BLOCK - gap, min(SPACING * BLOCK - gap, PREFER_MAX * BLOCK))
+            prefer = PREFER_MAX * BLOCK if _name(foot.block.colour) in turned else 0.0
+            shift = max(CLEAR * BLOCK - gap, min(SPACING * BLOCK - gap, prefer))
             shift = max(0.0, min([shift, SHIFT_MAX * BLOCK, *room]))
             if gap + shift >= CLEAR * BLOCK - 1e-9 and shift > 1e-6:
                 gx += side * shift

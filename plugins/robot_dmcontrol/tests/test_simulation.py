@@ -553,11 +553,12 @@ def test_corrections_auto_learns_the_way_out_once_and_never_asks_again(demonet_c
 
 def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
     """A bridge's second foot goes 1.2 blocks from the first by the goal picture; the first, set down 0.15 block
-    off its own spot (a long carry lets it slip on the pad), would leave the second 3 mm, and a neighbour the
-    arm turned 19 degrees reaches 0.64 block from its centre (the 3-block swap's recovery set blue down 1.24
-    from such a red, onto its corner): the spot is moved away from the nearest column's foot as the camera sees
-    it, by what it takes to leave 1.15 blocks (up to 0.2) and beyond that toward 1.3 by up to 0.1, never nearer
-    than 1.15 to a block beyond it; left where it is when 1.15 cannot be had."""
+    off its own spot (a long carry lets it slip on the pad), would leave the second 3 mm; and a neighbour the
+    arm set down turned 19 degrees (no stance) reaches 0.64 block from its centre (the 3-block swap's recovery
+    set blue down 1.24 from such a red, onto its corner). The spot is moved away from the nearest column's foot
+    as the camera sees it, by what it takes to leave 1.15 blocks (up to 0.2) or, beside a block set down turned,
+    toward 1.3 by up to 0.1; never nearer than 1.15 to a block beyond it; left where it is when 1.15 cannot be
+    had."""
     from types import SimpleNamespace
 
     from demonet import Block
@@ -567,24 +568,29 @@ def test_a_grounded_spot_beside_one_block_keeps_its_gap_to_that_block_as_seen():
         return Seen(Block(colour, (0.0, 0.0), (0.0, 0.0), (x, level + 0.5), None),
                     np.array([x * BLOCK, 0.0, (level + 0.5) * BLOCK]))
 
-    def goal_x(spot, blocks, moved=None):
+    def goal_x(spot, blocks, moved=None, turned=()):
         moved = moved or seen("green", -2.0)
         dst = SimpleNamespace(support="", x=spot, id="s4", meaning="green on the table at s4")
-        return float(SimRobot._grounded_goal(None, dst, moved, [moved, *blocks])[0]) / BLOCK
+        return float(SimRobot._grounded_goal(None, dst, moved, [moved, *blocks], turned=set(turned))[0]) / BLOCK
 
-    assert goal_x(-0.69, [seen("red", 0.55)]) == pytest.approx(-0.75)  # the swap's: 1.24 off, to 1.3
-    assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.288)  # where the goal has it, 1.2 off: to 1.3
-    assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.29)  # 1.05 off: to 1.15 (and no farther:
-    # beyond what 1.15 takes, 0.1 at most, so that a precise grounding still reads it at its spot)
-    assert goal_x(2.188, [seen("blue", 0.8)]) == pytest.approx(2.188)  # 1.39 off already: left as it is
+    assert goal_x(-0.69, [seen("red", 0.55)], turned={"red"}) == pytest.approx(-0.75)  # the swap's: 1.24 to 1.3
+    assert goal_x(-0.69, [seen("red", 0.55)]) == pytest.approx(-0.69)  # a red set down square: 1.24 is room
+    assert goal_x(2.188, [seen("blue", 0.988)]) == pytest.approx(2.188)  # where the goal has it: 1.2 off
+    assert goal_x(2.188, [seen("blue", 0.988)], turned={"blue"}) == pytest.approx(2.288)  # blue turned: to 1.3
+    assert goal_x(2.188, [seen("blue", 1.14)]) == pytest.approx(2.29)  # 1.05 off: to 1.15 (and no farther
+    assert goal_x(2.188, [seen("blue", 1.14)], turned={"blue"}) == pytest.approx(2.29)  # with 0.2: read at it)
+    assert goal_x(2.188, [seen("blue", 0.8)], turned={"blue"}) == pytest.approx(2.188)  # 1.39 off: left as it is
     assert goal_x(2.188, [seen("blue", 3.236)]) == pytest.approx(2.086)  # the neighbour on the other side
     assert goal_x(2.188, [seen("blue", 1.14), seen("red", 1.16, 1)]) == pytest.approx(2.29)  # a column: one
     assert goal_x(2.188, [seen("blue", 1.30)]) == pytest.approx(2.188)  # 0.2 leaves 1.09: left as it is
     assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.4)]) == pytest.approx(2.188)  # no room for 1.15
     assert goal_x(2.188, [seen("blue", 1.14), seen("red", 3.5)]) == pytest.approx(2.29)  # room enough
-    assert goal_x(2.188, [seen("blue", 1.088), seen("red", 3.438)]) == pytest.approx(2.288)  # between two: 1.2
-    # and 1.15; a block beyond that is not a foot (on another) limits it too, the moved block itself never
-    assert goal_x(2.188, [seen("blue", 0.988), seen("red", 3.6), seen("yellow", 3.25, 1)]) == pytest.approx(2.188)
-    assert goal_x(2.188, [seen("blue", 0.988)], moved=seen("green", 2.5)) == pytest.approx(2.288)
+    assert goal_x(2.188, [seen("blue", 1.088), seen("red", 3.438)]) == pytest.approx(2.238)  # between two:
+    assert goal_x(2.188, [seen("blue", 1.088), seen("red", 3.438)], turned={"blue"}) == pytest.approx(2.288)
+    # (1.15 and 1.2; 1.2 and 1.15 beside a turned blue); a block beyond on another limits it too, and the moved
+    # block itself never does
+    assert goal_x(2.188, [seen("blue", 0.988), seen("red", 3.6), seen("yellow", 3.25, 1)],
+                  turned={"blue"}) == pytest.approx(2.188)
+    assert goal_x(2.188, [seen("blue", 0.988)], moved=seen("green", 2.5), turned={"blue"}) == pytest.approx(2.288)
     with pytest.raises(Exception, match="already there"):
         goal_x(2.188, [seen("blue", 1.5)])
