@@ -2,7 +2,7 @@
 learner from the simulator's films of three demonstrations, imitated on scenes they never showed.
 
     .venv/bin/python benchmarks/generalize.py [--layouts 20] [--tasks stack2,tower4,tower5,tower6,stacks33,bridge3] [--robot jaco]
-        [--spread table]
+        [--spread table] [--renderer drawn]
 
 Per task, ``--layouts`` seeded random layouts (`demonet demonstrate --blocks N --seed S --goal G`): the
 imitation in the simulator (`demonet imitate`, goal given as a picture) judged by the camera (`success`)
@@ -10,7 +10,8 @@ and by the simulator's ground truth (`truth_success`), the plan's length against
 planning time (astar on the grounded net, the median) and the grounded net's size. Then the same pictures
 with the paper's learner (a model learned from the same film): how many it refuses. ``--spread table``: the
 layouts over the whole table the wide lens sees, the outermost two blocks at its edges (`demonstrate --spread
-table`)."""
+table`). ``--renderer drawn``: the demonstrations filmed and the scenes pictured by the OpenCV renderer, not
+the simulator (the robot imitates in the simulator from those pictures)."""
 
 from __future__ import annotations
 
@@ -39,11 +40,11 @@ def run(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([*DEMONET, *args], capture_output=True, text=True)
 
 
-def models(root: Path, demos: set[str]) -> dict[str, dict[str, Path]]:
+def models(root: Path, demos: set[str], renderer: list[str]) -> dict[str, dict[str, Path]]:
     out: dict[str, dict[str, Path]] = {}
     for name in sorted(demos):
         film = root / "films" / name
-        assert run("demonstrate", name, "--out", str(film)).returncode == 0
+        assert run("demonstrate", name, "--out", str(film), *renderer).returncode == 0
         out[name] = {}
         for learner in ("lifted", "paper"):
             model = root / f"{name}-{learner}"
@@ -61,6 +62,7 @@ def main() -> int:
     ap.add_argument("--first-seed", type=int, default=100)
     ap.add_argument("--robot", default="dmcontrol", help="the robot that imitates (a World: dmcontrol, jaco)")
     ap.add_argument("--spread", default="", choices=["", "table"], help="table: layouts over the whole table")
+    ap.add_argument("--renderer", default="sim", choices=["sim", "drawn"], help="who films and pictures (demonstrate)")
     args = ap.parse_args()
     tasks = [t for t in args.tasks.split(",") if t]
     from demonet.interfaces import Budget
@@ -71,7 +73,8 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        learned = models(root, {TASKS[t][0] for t in tasks})
+        renderer = ["--renderer", args.renderer]
+        learned = models(root, {TASKS[t][0] for t in tasks}, renderer)
         for task in tasks:
             demo, n, goal, colours = TASKS[task]
             ok = truth = shortest = refused = 0
@@ -80,7 +83,7 @@ def main() -> int:
             for i in range(args.layouts):
                 seed = args.first_seed + i
                 scene = root / task / f"scene-{seed}"
-                extra = (["--colours", colours] if colours else []) + (["--spread", args.spread] if args.spread else [])
+                extra = (["--colours", colours] if colours else []) + (["--spread", args.spread] if args.spread else []) + renderer
                 p = run("demonstrate", "--blocks", str(n), "--seed", str(seed), "--goal", goal, *extra,
                         "--out", str(scene))
                 assert p.returncode == 0, p.stderr
@@ -109,7 +112,7 @@ def main() -> int:
                 p = run("plan", str(learned[demo]["paper"]), "--initial", str(scene / "initial.png"),
                         "--final", str(scene / "final.png"))
                 refused += p.returncode != 0
-            row = {"robot": args.robot, "spread": args.spread or "middle", "task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
+            row = {"robot": args.robot, "renderer": args.renderer, "spread": args.spread or "middle", "task": task, "demonstration": demo, "blocks": n, "goal": goal, "layouts": args.layouts,
                    "camera_success": ok, "truth_success": truth, "shortest": shortest,
                    "plan_ms_median": round(1000 * statistics.median(times), 1),
                    "plan_ms_max": round(1000 * max(times), 1),

@@ -28,7 +28,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from .conditions import SKIN_TONES, SLEEVES, CameraEffects, Conditions, block_rgb, texture_tile
-from .scenario import LOCATIONS, Move, Scenario, reach
+from .scenario import FOVY, LOCATIONS, Move, Scenario, reach
 
 # block colours (RGB 0..1): saturated, not pure
 COLOURS = {
@@ -46,6 +46,7 @@ class Camera:
     elevation: float  # degrees above the table
     distance: float = 13.0
     target: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    view: str = ""  # a scenario's view: "wide" sees as much wider as the simulator's wide lens does
 
     def __post_init__(self) -> None:
         e = np.deg2rad(self.elevation)
@@ -55,7 +56,8 @@ class Camera:
         r = np.cross(f, [0.0, 0.0, 1.0])
         r /= np.linalg.norm(r)
         self.axes = np.stack([r, np.cross(r, f), f])  # right, up, forward
-        self.f = self.width / 11.5 * self.distance  # a block is ~1/11.5 of the width at the row
+        lens = np.tan(np.deg2rad(FOVY[""]) / 2) / np.tan(np.deg2rad(FOVY[self.view]) / 2)
+        self.f = self.width / 11.5 * self.distance * lens  # a block is ~1/11.5 of the width at the row
 
     def project(self, pts: np.ndarray) -> np.ndarray:
         p = (np.atleast_2d(pts) - self.pos) @ self.axes.T
@@ -87,7 +89,7 @@ class Scene:
                              "(--renderer sim); --demonstrator arm[:COLOUR] draws a robot arm here")
         self.sc, self.c = sc, c
         self.rng = np.random.default_rng([sc.seed, c.seed, 11])
-        self.cam = Camera(width, height, elevation=c.camera_elevation(9.0))
+        self.cam = Camera(width, height, elevation=c.camera_elevation(9.0), view=sc.view)
         self.w, self.h = width, height
         self.blocks: dict[str, np.ndarray] = {}  # bottom-centre positions
         self.yaw: dict[str, float] = {}

@@ -26,6 +26,7 @@ import yaml
 LOCATIONS = {"LL": -4.0, "L": -3.0, "LC": -1.6, "CL": -0.6, "C": 0.0, "CR": 0.6, "RC": 1.6, "R": 3.0, "RR": 4.0}
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 VIEWS = ("", "wide")  # the camera: the demonstrations' own, or a wider lens (scenes with tall towers)
+FOVY = {"": 34.0, "wide": 50.0}  # degrees: each view's vertical field of view (both renderers follow it)
 
 
 class ScenarioError(ValueError):

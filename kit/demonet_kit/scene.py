@@ -23,8 +23,9 @@ from typing import Any, Callable  # noqa: E402
 import numpy as np  # noqa: E402
 from dm_control import composer, mjcf  # noqa: E402
 
+from .scenario import FOVY  # noqa: E402
+
 BLOCK = 0.05  # edge of a block (m)
-WIDE_FOVY = 50.0  # degrees: the scenes' wide lens ("view: wide"; the demonstrations' is 34)
 
 COLOURS: dict[str, tuple[float, float, float]] = {
     "red": (0.85, 0.08, 0.08),
@@ -45,7 +46,7 @@ class TableArena(composer.Arena):
     """A grey table under soft, uneven light, seen by one fixed camera from the robot's side."""
 
     def _build(self, name: str = "table", camera_tilt: float = CAMERA_TILT, light: float = 0.7,
-               light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = 34.0,
+               light_offset: tuple[float, float] = (0.0, 0.0), fovy: float = FOVY[""],
                camera_offset: tuple[float, float, float] = (0.0, 0.0, 0.0), shadows: bool = False,
                raise_camera: float = 0.0, clutter: bool = False) -> None:
         super()._build(name=name)

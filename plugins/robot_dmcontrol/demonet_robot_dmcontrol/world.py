@@ -11,7 +11,8 @@ from typing import Callable
 import numpy as np
 
 # the kit's scene first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
-from demonet_kit.scene import WIDE_FOVY, renderer as _renderer  # the one render thread of the process
+from demonet_kit.scenario import FOVY
+from demonet_kit.scene import renderer as _renderer  # the one render thread of the process
 from dm_control import mjcf  # noqa: E402
 
 from demonet_kit.arm import HOME  # the arm's rest pose, out of the camera's view
@@ -60,7 +61,7 @@ class World:
             raise ValueError(f"unknown block colour(s) {', '.join(unknown)}; known: {', '.join(COLOURS)}")
         self.arena = TableArena(light=o.light, light_offset=o.light_offset, camera_offset=o.camera_offset,
                                 shadows=o.shadows, raise_camera=o.raise_camera, clutter=o.clutter,
-                                fovy=WIDE_FOVY if o.view == "wide" else 34.0)
+                                fovy=FOVY[o.view])
         self.blocks: dict[str, Block] = {}
         self._frames = {}
         for i, colour in enumerate(o.blocks):

@@ -21,7 +21,8 @@ from typing import Callable
 import numpy as np
 
 # the kit's scene first: it sets MUJOCO_GL=egl (headless) before dm_control is imported
-from demonet_kit.scene import BLOCK, COLOURS, WIDE_FOVY, Block, TableArena, renderer as _renderer
+from demonet_kit.scenario import FOVY
+from demonet_kit.scene import BLOCK, COLOURS, Block, TableArena, renderer as _renderer
 from dm_control import mjcf  # noqa: E402
 from dm_control.entities.manipulators.kinova import JacoArm, JacoHand  # noqa: E402
 
@@ -58,7 +59,7 @@ class JacoWorld:
         unknown = [b for b in o.blocks if b not in COLOURS]
         if unknown:
             raise ValueError(f"unknown block colour(s) {', '.join(unknown)}; known: {', '.join(COLOURS)}")
-        self.arena = TableArena(fovy=WIDE_FOVY if o.view == "wide" else 34.0)
+        self.arena = TableArena(fovy=FOVY[o.view])
         self.blocks: dict[str, Block] = {}
         self._frames = {}
         for i, colour in enumerate(o.blocks):
