@@ -282,6 +282,18 @@ def test_a_layout_spread_over_the_whole_table_has_blocks_at_both_edges_and_its_s
         scene(3, 1, "tower:3", spread="wall")
 
 
+def test_the_opencv_renderer_pictures_a_whole_table_scene_through_the_wide_lens(tmp_path, demonet_cmd):
+    """`demonstrate --spread table --renderer drawn`: the scene's view is the wide lens, so the drawn pictures
+    show every block, the two at the table's edges too (before, the drawn renderer kept the demonstrations'
+    lens and the start picture of this scene showed 4 of its 6 blocks)."""
+    out = tmp_path / "scene"
+    subprocess.run([*demonet_cmd, "demonstrate", "--blocks", "6", "--seed", "105", "--goal", "tower:6", "--spread",
+                    "table", "--renderer", "drawn", "--out", str(out)], check=True, capture_output=True)
+    for picture in ("initial.png", "final.png"):
+        p = subprocess.run([*demonet_cmd, "look", str(out / picture)], capture_output=True, text=True, check=True)
+        assert p.stdout.strip().splitlines()[-1].startswith("6 blocks:"), p.stdout
+
+
 def test_plan_grounds_a_lifted_model_for_pictures_of_a_new_scene(tmp_path, demonet_cmd):
     from demonet.pnml import read_pnml
 
