@@ -71,10 +71,14 @@ def test_what_a_protocol_may_raise_passes_unchanged():
 
 
 def test_a_slow_call_is_named_once_and_a_patient_one_never(monkeypatch, caplog):
+    """Named from the second slow call of a method on (the first may warm up: a model loaded, a library
+    imported), once."""
     monkeypatch.setattr(guard, "SLOW", -1.0)  # every call is slower than that
     obs = m.Observations(camera="front", seq=0, stamp=0.0, objects=[])
     v = Guarded(Vision(obs), impl("vision"))
     with caplog.at_level(logging.WARNING, logger="demonet.plugins"):
+        v.process(frame())
+        assert not caplog.records
         v.process(frame())
         v.process(frame())
     assert sum("in process (a stage call should take well under a second)" in r.message for r in caplog.records) == 1

@@ -8,7 +8,8 @@ ZeroDivisionError in process: ..."), so a broken plugin fails fast and is easy t
 protocol says a method may raise passes unchanged: a planner's :class:`~demonet.PlanningError`
 (no plan), a robot's :class:`~demonet.contract.interfaces.OutsideNet` (what it sees is no marking of its net), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
 as a :class:`PluginInputError` (a ``ValueError`` too) with the implementation named. A call slower
-than ``SLOW`` seconds is named in a warning (planning and robot steps excepted: they may take long).
+than ``SLOW`` seconds is named in a warning, once a method (planning and robot steps excepted: they may
+take long; and a method's first call, which may warm up: a model loaded, a library imported).
 Every other attribute reads and writes through to the object itself.
 """
 
@@ -43,12 +44,13 @@ class PluginInputError(ValueError):
 class Guarded:
     """A stage object, with its protocol's methods checked (see the module's docstring)."""
 
-    __slots__ = ("_obj", "_impl", "_slow")
+    __slots__ = ("_obj", "_impl", "_slow", "_warm")
 
     def __init__(self, obj: Any, impl: Implementation):
         object.__setattr__(self, "_obj", obj)
         object.__setattr__(self, "_impl", impl)
-        object.__setattr__(self, "_slow", set())
+        object.__setattr__(self, "_slow", set())  # methods named slow
+        object.__setattr__(self, "_warm", set())  # methods called before (the first call may warm up)
 
     @property
     def wrapped(self) -> Any:
@@ -82,7 +84,9 @@ class Guarded:
             except Exception as exc:
                 raise PluginError(f"{self._who()} raised {type(exc).__name__} in {name}: {exc}") from exc
             took = time.perf_counter() - t0
-            if took > SLOW and (self._impl.stage, name) not in PATIENT and name not in self._slow:
+            warm = name in self._warm
+            self._warm.add(name)
+            if took > SLOW and warm and (self._impl.stage, name) not in PATIENT and name not in self._slow:
                 self._slow.add(name)
                 log.warning("%s took %.1f s in %s (a stage call should take well under a second)",
                             self._who(), took, name)

@@ -33,10 +33,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from . import libs
 
-# The three signal-processing steps below are SciPy's (savgol_filter with mode="interp",
-# cont2discrete with method="foh", lfilter), written out in numpy: importing scipy.signal takes
-# ~1.2 s, more than learning a 10 s demonstration may take in all. A test checks each against SciPy.
+
+# The rollout's two signal-processing steps below are SciPy's (cont2discrete with method="foh", lfilter),
+# written out in numpy: a robot generates motions from a learned library without importing scipy.signal
+# (~1 s). A test checks each against SciPy. The fit's smoothing is SciPy's Savitzky-Golay (smooth, below),
+# from a helper process that imports SciPy while a learning stage starts (libs).
 
 
 def _expm(m: np.ndarray) -> np.ndarray:
@@ -103,32 +106,6 @@ def lfilter(b: np.ndarray, a: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.stack([np.convolve(u[:, j], h)[:n] for j in range(u.shape[1])], axis=1)
 
 
-@lru_cache(maxsize=128)
-def _savgol_coeffs(win: int, order: int, deriv: int, delta: float) -> np.ndarray:
-    from math import factorial
-
-    half = win // 2
-    x = np.arange(-half, win - half, dtype=float)[::-1]
-    a = x[None, :] ** np.arange(order + 1)[:, None]
-    y = np.zeros(order + 1)
-    y[deriv] = factorial(deriv) / (delta ** deriv)
-    return np.linalg.lstsq(a, y, rcond=None)[0]
-
-
-def savgol_filter(y: np.ndarray, win: int, order: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:
-    """scipy.signal.savgol_filter(y, win, order, deriv, delta, axis=0, mode="interp")."""
-    c = _savgol_coeffs(win, order, deriv, float(delta))
-    t = len(y)
-    out = np.stack([np.convolve(y[:, j], c, mode="same") for j in range(y.shape[1])], axis=1)
-    half = win // 2
-    xs = np.arange(win, dtype=float)
-    for lo, hi, at in ((0, win, np.arange(half)), (t - win, t, np.arange(win - half, win))):
-        p = np.polyfit(xs, y[lo:hi], order)  # one polynomial per column
-        for j in range(y.shape[1]):
-            pj = np.polyder(p[:, j], deriv) if deriv else p[:, j]
-            out[lo + at, j] = np.polyval(pj, at) / delta ** deriv
-    return out
-
 ALPHA_S = float(np.log(100.0))  # s(tau) = 0.01
 
 
@@ -163,9 +140,7 @@ def smooth(y: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     win = max(7, int(0.15 * t) | 1)
     win = min(win, t if t % 2 else t - 1)
     order = min(5, win - 2)
-    ys = savgol_filter(y, win, order)
-    yd = savgol_filter(y, win, order, deriv=1, delta=dt)
-    ydd = savgol_filter(y, win, order, deriv=2, delta=dt)
+    ys, yd, ydd = (libs.savgol_filter(y, win, order, deriv=k, delta=dt) for k in (0, 1, 2))
     return ys, yd, ydd
 
 

@@ -26,8 +26,8 @@ cluster holds no issued motion. The exemplar of a kind is the AP exemplar of the
 cluster that holds most of its members when it belongs to that kind, else the kind's
 medoid. A motion within half the radius of a member of a kind joins that kind at once (AP
 would put it there too; skipping it keeps a library of a thousand motions cheap). When AP
-does not converge (scikit-learn warns and labels everything -1) the
-library falls back to the nearest kind within ``radius`` (or a new kind) and records it.
+does not converge (scikit-learn warns) the library falls back to the
+nearest kind within ``radius`` (or a new kind) and records it.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .ap import affinity_propagation
 from .dmp import DMP, rotation_between
+from .libs import affinity_propagation
 
 
 def canonical_frame(d: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ import numpy as np
 from demonet import messages as m
 from demonet.modelio import atomic_write
 
+from . import libs
 from .dmp import DMP
 from .kinds import KindLibrary, Motion, features
 
@@ -60,10 +61,14 @@ def resample(traj: list[m.TrajectoryPoint], samples: int | None = None) -> tuple
 
 class DmpApMotion:
     """Options: ``n_basis`` (20), ``radius`` (AP preference radius in feature units, 0.6),
-    ``shape_weight`` (0.3), ``time_weight`` (0), ``model_dir`` (load motion.json from it)."""
+    ``shape_weight`` (0.3), ``time_weight`` (0), ``model_dir`` (load motion.json from it), ``learn``
+    (true: a stage that learns; false for a library that only generates, such as a robot's, which then does
+    not import what learning needs: :mod:`~demonet_motion_dmp_ap.libs`)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
+        if bool(o.get("learn", True)):
+            libs.start()  # scikit-learn and scipy.signal, imported by a helper while the stage starts
         self.n_basis = int(o.get("n_basis", 20))
         self.shape_weight = float(o.get("shape_weight", 0.3))
         self.time_weight = float(o.get("time_weight", 0.0))

@@ -143,32 +143,6 @@ def test_affinity_propagation_that_does_not_converge_falls_back_to_the_nearest_k
     assert kinds[0] == kinds[2] != kinds[1]
 
 
-def test_a_library_of_thirty_motions_gets_its_pinned_kinds():
-    """Thirty motions of six moves, from clear members to motions between kinds, with tracking noise and
-    human timing: half join a kind at once, half are placed by affinity propagation over the library. Its
-    kinds and exemplars are pinned, so that a change to the smoothing, the features or AP that moves a kind
-    shows here (the numpy AP and Savitzky-Golay here, and scikit-learn's and SciPy's, give these)."""
-    rng = np.random.default_rng(11)
-    moves = [([-2.0, 0.0], [0.0, 0.0], 1.0), ([2.0, 0.0], [0.0, 1.0], 1.0), ([2.0, 1.0], [0.6, 0.0], 0.8),
-             ([0.0, 0.0], [-2.0, 0.0], 1.0), ([0.0, 0.0], [0.15, 0.0], 0.05), ([-1.0, 0.0], [1.0, 0.0], 0.4)]
-    motion = DmpApMotion({})
-    for i in range(30):
-        s0, g, h = moves[int(rng.integers(len(moves)))]
-        scatter = rng.uniform(0.02, 0.4)
-        y = arc(np.add(s0, rng.normal(0, scatter, 2)), np.add(g, rng.normal(0, scatter, 2)), h + rng.normal(0, scatter),
-                int(rng.integers(25, 120)))
-        y += rng.normal(0, 0.01, y.shape)
-        t = np.linspace(0, float(rng.uniform(0.6, 2.5)), len(y))
-        motion.identify(m.MotionSegment(object="b", changes=[], trajectory=[
-            m.TrajectoryPoint(float(a), float(b), float(c)) for a, (b, c) in zip(t, y)]), "d", i)
-    assert [x.kind for x in motion.lib.motions] == [
-        "m1", "m2", "m3", "m1", "m1", "m4", "m5", "m6", "m1", "m3", "m7", "m4", "m8", "m2", "m1", "m7", "m3",
-        "m6", "m3", "m1", "m1", "m1", "m2", "m1", "m1", "m7", "m1", "m6", "m4", "m9"]
-    assert motion.lib.exemplars == {"m1": 20, "m2": 13, "m3": 16, "m4": 28, "m5": 6, "m6": 7, "m7": 10, "m8": 12,
-                                    "m9": 29}
-    assert (motion.lib.fallbacks, motion.lib.fast_joins) == (0, 15)
-
-
 def test_library_saves_and_loads_and_generates_the_exemplar(tmp_path):
     motion = DmpApMotion({})
     identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
@@ -195,32 +169,113 @@ def test_on_a_recorded_stream_the_three_moves_are_three_kinds(run_stage):
     assert len({e.kind for e in events}) == 3
 
 
-def test_affinity_propagation_is_scikit_learns():
-    """The numpy AP gives scikit-learn's exemplars and labels (and convergence) on random inputs."""
+def test_a_library_of_thirty_motions_gets_its_pinned_kinds():
+    """Thirty motions of six moves, from clear members to motions between kinds, with tracking noise and
+    human timing: half join a kind at once, half are placed by affinity propagation over the library. Its
+    kinds and exemplars are pinned, so that a change to the smoothing, the features or AP that moves a kind
+    shows here (the numpy AP and Savitzky-Golay here, and scikit-learn's and SciPy's, give these)."""
+    rng = np.random.default_rng(11)
+    moves = [([-2.0, 0.0], [0.0, 0.0], 1.0), ([2.0, 0.0], [0.0, 1.0], 1.0), ([2.0, 1.0], [0.6, 0.0], 0.8),
+             ([0.0, 0.0], [-2.0, 0.0], 1.0), ([0.0, 0.0], [0.15, 0.0], 0.05), ([-1.0, 0.0], [1.0, 0.0], 0.4)]
+    motion = DmpApMotion({})
+    for i in range(30):
+        s0, g, h = moves[int(rng.integers(len(moves)))]
+        scatter = rng.uniform(0.02, 0.4)
+        y = arc(np.add(s0, rng.normal(0, scatter, 2)), np.add(g, rng.normal(0, scatter, 2)), h + rng.normal(0, scatter),
+                int(rng.integers(25, 120)))
+        y += rng.normal(0, 0.01, y.shape)
+        t = np.linspace(0, float(rng.uniform(0.6, 2.5)), len(y))
+        motion.identify(m.MotionSegment(object="b", changes=[], trajectory=[
+            m.TrajectoryPoint(float(a), float(b), float(c)) for a, (b, c) in zip(t, y)]), "d", i)
+    assert [x.kind for x in motion.lib.motions] == [
+        "m1", "m2", "m3", "m1", "m1", "m4", "m5", "m6", "m1", "m3", "m7", "m4", "m8", "m2", "m1", "m7", "m3",
+        "m6", "m3", "m1", "m1", "m1", "m2", "m1", "m1", "m7", "m1", "m6", "m4", "m9"]
+    assert motion.lib.exemplars == {"m1": 20, "m2": 13, "m3": 16, "m4": 28, "m5": 6, "m6": 7, "m7": 10, "m8": 12,
+                                    "m9": 29}
+    assert (motion.lib.fallbacks, motion.lib.fast_joins) == (0, 15)
+
+
+def test_affinity_propagation_says_when_it_did_not_converge_and_shows_no_warning():
     import warnings
 
-    from sklearn.cluster import AffinityPropagation
-    from sklearn.exceptions import ConvergenceWarning
+    from demonet_motion_dmp_ap import _helper
+    from demonet_motion_dmp_ap.libs import affinity_propagation
 
-    from demonet_motion_dmp_ap.ap import affinity_propagation
-
-    rng = np.random.default_rng(1)
-    for _ in range(200):
-        n = int(rng.integers(2, 30))
-        x = rng.normal(size=(n, 4)) * rng.uniform(0.1, 3)
-        s = -((x[:, None] - x[None]) ** 2).sum(-1)
-        pref = -rng.uniform(0.3, 5) * (1 + 0.05 * np.arange(n) / n)
-        damping = float(rng.uniform(0.5, 0.9))
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            ref = AffinityPropagation(affinity="precomputed", preference=pref, damping=damping, max_iter=200,
-                                      convergence_iter=30, random_state=0).fit(s)
-        centres, labels, converged = affinity_propagation(s, pref, damping=damping, max_iter=200, convergence_iter=30)
-        assert np.array_equal(ref.labels_, labels) and np.array_equal(ref.cluster_centers_indices_, centres)
-        assert converged == (not any(issubclass(w.category, ConvergenceWarning) for w in caught))
+    x = np.array([[0.0, 0.0], [0.1, 0.0], [3.0, 0.0], [3.1, 0.2]])
+    s = -((x[:, None] - x[None]) ** 2).sum(-1)
+    pref = -1.0 * (1.0 + 0.05 * np.arange(4) / 4)  # as the library has it: falling with arrival order
+    for ap in (affinity_propagation, _helper.affinity_propagation):  # in the helper process, and in this one
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a warning shown would fail the test
+            centres, labels, converged = ap(s, pref, damping=0.7, max_iter=400, convergence_iter=30)
+            assert converged and list(centres) == [0, 2] and list(labels) == [0, 0, 1, 1]
+            assert not ap(s, pref, damping=0.99, max_iter=1, convergence_iter=30)[2]
+            same = np.zeros((3, 3))  # every similarity and preference equal: every motion its own exemplar
+            assert ap(same, np.full(3, 1.0), damping=0.7, max_iter=400, convergence_iter=30)[2]
 
 
-def test_the_signal_steps_are_scipys():
+def test_the_fits_smoothing_is_scipys_savitzky_golay():
+    """SciPy's coefficients applied as ``savgol_filter(mode="interp")`` applies them give its output (to
+    1e-7 of the signal's range: its edges come from an unnormalised polyfit, ill-conditioned on a
+    31-sample window, the coefficients from a centred least-squares fit)."""
+    from scipy import signal
+
+    from demonet_motion_dmp_ap.libs import savgol_filter
+
+    rng = np.random.default_rng(2)
+    for t in (8, 9, 20, 40, 101, 200):
+        y = np.cumsum(rng.normal(size=(t, 3)), axis=0)
+        win = min(max(7, int(0.15 * t) | 1), t if t % 2 else t - 1)
+        order = min(5, win - 2)
+        for der in (0, 1, 2):
+            ref = signal.savgol_filter(y, win, order, deriv=der, delta=0.03, axis=0, mode="interp")
+            got = savgol_filter(y, win, order, deriv=der, delta=0.03)
+            assert np.abs(ref - got).max() <= 1e-7 * np.abs(ref).max() + 1e-12, (t, der)
+
+
+LEARN_WITHOUT_IMPORTING = """import os, signal, sys
+from demonet_motion_dmp_ap import libs
+from demonet_motion_dmp_ap.library import DmpApMotion
+from test_motion import arc, identify_all, segment
+robot = DmpApMotion({{"model_dir": {model!r}, "learn": False}})
+robot.generate("m2", [1.0, 0.0], [-1.0, 1.0], samples=50)
+print("robot", libs._proc is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules)
+motion = DmpApMotion({{}})
+if {kill}:
+    os.kill(libs._proc.pid, signal.SIGKILL)
+    libs._proc.wait()
+kinds = identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
+                              segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0)),
+                              segment("c", arc([-2.1, 0.0], [0.0, 0.1], 1.0))])
+print("learner", libs._proc is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules, *kinds)
+"""
+
+
+@pytest.mark.parametrize("kill", [False, True], ids=["helper", "helper-killed"])
+def test_a_learning_library_has_scipy_and_scikit_learn_in_a_helper_process_and_a_robots_neither(tmp_path, kill):
+    """A robot's library (``learn: false``) loads and generates without SciPy or scikit-learn; a learning one
+    fits and clusters with them in its helper process, importing neither itself, and when the helper is
+    gone the same calls run in the process itself, with the same kinds."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    motion = DmpApMotion({"learn": False})
+    identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
+                          segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0))])
+    motion.save(tmp_path)
+    code = LEARN_WITHOUT_IMPORTING.format(model=str(tmp_path), kill=kill)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).parent)
+    assert out.returncode == 0, out.stderr
+    robot, learner = out.stdout.splitlines()
+    assert robot == "robot False False False", out.stderr
+    imported = "True" if kill else "False"  # (killed: the libraries imported here)
+    assert learner == f"learner True {imported} {imported} m1 m2 m1", out.stderr
+
+
+def test_the_rollouts_signal_steps_are_scipys():
+    """The rollout's first-order hold and filter, written out in numpy (a robot imports no SciPy), are SciPy's."""
     from scipy import signal
 
     from demonet_motion_dmp_ap import dmp
@@ -232,13 +287,6 @@ def test_the_signal_steps_are_scipys():
         assert np.allclose(np.ravel(b), b2, atol=1e-14) and np.allclose(np.ravel(a), a2, atol=1e-14)
         u = rng.normal(size=(300, 3))
         assert np.allclose(signal.lfilter(np.ravel(b), np.ravel(a), u, axis=0), dmp.lfilter(b2, a2, u), atol=1e-12)
-    for t in (7, 9, 40, 101, 300):
-        y = np.cumsum(rng.normal(size=(t, 3)), axis=0)
-        win = min(max(7, int(0.15 * t) | 1), t if t % 2 else t - 1)
-        order = min(5, win - 2)
-        for der in (0, 1, 2):
-            ref = signal.savgol_filter(y, win, order, deriv=der, delta=0.03, axis=0, mode="interp")
-            assert np.allclose(ref, dmp.savgol_filter(y, win, order, deriv=der, delta=0.03), rtol=1e-9, atol=1e-9)
 
 
 def test_a_large_library_still_tells_the_kinds_apart_and_keeps_them():

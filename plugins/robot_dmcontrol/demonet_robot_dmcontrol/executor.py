@@ -175,7 +175,7 @@ class SimRobot:
         vision = pm.for_model("vision", self.model_dir, self.vision_name)
         motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
-        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
+        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir), "learn": False})
 
     def _stages(self) -> Any:
         if self.stages is None:

@@ -69,7 +69,7 @@ class HardwareRobot:
                              "demonet.plugins.manager().create('robot', 'hardware', ...)")
         self._net = load_net(self.model_dir)
         motion = pm.for_model("motion", self.model_dir, self.motion_name)
-        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
+        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir), "learn": False})
         # where a place is comes from the vision that learned the model (its location_x), if it is installed
         vision = self.vision_name or learned_with(self.model_dir, "vision") or (
             pm.default("vision") if (self.model_dir / "vision.json").exists() else None)  # a model from before stages.json

@@ -132,7 +132,7 @@ class JacoRobot:
         vision = pm.for_model("vision", self.model_dir, self.vision_name)
         motion = pm.for_model("motion", self.model_dir, self.motion_name)
         self._vision = pm.create("vision", vision, {"model_dir": str(self.model_dir), "learn": False})
-        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir)})
+        self._motion = pm.create("motion", motion, {"model_dir": str(self.model_dir), "learn": False})
 
     def _ready(self) -> None:
         if self.model_dir is None:

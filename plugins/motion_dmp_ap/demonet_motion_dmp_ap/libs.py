@@ -1,0 +1,121 @@
+"""SciPy's Savitzky-Golay and scikit-learn's affinity propagation for a learning motion stage, from a helper
+process that imports them while the stage starts.
+
+Importing ``scipy.signal`` and ``sklearn.cluster`` takes about 1.5 CPU-seconds here, most of what
+``demonet learn`` may spend on a whole 10 s demonstration (0.2 x its length). Imported in a thread, it
+would hold the interpreter's lock the vision thread needs between its OpenCV calls: measured, +1.4 s a
+learn. So a motion stage object that learns starts, when it is made (before the first frame is decoded),
+one helper process per process (:func:`start`): ``_helper.py`` run by this interpreter, which imports the two on
+the machine's other core and then answers calls over a pipe: the Savitzky-Golay coefficients (a few
+window sizes a run, cached here) and each affinity-propagation fit (a few ms). A call made before the
+helper has its imports waits for them.
+
+Where the helper cannot start, or stops answering, the calls run in this process instead (the libraries
+imported here then), with the same results. The helper reads its requests from a pipe that closes when
+this process exits, however it exits, and then exits too; :func:`stop` ends it at once.
+"""
+
+from __future__ import annotations
+
+import atexit
+import logging
+import os
+import pickle
+import subprocess
+import sys
+import threading
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _helper
+
+log = logging.getLogger(__name__)
+
+_lock = threading.Lock()
+_proc: subprocess.Popen | None = None
+_owner = 0  # the pid that started _proc (a forked child starts its own)
+_failed = False  # the helper could not start or stopped answering: calls run here
+
+
+def start() -> None:
+    """Start the helper (once per process) unless it runs already or has failed."""
+    global _proc, _owner, _failed
+    with _lock:
+        if _failed or (_proc is not None and _owner == os.getpid()):
+            return
+        try:
+            _proc = subprocess.Popen([sys.executable, str(Path(_helper.__file__))], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, close_fds=True)
+            _owner = os.getpid()
+        except OSError as e:
+            log.debug("motion: no helper process (%s): SciPy and scikit-learn are imported here", e)
+            _proc, _failed = None, True
+
+
+def stop() -> None:
+    """End the helper (it has nothing to finish: each call is answered before the next is sent)."""
+    global _proc
+    with _lock:
+        proc, _proc = _proc, None
+        if proc is None or _owner != os.getpid():
+            return
+        try:
+            proc.stdin.close()
+            proc.wait(timeout=5)
+        except (OSError, subprocess.TimeoutExpired):
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
+atexit.register(stop)
+
+
+def call(name: str, *args: Any) -> Any:
+    """``_helper.CALLS[name](*args)``, in the helper when it runs (started here if need be), else here."""
+    global _failed
+    start()
+    with _lock:
+        proc = _proc if _owner == os.getpid() else None
+        if proc is not None and not _failed:
+            try:
+                pickle.dump((name, args), proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+                proc.stdin.flush()
+                ok, result = pickle.load(proc.stdout)
+            except (OSError, EOFError, pickle.UnpicklingError) as e:
+                log.warning("motion: the SciPy/scikit-learn helper stopped (%s); calls now run in this process", e)
+                _failed = True
+                proc.kill()
+            else:
+                if not ok:
+                    raise RuntimeError(f"motion helper: {name}: {result}")
+                return result
+    return _helper.CALLS[name](*args)
+
+
+@lru_cache(maxsize=64)
+def savgol(win: int, order: int, deriv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_helper.savgol`, cached (a run uses a few window sizes)."""
+    return call("savgol", win, order, deriv)
+
+
+def savgol_filter(y: np.ndarray, win: int, order: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:
+    """``scipy.signal.savgol_filter(y, win, order, deriv, delta, axis=0, mode="interp")`` from SciPy's
+    coefficients: the convolution inside, each end's window polynomial at the ends (``win`` odd, at most
+    ``len(y)``)."""
+    conv, head, tail = savgol(win, order, deriv)
+    scale = 1.0 / delta ** deriv  # (savgol_coeffs scales by exactly this)
+    out = np.stack([np.convolve(y[:, j], conv, mode="same") for j in range(y.shape[1])], axis=1)
+    half = win // 2
+    out[:half] = head @ y[:win]
+    out[len(y) - half:] = tail @ y[len(y) - win:]
+    return out * scale if deriv else out
+
+
+def affinity_propagation(similarity: np.ndarray, preference: np.ndarray, *, damping: float, max_iter: int,
+                         convergence_iter: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`_helper.affinity_propagation` (scikit-learn's), in the helper."""
+    return call("affinity_propagation", similarity, preference, damping, max_iter, convergence_iter)
