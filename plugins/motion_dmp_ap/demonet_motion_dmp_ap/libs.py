@@ -12,7 +12,7 @@ helper has its imports waits for them.
 
 Where the helper cannot start, or stops answering, the calls run in this process instead (the libraries
 imported here then), with the same results. The helper reads its requests from a pipe that closes when
-this process exits, however it exits, and then exits too; :func:`stop` ends it at once.
+this process exits, however it exits, and then exits too; :func:`stop` (at exit) kills it at once.
 """
 
 from __future__ import annotations
@@ -56,19 +56,21 @@ def start() -> None:
 
 
 def stop() -> None:
-    """End the helper (it has nothing to finish: each call is answered before the next is sent)."""
+    """End the helper at once. It holds nothing to keep (each call is answered before the next is sent), and
+    an interpreter with SciPy and scikit-learn loaded takes 0.2 s to finalise: the exit of every
+    ``demonet learn`` would wait for it."""
     global _proc
     with _lock:
         proc, _proc = _proc, None
         if proc is None or _owner != os.getpid():
             return
-        try:
-            proc.stdin.close()
-            proc.wait(timeout=5)
-        except (OSError, subprocess.TimeoutExpired):
-            proc.kill()
-            proc.wait()
-        proc.stdout.close()
+        proc.kill()
+        proc.wait()
+        for pipe in (proc.stdin, proc.stdout):
+            try:
+                pipe.close()
+            except OSError:  # (a request half-written to a helper that died)
+                pass
 
 
 atexit.register(stop)
