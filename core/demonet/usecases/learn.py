@@ -110,7 +110,9 @@ def _learn_in(out: Path, videos: list[str | Path], *, vision: str | None, motion
         while any(d.startswith(f"{prefix}-") for d in taken):
             prefix, k = f"{base}{k}", k + 1
         sources.append(pm.create("source", "camera", {**camera, "demo": prefix}))
-    common = {"model_dir": str(out)}
+    # (shared_process: the three run as threads of this one process; a stage may then load what is heavy
+    # to load elsewhere, docs/plugins.md)
+    common = {"model_dir": str(out), "shared_process": True}
     vis = pm.create("vision", vision, {**common, **opts.get("vision", {})})
     mot = pm.create("motion", motion, {**common, **opts.get("motion", {})})
     lrn = pm.create("learner", learner, {**common, **opts.get("learner", {})})

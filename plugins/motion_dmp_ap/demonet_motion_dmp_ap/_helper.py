@@ -43,6 +43,19 @@ def affinity_propagation(similarity: np.ndarray, preference: np.ndarray, damping
 
 
 CALLS = {"savgol": savgol, "affinity_propagation": affinity_propagation}
+FIRST, LATER = "scipy.signal", "sklearn.cluster"  # the first motion's fit; the second motion's kinds
+
+
+def load() -> None:
+    """Import both (in a thread of a stage with a process of its own). One that fails to import fails again
+    where it is called, and is reported there."""
+    import importlib
+
+    for name in (FIRST, LATER):
+        try:
+            importlib.import_module(name)
+        except Exception:  # noqa: BLE001 - see above
+            pass
 
 
 def serve() -> None:
@@ -54,10 +67,9 @@ def serve() -> None:
     # the answers go to the pipe standard output was; whatever a library prints goes where errors go
     answers = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
-    import scipy.signal  # noqa: F401 - the first motion's fit needs it first
-
+    __import__(FIRST)
     requests = sys.stdin.buffer
-    later = ["sklearn.cluster"]  # the second motion's kinds: imported once no request waits
+    later = [LATER]  # imported once no request waits
     while True:
         if later and not select.select([requests], [], [], 0)[0]:
             __import__(later.pop())

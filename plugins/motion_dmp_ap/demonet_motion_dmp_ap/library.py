@@ -63,12 +63,15 @@ class DmpApMotion:
     """Options: ``n_basis`` (20), ``radius`` (AP preference radius in feature units, 0.6),
     ``shape_weight`` (0.3), ``time_weight`` (0), ``model_dir`` (load motion.json from it), ``learn``
     (true: a stage that learns; false for a library that only generates, such as a robot's, which then does
-    not import what learning needs: :mod:`~demonet_motion_dmp_ap.libs`)."""
+    not import what learning needs: :mod:`~demonet_motion_dmp_ap.libs`), ``shared_process`` (given by the
+    core: true when the stage runs beside others in one process, so that those imports go to a helper)."""
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
         if bool(o.get("learn", True)):
-            libs.start()  # scikit-learn and scipy.signal, imported by a helper while the stage starts
+            # scikit-learn and scipy.signal, imported while the stage starts: by a helper process where the
+            # stage shares its process with others (the vision: demonet learn), else in a thread here
+            libs.start(helper=bool(o.get("shared_process", False)))
         self.n_basis = int(o.get("n_basis", 20))
         self.shape_weight = float(o.get("shape_weight", 0.3))
         self.time_weight = float(o.get("time_weight", 0.0))

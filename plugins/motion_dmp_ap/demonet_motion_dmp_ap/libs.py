@@ -1,14 +1,18 @@
-"""SciPy's Savitzky-Golay and scikit-learn's affinity propagation for a learning motion stage, from a helper
-process that imports them while the stage starts.
+"""SciPy's Savitzky-Golay and scikit-learn's affinity propagation for a learning motion stage, imported
+while the stage starts: beside it in a thread, or in a helper process when the stage shares its process.
 
-Importing ``scipy.signal`` and ``sklearn.cluster`` takes about 1.5 CPU-seconds here, most of what
-``demonet learn`` may spend on a whole 10 s demonstration (0.2 x its length). Imported in a thread, it
-would hold the interpreter's lock the vision thread needs between its OpenCV calls: measured, +1.4 s a
-learn. So a motion stage object that learns starts, when it is made (before the first frame is decoded),
-one helper process per process (:func:`start`): ``_helper.py`` run by this interpreter, which imports the two on
-the machine's other core and then answers calls over a pipe: the Savitzky-Golay coefficients (a few
-window sizes a run, cached here) and each affinity-propagation fit (a few ms). A call made before the
-helper has its imports waits for them.
+Importing ``scipy.signal`` and ``sklearn.cluster`` takes about 1.5 CPU-seconds here. A motion stage object
+that learns starts the import when it is made (:func:`start`), before its first motion:
+
+- with a process of its own (``demonet run motion``), in a thread: nothing else in the process is busy
+  while it starts;
+- as a thread beside other stages of one process (``demonet learn``: the stage options'
+  ``shared_process``), in a helper process: in a thread, the import would hold the interpreter's lock the
+  vision thread needs between its OpenCV calls (+1.4 s a learn, measured), and ``demonet learn`` may
+  spend only 0.2 x a demonstration's length in all. The helper is ``_helper.py`` run by this interpreter:
+  it imports the two on the machine's other core, then answers calls over a pipe (the Savitzky-Golay
+  coefficients, a few window sizes a run, cached here; each affinity-propagation fit, a few ms). A call
+  made before the helper has its imports waits for them.
 
 Where the helper cannot start, or stops answering, the calls run in this process instead (the libraries
 imported here then), with the same results. The helper reads its requests from a pipe that closes when
@@ -38,21 +42,29 @@ _lock = threading.Lock()
 _proc: subprocess.Popen | None = None
 _owner = 0  # the pid that started _proc (a forked child starts its own)
 _failed = False  # the helper could not start or stopped answering: calls run here
+_thread: threading.Thread | None = None  # importing here, in the background
 
 
-def start() -> None:
-    """Start the helper (once per process) unless it runs already or has failed."""
-    global _proc, _owner, _failed
+def start(helper: bool) -> None:
+    """Begin importing SciPy and scikit-learn (once per process): in a helper process (``helper``), else in a
+    daemon thread here; nothing when either has begun, or the helper has failed."""
+    global _proc, _owner, _failed, _thread
     with _lock:
-        if _failed or (_proc is not None and _owner == os.getpid()):
+        if _proc is not None and _owner == os.getpid():
             return
-        try:
-            _proc = subprocess.Popen([sys.executable, str(Path(_helper.__file__))], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, close_fds=True)
-            _owner = os.getpid()
-        except OSError as e:
-            log.debug("motion: no helper process (%s): SciPy and scikit-learn are imported here", e)
-            _proc, _failed = None, True
+        if helper and not _failed:
+            try:
+                _proc = subprocess.Popen([sys.executable, str(Path(_helper.__file__))], stdin=subprocess.PIPE,
+                                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, close_fds=True)
+                _owner = os.getpid()
+                return
+            except OSError as e:
+                log.debug("motion: no helper process (%s): SciPy and scikit-learn are imported here", e)
+                _proc, _failed = None, True
+        if _thread is None:
+            # (a call that needs a module this thread is importing waits on the import's own lock)
+            _thread = threading.Thread(target=_helper.load, name="demonet-motion-imports", daemon=True)
+            _thread.start()
 
 
 def stop() -> None:
@@ -77,9 +89,8 @@ atexit.register(stop)
 
 
 def call(name: str, *args: Any) -> Any:
-    """``_helper.CALLS[name](*args)``, in the helper when it runs (started here if need be), else here."""
+    """``_helper.CALLS[name](*args)``, in the helper when it runs, else here."""
     global _failed
-    start()
     with _lock:
         proc = _proc if _owner == os.getpid() else None
         if proc is not None and not _failed:

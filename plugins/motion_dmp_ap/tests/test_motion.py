@@ -239,23 +239,25 @@ from demonet_motion_dmp_ap.library import DmpApMotion
 from test_motion import arc, identify_all, segment
 robot = DmpApMotion({{"model_dir": {model!r}, "learn": False}})
 robot.generate("m2", [1.0, 0.0], [-1.0, 1.0], samples=50)
-print("robot", libs._proc is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules)
-motion = DmpApMotion({{}})
-if {kill}:
+print("robot", libs._proc is not None, libs._thread is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules)
+motion = DmpApMotion({{"shared_process": {mode!r} != "own-process"}})
+if {mode!r} == "helper-killed":
     os.kill(libs._proc.pid, signal.SIGKILL)
     libs._proc.wait()
 kinds = identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
                               segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0)),
                               segment("c", arc([-2.1, 0.0], [0.0, 0.1], 1.0))])
-print("learner", libs._proc is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules, *kinds)
+print("learner", libs._proc is not None, libs._thread is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules,
+      *kinds)
 """
 
 
-@pytest.mark.parametrize("kill", [False, True], ids=["helper", "helper-killed"])
-def test_a_learning_library_has_scipy_and_scikit_learn_in_a_helper_process_and_a_robots_neither(tmp_path, kill):
-    """A robot's library (``learn: false``) loads and generates without SciPy or scikit-learn; a learning one
-    fits and clusters with them in its helper process, importing neither itself, and when the helper is
-    gone the same calls run in the process itself, with the same kinds."""
+@pytest.mark.parametrize("mode", ["helper", "helper-killed", "own-process"])
+def test_a_learning_library_imports_scipy_and_scikit_learn_where_it_runs_and_a_robots_neither(tmp_path, mode):
+    """A robot's library (``learn: false``) loads and generates without SciPy or scikit-learn. A learning one
+    beside other stages in one process (``shared_process``) fits and clusters with them in its helper
+    process, importing neither itself; when the helper is gone, the same calls run in the process itself,
+    with the same kinds; with a process of its own, it imports them in a thread of its own."""
     import subprocess
     import sys
     from pathlib import Path
@@ -264,14 +266,16 @@ def test_a_learning_library_has_scipy_and_scikit_learn_in_a_helper_process_and_a
     identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
                           segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0))])
     motion.save(tmp_path)
-    code = LEARN_WITHOUT_IMPORTING.format(model=str(tmp_path), kill=kill)
+    code = LEARN_WITHOUT_IMPORTING.format(model=str(tmp_path), mode=mode)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          cwd=Path(__file__).parent)
     assert out.returncode == 0, out.stderr
     robot, learner = out.stdout.splitlines()
-    assert robot == "robot False False False", out.stderr
-    imported = "True" if kill else "False"  # (killed: the libraries imported here)
-    assert learner == f"learner True {imported} {imported} m1 m2 m1", out.stderr
+    assert robot == "robot False False False False", out.stderr
+    helper, here = {"helper": ("True", "False"), "helper-killed": ("True", "True"),
+                    "own-process": ("False", "True")}[mode]
+    thread = "True" if mode == "own-process" else "False"
+    assert learner == f"learner {helper} {thread} {here} {here} m1 m2 m1", out.stderr
 
 
 def test_the_rollouts_signal_steps_are_scipys():
