@@ -42,6 +42,22 @@ def sender(endpoint: str, cell: str, seconds: float) -> None:
         print(i, flush=True)
 
 
+def listening(ep: str, timeout: float = 60.0) -> None:
+    """Until the router at ``ep`` (tcp/HOST:PORT) accepts a connection."""
+    import socket
+
+    host, port = ep.removeprefix("tcp/").rsplit(":", 1)
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            socket.create_connection((host, int(port)), timeout=1.0).close()
+            return
+        except OSError:
+            if time.monotonic() > deadline:
+                raise SystemExit(f"the router at {ep} did not listen in {timeout:.0f} s") from None
+            time.sleep(0.05)
+
+
 def alive_in(bus, cell: str) -> set[str]:
     prefix = f"demonet/{cell}/alive/"
     return {str(r.ok.key_expr)[len(prefix):] for r in bus.session.liveliness().get(prefix + "**", timeout=1.0)
@@ -67,7 +83,7 @@ def run(n: int, seconds: float) -> tuple[bool, list[str]]:
     stages: dict[tuple[int, str], subprocess.Popen] = {}
     lines = []
     try:
-        time.sleep(0.5)
+        listening(ep)  # (started beside dozens of stage processes, a router may take seconds to listen)
         for c in range(n):
             for st, impl in (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper")):
                 stages[(c, st)] = subprocess.Popen([EXE, "run", st, "--impl", impl, "--cell", f"load{c}", "--connect",

@@ -47,7 +47,7 @@ FIRST, LATER = "scipy.signal", "sklearn.cluster"  # the first motion's fit; the 
 
 
 def load() -> None:
-    """Import both (in a thread of a stage with a process of its own). One that fails to import fails again
+    """Import both (a stage with a process of its own, as it starts). One that fails to import fails again
     where it is called, and is reported there."""
     import importlib
 

@@ -69,8 +69,8 @@ class DmpApMotion:
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
         if bool(o.get("learn", True)):
-            # scikit-learn and scipy.signal, imported while the stage starts: by a helper process where the
-            # stage shares its process with others (the vision: demonet learn), else in a thread here
+            # scikit-learn and scipy.signal, imported as the stage starts: by a helper process where the
+            # stage shares its process with others (the vision: demonet learn), else here and now
             libs.start(helper=bool(o.get("shared_process", False)))
         self.n_basis = int(o.get("n_basis", 20))
         self.shape_weight = float(o.get("shape_weight", 0.3))

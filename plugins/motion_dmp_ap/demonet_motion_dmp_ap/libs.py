@@ -4,8 +4,9 @@ while the stage starts: beside it in a thread, or in a helper process when the s
 Importing ``scipy.signal`` and ``sklearn.cluster`` takes about 1.5 CPU-seconds here. A motion stage object
 that learns starts the import when it is made (:func:`start`), before its first motion:
 
-- with a process of its own (``demonet run motion``), in a thread: nothing else in the process is busy
-  while it starts;
+- with a process of its own (``demonet run motion``), at once, before the stage declares itself alive:
+  imported in a thread, they would take the CPU from the stages of a cell that has begun its work (twelve
+  cells on two cores answered 93-94 % of their frames, not 99-100 %);
 - as a thread beside other stages of one process (``demonet learn``: the stage options'
   ``shared_process``), in a helper process: in a thread, the import would hold the interpreter's lock the
   vision thread needs between its OpenCV calls (+1.4 s a learn, measured), and ``demonet learn`` may
@@ -42,15 +43,15 @@ _lock = threading.Lock()
 _proc: subprocess.Popen | None = None
 _owner = 0  # the pid that started _proc (a forked child starts its own)
 _failed = False  # the helper could not start or stopped answering: calls run here
-_thread: threading.Thread | None = None  # importing here, in the background
+_imported = False  # imported here (a stage with a process of its own)
 
 
 def start(helper: bool) -> None:
-    """Begin importing SciPy and scikit-learn (once per process): in a helper process (``helper``), else in a
-    daemon thread here; nothing when either has begun, or the helper has failed."""
-    global _proc, _owner, _failed, _thread
+    """Import SciPy and scikit-learn (once per process): in a helper process (``helper``), begun and left to
+    run, else here and now; nothing when either was done, or the helper has failed and they are imported."""
+    global _proc, _owner, _failed, _imported
     with _lock:
-        if _proc is not None and _owner == os.getpid():
+        if (_proc is not None and _owner == os.getpid()) or _imported:
             return
         if helper and not _failed:
             try:
@@ -61,10 +62,8 @@ def start(helper: bool) -> None:
             except OSError as e:
                 log.debug("motion: no helper process (%s): SciPy and scikit-learn are imported here", e)
                 _proc, _failed = None, True
-        if _thread is None:
-            # (a call that needs a module this thread is importing waits on the import's own lock)
-            _thread = threading.Thread(target=_helper.load, name="demonet-motion-imports", daemon=True)
-            _thread.start()
+        _helper.load()
+        _imported = True
 
 
 def stop() -> None:

@@ -239,7 +239,7 @@ from demonet_motion_dmp_ap.library import DmpApMotion
 from test_motion import arc, identify_all, segment
 robot = DmpApMotion({{"model_dir": {model!r}, "learn": False}})
 robot.generate("m2", [1.0, 0.0], [-1.0, 1.0], samples=50)
-print("robot", libs._proc is not None, libs._thread is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules)
+print("robot", libs._proc is not None, libs._imported, "sklearn" in sys.modules, "scipy.signal" in sys.modules)
 motion = DmpApMotion({{"shared_process": {mode!r} != "own-process"}})
 if {mode!r} == "helper-killed":
     os.kill(libs._proc.pid, signal.SIGKILL)
@@ -247,7 +247,7 @@ if {mode!r} == "helper-killed":
 kinds = identify_all(motion, [segment("a", arc([-2.0, 0.0], [0.0, 0.0], 1.0)),
                               segment("b", arc([2.0, 0.0], [0.0, 1.0], 1.0)),
                               segment("c", arc([-2.1, 0.0], [0.0, 0.1], 1.0))])
-print("learner", libs._proc is not None, libs._thread is not None, "sklearn" in sys.modules, "scipy.signal" in sys.modules,
+print("learner", libs._proc is not None, libs._imported, "sklearn" in sys.modules, "scipy.signal" in sys.modules,
       *kinds)
 """
 
@@ -257,7 +257,7 @@ def test_a_learning_library_imports_scipy_and_scikit_learn_where_it_runs_and_a_r
     """A robot's library (``learn: false``) loads and generates without SciPy or scikit-learn. A learning one
     beside other stages in one process (``shared_process``) fits and clusters with them in its helper
     process, importing neither itself; when the helper is gone, the same calls run in the process itself,
-    with the same kinds; with a process of its own, it imports them in a thread of its own."""
+    with the same kinds; with a process of its own, it imports them as it is made."""
     import subprocess
     import sys
     from pathlib import Path
