@@ -71,10 +71,10 @@ def test_what_a_protocol_may_raise_passes_unchanged():
 
 
 def test_a_slow_call_is_named_once_and_a_patient_one_never(monkeypatch, caplog):
-    """Named from the second slow call of a method on (the first may warm up: a model loaded, a library
-    imported), once."""
-    monkeypatch.setattr(guard, "SLOW", -1.0)  # every call is slower than that
+    """Named once a method; a first call (which may warm up: a model loaded, a library imported) only beyond
+    the longer ``FIRST_SLOW``."""
     obs = m.Observations(camera="front", seq=0, stamp=0.0, objects=[])
+    monkeypatch.setattr(guard, "SLOW", -1.0)  # every call is slower than that
     v = Guarded(Vision(obs), impl("vision"))
     with caplog.at_level(logging.WARNING, logger="demonet.plugins"):
         v.process(frame())
@@ -82,6 +82,11 @@ def test_a_slow_call_is_named_once_and_a_patient_one_never(monkeypatch, caplog):
         v.process(frame())
         v.process(frame())
     assert sum("in process (a stage call should take well under a second)" in r.message for r in caplog.records) == 1
+    caplog.clear()
+    monkeypatch.setattr(guard, "FIRST_SLOW", -1.0)  # and a first call slower than its limit too
+    with caplog.at_level(logging.WARNING, logger="demonet.plugins"):
+        Guarded(Vision(obs), impl("vision")).process(frame())
+    assert sum("in process (a stage call" in r.message for r in caplog.records) == 1
     assert ("planner", "plan") in guard.PATIENT and ("vision", "process") not in guard.PATIENT
 
 

@@ -9,7 +9,8 @@ protocol says a method may raise passes unchanged: a planner's :class:`~demonet.
 (no plan), a robot's :class:`~demonet.contract.interfaces.OutsideNet` (what it sees is no marking of its net), and a ``ValueError`` (bad input, such as a picture with no blocks), which is re-raised
 as a :class:`PluginInputError` (a ``ValueError`` too) with the implementation named. A call slower
 than ``SLOW`` seconds is named in a warning, once a method (planning and robot steps excepted: they may
-take long; and a method's first call, which may warm up: a model loaded, a library imported).
+take long), and a method's first call only beyond ``FIRST_SLOW`` (it may warm up: a model loaded, a
+library imported).
 Every other attribute reads and writes through to the object itself.
 """
 
@@ -26,6 +27,7 @@ from demonet.domain.petri import PlanningError
 log = logging.getLogger("demonet.plugins")
 
 SLOW = 1.0
+FIRST_SLOW = 10.0
 
 # stage -> method -> the type its result must have (None: anything); (stage, method) that may take long: from
 # each stage's one declaration (demonet.contract.interfaces.STAGE_SPECS)
@@ -84,9 +86,9 @@ class Guarded:
             except Exception as exc:
                 raise PluginError(f"{self._who()} raised {type(exc).__name__} in {name}: {exc}") from exc
             took = time.perf_counter() - t0
-            warm = name in self._warm
+            limit = SLOW if name in self._warm else FIRST_SLOW
             self._warm.add(name)
-            if took > SLOW and warm and (self._impl.stage, name) not in PATIENT and name not in self._slow:
+            if took > limit and (self._impl.stage, name) not in PATIENT and name not in self._slow:
                 self._slow.add(name)
                 log.warning("%s took %.1f s in %s (a stage call should take well under a second)",
                             self._who(), took, name)

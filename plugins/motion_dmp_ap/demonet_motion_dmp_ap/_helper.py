@@ -3,7 +3,7 @@
 
 Run as a script (``python _helper.py``), it imports the two libraries and then answers requests read from its
 standard input until that closes: each a pickled ``(name, args)``, answered by a pickled ``(True, result)``
-or ``(False, "Error: message")``. It imports nothing of demonet, so that it starts on the libraries at once.
+or ``(False, exception)``. It imports nothing of demonet, so that it starts on the libraries at once.
 """
 
 from __future__ import annotations
@@ -79,9 +79,13 @@ def serve() -> None:
             return
         try:
             answer = (True, CALLS[name](*args))
-        except Exception as e:  # noqa: BLE001 - sent back, raised in the caller
-            answer = (False, f"{type(e).__name__}: {e}")
-        pickle.dump(answer, answers, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as e:  # noqa: BLE001 - sent back, raised in the caller as it was raised here
+            answer = (False, e)
+        try:
+            data = pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception as e:  # noqa: BLE001 - an exception that does not pickle: its message
+            data = pickle.dumps((False, RuntimeError(f"{type(answer[1]).__name__}: {answer[1]}: ({e})")))
+        answers.write(data)
         answers.flush()
 
 

@@ -59,6 +59,13 @@ def resample(traj: list[m.TrajectoryPoint], samples: int | None = None) -> tuple
     return out, duration
 
 
+def _flag(value: Any) -> bool:
+    """An option's truth, from a bool or from ``--option KEY=VALUE``'s text (false, no, off, 0: false)."""
+    if isinstance(value, str):
+        return value.strip().lower() not in ("", "false", "no", "off", "0")
+    return bool(value)
+
+
 class DmpApMotion:
     """Options: ``n_basis`` (20), ``radius`` (AP preference radius in feature units, 0.6),
     ``shape_weight`` (0.3), ``time_weight`` (0), ``model_dir`` (load motion.json from it), ``learn``
@@ -68,10 +75,10 @@ class DmpApMotion:
 
     def __init__(self, options: dict[str, Any] | None = None):
         o = dict(options or {})
-        if bool(o.get("learn", True)):
+        if _flag(o.get("learn", True)):
             # scikit-learn and scipy.signal, imported as the stage starts: by a helper process where the
             # stage shares its process with others (the vision: demonet learn), else here and now
-            libs.start(helper=bool(o.get("shared_process", False)))
+            libs.start(helper=_flag(o.get("shared_process", False)))
         self.n_basis = int(o.get("n_basis", 20))
         self.shape_weight = float(o.get("shape_weight", 0.3))
         self.time_weight = float(o.get("time_weight", 0.0))

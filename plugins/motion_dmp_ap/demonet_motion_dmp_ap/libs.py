@@ -15,8 +15,9 @@ that learns starts the import when it is made (:func:`start`), before its first 
   coefficients, a few window sizes a run, cached here; each affinity-propagation fit, a few ms). A call
   made before the helper has its imports waits for them.
 
-Where the helper cannot start, or stops answering, the calls run in this process instead (the libraries
-imported here then), with the same results. The helper reads its requests from a pipe that closes when
+Where the helper cannot start, dies, or gives no answer within ``ANSWER`` seconds (``FIRST_ANSWER`` for
+the first, which waits for its imports), the calls run in this process instead (the libraries imported
+here then), with the same results. The helper reads its requests from a pipe that closes when
 this process exits, however it exits, and then exits too; :func:`stop` (at exit) kills it at once.
 """
 
@@ -26,6 +27,7 @@ import atexit
 import logging
 import os
 import pickle
+import select
 import subprocess
 import sys
 import threading
@@ -41,9 +43,21 @@ log = logging.getLogger(__name__)
 
 _lock = threading.Lock()
 _proc: subprocess.Popen | None = None
-_owner = 0  # the pid that started _proc (a forked child starts its own)
-_failed = False  # the helper could not start or stopped answering: calls run here
+_owner = 0  # the pid that started _proc
+_failed = False  # the helper could not start, died or stopped answering: calls run here
 _imported = False  # imported here (a stage with a process of its own)
+FIRST_ANSWER = 120.0  # s: the helper's first answer waits for its imports (seconds on a loaded machine)
+ANSWER = 30.0  # s: any later one (a few ms of work)
+
+
+def _forget_in_child() -> None:
+    """A forked child has no helper of its own, and no lock held by a thread it did not inherit."""
+    global _lock, _proc, _failed, _answered
+    _lock, _proc, _failed, _answered = threading.Lock(), None, False, False
+
+
+os.register_at_fork(after_in_child=_forget_in_child)
+_answered = False  # the helper has answered once (its imports are done)
 
 
 def start(helper: bool) -> None:
@@ -55,11 +69,13 @@ def start(helper: bool) -> None:
             return
         if helper and not _failed:
             try:
+                if not sys.executable:
+                    raise OSError("no interpreter to run (sys.executable is empty)")
                 _proc = subprocess.Popen([sys.executable, str(Path(_helper.__file__))], stdin=subprocess.PIPE,
                                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, close_fds=True)
                 _owner = os.getpid()
                 return
-            except OSError as e:
+            except (OSError, ValueError, TypeError) as e:
                 log.debug("motion: no helper process (%s): SciPy and scikit-learn are imported here", e)
                 _proc, _failed = None, True
         _helper.load()
@@ -67,44 +83,57 @@ def start(helper: bool) -> None:
 
 
 def stop() -> None:
-    """End the helper at once. It holds nothing to keep (each call is answered before the next is sent), and
-    an interpreter with SciPy and scikit-learn loaded takes 0.2 s to finalise: the exit of every
-    ``demonet learn`` would wait for it."""
+    """End the helper at once, without waiting for a call in progress (which then runs here). It holds
+    nothing to keep (each call is answered before the next is sent), and an interpreter with SciPy and
+    scikit-learn loaded takes 0.2 s to finalise: the exit of every ``demonet learn`` would wait for it."""
     global _proc
-    with _lock:
-        proc, _proc = _proc, None
-        if proc is None or _owner != os.getpid():
-            return
-        proc.kill()
-        proc.wait()
-        for pipe in (proc.stdin, proc.stdout):
-            try:
-                pipe.close()
-            except OSError:  # (a request half-written to a helper that died)
-                pass
+    proc, _proc = _proc, None
+    if proc is None or _owner != os.getpid():
+        return
+    proc.kill()
+    proc.wait()
+    for pipe in (proc.stdin, proc.stdout):
+        try:
+            pipe.close()
+        except (OSError, ValueError):  # (a request half-written to a helper that died; a pipe in use)
+            pass
 
 
 atexit.register(stop)
 
 
-def call(name: str, *args: Any) -> Any:
-    """``_helper.CALLS[name](*args)``, in the helper when it runs, else here."""
+def _give_up(proc: subprocess.Popen, why: object) -> None:
     global _failed
+    log.warning("motion: the SciPy/scikit-learn helper %s; calls now run in this process", why)
+    _failed = True
+    proc.kill()
+    proc.wait()
+
+
+def call(name: str, *args: Any) -> Any:
+    """``_helper.CALLS[name](*args)``, in the helper when it runs, else here. An exception the call raised
+    in the helper is raised here as it was; a helper that dies, stops answering or leaves its pipe in an
+    unknown state (a call interrupted between request and answer) is given up for the rest of the process."""
+    global _answered
     with _lock:
         proc = _proc if _owner == os.getpid() else None
         if proc is not None and not _failed:
             try:
                 pickle.dump((name, args), proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
                 proc.stdin.flush()
+                if not select.select([proc.stdout], [], [], ANSWER if _answered else FIRST_ANSWER)[0]:
+                    raise TimeoutError(f"no answer to {name} in {ANSWER if _answered else FIRST_ANSWER:.0f} s")
                 ok, result = pickle.load(proc.stdout)
-            except (OSError, EOFError, pickle.UnpicklingError) as e:
-                log.warning("motion: the SciPy/scikit-learn helper stopped (%s); calls now run in this process", e)
-                _failed = True
-                proc.kill()
+                _answered = True
+            except (OSError, EOFError, ValueError, pickle.PickleError) as e:  # (a pipe stop() closed: ValueError)
+                _give_up(proc, f"stopped ({type(e).__name__}: {e})")
+            except BaseException:  # interrupted mid-call: its answer may still come, to the next request
+                _give_up(proc, "was interrupted mid-call")
+                raise
             else:
-                if not ok:
-                    raise RuntimeError(f"motion helper: {name}: {result}")
-                return result
+                if ok:
+                    return result
+                raise result
     return _helper.CALLS[name](*args)
 
 

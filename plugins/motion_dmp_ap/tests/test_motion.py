@@ -204,7 +204,7 @@ def test_affinity_propagation_says_when_it_did_not_converge_and_shows_no_warning
     x = np.array([[0.0, 0.0], [0.1, 0.0], [3.0, 0.0], [3.1, 0.2]])
     s = -((x[:, None] - x[None]) ** 2).sum(-1)
     pref = -1.0 * (1.0 + 0.05 * np.arange(4) / 4)  # as the library has it: falling with arrival order
-    for ap in (affinity_propagation, _helper.affinity_propagation):  # in the helper process, and in this one
+    for ap in (affinity_propagation, _helper.affinity_propagation):  # through libs (however it runs), and itself
         with warnings.catch_warnings():
             warnings.simplefilter("error")  # a warning shown would fail the test
             centres, labels, converged = ap(s, pref, damping=0.7, max_iter=400, convergence_iter=30)
@@ -276,6 +276,42 @@ def test_a_learning_library_imports_scipy_and_scikit_learn_where_it_runs_and_a_r
                     "own-process": ("False", "True")}[mode]
     thread = "True" if mode == "own-process" else "False"
     assert learner == f"learner {helper} {thread} {here} {here} m1 m2 m1", out.stderr
+
+
+HELPER_FAULTS = """import _thread, os, signal, threading
+import numpy as np
+from demonet_motion_dmp_ap import _helper, libs
+libs.start(helper=True)
+# interrupted while the helper still imports: its answer must never reach the next call
+threading.Timer(0.3, _thread.interrupt_main).start()
+try:
+    libs.call("savgol", 7, 5, 0)
+except KeyboardInterrupt:
+    pass
+print("interrupted", libs._failed, np.allclose(libs.call("savgol", 9, 5, 1)[1], _helper.savgol(9, 5, 1)[1]))
+libs._failed, libs._proc, libs._answered = False, None, False
+libs.start(helper=True)
+try:  # an exception raised in the helper is raised here as it was
+    libs.affinity_propagation(np.full((3, 3), np.nan), np.zeros(3), damping=0.7, max_iter=10, convergence_iter=5)
+except ValueError as e:
+    print("raised", type(e).__name__, libs._failed)
+os.kill(libs._proc.pid, signal.SIGSTOP)  # a helper that stops answering is given up
+libs.ANSWER = 0.5
+print("stopped", np.allclose(libs.call("savgol", 11, 5, 2)[2], _helper.savgol(11, 5, 2)[2]), libs._failed)
+"""
+
+
+def test_a_helper_interrupted_mid_call_failing_or_stopped_never_gives_a_wrong_answer():
+    """An interrupted call gives the helper up (its late answer would be the next call's); an exception raised in
+    the helper is raised as it was; a helper that stops answering is given up after ``ANSWER`` s; each time
+    the calls go on in the process itself, with SciPy's values."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", HELPER_FAULTS], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:3] == ["interrupted True True", "raised ValueError False", "stopped True True"], \
+        out.stdout + out.stderr
 
 
 def test_the_rollouts_signal_steps_are_scipys():
