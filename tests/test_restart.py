@@ -116,9 +116,12 @@ def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recordin
         obs = cell.bus.subscribe(cell.bus.keys.observations)
         try:
             if stage is not None:
-                pid, seen, at = cell.pid(stage), 0, min(at, 150)  # it may have begun before this: kill early
-                while seen < at and obs.get(timeout=10) is not None:
-                    seen += 1
+                # the kill point by the frames' own numbers: the source may have begun before this subscription,
+                # and counting what arrives let it finish first on a loaded machine (the process gone at the kill)
+                pid, at = cell.pid(stage), min(at, 150)
+                while (item := obs.get(timeout=10)) is not None:
+                    if m.decode(m.Observations, item[1]).seq >= at:
+                        break
                 os.kill(pid, signal.SIGKILL)
             net = learned(cell, {demo: motions})
             return net, at, 0 if demonstrations(cell) == [demo] else f"demonstrations {demonstrations(cell)}"
