@@ -39,7 +39,7 @@ from . import libs
 # The rollout's two signal-processing steps below are SciPy's (cont2discrete with method="foh", lfilter),
 # written out in numpy: a robot generates motions from a learned library without importing scipy.signal
 # (~1 s). A test checks each against SciPy. The fit's smoothing is SciPy's Savitzky-Golay (smooth, below),
-# from a helper process that imports SciPy while a learning stage starts (libs).
+# imported as a learning stage starts, in its own process or a helper's (libs).
 
 
 def _expm(m: np.ndarray) -> np.ndarray:

@@ -46,6 +46,7 @@ _proc: subprocess.Popen | None = None
 _owner = 0  # the pid that started _proc
 _failed = False  # the helper could not start, died or stopped answering: calls run here
 _imported = False  # imported here (a stage with a process of its own)
+_answered = False  # the helper has answered once (its imports are done)
 FIRST_ANSWER = 120.0  # s: the helper's first answer waits for its imports (seconds on a loaded machine)
 ANSWER = 30.0  # s: any later one (a few ms of work)
 
@@ -57,7 +58,6 @@ def _forget_in_child() -> None:
 
 
 os.register_at_fork(after_in_child=_forget_in_child)
-_answered = False  # the helper has answered once (its imports are done)
 
 
 def start(helper: bool) -> None:
@@ -121,8 +121,9 @@ def call(name: str, *args: Any) -> Any:
             try:
                 pickle.dump((name, args), proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
                 proc.stdin.flush()
-                if not select.select([proc.stdout], [], [], ANSWER if _answered else FIRST_ANSWER)[0]:
-                    raise TimeoutError(f"no answer to {name} in {ANSWER if _answered else FIRST_ANSWER:.0f} s")
+                wait = ANSWER if _answered else FIRST_ANSWER
+                if not select.select([proc.stdout], [], [], wait)[0]:
+                    raise TimeoutError(f"no answer to {name} in {wait:.0f} s")
                 ok, result = pickle.load(proc.stdout)
                 _answered = True
             except (OSError, EOFError, ValueError, pickle.PickleError) as e:  # (a pipe stop() closed: ValueError)
