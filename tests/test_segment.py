@@ -37,7 +37,12 @@ def test_a_hue_median_by_the_turned_histogram_is_the_offsets_median():
         off = (hues.astype(np.int16) - int(round(mode)) + 90) % 180  # (the direct way)
         counts = np.cumsum(np.bincount(off, minlength=180))
         want = float(np.searchsorted(counts, counts[-1] / 2.0)) - 90.0 + (mode - round(mode))
-        assert seg._median_offset(hues, mode) == want
+        # (the histogram as the blob takes it: OpenCV's, of the hues under a mask, among others not counted)
+        img = np.concatenate([hues, rng.integers(0, 180, len(hues), dtype=np.uint8)]).reshape(1, -1)
+        mask = np.concatenate([np.full(len(hues), 255, np.uint8), np.zeros(len(hues), np.uint8)]).reshape(1, -1)
+        hist = cv2.calcHist([img], [0], mask, [180], [0, 180]).ravel()
+        assert (hist == np.bincount(hues, minlength=180)).all()
+        assert seg._median_offset(hist, mode) == want
 
 
 def test_a_pixels_lab_colour_is_the_same_alone_or_in_a_row():

@@ -270,6 +270,20 @@ class OnBus(Protocol):
     def close(self) -> None: ...
 
 
+# ------------------------------------------------------------------ a vision's capability
+@runtime_checkable
+class Prefetches(Protocol):
+    """A vision that may begin a frame's work before its turn. When the next frame of a file or recording is
+    already waiting, the vision stage's runner hands it to ``prefetch`` before it calls ``process`` for the frame
+    before it, the very object ``process`` will be given next (live frames that arrive one at a time are not
+    prefetched). It is a hint: whatever the vision begins must not depend on the frames before it, and
+    ``process`` must return the same whether or not ``prefetch`` came (the toolkit's segmentation begins the
+    part of a frame's segmentation that needs no earlier frame on a thread of its own). An exception in it
+    is logged and prefetching stops; the frame is then processed as usual."""
+
+    def prefetch(self, frame: Frame) -> None: ...
+
+
 # ------------------------------------------------------------------ a planner's capability
 @runtime_checkable
 class PartialGoals(Protocol):
@@ -293,7 +307,8 @@ class Grounds(Protocol):
 
 
 CAPABILITIES: dict[str, type] = {"World": World, "Looks": Looks, "Scenes": Scenes, "Films": Films,
-                                 "ChecksReach": ChecksReach, "OnBus": OnBus, "Grounds": Grounds, "PartialGoals": PartialGoals}
+                                 "ChecksReach": ChecksReach, "OnBus": OnBus, "Grounds": Grounds, "PartialGoals": PartialGoals,
+                                 "Prefetches": Prefetches}
 
 
 def capability(obj: Any, cap: type) -> Any:

@@ -289,6 +289,13 @@ class Inbox:
         except queue.Empty:
             return None
 
+    def peek(self) -> Any | None:
+        """A ring's oldest item, left in it (None when it is empty, or for an inbox that is no ring)."""
+        if not self._ring:
+            return None
+        with self._cv:
+            return self._dq[0] if self._dq else None
+
     def __len__(self) -> int:
         return len(self._dq) if self._ring else self._q.qsize()
 

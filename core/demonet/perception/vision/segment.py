@@ -25,6 +25,7 @@ and the results scaled back.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -141,12 +142,56 @@ class Segmenter:
         self._scale = 1
         self._shift: tuple[float, float] | None | bool = None
         self._first: _First | None = None  # the video's first frame (YCrCb): what has come in since
+        self._pending: list[tuple[np.ndarray, _First | None, int]] = []  # (frame, first, its ticket) begun ahead
         self.scene = Scene()
+
+    def prefetch(self, bgr: np.ndarray) -> None:
+        """The frame that comes next (``bgr``, the very array ``__call__`` will be given): its segmentation's
+        part that depends on it alone is begun in a worker process (:mod:`.ahead`), so that it runs while
+        this process works on the frame before. A hint only: ``__call__`` gives the same blobs whether or
+        not it came."""
+        from .ahead import ahead
+
+        worker = ahead()
+        ticket = worker.submit(bgr, self.min_area_frac, self._first)
+        if ticket is None:
+            return  # (no worker yet, or none to be had: the frame is segmented here on its turn)
+        if len(self._pending) >= 2:
+            worker.discard(self._pending.pop(0)[2])
+        self._pending.append((bgr, self._first, ticket))
+
+    def forget(self) -> None:
+        """Give up every front begun ahead (a segmenter replaced: a new video)."""
+        if self._pending:
+            from .ahead import ahead
+
+            for *_, ticket in self._pending:
+                ahead().discard(ticket)
+            self._pending = []
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         # (the first frame has no reference: nothing has come in yet, as compared with itself)
-        blobs, self.scene, grey = _segment(bgr, self.min_area_frac, self.prev_mover, self._first, debug,
-                                           self.scene.age)
+        front = None
+        for i, (frame, first, ticket) in enumerate(self._pending):
+            if frame is bgr:
+                from .ahead import ahead
+
+                worker = ahead()
+                for *_, older in self._pending[:i]:  # (begun for frames that never came)
+                    worker.discard(older)
+                if first is self._first:
+                    fields = worker.result(ticket)
+                    if fields is not None:
+                        shape = fields.pop("grey_shape", None)
+                        front = _Front(**fields)
+                        front.grey = np.zeros(shape, np.uint8) if front.ycc is None else front.ycc[:, :, 0]
+                else:
+                    worker.discard(ticket)
+                del self._pending[:i + 1]
+                break
+        if front is None:  # (none begun, or begun before the first frame was known)
+            front = _front(bgr, self.min_area_frac, self._first)
+        blobs, self.scene, grey = _back(front, self.prev_mover, self._first, debug, self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
         self.prev_mover = self.scene.mover_half
@@ -224,6 +269,47 @@ def _first_frame(first_ycc: np.ndarray) -> _First:
                   luma=y0[::4, ::4, 0].astype(np.float32) + 1.0, since_min=max(25.0, 0.12 * _median(y0[::4, ::4, 0])))
 
 
+@dataclass
+class _Mode:
+    """One hue mode's pixels in a frame (its own box only), labelled: what a block of that colour is made of."""
+
+    mode: float
+    rx0: int
+    ry0: int
+    m: np.ndarray
+    nm: int
+    mcc: np.ndarray
+    mstats: np.ndarray
+    cents: np.ndarray
+    typical: float
+    parts: list[int]
+
+
+@dataclass
+class _Front:
+    """What a frame's segmentation finds from the frame alone (and the video's first frame): the part that does
+    not depend on the frames before it, so it may be worked out ahead of them (``Segmenter.prefetch``)."""
+
+    scale: int
+    small: np.ndarray | None = None
+    ycc: np.ndarray | None = None
+    grey: np.ndarray | None = None
+    tiny: np.ndarray | None = None
+    c_min: float = 0.0
+    hue: np.ndarray | None = None
+    sat: np.ndarray | None = None
+    colour_half: np.ndarray | None = None
+    fg: np.ndarray | None = None
+    n: int = 0
+    cc: np.ndarray | None = None
+    stats: np.ndarray | None = None
+    movers: np.ndarray | None = None
+    min_area: float = 0.0
+    enough: bool = False  # enough colour for a block at all
+    hues: list[float] = field(default_factory=list)  # the hue modes
+    labels: np.ndarray | None = None  # each pixel's mode (+1), 0 for none
+
+
 def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | None = None,
              first: _First | None = None, debug: bool = False, prev_age: np.ndarray | None = None
              ) -> tuple[list[Blob], Scene, np.ndarray]:
@@ -231,11 +317,16 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     with it (None for a still picture, which has no demonstrator: only what has changed since the first frame
     and touches the border is); ``prev_mover``/``prev_age``: the demonstrator's region in the frame before,
     and its age."""
+    return _back(_front(bgr, min_area_frac, first), prev_mover, first, debug, prev_age)
+
+
+def _front(bgr: np.ndarray, min_area_frac: float, first: _First | None = None) -> _Front:
+    """The part of a frame's segmentation that depends on the frame alone (and the video's first frame)."""
     bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
     scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     if h // scale < 16 or w // scale < 16:
-        return [], Scene(scale=scale), np.zeros((max(1, h // scale), max(1, w // scale)), np.uint8)
+        return _Front(scale=scale, grey=np.zeros((max(1, h // scale), max(1, w // scale)), np.uint8))
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
     small, background = white_balance(small)
     ycc = cv2.cvtColor(small, cv2.COLOR_BGR2YCrCb)  # luma and two chroma channels (a linear map: cheap)
@@ -255,7 +346,6 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
                                 cv2.inRange(hsv, (0, SAT_MIN, vmin), (180, 255, 255)))
     mask = colourful
     sh, sw = mask.shape
-    scene = Scene(scale=scale, ycc=ycc)
     # the demonstrator: what stands out (colour or lightness) and reaches in from the border, or moved on
     # from there; found at half the resolution (an arm is large)
     # (against the background's edges spread wide: a strip the model misplaces along the table's far edge
@@ -293,7 +383,6 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     n, cc, stats, _ = cv2.connectedComponentsWithStats(fg, connectivity=8)
     hh_, hw_ = fg.shape
     movers = np.zeros(n, bool)
-    ages = np.zeros(n, np.int32)
     if n > 1:
         x0, y0, ww, hh = stats[:, 0], stats[:, 1], stats[:, 2], stats[:, 3]
         movers = (x0 <= 0) | (y0 <= 0) | (x0 + ww >= hw_) | (y0 + hh >= hh_)
@@ -303,45 +392,17 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         elif movers.any():  # what reaches in has come in: a still thing at the border (clutter) has not
             changed = np.bincount(cc[since > 18], minlength=n)
             movers &= changed >= 0.25 * stats[:, cv2.CC_STAT_AREA]
-        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first is not None:
-            # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
-            # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
-            # the frames since it last touched the border
-            was = cv2.dilate(prev_mover, kernel) > 0
-            ages = np.full(n, 255, np.int32)
-            np.minimum.at(ages, cc[was], prev_age[was].astype(np.int32))
-            carried = ages < MOVER_MEMORY
-            carried[0] = False
-            ages = np.where(movers, 0, np.minimum(ages + 1, 255))
-            movers |= carried
-    if movers.any():  # a few regions: one comparison each is cheaper than indexing by the label image
-        mover_half = np.zeros_like(fg)
-        age = np.full_like(fg, 255)
-        for j in np.flatnonzero(movers):
-            one = cv2.compare(cc, int(j), cv2.CMP_EQ)
-            mover_half |= one
-            age[one > 0] = min(int(ages[j]), 255)
-        scene.mover_half, scene.age = mover_half, age
-        mover = cv2.resize(mover_half, (sw, sh), interpolation=cv2.INTER_NEAREST)
-        if (hw_ * 2, hh_ * 2) == (sw, sh):  # an exact doubling: the full-size regions are these, twice as wide
-            k = 2 * scale
-            scene.boxes = [tuple(float(v) * k for v in stats[j][:4]) for j in np.flatnonzero(movers)
-                           if 4 * stats[j, cv2.CC_STAT_AREA] >= 0.001 * sw * sh]
-    else:
-        scene.mover_half = np.zeros_like(fg)
-        mover = np.zeros_like(mask)
-        scene.boxes = []
-    scene.mover = mover
     min_area = min_area_frac * sh * sw
     hue, sat = hsv[:, :, 0], hsv[:, :, 1]
+    front = _Front(scale=scale, small=small, ycc=ycc, grey=grey, tiny=tiny, c_min=c_min, hue=hue, sat=sat,
+                   colour_half=colour_half, fg=fg, n=n, cc=cc, stats=stats, movers=movers, min_area=min_area)
     hist = cv2.calcHist([hue], [0], mask, [180], [0, 180]).ravel()
-    if debug:
-        scene.rejected += _rejected(fg, cc, stats, movers, colour_half > 0, min_area / 4, scale * 2)
     if hist.sum() < min_area:
-        return [], scene, grey
+        return front
+    front.enough = True
     modes = _hue_modes_hist(hist, weights_min=max(4.0, min_area / 6))
     if not modes:
-        return [], scene, grey
+        return front
     # every hue value -> the index of its mode (+1), 0 when no mode is within 8 (the pixels where two
     # blocks meet, their colours mixed by compression, belong to neither)
     lut = np.zeros(256, np.uint8)
@@ -350,9 +411,17 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     near = dist.argmin(axis=1)
     lut[:180] = np.where(dist[np.arange(180), near] <= 8, near + 1, 0)
     labels = cv2.LUT(hue, lut)
-    labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where colourful
-    blobs: list[Blob] = []
-    for i, mode in enumerate(modes):
+    front.labels = cv2.bitwise_and(labels, mask)  # mask is 0/255: keeps labels where colourful
+    front.hues = modes
+    return front
+
+
+def _mode_regions(f: _Front) -> list[_Mode]:
+    """Each hue mode's connected regions, in its own box (begun ahead or not, this is the frame's own thread's:
+    its Python would hold up the other thread's front, not shorten this one's wait)."""
+    out = []
+    labels, sat, min_area, kernel = f.labels, f.sat, f.min_area, KERNEL3
+    for i, mode in enumerate(f.hues):
         m = cv2.compare(labels, i + 1, cv2.CMP_EQ)
         rx, ry, rw, rh = cv2.boundingRect(m)  # work on the mode's own region only
         if rw * rh == 0:
@@ -376,9 +445,66 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         mstats[:, 0] += rx0
         mstats[:, 1] += ry0
         cents = cents + np.array([rx0, ry0])
+        parts = [j for j in range(1, nm) if mstats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
+        out.append(_Mode(mode, rx0, ry0, m, nm, mcc, mstats, cents, typical, parts))
+    return out
+
+
+def _back(f: _Front, prev_mover: np.ndarray | None, first: _First | None, debug: bool,
+          prev_age: np.ndarray | None) -> tuple[list[Blob], Scene, np.ndarray]:
+    """The rest of a frame's segmentation: what depends on the frame before (the demonstrator carried over from
+    it), and the blobs."""
+    if f.ycc is None:
+        return [], Scene(scale=f.scale), f.grey
+    scale, fg, cc, stats, n = f.scale, f.fg, f.cc, f.stats, f.n
+    sh, sw = f.ycc.shape[:2]
+    scene = Scene(scale=scale, ycc=f.ycc)
+    kernel = KERNEL3
+    hh_, hw_ = fg.shape
+    movers = f.movers.copy()
+    ages = np.zeros(n, np.int32)
+    if n > 1:
+        if prev_mover is not None and prev_mover.shape == fg.shape and prev_age is not None and first is not None:
+            # what was the demonstrator's goes on being it, apart from the border, for two seconds (a hand come
+            # to rest over a block it will take, a wrist the table's edge cuts off): the age of a region is
+            # the frames since it last touched the border
+            was = cv2.dilate(prev_mover, kernel) > 0
+            ages = np.full(n, 255, np.int32)
+            np.minimum.at(ages, cc[was], prev_age[was].astype(np.int32))
+            carried = ages < MOVER_MEMORY
+            carried[0] = False
+            ages = np.where(movers, 0, np.minimum(ages + 1, 255))
+            movers |= carried
+    if movers.any():  # a few regions: one comparison each is cheaper than indexing by the label image
+        mover_half = np.zeros_like(fg)
+        age = np.full_like(fg, 255)
+        for j in np.flatnonzero(movers):
+            one = cv2.compare(cc, int(j), cv2.CMP_EQ)
+            mover_half |= one
+            age[one > 0] = min(int(ages[j]), 255)
+        scene.mover_half, scene.age = mover_half, age
+        mover = cv2.resize(mover_half, (sw, sh), interpolation=cv2.INTER_NEAREST)
+        if (hw_ * 2, hh_ * 2) == (sw, sh):  # an exact doubling: the full-size regions are these, twice as wide
+            k = 2 * scale
+            st = stats.tolist()
+            scene.boxes = [tuple(float(v) * k for v in st[j][:4]) for j in np.flatnonzero(movers).tolist()
+                           if 4 * st[j][cv2.CC_STAT_AREA] >= 0.001 * sw * sh]
+    else:
+        scene.mover_half = np.zeros_like(fg)
+        mover = np.zeros((sh, sw), np.uint8)
+        scene.boxes = []
+    scene.mover = mover
+    min_area = f.min_area
+    if debug:
+        scene.rejected += _rejected(fg, cc, stats, movers, f.colour_half > 0, min_area / 4, scale * 2)
+    if not f.enough:
+        return [], scene, f.grey
+    blobs: list[Blob] = []
+    for md in _mode_regions(f):
+        m, mcc, mstats, rx0, ry0, nm = md.m, md.mcc, md.mstats, md.rx0, md.ry0, md.nm
         sub_mover = mover[ry0:ry0 + m.shape[0], rx0:rx0 + m.shape[1]] > 0
         in_mover = np.bincount(mcc[sub_mover].ravel(), minlength=nm) / np.maximum(mstats[:, cv2.CC_STAT_AREA], 1)
-        parts = [j for j in range(1, nm) if mstats[j, cv2.CC_STAT_AREA] >= min_area * 0.25]
+        parts = md.parts
         # the block's own region first (apart from the demonstrator's); a region of the demonstrator's
         # of this colour is a blob of its own (a held block, or a glove of the block's colour)
         still = [j for j in parts if in_mover[j] <= 0.5]
@@ -386,53 +512,55 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
         # the demonstrator's regions of this colour: pieces that touch are one (a held block's faces), apart
         # ones are not (never a piece of a block across the frame: a hand of a red block's hue, and the red
         # block it let go of a moment ago); the largest few
-        for group in [still] + _touching(moved, mstats, gap=4)[:3]:
-            blob = _blob(group, mstats, cents, mcc, m, rx0, ry0, min_area, small, scale, mode, in_mover, hue, sat,
-                         typical)
-            if blob is not None and not _like_background(blob, tiny, sw * scale, c_min):
+        st = mstats.tolist()
+        for group in [still] + _touching(moved, st, gap=4)[:3]:
+            blob = _blob(group, st, md.cents, mcc, m, rx0, ry0, min_area, f.small, scale, md.mode, in_mover,
+                         f.hue, f.sat, md.typical)
+            if blob is not None and not _like_background(blob, f.tiny, sw * scale, f.c_min):
                 blobs.append(blob)
-    return _merge_faces(blobs, gap=2 * scale), scene, grey
+    return _merge_faces(blobs, gap=2 * scale), scene, f.grey
 
 
-def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray, m: np.ndarray, rx0: int,
+def _blob(parts: list[int], st: list[list[int]], cents: np.ndarray, cc: np.ndarray, m: np.ndarray, rx0: int,
           ry0: int, min_area: float, small: np.ndarray, scale: int, mode: float, in_mover: np.ndarray,
           hues: np.ndarray, sat: np.ndarray, typical: float) -> Blob | None:
     """One block's blob from the connected regions of its colour: the largest, and the pieces within half
     a block of it (the same block split by an occluder)."""
     if not parts:
         return None
-    parts = sorted(parts, key=lambda j: -stats[j, cv2.CC_STAT_AREA])
+    parts = sorted(parts, key=lambda j: -st[j][cv2.CC_STAT_AREA])
     main = parts[0]
-    x0, y0, bw, bh, area = (int(v) for v in stats[main][:5])
+    x0, y0, bw, bh, area = st[main][:5]
     if area < min_area:
         return None
     x1, y1 = x0 + bw, y0 + bh
     keep = [main]
     size = max(bw, bh)
     for j in parts[1:]:
-        px, py, pw, ph, pa = (int(v) for v in stats[j][:5])
+        px, py, pw, ph, pa = st[j][:5]
         if px < x1 + size * 0.5 and px + pw > x0 - size * 0.5 and py < y1 + size * 0.5 and py + ph > y0 - size * 0.5:
             keep.append(j)
             x0, y0, x1, y1 = min(x0, px), min(y0, py), max(x1, px + pw), max(y1, py + ph)
-    areas = stats[keep, cv2.CC_STAT_AREA].astype(float)
-    total = float(areas.sum())
-    cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
+    if len(keep) == 1:  # (the same arithmetic as below, one region: x * area / area)
+        total = float(area)
+        cx, cy = (float(cents[main][0]) * total) / total, (float(cents[main][1]) * total) / total
+    else:
+        areas = np.array([st[j][cv2.CC_STAT_AREA] for j in keep], float)
+        total = float(areas.sum())
+        cx, cy = (cents[keep] * areas[:, None]).sum(axis=0) / total
     sub = (slice(y0, y1), slice(x0, x1))
     loc = (slice(y0 - ry0, y1 - ry0), slice(x0 - rx0, x1 - rx0))
     piece = cv2.compare(cc[loc], main, cv2.CMP_EQ)  # the main region only: its colour and its bottom edge
     inner = cv2.erode(piece, KERNEL3)  # the colour of its inside: edges blend with the table
     if cv2.countNonZero(inner) < 0.3 * cv2.countNonZero(piece):
         inner = piece  # (too thin to have an inside)
-    mean = cv2.mean(small[sub], mask=inner)[:3]
-    # (a row of eight copies: OpenCV converts a 1x1 image to Lab by a path 13 times slower, to the same values)
-    px = np.repeat(np.uint8([[mean]]), 8, axis=1)
-    lab = cv2.cvtColor(px, cv2.COLOR_BGR2LAB)[0, 0].astype(float)
-    crcb = tuple(float(v) for v in cv2.cvtColor(px, cv2.COLOR_BGR2YCrCb)[0, 0, 1:])
+    b, g, r = cv2.mean(small[sub], mask=inner)[:3]
+    lab, crcb = _colour(int(b), int(g), int(r))  # (its mean colour as a pixel holds it: truncated, as uint8)
     # the median hue of its inside, not the histogram's mode: a muted colour's hues spread wide, and
     # the mode wanders within the spread from picture to picture; the median holds against the band
     # where it meets another block (their colours blended)
-    hs = hues[sub][inner > 0]
-    hue = (mode + _median_offset(hs, mode)) % 180 if len(hs) else mode
+    c = cv2.calcHist([hues[sub]], [0], inner, [180], [0, 180]).ravel()
+    hue = (mode + _median_offset(c, mode)) % 180 if c.any() else mode
     # the front face's bottom edge: the extent of the lowest rows (a seventh of the height, at least
     # two, the very last left out), each row's ends taken by the median, so that one row of noise
     # at the mask's edge does not move it
@@ -458,7 +586,7 @@ def _blob(parts: list[int], stats: np.ndarray, cents: np.ndarray, cc: np.ndarray
         base, mid = (hi - lo + 1) * scale, (x0 + (lo + hi + 1) / 2) * scale
     else:
         base, mid = float((x1 - x0) * scale), float((x0 + x1) / 2 * scale)
-    mover = float((in_mover[keep] * areas).sum() / total)
+    mover = (float(in_mover[main]) * total) / total if len(keep) == 1 else float((in_mover[keep] * areas).sum() / total)
     return Blob(hue=hue, lab=((lab[1] - 128) / 128, (lab[2] - 128) / 128),
                 bbox=(x0 * scale, y0 * scale, (x1 - x0) * scale, (y1 - y0) * scale),
                 area=total * scale * scale, centroid=(float(cx * scale), float(cy * scale)),
@@ -476,11 +604,12 @@ def _coverage(sat: np.ndarray, ys: np.ndarray, xs: np.ndarray, beyond: np.ndarra
     return np.where(inside, np.minimum(np.maximum((edge - bg) / span, 0.0), 1.0), 0.0)
 
 
-def _touching(parts: list[int], stats: np.ndarray, gap: int) -> list[list[int]]:
-    """The regions grouped by their boxes touching (within ``gap`` pixels), largest group first."""
+def _touching(parts: list[int], stats: list[list[int]], gap: int) -> list[list[int]]:
+    """The regions grouped by their boxes touching (within ``gap`` pixels), largest group first (``stats``:
+    OpenCV's region statistics as lists)."""
     groups: list[tuple[list[int], list[int]]] = []  # (members, box x0 y0 x1 y1)
-    for j in sorted(parts, key=lambda j: -stats[j, cv2.CC_STAT_AREA]):
-        x, y, w, h = (int(v) for v in stats[j][:4])
+    for j in sorted(parts, key=lambda j: -stats[j][cv2.CC_STAT_AREA]):
+        x, y, w, h = stats[j][:4]
         for members, box in groups:
             if x <= box[2] + gap and x + w >= box[0] - gap and y <= box[3] + gap and y + h >= box[1] - gap:
                 members.append(j)
@@ -503,10 +632,20 @@ def _median_rows(a: np.ndarray) -> np.ndarray:
     return s[n // 2] if n % 2 else (s[n // 2 - 1] + s[n // 2]) / 2
 
 
-def _median_offset(hues: np.ndarray, mode: float) -> float:
-    """The median of the hues' offsets from ``mode`` (-90..90, on the hue circle), by a histogram."""
+@functools.lru_cache(maxsize=4096)
+def _colour(b: int, g: int, r: int) -> tuple[np.ndarray, tuple[float, float]]:
+    """A colour's Lab (as floats, 0..255 as OpenCV's 8-bit Lab is) and its YCrCb chroma (Cr, Cb)."""
+    # (a row of eight copies: OpenCV converts a 1x1 image to Lab by a path 13 times slower, to the same values)
+    px = np.repeat(np.uint8([[(b, g, r)]]), 8, axis=1)
+    lab = cv2.cvtColor(px, cv2.COLOR_BGR2LAB)[0, 0].astype(float)
+    lab.flags.writeable = False  # (shared by every blob of this colour)
+    return lab, tuple(float(v) for v in cv2.cvtColor(px, cv2.COLOR_BGR2YCrCb)[0, 0, 1:])
+
+
+def _median_offset(c: np.ndarray, mode: float) -> float:
+    """The median of the hues' offsets from ``mode`` (-90..90, on the hue circle), from the hues' histogram
+    ``c`` (180 bins)."""
     # (the hues' histogram turned so that the mode sits at 90: the offsets' histogram, 0..179)
-    c = np.bincount(hues.ravel(), minlength=180)
     k = (90 - int(round(mode))) % 180
     counts = np.cumsum(np.concatenate([c[180 - k:], c[:180 - k]]))  # (np.roll(c, k), without its overhead)
     return float(np.searchsorted(counts, counts[-1] / 2.0)) - 90.0 + (mode - round(mode))

@@ -38,6 +38,7 @@ class TrackingVision:
         if o.get("model_dir") and (Path(o["model_dir"]) / FILE).exists():
             self.load(Path(o["model_dir"]))
         self.model_dir = Path(o["model_dir"]) if o.get("model_dir") else None
+        self._ahead: list[tuple[bytes, Any]] = []  # (a prefetched frame's pixels, its image), the last two
 
     def process(self, frame: m.Frame) -> m.Observations:
         if frame.demo != self.tracker.demo:
@@ -47,12 +48,31 @@ class TrackingVision:
                 self.save(self.model_dir)
             return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[],
                                   demo=frame.demo, eos=True)
-        img = array_from_frame(frame)
+        img = None
+        for i, (data, ahead) in enumerate(self._ahead):
+            if data is frame.data:
+                img = ahead
+                del self._ahead[:i + 1]
+                break
+        if img is None:
+            img = array_from_frame(frame)
         objects, initial, seg = self.tracker.update(img, frame.stamp)
         if self.block_scale is None and self.tracker.block_px:
             self.block_scale = self.tracker.block_scale = self.tracker.block_px / img.shape[1]
         return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=objects,
                               demo=frame.demo, segment=seg, initial=initial, regions=list(self.tracker.regions))
+
+    def prefetch(self, frame: m.Frame) -> None:
+        """The frame that comes next (:class:`~demonet.contract.interfaces.Prefetches`): its segmentation's part
+        that needs no earlier frame is begun on another thread."""
+        if frame.eos:
+            return
+        try:
+            img = array_from_frame(frame)
+        except ValueError:
+            return  # (a frame that does not decode is refused on its own turn, in one line)
+        self._ahead = self._ahead[-1:] + [(frame.data, img)]  # (process() is given this frame: the same pixels)
+        self.tracker.segmenter.prefetch(img)
 
     def blocks_in_image(self, image: Any) -> list[Block]:
         img = read_image(image) if isinstance(image, (str, Path)) else image

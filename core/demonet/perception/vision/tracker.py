@@ -161,6 +161,8 @@ class Tracker:
         self.drift = np.zeros(2)  # its slow part
         self.stamps: deque = deque(maxlen=16)
         self.dt = 1.0 / 30
+        if getattr(self, "segmenter", None) is not None:
+            self.segmenter.forget()
         self.segmenter = Segmenter()  # the demonstrator's region and the background's shift, frame to frame
         self.regions: list[m.Region] = []  # the last frame's demonstrator and rejected regions (frame pixels)
         self.shift0: np.ndarray | None = None  # the background's shift less the blocks' offset, when they agreed

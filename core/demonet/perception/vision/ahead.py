@@ -1,0 +1,286 @@
+"""A frame's segmentation begun before its turn, in a process of its own (:meth:`Segmenter.prefetch`).
+
+A frame's segmentation has two parts (``segment._front`` and ``segment._back``): the front needs the frame
+alone (and the video's first frame) and is mostly OpenCV; the back carries the demonstrator over from the
+frame before and measures the blobs, mostly Python. When a file or a recording plays, the next frame is
+already waiting, so its front can run while this process works out the back of the frame before and
+tracks it. A thread would not do: each OpenCV call gives up the interpreter's lock, and two threads of
+one process handing it to and fro lost most of the second core (255-275 frames/s against 220-235 for one
+thread, 640x480; docs/BENCHMARKS.md). So the fronts run in a worker process (``_ahead_worker.py``, OpenCV
+and NumPy only): the frame goes to it and the front's arrays come back through memory both processes map
+(``SLOTS`` slots of ``SLOT_BYTES``: a frame up to 1920x1080 and its front), the rest over a pipe.
+
+The worker is started by the first prefetch, and used once it has said it is ready (until then, and for
+a frame too large for a slot, frames are segmented here as ever). Where it cannot start, dies, or gives
+no answer within ``ANSWER`` seconds, it is given up and every frame is segmented here. Its answers are
+the same arrays ``_front`` gives here (the same code, on the same pixels). It exits when this process
+closes its pipe, however this process ends; :func:`stop` (at exit) kills it at once.
+"""
+
+from __future__ import annotations
+
+import atexit
+import collections
+import logging
+import mmap
+import os
+import pickle
+import select
+import subprocess
+import sys
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import _ahead_worker
+
+log = logging.getLogger(__name__)
+
+SLOTS = 3  # a frame the back works on, the next in the worker, and one more
+SLOT_BYTES = 16 << 20  # a 1920x1080 frame (6.2 MB) and its front (at a quarter of its size) with room to spare
+ANSWER = 10.0  # s: a front takes milliseconds
+
+
+class Ahead:
+    """The worker process and its slots, for every Segmenter of this process (:func:`ahead`)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.proc: subprocess.Popen | None = None
+        self.mem: mmap.mmap | None = None
+        self.ready = False
+        self.failed = False
+        self.free = list(range(SLOTS))
+        self.waiting: collections.OrderedDict[int, int] = collections.OrderedDict()  # ticket -> slot, in order
+        self.done: dict[int, Any] = {}  # ticket -> its answer, read while waiting for another
+        self.discarded: set[int] = set()  # tickets whose answers are not wanted
+        self.tickets = 0
+        self.answered = 0  # fronts the worker gave
+        self.first: Any = None  # the first frame last sent
+
+    # ------------------------------------------------------------------ the worker
+    def _start(self) -> None:
+        try:
+            if not sys.executable:
+                raise OSError("no interpreter to run (sys.executable is empty)")
+            if hasattr(os, "memfd_create"):
+                fd = os.memfd_create("demonet-ahead")
+            else:
+                with tempfile.TemporaryFile() as tf:  # (unlinked already: only the descriptors hold it)
+                    fd = os.dup(tf.fileno())
+            try:
+                os.ftruncate(fd, SLOTS * SLOT_BYTES)  # (pages are taken only as they are written)
+                self.mem = mmap.mmap(fd, SLOTS * SLOT_BYTES)
+                self.proc = subprocess.Popen(
+                    [sys.executable, str(Path(_ahead_worker.__file__)), str(fd), str(SLOTS), str(SLOT_BYTES)],
+                    stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, pass_fds=(fd,))
+            finally:
+                os.close(fd)
+        except (OSError, ValueError, TypeError) as e:
+            log.debug("vision: no worker process (%s): every frame is segmented in this process", e)
+            self._fail()
+
+    def _fail(self) -> None:
+        self.failed, self.ready = True, False
+        self.waiting.clear()
+        self.done.clear()
+        self.discarded.clear()
+        self.free = list(range(SLOTS))
+        if self.proc is not None:
+            try:
+                self.proc.kill()
+                self.proc.wait(timeout=5)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+            for f in (self.proc.stdin, self.proc.stdout):
+                try:
+                    f.close()
+                except OSError:
+                    pass
+        self.proc = None
+
+    def _recv(self, timeout: float) -> Any:
+        """One answer: a length (4 bytes) and a pickle, read from the pipe itself (no buffer of this process's
+        own could hold an answer that ``select`` does not see); None when none came within ``timeout``."""
+        fd = self.proc.stdout.fileno()
+        head = b""
+        while len(head) < 4:
+            if not select.select([fd], [], [], timeout if not head else ANSWER)[0]:
+                if not head:
+                    return None
+                raise TimeoutError("half an answer")
+            got = os.read(fd, 4 - len(head))
+            if not got:
+                raise EOFError("the worker exited")
+            head += got
+        n = int.from_bytes(head, "little")
+        body = bytearray()
+        while len(body) < n:
+            if not select.select([fd], [], [], ANSWER)[0]:
+                raise TimeoutError("half an answer")
+            got = os.read(fd, n - len(body))
+            if not got:
+                raise EOFError("the worker exited")
+            body += got
+        return pickle.loads(body)
+
+    def _poll_ready(self) -> bool:
+        if self.ready:
+            return True
+        if self.proc is None:
+            return False
+        try:
+            msg = self._recv(0)
+        except Exception:  # noqa: BLE001 - it died as it started (no OpenCV there, ...)
+            self._fail()
+            return False
+        if msg is None:
+            return False
+        self.ready = msg[0] == "ready"
+        if not self.ready:
+            self._fail()
+        return self.ready
+
+    def wait_ready(self, timeout: float) -> bool:
+        """Start the worker if it is not, and wait up to ``timeout`` s for it to say it is ready (tests, and a
+        caller that would rather wait than segment its first frames here)."""
+        with self.lock:
+            if self.failed:
+                return False
+            if self.proc is None:
+                self._start()
+            if self.ready or self.proc is None:
+                return self.ready
+            try:
+                msg = self._recv(timeout)
+            except Exception:  # noqa: BLE001 - it died as it started
+                self._fail()
+                return False
+            if msg is not None:
+                self.ready = msg[0] == "ready"
+                if not self.ready:
+                    self._fail()
+            return self.ready
+
+    def _send(self, msg: Any) -> None:
+        self.proc.stdin.write(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+        self.proc.stdin.flush()
+
+    # ------------------------------------------------------------------ the calls
+    def submit(self, bgr: np.ndarray, min_area_frac: float, first: Any) -> int | None:
+        """Begin ``bgr``'s front in the worker; a ticket for :meth:`result`, or None (not begun: no worker yet,
+        none to be had, no free slot, a frame too large or not 8-bit)."""
+        with self.lock:
+            if self.failed:
+                return None
+            if self.proc is None:
+                self._start()
+                return None
+            if not self._poll_ready():
+                return None
+            if not self.free:  # (every slot begun for frames not yet taken: the oldest is given up)
+                self.discarded.update(t for t in list(self.waiting)[:1] if t not in self.done)
+                for t in [t for t in list(self.waiting)[:1] if t in self.done]:
+                    self.done.pop(t)
+                    self.free.append(self.waiting.pop(t))
+                return None
+            if bgr.dtype != np.uint8 or bgr.nbytes > SLOT_BYTES // 2:
+                return None
+            try:
+                if first is not self.first:
+                    self._send(("first",) + ((None,) * 5 if first is None else
+                                             (first.of.shape, first.lo, first.hi, first.luma, first.since_min)))
+                    self.first = first
+                slot = self.free.pop()
+                base = slot * SLOT_BYTES
+                np.copyto(np.frombuffer(self.mem, np.uint8, bgr.size, base).reshape(bgr.shape), bgr)
+                self.tickets += 1
+                self._send(("front", self.tickets, slot, bgr.shape, min_area_frac))
+                self.waiting[self.tickets] = slot
+                return self.tickets
+            except (OSError, ValueError):  # the worker is gone
+                self._fail()
+                return None
+
+    def result(self, ticket: int) -> dict[str, Any] | None:
+        """The front begun for ``ticket``, as the fields of a ``segment._Front`` (its arrays copied out of the
+        slot; ``grey_shape`` for a frame too small to segment), or None (it failed there, or the worker was
+        given up): the caller then works it out itself. Answers to tickets before it are kept for theirs."""
+        with self.lock:
+            if ticket not in self.waiting or ticket in self.discarded:
+                return None
+            while ticket not in self.done:
+                if not self._read():
+                    return None
+            answer = self.done.pop(ticket)
+            self.answered += answer[0] == "front"
+            slot = self.waiting.pop(ticket)
+            try:
+                if answer[0] != "front":
+                    return None
+                fields = dict(answer[2])
+                for name, (at, shape, dtype) in fields.pop("arrays").items():
+                    fields[name] = np.frombuffer(self.mem, np.dtype(dtype), int(np.prod(shape)), at).reshape(shape).copy()
+                return fields
+            finally:
+                self.free.append(slot)
+
+    def discard(self, ticket: int) -> None:
+        """A ticket whose frame never came: its slot is freed once its answer is in."""
+        with self.lock:
+            if ticket in self.done:
+                self.done.pop(ticket)
+                self.free.append(self.waiting.pop(ticket))
+            elif ticket in self.waiting:
+                self.discarded.add(ticket)
+
+    def _read(self) -> bool:
+        """One answer into ``done`` (a discarded ticket's slot freed); False when the worker was given up."""
+        if self.proc is None:
+            return False
+        try:
+            answer = self._recv(ANSWER)
+            if answer is None:
+                raise TimeoutError(f"no answer in {ANSWER:.0f} s")
+            kind, ticket, body = answer
+        except Exception as e:  # noqa: BLE001 - died, or hung: every frame is segmented here from now on
+            log.warning("vision: the worker process failed (%s: %s); frames are segmented in this process",
+                        type(e).__name__, e)
+            self._fail()
+            return False
+        if ticket in self.discarded:
+            self.discarded.discard(ticket)
+            self.free.append(self.waiting.pop(ticket))
+        else:
+            self.done[ticket] = (kind, ticket, body)
+        return True
+
+    def stop(self) -> None:
+        with self.lock:
+            self._fail()
+            self.failed = False
+            if self.mem is not None:
+                self.mem.close()
+                self.mem = None
+
+
+_ahead: Ahead | None = None
+_owner = 0
+
+
+def ahead() -> Ahead:
+    """This process's worker (made on first use; a forked child makes its own)."""
+    global _ahead, _owner
+    if _ahead is None or _owner != os.getpid():
+        _ahead, _owner = Ahead(), os.getpid()
+    return _ahead
+
+
+@atexit.register
+def stop() -> None:
+    """Kill the worker at once (it would exit by itself when the pipe closes)."""
+    if _ahead is not None and _owner == os.getpid():
+        _ahead.stop()

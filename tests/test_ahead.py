@@ -1,0 +1,120 @@
+"""A frame's segmentation begun ahead in the worker process (demonet.perception.vision.ahead): the same blobs
+and scene to the bit as segmented in turn, a worker that dies leaves every frame segmented here, and the
+vision runner hands a vision that prefetches the frame waiting next in its ring."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+
+import numpy as np
+import pytest
+
+from demonet import messages as m
+from demonet.contract.interfaces import Prefetches
+from demonet.perception.sources import read_video
+from demonet.perception.vision.ahead import ahead
+
+seg = importlib.import_module("demonet.perception.vision.segment")  # (the package's `segment` is the function)
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    from demonet_kit.conditions import conditions_for, with_look
+    from demonet_kit.drawn import film
+    from demonet_kit.scenario import load_scenario
+
+    out = tmp_path_factory.mktemp("ahead")
+    c = with_look(conditions_for("shake", seed=4), "wood", "arm")
+    paths = film(load_scenario("2block-exact"), out, c, 640, 480)
+    return read_video(paths["video"])[0]
+
+
+def run(frames, ahead_of: bool, kill_at: int | None = None) -> list:
+    s = seg.Segmenter()
+    out = []
+    for i, f in enumerate(frames):
+        if ahead_of and i + 1 < len(frames):
+            s.prefetch(frames[i + 1])
+        if kill_at == i:
+            ahead().proc.kill()
+        blobs = s(f, debug=True)
+        sc = s.scene
+        out.append((repr(blobs), repr(sc.rejected), sc.boxes, sc.mover.tobytes(), sc.age.tobytes()
+                    if sc.age is not None else None, s.shift))
+    return out
+
+
+def test_a_film_segmented_ahead_in_the_worker_gives_the_same_blobs_and_scene(frames):
+    assert ahead().wait_ready(60.0), "the worker process did not start"
+    before = ahead().answered
+    assert run(frames, ahead_of=True) == run(frames, ahead_of=False)
+    assert ahead().answered - before >= len(frames) - 2  # every frame but the first two came from the worker
+
+
+def test_a_worker_that_dies_leaves_every_frame_segmented_here(frames, caplog):
+    assert ahead().wait_ready(60.0)
+    with caplog.at_level(logging.WARNING):
+        got = run(frames, ahead_of=True, kill_at=len(frames) // 2)
+    assert got == run(frames, ahead_of=False)
+    assert ahead().failed and "worker process failed" in caplog.text
+    ahead().stop()  # (a fresh worker for whatever test comes next)
+
+
+class Spy:
+    """A vision that prefetches: what it was handed, in order."""
+
+    provides = (Prefetches,)
+
+    def __init__(self, fail: bool = False) -> None:
+        self.calls: list[tuple[str, int, int]] = []
+        self.fail = fail
+
+    def prefetch(self, frame: m.Frame) -> None:
+        self.calls.append(("prefetch", frame.seq, id(frame)))
+        if self.fail:
+            raise RuntimeError("no")
+
+    def process(self, frame: m.Frame) -> m.Observations:
+        self.calls.append(("process", frame.seq, id(frame)))
+        return m.Observations(camera=frame.camera, seq=frame.seq, stamp=frame.stamp, objects=[], demo=frame.demo)
+
+
+def frame(seq: int, eos: bool = False, stamp: float | None = None) -> tuple[str, bytes, str]:
+    msg = m.Frame(camera="front", seq=seq, stamp=seq / 30 if stamp is None else stamp, width=1, height=1,
+                  encoding="bgr8", data=b"\0\0\0", demo="d", stream="s1", eos=eos)
+    return ("demonet/c/frames/front", m.encode(msg), "src")
+
+
+@pytest.mark.parametrize("case", ["played", "fails", "live"])
+def test_the_vision_runner_hands_the_frame_waiting_next_to_a_vision_that_prefetches(demonet_bus, case, caplog):
+    """A stream played faster than it was filmed (its stamps ahead of the clock): each frame waiting next is
+    handed over before its turn, the very object processed next; a prefetch that raises is logged once and
+    never called again; a live camera's frames (stamped as they come) are not prefetched."""
+    from demonet.runtime.runners.vision import VisionRunner
+
+    spy = Spy(fail=case == "fails")
+    runner = VisionRunner(demonet_bus, spy, token=False)
+    runner.setup()
+    stamp = 0.0 if case == "live" else None  # (a clock that never runs ahead of the one reading it)
+    try:
+        for item in (frame(0, stamp=stamp), frame(1, stamp=stamp), frame(2, stamp=stamp), frame(3, stamp=stamp),
+                     frame(4, eos=True)):
+            runner.inbox.put(item)
+        with caplog.at_level(logging.WARNING):
+            while len(runner.inbox):
+                runner.process(runner.inbox.get(timeout=0))
+    finally:
+        runner.stop()
+    processed = [(seq, ident) for kind, seq, ident in spy.calls if kind == "process"]
+    fetched = [(seq, ident) for kind, seq, ident in spy.calls if kind == "prefetch"]
+    assert [seq for seq, _ in processed] == [0, 1, 2, 3, 4]
+    if case == "fails":
+        assert [seq for seq, _ in fetched] == [2] and "prefetch failed" in caplog.text
+    elif case == "live":
+        assert fetched == []
+    else:  # from the second frame on (the first has no pace yet); the end of the stream is no frame to begin
+        assert [seq for seq, _ in fetched] == [2, 3]
+        assert all(ident == dict(processed)[seq] for seq, ident in fetched)
+        kinds = [kind for kind, *_ in spy.calls]
+        assert kinds == ["process", "prefetch", "process", "prefetch", "process", "process", "process"]
