@@ -45,14 +45,40 @@ def run(frames, ahead_of: bool, kill_at: int | None = None) -> list:
     return out
 
 
-def test_a_film_segmented_ahead_in_the_worker_gives_the_same_blobs_and_scene(frames):
+@pytest.fixture
+def pinned():
+    ahead().pin("ahead")  # (every frame through the worker: not only the frames it is timed for)
+    yield
+    ahead().pin(None)
+
+
+def test_a_film_segmented_ahead_in_the_worker_gives_the_same_blobs_and_scene(frames, pinned):
     assert ahead().wait_ready(60.0), "the worker process did not start"
     before = ahead().answered
     assert run(frames, ahead_of=True) == run(frames, ahead_of=False)
     assert ahead().answered - before >= len(frames) - 2  # every frame but the first two came from the worker
 
 
-def test_a_worker_that_dies_leaves_every_frame_segmented_here(frames, caplog):
+def test_the_worker_is_used_while_frames_are_faster_with_it_and_left_while_they_are_not():
+    from demonet.perception.vision import ahead as mod
+
+    w = mod.Ahead()
+    for with_it, without in ((0.003, 0.005), (0.008, 0.006), (0.0049, 0.005)):
+        for _ in range(mod.PROBE):  # both ways timed, in turn
+            assert w.wanted()
+            w.timed(with_it, "ahead")
+        for _ in range(mod.PROBE):
+            assert not w.wanted()
+            w.timed(without, "here")
+        kept = with_it <= mod.MARGIN * without
+        assert w.wanted() == kept  # the faster way (the worker only when clearly faster), for KEEP frames
+        for _ in range(mod.KEEP):
+            w.timed(0.001, "ahead" if kept else "here")
+    w.pin("here")
+    assert not w.wanted()
+
+
+def test_a_worker_that_dies_leaves_every_frame_segmented_here(frames, caplog, pinned):
     assert ahead().wait_ready(60.0)
     with caplog.at_level(logging.WARNING):
         got = run(frames, ahead_of=True, kill_at=len(frames) // 2)

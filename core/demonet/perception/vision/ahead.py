@@ -42,6 +42,9 @@ log = logging.getLogger(__name__)
 SLOTS = 3  # a frame the back works on, the next in the worker, and one more
 SLOT_BYTES = 16 << 20  # a 1920x1080 frame (6.2 MB) and its front (at a quarter of its size) with room to spare
 ANSWER = 10.0  # s: a front takes milliseconds
+PROBE = 16  # frames each way is timed for
+KEEP = 400  # frames the faster way is kept for before both are timed again
+MARGIN = 0.92  # the worker is kept when a frame with it takes at most this share of one segmented here
 
 
 class Ahead:
@@ -60,6 +63,12 @@ class Ahead:
         self.tickets = 0
         self.answered = 0  # fronts the worker gave
         self.first: Any = None  # the first frame last sent
+        self.threads: int | None = None  # OpenCV's thread count here before the worker was ready
+        # which way is faster on this machine now: the worker takes a core, which may be another stage's
+        # (``demonet learn`` on two cores: the source, the motion stage's imports), and then it only adds
+        # its copies; the frames of each way are timed (PROBE each), the faster kept for KEEP, and so on
+        self.way, self.left, self.pinned, self.probing = "ahead", PROBE, None, True
+        self.times: dict[str, list[float]] = {"ahead": [], "here": []}
 
     # ------------------------------------------------------------------ the worker
     def _start(self) -> None:
@@ -83,7 +92,22 @@ class Ahead:
             log.debug("vision: no worker process (%s): every frame is segmented in this process", e)
             self._fail()
 
+    def _one_thread(self) -> None:
+        """With the worker on the other core, OpenCV's own threads here would only contend with it (the back's
+        calls are on a few thousand pixels each): this process's OpenCV works in its thread (given back when
+        the worker stops; 270-284 frames/s at 640x480 with OpenCV's threads, 333-380 without)."""
+        import cv2
+
+        if self.threads is None:
+            self.threads = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+
     def _fail(self) -> None:
+        if self.threads is not None:
+            import cv2
+
+            cv2.setNumThreads(self.threads)
+            self.threads = None
         self.failed, self.ready = True, False
         self.waiting.clear()
         self.done.clear()
@@ -142,6 +166,8 @@ class Ahead:
         self.ready = msg[0] == "ready"
         if not self.ready:
             self._fail()
+        else:
+            self._one_thread()
         return self.ready
 
     def wait_ready(self, timeout: float) -> bool:
@@ -163,11 +189,48 @@ class Ahead:
                 self.ready = msg[0] == "ready"
                 if not self.ready:
                     self._fail()
+                else:
+                    self._one_thread()
             return self.ready
 
     def _send(self, msg: Any) -> None:
         self.proc.stdin.write(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
         self.proc.stdin.flush()
+
+    # ------------------------------------------------------------------ which way
+    def pin(self, way: str | None) -> None:
+        """Always ``way`` ("ahead", "here"), or None: the faster, timed again and again (the default)."""
+        with self.lock:
+            self.pinned = way
+            self.way, self.left, self.probing = way or "ahead", PROBE, True
+            self.times = {"ahead": [], "here": []}
+
+    def wanted(self) -> bool:
+        """Is a frame announced now to be begun in the worker (or segmented here on its turn)?"""
+        return self.way == "ahead"
+
+    def timed(self, seconds: float, way: str) -> None:
+        """A frame that had been waiting took ``seconds`` to go through, its front begun ``way`` ("ahead" in the
+        worker, "here" on its turn): timed while both ways are tried, then the faster is kept for a while."""
+        with self.lock:
+            if way != self.way or self.pinned:
+                return
+            if self.probing:
+                self.times[way].append(seconds)
+            self.left -= 1
+            if self.left > 0:
+                return
+            if not self.probing or len(self.times["ahead"]) < PROBE:  # (kept long enough: both timed again)
+                self.times, self.probing = {"ahead": [], "here": []}, True
+                self.way, self.left = "ahead", PROBE
+            elif len(self.times["here"]) < PROBE:
+                self.way, self.left = "here", PROBE
+            else:
+                ahead_, here = (float(np.median(self.times[k])) for k in ("ahead", "here"))
+                self.way = "ahead" if ahead_ <= MARGIN * here else "here"
+                self.left, self.probing = KEEP, False
+                log.debug("vision: a frame %.2f ms with the worker, %.2f ms without: %s for %d frames", ahead_ * 1e3,
+                          here * 1e3, "with" if self.way == "ahead" else "without", KEEP)
 
     # ------------------------------------------------------------------ the calls
     def submit(self, bgr: np.ndarray, min_area_frac: float, first: Any) -> int | None:

@@ -26,6 +26,7 @@ and the results scaled back.
 from __future__ import annotations
 
 import functools
+import time
 from dataclasses import dataclass, field
 
 import cv2
@@ -143,6 +144,9 @@ class Segmenter:
         self._shift: tuple[float, float] | None | bool = None
         self._first: _First | None = None  # the video's first frame (YCrCb): what has come in since
         self._pending: list[tuple[np.ndarray, _First | None, int]] = []  # (frame, first, its ticket) begun ahead
+        self._announced: list[np.ndarray] = []  # the last frames prefetch was told of (each waited its turn)
+        self._since = 0.0  # when the frame before began
+        self._way: str | None = None  # how its front was had: "ahead" (the worker), "here" (not wanted), None
         self.scene = Scene()
 
     def prefetch(self, bgr: np.ndarray) -> None:
@@ -153,6 +157,9 @@ class Segmenter:
         from .ahead import ahead
 
         worker = ahead()
+        self._announced = self._announced[-1:] + [bgr]
+        if not worker.wanted():
+            return  # (segmented here on its turn: the faster way on this machine now)
         ticket = worker.submit(bgr, self.min_area_frac, self._first)
         if ticket is None:
             return  # (no worker yet, or none to be had: the frame is segmented here on its turn)
@@ -172,6 +179,12 @@ class Segmenter:
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         # (the first frame has no reference: nothing has come in yet, as compared with itself)
         front = None
+        now, announced = time.perf_counter(), any(a is bgr for a in self._announced)
+        if announced and self._way is not None:  # the frame before went through while this one waited
+            from .ahead import ahead
+
+            ahead().timed(now - self._since, self._way)
+        self._since, self._way = now, None
         for i, (frame, first, ticket) in enumerate(self._pending):
             if frame is bgr:
                 from .ahead import ahead
@@ -185,12 +198,15 @@ class Segmenter:
                         shape = fields.pop("grey_shape", None)
                         front = _Front(**fields)
                         front.grey = np.zeros(shape, np.uint8) if front.ycc is None else front.ycc[:, :, 0]
+                        self._way = "ahead"
                 else:
                     worker.discard(ticket)
                 del self._pending[:i + 1]
                 break
         if front is None:  # (none begun, or begun before the first frame was known)
             front = _front(bgr, self.min_area_frac, self._first)
+            if announced and not self._pending and _worker_unwanted():
+                self._way = "here"
         blobs, self.scene, grey = _back(front, self.prev_mover, self._first, debug, self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
@@ -226,6 +242,14 @@ class Segmenter:
                 k = 2 * self._scale
                 self._shift = (float(dx) * k, float(dy) * k) if response > 0.2 else None
         return self._shift
+
+
+def _worker_unwanted() -> bool:
+    """The worker is ready but the frames are faster without it (a frame segmented here by choice, timed so)."""
+    from .ahead import ahead
+
+    w = ahead()
+    return w.ready and not w.wanted()
 
 
 def _three_channels(img: np.ndarray) -> np.ndarray:

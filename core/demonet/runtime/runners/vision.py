@@ -76,6 +76,7 @@ class VisionRunner(StageRunner):
         self.ended: collections.OrderedDict[str, str] = collections.OrderedDict()  # stream id -> its name
         self._ack_name = ""
         self.prefetcher = capability(self.obj, Prefetches)  # None: a vision that begins nothing ahead
+        self.prefetched = 0  # frames handed to prefetch
         self._decoded: tuple[bytes, m.Frame] | None = None  # the next frame, decoded by _prefetch
         self.foreign = 0
         self.stolen = 0  # frames of a playing stream from another session than the one that started it: refused
@@ -165,6 +166,7 @@ class VisionRunner(StageRunner):
             return
         try:
             self.prefetcher.prefetch(frame)
+            self.prefetched += 1
         except Exception as exc:  # a hint that failed: prefetching stops, and every frame is processed as ever
             log.warning("vision: prefetch failed (%s: %s); frames are processed without it", type(exc).__name__, exc)
             self.prefetcher = None
@@ -196,3 +198,6 @@ class VisionRunner(StageRunner):
         if obs.initial is not None or obs.segment is not None or obs.eos:
             self.kept.append(obs)
         self.pub.put(obs)
+        if frame.eos:
+            log.debug("vision: %s ended at frame %d; %d frame(s) prefetched so far", frame.demo, frame.seq,
+                      self.prefetched)
