@@ -330,9 +330,10 @@ def new_plugin(stage: str, name: str, where: Path) -> Path:
     usage = USAGE.get(stage, "demonet run {stage} --impl {name}").format(**fmt)
     (root / "README.md").write_text(README.format(usage=usage, **fmt))
     impl = IMPLS[stage].format(**fmt)
-    planner = stage == "planner"  # the template's planner plans partial goals too, and says so
-    caps = {"caps_import": "from demonet.contract.interfaces import PartialGoals\n" if planner else "",
-            "provides": ", provides=(PartialGoals,)" if planner else ""}
+    # the template's planner plans partial goals too, and its vision (the toolkit's) prefetches: each says so
+    cap = {"planner": "PartialGoals", "vision": "Prefetches"}.get(stage)
+    caps = {"caps_import": f"from demonet.contract.interfaces import {cap}\n" if cap else "",
+            "provides": f", provides=({cap},)" if cap else ""}
     (root / module / "__init__.py").write_text(PACKAGE.format(impl=impl, **caps, **fmt))
     (root / "tests" / f"test_{module}.py").write_text(TEST.format(body=TESTS[stage].format(**fmt), **fmt))
     return root

@@ -278,12 +278,15 @@ def test_a_learning_library_imports_scipy_and_scikit_learn_where_it_runs_and_a_r
     assert learner == f"learner {helper} {thread} {here} {here} m1 m2 m1", out.stderr
 
 
-HELPER_FAULTS = """import _thread, os, signal, threading
+HELPER_FAULTS = """import os, signal, threading
 import numpy as np
 from demonet_motion_dmp_ap import _helper, libs
 libs.start(helper=True)
-# interrupted while the helper still imports: its answer must never reach the next call
-threading.Timer(0.3, _thread.interrupt_main).start()
+# interrupted while the helper has not answered (it is held stopped, so the call is still waiting): an answer
+# it gave late must never reach the next call. A real SIGINT wakes the wait; interrupt_main's flag was seen
+# only after it, so a helper that imported fast let the call end first and the interrupt land outside it
+os.kill(libs._proc.pid, signal.SIGSTOP)
+threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
 try:
     libs.call("savgol", 7, 5, 0)
 except KeyboardInterrupt:
