@@ -62,7 +62,12 @@ def test_a_film_segmented_ahead_in_the_worker_gives_the_same_blobs_and_scene(fra
 def test_the_worker_is_used_while_frames_are_faster_with_it_and_left_while_they_are_not():
     from demonet.perception.vision import ahead as mod
 
+    cold = mod.Ahead()
+    for _ in range(mod.PROBE):
+        cold.timed(0.001, "ahead")
+    assert cold.wanted() and cold.left == mod.PROBE  # a new worker's first fronts are not timed
     w = mod.Ahead()
+    w.answered = mod.WARM  # (a worker warm already)
     for with_it, without in ((0.003, 0.005), (0.008, 0.006), (0.0049, 0.005)):
         for _ in range(mod.PROBE):  # both ways timed, in turn
             assert w.wanted()

@@ -26,6 +26,7 @@ def _load_segment():
 
 
 def serve() -> None:
+    import math
     import mmap
     import pickle
 
@@ -60,7 +61,7 @@ def serve() -> None:
         _, ticket, slot, shape, min_area_frac = msg
         base = slot * slot_bytes
         try:
-            bgr = np.frombuffer(mem, np.uint8, int(np.prod(shape)), base).reshape(shape)
+            bgr = np.frombuffer(mem, np.uint8, math.prod(shape), base).reshape(shape)
             f = seg._front(bgr, min_area_frac, first)
             send(("front", ticket, _write(f, mem, base + _aligned(bgr.nbytes), base + slot_bytes, np)))
         except Exception as e:  # noqa: BLE001 - the caller works the frame out itself, and meets it there

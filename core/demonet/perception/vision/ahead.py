@@ -22,6 +22,7 @@ from __future__ import annotations
 import atexit
 import collections
 import logging
+import math
 import mmap
 import os
 import pickle
@@ -42,8 +43,9 @@ log = logging.getLogger(__name__)
 SLOTS = 3  # a frame the back works on, the next in the worker, and one more
 SLOT_BYTES = 16 << 20  # a 1920x1080 frame (6.2 MB) and its front (at a quarter of its size) with room to spare
 ANSWER = 10.0  # s: a front takes milliseconds
-PROBE = 16  # frames each way is timed for
-KEEP = 400  # frames the faster way is kept for before both are timed again
+PROBE = 12  # frames each way is timed for
+KEEP = 600  # frames the faster way is kept for before both are timed again
+WARM = 8  # fronts a new worker gives before its frames are timed (its first are slower: its memory, its caches)
 MARGIN = 0.92  # the worker is kept when a frame with it takes at most this share of one segmented here
 
 
@@ -62,6 +64,7 @@ class Ahead:
         self.discarded: set[int] = set()  # tickets whose answers are not wanted
         self.tickets = 0
         self.answered = 0  # fronts the worker gave
+        self.since = 0  # ``answered`` when the worker last started
         self.first: Any = None  # the first frame last sent
         self.threads: int | None = None  # OpenCV's thread count here before the worker was ready
         # which way is faster on this machine now: the worker takes a core, which may be another stage's
@@ -83,6 +86,7 @@ class Ahead:
             try:
                 os.ftruncate(fd, SLOTS * SLOT_BYTES)  # (pages are taken only as they are written)
                 self.mem = mmap.mmap(fd, SLOTS * SLOT_BYTES)
+                self.since = self.answered
                 self.proc = subprocess.Popen(
                     [sys.executable, str(Path(_ahead_worker.__file__)), str(fd), str(SLOTS), str(SLOT_BYTES)],
                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, pass_fds=(fd,))
@@ -213,7 +217,7 @@ class Ahead:
         """A frame that had been waiting took ``seconds`` to go through, its front begun ``way`` ("ahead" in the
         worker, "here" on its turn): timed while both ways are tried, then the faster is kept for a while."""
         with self.lock:
-            if way != self.way or self.pinned:
+            if way != self.way or self.pinned or (way == "ahead" and self.answered - self.since < WARM):
                 return
             if self.probing:
                 self.times[way].append(seconds)
@@ -286,7 +290,7 @@ class Ahead:
                     return None
                 fields = dict(answer[2])
                 for name, (at, shape, dtype) in fields.pop("arrays").items():
-                    fields[name] = np.frombuffer(self.mem, np.dtype(dtype), int(np.prod(shape)), at).reshape(shape).copy()
+                    fields[name] = np.frombuffer(self.mem, np.dtype(dtype), math.prod(shape), at).reshape(shape).copy()
                 return fields
             finally:
                 self.free.append(slot)
