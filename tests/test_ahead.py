@@ -59,27 +59,41 @@ def test_a_film_segmented_ahead_in_the_worker_gives_the_same_blobs_and_scene(fra
     assert ahead().answered - before >= len(frames) - 2  # every frame but the first two came from the worker
 
 
-def test_the_worker_is_used_while_frames_are_faster_with_it_and_left_while_they_are_not():
+def test_the_worker_is_tried_only_with_a_core_idle_and_kept_only_while_frames_are_faster_with_it(monkeypatch):
+    """The phases of Ahead.timed: the machine's idle cores measured first (the worker needs one), then both ways
+    timed, the faster kept (the worker only when clearly faster), then both again; a new worker's first fronts
+    are not timed; a pinned way is kept."""
     from demonet.perception.vision import ahead as mod
 
-    cold = mod.Ahead()
-    for _ in range(mod.PROBE):
-        cold.timed(0.001, "ahead")
-    assert cold.wanted() and cold.left == mod.PROBE  # a new worker's first fronts are not timed
+    idle = [0.2]
+    monkeypatch.setattr(mod, "_idle_cores", lambda since: idle[0])
+
+    def frames(w, n, seconds, way):
+        for _ in range(n):
+            assert w.wanted() == (way == "ahead")
+            w.timed(seconds, way)
+
     w = mod.Ahead()
-    w.answered = mod.WARM  # (a worker warm already)
-    for with_it, without in ((0.003, 0.005), (0.008, 0.006), (0.0049, 0.005)):
-        for _ in range(mod.PROBE):  # both ways timed, in turn
-            assert w.wanted()
-            w.timed(with_it, "ahead")
-        for _ in range(mod.PROBE):
-            assert not w.wanted()
-            w.timed(without, "here")
-        kept = with_it <= mod.MARGIN * without
-        assert w.wanted() == kept  # the faster way (the worker only when clearly faster), for KEEP frames
-        for _ in range(mod.KEEP):
-            w.timed(0.001, "ahead" if kept else "here")
+    frames(w, mod.CHECK, 0.005, "here")  # every core busy: no worker, for KEEP frames, then checked again
+    frames(w, mod.KEEP, 0.005, "here")
+    assert w.phase == "check"
+    idle[0] = 1.0
+    frames(w, mod.CHECK, 0.005, "here")  # a core idle: the worker is tried
+    assert w.phase == "probe-ahead"
+    frames(w, mod.PROBE, 0.001, "ahead")  # a new worker's first fronts: not timed
+    assert w.phase == "probe-ahead" and w.left == mod.PROBE
+    w.answered = mod.WARM
+    for with_it, without in ((0.003, 0.005), (0.0049, 0.005), (0.008, 0.006)):
+        frames(w, mod.PROBE, with_it, "ahead")
+        frames(w, mod.PROBE, without, "here")
+        kept = "ahead" if with_it <= mod.MARGIN * without else "here"
+        assert w.phase == kept
+        frames(w, mod.KEEP, 0.001, kept)
+        if kept == "here":  # (the idle core checked again before the worker is tried)
+            frames(w, mod.CHECK, 0.005, "here")
+        assert w.phase == "probe-ahead"
     w.pin("here")
+    frames(w, 3 * mod.KEEP, 0.001, "here")
     assert not w.wanted()
 
 

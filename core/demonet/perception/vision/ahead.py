@@ -46,6 +46,8 @@ ANSWER = 10.0  # s: a front takes milliseconds
 PROBE = 12  # frames each way is timed for
 KEEP = 600  # frames the faster way is kept for before both are timed again
 WARM = 8  # fronts a new worker gives before its frames are timed (its first are slower: its memory, its caches)
+CHECK = 30  # frames over which the machine's idle cores are measured before the worker is tried
+IDLE = 0.5  # idle cores the worker needs (less: every core is another's already, and it would only add its copies)
 MARGIN = 0.92  # the worker is kept when a frame with it takes at most this share of one segmented here
 
 
@@ -70,8 +72,9 @@ class Ahead:
         # which way is faster on this machine now: the worker takes a core, which may be another stage's
         # (``demonet learn`` on two cores: the source, the motion stage's imports), and then it only adds
         # its copies; the frames of each way are timed (PROBE each), the faster kept for KEEP, and so on
-        self.way, self.left, self.pinned, self.probing = "ahead", PROBE, None, True
+        self.pinned: str | None = None
         self.times: dict[str, list[float]] = {"ahead": [], "here": []}
+        self._phase("check")
 
     # ------------------------------------------------------------------ the worker
     def _start(self) -> None:
@@ -203,11 +206,17 @@ class Ahead:
 
     # ------------------------------------------------------------------ which way
     def pin(self, way: str | None) -> None:
-        """Always ``way`` ("ahead", "here"), or None: the faster, timed again and again (the default)."""
+        """Always ``way`` ("ahead", "here"), or None: chosen as the frames go (the default)."""
         with self.lock:
             self.pinned = way
-            self.way, self.left, self.probing = way or "ahead", PROBE, True
+            self._phase("check" if way is None else way)
+
+    def _phase(self, phase: str) -> None:
+        if phase != "probe-here":  # (its times are read beside probe-ahead's)
             self.times = {"ahead": [], "here": []}
+        self.phase, self.idle_at = phase, None
+        self.way = "ahead" if phase in ("ahead", "probe-ahead") else "here"
+        self.left = {"check": CHECK, "probe-ahead": PROBE, "probe-here": PROBE}.get(phase, KEEP)
 
     def wanted(self) -> bool:
         """Is a frame announced now to be begun in the worker (or segmented here on its turn)?"""
@@ -215,26 +224,36 @@ class Ahead:
 
     def timed(self, seconds: float, way: str) -> None:
         """A frame that had been waiting took ``seconds`` to go through, its front begun ``way`` ("ahead" in the
-        worker, "here" on its turn): timed while both ways are tried, then the faster is kept for a while."""
+        worker, "here" on its turn). The phases: ``check`` (CHECK frames here: is a core idle? the worker needs
+        one), ``probe-ahead`` and ``probe-here`` (PROBE frames each, timed), then the faster kept (KEEP frames),
+        then both timed again (after ``here``, the idle core checked first)."""
         with self.lock:
             if way != self.way or self.pinned or (way == "ahead" and self.answered - self.since < WARM):
                 return
-            if self.probing:
+            if self.phase == "check" and self.idle_at is None:
+                self.idle_at = _cpu_times()
+            if self.phase.startswith("probe"):
                 self.times[way].append(seconds)
             self.left -= 1
             if self.left > 0:
                 return
-            if not self.probing or len(self.times["ahead"]) < PROBE:  # (kept long enough: both timed again)
-                self.times, self.probing = {"ahead": [], "here": []}, True
-                self.way, self.left = "ahead", PROBE
-            elif len(self.times["here"]) < PROBE:
-                self.way, self.left = "here", PROBE
-            else:
+            if self.phase == "check":
+                idle = _idle_cores(self.idle_at)
+                if idle is None or idle >= IDLE:
+                    self._phase("probe-ahead")
+                else:
+                    log.debug("vision: %.1f core(s) idle, no worker for %d frames", idle, KEEP)
+                    self._phase("here")
+            elif self.phase == "probe-ahead":
+                self._phase("probe-here")
+            elif self.phase == "probe-here":
                 ahead_, here = (float(np.median(self.times[k])) for k in ("ahead", "here"))
-                self.way = "ahead" if ahead_ <= MARGIN * here else "here"
-                self.left, self.probing = KEEP, False
+                kept = "ahead" if ahead_ <= MARGIN * here else "here"
                 log.debug("vision: a frame %.2f ms with the worker, %.2f ms without: %s for %d frames", ahead_ * 1e3,
-                          here * 1e3, "with" if self.way == "ahead" else "without", KEEP)
+                          here * 1e3, "with" if kept == "ahead" else "without", KEEP)
+                self._phase(kept)
+            else:  # kept long enough: timed again (an idle core first, unless the worker was the one using it)
+                self._phase("probe-ahead" if self.phase == "ahead" else "check")
 
     # ------------------------------------------------------------------ the calls
     def submit(self, bgr: np.ndarray, min_area_frac: float, first: Any) -> int | None:
@@ -332,6 +351,24 @@ class Ahead:
             if self.mem is not None:
                 self.mem.close()
                 self.mem = None
+
+
+def _cpu_times() -> tuple[int, int] | None:
+    """The machine's idle and total CPU time so far (Linux's /proc/stat, in ticks); None where it cannot say."""
+    try:
+        with open("/proc/stat") as f:
+            ticks = [int(v) for v in f.readline().split()[1:9]]
+        return ticks[3] + ticks[4], sum(ticks)  # (idle and waiting for I/O)
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _idle_cores(since: tuple[int, int] | None) -> float | None:
+    """How many of the machine's cores were idle since ``since`` (``_cpu_times``), on average; None: unknown."""
+    now = _cpu_times()
+    if since is None or now is None or now[1] <= since[1]:
+        return None
+    return (now[0] - since[0]) / (now[1] - since[1]) * (os.cpu_count() or 1)
 
 
 _ahead: Ahead | None = None

@@ -245,11 +245,10 @@ class Segmenter:
 
 
 def _worker_unwanted() -> bool:
-    """The worker is ready but the frames are faster without it (a frame segmented here by choice, timed so)."""
+    """The frames are segmented here by choice now (timed so: the worker's phases, :meth:`.ahead.Ahead.timed`)."""
     from .ahead import ahead
 
-    w = ahead()
-    return w.ready and not w.wanted()
+    return not ahead().wanted()
 
 
 def _three_channels(img: np.ndarray) -> np.ndarray:
