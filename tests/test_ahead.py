@@ -106,6 +106,106 @@ def test_a_worker_that_dies_leaves_every_frame_segmented_here(frames, caplog, pi
     ahead().stop()  # (a fresh worker for whatever test comes next)
 
 
+def test_the_worker_stopped_mid_film_or_held_or_fed_mixed_sizes_never_gives_another_frames_blobs(frames, pinned,
+                                                                                                monkeypatch):
+    """A worker stopped mid-film and started again (it must be told the first frame again), one that stops
+    reading (given up within ANSWER s, never waited on for ever), and frames of two sizes in turn (every front
+    given up frees its slot: the worker serves the steady frames after them): the same blobs every time."""
+    import os
+    import signal
+
+    import cv2
+
+    from demonet.perception.vision import ahead as mod
+
+    want = run(frames, ahead_of=False)
+    assert ahead().wait_ready(60.0)
+    s = seg.Segmenter()
+    got = []
+    for i, f in enumerate(frames):
+        if i == len(frames) // 3:
+            ahead().stop()
+            assert ahead().wait_ready(60.0)
+        if i + 1 < len(frames):
+            s.prefetch(frames[i + 1])
+        blobs = s(f, debug=True)
+        got.append((repr(blobs), repr(s.scene.rejected), s.scene.boxes, s.scene.mover.tobytes(),
+                    s.scene.age.tobytes() if s.scene.age is not None else None, s.shift))
+    assert got == want
+    monkeypatch.setattr(mod, "ANSWER", 1.0)
+    held = seg.Segmenter()
+    held(frames[0])
+    os.kill(ahead().proc.pid, signal.SIGSTOP)  # (its pipe fills with the first frame's message)
+    held.prefetch(frames[1])
+    assert ahead().failed  # given up, not waited on
+    assert repr(held(frames[1], debug=True)) == want[1][0]  # (segmented here, as in turn)
+    ahead().stop()
+    assert ahead().wait_ready(60.0)
+    small = [cv2.resize(f, (600, 450)) for f in frames[:8]]
+    mixed = [f for pair in zip(frames[:8], small) for f in pair] + frames[8:]
+    before = ahead().answered
+    assert run(mixed, ahead_of=True) == run(mixed, ahead_of=False)
+    assert ahead().answered - before >= len(frames) - 8 - 4  # the steady frames after the mixed ones
+
+
+def test_frames_the_worker_cannot_take_are_segmented_here_and_leave_opencvs_threads(monkeypatch):
+    """Frames too large for a slot: the worker is not started for them, the frames go on here after PROBE of
+    them, and this process's OpenCV keeps its threads."""
+    import cv2
+
+    from demonet.perception.vision import ahead as mod
+
+    ahead().stop()
+    monkeypatch.setattr(mod, "SLOT_BYTES", 1 << 16)
+    monkeypatch.setattr(mod, "_idle_cores", lambda since: 2.0)
+    w = mod.Ahead()
+    monkeypatch.setattr(mod, "_ahead", w)
+    monkeypatch.setattr(mod, "_owner", __import__("os").getpid())
+    threads = cv2.getNumThreads()
+    big = [np.full((480, 640, 3), v, np.uint8) for v in range(40, 40 + mod.CHECK + mod.PROBE + 4)]
+    s = seg.Segmenter()
+    for i, f in enumerate(big):
+        if i + 1 < len(big):
+            s.prefetch(big[i + 1])
+        s(f)
+    assert w.proc is None and w.phase == "here" and cv2.getNumThreads() == threads
+
+
+FORK = """
+import importlib, os, sys
+import cv2, numpy as np
+seg = importlib.import_module("demonet.perception.vision.segment")
+from demonet.perception.vision.ahead import ahead
+def frame(colour, x):
+    f = np.full((480, 640, 3), (150, 160, 170), np.uint8)
+    cv2.rectangle(f, (x, 300), (x + 60, 360), colour, -1)
+    return f
+fa, fb = frame((40, 40, 200), 100), frame((200, 60, 40), 400)
+ahead().pin("ahead")
+assert ahead().wait_ready(60)
+a = seg.Segmenter()
+a.prefetch(fa)  # the parent's ticket
+pid = os.fork()
+if pid == 0:
+    ahead().pin("ahead")
+    assert ahead().wait_ready(60)
+    b = seg.Segmenter()
+    b.prefetch(fb)  # the child's first ticket, for another frame
+    ok = repr(a(fa)) == repr(seg.Segmenter()(fa)) and repr(b(fb)) == repr(seg.Segmenter()(fb))
+    os._exit(0 if ok else 3)
+_, status = os.waitpid(pid, 0)
+print("child", os.waitstatus_to_exitcode(status), "parent", repr(a(fa)) == repr(seg.Segmenter()(fa)))
+"""
+
+
+def test_a_forked_child_never_takes_its_parents_fronts_for_its_own():
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", FORK], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.split() == ["child", "0", "parent", "True"], out.stdout + out.stderr
+
+
 class Spy:
     """A vision that prefetches: what it was handed, in order."""
 

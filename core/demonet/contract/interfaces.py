@@ -278,7 +278,7 @@ class Prefetches(Protocol):
     before it, the very object ``process`` will be given next (live frames that arrive one at a time are not
     prefetched). It is a hint: whatever the vision begins must not depend on the frames before it, and
     ``process`` must return the same whether or not ``prefetch`` came (the toolkit's segmentation begins the
-    part of a frame's segmentation that needs no earlier frame on a thread of its own). An exception in it
+    part of a frame's segmentation that needs no earlier frame in a worker process). An exception in it
     is logged and prefetching stops; the frame is then processed as usual."""
 
     def prefetch(self, frame: Frame) -> None: ...

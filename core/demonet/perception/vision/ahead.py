@@ -36,13 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from . import _ahead_worker
-
 log = logging.getLogger(__name__)
 
 SLOTS = 3  # a frame the back works on, the next in the worker, and one more
 SLOT_BYTES = 16 << 20  # a 1920x1080 frame (6.2 MB) and its front (at a quarter of its size) with room to spare
-ANSWER = 10.0  # s: a front takes milliseconds
+ANSWER = 10.0  # s: a front takes milliseconds (and a request is read at once)
+WORKER = Path(__file__).with_name("_ahead_worker.py")  # (run by path, never imported here)
 PROBE = 12  # frames each way is timed for
 KEEP = 600  # frames the faster way is kept for before both are timed again
 WARM = 8  # fronts a new worker gives before its frames are timed (its first are slower: its memory, its caches)
@@ -90,9 +89,11 @@ class Ahead:
                 os.ftruncate(fd, SLOTS * SLOT_BYTES)  # (pages are taken only as they are written)
                 self.mem = mmap.mmap(fd, SLOTS * SLOT_BYTES)
                 self.since = self.answered
+                self.first = None  # (a new worker knows no first frame)
                 self.proc = subprocess.Popen(
-                    [sys.executable, str(Path(_ahead_worker.__file__)), str(fd), str(SLOTS), str(SLOT_BYTES)],
+                    [sys.executable, str(WORKER), str(fd), str(SLOTS), str(SLOT_BYTES)],
                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, pass_fds=(fd,))
+                os.set_blocking(self.proc.stdin.fileno(), False)
             finally:
                 os.close(fd)
         except (OSError, ValueError, TypeError) as e:
@@ -101,21 +102,25 @@ class Ahead:
 
     def _one_thread(self) -> None:
         """With the worker on the other core, OpenCV's own threads here would only contend with it (the back's
-        calls are on a few thousand pixels each): this process's OpenCV works in its thread (given back when
-        the worker stops; 270-284 frames/s at 640x480 with OpenCV's threads, 333-380 without)."""
+        calls are on a few thousand pixels each): this process's OpenCV works in its thread while the worker
+        is used (given back when it is not, or stops; 270-284 frames/s at 640x480 with OpenCV's threads,
+        333-380 without)."""
         import cv2
 
         if self.threads is None:
             self.threads = cv2.getNumThreads()
             cv2.setNumThreads(1)
 
-    def _fail(self) -> None:
+    def _all_threads(self) -> None:
         if self.threads is not None:
             import cv2
 
             cv2.setNumThreads(self.threads)
             self.threads = None
-        self.failed, self.ready = True, False
+
+    def _fail(self) -> None:
+        self._all_threads()
+        self.failed, self.ready, self.first = True, False, None
         self.waiting.clear()
         self.done.clear()
         self.discarded.clear()
@@ -173,7 +178,7 @@ class Ahead:
         self.ready = msg[0] == "ready"
         if not self.ready:
             self._fail()
-        else:
+        elif self.way == "ahead":
             self._one_thread()
         return self.ready
 
@@ -196,13 +201,22 @@ class Ahead:
                 self.ready = msg[0] == "ready"
                 if not self.ready:
                     self._fail()
-                else:
+                elif self.way == "ahead":
                     self._one_thread()
             return self.ready
 
     def _send(self, msg: Any) -> None:
-        self.proc.stdin.write(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
-        self.proc.stdin.flush()
+        """A request on the pipe itself, within ``ANSWER`` s (a worker that stops reading is given up, never
+        waited for: a first frame's message is larger than the pipe holds)."""
+        data = memoryview(pickle.dumps(msg, protocol=pickle.HIGHEST_PROTOCOL))
+        fd = self.proc.stdin.fileno()  # (non-blocking: a write never waits on the worker beyond the select)
+        while len(data):
+            if not select.select([], [fd], [], ANSWER)[1]:
+                raise TimeoutError(f"the worker read nothing in {ANSWER:.0f} s")
+            try:
+                data = data[os.write(fd, data):]
+            except BlockingIOError:
+                pass
 
     # ------------------------------------------------------------------ which way
     def pin(self, way: str | None) -> None:
@@ -217,6 +231,25 @@ class Ahead:
         self.phase, self.idle_at = phase, None
         self.way = "ahead" if phase in ("ahead", "probe-ahead") else "here"
         self.left = {"check": CHECK, "probe-ahead": PROBE, "probe-here": PROBE}.get(phase, KEEP)
+        self.unserved_run = 0
+        if self.way == "ahead" and self.ready:
+            self._one_thread()
+        elif self.way != "ahead":
+            self._all_threads()
+
+    def unserved(self) -> None:
+        """A frame announced while the worker is wanted that it did not give (it is starting, the frame does not
+        fit a slot, ...): after PROBE such frames in a row, once it is ready, the frames go on here for KEEP."""
+        with self.lock:
+            if self.way != "ahead" or self.pinned or not (self.ready or self.failed or self.proc is None):
+                return
+            self.unserved_run += 1
+            if self.unserved_run >= PROBE:
+                log.debug("vision: the worker gave none of %d frames: none for %d frames", PROBE, KEEP)
+                self._phase("here")
+
+    def served(self) -> None:
+        self.unserved_run = 0
 
     def wanted(self) -> bool:
         """Is a frame announced now to be begun in the worker (or segmented here on its turn)?"""
@@ -260,20 +293,20 @@ class Ahead:
         """Begin ``bgr``'s front in the worker; a ticket for :meth:`result`, or None (not begun: no worker yet,
         none to be had, no free slot, a frame too large or not 8-bit)."""
         with self.lock:
-            if self.failed:
+            if self.failed or not fits(bgr):
                 return None
             if self.proc is None:
                 self._start()
                 return None
             if not self._poll_ready():
                 return None
+            if not self.free:  # answers already in for tickets given up free their slots
+                self._drain()
             if not self.free:  # (every slot begun for frames not yet taken: the oldest is given up)
                 self.discarded.update(t for t in list(self.waiting)[:1] if t not in self.done)
                 for t in [t for t in list(self.waiting)[:1] if t in self.done]:
                     self.done.pop(t)
                     self.free.append(self.waiting.pop(t))
-                return None
-            if bgr.dtype != np.uint8 or bgr.nbytes > SLOT_BYTES // 2:
                 return None
             try:
                 if first is not self.first:
@@ -315,13 +348,20 @@ class Ahead:
                 self.free.append(slot)
 
     def discard(self, ticket: int) -> None:
-        """A ticket whose frame never came: its slot is freed once its answer is in."""
+        """A ticket whose frame never came: its slot is freed once its answer is in (read now if it is)."""
         with self.lock:
             if ticket in self.done:
                 self.done.pop(ticket)
                 self.free.append(self.waiting.pop(ticket))
             elif ticket in self.waiting:
                 self.discarded.add(ticket)
+                self._drain()
+
+    def _drain(self) -> None:
+        """Every answer already in the pipe, read without waiting for more."""
+        while self.proc is not None and self.waiting and select.select([self.proc.stdout.fileno()], [], [], 0)[0]:
+            if not self._read():
+                return
 
     def _read(self) -> bool:
         """One answer into ``done`` (a discarded ticket's slot freed); False when the worker was given up."""
@@ -345,12 +385,48 @@ class Ahead:
         return True
 
     def stop(self) -> None:
-        with self.lock:
+        """Kill the worker (a later prefetch starts another). Never waits on a call in progress for long: at
+        exit a thread may still be blocked on the worker (up to ``ANSWER`` s)."""
+        locked = self.lock.acquire(timeout=1.0)
+        try:
+            if not locked and self.proc is not None:
+                try:
+                    self.proc.kill()  # (the blocked call then fails at once)
+                except OSError:
+                    pass
+                locked = self.lock.acquire(timeout=1.0)
+                if not locked:
+                    return
             self._fail()
             self.failed = False
             if self.mem is not None:
-                self.mem.close()
+                try:
+                    self.mem.close()
+                except BufferError:  # (a view of it still alive somewhere: the mapping goes with the process)
+                    pass
                 self.mem = None
+        finally:
+            if locked:
+                self.lock.release()
+
+    def _forget_in_child(self) -> None:
+        """A forked child: the parent's worker is not its own (its pipes closed here, the worker left alone)."""
+        for f in (getattr(self.proc, "stdin", None), getattr(self.proc, "stdout", None)):
+            try:
+                if f is not None:
+                    os.close(f.fileno())
+            except (OSError, ValueError):
+                pass
+
+
+def fits(bgr: np.ndarray) -> bool:
+    """Can the worker take this frame: 8-bit, and the frame and its front within a slot (the front is about
+    eleven bytes a pixel of the image it segments: at 1/1, 1/2 or 1/4 of the frame's size)?"""
+    if bgr.dtype != np.uint8 or bgr.ndim not in (2, 3):
+        return False
+    h, w = bgr.shape[:2]
+    k = 1 if w <= 400 else 2 if w <= 960 else 4  # (segment._front's scale)
+    return bgr.nbytes + 12 * (h // k + 1) * (w // k + 1) + 64 * 16 <= SLOT_BYTES
 
 
 def _cpu_times() -> tuple[int, int] | None:
@@ -373,14 +449,28 @@ def _idle_cores(since: tuple[int, int] | None) -> float | None:
 
 _ahead: Ahead | None = None
 _owner = 0
+_made = threading.Lock()
 
 
 def ahead() -> Ahead:
     """This process's worker (made on first use; a forked child makes its own)."""
     global _ahead, _owner
     if _ahead is None or _owner != os.getpid():
-        _ahead, _owner = Ahead(), os.getpid()
+        with _made:
+            if _ahead is None or _owner != os.getpid():
+                _ahead, _owner = Ahead(), os.getpid()
     return _ahead
+
+
+def _after_fork_in_child() -> None:
+    global _ahead, _made
+    _made = threading.Lock()
+    if _ahead is not None:
+        _ahead._forget_in_child()
+        _ahead = None
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 @atexit.register

@@ -143,7 +143,7 @@ class Segmenter:
         self._scale = 1
         self._shift: tuple[float, float] | None | bool = None
         self._first: _First | None = None  # the video's first frame (YCrCb): what has come in since
-        self._pending: list[tuple[np.ndarray, _First | None, int]] = []  # (frame, first, its ticket) begun ahead
+        self._pending: list[tuple] = []  # (frame, first, its ticket, the worker) begun ahead
         self._announced: list[np.ndarray] = []  # the last frames prefetch was told of (each waited its turn)
         self._since = 0.0  # when the frame before began
         self._way: str | None = None  # how its front was had: "ahead" (the worker), "here" (not wanted), None
@@ -158,23 +158,31 @@ class Segmenter:
 
         worker = ahead()
         self._announced = self._announced[-1:] + [bgr]
+        self._drop([p for p in self._pending if not any(p[0] is a for a in self._announced)])  # (never came)
         if not worker.wanted():
             return  # (segmented here on its turn: the faster way on this machine now)
         ticket = worker.submit(bgr, self.min_area_frac, self._first)
         if ticket is None:
             return  # (no worker yet, or none to be had: the frame is segmented here on its turn)
         if len(self._pending) >= 2:
-            worker.discard(self._pending.pop(0)[2])
-        self._pending.append((bgr, self._first, ticket))
+            self._drop(self._pending[:1])
+        self._pending.append((bgr, self._first, ticket, worker))
+
+    def _drop(self, entries: list) -> None:
+        """Give pending fronts up (a ticket of another worker than this process's, a forked child's parent's,
+        is only forgotten: it means nothing to this one's)."""
+        if not entries:
+            return
+        from .ahead import ahead
+
+        for entry in entries:
+            if entry[3] is ahead():
+                entry[3].discard(entry[2])
+            self._pending.remove(entry)
 
     def forget(self) -> None:
         """Give up every front begun ahead (a segmenter replaced: a new video)."""
-        if self._pending:
-            from .ahead import ahead
-
-            for *_, ticket in self._pending:
-                ahead().discard(ticket)
-            self._pending = []
+        self._drop(list(self._pending))
 
     def __call__(self, bgr: np.ndarray, debug: bool = False) -> list[Blob]:
         # (the first frame has no reference: nothing has come in yet, as compared with itself)
@@ -185,28 +193,31 @@ class Segmenter:
 
             ahead().timed(now - self._since, self._way)
         self._since, self._way = now, None
-        for i, (frame, first, ticket) in enumerate(self._pending):
-            if frame is bgr:
-                from .ahead import ahead
+        mine = next((p for p in self._pending if p[0] is bgr), None)
+        if mine is not None:
+            from .ahead import ahead
 
-                worker = ahead()
-                for *_, older in self._pending[:i]:  # (begun for frames that never came)
-                    worker.discard(older)
-                if first is self._first:
-                    fields = worker.result(ticket)
-                    if fields is not None:
-                        shape = fields.pop("grey_shape", None)
-                        front = _Front(**fields)
-                        front.grey = np.zeros(shape, np.uint8) if front.ycc is None else front.ycc[:, :, 0]
-                        self._way = "ahead"
-                else:
-                    worker.discard(ticket)
-                del self._pending[:i + 1]
-                break
+            self._drop(self._pending[:self._pending.index(mine)])  # (begun for frames that never came)
+            self._pending.remove(mine)
+            _, first, ticket, worker = mine
+            if worker is not ahead():
+                pass  # (a forked child's parent's: not this process's worker)
+            elif first is self._first:
+                fields = worker.result(ticket)
+                if fields is not None:
+                    shape = fields.pop("grey_shape", None)
+                    front = _Front(**fields)
+                    front.grey = np.zeros(shape, np.uint8) if front.ycc is None else front.ycc[:, :, 0]
+                    self._way = "ahead"
+                    worker.served()
+            else:
+                worker.discard(ticket)
         if front is None:  # (none begun, or begun before the first frame was known)
             front = _front(bgr, self.min_area_frac, self._first)
-            if announced and not self._pending and _worker_unwanted():
-                self._way = "here"
+            if announced:
+                _not_from_worker()
+                if _worker_unwanted():
+                    self._way = "here"
         blobs, self.scene, grey = _back(front, self.prev_mover, self._first, debug, self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
             return blobs
@@ -242,6 +253,13 @@ class Segmenter:
                 k = 2 * self._scale
                 self._shift = (float(dx) * k, float(dy) * k) if response > 0.2 else None
         return self._shift
+
+
+def _not_from_worker() -> None:
+    """A frame announced whose front the worker did not give (counted when the worker was wanted for it)."""
+    from .ahead import ahead
+
+    ahead().unserved()
 
 
 def _worker_unwanted() -> bool:

@@ -64,7 +64,7 @@ class TrackingVision:
 
     def prefetch(self, frame: m.Frame) -> None:
         """The frame that comes next (:class:`~demonet.contract.interfaces.Prefetches`): its segmentation's part
-        that needs no earlier frame is begun on another thread."""
+        that needs no earlier frame is begun in a worker process (:mod:`.ahead`)."""
         if frame.eos:
             return
         try:
