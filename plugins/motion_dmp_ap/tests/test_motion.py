@@ -285,8 +285,10 @@ libs.start(helper=True)
 # interrupted while the helper has not answered (it is held stopped, so the call is still waiting): an answer
 # it gave late must never reach the next call. A real SIGINT wakes the wait; interrupt_main's flag was seen
 # only after it, so a helper that imported fast let the call end first and the interrupt land outside it
+# (SIGINT as KeyboardInterrupt whatever this process inherited: a test runner's worker may ignore it)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 os.kill(libs._proc.pid, signal.SIGSTOP)
-threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGINT)).start()
+threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT)).start()
 try:
     libs.call("savgol", 7, 5, 0)
 except KeyboardInterrupt:
