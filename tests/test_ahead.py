@@ -95,6 +95,7 @@ def test_the_worker_is_tried_only_with_a_core_idle_and_kept_only_while_frames_ar
     w.pin("here")
     frames(w, 3 * mod.KEEP, 0.001, "here")
     assert not w.wanted()
+    w._all_threads()  # (OpenCV's threads in this process as they were: a check sets one)
 
 
 def test_a_worker_that_dies_leaves_every_frame_segmented_here(frames, caplog, pinned):
@@ -158,10 +159,10 @@ def test_frames_the_worker_cannot_take_are_segmented_here_and_leave_opencvs_thre
     ahead().stop()
     monkeypatch.setattr(mod, "SLOT_BYTES", 1 << 16)
     monkeypatch.setattr(mod, "_idle_cores", lambda since: 2.0)
+    threads = cv2.getNumThreads()
     w = mod.Ahead()
     monkeypatch.setattr(mod, "_ahead", w)
     monkeypatch.setattr(mod, "_owner", __import__("os").getpid())
-    threads = cv2.getNumThreads()
     big = [np.full((480, 640, 3), v, np.uint8) for v in range(40, 40 + mod.CHECK + mod.PROBE + 4)]
     s = seg.Segmenter()
     for i, f in enumerate(big):

@@ -46,7 +46,7 @@ PROBE = 12  # frames each way is timed for
 KEEP = 600  # frames the faster way is kept for before both are timed again
 WARM = 8  # fronts a new worker gives before its frames are timed (its first are slower: its memory, its caches)
 CHECK = 30  # frames over which the machine's idle cores are measured before the worker is tried
-IDLE = 0.5  # idle cores the worker needs (less: every core is another's already, and it would only add its copies)
+IDLE = 0.25  # idle cores the worker needs (less: every core is another's already, and it would only add its copies)
 MARGIN = 0.92  # the worker is kept when a frame with it takes at most this share of one segmented here
 
 
@@ -232,8 +232,8 @@ class Ahead:
         self.way = "ahead" if phase in ("ahead", "probe-ahead") else "here"
         self.left = {"check": CHECK, "probe-ahead": PROBE, "probe-here": PROBE}.get(phase, KEEP)
         self.unserved_run = 0
-        if self.way == "ahead" and self.ready:
-            self._one_thread()
+        if phase == "check" or (self.way == "ahead" and self.ready):
+            self._one_thread()  # (checking: OpenCV's threads here would take the idle core it looks for)
         elif self.way != "ahead":
             self._all_threads()
 
