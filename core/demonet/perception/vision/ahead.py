@@ -5,16 +5,18 @@ alone (and the video's first frame) and is mostly OpenCV; the back carries the d
 frame before and measures the blobs, mostly Python. When a file or a recording plays, the next frame is
 already waiting, so its front can run while this process works out the back of the frame before and
 tracks it. A thread would not do: each OpenCV call gives up the interpreter's lock, and two threads of
-one process handing it to and fro lost most of the second core (255-275 frames/s against 220-235 for one
-thread, 640x480; docs/BENCHMARKS.md). So the fronts run in a worker process (``_ahead_worker.py``, OpenCV
+one process handing it to and fro lost most of the second core (tried). So the fronts run in a worker
+process (``_ahead_worker.py``, OpenCV
 and NumPy only): the frame goes to it and the front's arrays come back through memory both processes map
 (``SLOTS`` slots of ``SLOT_BYTES``: a frame up to 1920x1080 and its front), the rest over a pipe.
 
-The worker is started by the first prefetch, and used once it has said it is ready (until then, and for
-a frame too large for a slot, frames are segmented here as ever). Where it cannot start, dies, or gives
-no answer within ``ANSWER`` seconds, it is given up and every frame is segmented here. Its answers are
-the same arrays ``_front`` gives here (the same code, on the same pixels). It exits when this process
-closes its pipe, however this process ends; :func:`stop` (at exit) kills it at once.
+Whether to use it is worked out on the frames themselves (:meth:`Ahead.timed`): only with a core idle,
+and only while frames are faster with it. It is started by the first prefetch that wants it, and used
+once it has said it is ready (until then, and for a frame it cannot take, frames are segmented here as
+ever). Where it cannot start, dies, or neither reads nor answers within ``ANSWER`` seconds, it is given up
+and every frame is segmented here. Its answers are the same arrays ``_front`` gives here (the same code,
+on the same pixels). It exits when this process closes its pipe, however this process ends;
+:func:`stop` (at exit) kills it at once.
 """
 
 from __future__ import annotations
@@ -103,8 +105,7 @@ class Ahead:
     def _one_thread(self) -> None:
         """With the worker on the other core, OpenCV's own threads here would only contend with it (the back's
         calls are on a few thousand pixels each): this process's OpenCV works in its thread while the worker
-        is used (given back when it is not, or stops; 270-284 frames/s at 640x480 with OpenCV's threads,
-        333-380 without)."""
+        is used, or an idle core is looked for (given back when it is not, or stops)."""
         import cv2
 
         if self.threads is None:
