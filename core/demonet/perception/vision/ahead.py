@@ -164,13 +164,14 @@ class Ahead:
             body += got
         return pickle.loads(body)
 
-    def _poll_ready(self) -> bool:
+    def _poll_ready(self, timeout: float = 0.0) -> bool:
+        """Has the worker said it is ready (waiting up to ``timeout`` s for it to)?"""
         if self.ready:
             return True
         if self.proc is None:
             return False
         try:
-            msg = self._recv(0)
+            msg = self._recv(timeout)
         except Exception:  # noqa: BLE001 - it died as it started (no OpenCV there, ...)
             self._fail()
             return False
@@ -191,20 +192,7 @@ class Ahead:
                 return False
             if self.proc is None:
                 self._start()
-            if self.ready or self.proc is None:
-                return self.ready
-            try:
-                msg = self._recv(timeout)
-            except Exception:  # noqa: BLE001 - it died as it started
-                self._fail()
-                return False
-            if msg is not None:
-                self.ready = msg[0] == "ready"
-                if not self.ready:
-                    self._fail()
-                elif self.way == "ahead":
-                    self._one_thread()
-            return self.ready
+            return self._poll_ready(timeout)
 
     def _send(self, msg: Any) -> None:
         """A request on the pipe itself, within ``ANSWER`` s (a worker that stops reading is given up, never

@@ -154,9 +154,7 @@ class Segmenter:
         part that depends on it alone is begun in a worker process (:mod:`.ahead`), so that it runs while
         this process works on the frame before. A hint only: ``__call__`` gives the same blobs whether or
         not it came."""
-        from .ahead import ahead
-
-        worker = ahead()
+        worker = _worker()
         self._announced = self._announced[-1:] + [bgr]
         self._drop([p for p in self._pending if not any(p[0] is a for a in self._announced)])  # (never came)
         if not worker.wanted():
@@ -171,12 +169,8 @@ class Segmenter:
     def _drop(self, entries: list) -> None:
         """Give pending fronts up (a ticket of another worker than this process's, a forked child's parent's,
         is only forgotten: it means nothing to this one's)."""
-        if not entries:
-            return
-        from .ahead import ahead
-
         for entry in entries:
-            if entry[3] is ahead():
+            if entry[3] is _worker():
                 entry[3].discard(entry[2])
             self._pending.remove(entry)
 
@@ -189,18 +183,14 @@ class Segmenter:
         front = None
         now, announced = time.perf_counter(), any(a is bgr for a in self._announced)
         if announced and self._way is not None:  # the frame before went through while this one waited
-            from .ahead import ahead
-
-            ahead().timed(now - self._since, self._way)
+            _worker().timed(now - self._since, self._way)
         self._since, self._way = now, None
         mine = next((p for p in self._pending if p[0] is bgr), None)
         if mine is not None:
-            from .ahead import ahead
-
             self._drop(self._pending[:self._pending.index(mine)])  # (begun for frames that never came)
             self._pending.remove(mine)
             _, first, ticket, worker = mine
-            if worker is not ahead():
+            if worker is not _worker():
                 pass  # (a forked child's parent's: not this process's worker)
             elif first is self._first:
                 fields = worker.result(ticket)
@@ -215,8 +205,8 @@ class Segmenter:
         if front is None:  # (none begun, or begun before the first frame was known)
             front = _front(bgr, self.min_area_frac, self._first)
             if announced:
-                _not_from_worker()
-                if _worker_unwanted():
+                _worker().unserved()
+                if not _worker().wanted():  # (segmented here by choice: timed so)
                     self._way = "here"
         blobs, self.scene, grey = _back(front, self.prev_mover, self._first, debug, self.scene.age)
         if self.scene.ycc is None:  # too small a frame to segment: nothing to carry or register on
@@ -255,18 +245,12 @@ class Segmenter:
         return self._shift
 
 
-def _not_from_worker() -> None:
-    """A frame announced whose front the worker did not give (counted when the worker was wanted for it)."""
+def _worker():
+    """This process's worker (:func:`.ahead.ahead`), imported when first asked for: the worker process loads
+    this file alone, outside the package."""
     from .ahead import ahead
 
-    ahead().unserved()
-
-
-def _worker_unwanted() -> bool:
-    """The frames are segmented here by choice now (timed so: the worker's phases, :meth:`.ahead.Ahead.timed`)."""
-    from .ahead import ahead
-
-    return not ahead().wanted()
+    return ahead()
 
 
 def _three_channels(img: np.ndarray) -> np.ndarray:

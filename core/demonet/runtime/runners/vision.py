@@ -145,7 +145,7 @@ class VisionRunner(StageRunner):
         keeps up, or every core is busy already: sixteen cells of live vision on two cores answered 93-96 % of
         their frames with it, 95-98 % without)."""
         cur = self.playing.get(frame.camera)
-        if cur is None or "began" not in cur:
+        if cur is None:
             return False
         t0, s0 = cur["began"]
         return frame.stamp - s0 > self.FAST * (time.monotonic() - t0)
