@@ -673,7 +673,10 @@ class Bus:
         return self._keep(self.session.liveliness().declare_subscriber(key, callback, history=True))
 
     def alive(self, timeout: float = 1.0) -> list[str]:
-        """Stages alive in this cell, from liveliness tokens."""
+        """Stages alive in this cell, from liveliness tokens. A peer session just opened asks only the
+        nodes it has links to, and misses a stage whose link gossip has not opened yet (milliseconds after
+        the router's): a stage watches with :meth:`wait_alive`, and a one-shot question (``demonet status``)
+        asks as a zenoh client, whose router holds every token."""
         names = []
         for reply in self.session.liveliness().get(self.keys.alive(), timeout=timeout):
             if reply.ok is not None:

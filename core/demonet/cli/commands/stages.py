@@ -7,7 +7,6 @@ import json
 import logging
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -105,25 +104,24 @@ def cmd_router(args: argparse.Namespace) -> int:
 
 
 def cmd_status(args: argparse.Namespace) -> int:
-    import zenoh
+    import dataclasses
 
     from demonet.runtime.bus import Bus
 
-    with Bus(bus_config(args), cell=args.cell) as bus:
+    config = bus_config(args)
+    if args.mode is None and args.config is None:
+        # a one-shot question to the router, not a peer of the mesh: a new peer's queries go to the peers it
+        # has links to, and the links gossip opens to the stages come over some milliseconds after the
+        # router's (a stage not yet linked is missed); a client asks the router, which holds every token
+        config = dataclasses.replace(config, mode="client")
+    with Bus(config, cell=args.cell) as bus:
         if not bus.wait_connected(timeout=max(2.0, args.timeout)):
             raise ConnectionError(f"no zenoh router or peer answered at {', '.join(bus.config.connect)}")
-        # a new session learns the router's liveliness tokens over a few milliseconds: the tokens as a
-        # subscriber with history hears of them, and as two queries find them
-        heard: set[str] = set()
-        bus.on_liveliness(bus.keys.insecure("*"), lambda sample: heard.add(str(sample.key_expr))
-                          if sample.kind == zenoh.SampleKind.PUT else None)
-        time.sleep(0.1)
-        alive = sorted(set(bus.alive(timeout=args.timeout)) | set(bus.alive(timeout=args.timeout / 2)))
+        alive = bus.alive(timeout=args.timeout)
         from demonet.contract import messages as m
 
         launches = bus.query(bus.keys.launch("*"), None, m.LaunchStatus, timeout=args.timeout)
-        insecure = sorted((set(bus.insecure(timeout=args.timeout)) | set(bus.insecure(timeout=args.timeout / 2))
-                           | {bus.keys.param(k, "insecure", "stage") for k in list(heard)}) - {""})
+        insecure = bus.insecure(timeout=args.timeout)
         mine = list(bus.insecure_endpoints)
     given = [(ls.host, st) for ls in launches for st in ls.given_up]
     if args.json:
