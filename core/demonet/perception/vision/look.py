@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from .segment import Blob, Rejected, Scene, Segmenter, hue_name, segment_scene
+from .tracker import picture_regions
 
 
 @dataclass
@@ -105,7 +106,9 @@ def look_image(img: np.ndarray, vision: Any = None) -> Look:
     """One picture: the blocks (named and in their states by ``vision``'s ``blocks_in_image`` when given),
     the demonstrator, the rejected regions."""
     blobs, scene = segment_scene(img)
+    blobs, specks, _bp = picture_regions(blobs)  # as the vision reads a picture
     look = _classify(img, blobs, scene)
+    look.rejected += [Rejected(b.bbox, "too small", b.hue) for b in specks]
     if vision is not None:
         try:
             seen = vision.blocks_in_image(img)

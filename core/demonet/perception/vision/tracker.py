@@ -128,6 +128,11 @@ def _overlaps(a: tuple, b: tuple, margin: float) -> bool:
             and a[1] < b[1] + b[3] + margin and b[1] - margin < a[1] + a[3])
 
 
+def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether boxes (x, y, w, h) overlap."""
+    return bool(a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3])
+
+
 def _hue_dist(a: float, b: float) -> float:
     return abs(((a - b + 90) % 180) - 90)
 
@@ -156,6 +161,10 @@ class Tracker:
         self.before: dict[str, m.State] = {}
         self.trajectory: dict[str, list[m.TrajectoryPoint]] = {}
         self.initial_sent = False
+        # coloured regions at rest when the first states were sent that were not blocks, far from the demonstrator
+        # (a bluish mug behind a stack): (box less the camera's offset, hue). Nothing comes into being where
+        # nothing changed, so a region there later is that thing again, never a new block
+        self.scenery: list[tuple[np.ndarray, float]] = []
         self.frames = 0
         self.offset = np.zeros(2)  # the camera's offset (pixels) from where it was when the objects were found
         self.drift = np.zeros(2)  # its slow part
@@ -426,7 +435,7 @@ class Tracker:
             ready = [c for c in ready if self._block_like(c.blob)]
         # lowest first, so that a block on top of a new block finds its support; then left to right
         for c in sorted(ready, key=lambda c: (round(float(c.pos[1])), float(c.pos[0]))):
-            if not self._supported(c):
+            if not self._supported(c) or self._is_scenery(c.blob):
                 continue
             colour = self.labeller.colour(c.blob, self.learn)
             self.candidates.remove(c)
@@ -443,6 +452,32 @@ class Tracker:
             tr.rest_anchor = None  # settles freely on the mean of its readings until the first state is sent
             if self.in_motion:
                 self.motion_start[colour] = tr.rest_pos.copy()
+
+    def _note_scenery(self) -> None:
+        """The coloured regions in view as the first states go out that are not blocks: where the
+        demonstrator is not within a block of them, they are the scene's own (what it hides could be a
+        block, to be found when it leaves)."""
+        reach = self.block_px or 0.0
+        near = [np.array(b, float) + np.array([-reach, -reach, 2 * reach, 2 * reach])
+                for b in self.segmenter.scene.mover_boxes()]
+        for c in self.candidates:
+            if c.last_seen != self.frames or c.blob is None or c.blob.mover > 0:
+                continue
+            box = np.array(c.blob.bbox, float)
+            if not any(_overlap(box, n) for n in near):
+                box[:2] -= self.offset
+                self.scenery.append((box, c.hue))
+
+    def _is_scenery(self, blob: Blob) -> bool:
+        """A region over one that was the scene's own at the first states, of its hue (within a quarter
+        block: the camera shakes, the region's edges come and go)."""
+        if not self.initial_sent or blob is None:
+            return False
+        q = 0.25 * (self.block_px or 0.0)
+        box = np.array(blob.bbox, float)
+        box[:2] -= self.offset
+        return any(_hue_dist(hue, blob.hue) <= 10 and _overlap(box, old + np.array([-q, -q, 2 * q, 2 * q]))
+                   for old, hue in self.scenery)
 
     def _bootstrap_offset(self, blobs: list[Blob]) -> None:
         """Before there are objects to register on: the camera's offset is the median displacement of
@@ -592,6 +627,7 @@ class Tracker:
             measured = all(t.readings >= n for t in tracks)
             if not self.initial_sent and tracks and not pending and measured:
                 self.initial_sent = True
+                self._note_scenery()
                 self._number(tracks)
                 for t in tracks:
                     t.rest_anchor = t.rest_pos.copy()
@@ -750,6 +786,21 @@ class UnknownColour(ValueError):
     """A picture shows a block of a colour the model has never seen (with ``strict``)."""
 
 
+SPECK = 0.2  # of a block's width squared: a region smaller is a speck of some other thing's colour, not a block
+
+
+def picture_regions(blobs: list[Blob]) -> tuple[list[Blob], list[Blob], float]:
+    """A still picture's regions that may be blocks, the specks among them that may not, and the block
+    width in pixels (the median base width of the block-shaped ones). A speck covers less than ``SPECK``
+    of a block's width squared (a block is about 1.4 of it, its top in view): the rim of a bluish mug at
+    the table's edge, say (4 % of a block at 320x240 beside the simulator's blocks). A block that anything
+    hides that much of could not be placed; a stacked block's strip in a camera's view is larger."""
+    shaped = [b for b in blobs if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2] or blobs
+    bp = float(np.median([b.base_width for b in shaped])) if shaped else 0.0
+    kept = [b for b in blobs if b.area >= SPECK * bp * bp]
+    return kept, [b for b in blobs if b.area < SPECK * bp * bp], bp
+
+
 def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | None = None,
                     strict: bool = False, register: bool = True) -> list[Track]:
     """Every block of one still picture as a resting track: pixel centre, position, state. The block
@@ -758,13 +809,11 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
     bumped since), not for a picture taken by another camera, whose blocks lie anywhere."""
     tr = Tracker(labeller, learn=False, block_scale=block_scale)
     tr.width = img.shape[1]
-    blobs = segment(img)
+    blobs, _specks, bp = picture_regions(segment(img))
     if not blobs:
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
     # a region of a colour the model never saw that is not of a block's shape and size (a bluish mug under a
     # cool cast) is no block; one of a known colour is kept whatever shows of it (a stacked block's strip)
-    shaped = [b for b in blobs if 0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2] or blobs
-    bp = float(np.median([b.base_width for b in shaped]))
 
     def blocklike(b: Blob) -> tuple[bool, float]:
         return (0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2 and 0.5 * bp < b.bbox[2] < 2.0 * bp
