@@ -177,3 +177,54 @@ def test_a_picture_with_an_unknown_colour_is_refused_even_beside_a_known_one():
     assert sorted(t.colour for t in tracks_of_image(lab, img)) == ["orange", "red"]
     with pytest.raises(UnknownColour, match="never seen"):
         tracks_of_image(lab, img, strict=True)
+
+
+def _table_scene(thing=None):
+    """A grey table with a red and a green block; ``thing``: a bluish region (x, y, w, h) of something else."""
+    import numpy as np
+
+    img = np.full((240, 320, 3), (150, 160, 165), np.uint8)
+    img[60:240] = (120, 135, 150)
+    img[120:150, 60:90] = (30, 30, 200)
+    img[120:150, 220:250] = (40, 170, 40)
+    if thing is not None:
+        x, y, w, h = thing
+        img[y:y + h, x:x + w] = (170, 110, 60)
+    return img
+
+
+def _colours_seen(things):
+    from demonet.vision.tracker import Tracker
+    from demonet_vision_som.backend import SomLabeller
+
+    tr = Tracker(SomLabeller(), learn=True)
+    seen = set()
+    for i, thing in enumerate(things):
+        objs, _initial, _seg = tr.update(_table_scene(thing), i / 30)
+        seen |= {o.colour for o in objs}
+    return seen
+
+
+def test_a_coloured_thing_of_the_scene_never_becomes_a_block_later_where_a_block_uncovered_does():
+    """A bluish mug behind a stack: above the table line and not block-shaped as the first states go out,
+    block-sized and down on a block later as its region comes and goes (the simulator's clutter, 320x240:
+    som grew a colour for it and read it on the stack). What was the scene's own then is never a new block;
+    a block where nothing was is found, and so is one on the table line cut out in part at first."""
+    grows = [(70, 60, 10, 26)] * 40 + [(60, 90, 30, 30)] * 40
+    assert _colours_seen(grows) == {"red", "green"}
+    uncovered = [None] * 40 + [(60, 90, 30, 30)] * 40
+    assert _colours_seen(uncovered) == {"red", "green", "blue"}
+    in_part = [(140, 140, 10, 10)] * 40 + [(130, 120, 30, 30)] * 40  # on the table line: a block, in part
+    assert _colours_seen(in_part) == {"red", "green", "blue"}
+
+
+def test_a_speck_of_a_blocks_colour_in_a_picture_is_no_block_and_look_says_so():
+    from demonet.vision.look import look_image
+    from demonet.vision.tracker import tracks_of_image
+    from demonet_vision_som.backend import SomLabeller
+
+    img = _table_scene((100, 80, 6, 8))  # 48 px beside blocks of 900: a mug's rim at the table's edge
+    assert sorted(t.colour for t in tracks_of_image(SomLabeller(), img)) == ["green", "red"]
+    look = look_image(img)
+    assert [r.reason for r in look.rejected if r.reason == "too small"] == ["too small"]
+    assert "2 blocks" in look.summary()

@@ -454,14 +454,16 @@ class Tracker:
                 self.motion_start[colour] = tr.rest_pos.copy()
 
     def _note_scenery(self) -> None:
-        """The coloured regions in view as the first states go out that are not blocks: where the
-        demonstrator is not within a block of them, they are the scene's own (what it hides could be a
-        block, to be found when it leaves)."""
+        """The coloured regions in view as the first states go out that are not blocks, and stand on
+        neither the table line nor a block (a thing farther back: the table's blocks stand on its line at
+        the start), with no demonstrator within a block of them: the scene's own. (A region on the table
+        line may be a block cut out in part for now; what the demonstrator hides may be one, found when it
+        leaves.)"""
         reach = self.block_px or 0.0
         near = [np.array(b, float) + np.array([-reach, -reach, 2 * reach, 2 * reach])
                 for b in self.segmenter.scene.mover_boxes()]
         for c in self.candidates:
-            if c.last_seen != self.frames or c.blob is None or c.blob.mover > 0:
+            if c.last_seen != self.frames or c.blob is None or c.blob.mover > 0 or self._supported(c):
                 continue
             box = np.array(c.blob.bbox, float)
             if not any(_overlap(box, n) for n in near):
