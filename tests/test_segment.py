@@ -1,6 +1,7 @@
 """The segmentation's shortcuts give the library's values to the bit (demonet.perception.vision.segment and
 .tracker: each is called per block per frame, where numpy's and OpenCV's general entry points cost more than
-the arithmetic), and a video's demonstrator boxes are the regions of its mask."""
+the arithmetic), a video's demonstrator boxes are the regions of its mask, and a hand as light as the wall it
+reaches in over is the demonstrator."""
 
 from __future__ import annotations
 
@@ -71,3 +72,29 @@ def test_the_demonstrators_boxes_are_the_regions_of_its_mask():
         s.scene.boxes = None
         boxes = s.scene.mover_boxes()  # from the mask itself
         assert len(boxes) == 2 and sorted(boxes) == sorted(kept if kept is not None else boxes)
+
+
+def test_a_hand_as_light_as_the_wall_it_reaches_in_over_is_the_demonstrator():
+    """Skin over a grey wall of its own lightness (the OpenCV renderer's hand, under shake): it has come in
+    by its colour, not by its luma, and is the demonstrator, not a coloured region of the scene."""
+    wall, table, skin = (150, 160, 165), (120, 135, 150), (112, 157, 205)  # BGR
+    ycc = cv2.cvtColor(np.uint8([[wall, skin]]), cv2.COLOR_BGR2YCrCb)[0]
+    assert abs(int(ycc[0, 0]) - int(ycc[1, 0])) < 10  # as light as the wall
+
+    def frame(reach):
+        img = np.full((240, 320, 3), wall, np.uint8)
+        img[100:] = table
+        img[130:160, 60:90] = (30, 30, 200)
+        img[130:160, 220:250] = (40, 170, 40)
+        if reach:
+            img[:reach, 120:150] = skin
+        return img
+
+    s = seg.Segmenter()
+    for i in range(12):
+        s(frame(0))
+    for reach in range(10, 120, 5):
+        blobs = s(frame(reach))
+    hand = [b for b in blobs if b.bbox[1] == 0]
+    assert hand and all(b.mover > 0.5 for b in hand), [(b.bbox, b.mover) for b in blobs]
+    assert any(x <= 125 and x + w >= 145 and y == 0 for x, y, w, h in s.scene.mover_boxes())

@@ -398,7 +398,11 @@ def _front(bgr: np.ndarray, min_area_frac: float, first: _First | None = None) -
         out = cv2.max(cv2.subtract(y1, y0.hi), cv2.subtract(y0.lo, y1)).astype(np.float32)  # 0 within the range
         since = out[:, :, 0]
         half = cv2.bitwise_or(half, cv2.compare(since, y0.since_min, cv2.CMP_GT))
-        half = cv2.bitwise_or(half, cv2.compare(cv2.magnitude(out[:, :, 1], out[:, :, 2]), c_min, cv2.CMP_GT))
+        chroma_since = cv2.compare(cv2.magnitude(out[:, :, 1], out[:, :, 2]), c_min, cv2.CMP_GT)
+        half = cv2.bitwise_or(half, chroma_since)
+        # come in: lighter or darker than the first frame there, or of another colour (a hand's skin over a
+        # grey wall of its own lightness)
+        since = cv2.bitwise_or(cv2.compare(since, 18, cv2.CMP_GT), chroma_since)
     kernel = KERNEL3
     # opened wider than a strip (what the background model misplaces along an edge is a few pixels thin;
     # an arm, a wrist, a block are not), so a strip never joins a block to something at the border; then
@@ -415,7 +419,7 @@ def _front(bgr: np.ndarray, min_area_frac: float, first: _First | None = None) -
         if since is None:
             movers[:] = False  # a still: nothing has come in
         elif movers.any():  # what reaches in has come in: a still thing at the border (clutter) has not
-            changed = np.bincount(cc[since > 18], minlength=n)
+            changed = np.bincount(cc[since > 0], minlength=n)
             movers &= changed >= 0.25 * stats[:, cv2.CC_STAT_AREA]
     min_area = min_area_frac * sh * sw
     hue, sat = hsv[:, :, 0], hsv[:, :, 1]
