@@ -128,11 +128,6 @@ def _overlaps(a: tuple, b: tuple, margin: float) -> bool:
             and a[1] < b[1] + b[3] + margin and b[1] - margin < a[1] + a[3])
 
 
-def _overlap(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether boxes (x, y, w, h) overlap."""
-    return bool(a[0] < b[0] + b[2] and b[0] < a[0] + a[2] and a[1] < b[1] + b[3] and b[1] < a[1] + a[3])
-
-
 def _hue_dist(a: float, b: float) -> float:
     return abs(((a - b + 90) % 180) - 90)
 
@@ -164,7 +159,7 @@ class Tracker:
         # coloured regions at rest when the first states were sent that were not blocks, far from the demonstrator
         # (a bluish mug behind a stack): (box less the camera's offset, hue). Nothing comes into being where
         # nothing changed, so a region there later is that thing again, never a new block
-        self.scenery: list[tuple[np.ndarray, float]] = []
+        self.scenery: list[tuple[tuple, float]] = []
         self.frames = 0
         self.offset = np.zeros(2)  # the camera's offset (pixels) from where it was when the objects were found
         self.drift = np.zeros(2)  # its slow part
@@ -460,25 +455,22 @@ class Tracker:
         line may be a block cut out in part for now; what the demonstrator hides may be one, found when it
         leaves.)"""
         reach = self.block_px or 0.0
-        near = [np.array(b, float) + np.array([-reach, -reach, 2 * reach, 2 * reach])
-                for b in self.segmenter.scene.mover_boxes()]
+        movers = self.segmenter.scene.mover_boxes()
         for c in self.candidates:
             if c.last_seen != self.frames or c.blob is None or c.blob.mover > 0 or self._supported(c):
                 continue
-            box = np.array(c.blob.bbox, float)
-            if not any(_overlap(box, n) for n in near):
-                box[:2] -= self.offset
-                self.scenery.append((box, c.hue))
+            if not any(_overlaps(c.blob.bbox, b, reach) for b in movers):
+                x, y, w, h = c.blob.bbox
+                self.scenery.append(((x - self.offset[0], y - self.offset[1], w, h), c.hue))
 
     def _is_scenery(self, blob: Blob) -> bool:
         """A region over one that was the scene's own at the first states, of its hue (within a quarter
         block: the camera shakes, the region's edges come and go)."""
         if not self.initial_sent or blob is None:
             return False
-        q = 0.25 * (self.block_px or 0.0)
-        box = np.array(blob.bbox, float)
-        box[:2] -= self.offset
-        return any(_hue_dist(hue, blob.hue) <= 10 and _overlap(box, old + np.array([-q, -q, 2 * q, 2 * q]))
+        x, y, w, h = blob.bbox
+        box = (x - self.offset[0], y - self.offset[1], w, h)
+        return any(_hue_dist(hue, blob.hue) <= 10 and _overlaps(box, old, 0.25 * (self.block_px or 0.0))
                    for old, hue in self.scenery)
 
     def _bootstrap_offset(self, blobs: list[Blob]) -> None:
