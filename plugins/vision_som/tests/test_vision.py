@@ -228,3 +228,27 @@ def test_a_speck_of_a_blocks_colour_in_a_picture_is_no_block_and_look_says_so():
     look = look_image(img)
     assert [r.reason for r in look.rejected if r.reason == "too small"] == ["too small"]
     assert "2 blocks" in look.summary()
+
+
+def test_a_block_whose_hue_reads_across_a_colour_edge_stays_one_block():
+    """grid names colours by fixed hue bins: a wood-grain yellow at rest read now and then as orange (the
+    drawn renderer's wood under a red glove's light) was a second block on the first one's place, never still
+    once hidden, so the last carry of the film never ended. A region at a block's place, of a hue within 12
+    of it, is that block whatever its colour reads."""
+    import cv2
+    import numpy as np
+
+    from demonet.vision.tracker import Tracker
+    from demonet_vision_som.backend import GridLabeller
+
+    def frame(hue):
+        img = _table_scene()
+        img[120:150, 220:250] = cv2.cvtColor(np.uint8([[[hue, 200, 210]]]), cv2.COLOR_HSV2BGR)[0, 0]
+        return img
+
+    tr = Tracker(GridLabeller(), learn=True)
+    seen = set()
+    for i in range(120):  # read as 23 (yellow), every third frame after the first states as 19 (orange)
+        objs, _initial, _seg = tr.update(frame(20 if i < 40 or i % 3 else 17), i / 30)
+        seen |= {(o.colour, o.id) for o in objs}
+    assert {c for c, _ in seen} == {"red", "yellow"} and len(seen) == 2  # (the green block painted over)

@@ -258,6 +258,11 @@ class Tracker:
                 mine.setdefault(label, []).append(blob)
             else:
                 rest.append(blob)
+        for blob in list(rest):  # a block whose hue reads across a colour's edge where it stands is that block
+            tr = self._drifted(blob, mine)
+            if tr is not None:
+                rest.remove(blob)
+                mine[tr.colour] = [blob]
         for label, options in mine.items():
             # a colour may show twice (the block, and a glove of its colour): the block is the region
             # nearest where it was
@@ -296,6 +301,17 @@ class Tracker:
         if out[1] is not None:
             self._warn_unseen(rest)
         return out
+
+    def _drifted(self, blob: Blob, mine: dict[str, list[Blob]]) -> Track | None:
+        """The block that ``blob`` is though its colour reads as another's: a block with no region of its own
+        colour this frame, of a hue within 12 of the blob's, whose box the blob's overlaps (within a quarter
+        block) — a wood-grain yellow under a light that turns it orange, read by fixed hue bins. Never the
+        demonstrator's region (a hand of a block's hue over the block it hides)."""
+        if blob.mover > 0.5 or not self.block_px:
+            return None
+        near = [t for t in self.tracks.values() if t.colour not in mine and t.bbox[2] > 0
+                and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, 0.25 * self.block_px)]
+        return min(near, key=lambda t: _hue_dist(t.hue, blob.hue)) if near else None
 
     def _warn_unseen(self, rest: list[Blob]) -> None:
         """When the first states go out: the compact coloured regions of that frame that are no object
