@@ -109,10 +109,11 @@ def cmd_status(args: argparse.Namespace) -> int:
     from demonet.runtime.bus import Bus
 
     config = bus_config(args)
-    if args.mode is None and args.config is None:
-        # a one-shot question to the router, not a peer of the mesh: a new peer's queries go to the peers it
-        # has links to, and the links gossip opens to the stages come over some milliseconds after the
-        # router's (a stage not yet linked is missed); a client asks the router, which holds every token
+    if args.mode is None and args.config is None and not args.listen:
+        # a one-shot question to the router, not a peer of the mesh (unless told to listen, as a peer does): a
+        # new peer's queries go to the peers it has links to, and the links gossip opens to the stages come
+        # over some milliseconds after the router's (a stage not yet linked is missed); a client asks the
+        # router, which holds every token
         config = dataclasses.replace(config, mode="client")
     with Bus(config, cell=args.cell) as bus:
         if not bus.wait_connected(timeout=max(2.0, args.timeout)):

@@ -824,6 +824,7 @@ def tracks_of_image(labeller: Labeller, img: np.ndarray, block_scale: float | No
         raise ValueError("the picture shows no blocks (nothing saturated and block-sized)")
     # a region of a colour the model never saw that is not of a block's shape and size (a bluish mug under a
     # cool cast) is no block; one of a known colour is kept whatever shows of it (a stacked block's strip)
+    # beyond a speck
 
     def blocklike(b: Blob) -> tuple[bool, float]:
         return (0.45 < b.bbox[2] / max(b.bbox[3], 1.0) < 2.2 and 0.5 * bp < b.bbox[2] < 2.0 * bp
