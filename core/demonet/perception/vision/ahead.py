@@ -413,10 +413,8 @@ def fits(bgr: np.ndarray) -> bool:
     eleven bytes a pixel of the image it segments: at 1/1, 1/2 or 1/4 of the frame's size)?"""
     if bgr.dtype != np.uint8 or bgr.ndim not in (2, 3):
         return False
-    from .segment import frame_scale
-
     h, w = bgr.shape[:2]
-    k = frame_scale(w)
+    k = 1 if w <= 400 else 2 if w <= 960 else 4  # (segment._front's scale)
     return bgr.nbytes + 12 * (h // k + 1) * (w // k + 1) + 64 * 16 <= SLOT_BYTES
 
 

@@ -345,17 +345,11 @@ def _segment(bgr: np.ndarray, min_area_frac: float, prev_mover: np.ndarray | Non
     return _back(_front(bgr, min_area_frac, first), prev_mover, first, debug, prev_age)
 
 
-def frame_scale(width: int) -> int:
-    """How many times smaller than the frame its segmented image is: blocks are a few % of the width, and
-    ~320 px wide is plenty."""
-    return 1 if width <= 400 else 2 if width <= 960 else 4
-
-
 def _front(bgr: np.ndarray, min_area_frac: float, first: _First | None = None) -> _Front:
     """The part of a frame's segmentation that depends on the frame alone (and the video's first frame)."""
     bgr = _three_channels(bgr)
     h, w = bgr.shape[:2]
-    scale = frame_scale(w)
+    scale = 1 if w <= 400 else 2 if w <= 960 else 4  # blocks are a few % of the width: ~320 px wide is plenty
     if h // scale < 16 or w // scale < 16:
         return _Front(scale=scale, grey=np.zeros((max(1, h // scale), max(1, w // scale)), np.uint8))
     small = cv2.resize(bgr, (w // scale, h // scale), interpolation=cv2.INTER_AREA) if scale > 1 else bgr
