@@ -125,3 +125,16 @@ def test_a_robot_arm_demonstrating_in_the_simulator_gives_the_paper_nets(tmp_pat
     results = check_cases(videos, tmp_path / "models")
     bad = [f"{r.case}: {r}" for r in results if not r.holds]
     assert len(results) == 6 and not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("vision", ["som", "grid"])
+def test_the_last_block_set_down_rests_once_the_hand_has_gone_under_every_condition(tmp_path, vision):
+    """Wood grain carried by a hand under every webcam condition at once (light drift, shake, shadows,
+    clutter, pauses): the last block of the 3-block task and of the two stacks is set down and the hand
+    withdraws. What the hand's region leaves behind is the blocks alone, and the block rests there although
+    its grain shows less of it than at its first rest, so each film's last motion ends before the film does."""
+    c = with_look(conditions_for("all", seed=11), "wood", "hand")
+    videos = film_set("drawn", c, (320, 240), tmp_path / "films", scenarios=("3block-exact", "4block-two-stacks"))
+    results = check_cases(videos, tmp_path / "models", vision)
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert len(results) == 2 and not bad, "\n".join(bad)

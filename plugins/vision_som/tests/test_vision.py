@@ -252,3 +252,26 @@ def test_a_block_whose_hue_reads_across_a_colour_edge_stays_one_block():
         objs, _initial, _seg = tr.update(frame(20 if i < 40 or i % 3 else 17), i / 30)
         seen |= {(o.colour, o.id) for o in objs}
     assert {c for c, _ in seen} == {"red", "yellow"} and len(seen) == 2  # (the green block painted over)
+
+
+def test_a_block_half_hidden_by_an_arm_in_front_stays_where_its_other_side_says():
+    """A grey arm reaching down from the top hides the green block's right third, and withdraws a little
+    and comes back (the NAO-style arm leaving the stack it built: the block's box flickered between two
+    widths, its middle 0.12 block apart, and a tap came of it). The block's left side stays where it was,
+    so the block is where that side says: it never moves, and no motion is seen."""
+    from demonet.vision.tracker import Tracker
+    from demonet_vision_som.backend import SomLabeller
+
+    tr = Tracker(SomLabeller(), learn=True)
+    segments, xs = [], []
+    for i in range(150):
+        img = _table_scene()
+        if i >= 40:
+            edge = 240 if (i // 3) % 2 else 245  # the arm's side over the block (it spans 220-250)
+            img[0:152, edge:edge + 50] = (70, 70, 75)
+        _objs, _initial, seg = tr.update(img, i / 30)
+        segments += [seg] if seg else []
+        if i >= 40:
+            xs.append(float(tr.tracks["green"].pos[0]))
+    assert not segments and not tr.tracks["green"].moving
+    assert max(xs) - min(xs) < 0.05, (min(xs), max(xs))

@@ -221,6 +221,24 @@ class Segmenter:
             self.window = cv2.createHanningWindow(self.ref_grey.shape[::-1], cv2.CV_32F)
         return blobs
 
+    def release(self, box: tuple[float, float, float, float]) -> None:
+        """The demonstrator's region in ``box`` (frame pixels, one of ``scene.mover_boxes()``) is not the
+        demonstrator's after all (what it left behind: the blocks it put down): it is not carried over to
+        the next frame, nor shown."""
+        sc = self.scene
+        if sc.mover_half is None:
+            return
+        k = 2 * sc.scale
+        x0, y0 = int(box[0] // k), int(box[1] // k)
+        x1, y1 = int(-(-(box[0] + box[2]) // k)), int(-(-(box[1] + box[3]) // k))
+        sc.mover_half = sc.mover_half.copy()
+        sc.mover_half[y0:y1, x0:x1] = 0
+        self.prev_mover = sc.mover_half
+        if sc.mover is not None:
+            sc.mover = sc.mover.copy()
+            sc.mover[y0 * k // sc.scale:y1 * k // sc.scale, x0 * k // sc.scale:x1 * k // sc.scale] = 0
+        sc.boxes = [b for b in sc.mover_boxes() if tuple(b) != tuple(box)]
+
     @staticmethod
     def _small(grey: np.ndarray, mover: np.ndarray | None) -> np.ndarray:
         g = np.float32(cv2.resize(grey, (grey.shape[1] // 2, grey.shape[0] // 2), interpolation=cv2.INTER_AREA))

@@ -78,6 +78,8 @@ class Labeller(Protocol):
 
 
 HISTORY = 64  # positions kept per track (a few seconds at the highest frame rate)
+LEFT_BEHIND = 0.25  # of a block's width squared: a region of the demonstrator's with less beyond its blocks is
+# what it left behind (a shadow's sliver beside the blocks is about a tenth; a hand, two blocks and more)
 UNVEIL_SECONDS = 1.5  # after a motion ends, a block that shows itself more is read again this long
 UNVEIL_AREA = 1.2  # ... when it shows this much more of itself than when it came to rest
 
@@ -107,6 +109,7 @@ class Track:
     blob: Blob | None = None
     rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
     full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
+    wide: tuple[float, float] | None = None  # its widest reading's sides since it last moved (image x, no offset)
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
@@ -246,6 +249,7 @@ class Tracker:
             self.block_px = self.block_scale * self.width
         blobs = sorted(self.segmenter(img, debug=True), key=lambda b: -b.area)  # (debug: the rejected regions
         # too, for the overlay: a few per cent of the segmentation's time)
+        self._left_behind(blobs)
         scene = self.segmenter.scene
         self.regions = [m.Region("demonstrator", box) for box in scene.mover_boxes()] + \
             [m.Region("rejected", r.bbox, r.reason) for r in scene.rejected if r.reason != "demonstrator"]
@@ -312,6 +316,39 @@ class Tracker:
         near = [t for t in self.tracks.values() if t.colour not in mine and t.bbox[2] > 0
                 and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, 0.25 * self.block_px)]
         return min(near, key=lambda t: _hue_dist(t.hue, blob.hue)) if near else None
+
+    def _left_behind(self, blobs: list[Blob]) -> None:
+        """A region of the demonstrator's apart from the frame's border (carried over from where it was) that
+        is nothing but blocks — of its pixels, fewer than ``LEFT_BEHIND`` of a block's width squared lie
+        outside the tracked blocks' regions in it (a shadow's sliver) — is what the demonstrator left behind,
+        not the demonstrator: a hand that put a block down and withdrew (nothing else of the demonstrator's
+        within half a block). Its blocks are no longer the demonstrator's, and it is not carried on. (A hand
+        resting on a block, a glove of its colour beside it, an arm: more of it lies beyond the blocks.)"""
+        if not self.tracks or not self.block_px:
+            return
+        scene = self.segmenter.scene
+        if scene.ycc is None or scene.mover is None:
+            return
+        h, w = scene.mover.shape
+        edge = 2 * scene.scale  # (the half-size mask's pixels)
+        for box in list(scene.mover_boxes()):
+            x, y, bw, bh = (int(round(v)) for v in box)
+            if x <= edge or y <= edge or x + bw >= w - edge or y + bh >= h - edge:
+                continue  # reaching in from the border
+            if any(other != box and _overlaps(other, box, 0.5 * self.block_px) for other in scene.mover_boxes()):
+                continue  # the rest of the demonstrator is beside it (an arm that the table's edge cuts in two)
+            inside = [b for b in blobs if b.mover > 0.5 and _overlaps(b.bbox, box, 0.0)]
+            if not inside or any(self.labeller.match(b) not in self.tracks for b in inside):
+                continue
+            rest = scene.mover[y:y + bh, x:x + bw] > 0
+            for b in inside:
+                bx, by, bbw, bbh = (int(round(v)) for v in b.bbox)
+                rows = slice(max(0, by - y - edge), max(0, by + bbh - y + edge))
+                rest[rows, max(0, bx - x - edge):max(0, bx + bbw - x + edge)] = False
+            if int(rest.sum()) < LEFT_BEHIND * self.block_px ** 2:
+                for b in inside:
+                    b.mover = 0.0
+                self.segmenter.release(box)
 
     def _warn_unseen(self, rest: list[Blob]) -> None:
         """When the first states go out: the compact coloured regions of that frame that are no object
@@ -516,10 +553,42 @@ class Tracker:
             return None
         x, y, w, h = blob.bbox
         cx = self._centre_x(blob) - self.offset[0]
+        kept = self._kept_side(tr, blob)
+        if kept is not None:
+            cx = kept
         tr.pos = self.to_blocks(cx, y + h - self.offset[1]) + np.array([0.0, 0.5])
         if not (tr.rest_area and blob.area < 0.6 * tr.rest_area):  # what a hand hides is not its top
             tr.top = float((self.table_v - (y - self.offset[1])) / self.block_px)
         return tr.pos
+
+    def _kept_side(self, tr: Track, blob: Blob) -> float | None:
+        """The centre x (no offset) of a block at rest that shows narrower than its widest reading since it
+        last moved, with one side where that reading had it: something in front hides the other side (an arm
+        withdrawing past it), and the block is where that side says, not where its narrowed box's middle is. A
+        block pushed moves both its sides; one that shows whole is placed as it shows."""
+        if tr.moving or not self.block_px:
+            return None
+        x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
+        if tr.wide is None:
+            return None
+        left, right = tr.wide
+        full = right - left
+        if not 0.5 * full <= w < 0.85 * full:
+            return None
+        tol = 0.1 * self.block_px
+        at_left, at_right = abs(x - left) <= tol, abs(x + w - right) <= tol
+        if at_left == at_right:
+            return None
+        return x + full / 2 if at_left else x + w - full / 2
+
+    def _note_width(self, tr: Track, blob: Blob) -> None:
+        """Keep a block's widest reading while it is not moving (one block wide at most: never a region of
+        its colour merged with it)."""
+        if tr.moving or not self.block_px:
+            return
+        x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
+        if w <= 1.3 * self.block_px and (tr.wide is None or w > tr.wide[1] - tr.wide[0]):
+            tr.wide = (x, x + w)
 
     def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
         x, y, w, h = blob.bbox
@@ -544,9 +613,20 @@ class Tracker:
             pos = (np.array([tr.px[0], y + h]) - self.offset) / tr.unit
             tr.pos = pos
         tr.occluded = bool(tr.rest_area and blob.area < 0.6 * tr.rest_area)
+        if not candidate:
+            self._note_width(tr, blob)
         hist = tr.history
-        ref = hist[-self.still_lag] if len(hist) >= self.still_lag else (hist[0] if hist else pos)
-        change = float(_norm(pos - ref))
+        lag = self.still_lag
+        if len(hist) >= lag + 2:
+            # the median of three readings against the median of three ~0.12 s before, so that an edge that
+            # flickers by a few pixels in one frame (a textured block's grain under drifted light, a shaken
+            # camera's residue) never keeps a block from resting: a block moved is displaced in every one
+            now3 = _median_rows(np.array([pos, hist[-1], hist[-2]]))
+            ref3 = _median_rows(np.array([hist[-lag], hist[-lag - 1], hist[-lag - 2]]))
+            change = float(_norm(now3 - ref3))
+        else:
+            ref = hist[-lag] if len(hist) >= lag else (hist[0] if hist else pos)
+            change = float(_norm(pos - ref))
         tr.still = tr.still + 1 if change < 0.07 else 0
         hist.append(pos.copy())
         if candidate or tr.rest_pos is None or (tr.rest_anchor is None and not tr.occluded and not self.in_motion
@@ -566,6 +646,7 @@ class Tracker:
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
             tr.moving = True
+            tr.wide = None
 
     def _at_rest(self, t: Track) -> bool:
         """Still for the rest time, and if it moved: supported and released (all of it in view again:
@@ -580,11 +661,17 @@ class Tracker:
         return t.visible and any(o is not t and o.visible and o.still >= self.rest_frames
                                  and self._on(o.pos[0], o.pos[1], t, t.pos[1]) for o in self.tracks.values())
 
-    @staticmethod
-    def _released(t: Track) -> bool:
+    def _released(self, t: Track) -> bool:
         """In view with at least 70 % of its area at rest: no hand on it (side faces show or hide as a
-        block moves across the view, so not more)."""
-        return t.visible and (not t.rest_area or t.area >= 0.7 * t.rest_area)
+        block moves across the view, so not more); or in view with no region of the demonstrator's within a
+        quarter block of it (a textured block's grain passes less of its paint under a light drifted since
+        it rested: what hides it then is no hand)."""
+        if not t.visible:
+            return False
+        if not t.rest_area or t.area >= 0.7 * t.rest_area:
+            return True
+        q = 0.25 * (self.block_px or 0.0)
+        return not any(_overlaps(t.bbox, box, q) for box in self.segmenter.scene.mover_boxes())
 
     def _segment_motion(self, stamp: float):
         tracks = list(self.tracks.values())
