@@ -138,3 +138,15 @@ def test_the_last_block_set_down_rests_once_the_hand_has_gone_under_every_condit
     results = check_cases(videos, tmp_path / "models", vision)
     bad = [f"{r.case}: {r}" for r in results if not r.holds]
     assert len(results) == 2 and not bad, "\n".join(bad)
+
+
+def test_a_tower_a_red_glove_built_holds_when_its_top_reads_as_another_colour(tmp_path):
+    """Muted paint, a red glove, every webcam condition at once, `grid`: the tower's top block, set down
+    inside the region the glove is carried over by, reads as yellow more often than as its own orange under
+    the drifted light. It is still that block (its box where the block was seen), so it rests and the
+    tower's last carry ends."""
+    c = with_look(conditions_for("all", seed=11), "muted", "glove:red")
+    videos = film_set("drawn", c, (320, 240), tmp_path / "films", scenarios=("tower-of-three",))
+    results = check_cases(videos, tmp_path / "models", "grid")
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert len(results) == 1 and not bad, "\n".join(bad)

@@ -131,6 +131,12 @@ def _overlaps(a: tuple, b: tuple, margin: float) -> bool:
             and a[1] < b[1] + b[3] + margin and b[1] - margin < a[1] + a[3])
 
 
+def _same_box(a: tuple, b: tuple, margin: float) -> bool:
+    """Are boxes ``a`` and ``b`` (x, y, w, h) the same within ``margin`` on every side?"""
+    return (abs(a[0] - b[0]) <= margin and abs(a[1] - b[1]) <= margin
+            and abs(a[0] + a[2] - b[0] - b[2]) <= margin and abs(a[1] + a[3] - b[1] - b[3]) <= margin)
+
+
 def _hue_dist(a: float, b: float) -> float:
     return abs(((a - b + 90) % 180) - 90)
 
@@ -309,12 +315,16 @@ class Tracker:
     def _drifted(self, blob: Blob, mine: dict[str, list[Blob]]) -> Track | None:
         """The block that ``blob`` is though its colour reads as another's: a block with no region of its own
         colour this frame, of a hue within 12 of the blob's, whose box the blob's overlaps (within a quarter
-        block) — a wood-grain yellow under a light that turns it orange, read by fixed hue bins. Never the
-        demonstrator's region (a hand of a block's hue over the block it hides)."""
-        if blob.mover > 0.5 or not self.block_px:
+        block) — a wood-grain yellow under a light that turns it orange, read by fixed hue bins. In the
+        demonstrator's region (a hand of a block's hue over the block it hides), only a region that is the
+        block's box where it was seen (each side within a quarter block): a tower just built, still inside
+        the region the hand is carried over by."""
+        if not self.block_px:
             return None
+        q = 0.25 * self.block_px
         near = [t for t in self.tracks.values() if t.colour not in mine and t.bbox[2] > 0
-                and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, 0.25 * self.block_px)]
+                and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, q)
+                and (blob.mover <= 0.5 or _same_box(blob.bbox, t.bbox, q))]
         return min(near, key=lambda t: _hue_dist(t.hue, blob.hue)) if near else None
 
     def _left_behind(self, blobs: list[Blob]) -> None:
