@@ -127,7 +127,7 @@ def test_a_robot_arm_demonstrating_in_the_simulator_gives_the_paper_nets(tmp_pat
     assert len(results) == 6 and not bad, "\n".join(bad)
 
 
-@pytest.mark.parametrize("vision", ["som", "grid"])
+@pytest.mark.parametrize("vision", ["som", pytest.param("grid", marks=pytest.mark.slow)])
 def test_the_last_block_set_down_rests_once_the_hand_has_gone_under_every_condition(tmp_path, vision):
     """Wood grain carried by a hand under every webcam condition at once (light drift, shake, shadows,
     clutter, pauses): the last block of the 3-block task and of the two stacks is set down and the hand
@@ -150,3 +150,17 @@ def test_a_tower_a_red_glove_built_holds_when_its_top_reads_as_another_colour(tm
     results = check_cases(videos, tmp_path / "models", "grid")
     bad = [f"{r.case}: {r}" for r in results if not r.holds]
     assert len(results) == 1 and not bad, "\n".join(bad)
+
+
+def test_a_slow_tap_and_a_hand_whose_skin_reads_as_a_blocks_colour_under_every_condition(tmp_path):
+    """Muted paint carried by a hand under every webcam condition at once, `grid`: the tap pushes the block
+    0.13 block along over half a second, its readings never farther than 0.1 block from their median (it
+    was taken for a pause in the hand's path and the motion lost); and the hand's skin reads as the orange
+    block's colour while the block itself reads as yellow (the block was lost to the hand and a yellow
+    block grew in its place). Both demonstrations of the 2-block task with its tap, and the tower."""
+    c = with_look(conditions_for("all", seed=11), "muted", "hand")
+    videos = film_set("drawn", c, (320, 240), tmp_path / "films",
+                      scenarios=("2block-exact", "2block-tap", "tower-of-three"))
+    results = check_cases(videos, tmp_path / "models", "grid")
+    bad = [f"{r.case}: {r}" for r in results if not r.holds]
+    assert len(results) == 5 and not bad, "\n".join(bad)

@@ -275,3 +275,25 @@ def test_a_block_half_hidden_by_an_arm_in_front_stays_where_its_other_side_says(
             xs.append(float(tr.tracks["green"].pos[0]))
     assert not segments and not tr.tracks["green"].moving
     assert max(xs) - min(xs) < 0.05, (min(xs), max(xs))
+
+
+def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():
+    """A block held still in mid-air for half a second (its readings scattering by a few hundredths) is a
+    pause: the path keeps one frame of it. A block pushed 0.14 block along over half a second, its readings
+    within 0.1 block of their median all the way, progresses: none of it is a pause."""
+    import numpy as np
+
+    from demonet.contract import messages as m
+    from demonet.vision.tracker import Tracker
+    from demonet_vision_som.backend import SomLabeller
+
+    tr = Tracker(SomLabeller(), learn=True)
+    tr.dt = 1 / 30
+    rng = np.random.default_rng(3)
+    lift = [(0.0, 0.5 + 0.1 * k) for k in range(6)]
+    held = [(0.02 * rng.standard_normal(), 1.1 + 0.02 * rng.standard_normal()) for _ in range(15)]
+    put = [(0.3 * k, 1.1) for k in range(1, 6)]
+    path = [m.TrajectoryPoint(i / 30, x, y) for i, (x, y) in enumerate(lift + held + put)]
+    assert len(tr._without_pauses(path)) == len(lift) + 1 + len(put)
+    push = [m.TrajectoryPoint(i / 30, 0.03 + 0.14 * i / 16 + 0.02 * rng.standard_normal(), 0.5) for i in range(17)]
+    assert len(tr._without_pauses(push)) == len(push)

@@ -314,15 +314,20 @@ class Tracker:
 
     def _drifted(self, blob: Blob, mine: dict[str, list[Blob]]) -> Track | None:
         """The block that ``blob`` is though its colour reads as another's: a block with no region of its own
-        colour this frame, of a hue within 12 of the blob's, whose box the blob's overlaps (within a quarter
-        block) — a wood-grain yellow under a light that turns it orange, read by fixed hue bins. In the
+        colour this frame (but the demonstrator's, away from it: a hand whose skin reads as the block's
+        colour), of a hue within 12 of the blob's, whose box the blob's overlaps (within a quarter block) — a
+        wood-grain yellow under a light that turns it orange, read by fixed hue bins. In the
         demonstrator's region (a hand of a block's hue over the block it hides), only a region that is the
         block's box where it was seen (each side within a quarter block): a tower just built, still inside
         the region the hand is carried over by."""
         if not self.block_px:
             return None
         q = 0.25 * self.block_px
-        near = [t for t in self.tracks.values() if t.colour not in mine and t.bbox[2] > 0
+
+        def unseen(t: Track) -> bool:
+            return not any(b.mover <= 0.5 or _overlaps(b.bbox, t.bbox, q) for b in mine.get(t.colour, ()))
+
+        near = [t for t in self.tracks.values() if unseen(t) and t.bbox[2] > 0
                 and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, q)
                 and (blob.mover <= 0.5 or _same_box(blob.bbox, t.bbox, q))]
         return min(near, key=lambda t: _hue_dist(t.hue, blob.hue)) if near else None
@@ -832,9 +837,18 @@ class Tracker:
         hesitated along it. A pause becomes one frame interval; slow stretches of the path stay.
         "Still" is every reading within ``still`` blocks of the stretch's median (a held block's
         readings scatter by a few hundredths of a block as the hand covers it; the threshold is
-        the one a resting block must move by to count as moved)."""
+        the one a resting block must move by to count as moved), and its first and last three readings
+        within half that of each other: a block pushed slowly along (a tap of 0.15 block over half a
+        second) is in no pause, though its readings stay that close to their median."""
         if len(traj) < 3:
             return traj
+
+        def progressed(a: int, b: int) -> bool:
+            first, last = traj[a:min(a + 3, b + 1)], traj[max(b - 2, a):b + 1]
+            fx, fy = float(np.median([p.x for p in first])), float(np.median([p.y for p in first]))
+            lx, ly = float(np.median([p.x for p in last])), float(np.median([p.y for p in last]))
+            return bool(np.hypot(lx - fx, ly - fy) >= still / 2)
+
         out: list[m.TrajectoryPoint] = []
         shift = 0.0
         i = 0
@@ -847,7 +861,7 @@ class Tracker:
                 if max(np.hypot(x - cx, y - cy) for x, y in zip(xs, ys)) >= still:
                     break
                 j += 1
-            if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1:
+            if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1 and not progressed(i, j):
                 out.append(m.TrajectoryPoint(traj[i].t - shift, traj[i].x, traj[i].y))
                 shift += traj[j + 1].t - traj[i].t - self.dt  # the next point comes one interval later
                 i = j + 1
