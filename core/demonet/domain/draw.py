@@ -92,19 +92,26 @@ def reachability_graph(net: PetriNet, marking: Mapping[str, int] | None = None,
 
 def write_pictures(net: PetriNet, out_dir: Path, marking: Mapping[str, int] | None = None) -> list[Path]:
     """net.svg, net.png, reachability.svg, reachability.png (and their .dot sources)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from .files import atomic_write
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    jobs = []
     for stem, graph in (("net", net_graph(net, marking)), ("reachability", reachability_graph(net, marking))):
         (out_dir / f"{stem}.dot").write_text(graph.source)
-        for fmt in ("svg", "png"):
-            try:
-                data = graph.pipe(format=fmt)
-            except graphviz.ExecutableNotFound:
-                raise RuntimeError("Graphviz's `dot` is not installed (Debian package graphviz; `make` installs it)") from None
-            path = out_dir / f"{stem}.{fmt}"
-            from .files import atomic_write
+        jobs += [(graph, fmt, out_dir / f"{stem}.{fmt}") for fmt in ("svg", "png")]
 
-            atomic_write(path, data)
-            written.append(path)
-    return written
+    def draw(job) -> bytes:
+        graph, fmt, _path = job
+        try:
+            return graph.pipe(format=fmt)
+        except graphviz.ExecutableNotFound:
+            raise RuntimeError("Graphviz's `dot` is not installed (Debian package graphviz; `make` installs it)") from None
+
+    with ThreadPoolExecutor(len(jobs)) as pool:  # four `dot` processes at once, not one after another
+        pictures = list(pool.map(draw, jobs))
+    for (_graph, _fmt, path), data in zip(jobs, pictures):
+        atomic_write(path, data)
+    return [path for _graph, _fmt, path in jobs]
