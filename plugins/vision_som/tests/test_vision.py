@@ -297,3 +297,37 @@ def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():
     assert len(tr._without_pauses(path)) == len(lift) + 1 + len(put)
     push = [m.TrajectoryPoint(i / 30, 0.03 + 0.14 * i / 16 + 0.02 * rng.standard_normal(), 0.5) for i in range(17)]
     assert len(tr._without_pauses(push)) == len(push)
+
+
+@pytest.mark.parametrize("size,scale", [((320, 240), 1), ((640, 480), 2), ((1280, 720), 4)])
+def test_what_the_hand_left_behind_is_released_and_a_hand_holding_a_block_is_not(size, scale):
+    """The demonstrator's region carried over apart from the border: a hand's worth of it around a tracked
+    block is the demonstrator still (at every frame size: the mask is the segmented image's, ``scale``
+    times smaller than the frame); a region that is the block and no more is what the hand left behind."""
+    import numpy as np
+
+    from demonet.vision.segment import Blob, Scene
+    from demonet.vision.tracker import Track, Tracker
+
+    class One:
+        def match(self, b):
+            return "red"
+
+    def left(region):  # region: frame pixels (x, y, w, h) of the carried mask
+        tr = Tracker(One())
+        tr.block_px = 40.0
+        tr.tracks = {"red": Track(id=1, colour="red", bbox=(144.0, 152.0, 40.0, 40.0))}
+        k = 2 * scale
+        half = np.zeros((size[1] // k, size[0] // k), np.uint8)
+        x, y, w, h = (v // k for v in region)
+        half[y:y + h, x:x + w] = 255
+        mover = np.repeat(np.repeat(half, 2, 0), 2, 1)
+        tr.segmenter.scene = Scene(mover=mover, mover_half=half, ycc=np.zeros((*mover.shape, 3), np.uint8),
+                                   scale=scale)
+        held = Blob(hue=0.0, lab=(0, 0), bbox=(144.0, 152.0, 40.0, 40.0), area=1600.0, centroid=(164.0, 172.0),
+                    mover=1.0)
+        tr._left_behind([held])
+        return held.mover == 0.0, bool(tr.segmenter.scene.mover_boxes())
+
+    assert left((104, 104, 120, 120)) == (False, True)  # a hand around the block
+    assert left((144, 152, 40, 40)) == (True, False)  # the block alone (its box on the mask's grid)

@@ -109,7 +109,8 @@ class Track:
     blob: Blob | None = None
     rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
     full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
-    wide: tuple[float, float] | None = None  # its widest reading's sides since it last moved (image x, no offset)
+    wide: tuple[float, float, float] | None = None  # its widest reading since it last moved: sides, centre (image x,
+    # no offset)
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
@@ -272,6 +273,7 @@ class Tracker:
             tr = self._drifted(blob, mine)
             if tr is not None:
                 rest.remove(blob)
+                rest.extend(mine.get(tr.colour, ()))  # (the demonstrator's regions of its colour, away from it)
                 mine[tr.colour] = [blob]
         for label, options in mine.items():
             # a colour may show twice (the block, and a glove of its colour): the block is the region
@@ -324,8 +326,9 @@ class Tracker:
             return None
         q = 0.25 * self.block_px
 
-        def unseen(t: Track) -> bool:
-            return not any(b.mover <= 0.5 or _overlaps(b.bbox, t.bbox, q) for b in mine.get(t.colour, ()))
+        def unseen(t: Track) -> bool:  # (a block in motion: no region of its colour at all)
+            own = mine.get(t.colour, ())
+            return not own if t.moving else not any(b.mover <= 0.5 or _overlaps(b.bbox, t.bbox, q) for b in own)
 
         near = [t for t in self.tracks.values() if unseen(t) and t.bbox[2] > 0
                 and _hue_dist(t.hue, blob.hue) <= 12 and _overlaps(blob.bbox, t.bbox, q)
@@ -338,32 +341,49 @@ class Tracker:
         outside the tracked blocks' regions in it (a shadow's sliver) — is what the demonstrator left behind,
         not the demonstrator: a hand that put a block down and withdrew (nothing else of the demonstrator's
         within half a block). Its blocks are no longer the demonstrator's, and it is not carried on. (A hand
-        resting on a block, a glove of its colour beside it, an arm: more of it lies beyond the blocks.)"""
+        resting on a block, a glove of its colour beside it, an arm: more of it lies beyond the blocks.) A
+        region inside counts as a block only where its track was (within half a block) and at most a block
+        and a half in area: a glove of a block's colour is none."""
         if not self.tracks or not self.block_px:
             return
         scene = self.segmenter.scene
         if scene.ycc is None or scene.mover is None:
             return
+        k = scene.scale  # the mask is the segmented image's: frame pixels / k
         h, w = scene.mover.shape
-        edge = 2 * scene.scale  # (the half-size mask's pixels)
-        for box in list(scene.mover_boxes()):
-            x, y, bw, bh = (int(round(v)) for v in box)
-            if x <= edge or y <= edge or x + bw >= w - edge or y + bh >= h - edge:
+        edge = 2  # (the half-size mask's pixels, in the mask's)
+        bp = self.block_px
+        boxes = scene.mover_boxes()  # frame pixels
+        for box in list(boxes):
+            x0, y0 = int(box[0] // k), int(box[1] // k)
+            x1, y1 = int(-(-(box[0] + box[2]) // k)), int(-(-(box[1] + box[3]) // k))
+            if x0 <= edge or y0 <= edge or x1 >= w - edge or y1 >= h - edge:
                 continue  # reaching in from the border
-            if any(other != box and _overlaps(other, box, 0.5 * self.block_px) for other in scene.mover_boxes()):
+            if any(other != box and _overlaps(other, box, 0.5 * bp) for other in boxes):
                 continue  # the rest of the demonstrator is beside it (an arm that the table's edge cuts in two)
             inside = [b for b in blobs if b.mover > 0.5 and _overlaps(b.bbox, box, 0.0)]
-            if not inside or any(self.labeller.match(b) not in self.tracks for b in inside):
+            if not inside:
                 continue
-            rest = scene.mover[y:y + bh, x:x + bw] > 0
+            if not all(self._its_block(b) for b in inside):
+                continue
+            rest = scene.mover[y0:y1, x0:x1] > 0
             for b in inside:
-                bx, by, bbw, bbh = (int(round(v)) for v in b.bbox)
-                rows = slice(max(0, by - y - edge), max(0, by + bbh - y + edge))
-                rest[rows, max(0, bx - x - edge):max(0, bx + bbw - x + edge)] = False
-            if int(rest.sum()) < LEFT_BEHIND * self.block_px ** 2:
+                bx0, by0 = int(b.bbox[0] // k) - x0 - edge, int(b.bbox[1] // k) - y0 - edge
+                bx1 = int(-(-(b.bbox[0] + b.bbox[2]) // k)) - x0 + edge
+                by1 = int(-(-(b.bbox[1] + b.bbox[3]) // k)) - y0 + edge
+                rest[max(0, by0):max(0, by1), max(0, bx0):max(0, bx1)] = False
+            if int(rest.sum()) * k * k < LEFT_BEHIND * bp ** 2:
                 for b in inside:
                     b.mover = 0.0
                 self.segmenter.release(box)
+
+    def _its_block(self, blob: Blob) -> bool:
+        """Is ``blob`` a tracked block as it stands: its colour's, where that block was seen (within half a
+        block), no larger than a block and a half?"""
+        t = self.tracks.get(self.labeller.match(blob) or "")
+        bp = self.block_px or 0.0
+        return (t is not None and t.bbox[2] > 0 and blob.area <= 1.5 * bp * bp
+                and _overlaps(blob.bbox, t.bbox, 0.5 * bp))
 
     def _warn_unseen(self, rest: list[Blob]) -> None:
         """When the first states go out: the compact coloured regions of that frame that are no object
@@ -579,14 +599,15 @@ class Tracker:
     def _kept_side(self, tr: Track, blob: Blob) -> float | None:
         """The centre x (no offset) of a block at rest that shows narrower than its widest reading since it
         last moved, with one side where that reading had it: something in front hides the other side (an arm
-        withdrawing past it), and the block is where that side says, not where its narrowed box's middle is. A
-        block pushed moves both its sides; one that shows whole is placed as it shows."""
+        withdrawing past it), and the block is where that side says (as far from it as the block's centre was
+        then), not where its narrowed box's middle is. A block pushed moves both its sides; one that shows
+        whole is placed as it shows."""
         if tr.moving or not self.block_px:
             return None
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if tr.wide is None:
             return None
-        left, right = tr.wide
+        left, right, centre = tr.wide
         full = right - left
         if not 0.5 * full <= w < 0.85 * full:
             return None
@@ -594,16 +615,17 @@ class Tracker:
         at_left, at_right = abs(x - left) <= tol, abs(x + w - right) <= tol
         if at_left == at_right:
             return None
-        return x + full / 2 if at_left else x + w - full / 2
+        return x + (centre - left) if at_left else x + w - (right - centre)
 
     def _note_width(self, tr: Track, blob: Blob) -> None:
-        """Keep a block's widest reading while it is not moving (one block wide at most: never a region of
-        its colour merged with it)."""
+        """Keep a block's widest reading while it is not moving, and where its centre was then (a block and
+        a third wide at most: a block seen a little from the side, never a region of its colour merged with
+        it)."""
         if tr.moving or not self.block_px:
             return
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if w <= 1.3 * self.block_px and (tr.wide is None or w > tr.wide[1] - tr.wide[0]):
-            tr.wide = (x, x + w)
+            tr.wide = (x, x + w, self._centre_x(blob) - self.offset[0])
 
     def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
         x, y, w, h = blob.bbox
@@ -844,6 +866,15 @@ class Tracker:
             return traj
 
         def progressed(a: int, b: int) -> bool:
+            # the stretch's core (from its first reading within half the threshold of its median to its
+            # last): a hand slowing into a hold and setting off again has its first and last readings
+            # apart, the hold between them does not
+            cx = float(np.median([p.x for p in traj[a:b + 1]]))
+            cy = float(np.median([p.y for p in traj[a:b + 1]]))
+            core = [k for k in range(a, b + 1) if np.hypot(traj[k].x - cx, traj[k].y - cy) < still / 2]
+            if len(core) < 2 or traj[core[-1]].t - traj[core[0]].t <= pause:
+                return True
+            a, b = core[0], core[-1]
             first, last = traj[a:min(a + 3, b + 1)], traj[max(b - 2, a):b + 1]
             fx, fy = float(np.median([p.x for p in first])), float(np.median([p.y for p in first]))
             lx, ly = float(np.median([p.x for p in last])), float(np.median([p.y for p in last]))
