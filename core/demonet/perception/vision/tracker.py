@@ -109,8 +109,7 @@ class Track:
     blob: Blob | None = None
     rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
     full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
-    wide: tuple[float, float, float] | None = None  # its widest reading since it last moved: sides, centre (image x,
-    # no offset)
+    wide: tuple[float, float] | None = None  # its widest reading's sides since it last moved (image x, no offset)
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
@@ -599,15 +598,17 @@ class Tracker:
     def _kept_side(self, tr: Track, blob: Blob) -> float | None:
         """The centre x (no offset) of a block at rest that shows narrower than its widest reading since it
         last moved, with one side where that reading had it: something in front hides the other side (an arm
-        withdrawing past it), and the block is where that side says (as far from it as the block's centre was
-        then), not where its narrowed box's middle is. A block pushed moves both its sides; one that shows
-        whole is placed as it shows."""
+        withdrawing past it), and the block is where that side says (half that reading's width from it), not
+        where its narrowed box's middle is. A block pushed moves both its sides; one that shows whole is placed
+        as it shows. (Not as far from the side as its centre was then: that centre may be its front face's
+        bottom edge's, which a hand in front hides in part, and the block's place then flickered by a fifth
+        of a block under an arm withdrawing past it.)"""
         if tr.moving or not self.block_px:
             return None
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if tr.wide is None:
             return None
-        left, right, centre = tr.wide
+        left, right = tr.wide
         full = right - left
         if not 0.5 * full <= w < 0.85 * full:
             return None
@@ -615,17 +616,16 @@ class Tracker:
         at_left, at_right = abs(x - left) <= tol, abs(x + w - right) <= tol
         if at_left == at_right:
             return None
-        return x + (centre - left) if at_left else x + w - (right - centre)
+        return x + full / 2 if at_left else x + w - full / 2
 
     def _note_width(self, tr: Track, blob: Blob) -> None:
-        """Keep a block's widest reading while it is not moving, and where its centre was then (a block and
-        a third wide at most: a block seen a little from the side, never a region of its colour merged with
-        it)."""
+        """Keep a block's widest reading while it is not moving (a block and a third wide at most: a block
+        seen a little from the side, never a region of its colour merged with it)."""
         if tr.moving or not self.block_px:
             return
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if w <= 1.3 * self.block_px and (tr.wide is None or w > tr.wide[1] - tr.wide[0]):
-            tr.wide = (x, x + w, self._centre_x(blob) - self.offset[0])
+            tr.wide = (x, x + w)
 
     def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
         x, y, w, h = blob.bbox
