@@ -280,7 +280,7 @@ def test_a_block_half_hidden_by_an_arm_in_front_stays_where_its_other_side_says(
 def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():
     """A block held still in mid-air for half a second (its readings scattering by a few hundredths) is a
     pause: the path keeps one frame of it. A block pushed 0.14 block along over half a second, its readings
-    within 0.1 block of their median all the way, progresses: none of it is a pause."""
+    within 0.1 block of their median all the way, would be all pause: its path is all of it."""
     import numpy as np
 
     from demonet.contract import messages as m
@@ -296,7 +296,7 @@ def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():
     path = [m.TrajectoryPoint(i / 30, x, y) for i, (x, y) in enumerate(lift + held + put)]
     assert len(tr._without_pauses(path)) == len(lift) + 1 + len(put)
     push = [m.TrajectoryPoint(i / 30, 0.03 + 0.14 * i / 16 + 0.02 * rng.standard_normal(), 0.5) for i in range(17)]
-    assert len(tr._without_pauses(push)) == len(push)
+    assert len(tr._motion_path(push)) == len(push)
 
 
 @pytest.mark.parametrize("size,scale", [((320, 240), 1), ((640, 480), 2), ((1280, 720), 4)])

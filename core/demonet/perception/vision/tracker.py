@@ -845,7 +845,7 @@ class Tracker:
         moved = max(disp, key=disp.get)
         if disp[moved] < self.move_threshold * 0.8 or not self.before:
             return None  # it settled back where it was: jitter, not a motion
-        traj = self._without_pauses(self.trajectory.get(moved, []))
+        traj = self._motion_path(self.trajectory.get(moved, []))
         if len(traj) < 3:
             return None
         changes = [m.ObjectChange(t.colour, self.before.get(t.colour, t.state), t.state)
@@ -859,27 +859,9 @@ class Tracker:
         hesitated along it. A pause becomes one frame interval; slow stretches of the path stay.
         "Still" is every reading within ``still`` blocks of the stretch's median (a held block's
         readings scatter by a few hundredths of a block as the hand covers it; the threshold is
-        the one a resting block must move by to count as moved), and its first and last three readings
-        within half that of each other: a block pushed slowly along (a tap of 0.15 block over half a
-        second) is in no pause, though its readings stay that close to their median."""
+        the one a resting block must move by to count as moved)."""
         if len(traj) < 3:
             return traj
-
-        def progressed(a: int, b: int) -> bool:
-            # the stretch's core (from its first reading within half the threshold of its median to its
-            # last): a hand slowing into a hold and setting off again has its first and last readings
-            # apart, the hold between them does not
-            cx = float(np.median([p.x for p in traj[a:b + 1]]))
-            cy = float(np.median([p.y for p in traj[a:b + 1]]))
-            core = [k for k in range(a, b + 1) if np.hypot(traj[k].x - cx, traj[k].y - cy) < still / 2]
-            if len(core) < 2 or traj[core[-1]].t - traj[core[0]].t <= pause:
-                return True
-            a, b = core[0], core[-1]
-            first, last = traj[a:min(a + 3, b + 1)], traj[max(b - 2, a):b + 1]
-            fx, fy = float(np.median([p.x for p in first])), float(np.median([p.y for p in first]))
-            lx, ly = float(np.median([p.x for p in last])), float(np.median([p.y for p in last]))
-            return bool(np.hypot(lx - fx, ly - fy) >= still / 2)
-
         out: list[m.TrajectoryPoint] = []
         shift = 0.0
         i = 0
@@ -892,7 +874,7 @@ class Tracker:
                 if max(np.hypot(x - cx, y - cy) for x, y in zip(xs, ys)) >= still:
                     break
                 j += 1
-            if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1 and not progressed(i, j):
+            if j > i and traj[j].t - traj[i].t > pause and j < len(traj) - 1:
                 out.append(m.TrajectoryPoint(traj[i].t - shift, traj[i].x, traj[i].y))
                 shift += traj[j + 1].t - traj[i].t - self.dt  # the next point comes one interval later
                 i = j + 1
@@ -901,6 +883,13 @@ class Tracker:
                 out.append(m.TrajectoryPoint(traj[k].t - shift, traj[k].x, traj[k].y))
             i = j + 1
         return out
+
+    def _motion_path(self, traj: list[m.TrajectoryPoint]) -> list[m.TrajectoryPoint]:
+        """A motion's path without its pauses; or all of it where that would leave fewer than three readings: a
+        block pushed slowly along (a tap of 0.13 block over half a second) has every reading within the pause
+        threshold of their median, and is a push, not a pause."""
+        short = self._without_pauses(traj)
+        return short if len(short) >= 3 else traj
 
     def _label_states(self) -> None:
         """A state is (location, relation). A block standing on one block is where that block is (its
