@@ -99,6 +99,12 @@ class Scene:
                 if stats[j, cv2.CC_STAT_AREA] >= 0.001 * self.mover.size]
 
 
+def grid_box(box: tuple[float, float, float, float], k: int) -> tuple[int, int, int, int]:
+    """A box (x, y, w, h in frame pixels) on a mask ``k`` times smaller: (x0, y0, x1, y1), every cell it
+    touches."""
+    return (int(box[0] // k), int(box[1] // k), int(-(-(box[0] + box[2]) // k)), int(-(-(box[1] + box[3]) // k)))
+
+
 def white_balance(bgr: np.ndarray) -> tuple[np.ndarray, float]:
     """The frame white-balanced on its background (grey world on per-channel medians), and the
     background's median brightness."""
@@ -228,15 +234,13 @@ class Segmenter:
         sc = self.scene
         if sc.mover_half is None:
             return
-        k = 2 * sc.scale
-        x0, y0 = int(box[0] // k), int(box[1] // k)
-        x1, y1 = int(-(-(box[0] + box[2]) // k)), int(-(-(box[1] + box[3]) // k))
+        x0, y0, x1, y1 = grid_box(box, 2 * sc.scale)
         sc.mover_half = sc.mover_half.copy()
         sc.mover_half[y0:y1, x0:x1] = 0
         self.prev_mover = sc.mover_half
-        if sc.mover is not None:
+        if sc.mover is not None:  # (twice the half-size mask's)
             sc.mover = sc.mover.copy()
-            sc.mover[y0 * k // sc.scale:y1 * k // sc.scale, x0 * k // sc.scale:x1 * k // sc.scale] = 0
+            sc.mover[2 * y0:2 * y1, 2 * x0:2 * x1] = 0
         sc.boxes = [b for b in sc.mover_boxes() if tuple(b) != tuple(box)]
 
     @staticmethod

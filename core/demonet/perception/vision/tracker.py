@@ -45,7 +45,7 @@ import numpy as np
 
 from demonet.contract import messages as m
 
-from .segment import Blob, Segmenter, _median_rows, segment
+from .segment import Blob, Segmenter, _median_rows, grid_box, segment
 
 log = logging.getLogger("demonet.vision")
 
@@ -354,8 +354,7 @@ class Tracker:
         bp = self.block_px
         boxes = scene.mover_boxes()  # frame pixels
         for box in list(boxes):
-            x0, y0 = int(box[0] // k), int(box[1] // k)
-            x1, y1 = int(-(-(box[0] + box[2]) // k)), int(-(-(box[1] + box[3]) // k))
+            x0, y0, x1, y1 = grid_box(box, k)
             if x0 <= edge or y0 <= edge or x1 >= w - edge or y1 >= h - edge:
                 continue  # reaching in from the border
             if any(other != box and _overlaps(other, box, 0.5 * bp) for other in boxes):
@@ -367,10 +366,9 @@ class Tracker:
                 continue
             rest = scene.mover[y0:y1, x0:x1] > 0
             for b in inside:
-                bx0, by0 = int(b.bbox[0] // k) - x0 - edge, int(b.bbox[1] // k) - y0 - edge
-                bx1 = int(-(-(b.bbox[0] + b.bbox[2]) // k)) - x0 + edge
-                by1 = int(-(-(b.bbox[1] + b.bbox[3]) // k)) - y0 + edge
-                rest[max(0, by0):max(0, by1), max(0, bx0):max(0, bx1)] = False
+                bx0, by0, bx1, by1 = grid_box(b.bbox, k)
+                rows = slice(max(0, by0 - y0 - edge), max(0, by1 - y0 + edge))
+                rest[rows, max(0, bx0 - x0 - edge):max(0, bx1 - x0 + edge)] = False
             if int(rest.sum()) * k * k < LEFT_BEHIND * bp ** 2:
                 for b in inside:
                     b.mover = 0.0
@@ -605,9 +603,9 @@ class Tracker:
         of a block under an arm withdrawing past it.)"""
         if tr.moving or not self.block_px:
             return None
-        x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if tr.wide is None:
             return None
+        x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         left, right = tr.wide
         full = right - left
         if not 0.5 * full <= w < 0.85 * full:
