@@ -26,9 +26,11 @@ class Cell:
     """`demonet launch` of a router and the vision, motion, learner and planner stages, in one cell."""
 
     def __init__(self, demonet_cmd, tmp: Path, name: str = "k", zenoh_config: dict | None = None,
-                 source: str | None = None):
+                 source: str | None = None, vision_later: bool = False):
         """``zenoh_config``: a zenoh config (as a dict) for every stage of the cell, beside connect;
-        ``source``: a recording the launch plays too, as a source stage of its own."""
+        ``source``: a recording the launch plays too, as a source stage of its own; ``vision_later``: the
+        vision is no stage of the launch but started by :meth:`start_vision` (a source waits for it, so a
+        test can be ready for the frames before any is answered)."""
         self.cmd, self.tmp, self.name = demonet_cmd, tmp, name
         tmp.mkdir(parents=True, exist_ok=True)
         self.router = f"tcp/127.0.0.1:{free_port()}"
@@ -40,7 +42,8 @@ class Cell:
         doc = {"cell": name, "router": {"listen": [self.router]}, "bus": bus,
                "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
                "stages": [{"stage": s, "impl": i} for s, i in
-                          (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))]}
+                          (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))
+                          if not (vision_later and s == "vision")]}
         if source is not None:  # a recording's name in tests/data, or a video file's path
             video = str(source).endswith((".mp4", ".avi", ".mkv"))
             doc["stages"].append({"stage": "source", "impl": "video" if video else "mcap",
@@ -49,8 +52,17 @@ class Cell:
         self.log = open(tmp / "launch.log", "w")
         self.proc = subprocess.Popen([*demonet_cmd, "launch", str(tmp / "cell.yaml")], stdout=self.log,
                                      stderr=self.log, start_new_session=True)
+        self.vision: subprocess.Popen | None = None
         self.bus = Bus(BusConfig(connect=[self.router]), cell=name)
-        assert self.bus.wait_alive(list(STAGES), timeout=60), f"{self.bus.alive()}; see {tmp / 'launch.log'}"
+        want = ([s for s in STAGES if s != "vision"] + ["source"]) if vision_later else list(STAGES)
+        assert self.bus.wait_alive(want, timeout=60), f"{self.bus.alive()}; see {tmp / 'launch.log'}"
+
+    def start_vision(self) -> None:
+        """The vision stage (som), as the launch would run it but by this test, so never restarted."""
+        self.vision = subprocess.Popen([*self.cmd, "run", "vision", "--cell", self.name, "--name", "vision",
+                                        "--connect", self.router, "--impl", "som", "--model", str(self.model)],
+                                       stdout=self.log, stderr=self.log)
+        assert self.bus.wait_alive(["vision"], timeout=60), f"{self.bus.alive()}; see {self.tmp / 'launch.log'}"
 
     def pid(self, stage: str) -> int:
         """The process of a stage (found by its command line; launch starts it as `demonet run STAGE`), or
@@ -69,6 +81,13 @@ class Cell:
 
     def close(self) -> None:
         self.bus.close()
+        if self.vision is not None:
+            self.vision.terminate()
+            try:
+                self.vision.wait(15)
+            except subprocess.TimeoutExpired:
+                self.vision.kill()
+                self.vision.wait(15)
         os.killpg(self.proc.pid, signal.SIGTERM)
         try:
             self.proc.wait(15)
@@ -112,13 +131,19 @@ def run_with_kill(demonet_cmd, tmp: Path, stage: str | None, seed: int, recordin
     video = str(recording).endswith((".mp4", ".avi", ".mkv"))
     demo = Path(recording).stem if video else recording
     if stage == "source" or video:
-        cell = Cell(demonet_cmd, tmp, source=recording)
+        # a killed source: the vision starts once the source's process is known and the observations are
+        # subscribed, so the source cannot have played its file through before the kill (on a loaded machine it
+        # did, 304 frames in a second or two, while the other stages were still coming up)
+        later = stage == "source"
+        cell = Cell(demonet_cmd, tmp, source=recording, vision_later=later)
         obs = cell.bus.subscribe(cell.bus.keys.observations)
         try:
             if stage is not None:
-                # the kill point by the frames' own numbers: the source may have begun before this subscription,
-                # and counting what arrives let it finish first on a loaded machine (the process gone at the kill)
+                # the kill point by the frames' own numbers (the source may have begun before this subscription
+                # when it is not the one killed), early enough that a reader behind the frames is not too late
                 pid, at = cell.pid(stage), min(at, 150)
+                if later:
+                    cell.start_vision()
                 while (item := obs.get(timeout=10)) is not None:
                     if m.decode(m.Observations, item[1]).seq >= at:
                         break
