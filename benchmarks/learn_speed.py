@@ -5,7 +5,9 @@
 
 The 3-block demonstration filmed by the simulator at 640x480 and 320x240, and drawn by the OpenCV
 renderer under every webcam condition at 640x480; each learned ``--runs`` times by the CLI in its own
-process; medians. Target: at most 0.2 x the video's length. ``--videos DIR`` keeps the films there (and
+process; medians. Target: at most 0.2 x the video's length. Each checkout's sources are compiled to bytecode
+first, as `make` leaves them (where PYTHONDONTWRITEBYTECODE is set, a `demonet` process would otherwise compile
+them again every time it starts). ``--videos DIR`` keeps the films there (and
 films only what is missing). ``--vs TREE``: another checkout of demonet (``git worktree add TREE REV``)
 learns the same videos in turn with this one, run for run (its ``core``, ``plugins/*`` and ``examples/*``
 first on ``PYTHONPATH``, the same virtualenv), and both medians are printed side by side: a comparison
@@ -57,6 +59,10 @@ def main() -> int:
     args = ap.parse_args()
     exe = str(Path(sys.executable).parent / "demonet")
     trees = [("this", tree_env(HERE))] + ([(str(args.vs), tree_env(args.vs.resolve()))] if args.vs else [])
+    for tree in [HERE] + ([args.vs.resolve()] if args.vs else []):  # their bytecode, as `make` leaves it
+        subprocess.run([sys.executable, "-m", "compileall", "-q", "-j", "0",
+                        *(str(tree / d) for d in ("core", "kit", "plugins", "examples") if (tree / d).is_dir())],
+                       check=True, stdout=subprocess.DEVNULL)
     head = "".join(f"{'learn: ' + name:>26}{'ratio':>7}{'CPU':>8}" for name, _ in trees)
     print(f"{'video':<34}{'length':>8}{head}   (medians of {args.runs}; CPU: user + system seconds)")
     with tempfile.TemporaryDirectory() as tmp:
