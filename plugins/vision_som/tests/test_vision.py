@@ -277,6 +277,62 @@ def test_a_block_half_hidden_by_an_arm_in_front_stays_where_its_other_side_says(
     assert max(xs) - min(xs) < 0.05, (min(xs), max(xs))
 
 
+def _put_down_and_tap(i: int):
+    """A grey arm from the top carries the red block from x 60 to 140 (frames 60-89) and stays on its right
+    quarter as it lets go (to frame 110), then withdraws to the right (to 130); from frame 150 a hand comes
+    down beside the block's right side and pushes it 5 px (a sixth of a block) to the left, then goes."""
+    import numpy as np
+
+    img = np.full((240, 320, 3), (150, 160, 165), np.uint8)
+    img[60:240] = (120, 135, 150)
+    img[120:150, 220:250] = (40, 170, 40)
+    arm = None
+    x: int | None = 60
+    if 40 <= i < 60:
+        arm = (65, 85, 0, min(120, 63 + 3 * (i - 40)))
+    elif 60 <= i < 90:
+        f = (i - 60) / 29
+        cx, lift = int(round(60 + 80 * f)), int(round(30 * np.sin(np.pi * f)))
+        img[120 - lift:150 - lift, cx:cx + 30] = (30, 30, 200)
+        arm, x = (cx + 5, cx + 25, 0, 120 - lift), None
+    elif i >= 90:
+        x = 140 if i < 160 else 140 - min(5, (i - 160) // 2)
+    if x is not None:
+        img[120:150, x:x + 30] = (30, 30, 200)
+    if 90 <= i < 130:
+        a0 = 162 + (0 if i < 110 else 2 * (i - 110))
+        arm = (a0, a0 + 18, 0, 150)
+    if 150 <= i < 185:
+        side = 170 if i < 160 else x + 30
+        arm = (side, side + 18, 0, min(150, 60 + 12 * (i - 150)) if i < 175 else max(0, 150 - 15 * (i - 175)))
+    if arm is not None:
+        x0, x1, y0, y1 = arm
+        img[y0:y1, x0:x1] = (70, 70, 75)
+    return img
+
+
+def test_a_block_the_arm_still_hid_as_it_let_go_is_no_tap_as_the_arm_withdraws_and_a_tap_later_is():
+    """The NAO-style arm leaving the block it put down (the simulator under every webcam condition, the
+    two-stacks film): the block came to rest with the gripper over a quarter of it, and as the arm withdrew
+    its box's middle moved a seventh of a block with the side that showed: a tap was seen that nobody made.
+    The block shows more of itself than when it came to rest, shortly after the motion: it stands where it
+    now shows. A tap made a second later by a hand beside it is still a motion."""
+    from demonet.vision.tracker import Tracker
+    from demonet_vision_som.backend import SomLabeller
+
+    tr = Tracker(SomLabeller(), learn=True)
+    segments = []
+    for i in range(240):
+        _objs, _initial, seg = tr.update(_put_down_and_tap(i), i / 30)
+        if seg is not None:
+            segments.append((i, seg.object, {c.object: (c.before.location, c.after.location) for c in seg.changes
+                                             if c.before != c.after}))
+    assert [s[1] for s in segments] == ["red", "red"], segments
+    (put_at, _, put), (tap_at, _, tap) = segments
+    assert put["red"][0] != put["red"][1] and put_at < 130  # carried from one place to another
+    assert 160 <= tap_at and not tap  # the tap: the block where it was, a motion all the same
+
+
 def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():
     """A block held still in mid-air for half a second (its readings scattering by a few hundredths) is a
     pause: the path keeps one frame of it. A block pushed 0.14 block along over half a second, its readings

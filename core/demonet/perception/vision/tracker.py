@@ -678,6 +678,19 @@ class Tracker:
         limit = 0.5 if tr.occluded else self.move_threshold * (1.6 if stacked else 1.0)
         if tr.rest_area and blob.area < 0.35 * tr.rest_area and not tr.moving:
             return  # a sliver beside what hides it (an arm passing in front) says little of where it is
+        if (not tr.moving and tr.rest_area and blob.area >= UNVEIL_AREA * tr.rest_area and self.stamps
+                and self.stamps[-1] - self.ended_at <= UNVEIL_SECONDS):
+            # shortly after a motion, a block that shows more of itself than when it came to rest (what hid
+            # it, the demonstrator's arm or gripper, withdrawing) stands where it now shows: its rest place is
+            # read again, never a motion (its box's middle moves as the rest of it shows; a pushed block's
+            # area changes little). Its rest area stays what it was (the release of a block put down later
+            # is judged against it, as before)
+            tr.rest_pos, tr.over = recent.copy(), 0
+            if tr.rest_anchor is not None:
+                tr.rest_anchor = recent.copy()
+            if self.in_motion and tr.colour in self.motion_start:
+                self.motion_start[tr.colour] = recent.copy()
+            return
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
             tr.moving = True
