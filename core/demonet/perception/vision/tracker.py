@@ -679,12 +679,12 @@ class Tracker:
         if tr.rest_area and blob.area < 0.35 * tr.rest_area and not tr.moving:
             return  # a sliver beside what hides it (an arm passing in front) says little of where it is
         if (not tr.moving and tr.rest_area and blob.area >= UNVEIL_AREA * tr.rest_area and self.stamps
-                and self.stamps[-1] - self.ended_at <= UNVEIL_SECONDS):
+                and self.stamps[-1] - self.ended_at <= UNVEIL_SECONDS and self._complete(tr, w, h)):
             # shortly after a motion, a block that shows more of itself than when it came to rest (what hid
-            # it, the demonstrator's arm or gripper, withdrawing) stands where it now shows: its rest place is
-            # read again, never a motion (its box's middle moves as the rest of it shows; a pushed block's
-            # area changes little). Its rest area stays what it was (the release of a block put down later
-            # is judged against it, as before)
+            # it, the demonstrator's arm or gripper, withdrawing), as wide as ever since it last moved and as
+            # tall as it rested, stands where it now shows: its rest place is read again, never a motion (its
+            # box's middle moves as the rest of it shows; a pushed block's area changes little). Its rest
+            # area stays what it was (the release of a block put down later is judged against it, as before)
             tr.rest_pos, tr.over = recent.copy(), 0
             if tr.rest_anchor is not None:
                 tr.rest_anchor = recent.copy()
@@ -695,6 +695,14 @@ class Tracker:
         if tr.over >= 2:
             tr.moving = True
             tr.wide = None
+
+    def _complete(self, tr: Track, w: float, h: float) -> bool:
+        """Is a reading (``w`` x ``h`` px) of a block at rest as wide as its widest since it last moved and as
+        tall as it came to rest (within a tenth of a block)? More of it shows then, not another part of it
+        (an arm in front of its lower half leaves its top, which can be larger than a sliver it rested as)."""
+        tol = 0.1 * (self.block_px or 0.0)
+        widest = tr.wide[1] - tr.wide[0] if tr.wide is not None else w
+        return w >= widest - tol and (not tr.rest_height or h >= tr.rest_height - tol)
 
     def _at_rest(self, t: Track) -> bool:
         """Still for the rest time, and if it moved: supported and released (all of it in view again:
