@@ -8,7 +8,8 @@ export PYOPENGL_PLATFORM ?= egl
 # the editable sources' bytecode, brought up to date before every run (pip compiles what it installs into the
 # virtualenv, never an editable checkout; where PYTHONDONTWRITEBYTECODE is set, as on CI, every `demonet`
 # process would otherwise compile its 70-odd modules again as it starts: 0.15 s of each `demonet learn`)
-BYTECODE = $(VENV)/bin/python -m compileall -q -j 0 core kit plugins examples >/dev/null
+# (a file that does not compile is said so here and left to the tests to report: the step never fails)
+BYTECODE = $(VENV)/bin/python -m compileall -q -j 0 core kit plugins examples || true
 
 .PHONY: demo test test-all test-viewer bench setup clean
 
@@ -36,6 +37,7 @@ test-all: $(STAMP)
 # the real-viewer test (opt-in): Foxglove Studio's web app in headless Chromium; installs Chromium and its npm
 # packages on first use (tests/viewer/setup.sh)
 test-viewer: $(STAMP)
+	@$(BYTECODE)
 	DEMONET_VIEWER=1 $(VENV)/bin/python -m pytest -q -m viewer tests/test_viewer.py
 
 bench: $(STAMP)

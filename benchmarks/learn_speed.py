@@ -60,9 +60,8 @@ def main() -> int:
     exe = str(Path(sys.executable).parent / "demonet")
     trees = [("this", tree_env(HERE))] + ([(str(args.vs), tree_env(args.vs.resolve()))] if args.vs else [])
     for tree in [HERE] + ([args.vs.resolve()] if args.vs else []):  # their bytecode, as `make` leaves it
-        subprocess.run([sys.executable, "-m", "compileall", "-q", "-j", "0",
-                        *(str(tree / d) for d in ("core", "kit", "plugins", "examples") if (tree / d).is_dir())],
-                       check=True, stdout=subprocess.DEVNULL)
+        subprocess.run([sys.executable, "-m", "compileall", "-q", "-j", "0",  # (what fails to compile, said)
+                        *(str(tree / d) for d in ("core", "kit", "plugins", "examples") if (tree / d).is_dir())])
     head = "".join(f"{'learn: ' + name:>26}{'ratio':>7}{'CPU':>8}" for name, _ in trees)
     print(f"{'video':<34}{'length':>8}{head}   (medians of {args.runs}; CPU: user + system seconds)")
     with tempfile.TemporaryDirectory() as tmp:

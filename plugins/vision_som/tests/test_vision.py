@@ -277,10 +277,12 @@ def test_a_block_half_hidden_by_an_arm_in_front_stays_where_its_other_side_says(
     assert max(xs) - min(xs) < 0.05, (min(xs), max(xs))
 
 
-def _put_down_and_tap(i: int):
+def _put_down_and_tap(i: int, tap_at: int = 160):
     """A grey arm from the top carries the red block from x 60 to 140 (frames 60-89) and stays on its right
-    quarter as it lets go (to frame 110), then withdraws to the right (to 130); from frame 150 a hand comes
-    down beside the block's right side and pushes it 5 px (a sixth of a block) to the left, then goes."""
+    quarter as it lets go (to frame 110), then withdraws to the right; from ``tap_at`` something pushes the
+    block 5 px (a sixth of a block) to the left from beside its right side and goes: at 160 a hand that comes
+    down for it, two seconds after the motion ended; before 130 the arm itself, straight on from withdrawing,
+    while the block still shows more of itself than it came to rest with."""
     import numpy as np
 
     img = np.full((240, 320, 3), (150, 160, 165), np.uint8)
@@ -296,13 +298,16 @@ def _put_down_and_tap(i: int):
         img[120 - lift:150 - lift, cx:cx + 30] = (30, 30, 200)
         arm, x = (cx + 5, cx + 25, 0, 120 - lift), None
     elif i >= 90:
-        x = 140 if i < 160 else 140 - min(5, (i - 160) // 2)
+        x = 140 if i < tap_at else 140 - min(5, (i - tap_at) // 2)
     if x is not None:
         img[120:150, x:x + 30] = (30, 30, 200)
-    if 90 <= i < 130:
+    early = tap_at < 130
+    if 90 <= i < (tap_at if early else 130):
         a0 = 162 + (0 if i < 110 else 2 * (i - 110))
         arm = (a0, a0 + 18, 0, 150)
-    if 150 <= i < 185:
+    if early and tap_at <= i < tap_at + 30:
+        arm = (x + 30, x + 48, 0, 150 if i < tap_at + 20 else max(0, 150 - 15 * (i - tap_at - 20)))
+    if not early and 150 <= i < 185:
         side = 170 if i < 160 else x + 30
         arm = (side, side + 18, 0, min(150, 60 + 12 * (i - 150)) if i < 175 else max(0, 150 - 15 * (i - 175)))
     if arm is not None:
@@ -311,26 +316,28 @@ def _put_down_and_tap(i: int):
     return img
 
 
-def test_a_block_the_arm_still_hid_as_it_let_go_is_no_tap_as_the_arm_withdraws_and_a_tap_later_is():
+@pytest.mark.parametrize("tap_at", [160, 114])
+def test_a_block_the_arm_still_hid_as_it_let_go_is_no_tap_as_the_arm_withdraws_and_a_tap_later_is(tap_at):
     """The NAO-style arm leaving the block it put down (the simulator under every webcam condition, the
     two-stacks film): the block came to rest with the gripper over a quarter of it, and as the arm withdrew
     its box's middle moved a seventh of a block with the side that showed: a tap was seen that nobody made.
-    The block shows more of itself than when it came to rest, shortly after the motion: it stands where it
-    now shows. A tap made a second later by a hand beside it is still a motion."""
+    The block shows more of itself than when it came to rest, shortly after the motion, in its widest
+    reading: it stands where it now shows. A tap is still a motion: a hand's two seconds later, and the
+    arm's own straight on from withdrawing, within that time (the pushed block moves both its sides)."""
     from demonet.vision.tracker import Tracker
     from demonet_vision_som.backend import SomLabeller
 
     tr = Tracker(SomLabeller(), learn=True)
     segments = []
     for i in range(240):
-        _objs, _initial, seg = tr.update(_put_down_and_tap(i), i / 30)
+        _objs, _initial, seg = tr.update(_put_down_and_tap(i, tap_at), i / 30)
         if seg is not None:
             segments.append((i, seg.object, {c.object: (c.before.location, c.after.location) for c in seg.changes
                                              if c.before != c.after}))
     assert [s[1] for s in segments] == ["red", "red"], segments
-    (put_at, _, put), (tap_at, _, tap) = segments
-    assert put["red"][0] != put["red"][1] and put_at < 130  # carried from one place to another
-    assert 160 <= tap_at and not tap  # the tap: the block where it was, a motion all the same
+    (put_at, _, put), (tapped_at, _, tap) = segments
+    assert put["red"][0] != put["red"][1] and put_at < 110  # carried from one place to another
+    assert tap_at <= tapped_at and not tap  # the tap: the block where it was, a motion all the same
 
 
 def test_a_pause_in_a_path_is_dropped_and_a_slow_push_is_not_a_pause():

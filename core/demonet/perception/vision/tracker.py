@@ -110,6 +110,7 @@ class Track:
     rest_anchor: np.ndarray | None = None  # where it settled (rest_pos may follow compression noise, not creep)
     full_height: float = 0.0  # its image height with nothing on it (the top face in view), pixels
     wide: tuple[float, float] | None = None  # its widest reading's sides since it last moved (image x, no offset)
+    wide_pos: np.ndarray | None = None  # where that reading put it (block widths)
     top: float = 1.0  # the height of the block's visible top above the table line (block widths)
     anchor: np.ndarray | None = None  # a candidate's first image position (centre x, bottom), stabilised
     unit: float = 0.0  # a candidate's first width: its positions' unit until the block size is known
@@ -623,7 +624,7 @@ class Tracker:
             return
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
         if w <= 1.3 * self.block_px and (tr.wide is None or w > tr.wide[1] - tr.wide[0]):
-            tr.wide = (x, x + w)
+            tr.wide, tr.wide_pos = (x, x + w), tr.pos.copy()
 
     def _observe(self, tr: Track, blob: Blob, candidate: bool = False) -> None:
         x, y, w, h = blob.bbox
@@ -678,31 +679,39 @@ class Tracker:
         limit = 0.5 if tr.occluded else self.move_threshold * (1.6 if stacked else 1.0)
         if tr.rest_area and blob.area < 0.35 * tr.rest_area and not tr.moving:
             return  # a sliver beside what hides it (an arm passing in front) says little of where it is
-        if (not tr.moving and tr.rest_area and blob.area >= UNVEIL_AREA * tr.rest_area and self.stamps
-                and self.stamps[-1] - self.ended_at <= UNVEIL_SECONDS and self._complete(tr, w, h)):
+        if (not tr.moving and tr.rest_area and blob.area >= UNVEIL_AREA * tr.rest_area
+                and 0.0 <= self.stamps[-1] - self.ended_at <= UNVEIL_SECONDS and self._complete(tr, blob)):
             # shortly after a motion, a block that shows more of itself than when it came to rest (what hid
-            # it, the demonstrator's arm or gripper, withdrawing), as wide as ever since it last moved and as
-            # tall as it rested, stands where it now shows: its rest place is read again, never a motion (its
-            # box's middle moves as the rest of it shows; a pushed block's area changes little). Its rest
-            # area stays what it was (the release of a block put down later is judged against it, as before)
-            tr.rest_pos, tr.over = recent.copy(), 0
+            # it, the demonstrator's arm or gripper, withdrawing), in its widest reading since it last moved
+            # and as tall as it rested, stands where it now shows: its rest place is read again, never a
+            # motion (its box's middle moves as the rest of it comes into view; a block pushed moves both its
+            # sides, and its reading is then not its widest). Its rest area stays what it was (the release of
+            # a block put down later is judged against it, as before)
+            now = tr.wide_pos.copy() if tr.wide_pos is not None else recent.copy()  # (a block pushed slowly
+            # keeps its sides within a tenth of a block for a few frames: its rest stays where they were read)
+            tr.rest_pos, tr.over = now, 0
             if tr.rest_anchor is not None:
-                tr.rest_anchor = recent.copy()
+                tr.rest_anchor = now.copy()
             if self.in_motion and tr.colour in self.motion_start:
-                self.motion_start[tr.colour] = recent.copy()
+                self.motion_start[tr.colour] = now.copy()
             return
         tr.over = tr.over + 1 if disp > limit else 0
         if tr.over >= 2:
             tr.moving = True
             tr.wide = None
 
-    def _complete(self, tr: Track, w: float, h: float) -> bool:
-        """Is a reading (``w`` x ``h`` px) of a block at rest as wide as its widest since it last moved and as
-        tall as it came to rest (within a tenth of a block)? More of it shows then, not another part of it
-        (an arm in front of its lower half leaves its top, which can be larger than a sliver it rested as)."""
-        tol = 0.1 * (self.block_px or 0.0)
-        widest = tr.wide[1] - tr.wide[0] if tr.wide is not None else w
-        return w >= widest - tol and (not tr.rest_height or h >= tr.rest_height - tol)
+    def _complete(self, tr: Track, blob: Blob) -> bool:
+        """Is this reading of a block at rest its widest since it last moved (both its sides where that reading
+        has them, within a tenth of a block; a block and a third wide at most) and as tall as it came to rest?
+        More of it shows then, where it stood: not another part of it (an arm in front of its lower half leaves
+        its top, which can be larger than the part it rested as), and not the block pushed (both its sides
+        move, while the widest reading keeps them)."""
+        if tr.wide is None or not self.block_px:
+            return False
+        x, w, h = blob.bbox[0] - self.offset[0], blob.bbox[2], blob.bbox[3]
+        tol = 0.1 * self.block_px
+        return (w <= 1.3 * self.block_px and abs(x - tr.wide[0]) <= tol and abs(x + w - tr.wide[1]) <= tol
+                and (not tr.rest_height or h >= tr.rest_height - tol))
 
     def _at_rest(self, t: Track) -> bool:
         """Still for the rest time, and if it moved: supported and released (all of it in view again:
