@@ -55,7 +55,10 @@ class Cell:
         self.vision: subprocess.Popen | None = None
         self.bus = Bus(BusConfig(connect=[self.router]), cell=name)
         want = ([s for s in STAGES if s != "vision"] + ["source"]) if vision_later else list(STAGES)
-        assert self.bus.wait_alive(want, timeout=60), f"{self.bus.alive()}; see {tmp / 'launch.log'}"
+        if not self.bus.wait_alive(want, timeout=60):
+            alive = self.bus.alive()
+            self.close()  # (the launch, its stages and this session: nothing left running behind the failure)
+            raise AssertionError(f"{alive}; see {tmp / 'launch.log'}")
 
     def start_vision(self) -> None:
         """The vision stage (som), as the launch would run it but by this test, so never restarted."""
