@@ -19,7 +19,8 @@ from demonet.bus import Bus, BusConfig
 from demonet.testing import free_port
 
 DATA = Path(__file__).parent / "data"
-STAGES = ("vision", "motion", "learner", "planner")
+IMPLS = {"vision": "som", "motion": "dmp-ap", "learner": "paper", "planner": "bfs"}  # the cell's stages
+STAGES = tuple(IMPLS)
 
 
 class Cell:
@@ -41,9 +42,7 @@ class Cell:
             bus["config"] = str(tmp / "zenoh.json5")
         doc = {"cell": name, "router": {"listen": [self.router]}, "bus": bus,
                "model": str(self.model), "restart": {"max": 20, "window": 60, "backoff": 0.2},
-               "stages": [{"stage": s, "impl": i} for s, i in
-                          (("vision", "som"), ("motion", "dmp-ap"), ("learner", "paper"), ("planner", "bfs"))
-                          if not (vision_later and s == "vision")]}
+               "stages": [{"stage": s, "impl": i} for s, i in IMPLS.items() if not (vision_later and s == "vision")]}
         if source is not None:  # a recording's name in tests/data, or a video file's path
             video = str(source).endswith((".mp4", ".avi", ".mkv"))
             doc["stages"].append({"stage": "source", "impl": "video" if video else "mcap",
@@ -61,9 +60,10 @@ class Cell:
             raise AssertionError(f"{alive}; see {tmp / 'launch.log'}")
 
     def start_vision(self) -> None:
-        """The vision stage (som), as the launch would run it but by this test, so never restarted."""
+        """The vision stage, as the launch would run it but by this test, so never restarted."""
         self.vision = subprocess.Popen([*self.cmd, "run", "vision", "--cell", self.name, "--name", "vision",
-                                        "--connect", self.router, "--impl", "som", "--model", str(self.model)],
+                                        "--connect", self.router, "--impl", IMPLS["vision"],
+                                        "--model", str(self.model)],
                                        stdout=self.log, stderr=self.log)
         assert self.bus.wait_alive(["vision"], timeout=60), f"{self.bus.alive()}; see {self.tmp / 'launch.log'}"
 

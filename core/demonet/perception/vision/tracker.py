@@ -607,15 +607,20 @@ class Tracker:
         if tr.wide is None:
             return None
         x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
-        left, right = tr.wide
-        full = right - left
+        full = tr.wide[1] - tr.wide[0]
         if not 0.5 * full <= w < 0.85 * full:
             return None
-        tol = 0.1 * self.block_px
-        at_left, at_right = abs(x - left) <= tol, abs(x + w - right) <= tol
+        at_left, at_right = self._at_sides(tr, blob)
         if at_left == at_right:
             return None
         return x + full / 2 if at_left else x + w - full / 2
+
+    def _at_sides(self, tr: Track, blob: Blob) -> tuple[bool, bool]:
+        """Are a reading's left and right sides where the block's widest reading since it last moved has them
+        (within a tenth of a block, the camera's offset taken off)? ``tr.wide`` must be known."""
+        x, w = blob.bbox[0] - self.offset[0], blob.bbox[2]
+        tol = 0.1 * self.block_px
+        return abs(x - tr.wide[0]) <= tol, abs(x + w - tr.wide[1]) <= tol
 
     def _note_width(self, tr: Track, blob: Blob) -> None:
         """Keep a block's widest reading while it is not moving (a block and a third wide at most: a block
@@ -687,8 +692,8 @@ class Tracker:
             # motion (its box's middle moves as the rest of it comes into view; a block pushed moves both its
             # sides, and its reading is then not its widest). Its rest area stays what it was (the release of
             # a block put down later is judged against it, as before)
-            now = tr.wide_pos.copy() if tr.wide_pos is not None else recent.copy()  # (a block pushed slowly
-            # keeps its sides within a tenth of a block for a few frames: its rest stays where they were read)
+            now = tr.wide_pos.copy()  # (noted with ``wide``: a block pushed slowly keeps its sides within a
+            # tenth of a block for a few frames, and its rest stays where they were read)
             tr.rest_pos, tr.over = now, 0
             if tr.rest_anchor is not None:
                 tr.rest_anchor = now.copy()
@@ -706,12 +711,10 @@ class Tracker:
         More of it shows then, where it stood: not another part of it (an arm in front of its lower half leaves
         its top, which can be larger than the part it rested as), and not the block pushed (both its sides
         move, while the widest reading keeps them)."""
-        if tr.wide is None or not self.block_px:
+        if tr.wide is None or not self.block_px or blob.bbox[2] > 1.3 * self.block_px:
             return False
-        x, w, h = blob.bbox[0] - self.offset[0], blob.bbox[2], blob.bbox[3]
-        tol = 0.1 * self.block_px
-        return (w <= 1.3 * self.block_px and abs(x - tr.wide[0]) <= tol and abs(x + w - tr.wide[1]) <= tol
-                and (not tr.rest_height or h >= tr.rest_height - tol))
+        return all(self._at_sides(tr, blob)) and (not tr.rest_height
+                                                  or blob.bbox[3] >= tr.rest_height - 0.1 * self.block_px)
 
     def _at_rest(self, t: Track) -> bool:
         """Still for the rest time, and if it moved: supported and released (all of it in view again:
